@@ -1,0 +1,5 @@
+import sys
+
+from augv.cli import main
+
+sys.exit(main())

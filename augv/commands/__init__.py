@@ -1,0 +1,1 @@
+"""One module per ``augv`` subcommand; each defines ``register(subparsers)``."""

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Quick start, tests: installs into .venv if needed, then runs every check CI runs:
+# ruff and the whole pytest suite.
+set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/tools/env.sh"
+cd "$AUGV_ROOT"
+echo "== ruff"
+ruff check .
+echo "== pytest"
+set +e
+python -m pytest "$@"
+rc=$?
+set -e
+if [ "$rc" -eq 5 ]; then
+  echo "error: pytest collected no tests" >&2
+  exit 1
+fi
+exit "$rc"

@@ -1,0 +1,78 @@
+"""Configuration loading: defaults, and every bad value named with key, value, allowed."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from augv.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
+from augv.errors import ConfigError
+
+
+def test_shipped_config_is_the_paper_defaults() -> None:
+    cfg = load_config(DEFAULT_CONFIG_PATH)
+    assert (cfg.grid.rows, cfg.grid.cols, cfg.grid.resolution_m) == (75, 75, 0.2)
+    assert (cfg.costs.road, cfg.costs.cross_country, cfg.costs.trench) == (1, 3, 5)
+    assert cfg.costs.obstacle == 9999 and cfg.costs.unreachable == 999999
+    assert cfg == AugvConfig(), "shipped file and dataclass defaults drifted apart"
+
+
+def test_config_is_immutable() -> None:
+    cfg = load_config()
+    with pytest.raises(AttributeError):
+        cfg.grid.rows = 10  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("text", "needles"),
+    [
+        ("[grid]\nrows = -3\n", ["[grid]", "'rows'", "-3", "from 1 to 4096"]),
+        ("[grid]\nrows = 2.5\n", ["'rows'", "2.5", "an integer"]),
+        ("[grid]\nrowz = 3\n", ["unknown key 'rowz'", "rows"]),
+        ("[planner]\ndiagonal = \"2\"\n", ["'diagonal'", "'2'", "'1', '1.4'"]),
+        ("[costs]\nobstacle = 500\ntrench = 600\n", ["'trench'", "600", "< obstacle (500)"]),
+        ("[costs]\nunreachable = 100\n", ["'unreachable'", "> obstacle"]),
+        ("[vehicle]\nwidth_m = \"wide\"\n", ["'width_m'", "'wide'", "a number"]),
+        ("[vehicle]\nwidth_m = nan\n", ["'width_m'", "finite"]),
+        ("grid = 3\n", ["grid", "a table"]),
+        ("[grid\n", ["not valid TOML", "line 1"]),
+    ],
+)
+def test_bad_config_names_key_value_and_allowed(
+    tmp_path: Path, text: str, needles: list[str]
+) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    for needle in needles:
+        assert needle in str(info.value)
+
+
+def test_missing_file_is_a_config_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="no such file"):
+        load_config(tmp_path / "absent.toml")
+
+
+def test_cli_exits_2_without_traceback(tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("[cspace]\nlateral_margin_m = -1\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "augv", "check-config", str(path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "lateral_margin_m" in proc.stderr and "-1" in proc.stderr
+    ok = subprocess.run(
+        [sys.executable, "-m", "augv", "check-config", str(DEFAULT_CONFIG_PATH)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert ok.returncode == 0, ok.stderr
