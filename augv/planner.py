@@ -1,0 +1,224 @@
+"""Path planning over a cost grid with the MDT: the Python API.
+
+>>> import numpy as np
+>>> from augv.planner import plan
+>>> cost = np.full((5, 5), 3, dtype=np.int32)
+>>> result = plan(cost, goal=(4, 4), start=(0, 0), diagonal="1")
+>>> int(result.values[0, 0]), result.cost, len(result.cells)
+(12, 12, 5)
+
+``plan`` validates its inputs and allocates; a frame loop keeps one :class:`Planner` per grid
+shape, whose buffers are allocated once.
+
+Values: V(goal) = 0; for every other passable cell V = min over its 8 neighbours of
+V(n) + w * T(cell), with w = 1 for every step (``diagonal="1"``, the paper's text) or w = 10
+straight / 14 diagonal (``diagonal="1.4"``: V is then in tenths of a cost unit). Cells with no
+path to the goal, impassable cells included, hold ``unreachable`` (the paper's k).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from augv import mdt
+from augv.errors import InputError
+from augv.grid import Grid
+
+IMPASSABLE = 9999
+UNREACHABLE = 999999
+_INF = np.int64(2**62)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    values: np.ndarray  # (rows, cols) int64, ``unreachable`` where there is no path
+    cells: np.ndarray  # (N, 2) int64 (row, col) from start to goal; empty when no path
+    cost: int  # V(start): the path's cost (in tenths when diagonal = "1.4"); unreachable if none
+    reachable: bool
+    scale: int  # 1, or 10 when diagonal = "1.4": divide values and cost by it for cost units
+    unreachable: int
+
+    def metres(self, grid: Grid) -> np.ndarray:
+        """The path's cell centres as (N, 2) (x, y) metres in the vehicle frame."""
+        return grid.cells_to_metres(self.cells)
+
+
+def validate_costs(cost: object, impassable: int = IMPASSABLE) -> np.ndarray:
+    """Return ``cost`` as a C-contiguous int32 array, or raise :class:`InputError`.
+
+    Allowed: a non-empty 2-D array of integers, or of integral finite floats, every value >= 1;
+    values >= ``impassable`` mean impassable.
+    """
+    a = np.asarray(cost)
+    if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] < 1:
+        raise InputError(f"cost must be a non-empty 2-D array, got shape {a.shape}")
+    if a.dtype.kind == "f":
+        if not np.all(np.isfinite(a)):
+            raise InputError("cost contains NaN or infinite values; allowed: finite integers >= 1")
+        if not np.all(a == np.floor(a)):
+            raise InputError("cost contains non-integral values; allowed: integers >= 1")
+    elif a.dtype.kind not in "iu":
+        raise InputError(f"cost has dtype {a.dtype}; allowed: integers (or integral floats)")
+    lo = a.min()
+    if lo < 1:
+        raise InputError(f"cost contains {lo}; allowed: integers >= 1 (>= {impassable} impassable)")
+    return np.ascontiguousarray(np.minimum(a, impassable), dtype=np.int32)
+
+
+def _check_cell(name: str, cell: tuple[int, int], shape: tuple[int, int]) -> tuple[int, int]:
+    try:
+        r, c = (int(cell[0]), int(cell[1]))
+    except (TypeError, ValueError, IndexError):
+        raise InputError(f"{name} must be a (row, col) pair, got {cell!r}") from None
+    if not (0 <= r < shape[0] and 0 <= c < shape[1]):
+        raise InputError(
+            f"{name} {(r, c)} is outside the grid: rows 0..{shape[0] - 1}, cols 0..{shape[1] - 1}"
+        )
+    return r, c
+
+
+class Planner:
+    """MDT planner for one grid shape, with every buffer allocated once.
+
+    ``implementation``: ``"fast"`` (bucket queue) or ``"reference"`` (the paper's FIFO wavefront
+    followed by the recursive reduce). Both give the same field.
+    """
+
+    def __init__(
+        self,
+        shape: tuple[int, int],
+        *,
+        diagonal: str = "1.4",
+        implementation: str = "fast",
+        impassable: int = IMPASSABLE,
+        unreachable: int = UNREACHABLE,
+    ) -> None:
+        if implementation not in ("fast", "reference"):
+            raise InputError(
+                f"implementation must be 'fast' or 'reference', not {implementation!r}"
+            )
+        if diagonal not in ("1", "1.4"):
+            raise InputError(f"diagonal must be '1' or '1.4', not {diagonal!r}")
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.diagonal = diagonal
+        self.implementation = implementation
+        self.impassable = int(impassable)
+        self.unreachable = int(unreachable)
+        self.scale = 10 if diagonal == "1.4" else 1
+        rows, cols = self.shape
+        self._pc = cols + 2
+        npad = (rows + 2) * (cols + 2)
+        self._offsets = mdt.offsets_for(self._pc)
+        self._weights = mdt.weights_for(diagonal)
+        self._tp = np.empty(npad, dtype=np.int64)
+        self._dist = np.empty(npad, dtype=np.int64)
+        self._path = np.empty(npad + 1, dtype=np.int64)
+        if implementation == "fast":
+            self._head = np.empty(self.impassable * 14 + 1, dtype=np.int64)
+            self._nxt = np.empty(8 * npad + 1, dtype=np.int64)
+            self._item = np.empty(8 * npad + 1, dtype=np.int64)
+        else:
+            self._queue = np.empty(npad, dtype=np.int64)
+            self._flags = np.empty(npad, dtype=np.bool_)
+        self._goal = -1
+
+    def _flat(self, r: int, c: int) -> int:
+        return (r + 1) * self._pc + (c + 1)
+
+    def compute(self, cost: np.ndarray, goal: tuple[int, int]) -> None:
+        """Value field for ``cost`` (int32, shape ``self.shape``, values >= 1) towards ``goal``.
+
+        Raises InputError for a goal off the grid or on an impassable cell.
+        """
+        if cost.shape != self.shape:
+            raise InputError(f"cost shape {cost.shape} does not match the planner's {self.shape}")
+        gr, gc = _check_cell("goal", goal, self.shape)
+        if cost[gr, gc] >= self.impassable:
+            raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {cost[gr, gc]})")
+        tmax = mdt.pad_costs(cost, self.impassable, self._tp)
+        g = self._flat(gr, gc)
+        self._goal = g
+        inf = int(_INF)
+        if self.implementation == "fast":
+            last = mdt.dial_field(
+                self._tp, self._offsets, self._weights, g, max(tmax, 1), inf,
+                self._dist, self._head, self._nxt, self._item,
+            )
+        else:
+            mdt.wavefront_field(
+                self._tp, self._offsets, self._weights, g, inf, self._dist, self._queue, self._flags
+            )
+            mdt.reduce_field(
+                self._tp, self._offsets, self._weights, g, inf, self._dist, self._queue, self._flags
+            )
+            finite = self._dist[self._dist < inf]
+            last = int(finite.max()) if finite.size else 0
+        if last >= self.unreachable:
+            raise InputError(
+                f"path values reach {last}, not below unreachable k = {self.unreachable}: "
+                "raise costs.unreachable"
+            )
+
+    def values(self) -> np.ndarray:
+        """The last computed field, (rows, cols) int64 with ``unreachable`` where no path."""
+        rows, cols = self.shape
+        v = self._dist.reshape(rows + 2, cols + 2)[1:-1, 1:-1].copy()
+        v[v >= _INF] = self.unreachable
+        return v
+
+    def path(self, start: tuple[int, int]) -> np.ndarray:
+        """Cells (N, 2) from ``start`` to the goal of the last :meth:`compute`; empty if none."""
+        if self._goal < 0:
+            raise InputError("path() called before compute()")
+        sr, sc = _check_cell("start", start, self.shape)
+        n = mdt.descend(
+            self._tp, self._offsets, self._weights, self._dist, self._flat(sr, sc), self._goal,
+            int(_INF), self._path,
+        )
+        if n < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
+            raise RuntimeError("steepest descent found an inconsistent value field")
+        flat = self._path[:n]
+        return np.stack([flat // self._pc - 1, flat % self._pc - 1], axis=1).astype(np.int64)
+
+    def plan(self, cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]) -> PlanResult:
+        self.compute(cost, goal)
+        cells = self.path(start)
+        sr, sc = _check_cell("start", start, self.shape)
+        v_start = int(self._dist[self._flat(sr, sc)])
+        reachable = len(cells) > 0
+        return PlanResult(
+            values=self.values(),
+            cells=cells,
+            cost=v_start if reachable else self.unreachable,
+            reachable=reachable,
+            scale=self.scale,
+            unreachable=self.unreachable,
+        )
+
+
+def plan(
+    cost: object,
+    goal: tuple[int, int],
+    start: tuple[int, int],
+    *,
+    diagonal: str = "1.4",
+    implementation: str = "fast",
+    impassable: int = IMPASSABLE,
+    unreachable: int = UNREACHABLE,
+) -> PlanResult:
+    """Validate ``cost`` and plan from ``start`` to ``goal`` (both (row, col)).
+
+    An unreachable start gives ``reachable=False`` and an empty path, not an exception; a goal
+    off the grid or on an impassable cell, or an invalid cost array, raises InputError.
+    """
+    t = validate_costs(cost, impassable)
+    planner = Planner(
+        t.shape,
+        diagonal=diagonal,
+        implementation=implementation,
+        impassable=impassable,
+        unreachable=unreachable,
+    )
+    return planner.plan(t, goal, start)

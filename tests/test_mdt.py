@@ -1,0 +1,189 @@
+"""Both MDT implementations against independent oracles, on random and adversarial grids."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from augv.errors import InputError
+from augv.planner import IMPASSABLE, UNREACHABLE, Planner, plan, validate_costs
+from tests.oracles import csgraph_field, mcp_field
+
+IMPLS = ("fast", "reference")
+STEP = {"1": (1, 1), "1.4": (10, 14)}
+
+
+def as_expected(field: np.ndarray) -> np.ndarray:
+    out = np.where(np.isfinite(field), field, UNREACHABLE)
+    return out.astype(np.int64)
+
+
+def check_path(cost: np.ndarray, values: np.ndarray, cells: np.ndarray, goal, diagonal) -> None:
+    straight, diag = STEP[diagonal]
+    assert tuple(cells[-1]) == tuple(goal)
+    total = 0
+    for (r0, c0), (r1, c1) in itertools.pairwise(cells):
+        dr, dc = abs(r1 - r0), abs(c1 - c0)
+        assert max(dr, dc) == 1, "path steps must join 8-neighbours"
+        w = diag if dr and dc else straight
+        assert cost[r1, c1] < IMPASSABLE
+        assert values[r1, c1] == values[r0, c0] - w * cost[r0, c0]
+        total += w * cost[r0, c0]
+    assert total == values[tuple(cells[0])]
+
+
+@st.composite
+def grids(draw, max_side: int = 40):
+    rows = draw(st.integers(1, max_side))
+    cols = draw(st.integers(1, max_side))
+    kind = draw(st.sampled_from(["mixed", "equal", "blocked", "islands", "sparse"]))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    if kind == "equal":
+        cost = np.full((rows, cols), draw(st.sampled_from([1, 3, 5, 15])), dtype=np.int32)
+    elif kind == "blocked":
+        cost = np.full((rows, cols), IMPASSABLE, dtype=np.int32)
+    else:
+        cost = rng.choice(np.array([1, 3, 5, 15], dtype=np.int32), size=(rows, cols))
+        p = {"mixed": 0.2, "islands": 0.35, "sparse": 0.05}[kind]
+        cost[rng.random((rows, cols)) < p] = IMPASSABLE
+        if kind == "islands" and rows > 4 and cols > 4:
+            r, c = rows // 2, cols // 2
+            cost[r - 2 : r + 3, c - 2 : c + 3] = IMPASSABLE
+            cost[r - 1 : r + 2, c - 1 : c + 2] = 3  # an enclosed, unreachable pocket
+    corner = draw(st.booleans())
+    if corner:
+        goal = (draw(st.sampled_from([0, rows - 1])), draw(st.sampled_from([0, cols - 1])))
+    else:
+        goal = (draw(st.integers(0, rows - 1)), draw(st.integers(0, cols - 1)))
+    if cost[goal] >= IMPASSABLE:
+        cost[goal] = draw(st.sampled_from([1, 3]))
+    start = (draw(st.integers(0, rows - 1)), draw(st.integers(0, cols - 1)))
+    return cost, goal, start
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=grids())
+def test_unit_diagonal_matches_mcp_and_csgraph(impl: str, case) -> None:
+    cost, goal, start = case
+    result = plan(cost, goal, start, diagonal="1", implementation=impl)
+    np.testing.assert_array_equal(result.values, as_expected(mcp_field(cost, goal)))
+    np.testing.assert_array_equal(result.values, as_expected(csgraph_field(cost, goal, "1")))
+    if result.reachable:
+        check_path(cost, result.values, result.cells, goal, "1")
+        assert result.cost == result.values[start]
+    else:
+        assert result.values[start] == UNREACHABLE and len(result.cells) == 0
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=grids())
+def test_scaled_diagonal_matches_csgraph(impl: str, case) -> None:
+    cost, goal, start = case
+    result = plan(cost, goal, start, diagonal="1.4", implementation=impl)
+    np.testing.assert_array_equal(result.values, as_expected(csgraph_field(cost, goal, "1.4")))
+    if result.reachable:
+        check_path(cost, result.values, result.cells, goal, "1.4")
+        assert result.cost == result.values[start]
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("diagonal", ["1", "1.4"])
+@pytest.mark.parametrize("side", [1, 2, 75, 150, 300])
+def test_large_and_degenerate_grids(impl: str, diagonal: str, side: int) -> None:
+    rng = np.random.default_rng(side)
+    cost = rng.choice(np.array([1, 3, 5, 15], dtype=np.int32), size=(side, side))
+    cost[rng.random((side, side)) < 0.2] = IMPASSABLE
+    goal = (side - 1, side // 2)
+    cost[goal] = 1
+    start = (0, side // 2)
+    cost[start] = 3
+    result = plan(cost, goal, start, diagonal=diagonal, implementation=impl)
+    expected = csgraph_field(cost, goal, diagonal)
+    np.testing.assert_array_equal(result.values, as_expected(expected))
+    if diagonal == "1":
+        np.testing.assert_array_equal(result.values, as_expected(mcp_field(cost, goal)))
+    if result.reachable:
+        check_path(cost, result.values, result.cells, goal, diagonal)
+
+
+def test_planner_buffers_are_reused_across_frames() -> None:
+    rng = np.random.default_rng(7)
+    planner = Planner((30, 30), diagonal="1.4")
+    for _ in range(20):
+        cost = rng.choice(np.array([1, 3, 5, IMPASSABLE], dtype=np.int32), size=(30, 30))
+        goal = tuple(int(x) for x in rng.integers(0, 30, size=2))
+        cost[goal] = 1
+        planner.compute(cost, goal)
+        np.testing.assert_array_equal(
+            planner.values(), as_expected(csgraph_field(cost, goal, "1.4"))
+        )
+
+
+def test_everything_blocked_but_goal() -> None:
+    cost = np.full((9, 9), IMPASSABLE, dtype=np.int32)
+    cost[4, 4] = 3
+    for impl in IMPLS:
+        r = plan(cost, (4, 4), (0, 0), implementation=impl)
+        assert not r.reachable and r.cost == UNREACHABLE and r.cells.shape == (0, 2)
+        assert r.values[4, 4] == 0 and (r.values == UNREACHABLE).sum() == 80
+
+
+def test_start_equals_goal() -> None:
+    r = plan(np.full((3, 3), 3), (1, 1), (1, 1))
+    assert r.reachable and r.cost == 0 and r.cells.tolist() == [[1, 1]]
+
+
+@pytest.mark.parametrize(
+    ("cost", "match"),
+    [
+        (np.full((4, 4), 3.5), "non-integral"),
+        (np.array([[1.0, np.nan], [1.0, 1.0]]), "NaN"),
+        (np.array([[1, -2], [1, 1]]), "-2"),
+        (np.array([[1, 0], [1, 1]]), ">= 1"),
+        (np.full((4,), 3), "2-D"),
+        (np.zeros((0, 4)), "non-empty"),
+        (np.full((2, 2), "a"), "dtype"),
+        (np.full((2, 2), True), "dtype"),
+    ],
+)
+def test_bad_cost_arrays_are_clear_errors(cost: np.ndarray, match: str) -> None:
+    with pytest.raises(InputError, match=match):
+        validate_costs(cost)
+
+
+def test_bad_goals_and_starts() -> None:
+    cost = np.full((5, 5), 3, dtype=np.int32)
+    cost[2, 2] = IMPASSABLE
+    with pytest.raises(InputError, match="outside the grid"):
+        plan(cost, (5, 0), (0, 0))
+    with pytest.raises(InputError, match="outside the grid"):
+        plan(cost, (0, -1), (0, 0))
+    with pytest.raises(InputError, match="impassable"):
+        plan(cost, (2, 2), (0, 0))
+    with pytest.raises(InputError, match="outside the grid"):
+        plan(cost, (0, 0), (9, 9))
+    blocked_start = plan(cost, (0, 0), (2, 2))
+    assert not blocked_start.reachable
+
+
+def test_values_beyond_k_are_refused_not_wrapped() -> None:
+    cost = np.full((1, 60), 50, dtype=np.int32)
+    with pytest.raises(InputError, match="unreachable"):
+        plan(cost, (0, 0), (0, 59), diagonal="1.4", unreachable=10000)
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=grids(max_side=300), diagonal=st.sampled_from(["1", "1.4"]))
+def test_grids_up_to_300_match_csgraph(impl: str, case, diagonal: str) -> None:
+    cost, goal, start = case
+    result = plan(cost, goal, start, diagonal=diagonal, implementation=impl)
+    np.testing.assert_array_equal(result.values, as_expected(csgraph_field(cost, goal, diagonal)))
+    if result.reachable:
+        check_path(cost, result.values, result.cells, goal, diagonal)
