@@ -175,6 +175,12 @@ class CostConfig:
     cross_country: int = field(default=3, metadata=spec(min=1, max=1000))
     trench: int = field(default=5, metadata=spec(min=1, max=1000))
     obstacle: int = field(default=9999, metadata=spec(min=2, max=1_000_000))
+    road_half_width_m: float = field(
+        default=0.0,
+        metadata=spec(
+            min=0.0, max=20.0, doc="road cells: within this of the centroid line (0: on it)"
+        ),
+    )
     unreachable: int = field(
         default=999999,
         metadata=spec(min=2, max=2**40, doc="k: the value of cells with no path to the goal"),

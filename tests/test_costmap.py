@@ -1,0 +1,140 @@
+"""Cost map layers: C-space growth against scipy.ndimage, trench width rule, road raster."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.ndimage
+import skimage.draw
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from augv.config import load_config
+from augv.costmap import (
+    CostMapParams,
+    build_cost_map,
+    cells_within,
+    grow_obstacles,
+    rasterise_polyline,
+    trench_width,
+)
+from augv.grid import Grid
+
+CFG = load_config()
+GRID = Grid.from_config(CFG.grid)
+PARAMS = CostMapParams.from_config(CFG)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    rows=st.integers(1, 40),
+    cols=st.integers(1, 40),
+    lat=st.integers(0, 12),
+    lon=st.integers(0, 12),
+    seed=st.integers(0, 2**32 - 1),
+    density=st.sampled_from([0.0, 0.01, 0.1, 0.5]),
+)
+def test_growth_is_the_rectangle_dilation(rows, cols, lat, lon, seed, density) -> None:
+    rng = np.random.default_rng(seed)
+    obstacle = rng.random((rows, cols)) < density
+    ours = grow_obstacles(obstacle, lat, lon)
+    structure = np.ones((2 * lon + 1, 2 * lat + 1), dtype=bool)
+    oracle = scipy.ndimage.binary_dilation(obstacle, structure=structure)
+    np.testing.assert_array_equal(ours, oracle)
+
+
+def test_single_obstacle_grows_by_half_width_plus_margin_and_speed() -> None:
+    obstacle = np.zeros(GRID.shape, bool)
+    obstacle[40, 37] = True
+    lat = cells_within(CFG.vehicle.width_m / 2 + CFG.cspace.lateral_margin_m, 0.2)
+    assert lat == 9  # 1.5 m + 0.3 m at 0.2 m
+    previous = 0
+    for speed in (0.0, 2.0, 5.0, 10.0, 50.0):
+        cm = build_cost_map(PARAMS, GRID, obstacles=obstacle, speed_mps=speed)
+        rows = np.flatnonzero(cm.cspace.any(axis=1))
+        cols = np.flatnonzero(cm.cspace.any(axis=0))
+        lon = cells_within(PARAMS.longitudinal_m(speed), 0.2)
+        assert (cols.min(), cols.max()) == (37 - lat, 37 + lat)
+        assert (rows.min(), rows.max()) == (40 - lon, 40 + lon)
+        assert cm.cspace.sum() == (2 * lat + 1) * (2 * lon + 1)
+        assert np.all(cm.cost[cm.cspace] == 9999)
+        assert cm.cspace.sum() >= previous
+        previous = cm.cspace.sum()
+    capped = cells_within(CFG.cspace.longitudinal_max_m, 0.2)
+    assert cells_within(PARAMS.longitudinal_m(50.0), 0.2) == capped
+
+
+@pytest.mark.parametrize("width_cells", [1, 2, 3, 4, 5, 6, 7, 10])
+def test_straight_trench_crossable_only_when_narrow(width_cells: int) -> None:
+    trench = np.zeros(GRID.shape, bool)
+    trench[30 : 30 + width_cells, :] = True  # across the whole view, axis along y
+    cm = build_cost_map(PARAMS, GRID, trench=trench)
+    crossable = width_cells * 0.2 <= CFG.vehicle.crossable_trench_width_m + 1e-9
+    if crossable:
+        assert np.all(cm.cost[trench] == CFG.costs.trench)
+        assert not cm.cspace.any()
+    else:
+        assert np.all(cm.cost[trench] == 9999)
+        assert cm.cspace[trench].all()
+
+
+@pytest.mark.parametrize("width_m", [0.6, 1.0, 1.6, 2.4])
+def test_diagonal_trench_width_is_measured_across_its_axis(width_m: float) -> None:
+    xs, ys = GRID.cell_centres()
+    # a trench along the line x - 10 = y, at 45 degrees to the grid
+    dist = np.abs((xs - 10.0) - ys) / math.sqrt(2)
+    trench = dist <= width_m / 2
+    width = trench_width(trench, 0.2)
+    middle = trench & (np.abs(xs - 10.5) < 3)
+    measured = np.median(width[middle & (dist < 0.15)])
+    assert abs(measured - width_m) <= 0.2 * math.sqrt(2) + 1e-9
+
+
+def test_trench_crossable_where_narrow_even_if_wide_elsewhere() -> None:
+    trench = np.zeros(GRID.shape, bool)
+    trench[30:34, :] = True  # 0.8 m: crossable
+    trench[30:45, 50:] = True  # 3.0 m wide on the right
+    cm = build_cost_map(PARAMS, GRID, trench=trench)
+    assert np.all(cm.cost[30:34, :20] == CFG.costs.trench)
+    assert np.all(cm.cost[30:45, 55:] == 9999)
+
+
+def test_road_raster_covers_the_line_cells() -> None:
+    a, b = np.array([3.1, 6.0]), np.array([17.9, -5.0])
+    mask = rasterise_polyline(np.array([a, b]), GRID)
+    ra, ca = GRID.cell_of(*a)
+    rb, cb = GRID.cell_of(*b)
+    rr, cc = skimage.draw.line(ra, ca, rb, cb)
+    # the exact crossing set contains an 8-connected line between the same end cells
+    assert mask[rr, cc].mean() > 0.9
+    assert mask[ra, ca] and mask[rb, cb]
+    # and nothing far from the segment
+    xs, ys = GRID.cell_centres()
+    ab = b - a
+    t = np.clip(((xs - a[0]) * ab[0] + (ys - a[1]) * ab[1]) / (ab @ ab), 0, 1)
+    d = np.hypot(xs - (a[0] + t * ab[0]), ys - (a[1] + t * ab[1]))
+    assert np.all(d[mask] <= 0.2 * math.sqrt(2) / 2 + 1e-9)
+
+
+def test_road_cost_and_precedence() -> None:
+    road = [np.array([[0.0, 0.0], [20.0, 0.0]])]
+    trench = np.zeros(GRID.shape, bool)
+    trench[20:22, :] = True
+    obstacle = np.zeros(GRID.shape, bool)
+    obstacle[60, 37] = True
+    cm = build_cost_map(PARAMS, GRID, obstacles=obstacle, trench=trench, roads=road)
+    col = GRID.cell_of(10.0, 0.0)[1]
+    assert cm.cost[5, col] == CFG.costs.road
+    assert cm.cost[20, col] == CFG.costs.trench  # a trench cuts the road
+    assert cm.cost[60, col] == 9999  # an obstacle beats both
+    assert cm.cost[5, 0] == CFG.costs.cross_country
+
+
+def test_road_points_outside_grid_and_nan_are_ignored() -> None:
+    mask = rasterise_polyline(np.array([[-50.0, 0.0], [np.nan, 1.0], [-40.0, 0.0]]), GRID)
+    assert not mask.any()
+    wide = rasterise_polyline(np.array([[0.0, 0.0], [30.0, 0.0]]), GRID, half_width_m=1.0)
+    cols = np.flatnonzero(wide.any(axis=0))
+    assert len(cols) == 11  # column 37 is centred on y = 0; five centres each side within 1 m
