@@ -198,6 +198,29 @@ class Planner:
         )
 
 
+def wavefront_values(
+    cost: object,
+    goal: tuple[int, int],
+    *,
+    diagonal: str = "1",
+    impassable: int = IMPASSABLE,
+    unreachable: int = UNREACHABLE,
+) -> np.ndarray:
+    """The paper's single FIFO wavefront without the recursive reduce (its Figures 5 and 6):
+    exact for constant T, inconsistent where fronts of different cost meet otherwise."""
+    t = validate_costs(cost, impassable)
+    p = Planner(t.shape, diagonal=diagonal, implementation="reference", impassable=impassable,
+                unreachable=unreachable)
+    gr, gc = _check_cell("goal", goal, t.shape)
+    if t[gr, gc] >= impassable:
+        raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {t[gr, gc]})")
+    mdt.pad_costs(t, impassable, p._tp)
+    mdt.wavefront_field(
+        p._tp, p._offsets, p._weights, p._flat(gr, gc), int(_INF), p._dist, p._queue, p._flags
+    )
+    return p.values()
+
+
 def plan(
     cost: object,
     goal: tuple[int, int],
