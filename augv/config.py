@@ -183,7 +183,7 @@ class CostConfig:
     )
     unreachable: int = field(
         default=999999,
-        metadata=spec(min=2, max=2**40, doc="k: the value of cells with no path to the goal"),
+        metadata=spec(min=2, max=2**30, doc="k: the value of cells with no path to the goal"),
     )
 
     def check(self, where: str) -> None:

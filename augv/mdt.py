@@ -1,21 +1,25 @@
 """Modified Distance Transform kernels (paper §2.2-2.3), compiled with Numba.
 
-All kernels work on a *padded* flat grid: the cost grid with a one-cell border, flattened, where
-every impassable cell and the border hold -1. Neighbour ``k`` of flat cell ``u`` is
+All kernels work on a *padded* flat int32 grid: the cost grid with a one-cell border, flattened,
+where every impassable cell and the border hold ``BLOCKED``. Neighbour ``k`` of flat cell ``u`` is
 ``u + offsets[k]``; the border makes the grid edge an ordinary impassable cell, so the inner loops
-need no bounds tests. ``weights[k]`` multiplies a cell's cost for a step in direction ``k``: all 1
+need no bounds tests. ``BLOCKED`` equals ``INF``, the value of a cell not (yet) reached, so a step
+into a blocked cell costs at least ``INF`` and never improves a value: the fast kernel's inner loop
+has a single comparison per neighbour. Arithmetic is done in 64 bits; stored values stay below
+``INF`` = 2**30. ``weights[k]`` multiplies a cell's cost for a step in direction ``k``: all 1
 as the paper reads, or 10 straight / 14 diagonal for paths closer to the straight line.
 
 The value field they compute satisfies V(goal) = 0 and, for every other passable cell,
-V(c) = min over passable neighbours n of V(n) + w(c, n) * T(c); cells with no path keep ``inf``.
+V(c) = min over passable neighbours n of V(n) + w(c, n) * T(c); cells with no path keep ``INF``.
 
-- :func:`dial_field`: the production kernel, Dijkstra with a bucket queue (Dial's algorithm), exact
-  because the costs are small positive integers; every cell is settled once.
+- :func:`plan_fast` (:func:`dial_packed` + :func:`descend_packed`): the production kernel,
+  Dijkstra with a bucket queue (Dial's algorithm), exact because the costs are small positive
+  integers; every cell is settled once.
 - :func:`wavefront_field`: the paper's single FIFO wavefront from C_end. Exact only for constant T
   (its Figure 5); with varying T it leaves the fault line of Figure 6.
 - :func:`reduce_field`: the paper's RECURSIVE_REDUCE_COST applied to every cell, written with an
   explicit stack so no grid size can overflow a call stack. Wavefront + reduce is the readable
-  reference MDT (Figure 7) and converges to the same field as :func:`dial_field`.
+  reference MDT (Figure 7) and converges to the same field as :func:`dial_packed`.
 - :func:`descend`: the path by steepest descent from C_start.
 """
 
@@ -23,6 +27,11 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+INF = 2**30
+BLOCKED = INF
+LOW = (1 << 32) - 1  # the value half of a packed cell
+HIGH = ~LOW  # its cost half
 
 # Direction order: the four straight neighbours first, so a tie in the descent prefers a straight
 # step (a path of fewer turns) over a diagonal one.
@@ -45,13 +54,12 @@ def weights_for(diagonal: str) -> np.ndarray:
 
 @njit(cache=True, boundscheck=False, nogil=True)
 def pad_costs(cost: np.ndarray, impassable: int, out: np.ndarray) -> int:
-    """Copy ``cost`` (rows, cols) into the padded flat ``out``; returns the largest passable cost.
-
-    Cells with cost >= ``impassable`` and the border become -1.
+    """Copy ``cost`` (rows, cols) into the padded flat int32 ``out``; returns the largest
+    passable cost. Cells with cost >= ``impassable`` and the border become ``BLOCKED``.
     """
     rows, cols = cost.shape
     pc = cols + 2
-    out[:] = -1
+    out[:] = BLOCKED
     tmax = 0
     for r in range(rows):
         base = (r + 1) * pc + 1
@@ -65,68 +73,152 @@ def pad_costs(cost: np.ndarray, impassable: int, out: np.ndarray) -> int:
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
-def dial_field(
-    tp: np.ndarray,
+def pack_costs(cost: np.ndarray, impassable: int, cell: np.ndarray) -> int:
+    """Fill the fast kernel's packed grid: ``cell = T << 32 | V`` with V = INF, T = BLOCKED for
+    impassable and border cells. Returns the largest passable cost. One 64-bit load then gives a
+    neighbour's cost and value together, which halves the inner loop's memory traffic."""
+    rows, cols = cost.shape
+    pc = cols + 2
+    blocked = (np.int64(BLOCKED) << 32) | INF
+    for i in range(cell.shape[0]):
+        cell[i] = blocked
+    tmax = 0
+    for r in range(rows):
+        base = (r + 1) * pc + 1
+        for c in range(cols):
+            t = cost[r, c]
+            if t < impassable:
+                cell[base + c] = (np.int64(t) << 32) | INF
+                if t > tmax:
+                    tmax = t
+    return tmax
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def dial_packed(
+    cell: np.ndarray,
     offsets: np.ndarray,
     weights: np.ndarray,
     goal: int,
     tmax: int,
-    inf: int,
-    dist: np.ndarray,
     head: np.ndarray,
     nxt: np.ndarray,
     item: np.ndarray,
 ) -> int:
-    """Exact value field by Dial's bucket queue; returns the largest finite value.
+    """Exact value field by Dial's bucket queue on the packed grid; returns the largest value.
 
-    ``dist`` (padded flat) receives the field. ``head`` must have at least tmax*max(weights) + 1
-    entries; ``nxt`` and ``item`` at least 8 * len(tp) + 1 (every successful relaxation pushes
-    once). Buckets are stacks threaded through ``nxt``: within one bucket all entries share the
-    same value, so their order does not matter.
+    ``head`` needs at least tmax * max(weights) + 1 entries, ``nxt`` and ``item`` at least
+    8 * len(cell) + 1 (every successful relaxation pushes once). Bucket ``b`` holds the cells of
+    value d = b (mod nb) as a stack threaded through ``nxt``; a relaxation adds at most
+    tmax * max(weights) < nb, so every entry of the current bucket has value exactly d, and a cell
+    whose value dropped since its push is recognised by V != d. Costs are >= 1, so nothing is
+    pushed into the bucket being emptied.
     """
     wmax = 0
     for k in range(8):
         if weights[k] > wmax:
             wmax = weights[k]
     nb = tmax * wmax + 1
-    dist[:] = inf
-    head[:nb] = -1
-    dist[goal] = 0
+    for i in range(nb):
+        head[i] = -1
+    cell[goal] = cell[goal] & HIGH
     item[0] = goal
     nxt[0] = -1
     head[0] = 0
     used = 1
     pending = 1
     d = 0
+    b = 0
     last = 0
     while pending > 0:
-        b = d % nb
-        while head[b] != -1:
-            p = head[b]
-            head[b] = nxt[p]
+        p = head[b]
+        head[b] = -1
+        while p != -1:
             pending -= 1
             u = item[p]
-            # An entry in bucket b was pushed with a value in [d, d + nb) congruent to d, i.e. d
-            # itself; if dist[u] is no longer d, a shorter path superseded it.
-            if dist[u] != d:
+            p = nxt[p]
+            if (cell[u] & LOW) != d:
                 continue
             last = d
             for k in range(8):
                 v = u + offsets[k]
-                tv = tp[v]
-                if tv < 0:
-                    continue
-                nd = d + tv * weights[k]
-                if nd < dist[v]:
-                    dist[v] = nd
-                    bb = nd % nb
+                x = cell[v]
+                nd = d + (x >> 32) * weights[k]
+                if nd < (x & LOW):
+                    cell[v] = (x & HIGH) | nd
+                    bb = b + (nd - d)
+                    if bb >= nb:
+                        bb -= nb
                     item[used] = v
                     nxt[used] = head[bb]
                     head[bb] = used
                     used += 1
                     pending += 1
         d += 1
+        b += 1
+        if b == nb:
+            b = 0
     return last
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def descend_packed(
+    cell: np.ndarray, offsets: np.ndarray, weights: np.ndarray, start: int, goal: int,
+    out: np.ndarray,
+) -> int:
+    """:func:`descend` on the packed grid."""
+    if (cell[start] & LOW) >= INF:
+        return 0
+    cur = start
+    count = 1
+    out[0] = cur
+    limit = out.shape[0]
+    while cur != goal:
+        t = cell[cur] >> 32
+        best = np.int64(INF)
+        nxt_cell = -1
+        for k in range(8):
+            n = cur + offsets[k]
+            x = cell[n]
+            if (x >> 32) < BLOCKED and (x & LOW) < INF:
+                cand = (x & LOW) + t * weights[k]
+                if cand < best:
+                    best = cand
+                    nxt_cell = n
+        if nxt_cell < 0 or best != (cell[cur] & LOW) or count >= limit:
+            return -1
+        cur = nxt_cell
+        out[count] = cur
+        count += 1
+    return count
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def plan_fast(
+    cost: np.ndarray,
+    impassable: int,
+    offsets: np.ndarray,
+    weights: np.ndarray,
+    goal: int,
+    start: int,
+    cell: np.ndarray,
+    head: np.ndarray,
+    nxt: np.ndarray,
+    item: np.ndarray,
+    path: np.ndarray,
+) -> tuple[int, int, int]:
+    """One frame's planning in a single call: pack, :func:`dial_packed`, :func:`descend_packed`.
+
+    Returns (tmax, largest value, path length); the path length is 0 when the start has no path.
+    ``goal`` and ``start`` are padded flat indices; the caller has checked that the goal is
+    passable and that tmax * max(weights) * cells stays below INF (see ``Planner``).
+    """
+    tmax = pack_costs(cost, impassable, cell)
+    if tmax < 1:
+        tmax = 1
+    last = dial_packed(cell, offsets, weights, goal, tmax, head, nxt, item)
+    n = descend_packed(cell, offsets, weights, start, goal, path)
+    return tmax, last, n
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
@@ -135,14 +227,13 @@ def wavefront_field(
     offsets: np.ndarray,
     weights: np.ndarray,
     goal: int,
-    inf: int,
     dist: np.ndarray,
     queue: np.ndarray,
     processed: np.ndarray,
 ) -> None:
     """The paper's FIFO expansion from C_end: each cell is valued once, when it is popped, from
     the neighbours valued before it (its §2.2 steps up to the recursive part)."""
-    dist[:] = inf
+    dist[:] = INF
     processed[:] = False
     dist[goal] = 0
     processed[goal] = True
@@ -150,7 +241,7 @@ def wavefront_field(
     qt = 0
     for k in range(8):
         v = goal + offsets[k]
-        if tp[v] >= 0 and not processed[v]:
+        if tp[v] < BLOCKED and not processed[v]:
             processed[v] = True
             queue[qt] = v
             qt += 1
@@ -158,17 +249,17 @@ def wavefront_field(
         u = queue[qh]
         qh += 1
         t = tp[u]
-        best = inf
+        best = INF
         for k in range(8):
             n = u + offsets[k]
-            if tp[n] >= 0 and dist[n] < inf:
-                cand = dist[n] + t * weights[k]
+            if tp[n] < BLOCKED and dist[n] < INF:
+                cand = np.int64(dist[n]) + t * weights[k]
                 if cand < best:
                     best = cand
         dist[u] = best
         for k in range(8):
             n = u + offsets[k]
-            if tp[n] >= 0 and not processed[n]:
+            if tp[n] < BLOCKED and not processed[n]:
                 processed[n] = True
                 queue[qt] = n
                 qt += 1
@@ -180,7 +271,6 @@ def reduce_field(
     offsets: np.ndarray,
     weights: np.ndarray,
     goal: int,
-    inf: int,
     dist: np.ndarray,
     stack: np.ndarray,
     on_stack: np.ndarray,
@@ -197,7 +287,7 @@ def reduce_field(
     reductions = 0
     npad = tp.shape[0]
     for s in range(npad):
-        if tp[s] < 0 or s == goal:
+        if tp[s] >= BLOCKED or s == goal:
             continue
         top = 0
         stack[top] = s
@@ -208,11 +298,11 @@ def reduce_field(
             u = stack[top]
             on_stack[u] = False
             t = tp[u]
-            best = inf
+            best = INF
             for k in range(8):
                 n = u + offsets[k]
-                if tp[n] >= 0 and dist[n] < inf:
-                    cand = dist[n] + t * weights[k]
+                if tp[n] < BLOCKED and dist[n] < INF:
+                    cand = np.int64(dist[n]) + t * weights[k]
                     if cand < best:
                         best = cand
             if best < dist[u]:
@@ -220,7 +310,7 @@ def reduce_field(
                 reductions += 1
                 for k in range(8):
                     n = u + offsets[k]
-                    if tp[n] >= 0 and n != goal and not on_stack[n]:
+                    if tp[n] < BLOCKED and n != goal and not on_stack[n]:
                         on_stack[n] = True
                         stack[top] = n
                         top += 1
@@ -235,7 +325,6 @@ def descend(
     dist: np.ndarray,
     start: int,
     goal: int,
-    inf: int,
     out: np.ndarray,
 ) -> int:
     """Steepest descent from ``start``: each step goes to the neighbour n minimising
@@ -245,7 +334,7 @@ def descend(
     On a converged field every step satisfies V(next) = V(cur) - w * T(cur); the walk stops (and
     returns -1) if that ever fails, rather than wander on a broken field.
     """
-    if tp[start] < 0 or dist[start] >= inf:
+    if tp[start] >= BLOCKED or dist[start] >= INF:
         return 0
     cur = start
     count = 0
@@ -254,12 +343,12 @@ def descend(
     limit = out.shape[0]
     while cur != goal:
         t = tp[cur]
-        best = inf
+        best = INF
         nxt_cell = -1
         for k in range(8):
             n = cur + offsets[k]
-            if tp[n] >= 0 and dist[n] < inf:
-                cand = dist[n] + t * weights[k]
+            if tp[n] < BLOCKED and dist[n] < INF:
+                cand = np.int64(dist[n]) + t * weights[k]
                 if cand < best:
                     best = cand
                     nxt_cell = n

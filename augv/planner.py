@@ -28,7 +28,6 @@ from augv.grid import Grid
 
 IMPASSABLE = 9999
 UNREACHABLE = 999999
-_INF = np.int64(2**62)
 
 
 @dataclass(frozen=True)
@@ -112,86 +111,149 @@ class Planner:
         npad = (rows + 2) * (cols + 2)
         self._offsets = mdt.offsets_for(self._pc)
         self._weights = mdt.weights_for(diagonal)
-        self._tp = np.empty(npad, dtype=np.int64)
-        self._dist = np.empty(npad, dtype=np.int64)
+        self._wmax = int(self._weights.max())
         self._path = np.empty(npad + 1, dtype=np.int64)
         if implementation == "fast":
+            self._cell = np.empty(npad, dtype=np.int64)
             self._head = np.empty(self.impassable * 14 + 1, dtype=np.int64)
             self._nxt = np.empty(8 * npad + 1, dtype=np.int64)
             self._item = np.empty(8 * npad + 1, dtype=np.int64)
         else:
+            self._tp = np.empty(npad, dtype=np.int32)
+            self._dist = np.empty(npad, dtype=np.int32)
             self._queue = np.empty(npad, dtype=np.int64)
             self._flags = np.empty(npad, dtype=np.bool_)
         self._goal = -1
+        self._n_path = 0
 
     def _flat(self, r: int, c: int) -> int:
         return (r + 1) * self._pc + (c + 1)
+
+    def _set_goal(self, cost: np.ndarray, goal: tuple[int, int]) -> None:
+        if cost.shape != self.shape:
+            raise InputError(f"cost shape {cost.shape} does not match the planner's {self.shape}")
+        gr, gc = _check_cell("goal", goal, self.shape)
+        if cost[gr, gc] >= self.impassable:
+            raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {cost[gr, gc]})")
+        self._goal = self._flat(gr, gc)
 
     def compute(self, cost: np.ndarray, goal: tuple[int, int]) -> None:
         """Value field for ``cost`` (int32, shape ``self.shape``, values >= 1) towards ``goal``.
 
         Raises InputError for a goal off the grid or on an impassable cell.
         """
-        if cost.shape != self.shape:
-            raise InputError(f"cost shape {cost.shape} does not match the planner's {self.shape}")
-        gr, gc = _check_cell("goal", goal, self.shape)
-        if cost[gr, gc] >= self.impassable:
-            raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {cost[gr, gc]})")
-        tmax = mdt.pad_costs(cost, self.impassable, self._tp)
-        g = self._flat(gr, gc)
-        self._goal = g
-        inf = int(_INF)
+        self._set_goal(cost, goal)
+        g = self._goal
         if self.implementation == "fast":
-            last = mdt.dial_field(
-                self._tp, self._offsets, self._weights, g, max(tmax, 1), inf,
-                self._dist, self._head, self._nxt, self._item,
+            tmax, last, _ = mdt.plan_fast(
+                cost, self.impassable, self._offsets, self._weights, g, g,
+                self._cell, self._head, self._nxt, self._item, self._path,
             )
         else:
+            tmax = max(1, mdt.pad_costs(cost, self.impassable, self._tp))
             mdt.wavefront_field(
-                self._tp, self._offsets, self._weights, g, inf, self._dist, self._queue, self._flags
+                self._tp, self._offsets, self._weights, g, self._dist, self._queue, self._flags
             )
             mdt.reduce_field(
-                self._tp, self._offsets, self._weights, g, inf, self._dist, self._queue, self._flags
+                self._tp, self._offsets, self._weights, g, self._dist, self._queue, self._flags
             )
-            finite = self._dist[self._dist < inf]
+            finite = self._dist[self._dist < mdt.INF]
             last = int(finite.max()) if finite.size else 0
+        self._check_range(cost.size, tmax, last)
+
+    def _check_range(self, cells: int, tmax: int, last: int) -> None:
+        if cells * tmax * self._wmax >= mdt.INF:
+            # a value could reach INF and be mistaken for "unreachable": refuse, never guess
+            raise InputError(
+                f"grid {self.shape} with costs up to {tmax} is too large for exact 32-bit values"
+            )
         if last >= self.unreachable:
             raise InputError(
                 f"path values reach {last}, not below unreachable k = {self.unreachable}: "
                 "raise costs.unreachable"
             )
 
+    def _padded_values(self) -> np.ndarray:
+        if self.implementation == "fast":
+            return self._cell & mdt.LOW
+        return self._dist.astype(np.int64)
+
     def values(self) -> np.ndarray:
         """The last computed field, (rows, cols) int64 with ``unreachable`` where no path."""
         rows, cols = self.shape
-        v = self._dist.reshape(rows + 2, cols + 2)[1:-1, 1:-1].copy()
-        v[v >= _INF] = self.unreachable
+        v = self._padded_values().reshape(rows + 2, cols + 2)[1:-1, 1:-1].copy()
+        v[v >= mdt.INF] = self.unreachable
         return v
+
+    def _descend(self, start: int) -> None:
+        if self.implementation == "fast":
+            n = mdt.descend_packed(
+                self._cell, self._offsets, self._weights, start, self._goal, self._path
+            )
+        else:
+            n = mdt.descend(
+                self._tp, self._offsets, self._weights, self._dist, start, self._goal, self._path
+            )
+        if n < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
+            raise RuntimeError("steepest descent found an inconsistent value field")
+        self._n_path = n
 
     def path(self, start: tuple[int, int]) -> np.ndarray:
         """Cells (N, 2) from ``start`` to the goal of the last :meth:`compute`; empty if none."""
         if self._goal < 0:
             raise InputError("path() called before compute()")
-        sr, sc = _check_cell("start", start, self.shape)
-        n = mdt.descend(
-            self._tp, self._offsets, self._weights, self._dist, self._flat(sr, sc), self._goal,
-            int(_INF), self._path,
-        )
-        if n < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
-            raise RuntimeError("steepest descent found an inconsistent value field")
+        self._descend(self._flat(*_check_cell("start", start, self.shape)))
+        return self.last_path()
+
+    def solve(self, cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]) -> int:
+        """Field and path in one call, the frame loop's fast path: returns V(start), or
+        ``unreachable`` when there is no path; read the results with :meth:`values`,
+        :meth:`last_path` and :meth:`value_at`. ``cost`` must be int32 of ``self.shape``.
+        """
+        s = self._flat(*_check_cell("start", start, self.shape))
+        if self.implementation == "fast":
+            self._set_goal(cost, goal)
+            tmax, last, n = mdt.plan_fast(
+                cost, self.impassable, self._offsets, self._weights, self._goal, s,
+                self._cell, self._head, self._nxt, self._item, self._path,
+            )
+            self._check_range(cost.size, tmax, last)
+            if n < 0:  # pragma: no cover - would mean a kernel bug
+                raise RuntimeError("steepest descent found an inconsistent value field")
+            self._n_path = n
+        else:
+            self.compute(cost, goal)
+            self._descend(s)
+        return self._value_flat(s) if self._n_path > 0 else self.unreachable
+
+    def _value_flat(self, s: int) -> int:
+        v = int(self._cell[s] & mdt.LOW) if self.implementation == "fast" else int(self._dist[s])
+        return self.unreachable if v >= mdt.INF else v
+
+    def last_path(self) -> np.ndarray:
+        """Cells (N, 2) of the path found by the last :meth:`solve`."""
+        return self._cells(self._n_path)
+
+    def value_at(self, cell: tuple[int, int]) -> int:
+        return self._value_flat(self._flat(*_check_cell("cell", cell, self.shape)))
+
+    def _cells(self, n: int) -> np.ndarray:
         flat = self._path[:n]
-        return np.stack([flat // self._pc - 1, flat % self._pc - 1], axis=1).astype(np.int64)
+        out = np.empty((n, 2), dtype=np.int64)
+        np.floor_divide(flat, self._pc, out=out[:, 0])
+        np.remainder(flat, self._pc, out=out[:, 1])
+        out -= 1
+        return out
 
     def plan(self, cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]) -> PlanResult:
-        self.compute(cost, goal)
-        cells = self.path(start)
-        sr, sc = _check_cell("start", start, self.shape)
-        v_start = int(self._dist[self._flat(sr, sc)])
+        """:meth:`solve`, with the field and path copied out into a :class:`PlanResult`."""
+        v_start = self.solve(cost, goal, start)
+        cells = self.last_path()
         reachable = len(cells) > 0
         return PlanResult(
             values=self.values(),
             cells=cells,
-            cost=v_start if reachable else self.unreachable,
+            cost=v_start,
             reachable=reachable,
             scale=self.scale,
             unreachable=self.unreachable,
@@ -215,9 +277,7 @@ def wavefront_values(
     if t[gr, gc] >= impassable:
         raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {t[gr, gc]})")
     mdt.pad_costs(t, impassable, p._tp)
-    mdt.wavefront_field(
-        p._tp, p._offsets, p._weights, p._flat(gr, gc), int(_INF), p._dist, p._queue, p._flags
-    )
+    mdt.wavefront_field(p._tp, p._offsets, p._weights, p._flat(gr, gc), p._dist, p._queue, p._flags)
     return p.values()
 
 
