@@ -340,6 +340,12 @@ class _Notifier(can.Notifier):
     thread reader already does; otherwise an exception in a socket read only reaches the event
     loop's default handler and the bus is never reopened."""
 
+    def _rx_thread(self, bus: can.BusABC) -> None:
+        # The base class hands the error to the listeners (on the loop), then re-raises it in
+        # this thread, where nobody can handle it; the listeners' report is what counts.
+        with contextlib.suppress(Exception):
+            super()._rx_thread(bus)
+
     def _on_message_available(self, bus: can.BusABC) -> None:
         try:
             super()._on_message_available(bus)

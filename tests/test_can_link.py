@@ -1,0 +1,319 @@
+"""The navigation link and the simulated VCU on python-can ``virtual`` buses, in-process."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import threading
+import uuid
+from collections.abc import Awaitable, Callable, Coroutine
+from pathlib import Path
+from typing import Any, TypeVar
+
+import can
+import pytest
+from can.interfaces.virtual import VirtualBus
+
+from drivers import e2e
+from drivers.can_vehicle import (
+    CAN_ERR_BUSOFF,
+    COMMAND,
+    STATE,
+    STATUS,
+    CanCodec,
+    CanConfig,
+    CanEncodeError,
+    VehicleLink,
+    open_bus,
+    replay_log,
+)
+from drivers.sim.vcu import SimVcu, VcuConfig
+
+T = TypeVar("T")
+CODEC = CanCodec()
+
+
+def run(coro: Coroutine[Any, Any, T], timeout_s: float = 20.0) -> T:
+    return asyncio.run(asyncio.wait_for(coro, timeout_s))
+
+
+@pytest.fixture
+def cfg() -> CanConfig:
+    return CanConfig(
+        interface="virtual", channel=f"test-{uuid.uuid4().hex}", reopen_min_s=0.02, reopen_max_s=0.1
+    )
+
+
+class Tap:
+    """A third node on the bus that records every frame (and can inject some)."""
+
+    def __init__(self, cfg: CanConfig) -> None:
+        self.bus = open_bus(cfg)
+        self.frames: list[can.Message] = []
+        self.notifier = can.Notifier(self.bus, [self.frames.append], timeout=0.02)
+
+    def of(self, name: str) -> list[bytes]:
+        fid = CODEC.frame_id(name)
+        return [bytes(m.data) for m in list(self.frames) if m.arbitration_id == fid]
+
+    def close(self) -> None:
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
+@pytest.fixture
+def tap(cfg: CanConfig) -> Any:
+    t = Tap(cfg)
+    yield t
+    t.close()
+
+
+async def until(pred: Callable[[], bool], timeout_s: float = 5.0, step_s: float = 0.01) -> None:
+    async def wait() -> None:
+        while not pred():
+            await asyncio.sleep(step_s)
+
+    await asyncio.wait_for(wait(), timeout_s)
+
+
+async def drive(
+    link: VehicleLink,
+    seconds: float,
+    speed: float = 3.0,
+    stop: Callable[[], Awaitable[None]] | None = None,
+) -> None:
+    """The navigation frame loop in miniature: one command every 100 ms."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time()
+    end = deadline + seconds
+    while loop.time() < end:
+        link.send_command(0.0, speed, "DRIVE", "NONE")
+        deadline += 0.1
+        await asyncio.sleep(max(0.0, deadline - loop.time()))
+
+
+def test_navigation_drives_the_simulated_vcu_and_silence_stops_it(cfg: CanConfig) -> None:
+    async def scenario() -> None:
+        vcfg = VcuConfig(max_accel_mps2=4.0)
+        async with SimVcu(vcfg, cfg) as vcu, VehicleLink(cfg) as link:
+            await link.wait_open(2.0)
+            await vcu.session.opened.wait()
+            await drive(link, 1.5, speed=3.0)
+            s = link.latest_state()
+            assert s.valid and s.state is not None
+            assert s.state.supervision == "TRACKING" and s.state.speed_mps > 1.0
+            # The planner dies: no more commands. The VCU must stop on its own.
+            await until(lambda: vcu.state.supervision == "SAFE_STOP", 2.0)
+            await until(lambda: (link.latest_state().state or s.state).speed_mps == 0.0, 5.0)
+            latest = link.latest_state()
+            assert latest.valid and latest.state is not None
+            assert latest.state.supervision == "SAFE_STOP"
+            h = link.health()
+            assert h["vcu_state_ok"] > 50 and h["tx_frames"] >= 14
+            assert h.get("vcu_state_crc_error", 0) == 0
+
+    run(scenario())
+
+
+def test_counter_advances_only_when_a_command_is_sent(cfg: CanConfig, tap: Tap) -> None:
+    async def scenario() -> None:
+        async with VehicleLink(cfg) as link:
+            await link.wait_open(2.0)
+            for _ in range(20):
+                assert link.send_command(1.5, 2.0, "DRIVE", "NONE")
+            await until(lambda: len(tap.of(COMMAND)) == 20)
+            await asyncio.sleep(0.5)  # nobody calls send_command: nothing may appear
+            assert len(tap.of(COMMAND)) == 20
+            with pytest.raises(CanEncodeError):
+                link.send_command(0.0, 31.0, "DRIVE", "NONE")
+            with pytest.raises(CanEncodeError):
+                link.send_command(float("nan"), 1.0, "DRIVE", "NONE")
+            link.send_command(0.0, 0.0, "STOP", "SHUTDOWN")
+            await until(lambda: len(tap.of(COMMAND)) == 21)
+
+    run(scenario())
+    frames = tap.of(COMMAND)
+    assert [e2e.counter_of(f) for f in frames] == [i % 16 for i in range(21)], (
+        "refused commands must not consume a counter value"
+    )
+    for f in frames:
+        assert f[0] == e2e.frame_crc(CanConfig().command_data_id, f)
+    last = CODEC.decode(CODEC.frame_id(COMMAND), frames[-1])
+    assert last is not None
+    assert (last.signals["Mode"], last.signals["StopReason"]) == ("STOP", "SHUTDOWN")
+
+
+def _state_frame(counter: int, data_id: int, speed: float = 1.0) -> can.Message:
+    data = CODEC.encode(
+        STATE,
+        {
+            "DriveMode": "AUTO",
+            "EmergencyStop": "OFF",
+            "Supervision": "TRACKING",
+            "Speed": speed,
+            "YawRate": 0.0,
+            "SteeringAngle": 0.0,
+        },
+        counter=counter,
+        data_id=data_id,
+    )
+    return can.Message(arbitration_id=CODEC.frame_id(STATE), data=data, is_extended_id=False)
+
+
+def test_received_state_is_checked_counted_and_times_out(cfg: CanConfig, tap: Tap) -> None:
+    async def scenario() -> None:
+        async with VehicleLink(cfg) as link:
+            await link.wait_open(2.0)
+            assert not link.latest_state().valid and link.latest_state().state is None
+            good = [_state_frame(i, cfg.state_data_id, speed=i / 10) for i in range(6)]
+            for m in good[:3]:
+                tap.bus.send(m)
+            bad = _state_frame(3, cfg.state_data_id)
+            bad.data[4] ^= 0x10
+            tap.bus.send(bad)  # corrupt
+            tap.bus.send(_state_frame(3, cfg.status_data_id))  # masquerade: wrong data ID
+            tap.bus.send(good[2])  # repeated
+            tap.bus.send(good[4])  # skipped one: accepted, counted as lost
+            tap.bus.send(_state_frame(12, cfg.state_data_id))  # wrong sequence
+            await until(lambda: link.health().get("vcu_state_wrong_sequence", 0) == 1)
+            h = link.health()
+            assert h["vcu_state_initial"] == 1 and h["vcu_state_ok"] == 2
+            assert h["vcu_state_crc_error"] == 2 and h["vcu_state_repeated"] == 1
+            assert h["vcu_state_ok_some_lost"] == 1 and h["vcu_state_lost_frames"] == 1
+            assert link.rejected_states() == 5
+            latest = link.latest_state()
+            assert latest.state is not None and latest.state.speed_mps == pytest.approx(0.4)
+            assert latest.valid
+            assert latest.rx_time is not None
+            later = link.latest_state(now=latest.rx_time + 0.101)
+            assert not later.valid and later.state == latest.state
+            await asyncio.sleep(0.15)
+            tap.bus.send(_state_frame(13, cfg.state_data_id))
+            await until(lambda: link.health().get("vcu_state_timeout", 0) == 1)
+
+    run(scenario())
+
+
+def test_status_is_sent_protected_and_saturates(cfg: CanConfig, tap: Tap) -> None:
+    async def scenario() -> None:
+        async with VehicleLink(cfg) as link:
+            await link.wait_open(2.0)
+            link.send_status(
+                {
+                    "GpsFixQuality": "GPS",
+                    "GpsHealth": "OK",
+                    "Laser1Health": "OK",
+                    "Laser2Health": "STALE",
+                    "VehicleStateHealth": "OK",
+                    "RoadHealth": "ABSENT",
+                    "FrameOverruns": 70000,
+                    "CanRejects": 3,
+                }
+            )
+            await until(lambda: len(tap.of(STATUS)) == 1)
+
+    run(scenario())
+    data = tap.of(STATUS)[0]
+    assert data[0] == e2e.frame_crc(CanConfig().status_data_id, data)
+    d = CODEC.decode(CODEC.frame_id(STATUS), data)
+    assert d is not None
+    assert d.signals["FrameOverruns"] == 65535 and d.signals["Laser2Health"] == "STALE"
+
+
+def test_bus_off_is_reported_and_the_bus_reopened(cfg: CanConfig, tap: Tap) -> None:
+    async def scenario() -> None:
+        async with VehicleLink(cfg) as link:
+            await link.wait_open(2.0)
+            tap.bus.send(
+                can.Message(
+                    arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True, dlc=8, data=bytes(8)
+                )
+            )
+            await until(lambda: link.health().get("reopens", 0) == 1)
+            await link.wait_open(2.0)
+            h = link.health()
+            assert h["bus_off"] == 1 and h["error_frames"] == 1
+            tap.bus.send(_state_frame(0, cfg.state_data_id))
+            await until(lambda: link.health().get("vcu_state_initial", 0) == 1)
+            assert link.send_command(0.0, 0.0, "STOP", "OPERATOR")
+            await until(lambda: len(tap.of(COMMAND)) == 1)
+
+    run(scenario())
+
+
+class FlakyBus(VirtualBus):  # type: ignore[misc]
+    """A virtual bus whose receive fails once on request, like a socket after a driver reset."""
+
+    fail = threading.Event()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if FlakyBus.fail.is_set():
+            FlakyBus.fail.clear()
+            raise can.CanOperationError("simulated controller failure")
+        return super()._recv_internal(timeout)
+
+
+def test_receive_error_is_reported_and_the_bus_reopened(cfg: CanConfig, tap: Tap) -> None:
+    opened: list[int] = []
+    attempts = {"n": 0}
+
+    def factory(c: CanConfig) -> can.BusABC:
+        attempts["n"] += 1
+        if attempts["n"] in (2, 3):
+            raise can.CanInitializationError("simulated: interface not ready")
+        opened.append(attempts["n"])
+        return FlakyBus(channel=c.channel)
+
+    async def scenario() -> None:
+        async with VehicleLink(cfg, bus_factory=factory) as link:
+            await link.wait_open(2.0)
+            FlakyBus.fail.set()
+            await until(lambda: link.health().get("reopens", 0) == 1)
+            await link.wait_open(2.0)
+            h = link.health()
+            assert h["bus_errors"] == 1 and h["open_failures"] == 2
+            tap.bus.send(_state_frame(0, cfg.state_data_id))
+            await until(lambda: link.health().get("vcu_state_initial", 0) == 1)
+
+    run(scenario())
+    assert opened == [1, 4]
+
+
+def test_traffic_logs_to_candump_and_replays(cfg: CanConfig, tmp_path: Path) -> None:
+    log_path = tmp_path / "nav.log"
+
+    async def scenario() -> None:
+        async with SimVcu(VcuConfig(), cfg) as vcu, VehicleLink(cfg, log_path=log_path) as link:
+            await link.wait_open(2.0)
+            await vcu.session.opened.wait()
+            await drive(link, 0.5)
+
+    run(scenario())
+    text = log_path.read_text()
+    first = text.splitlines()[0]
+    assert first.startswith("(") and f" {cfg.channel} " in first and "#" in first
+    logged = list(can.LogReader(str(log_path)))
+    ids = [m.arbitration_id for m in logged]
+    assert ids.count(CODEC.frame_id(COMMAND)) == 5
+    assert ids.count(CODEC.frame_id(STATE)) >= 15
+    # Received frames carry the interface's timestamp, sent ones the host's at send: they may
+    # interleave by a scheduling delay, never by more.
+    stamps = [m.timestamp for m in logged]
+    assert all(b > a - 0.05 for a, b in itertools.pairwise(stamps))
+
+    replay_cfg = CanConfig(interface="virtual", channel=f"replay-{uuid.uuid4().hex}")
+    rx = Tap(replay_cfg)
+    tx = open_bus(replay_cfg)
+    try:
+        assert replay_log(log_path, tx) == len(logged)
+
+        async def settle() -> None:
+            await until(lambda: len(rx.frames) == len(logged))
+
+        run(settle())
+    finally:
+        tx.shutdown()
+        rx.close()
+    assert [(m.arbitration_id, bytes(m.data)) for m in rx.frames] == [
+        (m.arbitration_id, bytes(m.data)) for m in logged
+    ]
