@@ -420,6 +420,7 @@ class BusSession:
         if self._logger is not None:
             msg.timestamp = time.time()
             msg.channel = self.cfg.channel
+            msg.is_rx = False  # candump marks it T: this node sent it
             self._logger.on_message_received(msg)
         return True
 
@@ -515,6 +516,7 @@ class VehicleLink:
             STATE, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
         )
         self._latest: VcuState | None = None
+        self._last_verdict: e2e.Verdict | None = None
         self._latest_rx: float | None = None
         self.counts: Counter[str] = Counter()
         self._state_frame_id = self.codec.frame_id(STATE)
@@ -545,8 +547,13 @@ class VehicleLink:
             return
         data = bytes(msg.data)
         verdict = self.state_rx.on_frame(data, now)
+        if verdict is not self._last_verdict:  # transitions only: a bad stream is 50 lines/s
+            if verdict.accepted or verdict is e2e.Verdict.INITIAL:
+                log.info("vcu_state_stream", verdict=verdict.value)
+            else:
+                log.warning("vcu_state_rejected", verdict=verdict.value)
+            self._last_verdict = verdict
         if not verdict.accepted:
-            log.warning("vcu_state_rejected", verdict=verdict.value)
             return
         decoded = self.codec.decode(msg.arbitration_id, data)
         if decoded is None or decoded.out_of_range:
