@@ -49,6 +49,7 @@ PROTECTED = (COMMAND, STATE, STATUS)
 # SocketCAN error-frame classes (linux/can/error.h) carried in the arbitration ID.
 CAN_ERR_BUSOFF = 0x00000040
 CAN_ERR_RESTARTED = 0x00000100
+TX_FAILURES_BEFORE_REOPEN = 5  # consecutive refused sends: half a second of commands
 
 STOP_REASONS = (
     "NONE",
@@ -382,6 +383,7 @@ class BusSession:
         self._logger: can.Listener | None = can.Logger(str(log_path)) if log_path else None
         self._task: asyncio.Task[None] | None = None
         self._reopen_now: asyncio.Event | None = None
+        self._tx_fail_run = 0
         self.opened = asyncio.Event()
 
     @property
@@ -412,10 +414,13 @@ class BusSession:
             bus.send(msg, timeout=0.0)
         except (can.CanError, OSError) as exc:
             self.counts["tx_errors"] += 1
-            log.warning("can_send_failed", bus=self._name, error=str(exc))
-            if self._reopen_now is not None:
+            self._tx_fail_run += 1
+            log.warning("can_send_failed", bus=self._name, error=str(exc), run=self._tx_fail_run)
+            # One refused frame is a full queue; a run of them is a dead interface.
+            if self._tx_fail_run >= TX_FAILURES_BEFORE_REOPEN and self._reopen_now is not None:
                 self._reopen_now.set()
             return False
+        self._tx_fail_run = 0
         self.counts["tx_frames"] += 1
         if self._logger is not None:
             msg.timestamp = time.time()
@@ -447,6 +452,7 @@ class BusSession:
             self.opened.set()
             assert self._reopen_now is not None
             self._reopen_now.clear()
+            self._tx_fail_run = 0
             try:
                 reason = await self._receive(reader)
             finally:
@@ -479,6 +485,8 @@ class BusSession:
                     self._logger.on_message_received(msg)
                 if msg.is_error_frame:
                     self.counts["error_frames"] += 1
+                    if msg.arbitration_id & CAN_ERR_RESTARTED:
+                        self.counts["controller_restarts"] += 1
                     if msg.arbitration_id & CAN_ERR_BUSOFF:
                         self.counts["bus_off"] += 1
                         log.error("can_bus_off", bus=self._name)

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import can
+import pytest
 
 DATA = Path(__file__).resolve().parent / "data" / "can"
 ROOT = Path(__file__).resolve().parent.parent
@@ -121,3 +123,21 @@ def test_sim_vcu_rejects_a_bad_configuration(tmp_path: Path) -> None:
     r = augv("sim-vcu", "--config", str(cfg), "--interface", "virtual", "--duration", "0.1")
     assert r.returncode == 2
     assert "'command_timeout_ms'" in r.stderr and "from 20.0 to 10000.0" in r.stderr
+
+
+def test_can_utils_log2asc_reads_a_project_log() -> None:
+    """Interoperability with the real can-utils: its log2asc parses our candump file, frame for
+    frame, direction flags included."""
+    tool = shutil.which("log2asc")
+    if tool is None:
+        pytest.skip("can-utils is not installed (no log2asc on PATH)")
+    path = DATA / "nav_session.log"
+    r = subprocess.run([tool, "-I", str(path), "vcan0"], capture_output=True, text=True, timeout=10)
+    assert r.returncode == 0, r.stderr
+    rows = [line.split() for line in r.stdout.splitlines() if " d 8 " in line]
+    ours = list(can.LogReader(str(path)))
+    assert len(rows) == len(ours) == 54
+    for row, msg in zip(rows, ours, strict=True):
+        assert int(row[2], 16) == msg.arbitration_id
+        assert row[3] == ("Rx" if msg.is_rx else "Tx")
+        assert bytes.fromhex("".join(row[6:14])) == bytes(msg.data)

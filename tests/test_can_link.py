@@ -317,3 +317,39 @@ def test_traffic_logs_to_candump_and_replays(cfg: CanConfig, tmp_path: Path) -> 
     assert [(m.arbitration_id, bytes(m.data)) for m in rx.frames] == [
         (m.arbitration_id, bytes(m.data)) for m in logged
     ]
+
+
+class DeadTxBus(VirtualBus):  # type: ignore[misc]
+    """A virtual bus whose transmit path fails on request (interface down, no buffer space)."""
+
+    dead = threading.Event()
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if DeadTxBus.dead.is_set():
+            raise can.CanOperationError("simulated: [Errno 105] No buffer space available")
+        super().send(msg, timeout)
+
+
+def test_a_run_of_refused_sends_reopens_the_bus(cfg: CanConfig, tap: Tap) -> None:
+    async def scenario() -> None:
+        factory = lambda c: DeadTxBus(channel=c.channel)  # noqa: E731
+        async with VehicleLink(cfg, bus_factory=factory) as link:
+            await link.wait_open(2.0)
+            DeadTxBus.dead.set()
+            try:
+                results = [link.send_command(0.0, 1.0, "DRIVE", "NONE") for _ in range(4)]
+                assert results == [False] * 4
+                await asyncio.sleep(0.1)
+                assert link.health().get("reopens", 0) == 0, "a few refused frames: no reopen"
+                assert not link.send_command(0.0, 1.0, "DRIVE", "NONE")
+                await until(lambda: link.health().get("reopens", 0) == 1)
+            finally:
+                DeadTxBus.dead.clear()
+            await link.wait_open(2.0)
+            assert link.send_command(0.0, 1.0, "DRIVE", "NONE")
+            await until(lambda: len(tap.of(COMMAND)) == 1)
+            assert link.health()["tx_errors"] == 5
+
+    run(scenario())
+    # Five frames never reached the bus; the counter kept advancing, so the VCU sees the gap.
+    assert e2e.counter_of(tap.of(COMMAND)[0]) == 5

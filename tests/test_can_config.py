@@ -1,0 +1,44 @@
+"""The [can] and [sim_vcu] configuration sections, and the example in docs/can.md."""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from augv.config import load_section
+from augv.errors import ConfigError
+from drivers.can_vehicle import CanConfig
+from drivers.sim.vcu import VcuConfig
+
+DOC = Path(__file__).resolve().parent.parent / "docs" / "can.md"
+
+
+def test_the_documented_example_is_the_defaults() -> None:
+    block = re.search(r"```toml\n(.*?)```", DOC.read_text(), re.S)
+    assert block is not None, "docs/can.md has no toml example"
+    tables = tomllib.loads(block.group(1))
+    assert set(tables) == {"can", "sim_vcu"}
+    assert load_section(CanConfig, tables["can"], "doc [can]") == CanConfig()
+    assert load_section(VcuConfig, tables["sim_vcu"], "doc [sim_vcu]") == VcuConfig()
+
+
+@pytest.mark.parametrize(
+    ("cls", "table", "needles"),
+    [
+        (CanConfig, {"interface": "pcan"}, ["'interface'", "'pcan'", "'socketcan'"]),
+        (CanConfig, {"command_data_id": 0x10000}, ["'command_data_id'", "from 0 to 65535"]),
+        (CanConfig, {"state_data_id": 0x1200}, ["data IDs must differ"]),
+        (CanConfig, {"reopen_min_s": 2.0, "reopen_max_s": 1.0}, ["'reopen_max_s'", ">="]),
+        (CanConfig, {"chanel": "can0"}, ["unknown key 'chanel'", "channel"]),
+        (VcuConfig, {"command_timeout_ms": 0}, ["'command_timeout_ms'", "from 20.0"]),
+        (VcuConfig, {"drive_mode": "auto"}, ["'drive_mode'", "'AUTO', 'MANUAL'"]),
+    ],
+)
+def test_bad_values_are_named(cls: type, table: dict[str, object], needles: list[str]) -> None:
+    with pytest.raises(ConfigError) as exc:
+        load_section(cls, table, "augv.toml [x]")
+    for needle in needles:
+        assert needle in str(exc.value)
