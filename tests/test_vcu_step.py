@@ -7,6 +7,8 @@ import math
 from collections.abc import Callable
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from drivers import e2e
 from drivers.can_vehicle import COMMAND, STATE, CanCodec, CanConfig, VcuState
@@ -271,3 +273,48 @@ def test_a_late_step_never_bursts_state_frames() -> None:
     assert out == []
     state, out = vcu_step(CFG, CAN, CODEC, state, 10.52, [])
     assert len(out) == 1
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    slots=st.lists(
+        st.sampled_from(
+            ["valid", "valid", "valid", "corrupt", "repeat", "none", "jump", "masquerade"]
+        ),
+        min_size=10,
+        max_size=40,
+    )
+)
+def test_safety_invariant_without_fresh_valid_commands(slots: list[str]) -> None:
+    """Whatever arrives: if no intact frame with a new counter was sent in the last 300 ms, the
+    VCU is not tracking and the vehicle does not speed up. (One-sided: the VCU may be stricter.)
+    """
+    cfg = VcuConfig(max_accel_mps2=3.0, resume_after_valid=2)
+    nav = Nav()
+    state = VcuSimState()
+    last: Frame | None = None
+    last_fresh: float | None = None
+    t, dt = 0.0, 0.01
+    prev_speed = 0.0
+    for slot in slots:
+        frames: list[Frame] = []
+        if slot in ("valid", "jump"):
+            if slot == "jump":
+                nav.counter = (nav.counter + 5) % 16
+            last = nav.frame(speed=8.0)
+            frames, last_fresh = [last], t
+        elif slot == "corrupt":
+            frames = [_corrupt(nav.frame(speed=8.0))]
+        elif slot == "masquerade":
+            fid, data = nav.frame(speed=8.0)
+            frames = [(fid, e2e.protect(data, CAN.state_data_id))]
+        elif slot == "repeat" and last is not None:
+            frames = [last]
+        for k in range(10):
+            state, _ = vcu_step(cfg, CAN, CODEC, state, t, frames if k == 0 else [])
+            silent = last_fresh is None or t - last_fresh > 0.3 + 1e-9
+            if silent:
+                assert state.supervision != "TRACKING", (slot, t, last_fresh)
+                assert state.vehicle.speed_mps <= prev_speed + 1e-12
+            prev_speed = state.vehicle.speed_mps
+            t = round(t + dt, 9)

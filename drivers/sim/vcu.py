@@ -170,7 +170,6 @@ def vcu_step(
         supervision = "SAFE_STOP"
         valid_in_row = 0
         _bump(counts, "safe_stops")
-        log.warning("vcu_safe_stop", silence_s=None if last_valid is None else now_s - last_valid)
 
     if s.estop:
         speed, steer, decel = 0.0, s.vehicle.steer_rad, cfg.estop_decel_mps2
@@ -302,9 +301,12 @@ class SimVcu:
                 log.warning("vcu_estop", active=self._estop_request)
                 self._estop_request = None
             frames, self._inbox = self._inbox, []
+            before = self.state.supervision
             self.state, out = vcu_step(
                 self.cfg, self.can_cfg, self.codec, self.state, time.monotonic(), frames
             )
+            if self.state.supervision != before:
+                log.info("vcu_supervision", was=before, now=self.state.supervision)
             for frame_id, data in out:
                 self.session.send(
                     can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
