@@ -316,7 +316,7 @@ class LatestState:
 
 
 def open_bus(cfg: CanConfig) -> can.BusABC:
-    """A python-can bus for ``cfg``; errors become CanOperationError/OSError for the caller."""
+    """A python-can bus for ``cfg``; raises ``can.CanError``, ``OSError`` or ``ValueError``."""
     kwargs: dict[str, Any] = {"interface": cfg.interface, "channel": cfg.channel}
     if cfg.interface == "udp_multicast":
         # Classic frames only: the DBC describes 8-byte CAN 2.0 messages.
@@ -455,6 +455,15 @@ class BusSession:
             self._tx_fail_run = 0
             try:
                 reason = await self._receive(reader)
+            except asyncio.CancelledError:
+                raise
+            except Exception:
+                # A bug in frame handling must not end reception silently: it is logged with
+                # its traceback, counted, and the bus reopened; the frames lost meanwhile show
+                # up as a stale VCU_State, which the frame loop turns into a stop.
+                self.counts["internal_errors"] += 1
+                log.exception("can_receive_failed", bus=self._name)
+                reason = "internal_error"
             finally:
                 self._bus = None
                 self.opened.clear()

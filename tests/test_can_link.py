@@ -353,3 +353,29 @@ def test_a_run_of_refused_sends_reopens_the_bus(cfg: CanConfig, tap: Tap) -> Non
     run(scenario())
     # Five frames never reached the bus; the counter kept advancing, so the VCU sees the gap.
     assert e2e.counter_of(tap.of(COMMAND)[0]) == 5
+
+
+def test_a_failing_frame_handler_is_counted_and_reception_continues(
+    cfg: CanConfig, tap: Tap, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    async def scenario() -> None:
+        async with VehicleLink(cfg) as link:
+            await link.wait_open(2.0)
+            real = link.codec.decode
+            calls = {"n": 0}
+
+            def broken_once(frame_id: int, data: bytes) -> Any:
+                calls["n"] += 1
+                if calls["n"] == 1:
+                    raise RuntimeError("simulated bug in frame handling")
+                return real(frame_id, data)
+
+            monkeypatch.setattr(link.codec, "decode", broken_once)
+            for i in range(2):
+                tap.bus.send(_state_frame(i, cfg.state_data_id))
+            await until(lambda: link.health().get("internal_errors", 0) == 1)
+            await link.wait_open(2.0)
+            tap.bus.send(_state_frame(2, cfg.state_data_id))
+            await until(lambda: link.latest_state().valid)
+
+    run(scenario())
