@@ -22,9 +22,12 @@ CLASS_COLOURS = ("#d8c9a3", "#7f7f7f", "#3b7dd8", "#e7a0a0", "#202020")
 ASCII = {CROSS: ".", ROAD: "=", TRENCH: "~", CSPACE: "+", OBSTACLE: "#"}
 
 
-def classes(cm: CostMap) -> np.ndarray:
+def classes(cm: CostMap, road_cost: int | None = None) -> np.ndarray:
+    """Class code per cell; terrain given at road cost (``road_cost``) shows as road."""
     out = np.full(cm.cost.shape, CROSS, dtype=np.int8)
     out[cm.road] = ROAD
+    if road_cost is not None:
+        out[cm.cost == road_cost] = ROAD
     out[cm.trench] = TRENCH
     out[cm.cspace] = CSPACE
     out[cm.obstacle] = OBSTACLE
@@ -32,9 +35,9 @@ def classes(cm: CostMap) -> np.ndarray:
 
 
 def ascii_map(cm: CostMap, result: PlanResult, start: tuple[int, int],
-              goal: tuple[int, int]) -> str:
+              goal: tuple[int, int], road_cost: int | None = None) -> str:
     """Rows from far (top) to near (bottom), left of the vehicle on the left."""
-    chars = np.vectorize(ASCII.get)(classes(cm)).astype("<U1")
+    chars = np.vectorize(ASCII.get)(classes(cm, road_cost)).astype("<U1")
     for r, c in result.cells:
         chars[r, c] = "*"
     chars[start] = "S"
@@ -61,8 +64,10 @@ def render_png(
     goal: tuple[int, int],
     title: str,
     extra_fields: dict[str, np.ndarray] | None = None,
+    road_cost: int | None = None,
 ) -> None:
-    """Cost classes and path on the left, V (and any ``extra_fields``) beside it."""
+    """Cost classes and path on the left, V beside it, then any ``extra_fields`` (drawn without
+    the path, which belongs to V)."""
     try:
         import matplotlib
 
@@ -80,8 +85,8 @@ def render_png(
     s_xy = grid.cell_centre(*start)
     g_xy = grid.cell_centre(*goal)
 
-    def overlay(ax) -> None:
-        if len(path_xy):
+    def overlay(ax, with_path: bool = True) -> None:
+        if with_path and len(path_xy):
             ax.plot(path_xy[:, 1], path_xy[:, 0], color="#ff2020", lw=2, label="path")
         ax.plot(s_xy[1], s_xy[0], "o", color="#00a000", ms=8, label="start")
         ax.plot(g_xy[1], g_xy[0], "*", color="#ffd000", mec="k", ms=14, label="goal")
@@ -90,19 +95,19 @@ def render_png(
 
     ax = axes[0, 0]
     cmap = ListedColormap(CLASS_COLOURS)
-    ax.imshow(classes(cm), origin="lower", extent=extent, cmap=cmap, vmin=-0.5, vmax=4.5,
+    ax.imshow(classes(cm, road_cost), origin="lower", extent=extent, cmap=cmap, vmin=-0.5, vmax=4.5,
               interpolation="nearest")
     overlay(ax)
     handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in CLASS_COLOURS]
-    ax.legend(handles + ax.get_legend_handles_labels()[0],
-              list(CLASS_NAMES) + ax.get_legend_handles_labels()[1], fontsize=7, ncol=4,
-              loc="upper left", bbox_to_anchor=(0.0, -0.12))
+    fig.legend(handles + ax.get_legend_handles_labels()[0],
+               list(CLASS_NAMES) + ax.get_legend_handles_labels()[1], fontsize=8, ncol=8,
+               loc="lower center", frameon=False)
     ax.set_title("cost classes and path")
-    for ax, (label, values) in zip(axes[0, 1:], fields.items(), strict=True):
+    for i, (ax, (label, values)) in enumerate(zip(axes[0, 1:], fields.items(), strict=True)):
         masked = np.ma.masked_where(values >= result.unreachable, values / result.scale)
         im = ax.imshow(masked, origin="lower", extent=extent, cmap="viridis",
                        interpolation="nearest")
-        overlay(ax)
+        overlay(ax, with_path=i == 0)
         if values.shape[0] * values.shape[1] <= 400:
             xs, ys = grid.cell_centres()
             for (r, c), v in np.ndenumerate(values):
@@ -112,7 +117,7 @@ def render_png(
         fig.colorbar(im, ax=ax, shrink=0.8)
         ax.set_title(label)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.06, 1.0, 1.0))
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     plt.close(fig)

@@ -30,10 +30,11 @@ def draw(run_: ScenarioRun, out: Path | None, as_ascii: bool) -> None:
             impassable=sc.config.costs.obstacle, unreachable=sc.config.costs.unreachable,
         )
     if out is not None:
-        render_png(out, sc.grid, run_.costmap, res, sc.start, sc.goal, sc.name, extra)
+        render_png(out, sc.grid, run_.costmap, res, sc.start, sc.goal, sc.name, extra,
+                   road_cost=sc.config.costs.road)
     if as_ascii:
         print(sc.name)
-        print(ascii_map(run_.costmap, res, sc.start, sc.goal))
+        print(ascii_map(run_.costmap, res, sc.start, sc.goal, sc.config.costs.road))
         if sc.grid.cols <= 25:
             print("\nV (MDT):")
             print(ascii_values(res.values, res.unreachable))
