@@ -1,25 +1,27 @@
 """Modified Distance Transform kernels (paper §2.2-2.3), compiled with Numba.
 
-All kernels work on a *padded* flat int32 grid: the cost grid with a one-cell border, flattened,
-where every impassable cell and the border hold ``BLOCKED``. Neighbour ``k`` of flat cell ``u`` is
-``u + offsets[k]``; the border makes the grid edge an ordinary impassable cell, so the inner loops
-need no bounds tests. ``BLOCKED`` equals ``INF``, the value of a cell not (yet) reached, so a step
-into a blocked cell costs at least ``INF`` and never improves a value: the fast kernel's inner loop
-has a single comparison per neighbour. Arithmetic is done in 64 bits; stored values stay below
-``INF`` = 2**30. ``weights[k]`` multiplies a cell's cost for a step in direction ``k``: all 1
-as the paper reads, or 10 straight / 14 diagonal for paths closer to the straight line.
+Every kernel works on one *padded, packed* grid: the cost grid with a one-cell border, flattened,
+each cell an int64 holding its cost T in the high 32 bits and its value V in the low 32 bits.
+One load then gives a neighbour's cost and value together, which halves the fast kernel's memory
+traffic. Neighbour ``k`` of flat cell ``u`` is ``u + offsets[k]``; the border and every
+impassable cell have T = ``BLOCKED``, so the grid edge is an ordinary impassable cell and the
+inner loops need no bounds tests. ``BLOCKED`` equals ``INF``, the V of a cell not (yet) reached,
+so a step into a blocked cell costs at least ``INF`` and never improves a value: the fast
+kernel's inner loop has a single comparison per neighbour. Arithmetic is in 64 bits; stored values
+stay below ``INF`` = 2**30. ``weights[k]`` multiplies a cell's cost for a step in direction ``k``:
+all 1 as the paper reads, or 10 straight / 14 diagonal for paths closer to the straight line.
 
-The value field they compute satisfies V(goal) = 0 and, for every other passable cell,
+The value field satisfies V(goal) = 0 and, for every other passable cell,
 V(c) = min over passable neighbours n of V(n) + w(c, n) * T(c); cells with no path keep ``INF``.
 
-- :func:`plan_fast` (:func:`dial_packed` + :func:`descend_packed`): the production kernel,
-  Dijkstra with a bucket queue (Dial's algorithm), exact because the costs are small positive
-  integers; every cell is settled once.
+- :func:`plan_fast` (:func:`pack_costs`, :func:`dial_field`, :func:`descend`): the production
+  path, Dijkstra with a bucket queue (Dial's algorithm), exact because the costs are small
+  positive integers; every cell is settled once.
 - :func:`wavefront_field`: the paper's single FIFO wavefront from C_end. Exact only for constant T
   (its Figure 5); with varying T it leaves the fault line of Figure 6.
 - :func:`reduce_field`: the paper's RECURSIVE_REDUCE_COST applied to every cell, written with an
   explicit stack so no grid size can overflow a call stack. Wavefront + reduce is the readable
-  reference MDT (Figure 7) and converges to the same field as :func:`dial_packed`.
+  reference MDT (Figure 7) and converges to the same field as :func:`dial_field`.
 - :func:`descend`: the path by steepest descent from C_start.
 """
 
@@ -52,31 +54,25 @@ def weights_for(diagonal: str) -> np.ndarray:
     raise ValueError(f"diagonal weighting must be '1' or '1.4', not {diagonal!r}")
 
 
-@njit(cache=True, boundscheck=False, nogil=True)
-def pad_costs(cost: np.ndarray, impassable: int, out: np.ndarray) -> int:
-    """Copy ``cost`` (rows, cols) into the padded flat int32 ``out``; returns the largest
-    passable cost. Cells with cost >= ``impassable`` and the border become ``BLOCKED``.
-    """
-    rows, cols = cost.shape
-    pc = cols + 2
-    out[:] = BLOCKED
-    tmax = 0
-    for r in range(rows):
-        base = (r + 1) * pc + 1
-        for c in range(cols):
-            t = cost[r, c]
-            if t < impassable:
-                out[base + c] = t
-                if t > tmax:
-                    tmax = t
-    return tmax
+@njit(cache=True, inline="always")
+def cost_of(x: np.int64) -> np.int64:
+    return x >> 32
+
+
+@njit(cache=True, inline="always")
+def value_of(x: np.int64) -> np.int64:
+    return x & LOW
+
+
+@njit(cache=True, inline="always")
+def with_value(x: np.int64, v: np.int64) -> np.int64:
+    return (x & HIGH) | v
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
 def pack_costs(cost: np.ndarray, impassable: int, cell: np.ndarray) -> int:
-    """Fill the fast kernel's packed grid: ``cell = T << 32 | V`` with V = INF, T = BLOCKED for
-    impassable and border cells. Returns the largest passable cost. One 64-bit load then gives a
-    neighbour's cost and value together, which halves the inner loop's memory traffic."""
+    """Fill the packed grid from ``cost`` (rows, cols) with every V = INF; cells with cost
+    >= ``impassable`` and the border get T = BLOCKED. Returns the largest passable cost."""
     rows, cols = cost.shape
     pc = cols + 2
     blocked = (np.int64(BLOCKED) << 32) | INF
@@ -95,7 +91,7 @@ def pack_costs(cost: np.ndarray, impassable: int, cell: np.ndarray) -> int:
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
-def dial_packed(
+def dial_field(
     cell: np.ndarray,
     offsets: np.ndarray,
     weights: np.ndarray,
@@ -105,7 +101,7 @@ def dial_packed(
     nxt: np.ndarray,
     item: np.ndarray,
 ) -> int:
-    """Exact value field by Dial's bucket queue on the packed grid; returns the largest value.
+    """Exact value field by Dial's bucket queue; returns the largest value.
 
     ``head`` needs at least tmax * max(weights) + 1 entries, ``nxt`` and ``item`` at least
     8 * len(cell) + 1 (every successful relaxation pushes once). Bucket ``b`` holds the cells of
@@ -121,7 +117,7 @@ def dial_packed(
     nb = tmax * wmax + 1
     for i in range(nb):
         head[i] = -1
-    cell[goal] = cell[goal] & HIGH
+    cell[goal] = with_value(cell[goal], 0)
     item[0] = goal
     nxt[0] = -1
     head[0] = 0
@@ -137,15 +133,15 @@ def dial_packed(
             pending -= 1
             u = item[p]
             p = nxt[p]
-            if (cell[u] & LOW) != d:
+            if value_of(cell[u]) != d:
                 continue
             last = d
             for k in range(8):
                 v = u + offsets[k]
                 x = cell[v]
-                nd = d + (x >> 32) * weights[k]
-                if nd < (x & LOW):
-                    cell[v] = (x & HIGH) | nd
+                nd = d + cost_of(x) * weights[k]
+                if nd < value_of(x):
+                    cell[v] = with_value(x, nd)
                     bb = b + (nd - d)
                     if bb >= nb:
                         bb -= nb
@@ -161,31 +157,123 @@ def dial_packed(
     return last
 
 
+@njit(cache=True, boundscheck=False, nogil=True, inline="always")
+def _best_neighbour(cell: np.ndarray, offsets: np.ndarray, weights: np.ndarray,
+                    u: int) -> tuple[np.int64, int]:
+    """min over passable, reached neighbours n of V(n) + w * T(u), and that neighbour."""
+    t = cost_of(cell[u])
+    best = np.int64(INF)
+    arg = -1
+    for k in range(8):
+        n = u + offsets[k]
+        x = cell[n]
+        if cost_of(x) < BLOCKED and value_of(x) < INF:
+            cand = value_of(x) + t * weights[k]
+            if cand < best:
+                best = cand
+                arg = n
+    return best, arg
+
+
 @njit(cache=True, boundscheck=False, nogil=True)
-def descend_packed(
+def wavefront_field(
+    cell: np.ndarray,
+    offsets: np.ndarray,
+    weights: np.ndarray,
+    goal: int,
+    queue: np.ndarray,
+    processed: np.ndarray,
+) -> None:
+    """The paper's FIFO expansion from C_end: each cell is valued once, when it is popped, from
+    the neighbours valued before it (its §2.2 steps up to the recursive part). Obstacles are
+    never queued, so the front flows around them."""
+    processed[:] = False
+    cell[goal] = with_value(cell[goal], 0)
+    processed[goal] = True
+    qh = 0
+    qt = 0
+    for k in range(8):
+        v = goal + offsets[k]
+        if cost_of(cell[v]) < BLOCKED and not processed[v]:
+            processed[v] = True
+            queue[qt] = v
+            qt += 1
+    while qh < qt:
+        u = queue[qh]
+        qh += 1
+        best, _ = _best_neighbour(cell, offsets, weights, u)
+        cell[u] = with_value(cell[u], best)
+        for k in range(8):
+            n = u + offsets[k]
+            if cost_of(cell[n]) < BLOCKED and not processed[n]:
+                processed[n] = True
+                queue[qt] = n
+                qt += 1
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def reduce_field(
+    cell: np.ndarray,
+    offsets: np.ndarray,
+    weights: np.ndarray,
+    goal: int,
+    stack: np.ndarray,
+    on_stack: np.ndarray,
+) -> int:
+    """RECURSIVE_REDUCE_COST for every cell, until no cell can be reduced; returns the number of
+    reductions made.
+
+    The paper recurses into all neighbours of a cell whose value dropped. Here the recursion is an
+    explicit stack holding each cell at most once (``on_stack``), so its depth is bounded by the
+    cell count. Only a drop triggers work, so the loop ends at the fixed point of the value
+    equation, which is the exact shortest-path field.
+    """
+    on_stack[:] = False
+    reductions = 0
+    for s in range(cell.shape[0]):
+        if cost_of(cell[s]) >= BLOCKED or s == goal:
+            continue
+        stack[0] = s
+        on_stack[s] = True
+        top = 1
+        while top > 0:
+            top -= 1
+            u = stack[top]
+            on_stack[u] = False
+            best, _ = _best_neighbour(cell, offsets, weights, u)
+            if best < value_of(cell[u]):
+                cell[u] = with_value(cell[u], best)
+                reductions += 1
+                for k in range(8):
+                    n = u + offsets[k]
+                    if cost_of(cell[n]) < BLOCKED and n != goal and not on_stack[n]:
+                        on_stack[n] = True
+                        stack[top] = n
+                        top += 1
+    return reductions
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def descend(
     cell: np.ndarray, offsets: np.ndarray, weights: np.ndarray, start: int, goal: int,
     out: np.ndarray,
 ) -> int:
-    """:func:`descend` on the packed grid."""
-    if (cell[start] & LOW) >= INF:
+    """Steepest descent from ``start``: each step goes to the neighbour n minimising
+    V(n) + w * T(cur) (with unit weights simply the lowest-valued neighbour). Writes the flat
+    padded cells to ``out`` and returns how many; 0 when the start has no path.
+
+    On a converged field every step satisfies V(next) = V(cur) - w * T(cur); the walk stops (and
+    returns -1) if that ever fails, rather than wander on a broken field.
+    """
+    if cost_of(cell[start]) >= BLOCKED or value_of(cell[start]) >= INF:
         return 0
     cur = start
     count = 1
     out[0] = cur
     limit = out.shape[0]
     while cur != goal:
-        t = cell[cur] >> 32
-        best = np.int64(INF)
-        nxt_cell = -1
-        for k in range(8):
-            n = cur + offsets[k]
-            x = cell[n]
-            if (x >> 32) < BLOCKED and (x & LOW) < INF:
-                cand = (x & LOW) + t * weights[k]
-                if cand < best:
-                    best = cand
-                    nxt_cell = n
-        if nxt_cell < 0 or best != (cell[cur] & LOW) or count >= limit:
+        best, nxt_cell = _best_neighbour(cell, offsets, weights, cur)
+        if nxt_cell < 0 or best != value_of(cell[cur]) or count >= limit:
             return -1
         cur = nxt_cell
         out[count] = cur
@@ -207,7 +295,8 @@ def plan_fast(
     item: np.ndarray,
     path: np.ndarray,
 ) -> tuple[int, int, int]:
-    """One frame's planning in a single call: pack, :func:`dial_packed`, :func:`descend_packed`.
+    """One frame's planning in a single call: :func:`pack_costs`, :func:`dial_field`,
+    :func:`descend`.
 
     Returns (tmax, largest value, path length); the path length is 0 when the start has no path.
     ``goal`` and ``start`` are padded flat indices; the caller has checked that the goal is
@@ -216,145 +305,6 @@ def plan_fast(
     tmax = pack_costs(cost, impassable, cell)
     if tmax < 1:
         tmax = 1
-    last = dial_packed(cell, offsets, weights, goal, tmax, head, nxt, item)
-    n = descend_packed(cell, offsets, weights, start, goal, path)
+    last = dial_field(cell, offsets, weights, goal, tmax, head, nxt, item)
+    n = descend(cell, offsets, weights, start, goal, path)
     return tmax, last, n
-
-
-@njit(cache=True, boundscheck=False, nogil=True)
-def wavefront_field(
-    tp: np.ndarray,
-    offsets: np.ndarray,
-    weights: np.ndarray,
-    goal: int,
-    dist: np.ndarray,
-    queue: np.ndarray,
-    processed: np.ndarray,
-) -> None:
-    """The paper's FIFO expansion from C_end: each cell is valued once, when it is popped, from
-    the neighbours valued before it (its §2.2 steps up to the recursive part)."""
-    dist[:] = INF
-    processed[:] = False
-    dist[goal] = 0
-    processed[goal] = True
-    qh = 0
-    qt = 0
-    for k in range(8):
-        v = goal + offsets[k]
-        if tp[v] < BLOCKED and not processed[v]:
-            processed[v] = True
-            queue[qt] = v
-            qt += 1
-    while qh < qt:
-        u = queue[qh]
-        qh += 1
-        t = tp[u]
-        best = INF
-        for k in range(8):
-            n = u + offsets[k]
-            if tp[n] < BLOCKED and dist[n] < INF:
-                cand = np.int64(dist[n]) + t * weights[k]
-                if cand < best:
-                    best = cand
-        dist[u] = best
-        for k in range(8):
-            n = u + offsets[k]
-            if tp[n] < BLOCKED and not processed[n]:
-                processed[n] = True
-                queue[qt] = n
-                qt += 1
-
-
-@njit(cache=True, boundscheck=False, nogil=True)
-def reduce_field(
-    tp: np.ndarray,
-    offsets: np.ndarray,
-    weights: np.ndarray,
-    goal: int,
-    dist: np.ndarray,
-    stack: np.ndarray,
-    on_stack: np.ndarray,
-) -> int:
-    """RECURSIVE_REDUCE_COST for every cell, until no cell can be reduced; returns the number of
-    reductions made.
-
-    The paper recurses into all neighbours of a cell whose value dropped. Here the recursion is an
-    explicit stack holding each cell at most once (``on_stack``), so its depth is bounded by the
-    cell count. Only a drop triggers work, so the loop ends at the fixed point of the value
-    equation, which is the exact shortest-path field.
-    """
-    on_stack[:] = False
-    reductions = 0
-    npad = tp.shape[0]
-    for s in range(npad):
-        if tp[s] >= BLOCKED or s == goal:
-            continue
-        top = 0
-        stack[top] = s
-        on_stack[s] = True
-        top = 1
-        while top > 0:
-            top -= 1
-            u = stack[top]
-            on_stack[u] = False
-            t = tp[u]
-            best = INF
-            for k in range(8):
-                n = u + offsets[k]
-                if tp[n] < BLOCKED and dist[n] < INF:
-                    cand = np.int64(dist[n]) + t * weights[k]
-                    if cand < best:
-                        best = cand
-            if best < dist[u]:
-                dist[u] = best
-                reductions += 1
-                for k in range(8):
-                    n = u + offsets[k]
-                    if tp[n] < BLOCKED and n != goal and not on_stack[n]:
-                        on_stack[n] = True
-                        stack[top] = n
-                        top += 1
-    return reductions
-
-
-@njit(cache=True, boundscheck=False, nogil=True)
-def descend(
-    tp: np.ndarray,
-    offsets: np.ndarray,
-    weights: np.ndarray,
-    dist: np.ndarray,
-    start: int,
-    goal: int,
-    out: np.ndarray,
-) -> int:
-    """Steepest descent from ``start``: each step goes to the neighbour n minimising
-    V(n) + w * T(cur) (with unit weights simply the lowest-valued neighbour). Writes the flat
-    padded cells to ``out`` and returns how many; 0 when the start has no path.
-
-    On a converged field every step satisfies V(next) = V(cur) - w * T(cur); the walk stops (and
-    returns -1) if that ever fails, rather than wander on a broken field.
-    """
-    if tp[start] >= BLOCKED or dist[start] >= INF:
-        return 0
-    cur = start
-    count = 0
-    out[count] = cur
-    count += 1
-    limit = out.shape[0]
-    while cur != goal:
-        t = tp[cur]
-        best = INF
-        nxt_cell = -1
-        for k in range(8):
-            n = cur + offsets[k]
-            if tp[n] < BLOCKED and dist[n] < INF:
-                cand = np.int64(dist[n]) + t * weights[k]
-                if cand < best:
-                    best = cand
-                    nxt_cell = n
-        if nxt_cell < 0 or best != dist[cur] or count >= limit:
-            return -1
-        cur = nxt_cell
-        out[count] = cur
-        count += 1
-    return count

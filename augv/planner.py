@@ -113,14 +113,12 @@ class Planner:
         self._weights = mdt.weights_for(diagonal)
         self._wmax = int(self._weights.max())
         self._path = np.empty(npad + 1, dtype=np.int64)
+        self._cell = np.empty(npad, dtype=np.int64)
         if implementation == "fast":
-            self._cell = np.empty(npad, dtype=np.int64)
             self._head = np.empty(self.impassable * 14 + 1, dtype=np.int64)
             self._nxt = np.empty(8 * npad + 1, dtype=np.int64)
             self._item = np.empty(8 * npad + 1, dtype=np.int64)
         else:
-            self._tp = np.empty(npad, dtype=np.int32)
-            self._dist = np.empty(npad, dtype=np.int32)
             self._queue = np.empty(npad, dtype=np.int64)
             self._flags = np.empty(npad, dtype=np.bool_)
         self._goal = -1
@@ -150,14 +148,13 @@ class Planner:
                 self._cell, self._head, self._nxt, self._item, self._path,
             )
         else:
-            tmax = max(1, mdt.pad_costs(cost, self.impassable, self._tp))
-            mdt.wavefront_field(
-                self._tp, self._offsets, self._weights, g, self._dist, self._queue, self._flags
-            )
-            mdt.reduce_field(
-                self._tp, self._offsets, self._weights, g, self._dist, self._queue, self._flags
-            )
-            finite = self._dist[self._dist < mdt.INF]
+            tmax = max(1, mdt.pack_costs(cost, self.impassable, self._cell))
+            mdt.wavefront_field(self._cell, self._offsets, self._weights, g, self._queue,
+                                self._flags)
+            mdt.reduce_field(self._cell, self._offsets, self._weights, g, self._queue,
+                             self._flags)
+            values = self._cell & mdt.LOW
+            finite = values[values < mdt.INF]
             last = int(finite.max()) if finite.size else 0
         self._check_range(cost.size, tmax, last)
 
@@ -173,27 +170,15 @@ class Planner:
                 "raise costs.unreachable"
             )
 
-    def _padded_values(self) -> np.ndarray:
-        if self.implementation == "fast":
-            return self._cell & mdt.LOW
-        return self._dist.astype(np.int64)
-
     def values(self) -> np.ndarray:
         """The last computed field, (rows, cols) int64 with ``unreachable`` where no path."""
         rows, cols = self.shape
-        v = self._padded_values().reshape(rows + 2, cols + 2)[1:-1, 1:-1].copy()
+        v = (self._cell & mdt.LOW).reshape(rows + 2, cols + 2)[1:-1, 1:-1]
         v[v >= mdt.INF] = self.unreachable
         return v
 
     def _descend(self, start: int) -> None:
-        if self.implementation == "fast":
-            n = mdt.descend_packed(
-                self._cell, self._offsets, self._weights, start, self._goal, self._path
-            )
-        else:
-            n = mdt.descend(
-                self._tp, self._offsets, self._weights, self._dist, start, self._goal, self._path
-            )
+        n = mdt.descend(self._cell, self._offsets, self._weights, start, self._goal, self._path)
         if n < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
             raise RuntimeError("steepest descent found an inconsistent value field")
         self._n_path = n
@@ -227,7 +212,7 @@ class Planner:
         return self._value_flat(s) if self._n_path > 0 else self.unreachable
 
     def _value_flat(self, s: int) -> int:
-        v = int(self._cell[s] & mdt.LOW) if self.implementation == "fast" else int(self._dist[s])
+        v = int(self._cell[s] & mdt.LOW)
         return self.unreachable if v >= mdt.INF else v
 
     def last_path(self) -> np.ndarray:
@@ -276,8 +261,8 @@ def wavefront_values(
     gr, gc = _check_cell("goal", goal, t.shape)
     if t[gr, gc] >= impassable:
         raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {t[gr, gc]})")
-    mdt.pad_costs(t, impassable, p._tp)
-    mdt.wavefront_field(p._tp, p._offsets, p._weights, p._flat(gr, gc), p._dist, p._queue, p._flags)
+    mdt.pack_costs(t, impassable, p._cell)
+    mdt.wavefront_field(p._cell, p._offsets, p._weights, p._flat(gr, gc), p._queue, p._flags)
     return p.values()
 
 
