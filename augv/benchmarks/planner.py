@@ -78,29 +78,6 @@ def _python_dijkstra(cost: np.ndarray, goal: tuple[int, int]) -> list[list[float
     return dist
 
 
-def _csgraph_graph(cost: np.ndarray):
-    import scipy.sparse
-
-    rows, cols = cost.shape
-    passable = cost < IMPASSABLE
-    idx = np.arange(rows * cols).reshape(rows, cols)
-    src, dst, wts = [], [], []
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            if not (dr or dc):
-                continue
-            r0, r1 = max(0, -dr), rows - max(0, dr)
-            c0, c1 = max(0, -dc), cols - max(0, dc)
-            ok = passable[r0:r1, c0:c1] & passable[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
-            src.append(idx[r0:r1, c0:c1][ok])
-            dst.append(idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok])
-            wts.append(cost[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok].astype(float))
-    n = rows * cols
-    return scipy.sparse.csr_matrix(
-        (np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)
-    )
-
-
 def _peers(cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]):
     """(name, callable or None if missing) for every peer on this grid."""
     out: list[tuple[str, Callable[[], object] | None]] = []
@@ -117,12 +94,14 @@ def _peers(cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]):
     try:
         import scipy.sparse.csgraph
 
-        graph = _csgraph_graph(cost)
+        from augv.benchmarks.graphs import grid_graph
+
+        graph = grid_graph(cost)
         gi = goal[0] * cost.shape[1] + goal[1]
         out.append(("scipy csgraph (prebuilt)",
                     lambda: scipy.sparse.csgraph.dijkstra(graph, directed=True, indices=gi)))
         out.append(("scipy csgraph (+build)",
-                    lambda: scipy.sparse.csgraph.dijkstra(_csgraph_graph(cost), directed=True,
+                    lambda: scipy.sparse.csgraph.dijkstra(grid_graph(cost), directed=True,
                                                           indices=gi)))
     except ImportError:
         out.append(("scipy csgraph", None))
