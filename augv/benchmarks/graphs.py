@@ -6,13 +6,17 @@ Edge u -> v carries T[v], times 10 for a straight step and 14 for a diagonal one
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
-import scipy.sparse
 
 IMPASSABLE = 9999
 
 
-def grid_graph(cost: np.ndarray, diagonal: str = "1") -> scipy.sparse.csr_matrix:
+def grid_graph(cost: np.ndarray, diagonal: str = "1") -> Any:
+    """A ``scipy.sparse.csr_matrix``; scipy is a test extra, so it is imported here."""
+    import scipy.sparse
+
     rows, cols = cost.shape
     passable = cost < IMPASSABLE
     idx = np.arange(rows * cols).reshape(rows, cols)
