@@ -32,6 +32,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 from numba import njit
@@ -40,6 +41,15 @@ from augv.config import AugvConfig
 from augv.grid import Grid
 
 _EPS = 1e-9
+
+
+class Terrain(IntEnum):
+    """Terrain classes of a per-cell classification (e.g. from elevation analysis)."""
+
+    CROSS_COUNTRY = 0
+    ROAD = 1
+    TRENCH = 2
+    OBSTACLE = 3
 
 
 @dataclass(frozen=True)
@@ -210,10 +220,12 @@ def build_cost_map(
     roads: Sequence[np.ndarray] = (),
     speed_mps: float = 0.0,
     base: np.ndarray | None = None,
+    terrain: np.ndarray | None = None,
 ) -> CostMap:
     """Build T for one frame. ``obstacles`` and ``trench`` are (rows, cols) masks; ``roads`` are
     road-centroid polylines in vehicle-frame metres; ``base`` overrides the cross-country cost
-    per cell (terrain classes already turned into costs)."""
+    per cell; ``terrain`` is a per-cell :class:`Terrain` classification whose road cells get the
+    road cost and whose trench and obstacle cells join the two masks."""
     shape = grid.shape
     obst = np.zeros(shape, np.bool_) if obstacles is None else np.asarray(obstacles, np.bool_)
     tr = np.zeros(shape, np.bool_) if trench is None else np.asarray(trench, np.bool_)
@@ -227,6 +239,15 @@ def build_cost_map(
         if cost.shape != shape:
             raise ValueError(f"base has shape {cost.shape}, the grid is {shape}")
     road = np.zeros(shape, np.bool_)
+    if terrain is not None:
+        classes = np.asarray(terrain)
+        if classes.shape != shape:
+            raise ValueError(f"terrain has shape {classes.shape}, the grid is {shape}")
+        if classes.size and (classes.min() < 0 or classes.max() > max(Terrain)):
+            raise ValueError(f"terrain classes must be 0..{max(Terrain)} ({list(Terrain)})")
+        road |= classes == Terrain.ROAD
+        tr = tr | (classes == Terrain.TRENCH)
+        obst = obst | (classes == Terrain.OBSTACLE)
     for line in roads:
         road |= rasterise_polyline(line, grid, params.road_half_width_m)
     cost[road] = params.road

@@ -138,3 +138,19 @@ def test_road_points_outside_grid_and_nan_are_ignored() -> None:
     wide = rasterise_polyline(np.array([[0.0, 0.0], [30.0, 0.0]]), GRID, half_width_m=1.0)
     cols = np.flatnonzero(wide.any(axis=0))
     assert len(cols) == 11  # column 37 is centred on y = 0; five centres each side within 1 m
+
+
+def test_terrain_classes_map_to_table_costs() -> None:
+    from augv.costmap import Terrain
+
+    terrain = np.full(GRID.shape, Terrain.CROSS_COUNTRY, dtype=np.uint8)
+    terrain[:, 30:45] = Terrain.ROAD
+    terrain[20:22, :] = Terrain.TRENCH  # 0.4 m: crossable
+    terrain[60, 5] = Terrain.OBSTACLE
+    cm = build_cost_map(PARAMS, GRID, terrain=terrain)
+    assert cm.cost[5, 37] == CFG.costs.road
+    assert cm.cost[5, 10] == CFG.costs.cross_country
+    assert cm.cost[21, 10] == CFG.costs.trench and cm.cost[21, 37] == CFG.costs.trench
+    assert cm.cost[60, 5] == 9999 and cm.cspace[60, 14] and not cm.cspace[60, 15]
+    with pytest.raises(ValueError, match="terrain classes"):
+        build_cost_map(PARAMS, GRID, terrain=np.full(GRID.shape, 7))
