@@ -9,9 +9,19 @@ from typing import TextIO
 import structlog
 
 
+class _CurrentStderr:
+    """Writes to whatever ``sys.stderr`` is at the time of the write (pytest swaps it)."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+
 def configure(stream: TextIO | None = None, level: int = logging.INFO) -> None:
-    """Send events as JSON lines to ``stream`` (stderr by default; the service passes stdout
-    so the journal gets them)."""
+    """Send events as JSON lines to ``stream`` (the current stderr by default; the service passes
+    stdout so the journal gets them)."""
     structlog.configure(
         processors=[
             structlog.processors.add_log_level,
@@ -20,7 +30,7 @@ def configure(stream: TextIO | None = None, level: int = logging.INFO) -> None:
             structlog.processors.JSONRenderer(),
         ],
         wrapper_class=structlog.make_filtering_bound_logger(level),
-        logger_factory=structlog.PrintLoggerFactory(file=stream or sys.stderr),
+        logger_factory=structlog.PrintLoggerFactory(file=stream or _CurrentStderr()),
         cache_logger_on_first_use=False,
     )
 
