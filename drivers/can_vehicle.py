@@ -51,21 +51,6 @@ CAN_ERR_BUSOFF = 0x00000040
 CAN_ERR_RESTARTED = 0x00000100
 TX_FAILURES_BEFORE_REOPEN = 5  # consecutive refused sends: half a second of commands
 
-STOP_REASONS = (
-    "NONE",
-    "STALE_GPS",
-    "STALE_LASER",
-    "STALE_VEHICLE_STATE",
-    "NO_PATH",
-    "ARRIVED",
-    "OVERRUN",
-    "SHUTDOWN",
-    "OPERATOR",
-    "STARTUP",
-    "INTERNAL_ERROR",
-)
-MODES = ("STOP", "DRIVE")
-
 
 @dataclass(frozen=True)
 class CanConfig:
@@ -100,6 +85,10 @@ class CanConfig:
     frozen_after: int = field(
         default=3, metadata=spec(min=2, max=100, doc="same counter this often: frozen sender")
     )
+    sync_frames: int = field(
+        default=3,
+        metadata=spec(min=1, max=14, doc="in-sequence frames after a resync before acting"),
+    )
     reopen_min_s: float = field(default=0.1, metadata=spec(min=0.01, max=60.0))
     reopen_max_s: float = field(default=5.0, metadata=spec(min=0.01, max=600.0))
 
@@ -107,6 +96,14 @@ class CanConfig:
         ids = (self.command_data_id, self.state_data_id, self.status_data_id)
         if len(set(ids)) != len(ids):
             raise ConfigError(f"{where}: the three data IDs must differ, got {ids}")
+        # The CRC is linear: two data IDs with the same CRC over one payload have the same CRC
+        # over every payload, so one message would pass for the other.
+        crcs = [e2e.frame_crc(i, bytes(e2e.FRAME_LENGTH)) for i in ids]
+        if len(set(crcs)) != len(crcs):
+            raise ConfigError(
+                f"{where}: data IDs {[hex(i) for i in ids]} collide under the CRC "
+                "(a frame of one would pass as the other): choose other data IDs"
+            )
         if self.reopen_max_s < self.reopen_min_s:
             raise ConfigError(
                 f"{where}: key 'reopen_max_s' = {self.reopen_max_s!r} is invalid: "
@@ -121,7 +118,11 @@ class CanConfig:
         }
 
     def e2e_params(self) -> e2e.E2EParams:
-        return e2e.E2EParams(max_delta=self.max_delta_counter, frozen_after=self.frozen_after)
+        return e2e.E2EParams(
+            max_delta=self.max_delta_counter,
+            frozen_after=self.frozen_after,
+            sync_frames=self.sync_frames,
+        )
 
 
 class CanEncodeError(InputError):
@@ -250,8 +251,9 @@ class CanCodec:
 class ProtectedReceiver:
     """Checks one protected message stream and counts every verdict and every timeout.
 
-    A timeout is counted once when an accepted frame arrives more than ``timeout_s`` after the
-    previous accepted one; :meth:`fresh` tells whether the stream is within its timeout now.
+    A timeout is counted once per gap, as soon as the gap is seen: by any frame (accepted or not)
+    or by :meth:`fresh`, arriving more than ``timeout_s`` after the last accepted frame. So a
+    sender that dies for good is counted as soon as anyone asks.
     """
 
     name: str
@@ -262,20 +264,29 @@ class ProtectedReceiver:
     counts: Counter[str] = field(default_factory=Counter)
     last_accepted_s: float | None = None
     lost_frames: int = 0
+    gap_counted: bool = False
+
+    def observe(self, now: float) -> None:
+        """Count the current gap as a timeout if it is longer than ``timeout_s``."""
+        last = self.last_accepted_s
+        if last is not None and not self.gap_counted and now - last > self.timeout_s:
+            self.counts["timeout"] += 1
+            self.gap_counted = True
 
     def on_frame(self, data: bytes, now: float) -> e2e.Verdict:
+        self.observe(now)
         before = self.state.counter
         verdict, self.state = e2e.check(data, self.data_id, self.state, self.params)
         self.counts[verdict.value] += 1
         if verdict is e2e.Verdict.OK_SOME_LOST and before is not None:
             self.lost_frames += (self.state.counter - before) % e2e.COUNTER_MODULO - 1  # type: ignore[operator]
         if verdict.accepted:
-            if self.last_accepted_s is not None and now - self.last_accepted_s > self.timeout_s:
-                self.counts["timeout"] += 1
             self.last_accepted_s = now
+            self.gap_counted = False
         return verdict
 
     def fresh(self, now: float) -> bool:
+        self.observe(now)
         return self.last_accepted_s is not None and now - self.last_accepted_s <= self.timeout_s
 
 
@@ -436,9 +447,9 @@ class BusSession:
         while True:
             try:
                 bus = self._bus_factory(self.cfg)
-            except (can.CanError, OSError, ValueError) as exc:
+            except Exception as exc:  # any failure to open is retried, never the end of the task
                 self.counts["open_failures"] += 1
-                log.error("can_open_failed", bus=self._name, error=str(exc), retry_s=backoff)
+                log.error("can_open_failed", bus=self._name, error=repr(exc), retry_s=backoff)
                 await asyncio.sleep(backoff)
                 backoff = min(2 * backoff, self.cfg.reopen_max_s)
                 continue
@@ -446,6 +457,8 @@ class BusSession:
                 self.counts["reopens"] += 1
                 log.info("can_reopened", bus=self._name, interface=self.cfg.interface)
             first = False
+            # the doubling is for consecutive failures; a bus that opened starts afresh
+            backoff = self.cfg.reopen_min_s
             reader = _Reader()
             notifier = _Notifier(bus, [reader], timeout=0.05, loop=loop)
             self._bus = bus
@@ -458,31 +471,41 @@ class BusSession:
             except asyncio.CancelledError:
                 raise
             except Exception:
-                # A bug in frame handling must not end reception silently: it is logged with
-                # its traceback, counted, and the bus reopened; the frames lost meanwhile show
-                # up as a stale VCU_State, which the frame loop turns into a stop.
+                # frame handling has its own guard (_handle); this is a failure of the receive
+                # machinery itself: logged, counted, and the bus reopened rather than the task lost
                 self.counts["internal_errors"] += 1
                 log.exception("can_receive_failed", bus=self._name)
                 reason = "internal_error"
             finally:
                 self._bus = None
                 self.opened.clear()
-                notifier.stop(timeout=1.0)
+                # joining the notifier's thread blocks: not on the event loop
+                await asyncio.shield(asyncio.to_thread(notifier.stop, 1.0))
                 with contextlib.suppress(Exception):
                     bus.shutdown()
             log.warning("can_bus_closed", bus=self._name, reason=reason, reopen_in_s=backoff)
             await asyncio.sleep(backoff)
             backoff = min(2 * backoff, self.cfg.reopen_max_s)
 
+    def _handle(self, msg: can.Message) -> None:
+        try:
+            self._on_message(msg, self._clock())
+        except Exception:
+            # A bug in frame handling must not end reception, nor close the bus: it is logged
+            # with its traceback and counted, and the next frame is handled as usual. A frame
+            # lost this way shows up as a stale VCU_State, which the frame loop turns into a stop.
+            self.counts["internal_errors"] += 1
+            log.exception("can_frame_handler_failed", bus=self._name)
+
     async def _receive(self, reader: _Reader) -> str:
         assert self._reopen_now is not None
         reopen = asyncio.create_task(self._reopen_now.wait())
+        get: asyncio.Task[object] | None = None
         try:
             while True:
                 get = asyncio.create_task(reader.get_message())
                 done, _ = await asyncio.wait({get, reopen}, return_when=asyncio.FIRST_COMPLETED)
                 if get not in done:
-                    get.cancel()
                     return "send_failed"
                 item: object = get.result()
                 if isinstance(item, Exception):
@@ -502,9 +525,11 @@ class BusSession:
                         return "bus_off"
                     continue
                 self.counts["rx_frames"] += 1
-                self._on_message(msg, self._clock())
+                self._handle(msg)
         finally:
             reopen.cancel()
+            if get is not None:
+                get.cancel()
 
 
 class VehicleLink:
@@ -612,6 +637,7 @@ class VehicleLink:
 
     def latest_state(self, now: float | None = None) -> LatestState:
         t = self._clock() if now is None else now
+        self.state_rx.observe(t)
         if self._latest is None or self._latest_rx is None:
             return LatestState(None, None, False, None)
         age = t - self._latest_rx
@@ -619,7 +645,9 @@ class VehicleLink:
 
     def rejected_states(self) -> int:
         c = self.state_rx.counts
-        return sum(v for k, v in c.items() if k not in ("ok", "ok_some_lost", "timeout"))
+        # start-up and re-synchronisation frames are not faults of the frame itself
+        not_rejects = ("ok", "ok_some_lost", "timeout", "initial", "syncing")
+        return sum(v for k, v in c.items() if k not in not_rejects)
 
     def health(self) -> dict[str, int]:
         """Flat counters for the status socket: bus events, tx/rx and every VCU_State verdict."""

@@ -9,8 +9,12 @@ The layout follows the AUTOSAR E2E idea (profile 11 style) for 8-byte classic fr
 
 The receiver check is a pure function over an immutable state: bytes, data ID and the previous
 state in; a verdict and the next state out. Only ``OK`` and ``OK_SOME_LOST`` frames may be acted
-on. ``INITIAL`` and ``WRONG_SEQUENCE`` re-synchronise the counter but are not acted on; a repeated
-counter never re-synchronises, so a stuck sender stays rejected however long it repeats itself.
+on. ``INITIAL`` and ``WRONG_SEQUENCE`` re-synchronise the counter but are not acted on, and after
+a re-synchronisation the next ``sync_frames`` in-sequence frames are ``SYNCING``, not acted on
+either: a sender stuck replaying a short ring of old frames (A, B, A, B, ...) jumps back at every
+turn of the ring and so is never accepted, whatever the ring's length up to ``sync_frames + 1``.
+A repeated counter never re-synchronises, so a stuck sender stays rejected however long it
+repeats itself.
 """
 
 from __future__ import annotations
@@ -69,6 +73,7 @@ class Verdict(StrEnum):
     OK = "ok"
     OK_SOME_LOST = "ok_some_lost"  # accepted; counter skipped by 2..max_delta
     INITIAL = "initial"  # first frame seen: counter taken as reference, not acted on
+    SYNCING = "syncing"  # in sequence, but too soon after a re-synchronisation to be trusted
     WRONG_LENGTH = "wrong_length"
     CRC_ERROR = "crc_error"  # corruption, or a frame of another data ID (masquerade)
     REPEATED = "repeated"  # same counter as the last frame
@@ -84,8 +89,11 @@ class Verdict(StrEnum):
 class E2EParams:
     max_delta: int = 2  # 1: no loss tolerated; 2: one lost frame accepted (counted)
     frozen_after: int = 3  # frames carrying the same counter before the sender counts as frozen
+    sync_frames: int = 3  # in-sequence frames after a re-synchronisation before one is accepted
 
     def __post_init__(self) -> None:
+        if not 1 <= self.sync_frames <= COUNTER_MODULO - 2:
+            raise ValueError(f"sync_frames {self.sync_frames} outside 1..{COUNTER_MODULO - 2}")
         if not 1 <= self.max_delta <= COUNTER_MODULO - 2:
             raise ValueError(f"max_delta {self.max_delta} outside 1..{COUNTER_MODULO - 2}")
         if self.frozen_after < 2:
@@ -96,6 +104,7 @@ class E2EParams:
 class CheckState:
     counter: int | None = None  # reference counter; None before the first intact frame
     same_count: int = 0  # frames in a row that carried ``counter``
+    in_sequence: int = 0  # in-sequence frames since the last re-synchronisation
 
 
 def check(
@@ -108,15 +117,16 @@ def check(
         return Verdict.CRC_ERROR, state
     counter = counter_of(frame)
     if state.counter is None:
-        return Verdict.INITIAL, CheckState(counter, 1)
+        return Verdict.INITIAL, CheckState(counter, 1, 0)
     delta = (counter - state.counter) % COUNTER_MODULO
     if delta == 0:
         same = state.same_count + 1
         verdict = Verdict.FROZEN if same >= params.frozen_after else Verdict.REPEATED
-        return verdict, CheckState(counter, same)
-    new_state = CheckState(counter, 1)
-    if delta == 1:
-        return Verdict.OK, new_state
-    if delta <= params.max_delta:
-        return Verdict.OK_SOME_LOST, new_state
-    return Verdict.WRONG_SEQUENCE, new_state
+        return verdict, CheckState(counter, same, state.in_sequence)
+    if delta > params.max_delta:
+        return Verdict.WRONG_SEQUENCE, CheckState(counter, 1, 0)
+    in_sequence = min(state.in_sequence + 1, params.sync_frames + 1)
+    new_state = CheckState(counter, 1, in_sequence)
+    if in_sequence <= params.sync_frames:
+        return Verdict.SYNCING, new_state
+    return (Verdict.OK if delta == 1 else Verdict.OK_SOME_LOST), new_state

@@ -42,3 +42,12 @@ def test_bad_values_are_named(cls: type, table: dict[str, object], needles: list
         load_section(cls, table, "augv.toml [x]")
     for needle in needles:
         assert needle in str(exc.value)
+
+
+def test_data_ids_that_collide_under_the_crc_are_refused() -> None:
+    from augv.config import load_section
+    from augv.errors import ConfigError
+    from drivers.can_vehicle import CanConfig
+
+    with pytest.raises(ConfigError, match="collide under the CRC"):
+        load_section(CanConfig, {"command_data_id": 0x1200, "status_data_id": 0x0F01}, "t [can]")

@@ -63,17 +63,18 @@ def test_a_log_written_by_the_project_reads_back_and_decodes_clean() -> None:
     assert len(recs) == 54 and {x["kind"] for x in recs} == {"frame"}
     cmds = [x for x in recs if x["name"] == "NAV_Command"]
     assert [x["signals"]["AliveCounter"] for x in cmds] == list(range(9))
-    assert [x["e2e"] for x in cmds] == ["initial"] + ["ok"] * 8
+    assert [x["e2e"] for x in cmds] == ["initial"] + ["syncing"] * 3 + ["ok"] * 5
     assert cmds[-1]["signals"]["StopReason"] == "ARRIVED"
     states = [x for x in recs if x["name"] == "VCU_State"]
-    assert {x["e2e"] for x in states[1:]} == {"ok"}
+    assert [x["e2e"] for x in states[:4]] == ["initial"] + ["syncing"] * 3
+    assert {x["e2e"] for x in states[4:]} == {"ok"}
     assert all(x["out_of_range"] == [] for x in recs)
 
 
 def test_a_corrupt_and_a_replayed_frame_are_flagged(tmp_path: Path) -> None:
     lines = (DATA / "nav_session.log").read_text().splitlines()
     cmd_lines = [i for i, line in enumerate(lines) if " 200#" in line]
-    i, j = cmd_lines[3], cmd_lines[5]
+    i, j = cmd_lines[5], cmd_lines[7]
     head, payload = lines[i].split("#")
     lines[i] = head + "#" + payload[:5] + ("0" if payload[5] != "0" else "1") + payload[6:]
     lines.insert(j + 1, lines[j])  # the same command again right after itself
@@ -88,14 +89,14 @@ def test_a_corrupt_and_a_replayed_frame_are_flagged(tmp_path: Path) -> None:
     ]
     assert verdicts == [
         "initial",
-        "ok",
+        "syncing",
+        "syncing",
+        "syncing",
         "ok",
         "crc_error",
         "ok_some_lost",
         "ok",
         "repeated",
-        "ok",
-        "ok",
         "ok",
     ]
 

@@ -165,24 +165,26 @@ def test_received_state_is_checked_counted_and_times_out(cfg: CanConfig, tap: Ta
         async with VehicleLink(cfg) as link:
             await link.wait_open(2.0)
             assert not link.latest_state().valid and link.latest_state().state is None
-            good = [_state_frame(i, cfg.state_data_id, speed=i / 10) for i in range(6)]
-            for m in good[:3]:
+            good = [_state_frame(i, cfg.state_data_id, speed=i / 10) for i in range(8)]
+            for m in good[:6]:  # initial, sync_frames (3) syncing, then 2 ok
                 tap.bus.send(m)
-            bad = _state_frame(3, cfg.state_data_id)
+            bad = _state_frame(6, cfg.state_data_id)
             bad.data[4] ^= 0x10
             tap.bus.send(bad)  # corrupt
-            tap.bus.send(_state_frame(3, cfg.status_data_id))  # masquerade: wrong data ID
-            tap.bus.send(good[2])  # repeated
-            tap.bus.send(good[4])  # skipped one: accepted, counted as lost
+            tap.bus.send(_state_frame(6, cfg.status_data_id))  # masquerade: wrong data ID
+            tap.bus.send(good[5])  # repeated
+            tap.bus.send(good[7])  # skipped one: accepted, counted as lost
             tap.bus.send(_state_frame(12, cfg.state_data_id))  # wrong sequence
             await until(lambda: link.health().get("vcu_state_wrong_sequence", 0) == 1)
             h = link.health()
-            assert h["vcu_state_initial"] == 1 and h["vcu_state_ok"] == 2
+            assert h["vcu_state_initial"] == 1 and h["vcu_state_syncing"] == cfg.sync_frames
+            assert h["vcu_state_ok"] == 2
             assert h["vcu_state_crc_error"] == 2 and h["vcu_state_repeated"] == 1
             assert h["vcu_state_ok_some_lost"] == 1 and h["vcu_state_lost_frames"] == 1
-            assert link.rejected_states() == 5
+            # rejected: the two CRC errors, the repeat and the jump (not the start-up frames)
+            assert link.rejected_states() == 4
             latest = link.latest_state()
-            assert latest.state is not None and latest.state.speed_mps == pytest.approx(0.4)
+            assert latest.state is not None and latest.state.speed_mps == pytest.approx(0.7)
             assert latest.valid
             assert latest.rx_time is not None
             later = link.latest_state(now=latest.rx_time + 0.101)
@@ -371,11 +373,13 @@ def test_a_failing_frame_handler_is_counted_and_reception_continues(
                 return real(frame_id, data)
 
             monkeypatch.setattr(link.codec, "decode", broken_once)
-            for i in range(2):
+            # decoded only once trusted: initial, sync_frames syncing, then the broken decode
+            first_decoded = 1 + cfg.sync_frames
+            for i in range(first_decoded + 1):
                 tap.bus.send(_state_frame(i, cfg.state_data_id))
             await until(lambda: link.health().get("internal_errors", 0) == 1)
-            await link.wait_open(2.0)
-            tap.bus.send(_state_frame(2, cfg.state_data_id))
+            assert link.health()["bus_open"] == 1 and link.health().get("reopens", 0) == 0
+            tap.bus.send(_state_frame(first_decoded + 1, cfg.state_data_id))
             await until(lambda: link.latest_state().valid)
 
     run(scenario())

@@ -10,7 +10,12 @@ from drivers import e2e
 from drivers.e2e import CheckState, E2EParams, Verdict
 
 DATA_ID = 0x1200
-PARAMS = E2EParams(max_delta=2, frozen_after=3)
+PARAMS = E2EParams(max_delta=2, frozen_after=3, sync_frames=3)
+SYNCED = PARAMS.sync_frames + 1  # in_sequence of a receiver that has been following the stream
+
+
+def synced(counter: int) -> CheckState:
+    return CheckState(counter=counter, same_count=1, in_sequence=SYNCED)
 
 
 def frame(counter: int, payload: bytes = bytes(range(1, 7)), data_id: int = DATA_ID) -> bytes:
@@ -47,7 +52,7 @@ def test_every_single_bit_flip_is_detected() -> None:
     for counter in range(16):
         for payload in (bytes(6), bytes((0xFF,) * 6), bytes(range(10, 16))):
             good = frame(counter, payload)
-            state = CheckState(counter=(counter - 1) % 16, same_count=1)
+            state = synced((counter - 1) % 16)
             assert e2e.check(good, DATA_ID, state, PARAMS)[0] is Verdict.OK
             for bit in range(64):
                 bad = bytearray(good)
@@ -80,13 +85,16 @@ def test_wrong_data_id_is_detected_for_every_other_id() -> None:
     assert len(same) < 400
     # ...but none of the IDs that are actually on this bus, nor single-bit neighbours of ours.
     for other in (0x1180, 0x1300, *(DATA_ID ^ (1 << b) for b in range(16))):
-        assert e2e.check(good, other, CheckState(2, 1), PARAMS)[0] is Verdict.CRC_ERROR
+        assert e2e.check(good, other, synced(2), PARAMS)[0] is Verdict.CRC_ERROR
 
 
 def test_counter_sequence_verdicts() -> None:
     s = CheckState()
-    v, s = e2e.check(frame(14), DATA_ID, s, PARAMS)
+    v, s = e2e.check(frame(11), DATA_ID, s, PARAMS)
     assert v is Verdict.INITIAL and not v.accepted
+    for c in (12, 13, 14):
+        v, s = e2e.check(frame(c), DATA_ID, s, PARAMS)
+        assert v is Verdict.SYNCING and not v.accepted, "trusted only after sync_frames"
     v, s = e2e.check(frame(15), DATA_ID, s, PARAMS)
     assert v is Verdict.OK
     v, s = e2e.check(frame(0), DATA_ID, s, PARAMS)
@@ -95,8 +103,23 @@ def test_counter_sequence_verdicts() -> None:
     assert v is Verdict.OK_SOME_LOST and v.accepted, "one lost frame is tolerated, counted"
     v, s = e2e.check(frame(5), DATA_ID, s, PARAMS)
     assert v is Verdict.WRONG_SEQUENCE and not v.accepted
-    v, s = e2e.check(frame(6), DATA_ID, s, PARAMS)
+    for c in (6, 7, 8):
+        v, s = e2e.check(frame(c), DATA_ID, s, PARAMS)
+        assert v is Verdict.SYNCING and not v.accepted
+    v, s = e2e.check(frame(9), DATA_ID, s, PARAMS)
     assert v is Verdict.OK, "the stream re-synchronises after a wrong sequence"
+
+
+@pytest.mark.parametrize("ring", [2, 3, 4])
+def test_a_sender_replaying_a_ring_of_old_frames_is_never_accepted(ring: int) -> None:
+    s = CheckState()
+    frames = [frame(c) for c in range(5, 5 + ring)]
+    verdicts = []
+    for i in range(20 * ring):
+        v, s = e2e.check(frames[i % ring], DATA_ID, s, PARAMS)
+        verdicts.append(v)
+    assert not any(v.accepted for v in verdicts)
+    assert Verdict.WRONG_SEQUENCE in verdicts
 
 
 def test_repeated_then_frozen_never_recovers() -> None:
@@ -109,19 +132,18 @@ def test_repeated_then_frozen_never_recovers() -> None:
         verdicts.append(v)
     assert verdicts[0] is Verdict.REPEATED
     assert set(verdicts[1:]) == {Verdict.FROZEN}
-    assert e2e.check(frame(9), DATA_ID, s, PARAMS)[0] is Verdict.OK
+    assert not e2e.check(frame(9), DATA_ID, s, PARAMS)[0].accepted
 
 
 def test_max_delta_one_rejects_any_loss() -> None:
     strict = E2EParams(max_delta=1)
-    s = CheckState(counter=3, same_count=1)
-    assert e2e.check(frame(5), DATA_ID, s, strict)[0] is Verdict.WRONG_SEQUENCE
+    assert e2e.check(frame(5), DATA_ID, synced(3), strict)[0] is Verdict.WRONG_SEQUENCE
 
 
 @settings(max_examples=300, deadline=None)
 @given(prev=st.integers(0, 15), new=st.integers(0, 15))
 def test_counter_verdict_depends_only_on_the_step(prev: int, new: int) -> None:
-    v, after = e2e.check(frame(new), DATA_ID, CheckState(prev, 1), PARAMS)
+    v, after = e2e.check(frame(new), DATA_ID, synced(prev), PARAMS)
     delta = (new - prev) % 16
     expected = {0: Verdict.REPEATED, 1: Verdict.OK, 2: Verdict.OK_SOME_LOST}.get(
         delta, Verdict.WRONG_SEQUENCE
@@ -133,7 +155,7 @@ def test_counter_verdict_depends_only_on_the_step(prev: int, new: int) -> None:
 @settings(max_examples=300, deadline=None)
 @given(data=st.binary(max_size=16))
 def test_check_never_raises_on_arbitrary_bytes(data: bytes) -> None:
-    v, _ = e2e.check(data, DATA_ID, CheckState(1, 1), PARAMS)
+    v, _ = e2e.check(data, DATA_ID, synced(1), PARAMS)
     if len(data) != 8:
         assert v is Verdict.WRONG_LENGTH
 
@@ -143,3 +165,5 @@ def test_params_are_checked() -> None:
         E2EParams(max_delta=0)
     with pytest.raises(ValueError):
         E2EParams(frozen_after=1)
+    with pytest.raises(ValueError):
+        E2EParams(sync_frames=0)

@@ -104,7 +104,10 @@ def test_reports_vcu_state_at_50_hz_with_valid_protection() -> None:
     for _, data in frames:
         v, check = e2e.check(data, CAN.state_data_id, check, CAN.e2e_params())
         verdicts.append(v)
-    assert verdicts[0] is e2e.Verdict.INITIAL and set(verdicts[1:]) == {e2e.Verdict.OK}
+    sync = CAN.sync_frames
+    assert verdicts[0] is e2e.Verdict.INITIAL
+    assert set(verdicts[1 : 1 + sync]) == {e2e.Verdict.SYNCING}
+    assert set(verdicts[1 + sync :]) == {e2e.Verdict.OK}
     s = bench.reported()
     assert (s.supervision, s.drive_mode, s.emergency_stop, s.speed_mps) == (
         "NO_COMMAND",
@@ -117,9 +120,11 @@ def test_reports_vcu_state_at_50_hz_with_valid_protection() -> None:
 def test_starts_only_after_enough_valid_commands_then_tracks_speed() -> None:
     bench, nav = Bench(), Nav()
     bench.run(0.1, lambda: [nav.frame()])  # initial frame: counter reference only
+    bench.run(0.1 * CAN.sync_frames, lambda: [nav.frame()])  # in sequence, not yet trusted
+    assert bench.state.supervision == "NO_COMMAND" and bench.speed == 0.0
     bench.run(0.1, lambda: [nav.frame()])
     assert bench.state.supervision == "RESUMING" and bench.speed == 0.0
-    bench.run(0.2, lambda: [nav.frame()])
+    bench.run(0.1 * (CFG.resume_after_valid - 1), lambda: [nav.frame()])
     assert bench.state.supervision == "TRACKING"
     bench.run(2.0, lambda: [nav.frame()])
     assert 1.5 < bench.speed <= 2.2, "accelerating at about max_accel 1 m/s^2"
@@ -197,9 +202,18 @@ def test_drives_again_once_valid_commands_return(fault: str) -> None:
 
     bench.run(4.0, faulty)
     assert bench.state.supervision == "SAFE_STOP" and bench.speed == 0.0
-    bench.run(0.1, lambda: [nav.frame()])
+    # A jump of the counter re-synchronises, and the frames after a re-synchronisation are not
+    # trusted at once. With "wrong_sequence" the last faulty frame was the jump; after the
+    # corrupt run (about 40 frames the VCU never saw) the first good frame is the jump.
+    needed = {
+        "silence": CFG.resume_after_valid,
+        "frozen": CFG.resume_after_valid,
+        "wrong_sequence": CAN.sync_frames + CFG.resume_after_valid,
+        "bad_crc": 1 + CAN.sync_frames + CFG.resume_after_valid,
+    }[fault]
+    bench.run(0.1 * (needed - 1), lambda: [nav.frame()])
     assert bench.state.supervision in ("SAFE_STOP", "RESUMING")
-    bench.run(0.4, lambda: [nav.frame()])
+    bench.run(0.1, lambda: [nav.frame()])
     assert bench.state.supervision == "TRACKING"
     bench.run(2.0, lambda: [nav.frame()])
     assert bench.speed > 1.0
@@ -250,7 +264,8 @@ def test_manual_mode_ignores_commands() -> None:
     bench, nav = Bench(VcuConfig(drive_mode="MANUAL")), Nav()
     bench.run(3.0, lambda: [nav.frame()])
     assert bench.speed == 0.0 and bench.reported().drive_mode == "MANUAL"
-    assert bench.state.count("ignored") == 29
+    # 30 commands: the first sets the counter reference, the next sync_frames are syncing
+    assert bench.state.count("ignored") == 30 - 1 - CAN.sync_frames
 
 
 def test_the_step_is_deterministic() -> None:
@@ -318,3 +333,12 @@ def test_safety_invariant_without_fresh_valid_commands(slots: list[str]) -> None
                 assert state.vehicle.speed_mps <= prev_speed + 1e-12
             prev_speed = state.vehicle.speed_mps
             t = round(t + dt, 9)
+
+
+@pytest.mark.parametrize("ring", [2, 3, 4])
+def test_a_sender_replaying_a_ring_of_old_commands_is_stopped(ring: int) -> None:
+    bench, nav = driving_bench()
+    frames = itertools.cycle([nav.frame() for _ in range(ring)])
+    bench.run(10.0, lambda: [next(frames)])
+    assert bench.state.supervision == "SAFE_STOP" and bench.speed == 0.0
+    assert bench.state.count("wrong_sequence") >= 10
