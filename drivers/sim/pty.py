@@ -1,0 +1,126 @@
+"""Pseudo-terminal pairs for simulated serial devices.
+
+The simulated device holds the master end; the unmodified driver opens the slave path as if it
+were ``/dev/ttyUSB0``. Closing the master is pulling the plug: the driver's reads then return
+zero bytes (Linux) or EIO, which its transport turns into ``DeviceGone``. Plugging back in is a
+new pair whose slave is reached through the same symbolic link (as gpsfake's ``--link`` does),
+because the kernel hands out a new ``/dev/pts/N`` each time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import tty
+from pathlib import Path
+
+
+def open_pty_pair() -> tuple[int, str]:
+    """A new pty: (master fd in raw, non-blocking mode, slave device path).
+
+    The slave is set raw too (no echo, no CR/LF translation) and then closed here; bytes written
+    to the master before the driver opens the slave wait in the kernel buffer."""
+    master, slave = os.openpty()
+    try:
+        tty.setraw(master)
+        tty.setraw(slave)
+        path = os.ttyname(slave)
+    finally:
+        os.close(slave)
+    os.set_blocking(master, False)
+    return master, path
+
+
+def link_slave(path: str, link: str | Path) -> None:
+    """Point the symlink ``link`` at the slave ``path``, replacing an older link atomically."""
+    link = Path(link)
+    tmp = link.with_name(f".{link.name}.{os.getpid()}.tmp")
+    with contextlib.suppress(FileNotFoundError):
+        tmp.unlink()
+    os.symlink(path, tmp)
+    os.replace(tmp, link)
+
+
+class PtyDevice:
+    """The device end of a pty pair, for simulators: asyncio writes and reads on the master.
+
+    Writing while nobody holds the slave open is what a serial line does with nobody listening:
+    the kernel buffers up to its limit, after which :meth:`write` drops bytes (and counts them)
+    rather than stall the simulated device."""
+
+    def __init__(self, link: str | Path | None = None) -> None:
+        self.master, self.slave_path = open_pty_pair()
+        self.link = Path(link) if link is not None else None
+        if self.link is not None:
+            link_slave(self.slave_path, self.link)
+        self.dropped_bytes = 0
+
+    @property
+    def path(self) -> str:
+        """The path a driver should open: the link if there is one, else the slave itself."""
+        return str(self.link) if self.link is not None else self.slave_path
+
+    @property
+    def closed(self) -> bool:
+        return self.master < 0
+
+    def write_nowait(self, data: bytes) -> int:
+        """Write what the kernel accepts now; the rest is dropped and counted."""
+        if self.master < 0:
+            self.dropped_bytes += len(data)
+            return 0
+        try:
+            n = os.write(self.master, data)
+        except (BlockingIOError, OSError):
+            n = 0
+        self.dropped_bytes += len(data) - n
+        return n
+
+    async def write(self, data: bytes, timeout_s: float = 0.5) -> int:
+        """Write ``data``, waiting up to ``timeout_s`` for room; returns the bytes accepted."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        view = memoryview(data)
+        sent = 0
+        while view and self.master >= 0:
+            try:
+                n = os.write(self.master, view)
+            except BlockingIOError:
+                n = 0
+            except OSError:
+                break
+            sent += n
+            view = view[n:]
+            if view:
+                if loop.time() >= deadline:
+                    break
+                await asyncio.sleep(0.001)
+        self.dropped_bytes += len(view)
+        return sent
+
+    async def read(self, max_bytes: int = 4096, timeout_s: float = 1.0) -> bytes:
+        """Bytes the driver wrote, or b"" if none came within ``timeout_s`` (or nobody listens:
+        a master whose slave is closed reads EIO, which is silence from the device's side)."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while self.master >= 0:
+            try:
+                data = os.read(self.master, max_bytes)
+                if data:
+                    return data
+            except BlockingIOError:
+                pass
+            except OSError:
+                pass
+            if loop.time() >= deadline:
+                break
+            await asyncio.sleep(0.002)
+        return b""
+
+    def close(self) -> None:
+        """Pull the plug: the driver's end sees EOF. Idempotent. The link is left dangling,
+        as ``/dev/ttyUSB0`` disappears when the adapter is unplugged."""
+        fd, self.master = self.master, -1
+        if fd >= 0:
+            os.close(fd)

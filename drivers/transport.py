@@ -1,0 +1,292 @@
+"""Byte transports for device drivers: serial ports and TCP sockets behind one asyncio interface.
+
+A driver owns one :class:`Transport`, reads whatever bytes arrive and hands them to a pure
+decoder. Every way a device can vanish (EOF, a readable port that yields no bytes, EIO on an
+unplugged USB adapter or a closed pty, a reset socket) surfaces as :class:`DeviceGone`, so the
+driver has one thing to catch before it closes, waits a :class:`Backoff` delay and reopens.
+
+The serial transport puts the port's file descriptor in non-blocking mode and waits on it with
+``loop.add_reader``: no thread per port, and a dead port cannot become a busy loop because a
+readable-but-empty descriptor is declared gone after a few consecutive empty reads.
+"""
+
+from __future__ import annotations
+
+import abc
+import asyncio
+import contextlib
+import os
+from dataclasses import dataclass, field
+
+import serial
+
+from augv.config import spec
+from augv.log import get_logger
+
+log = get_logger(__name__)
+
+# A readable descriptor that yields no bytes this many times in a row is at EOF: the pty's
+# other end is closed or the USB adapter is unplugged. More than one tolerates a spurious wake-up.
+EMPTY_READS_GONE = 3
+
+
+class DeviceGone(Exception):
+    """The device vanished: EOF, zero-byte reads, I/O error or socket reset. Close and reopen."""
+
+
+class Transport(abc.ABC):
+    """One byte stream to one device. ``read`` returns at least one byte or raises."""
+
+    name: str
+
+    @abc.abstractmethod
+    async def open(self) -> None:
+        """Open the device; raises :class:`DeviceGone` when it cannot be opened."""
+
+    @abc.abstractmethod
+    async def read(self, max_bytes: int = 4096) -> bytes:
+        """Wait for and return 1..max_bytes bytes; raises :class:`DeviceGone`."""
+
+    @abc.abstractmethod
+    async def write(self, data: bytes) -> None:
+        """Write all of ``data``; raises :class:`DeviceGone`."""
+
+    @abc.abstractmethod
+    async def close(self) -> None:
+        """Release the device; safe to call more than once and on a transport never opened."""
+
+    @property
+    @abc.abstractmethod
+    def is_open(self) -> bool: ...
+
+
+class SerialTransport(Transport):
+    """A serial port (or pty slave) through pyserial for its settings, read on the event loop."""
+
+    def __init__(self, port: str, baudrate: int = 9600, name: str = "") -> None:
+        self.port = port
+        self.baudrate = baudrate
+        self.name = name or port
+        self._serial: serial.Serial | None = None
+        self._fd: int = -1
+
+    @property
+    def is_open(self) -> bool:
+        return self._serial is not None
+
+    async def open(self) -> None:
+        if self._serial is not None:
+            return
+        try:
+            # timeout=0: pyserial leaves the descriptor non-blocking; exclusive keeps a second
+            # process (a stray gpsd) from interleaving reads with ours.
+            ser = serial.Serial(
+                port=self.port, baudrate=self.baudrate, timeout=0, write_timeout=0, exclusive=True
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise DeviceGone(f"{self.name}: cannot open {self.port}: {exc}") from exc
+        self._serial = ser
+        self._fd = ser.fileno()
+        os.set_blocking(self._fd, False)
+
+    async def read(self, max_bytes: int = 4096) -> bytes:
+        if self._serial is None:
+            raise DeviceGone(f"{self.name}: not open")
+        fd = self._fd
+        empty = 0
+        while True:
+            try:
+                data = os.read(fd, max_bytes)
+            except BlockingIOError:
+                data = None
+            except OSError as exc:
+                raise DeviceGone(f"{self.name}: read failed: {exc}") from exc
+            if data:
+                return data
+            if data == b"":
+                empty += 1
+                if empty >= EMPTY_READS_GONE:
+                    raise DeviceGone(f"{self.name}: {empty} zero-byte reads (device unplugged?)")
+            await self._wait(fd, readable=True)
+
+    async def _wait(self, fd: int, *, readable: bool) -> None:
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[None] = loop.create_future()
+
+        def ready() -> None:
+            if not fut.done():
+                fut.set_result(None)
+
+        try:
+            if readable:
+                loop.add_reader(fd, ready)
+            else:
+                loop.add_writer(fd, ready)
+        except (OSError, ValueError) as exc:
+            raise DeviceGone(f"{self.name}: cannot wait on descriptor: {exc}") from exc
+        try:
+            await fut
+        finally:
+            if readable:
+                loop.remove_reader(fd)
+            else:
+                loop.remove_writer(fd)
+
+    async def write(self, data: bytes) -> None:
+        if self._serial is None:
+            raise DeviceGone(f"{self.name}: not open")
+        view = memoryview(data)
+        while view:
+            try:
+                n = os.write(self._fd, view)
+            except BlockingIOError:
+                n = 0
+            except OSError as exc:
+                raise DeviceGone(f"{self.name}: write failed: {exc}") from exc
+            view = view[n:]
+            if view:
+                await self._wait(self._fd, readable=False)
+
+    async def drain(self, timeout_s: float | None = None) -> None:
+        """Wait until the output queue is empty (the UART has sent it all)."""
+        if self._serial is None:
+            raise DeviceGone(f"{self.name}: not open")
+        if timeout_s is None:
+            # Time to send a full 4 KiB kernel buffer at 10 bits a byte, plus slack.
+            timeout_s = 1.0 + 4096 * 10 / max(self.baudrate, 1)
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while True:
+            try:
+                waiting = self._serial.out_waiting
+            except (serial.SerialException, OSError) as exc:
+                raise DeviceGone(f"{self.name}: cannot query output queue: {exc}") from exc
+            if waiting == 0 or loop.time() >= deadline:
+                return
+            await asyncio.sleep(0.002)
+
+    async def set_baudrate(self, baudrate: int) -> None:
+        """Change the line speed once everything already written has left the port."""
+        if self._serial is None:
+            self.baudrate = baudrate
+            return
+        await self.drain()
+        try:
+            self._serial.baudrate = baudrate
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise DeviceGone(f"{self.name}: cannot set {baudrate} baud: {exc}") from exc
+        self.baudrate = baudrate
+        log.info("serial_baudrate_set", device=self.name, baudrate=baudrate)
+
+    async def close(self) -> None:
+        ser, self._serial, self._fd = self._serial, None, -1
+        if ser is not None:
+            # Closing a port whose device vanished may fail; it is closed either way.
+            with contextlib.suppress(serial.SerialException, OSError):
+                ser.close()
+
+
+class TcpTransport(Transport):
+    """A TCP client connection through asyncio streams."""
+
+    def __init__(
+        self, host: str, port: int, name: str = "", connect_timeout_s: float = 5.0
+    ) -> None:
+        self.host = host
+        self.port = port
+        self.name = name or f"{host}:{port}"
+        self.connect_timeout_s = connect_timeout_s
+        self._reader: asyncio.StreamReader | None = None
+        self._writer: asyncio.StreamWriter | None = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._writer is not None
+
+    async def open(self) -> None:
+        if self._writer is not None:
+            return
+        try:
+            self._reader, self._writer = await asyncio.wait_for(
+                asyncio.open_connection(self.host, self.port), self.connect_timeout_s
+            )
+        except (TimeoutError, OSError) as exc:
+            raise DeviceGone(
+                f"{self.name}: cannot connect to {self.host}:{self.port}: {exc!r}"
+            ) from exc
+
+    async def read(self, max_bytes: int = 4096) -> bytes:
+        if self._reader is None:
+            raise DeviceGone(f"{self.name}: not open")
+        try:
+            data = await self._reader.read(max_bytes)
+        except OSError as exc:
+            raise DeviceGone(f"{self.name}: read failed: {exc!r}") from exc
+        if not data:
+            raise DeviceGone(f"{self.name}: connection closed by peer")
+        return data
+
+    async def write(self, data: bytes) -> None:
+        if self._writer is None:
+            raise DeviceGone(f"{self.name}: not open")
+        try:
+            self._writer.write(data)
+            await self._writer.drain()
+        except OSError as exc:
+            raise DeviceGone(f"{self.name}: write failed: {exc!r}") from exc
+
+    async def close(self) -> None:
+        writer, self._writer, self._reader = self._writer, None, None
+        if writer is not None:
+            writer.close()
+            # The peer may be gone; the socket is closed on our side regardless.
+            with contextlib.suppress(TimeoutError, OSError):
+                await asyncio.wait_for(writer.wait_closed(), 1.0)
+
+
+class Backoff:
+    """Capped exponential delays: initial, initial*factor, ... up to cap. Deterministic (no
+    jitter): one vehicle has one of each device, so there is no herd to spread out, and tests
+    can assert the sequence."""
+
+    def __init__(self, initial_s: float = 0.1, factor: float = 2.0, cap_s: float = 5.0) -> None:
+        if initial_s <= 0 or factor < 1 or cap_s < initial_s:
+            raise ValueError(f"bad backoff initial={initial_s} factor={factor} cap={cap_s}")
+        self.initial_s = initial_s
+        self.factor = factor
+        self.cap_s = cap_s
+        self._next = initial_s
+
+    def next_delay(self) -> float:
+        delay = self._next
+        self._next = min(self._next * self.factor, self.cap_s)
+        return delay
+
+    def reset(self) -> None:
+        self._next = self.initial_s
+
+
+@dataclass(frozen=True)
+class TransportConfig:
+    """Which byte stream a device is on. A TOML table such as
+    ``{kind = "serial", port = "/dev/ttyUSB0", baudrate = 9600}`` or
+    ``{kind = "tcp", host = "192.168.0.1", tcp_port = 2111}``."""
+
+    kind: str = field(default="serial", metadata=spec(choices=("serial", "tcp")))
+    port: str = field(default="/dev/ttyUSB0", metadata=spec(doc="serial device path"))
+    baudrate: int = field(default=9600, metadata=spec(min=50, max=4_000_000))
+    host: str = field(default="127.0.0.1", metadata=spec(doc="TCP host"))
+    tcp_port: int = field(default=2111, metadata=spec(min=1, max=65535))
+    name: str = field(default="", metadata=spec(doc="name in log events; default from the port"))
+    connect_timeout_s: float = field(default=5.0, metadata=spec(min=0.01, max=600.0))
+
+
+def open_transport(cfg: TransportConfig) -> Transport:
+    """The transport ``cfg`` describes, not yet opened (the driver opens and reopens it)."""
+    if cfg.kind == "serial":
+        return SerialTransport(cfg.port, cfg.baudrate, name=cfg.name)
+    if cfg.kind == "tcp":
+        return TcpTransport(
+            cfg.host, cfg.tcp_port, name=cfg.name, connect_timeout_s=cfg.connect_timeout_s
+        )
+    raise ValueError(f"unknown transport kind {cfg.kind!r}")

@@ -1,0 +1,198 @@
+"""Transports against real pseudo-terminals and real sockets on 127.0.0.1."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+from collections.abc import AsyncIterator, Iterator
+
+import pytest
+
+from augv.config import load_section
+from augv.errors import ConfigError
+from drivers.sim.pty import PtyDevice, open_pty_pair
+from drivers.transport import (
+    Backoff,
+    DeviceGone,
+    SerialTransport,
+    TcpTransport,
+    TransportConfig,
+    open_transport,
+)
+
+T = 5.0  # every await in these tests has a timeout
+
+
+def run(coro) -> object:
+    """pytest has no asyncio plugin here: each test runs its own loop, bounded in time."""
+    return asyncio.run(asyncio.wait_for(coro, 20.0))
+
+
+@pytest.fixture
+def pty_device(tmp_path) -> Iterator[PtyDevice]:
+    dev = PtyDevice(link=tmp_path / "ttyGPS")
+    yield dev
+    dev.close()
+
+
+def test_open_pty_pair_is_raw_and_nonblocking() -> None:
+    master, path = open_pty_pair()
+    try:
+        assert path.startswith("/dev/pts/")
+        assert not os.get_blocking(master)
+        fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
+        try:
+            os.write(master, b"a\r\nb\x03\x00")
+            # raw: no CR/LF translation, no ^C signal, NUL passes through
+            assert os.read(fd, 100) == b"a\r\nb\x03\x00"
+        finally:
+            os.close(fd)
+    finally:
+        os.close(master)
+
+
+def test_serial_reads_and_writes_through_pty(pty_device: PtyDevice) -> None:
+    async def body() -> None:
+        tr = SerialTransport(pty_device.path, 9600, name="gps")
+        await tr.open()
+        try:
+            assert tr.is_open
+            pty_device.write_nowait(b"$GPGGA,hello\r\n")
+            got = b""
+            while len(got) < 14:
+                got += await asyncio.wait_for(tr.read(), T)
+            assert got == b"$GPGGA,hello\r\n"
+            await asyncio.wait_for(tr.write(b"\x02\x00\x02\x00\x30\x01"), T)
+            assert await pty_device.read(timeout_s=T) == b"\x02\x00\x02\x00\x30\x01"
+            await asyncio.wait_for(tr.set_baudrate(38400), T)
+            assert tr.baudrate == 38400
+        finally:
+            await tr.close()
+            await tr.close()  # idempotent
+        assert not tr.is_open
+
+    run(body())
+
+
+def test_serial_pulled_plug_raises_device_gone_not_busy_loop(pty_device: PtyDevice) -> None:
+    async def body() -> None:
+        tr = SerialTransport(pty_device.path, 9600)
+        await tr.open()
+        try:
+            pty_device.close()
+            with pytest.raises(DeviceGone):
+                await asyncio.wait_for(tr.read(), T)
+        finally:
+            await tr.close()
+
+    run(body())
+
+
+def test_serial_read_waits_without_spinning(pty_device: PtyDevice) -> None:
+    """An idle but present device is not gone: read blocks until bytes arrive."""
+
+    async def body() -> None:
+        tr = SerialTransport(pty_device.path, 9600)
+        await tr.open()
+        try:
+            task = asyncio.ensure_future(tr.read())
+            await asyncio.sleep(0.1)
+            assert not task.done()
+            pty_device.write_nowait(b"x")
+            assert await asyncio.wait_for(task, T) == b"x"
+        finally:
+            await tr.close()
+
+    run(body())
+
+
+def test_serial_open_missing_device_raises_device_gone(tmp_path) -> None:
+    async def body() -> None:
+        tr = SerialTransport(str(tmp_path / "nothing"), 9600)
+        with pytest.raises(DeviceGone, match="cannot open"):
+            await tr.open()
+        assert not tr.is_open
+        with pytest.raises(DeviceGone):
+            await tr.read()
+        await tr.close()
+
+    run(body())
+
+
+@contextlib.asynccontextmanager
+async def echo_server() -> AsyncIterator[tuple[int, list[asyncio.StreamWriter]]]:
+    clients: list[asyncio.StreamWriter] = []
+
+    async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        clients.append(writer)
+        try:
+            while data := await reader.read(100):
+                writer.write(data.upper())
+                await writer.drain()
+        except ConnectionError:
+            pass
+        finally:
+            writer.close()
+
+    server = await asyncio.start_server(handle, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    yield port, clients
+    for w in clients:
+        w.close()
+    server.close()
+    await asyncio.wait_for(server.wait_closed(), T)
+
+
+def test_tcp_round_trip_and_peer_close() -> None:
+    async def body() -> None:
+        async with echo_server() as (port, clients):
+            tr = TcpTransport("127.0.0.1", port, name="laser")
+            await tr.open()
+            try:
+                await tr.write(b"snm")
+                assert await asyncio.wait_for(tr.read(), T) == b"SNM"
+                clients[0].close()
+                with pytest.raises(DeviceGone):
+                    await asyncio.wait_for(tr.read(), T)
+            finally:
+                await tr.close()
+                await tr.close()
+
+    run(body())
+
+
+def test_tcp_connection_refused_is_device_gone() -> None:
+    async def body() -> None:
+        server = await asyncio.start_server(lambda r, w: None, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        server.close()
+        await server.wait_closed()
+        tr = TcpTransport("127.0.0.1", port, connect_timeout_s=1.0)
+        with pytest.raises(DeviceGone, match="cannot connect"):
+            await tr.open()
+        await tr.close()
+
+    run(body())
+
+
+def test_backoff_doubles_to_cap_and_resets() -> None:
+    b = Backoff(initial_s=0.1, factor=2.0, cap_s=0.5)
+    assert [round(b.next_delay(), 6) for _ in range(5)] == [0.1, 0.2, 0.4, 0.5, 0.5]
+    b.reset()
+    assert b.next_delay() == 0.1
+    with pytest.raises(ValueError):
+        Backoff(initial_s=0)
+
+
+def test_open_transport_by_configuration() -> None:
+    s = open_transport(
+        load_section(TransportConfig, {"port": "/dev/ttyS3", "baudrate": 38400}, "t")
+    )
+    assert isinstance(s, SerialTransport) and (s.port, s.baudrate) == ("/dev/ttyS3", 38400)
+    t = open_transport(
+        load_section(TransportConfig, {"kind": "tcp", "host": "10.0.0.2", "tcp_port": 2112}, "t")
+    )
+    assert isinstance(t, TcpTransport) and (t.host, t.port) == ("10.0.0.2", 2112)
+    with pytest.raises(ConfigError, match="kind"):
+        load_section(TransportConfig, {"kind": "usb"}, "t")
