@@ -1,0 +1,219 @@
+"""CoLa A/B framers and the LMDscandata decoder against the real TiM55x / LMS111 bytes."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from drivers import cola as C
+
+DATA = Path(__file__).parent / "data" / "sick"
+TIM_SRA = "colaa_tim55x_sRA_271pts_dist_rssi.raw"
+TIM_SSN = "colaa_tim55x_sSN_271pts_dist_rssi.raw"
+LMS_B = "colab_lms111_lmdscandata_single.bin"
+SESSION = "colab_lms111_session_first120frames.bin"
+
+
+def read(name: str) -> bytes:
+    return (DATA / name).read_bytes()
+
+
+def scandata_a(raw: bytes) -> C.ScanData:
+    (payload,) = C.FramerA().feed(raw)
+    tg = C.parse_a(payload)
+    assert isinstance(tg, C.Telegram) and C.is_scandata(tg)
+    return C.decode_telegram(tg)
+
+
+def scandata_b(raw: bytes) -> C.ScanData:
+    (payload,) = C.FramerB().feed(raw)
+    tg = C.parse_b(payload)
+    assert isinstance(tg, C.Telegram) and C.is_scandata(tg)
+    return C.decode_telegram(tg)
+
+
+@pytest.mark.parametrize("name", [TIM_SRA, TIM_SSN])
+def test_tim_cola_a_worked_by_hand(name: str) -> None:
+    sd = scandata_a(read(name))
+    # tokens after the name: "1 1 107375C 0 0 <tcount> <scount> ... 5DC 36 0 1 DIST1 3F800000
+    # 00000000 FFF92230 2710 10F ..." -> version 1, device 1, serial 0x107375C, 15.00 Hz,
+    # no encoder, one 16-bit channel: scale 1.0, offset 0, start -450000/10000 = -45 deg,
+    # step 0x2710 = 10000 -> 1 deg, 0x10F = 271 values; then one 8-bit channel RSSI1 alike.
+    assert (sd.version, sd.device_number, sd.serial) == (1, 1, 0x107375C)
+    assert sd.scan_frequency == 0x5DC and sd.measurement_frequency == 0x36
+    (dist,) = sd.channels16
+    (rssi,) = sd.channels8
+    assert dist.name == "DIST1" and rssi.name == "RSSI1"
+    assert (dist.scale, dist.offset, dist.start_angle, dist.step) == (1.0, 0.0, -450000, 10000)
+    assert dist.values.shape == (271,) and rssi.values.shape == (271,)
+    # the name block is "1 B not defined": 0xB = 11 characters, containing a space
+    assert sd.name == "not defined" and sd.comment is None and sd.time is None
+    scan = sd.to_scan(3.0)
+    assert scan is not None and scan.n_beams == 271
+    # SICK -45 deg .. 225 deg with 90 deg forward -> -135 deg .. +135 deg in the scanner frame
+    assert math.degrees(scan.angles[0]) == pytest.approx(-135.0)
+    assert math.degrees(scan.angles[-1]) == pytest.approx(135.0)
+    assert math.degrees(scan.angles[135]) == pytest.approx(0.0)
+    assert scan.intensities is not None and scan.intensities.shape == (271,)
+    # zeros in DIST1 are "no return", NaN not 0 m
+    zeros = dist.values == 0
+    assert zeros.sum() > 0
+    assert np.isnan(scan.ranges[zeros]).all() and (scan.reasons[zeros] == 1).all()
+    assert np.nanmax(scan.ranges) < 20.0
+
+
+def test_tim_sra_first_values_by_hand() -> None:
+    sd = scandata_a(read(TIM_SRA))
+    # "2AD8 2ADD" telegram/scan counters; first DIST1 values "116 120 123" mm; first RSSI "9A"
+    assert (sd.telegram_counter, sd.scan_counter) == (0x2AD8, 0x2ADD)
+    assert (sd.time_since_startup_us, sd.time_of_transmission_us) == (0x7907F6FD, 0x79080660)
+    assert sd.channels16[0].values[:3].tolist() == [0x116, 0x120, 0x123]
+    assert sd.channels8[0].values[0] == 0x9A
+    scan = sd.to_scan(0.0)
+    assert scan is not None and scan.ranges[0] == pytest.approx(0.278)
+
+
+def test_lms111_cola_b_worked_by_hand() -> None:
+    raw = read(LMS_B)
+    # 02020202, length 0x0000049e = 1182, payload, XOR byte: 8 + 1182 + 1 = 1191 bytes
+    assert len(raw) == 1191
+    sd = scandata_b(raw)
+    # bytes 0x16.. "0001 0001 0114097a 0100 f768 0004": version 1, device 1, serial 0x0114097a,
+    # status (1, 0), telegram counter 0xf768, scan counter 4
+    assert (sd.version, sd.device_number, sd.serial) == (1, 1, 0x0114097A)
+    assert sd.status == (1, 0)
+    assert (sd.telegram_counter, sd.scan_counter) == (0xF768, 4)
+    assert (sd.time_since_startup_us, sd.time_of_transmission_us) == (0x74287D59, 0x74288993)
+    # "00001388 00000168": 50.00 Hz, 36 kHz; "0000" no encoder; "0001" one 16-bit channel
+    assert sd.scan_frequency == 5000 and sd.measurement_frequency == 0x168
+    (dist,) = sd.channels16
+    assert sd.channels8 == ()
+    # "DIST1 3f800000 00000000 fff92230 1388 021d": scale 1, offset 0, -45 deg, 0.5 deg, 541
+    assert (dist.scale, dist.offset, dist.start_angle, dist.step) == (1.0, 0.0, -450000, 5000)
+    assert dist.values.shape == (541,)
+    # first values "005d 0050" = 93, 80 mm; last "004d" = 77 mm
+    assert dist.values[:2].tolist() == [0x5D, 0x50] and dist.values[-1] == 0x4D
+    # time block "07b2 01 01 02 37 22 000d90a8": 1970-01-01 02:55:34.889000 (clock never set)
+    assert sd.time is not None and sd.time.clock_unset
+    t = sd.time
+    assert (t.year, t.month, t.day, t.hour, t.minute, t.second) == (1970, 1, 1, 2, 55, 34)
+    assert t.microsecond == 0x000D90A8
+    scan = sd.to_scan(0.0)
+    assert scan is not None and scan.n_beams == 541
+    assert math.degrees(scan.angles[0]) == pytest.approx(-135.0)
+    assert math.degrees(scan.angles[-1]) == pytest.approx(135.0)
+    assert scan.ranges[0] == pytest.approx(0.093)
+    assert scan.scan_frequency_hz == 50.0
+
+
+def test_session_capture_of_both_directions() -> None:
+    records, rejects = C.decode_stream_b(read(SESSION))
+    scans = [r for r in records if r["type"] == "scan"]
+    tels = [r for r in records if r["type"] == "telegram"]
+    # 120 frames: 102 dialogue telegrams, 18 scans of which one is a TCP duplicate
+    assert len(records) + rejects.get("duplicate", 0) == 120
+    assert len(scans) == 17 and rejects == {"duplicate": 1}
+    assert (tels[0]["kind"], tels[0]["name"]) == ("sMN", "SetAccessMode")
+    assert tels[0]["args"] == "03f4724744"  # level 3, the documented client password
+    assert ("sEN", "LMDscandata") in {(t["kind"], t["name"]) for t in tels}
+    counters = [s["telegram_counter"] for s in scans]
+    assert counters == sorted(counters) and len(set(counters)) == 17
+    assert all(s["n_beams"] == 541 for s in scans)
+
+
+def test_stream_decoders_on_the_real_files() -> None:
+    for name in (TIM_SRA, TIM_SSN):
+        records, rejects = C.decode_stream_a(read(name))
+        assert [r["type"] for r in records] == ["scan"] and rejects == {}
+        assert records[0]["n_beams"] == 271 and records[0]["name"] == "not defined"
+    records, rejects = C.decode_stream_b(read(LMS_B))
+    assert [r["type"] for r in records] == ["scan"] and rejects == {}
+
+
+def test_sfa_errors_are_surfaced_by_code() -> None:
+    (p,) = C.FramerA().feed(b"\x02sFA 5\x03")
+    err = C.parse_a(p)
+    assert isinstance(err, C.ColaError) and err.code == 5 and err.meaning == "invalid data"
+    (p,) = C.FramerB().feed(
+        C.B_MAGIC + b"\x00\x00\x00\x06sFA \x00\x01" + bytes([C.xor(b"sFA \x00\x01")])
+    )
+    err = C.parse_b(p)
+    assert isinstance(err, C.ColaError) and err.code == 1
+    records, _ = C.decode_stream_a(b"\x02sFA 1\x03")
+    assert records == [{"type": "error", "code": 1, "meaning": C.SOPAS_ERRORS[1]}]
+
+
+def test_framer_b_takes_frames_by_length_not_by_magic() -> None:
+    # the real sRA LIDinputstate reply carries 02020202 inside its payload
+    records, rejects = C.decode_stream_b(read(SESSION)[2574 : 2574 + 39])
+    assert rejects == {} and records[0]["name"] == "LIDinputstate"
+
+
+def test_framer_a_resyncs_on_a_cut_frame() -> None:
+    raw = read(TIM_SSN)
+    data = b"junk" + raw[:500] + raw + b"\x02sAN Run 1"
+    records, rejects = C.decode_stream_a(data)
+    assert [r["type"] for r in records] == ["scan"]
+    assert rejects["truncated"] == 2 and rejects["garbage"] == 4
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=3000))
+def test_random_bytes_never_raise(data: bytes) -> None:
+    C.decode_stream_a(data)
+    C.decode_stream_b(data)
+    C.decode_stream_b(C.B_MAGIC + data)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.sampled_from([b"0", b"1", b"FF", b"DIST1", b"3F800000", b"-1", b"+2", b"Z"]), max_size=80
+    )
+)
+def test_random_token_telegrams_never_raise(toks: list[bytes]) -> None:
+    C.decode_stream_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.sampled_from([LMS_B, SESSION]), st.data())
+def test_mutated_cola_b_frames_give_no_scan_from_the_bad_frame(name: str, data) -> None:
+    raw = bytearray(read(name))
+    first = 0 if name == LMS_B else 3111  # the first scan of the session
+    pos = data.draw(st.integers(first, first + 1190))
+    raw[pos] ^= data.draw(st.integers(1, 255))
+    records, rejects = C.decode_stream_b(bytes(raw))
+    counters = [r["telegram_counter"] for r in records if r["type"] == "scan"]
+    assert 0xF768 not in counters  # the mutated scan never comes out
+    assert sum(rejects.values()) >= 1
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.sampled_from([TIM_SRA, TIM_SSN]), st.data())
+def test_cola_a_with_a_token_lost_or_split_gives_no_scan(name: str, data) -> None:
+    raw = read(name)
+    toks = raw[1:-1].split(b" ")
+    i = data.draw(st.integers(2, len(toks) - 1))
+    if data.draw(st.booleans()):
+        del toks[i]  # a field lost
+    else:
+        toks.insert(i, b"0")  # a field too many
+    records, rejects = C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+    assert records == [] and sum(rejects.values()) == 1
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.sampled_from([TIM_SRA, TIM_SSN]), st.data())
+def test_cola_a_random_byte_mutation_never_raises(name: str, data) -> None:
+    raw = bytearray(read(name))
+    pos = data.draw(st.integers(0, len(raw) - 1))
+    raw[pos] = data.draw(st.integers(0, 255))
+    records, _ = C.decode_stream_a(bytes(raw))
+    for r in records:
+        if r["type"] == "scan":
+            assert r["n_beams"] == 271
