@@ -1,0 +1,147 @@
+"""The GPS driver task: a transport in, the newest fix (with its host receive time) out.
+
+One asyncio task owns the transport. It opens it, feeds every byte to the pure
+:class:`~drivers.nmea.NmeaDecoder` with the host's monotonic time of arrival, and publishes each
+fix. When the device goes away (EOF, EIO, reset; see :mod:`drivers.transport`) it closes,
+discards the partial line and reopens after a capped exponential :class:`Backoff`; the delay
+resets once bytes flow again, not merely when the port opens, because a re-enumerating USB
+adapter can open and then die. The driver does not judge staleness: the supervisor compares
+``latest.host_time`` with its own clock and stops the vehicle on a stale input.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from augv.config import spec
+from augv.errors import ConfigError
+from augv.log import get_logger
+from drivers.nmea import MAX_SENTENCE, GpsFix, NmeaDecoder
+from drivers.transport import Backoff, DeviceGone, Transport, TransportConfig, open_transport
+
+log = get_logger(__name__)
+
+
+@dataclass(frozen=True)
+class GpsConfig:
+    """``[gps]`` of the main configuration; see docs/gps.md for an example."""
+
+    transport: TransportConfig = field(
+        default_factory=lambda: TransportConfig(kind="serial", port="/dev/ttyUSB0", baudrate=9600)
+    )
+    backoff_initial_s: float = field(default=0.1, metadata=spec(min=0.001, max=60.0))
+    backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=600.0))
+    silence_s: float = field(
+        default=2.0, metadata=spec(min=0.1, max=600.0, doc="log gps_silent after this long")
+    )
+    max_sentence: int = field(default=MAX_SENTENCE, metadata=spec(min=82, max=4096))
+
+    def check(self, where: str) -> None:
+        if self.backoff_cap_s < self.backoff_initial_s:
+            raise ConfigError(
+                f"{where}: key 'backoff_cap_s' = {self.backoff_cap_s!r} is invalid: allowed is "
+                f"a number >= backoff_initial_s ({self.backoff_initial_s})"
+            )
+
+
+class GpsDriver:
+    """Run with ``await driver.run()`` (cancel to stop); read ``latest`` / ``latest_valid``."""
+
+    def __init__(
+        self,
+        transport: Transport,
+        cfg: GpsConfig | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        on_fix: Callable[[GpsFix], None] | None = None,
+    ) -> None:
+        self.cfg = cfg or GpsConfig()
+        self.transport = transport
+        self.clock = clock
+        self.on_fix = on_fix
+        self.decoder = NmeaDecoder(self.cfg.max_sentence)
+        self.backoff = Backoff(self.cfg.backoff_initial_s, 2.0, self.cfg.backoff_cap_s)
+        self.latest: GpsFix | None = None
+        self.latest_valid: GpsFix | None = None
+        self.connects = 0
+        self.disconnects = 0
+        self.bytes_in = 0
+        self._updated = asyncio.Event()
+
+    @classmethod
+    def from_config(cls, cfg: GpsConfig, **kwargs: object) -> GpsDriver:
+        return cls(open_transport(cfg.transport), cfg, **kwargs)  # type: ignore[arg-type]
+
+    @property
+    def rejects(self) -> dict[str, int]:
+        return dict(self.decoder.rejects)
+
+    async def wait_fix(self, timeout_s: float) -> GpsFix:
+        """The next fix published (raises TimeoutError)."""
+        self._updated.clear()
+        await asyncio.wait_for(self._updated.wait(), timeout_s)
+        assert self.latest is not None
+        return self.latest
+
+    def _publish(self, fix: GpsFix) -> None:
+        self.latest = fix
+        if fix.valid:
+            self.latest_valid = fix
+        self._updated.set()
+        if self.on_fix is not None:
+            self.on_fix(fix)
+
+    async def run(self) -> None:
+        name = self.transport.name
+        try:
+            while True:
+                try:
+                    await self.transport.open()
+                except DeviceGone as exc:
+                    delay = self.backoff.next_delay()
+                    log.warning("gps_open_failed", device=name, error=str(exc), retry_s=delay)
+                    await asyncio.sleep(delay)
+                    continue
+                self.connects += 1
+                log.info("gps_connected", device=name, connects=self.connects)
+                try:
+                    await self._read_until_gone()
+                except DeviceGone as exc:
+                    self.disconnects += 1
+                    log.warning("gps_device_gone", device=name, error=str(exc))
+                await self.transport.close()
+                for fix in self.decoder.flush():
+                    self._publish(fix)
+                self.decoder.reset()
+                delay = self.backoff.next_delay()
+                log.info("gps_reconnecting", device=name, after_s=delay)
+                await asyncio.sleep(delay)
+        finally:
+            await self.transport.close()
+
+    async def _read_until_gone(self) -> None:
+        name = self.transport.name
+        flowing = False
+        silent = False
+        while True:
+            try:
+                data = await asyncio.wait_for(self.transport.read(), self.cfg.silence_s)
+            except TimeoutError:
+                if not silent:
+                    # Present but mute: a receiver powered down behind its USB adapter. Keep
+                    # waiting; the supervisor sees the fix age grow and acts on it.
+                    log.warning("gps_silent", device=name, for_s=self.cfg.silence_s)
+                    silent = True
+                continue
+            now = self.clock()
+            if silent:
+                log.info("gps_talking_again", device=name)
+                silent = False
+            if not flowing:
+                flowing = True
+                self.backoff.reset()
+            self.bytes_in += len(data)
+            for fix in self.decoder.feed(data, now):
+                self._publish(fix)

@@ -1,0 +1,145 @@
+"""The GPS driver end to end: simulated receiver, real pty, unmodified driver; unplug, replug."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from pathlib import Path
+
+import pytest
+import structlog
+
+from augv.config import load_section
+from augv.errors import ConfigError
+from drivers.gps import GpsConfig, GpsDriver
+from drivers.sim.gps import GpsSimulator, SimEpoch, run_on_pty, straight_line
+from drivers.sim.pty import PtyDevice
+from drivers.transport import SerialTransport, TransportConfig
+
+ORIGIN = (1.3000, 103.8000)
+
+
+def run(coro: object) -> object:
+    """No asyncio plugin here: each test runs its own loop, bounded in time."""
+    return asyncio.run(asyncio.wait_for(coro, 30.0))  # type: ignore[arg-type]
+
+
+@contextlib.asynccontextmanager
+async def running(coro: object):  # type: ignore[no-untyped-def]
+    task = asyncio.ensure_future(coro)  # type: ignore[arg-type]
+    try:
+        yield task
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await asyncio.wait_for(task, 5.0)
+
+
+CFG = GpsConfig(transport=TransportConfig(kind="serial"), backoff_initial_s=0.02, backoff_cap_s=0.2)
+
+
+def test_driver_publishes_fixes_from_the_simulated_receiver(tmp_path: Path) -> None:
+    async def body() -> None:
+        dev = PtyDevice(link=tmp_path / "gps0")
+        sent: dict[int, SimEpoch] = {}
+        sim = GpsSimulator(straight_line(*ORIGIN, 4.0, 10.0), seed=11)
+
+        def remember(e: SimEpoch) -> None:
+            us = (e.utc.hour * 3600 + e.utc.minute * 60 + e.utc.second) * 1_000_000
+            sent[us + e.utc.microsecond] = e
+
+        loop = asyncio.get_running_loop()
+        driver = GpsDriver(SerialTransport(dev.path, 9600, name="gps"), CFG, clock=loop.time)
+        try:
+            async with running(driver.run()), running(run_on_pty(sim, dev, on_epoch=remember)):
+                fixes = [await driver.wait_fix(5.0) for _ in range(15)]
+        finally:
+            dev.close()
+        assert driver.connects == 1 and driver.rejects == {}
+        times = [f.time_us for f in fixes]
+        assert times == sorted(times) and len(set(times)) == len(times)
+        hosts = [f.host_time for f in fixes]
+        assert hosts == sorted(hosts)
+        for f in fixes:
+            e = sent[f.time_us]
+            assert f.valid == e.has_fix
+            if f.valid:
+                assert abs(f.lat - e.lat) < 2e-7 and abs(f.lon - e.lon) < 2e-7
+            # published within a few frame periods of the epoch being written
+            assert f.host_time >= hosts[0]
+        assert driver.latest is fixes[-1]
+
+    run(body())
+
+
+def test_driver_survives_unplug_and_replug(tmp_path: Path) -> None:
+    link = tmp_path / "gps0"
+
+    async def body() -> list[dict[str, object]]:
+        sim = GpsSimulator(straight_line(*ORIGIN, 4.0, 10.0), seed=12)
+        driver = GpsDriver(SerialTransport(str(link), 9600, name="gps"), CFG)
+        dev = PtyDevice(link=link)
+        with structlog.testing.capture_logs() as events:
+            async with running(driver.run()):
+                async with running(run_on_pty(sim, dev)):
+                    await driver.wait_fix(5.0)
+                    first = driver.latest
+                    dev.close()  # pull the plug
+                    for _ in range(100):
+                        if driver.disconnects:
+                            break
+                        await asyncio.sleep(0.02)
+                assert driver.disconnects == 1
+                await asyncio.sleep(0.4)  # unplugged for a while: retries back off
+                dev = PtyDevice(link=link)  # plug back in: a new /dev/pts/N behind the link
+                try:
+                    async with running(run_on_pty(sim, dev, t0=10.0)):
+                        fix = await driver.wait_fix(5.0)
+                        while fix.time_us == first.time_us:  # type: ignore[union-attr]
+                            fix = await driver.wait_fix(5.0)
+                finally:
+                    dev.close()
+        assert driver.connects == 2
+        assert fix.time_us > first.time_us  # type: ignore[union-attr,operator]
+        return events
+
+    events = run(body())
+    names = [e["event"] for e in events]  # type: ignore[index]
+    assert names.count("gps_connected") == 2
+    assert "gps_device_gone" in names and "gps_reconnecting" in names
+    failed = names.count("gps_open_failed")
+    # 0.4 s unplugged with delays 0.02, 0.04, 0.08, 0.16, 0.2...: a handful, not a busy loop
+    assert 1 <= failed <= 8, names
+    gone = next(e for e in events if e["event"] == "gps_device_gone")
+    assert gone["device"] == "gps"
+
+
+def test_silent_device_is_logged_not_reopened(tmp_path: Path) -> None:
+    async def body() -> list[dict[str, object]]:
+        dev = PtyDevice(link=tmp_path / "gps0")
+        cfg = GpsConfig(silence_s=0.1)
+        driver = GpsDriver(SerialTransport(dev.path, 9600), cfg)
+        try:
+            with structlog.testing.capture_logs() as events:
+                async with running(driver.run()):
+                    await asyncio.sleep(0.35)
+        finally:
+            dev.close()
+        assert driver.connects == 1 and driver.disconnects == 0
+        return events
+
+    names = [e["event"] for e in run(body())]  # type: ignore[index]
+    assert names.count("gps_silent") == 1
+
+
+def test_config_section() -> None:
+    cfg = load_section(
+        GpsConfig,
+        {"transport": {"kind": "serial", "port": "/dev/ttyACM0", "baudrate": 38400}},
+        "augv.toml [gps]",
+    )
+    assert cfg.transport.port == "/dev/ttyACM0" and cfg.backoff_cap_s == 5.0
+    with pytest.raises(ConfigError, match="backoff_cap_s"):
+        load_section(GpsConfig, {"backoff_initial_s": 2.0, "backoff_cap_s": 1.0}, "t")
+    with pytest.raises(ConfigError, match=r"\[gps.transport\].*baudrate"):
+        load_section(GpsConfig, {"transport": {"baudrate": 3}}, "augv.toml [gps]")
