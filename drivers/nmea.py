@@ -442,6 +442,7 @@ class GpsFix:
     invalid_reason: str | None = None
     talker: str = ""
     sentences: tuple[str, ...] = ()
+    revision: int = 0  # > 0: a refinement of an epoch already emitted, superseding it
 
     @property
     def utc(self) -> dt.datetime | None:
@@ -469,6 +470,7 @@ class _Epoch:
     kinds: set[str] = field(default_factory=set)
     last_kind: str = ""
     emitted: bool = False
+    emissions: int = 0
     host_time: float = 0.0
 
     def add(self, s: Sentence, host_time: float) -> None:
@@ -487,7 +489,8 @@ class EpochAssembler:
 
     A cycle is the run of sentences with the same UTC time (GSA and VTG carry none and join the
     cycle they arrive in). The fix is emitted as soon as the cycle's last sentence arrives, that
-    kind being learnt from the previous cycle, as gpsd does; otherwise when the time changes. A
+    kind being learnt from the cycles before (gpsd does the same); otherwise when the time
+    changes. A
     sentence of an already emitted cycle reopens it, and the refined fix is emitted again with
     the same time. A time that goes backwards starts a new cycle like any other and is counted."""
 
@@ -496,6 +499,7 @@ class EpochAssembler:
         self._cur: _Epoch | None = None
         self._pending: list[tuple[Sentence, float]] = []
         self._ender = ""
+        self._candidate = ""
         self._date: dt.date | None = None
         self._last_time: int | None = None
 
@@ -524,7 +528,7 @@ class EpochAssembler:
             if cur is not None:
                 if not cur.emitted:
                     out.append(self._emit(cur))
-                self._ender = cur.last_kind
+                self._learn_ender(cur.last_kind)
             cur = self._cur = _Epoch(s.time_us)
             for p, t in self._pending:
                 cur.add(p, t)
@@ -533,6 +537,13 @@ class EpochAssembler:
         if s.kind == self._ender:
             out.append(self._emit(cur))
         return out
+
+    def _learn_ender(self, kind: str) -> None:
+        # Adopted only when two cycles in a row end with it: one cycle whose tail was lost to a
+        # truncated sentence must not make every later fix leave before its RMC.
+        if kind == self._candidate:
+            self._ender = kind
+        self._candidate = kind
 
     def flush(self) -> list[GpsFix]:
         """Emit the open cycle (end of a recording, or a device that went away)."""
@@ -551,6 +562,7 @@ class EpochAssembler:
     def _emit(self, e: _Epoch) -> GpsFix:
         e.emitted = True
         fix = self._merge(e)
+        e.emissions += 1
         self.stats["fixes"] += 1
         if fix.valid:
             self.stats["valid_fixes"] += 1
@@ -624,6 +636,7 @@ class EpochAssembler:
             invalid_reason=reason,
             talker=talker,
             sentences=tuple(p.kind for p in e.parts),
+            revision=e.emissions,
         )
 
 
@@ -714,6 +727,8 @@ def fix_to_record(fix: GpsFix, with_host_time: bool = False) -> dict[str, object
     rec.update((k, v) for k, v in extra.items() if v is not None)
     rec["talker"] = fix.talker
     rec["sentences"] = list(fix.sentences)
+    if fix.revision:
+        rec["revision"] = fix.revision
     if with_host_time:
         rec["host_time"] = fix.host_time
     return rec

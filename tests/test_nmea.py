@@ -183,7 +183,7 @@ def test_epoch_emitted_at_its_last_sentence_once_learnt() -> None:
     asm = EpochAssembler()
     sentences = [
         parse_sentence(nmea(b.replace("123519", t)))
-        for t in ("123519", "123520", "123521")
+        for t in ("123519", "123520", "123521", "123522")
         for b in (GGA, RMC)
     ]
     emitted_after = []
@@ -191,8 +191,25 @@ def test_epoch_emitted_at_its_last_sentence_once_learnt() -> None:
         assert s is not None
         if asm.push(s, float(i)):
             emitted_after.append(i)
-    # first cycle: only when the time changes; then at its RMC, without waiting a cycle
-    assert emitted_after == [2, 3, 5]
+    # until two cycles have ended with RMC: when the time changes; then at the RMC itself,
+    # without waiting for the next cycle
+    assert emitted_after == [2, 4, 5, 7]
+
+
+def test_one_cycle_cut_short_does_not_teach_a_wrong_end() -> None:
+    """triton400: a truncated GGA leaves a cycle ending in GLL; RMC still ends the later ones."""
+    cycles = [[GGA, RMC]] * 3 + [["GPGLL,4807.038,N,01131.000,E,123522.00,A,A"]] + [[GGA, RMC]] * 2
+    asm = EpochAssembler()
+    n_at_rmc = 0
+    for i, cycle in enumerate(cycles):
+        for b in cycle:
+            s = parse_sentence(nmea(b.replace("123519", f"1235{19 + i}")))
+            assert s is not None
+            out = asm.push(s, 0.0)
+            if out and s.kind == "RMC":
+                n_at_rmc += 1
+            assert all(f.revision == 0 for f in out)
+    assert n_at_rmc == 3  # cycles 2, 4 and 5 (0-based) left at their RMC
 
 
 def test_quality_6_is_not_a_fix() -> None:
@@ -245,8 +262,10 @@ def test_week_rollover_dates_are_reported_as_sent() -> None:
 def test_host_time_is_the_arrival_of_the_completing_bytes() -> None:
     dec = NmeaDecoder()
     assert dec.feed(line(GGA) + line(RMC), 10.0) == []
-    dec.feed(line(GGA.replace("123519", "123520")), 11.0)  # learns RMC ends a cycle
-    (fix,) = dec.feed(line(RMC.replace("123519", "123520")), 12.5)
+    (first,) = dec.feed(line(GGA.replace("123519", "123520")), 11.0)
+    assert first.host_time == 10.0  # the epoch's own last byte, not the one that closed it
+    dec.feed(line(RMC.replace("123519", "123520")) + line(GGA.replace("123519", "123521")), 12.0)
+    (fix,) = dec.feed(line(RMC.replace("123519", "123521")), 12.5)  # RMC now known to end it
     assert fix.host_time == 12.5 and fix.valid
 
 

@@ -1,0 +1,84 @@
+"""``augv decode``: JSON lines on real recordings, a summary line, clear errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import structlog
+
+from augv.cli import main
+from drivers import families
+
+ROOT = Path(__file__).resolve().parent.parent
+GPS = ROOT / "tests" / "data" / "gps"
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    """augv.cli.main points structlog at the sys.stderr of the moment, which pytest's capture
+    closes after the test; later tests must not log into it."""
+    yield
+    structlog.reset_defaults()
+
+
+def augv(*args: str, stdin: bytes | None = None) -> subprocess.CompletedProcess[bytes]:
+    return subprocess.run(
+        [sys.executable, "-m", "augv", *args],
+        cwd=ROOT,
+        input=stdin,
+        capture_output=True,
+        timeout=60,
+        check=False,
+    )
+
+
+def test_decode_nmea_prints_fixes_and_a_summary() -> None:
+    p = augv("decode", "nmea", str(GPS / "gp-320fw-2019-04-07-coldboot.log"))
+    assert p.returncode == 0, p.stderr
+    lines = [json.loads(s) for s in p.stdout.decode().splitlines()]
+    *fixes, summary = lines
+    assert summary["type"] == "summary" and summary["family"] == "nmea"
+    assert summary["messages"] == len(fixes) > 0
+    assert summary["rejects"]["bad_checksum"] > 0 and summary["rejects"]["nul_byte"] == 12
+    assert all(f["type"] == "fix" for f in fixes)
+    valid = [f for f in fixes if f["valid"]]
+    assert valid and all(isinstance(f["lat"], float) and isinstance(f["lon"], float) for f in valid)
+    assert all("lat" not in f and "lon" not in f for f in fixes if not f["valid"])
+
+
+def test_decode_from_stdin() -> None:
+    data = (GPS / "ublox-lea-4h.log").read_bytes()
+    p = augv("decode", "nmea", "-", stdin=data)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout.decode().splitlines()[-1])["bytes"] == len(data)
+
+
+def test_decode_missing_file_is_an_input_error(tmp_path: Path) -> None:
+    p = augv("decode", "nmea", str(tmp_path / "nope.log"))
+    assert p.returncode == 2
+    assert b"no such file" in p.stderr and b"Traceback" not in p.stderr
+
+
+def test_decode_unavailable_family_says_so(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(families.FAMILIES, "lms2xx", "drivers.no_such_module:decode_stream")
+    rc = main(["decode", "lms2xx", str(GPS / "ublox-lea-4h.log")])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "lms2xx decoder is not available" in err and "drivers.no_such_module" in err
+    monkeypatch.setitem(families.FAMILIES, "lms2xx", "drivers.nmea:no_such_function")
+    assert main(["decode", "lms2xx", str(GPS / "ublox-lea-4h.log")]) == 1
+    assert "not defined" in capsys.readouterr().err
+
+
+def test_decode_every_gps_recording(capsys: pytest.CaptureFixture[str]) -> None:
+    for log in sorted(GPS.glob("*.log")):
+        assert main(["decode", "nmea", str(log)]) == 0, log
+        summary = json.loads(capsys.readouterr().out.splitlines()[-1])
+        assert summary["messages"] > 0, log
