@@ -1,6 +1,7 @@
 """``augv decode FAMILY FILE``: decode a recorded device byte stream into JSON lines.
 
 One line per decoded message, then one summary line with the reject counts by reason. The
+file is raw device bytes, or an ``augv record`` recording (its device bytes are decoded). The
 schema of every family is in docs/decoding.md.
 """
 
@@ -12,7 +13,7 @@ import sys
 from pathlib import Path
 
 from augv.errors import AugvError, InputError
-from drivers import families
+from drivers import families, recording
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__.splitlines()[0],
     )
     p.add_argument("family", choices=sorted(families.FAMILIES), help="protocol family")
-    p.add_argument("file", help="recorded raw bytes ('-' for standard input)")
+    p.add_argument("file", help="raw bytes or an augv-raw recording ('-' for standard input)")
     p.set_defaults(func=run)
 
 
@@ -56,7 +57,7 @@ def load_decoder(family: str) -> families.DecodeStream:
 
 def run(args: argparse.Namespace) -> int:
     decode_stream = load_decoder(args.family)
-    data = _read(args.file)
+    data = recording.payload(_read(args.file))
     records, rejects = decode_stream(data)
     out = sys.stdout
     for rec in records:

@@ -1,0 +1,286 @@
+"""Recordings of raw device bytes with their arrival times, and replaying them into a pty.
+
+Format (``augv-raw v1``, docs/drivers.md):
+
+- one ASCII header line: ``#augv-raw v1`` then space-separated ``key=value`` pairs (values
+  percent-encoded: ``device``, ``source``, ``start_utc``), ending in ``\\n``;
+- then records, each ``<d B I`` little-endian: f64 seconds since the recording started (host
+  monotonic clock), u8 type (0 bytes received, 1 a note in UTF-8 such as ``gone: ...``), u32
+  length, and that many bytes.
+
+A file without the header is a plain log (gpsd's test logs, or ``cat /dev/ttyUSB0 > file``). It is
+replayed the way gpsfake does: NMEA is cut into receiver cycles (the run of lines with one UTC time)
+and a cycle is sent every 1/epoch_hz seconds, epoch_hz being inferred from the time fields (or
+given). ``#`` comment lines are not sent: a receiver never sends them. Other bytes, garbage
+included, go out as they are.
+
+The planning functions are pure; :func:`replay` and :func:`record` are the asyncio shell.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import io
+import itertools
+import os
+import statistics
+import struct
+import time
+import urllib.parse
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import BinaryIO
+
+from augv.errors import InputError
+from augv.log import get_logger
+from drivers.sim.pty import PtyDevice
+from drivers.transport import Backoff, DeviceGone, Transport
+
+log = get_logger(__name__)
+
+MAGIC = b"#augv-raw v1"
+RECORD = struct.Struct("<dBI")
+DATA, NOTE = 0, 1
+MAX_RECORD = 1 << 24  # a length beyond this is corruption, not a read
+
+
+@dataclass(frozen=True)
+class Record:
+    t: float
+    kind: int
+    data: bytes
+
+
+def is_recording(data: bytes) -> bool:
+    return data.startswith(MAGIC)
+
+
+def header_line(**fields: str) -> bytes:
+    parts = [MAGIC.decode()] + [f"{k}={urllib.parse.quote(v, safe='')}" for k, v in fields.items()]
+    return (" ".join(parts) + "\n").encode("ascii")
+
+
+def parse_recording(data: bytes) -> tuple[dict[str, str], list[Record]]:
+    """Header fields and records; raises InputError if the file is not a whole recording
+    (a truncated last record, from a recorder killed mid-write, is dropped and logged)."""
+    if not is_recording(data):
+        raise InputError("not an augv-raw v1 recording (no '#augv-raw v1' header)")
+    nl = data.find(b"\n")
+    if nl < 0:
+        raise InputError("augv-raw recording: header line has no end")
+    header: dict[str, str] = {}
+    for part in data[len(MAGIC) : nl].decode("ascii", "replace").split():
+        k, _, v = part.partition("=")
+        header[k] = urllib.parse.unquote(v)
+    records: list[Record] = []
+    pos = nl + 1
+    while pos < len(data):
+        if pos + RECORD.size > len(data):
+            log.warning("recording_truncated", at_byte=pos)
+            break
+        t, kind, n = RECORD.unpack_from(data, pos)
+        pos += RECORD.size
+        if n > MAX_RECORD or kind not in (DATA, NOTE) or not t >= 0.0:
+            raise InputError(f"augv-raw recording: corrupt record at byte {pos - RECORD.size}")
+        if pos + n > len(data):
+            log.warning("recording_truncated", at_byte=pos)
+            break
+        records.append(Record(t, kind, data[pos : pos + n]))
+        pos += n
+    return header, records
+
+
+def payload(data: bytes) -> bytes:
+    """The device bytes of a recording, in order; a plain log is its own payload."""
+    if not is_recording(data):
+        return data
+    return b"".join(r.data for r in parse_recording(data)[1] if r.kind == DATA)
+
+
+class RecordingWriter:
+    """Appends records to a binary file, flushing each so a killed recorder loses little."""
+
+    def __init__(self, fh: BinaryIO, **header: str) -> None:
+        self.fh = fh
+        fh.write(header_line(**header))
+        fh.flush()
+        self.records = 0
+        self.bytes = 0
+
+    def write(self, t: float, data: bytes, kind: int = DATA) -> None:
+        self.fh.write(RECORD.pack(t, kind, len(data)))
+        self.fh.write(data)
+        self.fh.flush()
+        self.records += 1
+        if kind == DATA:
+            self.bytes += len(data)
+
+    def note(self, t: float, text: str) -> None:
+        self.write(t, text.encode("utf-8"), NOTE)
+
+
+# --- replay plans (pure) ------------------------------------------------------------------------
+
+Schedule = list[tuple[float, bytes]]
+"""(seconds after the start, bytes to send then), in time order."""
+
+_TIME_FIELD = {b"GGA": 1, b"RMC": 1, b"GLL": 5, b"GST": 1, b"ZDA": 1}
+
+
+def _line_time(line: bytes) -> bytes | None:
+    """The raw UTC time field of an NMEA line, or None when it has none (or is not NMEA)."""
+    start = line.find(b"$")
+    if start < 0:
+        return None
+    fields = line[start:].split(b"*")[0].split(b",")
+    addr = fields[0]
+    if len(addr) != 6:
+        return None
+    idx = _TIME_FIELD.get(addr[3:6])
+    if idx is None or idx >= len(fields) or not fields[idx]:
+        return None
+    whole, _, frac = fields[idx].partition(b".")
+    frac = frac.rstrip(b"0")  # 030131.00 and 030131.000 are the same time
+    return whole + b"." + frac if frac else whole
+
+
+def _seconds(t: bytes) -> float | None:
+    try:
+        s = t.decode("ascii")
+        return int(s[0:2]) * 3600 + int(s[2:4]) * 60 + float(s[4:] or 0)
+    except (ValueError, UnicodeDecodeError):
+        return None
+
+
+def split_epochs(data: bytes) -> tuple[list[bytes], list[float | None]]:
+    """A plain log cut into cycles (bytes exactly as in the file, minus ``#`` lines), and each
+    cycle's UTC second of day where known."""
+    cycles: list[bytes] = []
+    times: list[float | None] = []
+    cur = io.BytesIO()
+    cur_t: bytes | None = None
+    for line in data.splitlines(keepends=True):
+        if line.startswith(b"#"):
+            continue
+        t = _line_time(line)
+        if t is not None and cur_t is not None and t != cur_t and cur.tell():
+            cycles.append(cur.getvalue())
+            times.append(_seconds(cur_t))
+            cur = io.BytesIO()
+        if t is not None:
+            cur_t = t
+        cur.write(line)
+    if cur.tell():
+        cycles.append(cur.getvalue())
+        times.append(_seconds(cur_t) if cur_t is not None else None)
+    return cycles, times
+
+
+def infer_epoch_hz(times: list[float | None], default_hz: float = 1.0) -> float:
+    """The receiver's rate from the median step between successive cycle times."""
+    steps = [
+        b - a
+        for a, b in itertools.pairwise(times)
+        if a is not None and b is not None and 0.0 < b - a <= 2.0
+    ]
+    if not steps:
+        return default_hz
+    step = statistics.median(steps)
+    return 1.0 / step if step > 0 else default_hz
+
+
+def plan_plain_log(data: bytes, epoch_hz: float | None = None) -> tuple[Schedule, float]:
+    cycles, times = split_epochs(data)
+    hz = epoch_hz if epoch_hz is not None else infer_epoch_hz(times)
+    return [(k / hz, c) for k, c in enumerate(cycles)], hz
+
+
+def plan_recording(data: bytes) -> Schedule:
+    _, records = parse_recording(data)
+    return [(r.t, r.data) for r in records if r.kind == DATA]
+
+
+def plan(data: bytes, epoch_hz: float | None = None) -> tuple[Schedule, str]:
+    """The schedule for any replayable file, and a one-line description of how it is paced."""
+    if is_recording(data):
+        return plan_recording(data), "recorded arrival times"
+    schedule, hz = plan_plain_log(data, epoch_hz)
+    how = "given" if epoch_hz is not None else "inferred"
+    return schedule, f"plain log: {len(schedule)} cycles at {hz:.3g} Hz ({how})"
+
+
+# --- the shell ----------------------------------------------------------------------------------
+
+
+async def replay(schedule: Schedule, device: PtyDevice, rate: float = 1.0) -> int:
+    """Write the schedule into ``device`` on absolute deadlines, ``rate`` times the recorded pace
+    (0: as fast as the reader takes it). Returns the bytes written."""
+    loop = asyncio.get_running_loop()
+    start = loop.time()
+    sent = 0
+    for t, chunk in schedule:
+        if rate > 0:
+            delay = start + t / rate - loop.time()
+            if delay > 0:
+                await asyncio.sleep(delay)
+        sent += await device.write(chunk, timeout_s=5.0)
+    return sent
+
+
+async def wait_listener(device: PtyDevice, timeout_s: float | None = None) -> bool:
+    """Wait until someone opens the slave: the master reads EIO while nobody has it open."""
+    loop = asyncio.get_running_loop()
+    deadline = None if timeout_s is None else loop.time() + timeout_s
+    while deadline is None or loop.time() < deadline:
+        try:
+            os.read(device.master, 1)  # a device end that receives nothing it needs
+            return True
+        except BlockingIOError:
+            return True
+        except OSError:
+            await asyncio.sleep(0.01)
+    return False
+
+
+async def record(
+    transport: Transport,
+    writer: RecordingWriter,
+    duration_s: float | None = None,
+    clock: Callable[[], float] = time.monotonic,
+    backoff: Backoff | None = None,
+) -> None:
+    """Record everything ``transport`` delivers until ``duration_s`` (or cancelled), reopening
+    it with backoff when the device goes away; opens and losses are written as notes."""
+    backoff = backoff or Backoff()
+    t0 = clock()
+    loop = asyncio.get_running_loop()
+    end = None if duration_s is None else loop.time() + duration_s
+
+    def left() -> float | None:
+        return None if end is None else end - loop.time()
+
+    try:
+        while (rem := left()) is None or rem > 0:
+            try:
+                await asyncio.wait_for(transport.open(), rem)
+                writer.note(clock() - t0, "open")
+                log.info("record_open", device=transport.name)
+                while (rem := left()) is None or rem > 0:
+                    data = await asyncio.wait_for(transport.read(), rem)
+                    writer.write(clock() - t0, data)
+                    backoff.reset()
+            except DeviceGone as exc:
+                writer.note(clock() - t0, f"gone: {exc}")
+                log.warning("record_device_gone", device=transport.name, error=str(exc))
+                await transport.close()
+                delay = backoff.next_delay()
+                rem = left()
+                await asyncio.sleep(delay if rem is None else max(0.0, min(delay, rem)))
+            except TimeoutError:
+                break
+    finally:
+        await transport.close()
+
+
+def iter_data(records: list[Record]) -> Iterator[bytes]:
+    return (r.data for r in records if r.kind == DATA)
