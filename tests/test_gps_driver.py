@@ -143,3 +143,17 @@ def test_config_section() -> None:
         load_section(GpsConfig, {"backoff_initial_s": 2.0, "backoff_cap_s": 1.0}, "t")
     with pytest.raises(ConfigError, match=r"\[gps.transport\].*baudrate"):
         load_section(GpsConfig, {"transport": {"baudrate": 3}}, "augv.toml [gps]")
+
+
+def test_documented_config_examples_load() -> None:
+    import tomllib
+
+    from drivers.sim.gps import GpsSimConfig
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "gps.md").read_text()
+    blocks = [b.split("```")[0] for b in doc.split("```toml\n")[1:]]
+    gps, sim = (tomllib.loads(b) for b in blocks[:2])
+    cfg = load_section(GpsConfig, gps["gps"], "docs/gps.md [gps]")
+    assert cfg == GpsConfig()  # the example shows the defaults
+    scfg = load_section(GpsSimConfig, sim["sim"]["gps"], "docs/gps.md [sim.gps]")
+    assert scfg.noise.jump_m == 5.0
