@@ -38,6 +38,9 @@ class GpsConfig:
         default=2.0, metadata=spec(min=0.1, max=600.0, doc="log gps_silent after this long")
     )
     max_sentence: int = field(default=MAX_SENTENCE, metadata=spec(min=82, max=4096))
+    reject_log_s: float = field(
+        default=10.0, metadata=spec(min=0.1, max=3600.0, doc="log new rejects at most this often")
+    )
 
     def check(self, where: str) -> None:
         if self.backoff_cap_s < self.backoff_initial_s:
@@ -69,6 +72,8 @@ class GpsDriver:
         self.disconnects = 0
         self.bytes_in = 0
         self._updated = asyncio.Event()
+        self._rejects_logged: dict[str, int] = {}
+        self._rejects_logged_at: float | None = None
 
     @classmethod
     def from_config(cls, cfg: GpsConfig, **kwargs: object) -> GpsDriver:
@@ -111,6 +116,7 @@ class GpsDriver:
                 except DeviceGone as exc:
                     self.disconnects += 1
                     log.warning("gps_device_gone", device=name, error=str(exc))
+                    self._log_rejects(self.clock(), force=True)
                 await self.transport.close()
                 for fix in self.decoder.flush():
                     self._publish(fix)
@@ -145,3 +151,18 @@ class GpsDriver:
             self.bytes_in += len(data)
             for fix in self.decoder.feed(data, now):
                 self._publish(fix)
+            self._log_rejects(now)
+
+    def _log_rejects(self, now: float, force: bool = False) -> None:
+        """Rejected input as one event with the new counts by reason, rate-limited: a noisy line
+        must not flood the journal, nor go unnoticed."""
+        last = self._rejects_logged_at
+        if not force and last is not None and now - last < self.cfg.reject_log_s:
+            return
+        counts = self.decoder.rejects
+        new = {k: v - self._rejects_logged.get(k, 0) for k, v in counts.items()}
+        new = {k: v for k, v in new.items() if v}
+        if new:
+            log.warning("gps_rejects", device=self.transport.name, new=new, total=dict(counts))
+            self._rejects_logged = dict(counts)
+            self._rejects_logged_at = now

@@ -227,18 +227,24 @@ async def replay(schedule: Schedule, device: PtyDevice, rate: float = 1.0) -> in
     return sent
 
 
-async def wait_listener(device: PtyDevice, timeout_s: float | None = None) -> bool:
-    """Wait until someone opens the slave: the master reads EIO while nobody has it open."""
+async def wait_listener(
+    device: PtyDevice, timeout_s: float | None = None, settle_s: float = 0.2
+) -> bool:
+    """Wait until someone opens the slave: the master reads EIO while nobody has it open. Then
+    wait ``settle_s`` more, because pyserial flushes the input queue just after opening and
+    would discard what came in between."""
     loop = asyncio.get_running_loop()
     deadline = None if timeout_s is None else loop.time() + timeout_s
     while deadline is None or loop.time() < deadline:
         try:
             os.read(device.master, 1)  # a device end that receives nothing it needs
-            return True
         except BlockingIOError:
-            return True
+            pass
         except OSError:
             await asyncio.sleep(0.01)
+            continue
+        await asyncio.sleep(settle_s)
+        return True
     return False
 
 

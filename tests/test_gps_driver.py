@@ -157,3 +157,29 @@ def test_documented_config_examples_load() -> None:
     assert cfg == GpsConfig()  # the example shows the defaults
     scfg = load_section(GpsSimConfig, sim["sim"]["gps"], "docs/gps.md [sim.gps]")
     assert scfg.noise.jump_m == 5.0
+
+
+def test_rejects_are_logged_rate_limited(tmp_path: Path) -> None:
+    async def body() -> list[dict[str, object]]:
+        dev = PtyDevice(link=tmp_path / "gps0")
+        clock = iter(float(i) for i in range(1000))
+        driver = GpsDriver(
+            SerialTransport(dev.path, 9600), GpsConfig(reject_log_s=5.0), clock=lambda: next(clock)
+        )
+        try:
+            with structlog.testing.capture_logs() as events:
+                async with running(driver.run()):
+                    while not driver.connects:
+                        await asyncio.sleep(0.01)
+                    await asyncio.sleep(0.1)  # pyserial flushes input just after opening
+                    for k in range(1, 4):  # three reads at clock 0, 1, 2: one event, not three
+                        dev.write_nowait(b"$GPGGA,bad*00\r\n")
+                        while driver.bytes_in < 15 * k:
+                            await asyncio.sleep(0.01)
+        finally:
+            dev.close()
+        assert driver.rejects == {"bad_checksum": 3}
+        return events
+
+    events = [e for e in run(body()) if e["event"] == "gps_rejects"]  # type: ignore[union-attr]
+    assert len(events) == 1 and events[0]["new"] == {"bad_checksum": 1}
