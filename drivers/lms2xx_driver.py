@@ -1,0 +1,299 @@
+"""The LMS2xx serial driver: an asyncio state machine over a :class:`SerialTransport`.
+
+Sequence, run again from the top after any timeout and after the device vanishes:
+
+1. find the scanner's baud rate: at each candidate rate (the last good one first, then 9600,
+   19200, 38400, 500 k) send "stop streaming" (a command sent while it streams cuts the current
+   scan short, so stopping comes before anything else) and accept the rate on an ACK or a
+   CRC-valid telegram;
+2. set the variant (field and resolution) and, in installation mode, the millimetre unit;
+3. switch both ends to the configured baud rate and check the scanner answers there;
+4. start streaming and publish every scan; a stream silent for ``stream_timeout_s`` restarts
+   the sequence.
+
+A NAK (bad CRC at the scanner) is answered by waiting >= 30 ms and sending again.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from augv.config import spec
+from augv.log import get_logger
+from drivers import lms2xx as L
+from drivers.scan import Scan
+from drivers.transport import Backoff, DeviceGone, SerialTransport
+
+log = get_logger(__name__)
+
+BAUD_SEARCH = (9600, 19200, 38400, 500000)
+
+
+@dataclass(frozen=True)
+class Lms2xxConfig:
+    """``[lasers.<name>]`` for an LMS2xx (example in docs/sick.md)."""
+
+    port: str = field(default="/dev/ttyUSB0", metadata=spec(doc="serial device path"))
+    name: str = field(default="lms2xx", metadata=spec(doc="name in log events"))
+    baudrate: int = field(default=500000, metadata=spec(choices=(9600, 19200, 38400, 500000)))
+    angle_deg: int = field(default=180, metadata=spec(choices=(100, 180)))
+    resolution_cdeg: int = field(default=50, metadata=spec(choices=(25, 50, 100)))
+    unit: str = field(default="mm", metadata=spec(choices=("mm", "cm")))
+    ack_timeout_s: float = field(
+        default=0.2, metadata=spec(min=0.06, max=5.0, doc="ACK due within 60 ms; margin")
+    )
+    reply_timeout_s: float = field(
+        default=3.5, metadata=spec(min=0.1, max=30.0, doc="a mode change can take 3 s")
+    )
+    retries: int = field(default=3, metadata=spec(min=1, max=20))
+    nak_wait_s: float = field(default=0.03, metadata=spec(min=0.03, max=1.0))
+    quiet_gap_s: float = field(
+        default=0.03, metadata=spec(min=0.001, max=1.0, doc="silence that ends a cut telegram")
+    )
+    baud_settle_s: float = field(default=0.02, metadata=spec(min=0.0, max=1.0))
+    stream_timeout_s: float = field(default=0.5, metadata=spec(min=0.05, max=30.0))
+    backoff_initial_s: float = field(default=0.1, metadata=spec(min=0.001, max=10.0))
+    backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=60.0))
+
+    def check(self, where: str) -> None:
+        if (self.angle_deg, self.resolution_cdeg) not in L.VARIANTS:
+            from augv.errors import ConfigError
+
+            raise ConfigError(
+                f"{where}: angle_deg = {self.angle_deg} with resolution_cdeg = "
+                f"{self.resolution_cdeg} is invalid: allowed are "
+                + ", ".join(f"{a}/{r}" for a, r in sorted(L.VARIANTS))
+            )
+
+
+class _Timeout(Exception):
+    """A step of the sequence got no answer: the sequence restarts."""
+
+
+class Lms2xxDriver:
+    """Owns one serial transport; :meth:`run` until cancelled. ``latest`` is the newest scan,
+    ``on_scan`` (if given) is called with each; ``stats`` counts what happened."""
+
+    def __init__(
+        self,
+        cfg: Lms2xxConfig,
+        on_scan: Callable[[Scan], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.cfg = cfg
+        self.on_scan = on_scan
+        self.clock = clock
+        self.transport = SerialTransport(cfg.port, BAUD_SEARCH[0], name=cfg.name)
+        self.framer = L.Framer()
+        self.latest: Scan | None = None
+        self.state = "closed"
+        self.stats: Counter[str] = Counter()
+        self._events: list[L.FramerEvent] = []
+        self._old_rejects: Counter[str] = Counter()
+        self._last_good_baud: int | None = None
+        self._backoff = Backoff(
+            cfg.backoff_initial_s, 2.0, max(cfg.backoff_cap_s, cfg.backoff_initial_s)
+        )
+
+    # --- the outer loop ----------------------------------------------------------------------
+
+    async def run(self) -> None:
+        try:
+            while True:
+                try:
+                    await self._open()
+                    await self._session()
+                except DeviceGone as exc:
+                    self.stats["device_gone"] += 1
+                    log.warning("lms2xx_device_gone", device=self.cfg.name, error=str(exc))
+                    await self.transport.close()
+                    self.state = "closed"
+                    await asyncio.sleep(self._backoff.next_delay())
+                except _Timeout as exc:
+                    self.stats["timeouts"] += 1
+                    log.warning("lms2xx_timeout", device=self.cfg.name, step=str(exc))
+                    await asyncio.sleep(self._backoff.next_delay())
+        finally:
+            await self.transport.close()
+            self.state = "closed"
+
+    async def _open(self) -> None:
+        if self.transport.is_open:
+            return
+        self.state = "opening"
+        await self.transport.open()
+        self._flush_input()
+        log.info("lms2xx_opened", device=self.cfg.name, port=self.cfg.port)
+
+    async def _session(self) -> None:
+        await self._find_baud()
+        await self._configure()
+        await self._switch_baud()
+        await self._stream()
+
+    # --- reading -----------------------------------------------------------------------------
+
+    async def _next_event(self, deadline: float) -> L.FramerEvent | None:
+        """The next framer event before ``deadline`` (loop time), or None at the deadline."""
+        loop = asyncio.get_running_loop()
+        while not self._events:
+            left = deadline - loop.time()
+            if left <= 0:
+                return None
+            try:
+                # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
+                # that arrives as the read completes, and the driver would never stop
+                async with asyncio.timeout(min(left, self.cfg.quiet_gap_s)):
+                    data = await self.transport.read(4096)
+            except TimeoutError:
+                if self.framer.pending:
+                    # a quiet line with a partial telegram: it was cut short, rescan its bytes
+                    self._events.extend(self.framer.expire())
+                continue
+            self._events.extend(self.framer.feed(data))
+        return self._events.pop(0)
+
+    def _flush_input(self) -> None:
+        self._events.clear()
+        self._old_rejects.update(self.framer.rejects)
+        self.framer = L.Framer()
+
+    # --- commands ----------------------------------------------------------------------------
+
+    async def _command(self, request: bytes, step: str, probe: bool = False) -> L.Telegram:
+        """Send ``request`` until its reply (cmd + 0x80) arrives. NAK -> wait, resend; no ACK
+        in time -> resend; ``retries`` exhausted -> _Timeout. With ``probe`` (baud search) one
+        attempt, unless a NAK or a streamed telegram proves the rate right: then ``retries``."""
+        loop = asyncio.get_running_loop()
+        want = request[4] + 0x80
+        attempts = 1 if probe else self.cfg.retries
+        attempt = 0
+        while attempt < attempts:
+            attempt += 1
+            await self.transport.write(request)
+            self.stats["requests"] += 1
+            acked = False
+            deadline = loop.time() + self.cfg.ack_timeout_s
+            while True:
+                ev = await self._next_event(deadline)
+                if ev is None:
+                    break
+                if isinstance(ev, L.Nak):
+                    # the scanner heard us at this rate but our CRC was bad: send it again
+                    self.stats["naks"] += 1
+                    log.info("lms2xx_nak", device=self.cfg.name, step=step, attempt=attempt)
+                    attempts = max(attempts, self.cfg.retries)
+                    await asyncio.sleep(self.cfg.nak_wait_s)
+                    break
+                if isinstance(ev, L.Ack):
+                    if not acked:
+                        acked = True
+                        deadline = loop.time() + self.cfg.reply_timeout_s
+                    continue
+                if ev.cmd == want:
+                    return ev
+                if probe:
+                    # a scan streamed at this rate proves the rate: worth sending again
+                    attempts = max(attempts, self.cfg.retries)
+                self.stats["stray_telegrams"] += 1
+        raise _Timeout(step)
+
+    async def _mode(self, request: bytes, step: str, probe: bool = False) -> None:
+        tg = await self._command(request, step, probe)
+        reply = L.decode_reply(tg, self.clock())
+        if not isinstance(reply, L.ModeReply) or not reply.ok:
+            log.warning("lms2xx_mode_refused", device=self.cfg.name, step=step, reply=repr(reply))
+            raise _Timeout(f"{step} refused")
+
+    async def _find_baud(self) -> None:
+        self.state = "baud_search"
+        order: list[int] = []
+        for b in (self._last_good_baud, self.cfg.baudrate, *BAUD_SEARCH):
+            if b is not None and b not in order:
+                order.append(b)
+        for baud in order:
+            await self.transport.set_baudrate(baud)
+            self._flush_input()
+            try:
+                await self._mode(L.request_stop_stream(), f"probe {baud}", probe=True)
+            except _Timeout:
+                continue
+            self._last_good_baud = baud
+            log.info("lms2xx_baud_found", device=self.cfg.name, baudrate=baud)
+            return
+        raise _Timeout("baud search")
+
+    async def _configure(self) -> None:
+        self.state = "configuring"
+        cfg = self.cfg
+        tg = await self._command(L.request_variant(cfg.angle_deg, cfg.resolution_cdeg), "variant")
+        reply = L.decode_reply(tg, self.clock())
+        if not isinstance(reply, L.VariantReply) or not reply.ok:
+            raise _Timeout("variant refused")
+        tg = await self._command(L.encode(L.CMD_CONFIG_READ), "config read")
+        block = bytearray(tg.data)
+        unit = int(L.Unit.MM if cfg.unit == "mm" else L.Unit.CM)
+        if len(block) == L.CONFIG_BLOCK_LEN and block[L.CONFIG_UNIT_INDEX] != unit:
+            await self._mode(L.request_installation_mode(), "installation mode")
+            block[L.CONFIG_UNIT_INDEX] = unit
+            tg = await self._command(L.encode(L.CMD_CONFIG_WRITE, bytes(block)), "config write")
+            if not tg.data or tg.data[0] != 1:
+                raise _Timeout("config write refused")
+            await self._mode(L.request_stop_stream(), "back to polling")
+        log.info(
+            "lms2xx_configured",
+            device=cfg.name,
+            angle_deg=cfg.angle_deg,
+            resolution_cdeg=cfg.resolution_cdeg,
+            unit=cfg.unit,
+        )
+
+    async def _switch_baud(self) -> None:
+        target = self.cfg.baudrate
+        if self.transport.baudrate == target:
+            return
+        self.state = "baud_switch"
+        await self._mode(L.request_baud(target), f"baud {target}")
+        await self.transport.set_baudrate(target)
+        # the scanner switches once its reply has left: give it that moment
+        await asyncio.sleep(self.cfg.baud_settle_s)
+        self._flush_input()
+        self._last_good_baud = target
+        await self._mode(L.request_stop_stream(), f"check {target}")
+        log.info("lms2xx_baud_switched", device=self.cfg.name, baudrate=target)
+
+    async def _stream(self) -> None:
+        self.state = "starting"
+        await self._mode(L.request_stream(), "start stream")
+        self.state = "streaming"
+        log.info("lms2xx_streaming", device=self.cfg.name, baudrate=self.transport.baudrate)
+        loop = asyncio.get_running_loop()
+        first = True
+        while True:
+            ev = await self._next_event(loop.time() + self.cfg.stream_timeout_s)
+            if ev is None:
+                self.stats["stream_stalls"] += 1
+                raise _Timeout("stream silent")
+            if not isinstance(ev, L.Telegram):
+                continue
+            msg = L.decode_reply(ev, self.clock())
+            if not isinstance(msg, Scan):
+                self.stats["stray_telegrams"] += 1
+                continue
+            self.stats["scans"] += 1
+            if first:
+                first = False
+                self._backoff.reset()
+                log.info("lms2xx_first_scan", device=self.cfg.name, beams=msg.n_beams)
+            self.latest = msg
+            if self.on_scan is not None:
+                self.on_scan(msg)
+
+    @property
+    def rejects(self) -> dict[str, int]:
+        """Framer rejects by reason since the driver started."""
+        return dict(self._old_rejects + self.framer.rejects)
