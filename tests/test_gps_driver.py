@@ -183,3 +183,33 @@ def test_rejects_are_logged_rate_limited(tmp_path: Path) -> None:
 
     events = [e for e in run(body()) if e["event"] == "gps_rejects"]  # type: ignore[union-attr]
     assert len(events) == 1 and events[0]["new"] == {"bad_checksum": 1}
+
+
+def test_driver_over_tcp_chosen_by_configuration() -> None:
+    """A serial-to-Ethernet converter: the same driver, the transport picked by its config."""
+    sim = GpsSimulator(straight_line(*ORIGIN, 2.0, 0.0), seed=4)
+    data = b"".join(sim.nmea(e) for e in sim.epochs(2.0))
+
+    async def body() -> GpsDriver:
+        async def handle(_r: asyncio.StreamReader, w: asyncio.StreamWriter) -> None:
+            w.write(data)
+            await w.drain()
+            await asyncio.sleep(5.0)  # stay connected; the test cancels first
+            w.close()
+
+        server = await asyncio.start_server(handle, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        table = {"transport": {"kind": "tcp", "host": "127.0.0.1", "tcp_port": port}}
+        driver = GpsDriver.from_config(load_section(GpsConfig, table, "t"))
+        try:
+            async with running(driver.run()):
+                while driver.latest is None or driver.latest.time_us < 1_900_000 + 8 * 3600e6:
+                    await driver.wait_fix(5.0)
+        finally:
+            server.close()
+            await asyncio.wait_for(server.wait_closed(), 5.0)
+        return driver
+
+    driver = run(body())
+    assert driver.connects == 1 and driver.rejects == {}  # type: ignore[attr-defined]
+    assert driver.latest_valid is not None  # type: ignore[attr-defined]
