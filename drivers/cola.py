@@ -257,7 +257,7 @@ def parse_a(payload: bytes) -> Telegram | ColaError | None:
     if kind == "sFA":
         if len(toks) != 2:
             return None
-        code = _num(toks[1])
+        code = parse_number(toks[1])
         return None if code is None else ColaError(code)
     if len(toks) < 2 or not toks[1]:
         return None
@@ -297,7 +297,7 @@ def parse_b(payload: bytes) -> Telegram | ColaError | None:
     return Telegram(kind, name, args, payload)
 
 
-def _num(tok: bytes) -> int | None:
+def parse_number(tok: bytes) -> int | None:
     try:
         if tok[:1] in (b"+", b"-"):
             return int(tok, 10)
@@ -431,7 +431,7 @@ class _Tokens:
         return t
 
     def num(self) -> int:
-        v = _num(self.take())
+        v = parse_number(self.take())
         if v is None:
             raise BadScan("syntax")
         return v
@@ -444,7 +444,7 @@ class _Tokens:
 
     def i32(self) -> int:
         t = self.take()
-        v = _num(t)
+        v = parse_number(t)
         if v is None:
             raise BadScan("syntax")
         if t[:1] not in (b"+", b"-") and v >= 0x80000000:
