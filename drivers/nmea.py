@@ -581,7 +581,8 @@ class EpochAssembler:
                 date = self._date
                 if self._last_time is not None and e.key < self._last_time - _DAY_US // 2:
                     date = date + dt.timedelta(days=1)  # midnight passed since the last date
-            if self._last_time is not None and e.key < self._last_time and e.key != 0:
+            last = self._last_time
+            if last is not None and last - _DAY_US // 2 <= e.key < last:  # not midnight
                 self.stats["time_backwards"] += 1
                 log.debug("nmea_time_backwards", was_us=self._last_time, now_us=e.key)
             self._last_time = e.key

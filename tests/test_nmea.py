@@ -252,6 +252,9 @@ def test_time_going_backwards_starts_a_new_epoch_and_is_counted() -> None:
     out += dec.flush()
     assert [f.time_us for f in out] == [parse_time("123519"), parse_time("123000")]
     assert dec.assembler.stats["time_backwards"] == 1
+    dec.feed(line(GGA.replace("123519", "235959")) + line(GGA.replace("123519", "000000")), 0.0)
+    dec.flush()
+    assert dec.assembler.stats["time_backwards"] == 1, "midnight is not a step back"
 
 
 def test_week_rollover_dates_are_reported_as_sent() -> None:
