@@ -36,6 +36,13 @@ VTG = "GPVTG,084.4,T,,M,022.4,N,041.5,K,A"
 GSA = "GPGSA,A,3,04,05,,09,12,,,24,,,,,2.5,1.3,2.1"
 
 
+def _good(text: str) -> bool:
+    try:
+        return checksum_ok(text)
+    except ValueError:  # the two characters after '*' are not hex
+        return False
+
+
 def checksum_ok(sentence: str) -> bool:
     body, _, cs = sentence[1:].rpartition("*")
     return functools.reduce(lambda a, c: a ^ ord(c), body, 0) == int(cs, 16)
@@ -341,6 +348,11 @@ def test_mutated_real_sentences(sentence: str, edits: list[tuple[str, int]], byt
         assert checksum_ok(s) and s in text
     if not out:
         assert fixes == [], "a fix came out of a sentence that did not pass the framer"
+    one_sentence = (
+        text.startswith("$") and text.count("$") == 1 and not any(c in text for c in "\r\n")
+    )
+    if one_sentence and not (len(text) > 3 and text[-3] == "*" and _good(text)):
+        assert out == [] and fixes == [], "a message came out of a bad-checksum sentence"
     # and the rest of a stream after it is unaffected
     after = NmeaFramer().feed(mutated + b"\r\n" + line(GGA))
     assert after[-1] == nmea(GGA)
