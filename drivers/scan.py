@@ -8,7 +8,6 @@ valid return has NaN in ``ranges`` and its reason in ``reasons`` (never a fake d
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,7 +51,8 @@ class Scan:
 
     def to_record(self) -> dict[str, object]:
         """JSON-ready dict: ``ranges`` carries ``null`` for every beam without a valid return."""
-        ranges = [None if math.isnan(r) else round(r, 6) for r in self.ranges.tolist()]
+        # r != r is the NaN test, kept inline because this runs once per beam
+        ranges = [None if r != r else r for r in np.round(self.ranges, 6).tolist()]
         rec: dict[str, object] = {
             "type": "scan",
             "source": self.source,
@@ -60,7 +60,7 @@ class Scan:
             "n_beams": self.n_beams,
             "angle_min_rad": float(self.angles[0]) if self.n_beams else None,
             "angle_max_rad": float(self.angles[-1]) if self.n_beams else None,
-            "angles": [round(a, 9) for a in self.angles.tolist()],
+            "angles": np.round(self.angles, 9).tolist(),
             "ranges": ranges,
             "reasons": self.reasons.tolist(),
             "status": self.status,
