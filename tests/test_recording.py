@@ -244,3 +244,33 @@ def test_record_bad_arguments(tmp_path: Path) -> None:
     rc, _, err = run(body())  # type: ignore[misc]
     assert rc == 2 and b"HOST:PORT" in err and b"Traceback" not in err
     assert not os.path.exists(tmp_path / "x")
+
+
+def test_record_serial_from_a_pty(tmp_path: Path) -> None:
+    from drivers.sim.pty import PtyDevice
+
+    out_file = tmp_path / "gps.raw"
+    chunks = [b"$GPGGA,1*00\r\n", b"\x00garbage", b"$GPRMC,2*00\r\n"]
+
+    async def body() -> None:
+        dev = PtyDevice(link=tmp_path / "ttyGPS")
+        try:
+            proc = await _augv(
+                "record", "--serial", dev.path, "--baud", "4800", "--out", str(out_file),
+                "--duration", "1.5",
+            )  # fmt: skip
+            assert await recording.wait_listener(dev, timeout_s=10.0)
+            for c in chunks:
+                dev.write_nowait(c)
+                await asyncio.sleep(0.1)
+            rc, _, err = await _finish(proc)
+        finally:
+            dev.close()
+        assert rc == 0, err
+
+    run(body())
+    header, records = recording.parse_recording(out_file.read_bytes())
+    assert header["kind"] == "serial" and header["baud"] == "4800"
+    assert recording.payload(out_file.read_bytes()) == b"".join(chunks)
+    times = [r.t for r in records if r.kind == recording.DATA]
+    assert len(times) == 3 and times == sorted(times)
