@@ -779,6 +779,10 @@ def _decode_payloads(
                 rejects[str(exc.args[0])] += 1
                 continue
             last_scan = payload
+            if sd.channel("DIST") is None:
+                # well-formed but without distances (or a corrupted channel name): no scan
+                rejects["no_distance"] += 1
+                continue
             records.append(_scan_record(sd))
             continue
         records.append(

@@ -213,7 +213,14 @@ def test_cola_a_random_byte_mutation_never_raises(name: str, data) -> None:
     raw = bytearray(read(name))
     pos = data.draw(st.integers(0, len(raw) - 1))
     raw[pos] = data.draw(st.integers(0, 255))
-    records, _ = C.decode_stream_a(bytes(raw))
+    records, rejects = C.decode_stream_a(bytes(raw))
     for r in records:
         if r["type"] == "scan":
-            assert r["n_beams"] == 271
+            assert r["n_beams"] == 271 and len(r["ranges"]) == 271
+    assert len(records) + sum(rejects.values()) >= 1
+
+
+def test_scan_without_a_distance_channel_is_rejected() -> None:
+    raw = read(TIM_SRA).replace(b" DIST1 ", b" XXXX1 ")
+    records, rejects = C.decode_stream_a(raw)
+    assert records == [] and rejects == {"no_distance": 1}
