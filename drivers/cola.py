@@ -387,7 +387,9 @@ class ScanData:
         raw = dist.values
         ranges = (raw.astype(np.float64) * dist.scale + dist.offset) * 0.001
         reasons = np.zeros(raw.shape[0], np.uint8)
-        bad = raw == 0
+        # 0 is SICK's "no return"; a scale or offset that makes a range non-positive is no
+        # measurement either
+        bad = (raw == 0) | ~(ranges > 0)
         if bad.any():
             ranges[bad] = math.nan
             reasons[bad] = BeamReason.NO_RETURN

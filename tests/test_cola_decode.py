@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -224,3 +225,41 @@ def test_scan_without_a_distance_channel_is_rejected() -> None:
     raw = read(TIM_SRA).replace(b" DIST1 ", b" XXXX1 ")
     records, rejects = C.decode_stream_a(raw)
     assert records == [] and rejects == {"no_distance": 1}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=1500))
+def test_cola_b_scandata_with_a_valid_xor_and_random_contents_never_raises(args: bytes) -> None:
+    real = read(LMS_B)[8 + 16 : -1]  # the real arguments after "sSN LMDscandata "
+    for body in (args, real[: len(args)], real[:60] + args):
+        records, rejects = C.decode_stream_b(C.encode_b("sSN", "LMDscandata", body))
+        assert len(records) + sum(rejects.values()) == 1
+        json.dumps(records, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_cola_a_scandata_with_random_numbers_never_raises(data) -> None:
+    toks = read(TIM_SRA)[1:-1].split(b" ")
+    for _ in range(data.draw(st.integers(1, 5))):
+        i = data.draw(st.integers(2, len(toks) - 1))
+        toks[i] = data.draw(
+            st.sampled_from(
+                [
+                    b"0",
+                    b"1",
+                    b"FFFFFFFF",
+                    b"7F800000",
+                    b"-1",
+                    b"+9",
+                    b"FFFF",
+                    b"10F",
+                    b"B",
+                    b"",
+                    b"x",
+                ]
+            )
+        )
+    records, rejects = C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+    assert len(records) + sum(rejects.values()) == 1
+    json.dumps(records, allow_nan=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -192,3 +193,30 @@ def test_real_scan_found_between_random_bytes(pre: bytes, post: bytes) -> None:
     scans = [r for r in records if r["type"] == "scan"]
     assert len(scans) >= 1
     assert any(r["ranges"][0] == pytest.approx(0.989) for r in scans)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.sampled_from([0xA0, 0xB0, 0xB1, 0xBA, 0xBB, 0xF4, 0xF7, 0x92]),
+    st.binary(max_size=800),
+    st.integers(0, 255),
+)
+def test_crc_valid_telegrams_with_random_contents_never_raise(cmd: int, data: bytes, status: int):
+    frame = L.encode(cmd, data[: L.MAX_LEN - 2], addr=L.REPLY_ADDR, status=status)
+    records, rejects = L.decode_stream(frame)
+    assert len(records) + sum(rejects.values()) >= 1
+    json.dumps(records, allow_nan=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.sampled_from(sorted(L.VARIANT_BY_COUNT)),
+    st.binary(min_size=802, max_size=802),
+    st.integers(0, 2),
+)
+def test_random_scan_values_decode_to_valid_or_reasoned_beams(n: int, raw: bytes, unit: int):
+    data = bytes([n & 0xFF, (n >> 8) | (unit << 6)]) + raw[: 2 * n]
+    scan = L.decode_reply(L.Telegram(L.REPLY_ADDR, 0xB0, data, 0x10, b""), 0.0)
+    assert isinstance(scan, Scan) and scan.n_beams == n
+    assert (np.isnan(scan.ranges) == (scan.reasons != 0)).all()
+    assert np.nanmax(scan.ranges, initial=0.0) < 819.1
