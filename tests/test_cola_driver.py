@@ -199,3 +199,13 @@ def test_encoder_round_trip_with_name_time_and_rssi(protocol: str) -> None:
     assert rec["telegram_counter"] == 0xFFFF and rec["device_time_us"] == 0xFFFFFFFF
     assert rec["intensities"] == [1.0, 2.0, 3.0, 4.0, 5.0]
     assert rec["angle_min_rad"] == pytest.approx(math.radians(85 - 90))
+
+
+def test_booting_device_that_accepts_but_does_not_answer() -> None:
+    async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 3, 10, "scans once booted")
+        assert sim.stats["ignored_while_booting"] >= 1
+        assert drv.stats["timeouts"] >= 1  # log-in unanswered: reconnect, log in again
+        assert sim.stats["connections"] == drv.stats["connects"]
+
+    run_with("a", body, sim_kwargs={"boot_s": 0.6}, cfg_kwargs={"reply_timeout_s": 0.2})

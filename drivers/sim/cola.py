@@ -183,6 +183,7 @@ class ColaSim:
         first_telegram_counter: int = 0xFFF0,
         first_time_us: int = 0xFFFFFFFF - 200_000,
         device_name: str | None = "sim scanner",
+        boot_s: float = 0.0,
     ) -> None:
         if protocol not in ("a", "b"):
             raise ValueError(f"protocol must be 'a' or 'b', not {protocol!r}")
@@ -193,6 +194,8 @@ class ColaSim:
         self.password = password
         self.scan_hz = scan_hz
         self.device_name = device_name
+        self.boot_s = boot_s  # after start, connections are accepted but requests ignored
+        self._started_at = 0.0
         self.telegram_counter = first_telegram_counter
         self.scan_counter = 0
         self.time_us = first_time_us
@@ -205,6 +208,7 @@ class ColaSim:
     async def start(self) -> None:
         self._server = await asyncio.start_server(self._serve, "127.0.0.1", self.port)
         self.port = self._server.sockets[0].getsockname()[1]
+        self._started_at = asyncio.get_running_loop().time()
         log.info("cola_sim_listening", port=self.port, protocol=self.protocol)
 
     async def stop(self) -> None:
@@ -265,6 +269,9 @@ class ColaSim:
         return C.B_MAGIC + struct.pack(">I", len(payload)) + payload + bytes([C.xor(payload)])
 
     async def _request(self, payload: bytes, writer: asyncio.StreamWriter, session: dict) -> None:
+        if asyncio.get_running_loop().time() - self._started_at < self.boot_s:
+            self.stats["ignored_while_booting"] += 1
+            return
         tg = C.parse_a(payload) if self.protocol == "a" else C.parse_b(payload)
         if not isinstance(tg, C.Telegram):
             writer.write(self._sfa(12))  # unknown CoLa command
