@@ -112,6 +112,10 @@ def test_server_stopped_and_back_runs_the_whole_sequence_again(protocol: str) ->
         await wait_for(lambda: len(scans) >= 5, 10, "streaming")
         await sim.stop()
         await wait_for(lambda: drv.stats["device_gone"] >= 2, 5, "loss and a refused reconnect")
+        gone = drv.stats["device_gone"]
+        await asyncio.sleep(1.0)
+        # refused connects are spaced by the back-off (0.05 .. 0.4 s), not a busy loop
+        assert 1 <= drv.stats["device_gone"] - gone <= 6
         n = len(scans)
         await sim.start()
         await wait_for(lambda: len(scans) >= n + 5, 10, "scans after restart")

@@ -140,6 +140,10 @@ def test_unplug_and_plug_back(tmp_path: Path) -> None:
         await wait_for(lambda: len(scans) >= 5, 15, "streaming")
         await sim.unplug()
         await wait_for(lambda: drv.stats["device_gone"] >= 2, 5, "the loss and a failed reopen")
+        gone = drv.stats["device_gone"]
+        await asyncio.sleep(1.0)
+        # failed reopens are spaced by the back-off (0.1, 0.2, 0.4, 0.8 s), not a busy loop
+        assert 1 <= drv.stats["device_gone"] - gone <= 4
         n = len(scans)
         await sim.plug()  # powers up at 9600 again
         await wait_for(lambda: len(scans) >= n + 5, 15, "scans after plugging back")
