@@ -200,8 +200,12 @@ class ColaDriver:
             a_args = ["01", "00", str(rem), "0", "0", "00", "00", "0", "0", "0", str(tim), "+1"]
             b_args = struct.pack(">BBBBBBBBBBBH", 1, 0, rem, 0, 0, 0, 0, 0, 0, 0, tim, 1)
             await self._call("sWN", "LMDscandatacfg", a_args, b_args, "sWA")
-            await self._call("sMN", "LMCstartmeas", [], b"", "sAN")
-            await self._call("sMN", "Run", [], b"", "sAN")
+            tg = await self._call("sMN", "LMCstartmeas", [], b"", "sAN")
+            if self._first_int(tg) != 0:  # 0 = measurement started
+                raise DeviceError("sMN LMCstartmeas", None, "start of measurement refused")
+            tg = await self._call("sMN", "Run", [], b"", "sAN")
+            if self._first_int(tg) != 1:  # 1 = parameters taken over
+                raise DeviceError("sMN Run", None, "Run refused")
         self.state = "starting"
         await self._call("sEN", "LMDscandata", ["1"], b"\x01", "sEA")
         self.state = "streaming"
