@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import struct
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -213,14 +214,6 @@ def encode_a(kind: str, name: str, *args: str | int) -> bytes:
 def encode_b(kind: str, name: str, args: bytes = b"") -> bytes:
     payload = f"{kind} {name}".encode("ascii") + (b" " + args if args else b"")
     return B_MAGIC + struct.pack(">I", len(payload)) + payload + bytes([xor(payload)])
-
-
-def login_a(level: int = ACCESS_AUTHORIZED_CLIENT, password: int = PASSWORD_AUTHORIZED_CLIENT):
-    return encode_a("sMN", "SetAccessMode", f"{level:02X}", f"{password:08X}")
-
-
-def login_b(level: int = ACCESS_AUTHORIZED_CLIENT, password: int = PASSWORD_AUTHORIZED_CLIENT):
-    return encode_b("sMN", "SetAccessMode", struct.pack(">BI", level, password))
 
 
 # --- telegrams -----------------------------------------------------------------------------
@@ -758,7 +751,9 @@ def _args_json(args: tuple[bytes, ...] | bytes) -> object:
 
 
 def _decode_payloads(
-    payloads: list[bytes], parse, rejects: Counter[str]
+    payloads: list[bytes],
+    parse: Callable[[bytes], Telegram | ColaError | None],
+    rejects: Counter[str],
 ) -> list[dict[str, object]]:
     records: list[dict[str, object]] = []
     last_scan: bytes | None = None
