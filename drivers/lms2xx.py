@@ -360,6 +360,18 @@ class VariantReply:
 
 
 @dataclass(frozen=True, slots=True)
+class ConfigReply:
+    """0xF4 (configuration read) or 0xF7 (configuration written, ``ok`` its result byte): the
+    34-byte block; only what configuration needs is interpreted."""
+
+    block: bytes
+    unit: int  # Unit value, or another code the decoder does not know
+    measuring_mode: int
+    ok: bool | None  # None for 0xF4
+    status: int
+
+
+@dataclass(frozen=True, slots=True)
 class OtherReply:
     """A valid telegram this decoder does not interpret (0xB2 errors, 0xF4/0xF7 config...)."""
 
@@ -376,7 +388,9 @@ class Rejected:
     cmd: int
 
 
-Reply = Scan | ModeReply | StatusReply | TypeReply | VariantReply | OtherReply | Rejected
+Reply = (
+    Scan | ModeReply | StatusReply | TypeReply | VariantReply | ConfigReply | OtherReply | Rejected
+)
 
 
 def beam_angles(n: int) -> np.ndarray | None:
@@ -455,6 +469,15 @@ def decode_reply(tg: Telegram, host_time: float) -> Reply:
             return Rejected("short", cmd)
         angle, res = struct.unpack_from("<HH", d, 1)
         return VariantReply(d[0] == 1, angle, res, status)
+    if cmd in (CMD_CONFIG_READ + 0x80, CMD_CONFIG_WRITE + 0x80):
+        ok = None
+        if cmd == CMD_CONFIG_WRITE + 0x80:
+            if not d:
+                return Rejected("short", cmd)
+            ok, d = d[0] == 1, d[1:]
+        if len(d) != CONFIG_BLOCK_LEN:
+            return Rejected("length", cmd)
+        return ConfigReply(d, d[CONFIG_UNIT_INDEX], d[CONFIG_UNIT_INDEX - 1], ok, status)
     return OtherReply(cmd, d, tg.status)
 
 
@@ -481,6 +504,15 @@ def _record(msg: Reply) -> dict[str, object]:
             "ok": msg.ok,
             "angle_deg": msg.angle_deg,
             "resolution_cdeg": msg.resolution_cdeg,
+            "status": msg.status,
+        }
+    if isinstance(msg, ConfigReply):
+        return {
+            "type": "config_reply",
+            "ok": msg.ok,
+            "unit": msg.unit,
+            "measuring_mode": msg.measuring_mode,
+            "block": msg.block.hex(),
             "status": msg.status,
         }
     if isinstance(msg, OtherReply):

@@ -235,13 +235,17 @@ class Lms2xxDriver:
         if not isinstance(reply, L.VariantReply) or not reply.ok:
             raise _Timeout("variant refused")
         tg = await self._command(L.encode(L.CMD_CONFIG_READ), "config read")
-        block = bytearray(tg.data)
+        conf = L.decode_reply(tg, self.clock())
+        if not isinstance(conf, L.ConfigReply):
+            raise _Timeout("config read unreadable")
         unit = int(L.Unit.MM if cfg.unit == "mm" else L.Unit.CM)
-        if len(block) == L.CONFIG_BLOCK_LEN and block[L.CONFIG_UNIT_INDEX] != unit:
+        if conf.unit != unit:
             await self._mode(L.request_installation_mode(), "installation mode")
+            block = bytearray(conf.block)
             block[L.CONFIG_UNIT_INDEX] = unit
             tg = await self._command(L.encode(L.CMD_CONFIG_WRITE, bytes(block)), "config write")
-            if not tg.data or tg.data[0] != 1:
+            written = L.decode_reply(tg, self.clock())
+            if not isinstance(written, L.ConfigReply) or not written.ok:
                 raise _Timeout("config write refused")
             await self._mode(L.request_stop_stream(), "back to polling")
         log.info(

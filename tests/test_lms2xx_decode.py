@@ -45,8 +45,8 @@ def test_every_real_reply_has_a_valid_crc_and_decodes() -> None:
         "lms2xx_atlas_reply_b1.bin": L.StatusReply,
         "lms2xx_atlas_reply_b2.bin": L.OtherReply,
         "lms2xx_atlas_reply_ba.bin": L.TypeReply,
-        "lms2xx_atlas_reply_f4.bin": L.OtherReply,
-        "lms2xx_atlas_reply_f7.bin": L.OtherReply,
+        "lms2xx_atlas_reply_f4.bin": L.ConfigReply,
+        "lms2xx_atlas_reply_f7.bin": L.ConfigReply,
     }
     for name, cls in expected.items():
         tgs = telegrams(read(name))
@@ -62,9 +62,13 @@ def test_every_real_reply_has_a_valid_crc_and_decodes() -> None:
     # F4 (configuration): blanking u16, peak, stop, availability, mode 04, unit 01 = mm (as the
     # scans say)
     f4 = telegrams(read("lms2xx_atlas_reply_f4.bin"))[0]
-    assert (
-        f4.cmd == 0xF4 and len(f4.data) == L.CONFIG_BLOCK_LEN and f4.data[L.CONFIG_UNIT_INDEX] == 1
-    )
+    assert f4.cmd == 0xF4 and len(f4.data) == L.CONFIG_BLOCK_LEN
+    c4 = L.decode_reply(f4, 0.0)
+    assert isinstance(c4, L.ConfigReply) and c4.unit == L.Unit.MM and c4.ok is None
+    assert c4.measuring_mode == 4
+    # F7 = "01" (written) + the same block: 02 80 25 00 f7 01 00 00 70 00 00 04 01 ...
+    c7 = L.decode_reply(telegrams(read("lms2xx_atlas_reply_f7.bin"))[0], 0.0)
+    assert isinstance(c7, L.ConfigReply) and c7.ok and c7.block == c4.block
 
 
 def test_single_scan_worked_by_hand() -> None:
