@@ -156,3 +156,18 @@ def test_unplug_and_plug_back(tmp_path: Path) -> None:
     assert events.count("lms2xx_opened") == 2
     bauds = [e["baudrate"] for e in logs if e["event"] == "lms2xx_baud_found"]
     assert bauds == [500000, 9600]
+
+
+def test_slow_mode_change_waits_for_the_reply_after_the_ack(tmp_path: Path) -> None:
+    # the ACK comes at once, the 0xA0 reply 0.3 s later (a real mode change takes up to 3 s):
+    # far beyond the 0.1 s ACK timeout, within the reply timeout that starts with the ACK
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 3, 20, "streaming")
+        assert drv.stats["timeouts"] == 0
+
+    run_with(
+        tmp_path,
+        body,
+        sim_kwargs={"mode_change_s": 0.3},
+        cfg_kwargs={"ack_timeout_s": 0.1, "reply_timeout_s": 1.0},
+    )
