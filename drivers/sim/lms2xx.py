@@ -88,7 +88,6 @@ class Lms2xxSim:
         self._pending_baud = baud
         self._corrupt_next = False
         self._stalled = False
-        self._t0 = 0.0
 
     # --- life cycle --------------------------------------------------------------------------
 
@@ -101,7 +100,6 @@ class Lms2xxSim:
     async def start(self) -> None:
         self._pty = PtyDevice(self.link)
         self._replies = asyncio.Queue()
-        self._t0 = asyncio.get_running_loop().time()
         self._tasks = [
             asyncio.create_task(self._rx_loop(), name="lms2xx-sim-rx"),
             asyncio.create_task(self._tx_loop(), name="lms2xx-sim-tx"),
@@ -259,8 +257,8 @@ class Lms2xxSim:
             await self._replies.put(self._reply(L.CMD_MODE, b"\x00"))
         elif mode in L.BAUD_OF_MODE:
             await self._replies.put(self._reply(L.CMD_MODE, b"\x00"))
-            await self._replies.put(b"")  # marker: switch after the reply has gone out
             self._pending_baud = L.BAUD_OF_MODE[mode]
+            await self._replies.put(b"")  # marker: switch after the reply has gone out
         else:
             await self._replies.put(self._reply(L.CMD_MODE, b"\x02"))
 
