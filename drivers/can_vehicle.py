@@ -157,6 +157,11 @@ class CanCodec:
     def frame_id(self, name: str) -> int:
         return int(self._by_name[name].frame_id)
 
+    def limits(self, name: str, signal: str) -> tuple[float, float]:
+        """The DBC range of one signal."""
+        sig = self._by_name[name].get_signal_by_name(signal)
+        return (float(sig.minimum), float(sig.maximum))
+
     def name_of(self, frame_id: int) -> str | None:
         m = self._by_id.get(frame_id)
         return None if m is None else str(m.name)
@@ -200,6 +205,9 @@ class CanCodec:
                 raise CanEncodeError(
                     f"{name}.{sig.name} = {value!r}: allowed is one of {list(sig.choices)}"
                 )
+            if sig.scale == 1 and sig.offset == 0 and value != int(value):
+                # a count or a counter: rounding 3.5 to 4 would be a silent lie on the bus
+                raise CanEncodeError(f"{name}.{sig.name} = {value!r}: a whole number is required")
             # The DBC range is what the receiver may rely on; no scaling slack is granted here.
             if (sig.minimum is not None and value < sig.minimum) or (
                 sig.maximum is not None and value > sig.maximum
@@ -370,6 +378,9 @@ class _Notifier(can.Notifier):
             self._on_error(exc)
 
 
+_REOPEN = object()  # queued behind the received frames when the bus must be reopened
+
+
 class BusSession:
     """Keeps one bus open: opens it, feeds received frames to ``on_message``, reports errors,
     reopens with exponential backoff. Shared by the navigation link and the simulated VCU."""
@@ -383,17 +394,19 @@ class BusSession:
         log_path: str | Path | None = None,
         clock: Callable[[], float] = time.monotonic,
         name: str = "can",
+        receive_ids: tuple[int, ...] = (),
     ) -> None:
         self.cfg = cfg
         self.counts: Counter[str] = Counter()
         self._on_message = on_message
+        self._receive_ids = receive_ids
         self._bus_factory = bus_factory
         self._clock = clock
         self._name = name
         self._bus: can.BusABC | None = None
         self._logger: can.Listener | None = can.Logger(str(log_path)) if log_path else None
         self._task: asyncio.Task[None] | None = None
-        self._reopen_now: asyncio.Event | None = None
+        self._reader: _Reader | None = None  # the open bus's receive queue
         self._tx_fail_run = 0
         self.opened = asyncio.Event()
 
@@ -402,7 +415,6 @@ class BusSession:
         return self._bus is not None
 
     async def start(self) -> None:
-        self._reopen_now = asyncio.Event()
         self._task = asyncio.create_task(self._run(), name=f"{self._name}-bus")
 
     async def stop(self) -> None:
@@ -428,8 +440,9 @@ class BusSession:
             self._tx_fail_run += 1
             log.warning("can_send_failed", bus=self._name, error=str(exc), run=self._tx_fail_run)
             # One refused frame is a full queue; a run of them is a dead interface.
-            if self._tx_fail_run >= TX_FAILURES_BEFORE_REOPEN and self._reopen_now is not None:
-                self._reopen_now.set()
+            if self._tx_fail_run >= TX_FAILURES_BEFORE_REOPEN and self._reader is not None:
+                # in order with the frames: the receive loop closes the bus when it gets here
+                self._reader.buffer.put_nowait(_REOPEN)  # type: ignore[arg-type]
             return False
         self._tx_fail_run = 0
         self.counts["tx_frames"] += 1
@@ -463,8 +476,12 @@ class BusSession:
             notifier = _Notifier(bus, [reader], timeout=0.05, loop=loop)
             self._bus = bus
             self.opened.set()
-            assert self._reopen_now is not None
-            self._reopen_now.clear()
+            self._reader = reader
+            if self.cfg.interface == "socketcan" and self._receive_ids:
+                # kernel filters: a busy vehicle bus never reaches this process's event loop
+                bus.set_filters(
+                    [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in self._receive_ids]
+                )
             self._tx_fail_run = 0
             try:
                 reason = await self._receive(reader)
@@ -478,6 +495,7 @@ class BusSession:
                 reason = "internal_error"
             finally:
                 self._bus = None
+                self._reader = None
                 self.opened.clear()
                 # joining the notifier's thread blocks: not on the event loop
                 await asyncio.shield(asyncio.to_thread(notifier.stop, 1.0))
@@ -498,38 +516,28 @@ class BusSession:
             log.exception("can_frame_handler_failed", bus=self._name)
 
     async def _receive(self, reader: _Reader) -> str:
-        assert self._reopen_now is not None
-        reopen = asyncio.create_task(self._reopen_now.wait())
-        get: asyncio.Task[object] | None = None
-        try:
-            while True:
-                get = asyncio.create_task(reader.get_message())
-                done, _ = await asyncio.wait({get, reopen}, return_when=asyncio.FIRST_COMPLETED)
-                if get not in done:
-                    return "send_failed"
-                item: object = get.result()
-                if isinstance(item, Exception):
-                    self.counts["bus_errors"] += 1
-                    log.error("can_bus_error", bus=self._name, error=str(item))
-                    return "bus_error"
-                msg: can.Message = item  # type: ignore[assignment]
-                if self._logger is not None:
-                    self._logger.on_message_received(msg)
-                if msg.is_error_frame:
-                    self.counts["error_frames"] += 1
-                    if msg.arbitration_id & CAN_ERR_RESTARTED:
-                        self.counts["controller_restarts"] += 1
-                    if msg.arbitration_id & CAN_ERR_BUSOFF:
-                        self.counts["bus_off"] += 1
-                        log.error("can_bus_off", bus=self._name)
-                        return "bus_off"
-                    continue
-                self.counts["rx_frames"] += 1
-                self._handle(msg)
-        finally:
-            reopen.cancel()
-            if get is not None:
-                get.cancel()
+        while True:
+            item: object = await reader.get_message()
+            if item is _REOPEN:
+                return "send_failed"
+            if isinstance(item, Exception):
+                self.counts["bus_errors"] += 1
+                log.error("can_bus_error", bus=self._name, error=str(item))
+                return "bus_error"
+            msg: can.Message = item  # type: ignore[assignment]
+            if self._logger is not None:
+                self._logger.on_message_received(msg)
+            if msg.is_error_frame:
+                self.counts["error_frames"] += 1
+                if msg.arbitration_id & CAN_ERR_RESTARTED:
+                    self.counts["controller_restarts"] += 1
+                if msg.arbitration_id & CAN_ERR_BUSOFF:
+                    self.counts["bus_off"] += 1
+                    log.error("can_bus_off", bus=self._name)
+                    return "bus_off"
+                continue
+            self.counts["rx_frames"] += 1
+            self._handle(msg)
 
 
 class VehicleLink:
@@ -571,6 +579,7 @@ class VehicleLink:
             log_path=log_path,
             clock=clock,
             name="nav",
+            receive_ids=(self._state_frame_id,),
         )
 
     async def __aenter__(self) -> VehicleLink:

@@ -202,3 +202,14 @@ def test_decode_never_raises(frame_id: int, data: bytes) -> None:
         assert d is None
     else:
         assert d is not None
+
+
+def test_whole_number_signals_refuse_fractions() -> None:
+    codec = CanCodec()
+    good = {"GpsFixQuality": 1, "GpsHealth": "OK", "Laser1Health": "OK", "Laser2Health": "OK",
+            "VehicleStateHealth": "OK", "RoadHealth": "OK", "FrameOverruns": 2, "CanRejects": 0}
+    codec.encode("NAV_Status", good, counter=3, data_id=0x1300)
+    with pytest.raises(CanEncodeError, match="whole number"):
+        codec.encode("NAV_Status", {**good, "FrameOverruns": 1.5}, counter=3, data_id=0x1300)
+    with pytest.raises(CanEncodeError, match="whole number"):
+        codec.encode("NAV_Status", good, counter=3.5, data_id=0x1300)  # type: ignore[arg-type]

@@ -139,6 +139,9 @@ async def _helper(interface: str, channel: str) -> dict[str, Any]:
         interface,
         "--channel",
         channel,
+        # a bound on its life even if this helper is killed before it can stop it
+        "--duration",
+        "60",
         stdout=asyncio.subprocess.PIPE,
         cwd=ROOT,
     )

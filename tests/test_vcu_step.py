@@ -342,3 +342,11 @@ def test_a_sender_replaying_a_ring_of_old_commands_is_stopped(ring: int) -> None
     bench.run(10.0, lambda: [next(frames)])
     assert bench.state.supervision == "SAFE_STOP" and bench.speed == 0.0
     assert bench.state.count("wrong_sequence") >= 10
+
+
+def test_emergency_stop_reports_safe_stop_at_once() -> None:
+    bench, nav = driving_bench()
+    bench.state = press_estop(bench.state)
+    bench.run(0.02, lambda: [nav.frame()])
+    s = bench.reported()
+    assert s.emergency_stop and s.supervision == "SAFE_STOP"

@@ -53,7 +53,7 @@ def _emit(record: dict[str, object]) -> None:
 
 async def _main(
     can_cfg: CanConfig, vcu_cfg: VcuConfig, log: str | None, duration: float | None
-) -> None:
+) -> int:
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     async with SimVcu(vcu_cfg, can_cfg, log_path=log) as vcu:
@@ -61,10 +61,25 @@ async def _main(
             loop.add_signal_handler(sig, stop.set)
         loop.add_signal_handler(signal.SIGUSR1, vcu.trigger_estop)
         loop.add_signal_handler(signal.SIGUSR2, vcu.release_estop)
-        await vcu.session.opened.wait()
-        _emit({"event": "ready", "interface": can_cfg.interface, "channel": can_cfg.channel})
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(stop.wait(), duration)
+        # A stop (signal or --duration) must work even while the bus will not open.
+        deadline = None if duration is None else loop.time() + duration
+        opened = asyncio.ensure_future(vcu.session.opened.wait())
+        stopping = asyncio.ensure_future(stop.wait())
+        assert vcu.task is not None
+        vcu.task.add_done_callback(lambda _: stop.set())  # a dead VCU ends the process
+        try:
+            await asyncio.wait({opened, stopping}, timeout=duration,
+                               return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            opened.cancel()
+        if vcu.session.opened.is_set() and not stop.is_set():
+            _emit({"event": "ready", "interface": can_cfg.interface, "channel": can_cfg.channel})
+            remaining = None if deadline is None else max(0.0, deadline - loop.time())
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(remaining):
+                    await stopping
+        stopping.cancel()
+        failed = vcu.failure is not None
         counts = dict(vcu.state.counts)
         counts.update({f"bus_{k}": v for k, v in vcu.session.counts.items()})
         _emit(
@@ -75,8 +90,10 @@ async def _main(
                 "ticks": vcu.ticks,
                 "overruns": vcu.overruns,
                 "counts": counts,
+                **({"error": repr(vcu.failure)} if failed else {}),
             }
         )
+    return 1 if failed else 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -85,5 +102,4 @@ def run(args: argparse.Namespace) -> int:
     from augv import log
 
     log.configure(sys.stderr)
-    asyncio.run(_main(can_cfg, vcu_cfg, args.log, args.duration))
-    return 0
+    return asyncio.run(_main(can_cfg, vcu_cfg, args.log, args.duration))

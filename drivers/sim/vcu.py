@@ -103,7 +103,8 @@ class VcuSimState:
 
 
 def press_estop(state: VcuSimState) -> VcuSimState:
-    return replace(state, estop=True, valid_in_row=0)
+    """Latched at once: the VCU brakes and reports SAFE_STOP until released and re-armed."""
+    return replace(state, estop=True, supervision="SAFE_STOP", valid_in_row=0)
 
 
 def release_estop(state: VcuSimState) -> VcuSimState:
@@ -231,15 +232,18 @@ def _encode_state(
 ) -> bytes:
     # Measured values are clipped to the DBC range: a sensor reading beyond it is reported at
     # the limit rather than the VCU falling silent.
+    measured = {
+        "Speed": vehicle.speed_mps,
+        "YawRate": math.degrees(vehicle.yaw_rate_rps),
+        "SteeringAngle": math.degrees(vehicle.steer_rad),
+    }
     return codec.encode(
         STATE,
         {
             "DriveMode": s.drive_mode,
             "EmergencyStop": "ACTIVE" if s.estop else "OFF",
             "Supervision": supervision,
-            "Speed": _clip(round(vehicle.speed_mps, 2), -10.0, 30.0),
-            "YawRate": _clip(round(math.degrees(vehicle.yaw_rate_rps), 2), -180.0, 180.0),
-            "SteeringAngle": _clip(round(math.degrees(vehicle.steer_rad), 2), -45.0, 45.0),
+            **{k: _clip(round(x, 2), *codec.limits(STATE, k)) for k, x in measured.items()},
         },
         counter=counter,
         data_id=can_cfg.state_data_id,
@@ -262,8 +266,15 @@ class SimVcu:
         self.codec = codec or CanCodec(can_cfg.dbc or None)
         self.state = VcuSimState(drive_mode=cfg.drive_mode)
         self._inbox: list[Frame] = []
-        self._estop_request: bool | None = None
-        self.session = BusSession(can_cfg, self._on_message, log_path=log_path, name="vcu")
+        self._estop_requests: list[bool] = []  # in order: a press and a release in one tick
+        self.failure: BaseException | None = None
+        self.session = BusSession(
+            can_cfg,
+            self._on_message,
+            log_path=log_path,
+            name="vcu",
+            receive_ids=(self.codec.frame_id(COMMAND),),
+        )
         self._task: asyncio.Task[None] | None = None
         self.ticks = 0
         self.overruns = 0
@@ -273,14 +284,24 @@ class SimVcu:
             self._inbox.append((msg.arbitration_id, bytes(msg.data)))
 
     def trigger_estop(self) -> None:
-        self._estop_request = True
+        self._estop_requests.append(True)
 
     def release_estop(self) -> None:
-        self._estop_request = False
+        self._estop_requests.append(False)
+
+    @property
+    def task(self) -> asyncio.Task[None] | None:
+        return self._task
+
+    def _on_done(self, task: asyncio.Task[None]) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            self.failure = task.exception()
+            log.error("vcu_task_failed", error=repr(self.failure))
 
     async def __aenter__(self) -> SimVcu:
         await self.session.start()
         self._task = asyncio.create_task(self._run(), name="sim-vcu")
+        self._task.add_done_callback(self._on_done)
         return self
 
     async def __aexit__(self, *exc: object) -> None:
@@ -294,12 +315,10 @@ class SimVcu:
         period = self.cfg.tick_ms / 1000.0
         deadline = time.monotonic()
         while True:
-            if self._estop_request is not None:
-                self.state = (
-                    press_estop(self.state) if self._estop_request else release_estop(self.state)
-                )
-                log.warning("vcu_estop", active=self._estop_request)
-                self._estop_request = None
+            requests, self._estop_requests = self._estop_requests, []
+            for active in requests:
+                self.state = press_estop(self.state) if active else release_estop(self.state)
+                log.warning("vcu_estop", active=active)
             frames, self._inbox = self._inbox, []
             before = self.state.supervision
             self.state, out = vcu_step(
