@@ -560,8 +560,8 @@ class VehicleLink:
         self.codec = codec or CanCodec(cfg.dbc or None)
         self._clock = clock
         self._ids = cfg.data_ids()
-        self._command_counter = e2e.COUNTER_MODULO - 1  # the first frame sent carries 0
-        self._status_counter = e2e.COUNTER_MODULO - 1
+        # the first frame of each message carries counter 0
+        self._counters = {COMMAND: e2e.COUNTER_MODULO - 1, STATUS: e2e.COUNTER_MODULO - 1}
         self.state_rx = ProtectedReceiver(
             STATE, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
         )
@@ -570,8 +570,6 @@ class VehicleLink:
         self._latest_rx: float | None = None
         self.counts: Counter[str] = Counter()
         self._state_frame_id = self.codec.frame_id(STATE)
-        self._command_frame_id = self.codec.frame_id(COMMAND)
-        self._status_frame_id = self.codec.frame_id(STATUS)
         self.session = BusSession(
             cfg,
             self._on_message,
@@ -614,21 +612,24 @@ class VehicleLink:
         self._latest = VcuState.from_signals(decoded.signals)
         self._latest_rx = now
 
+    def _send_protected(self, name: str, signals: Mapping[str, float | int | str]) -> bool:
+        """Advance ``name``'s counter, encode strictly, send. An encoding error raises before
+        the counter moves (nothing was sent); a refused frame still used its counter value, so
+        the receiver sees the gap."""
+        counter = e2e.next_counter(self._counters[name])
+        data = self.codec.encode(name, signals, counter=counter, data_id=self._ids[name])
+        self._counters[name] = counter
+        msg = can.Message(arbitration_id=self.codec.frame_id(name), data=data, is_extended_id=False)
+        return self.session.send(msg)
+
     def send_command(
         self, heading_deg: float, speed_mps: float, mode: str, stop_reason: str = "NONE"
     ) -> bool:
         """Advance the counter, encode strictly, send. Raises CanEncodeError for a value the DBC
         does not allow (nothing is sent then); returns False if the bus refused the frame."""
-        counter = e2e.next_counter(self._command_counter)
-        data = self.codec.encode(
+        return self._send_protected(
             COMMAND,
             {"Heading": heading_deg, "Speed": speed_mps, "Mode": mode, "StopReason": stop_reason},
-            counter=counter,
-            data_id=self.cfg.command_data_id,
-        )
-        self._command_counter = counter
-        return self.session.send(
-            can.Message(arbitration_id=self._command_frame_id, data=data, is_extended_id=False)
         )
 
     def send_status(self, signals: Mapping[str, float | int | str]) -> bool:
@@ -637,12 +638,7 @@ class VehicleLink:
         for key in ("FrameOverruns", "CanRejects"):
             if key in values and isinstance(values[key], int):
                 values[key] = min(int(values[key]), 0xFFFF)
-        counter = e2e.next_counter(self._status_counter)
-        data = self.codec.encode(STATUS, values, counter=counter, data_id=self.cfg.status_data_id)
-        self._status_counter = counter
-        return self.session.send(
-            can.Message(arbitration_id=self._status_frame_id, data=data, is_extended_id=False)
-        )
+        return self._send_protected(STATUS, values)
 
     def latest_state(self, now: float | None = None) -> LatestState:
         t = self._clock() if now is None else now

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -62,18 +64,17 @@ def test_every_single_bit_flip_is_detected() -> None:
                 assert after == state, "a corrupt frame must not move the reference counter"
 
 
-@settings(max_examples=300, deadline=None)
-@given(
-    payload=st.binary(min_size=6, max_size=6),
-    counter=st.integers(0, 15),
-    bits=st.sets(st.integers(0, 63), min_size=2, max_size=2),
-)
-def test_double_bit_flips_are_detected(payload: bytes, counter: int, bits: set[int]) -> None:
-    # CRC-8 0x1D has Hamming distance 4 up to 119 data bits: any 2 (and 3) bit errors show.
-    bad = bytearray(frame(counter, payload))
-    for bit in bits:
-        bad[bit // 8] ^= 1 << (bit % 8)
-    assert e2e.check(bytes(bad), DATA_ID, CheckState(), PARAMS)[0] is Verdict.CRC_ERROR
+@pytest.mark.parametrize("payload", [bytes(6), bytes((0xFF,) * 6), bytes(range(10, 16))])
+def test_every_double_bit_flip_is_detected(payload: bytes) -> None:
+    """All 2016 pairs of bit positions in the 64-bit frame (CRC included). Triple flips are not
+    all detected (198 of 41664 patterns pass this CRC), which is why a frame also needs a valid
+    counter step before it is acted on."""
+    good = frame(5, payload)
+    for a, b in itertools.combinations(range(64), 2):
+        bad = bytearray(good)
+        bad[a // 8] ^= 1 << (a % 8)
+        bad[b // 8] ^= 1 << (b % 8)
+        assert e2e.check(bytes(bad), DATA_ID, CheckState(), PARAMS)[0] is Verdict.CRC_ERROR, (a, b)
 
 
 def test_wrong_data_id_is_detected_for_every_other_id() -> None:
