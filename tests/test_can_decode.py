@@ -142,3 +142,16 @@ def test_can_utils_log2asc_reads_a_project_log() -> None:
         assert int(row[2], 16) == msg.arbitration_id
         assert row[3] == ("Rx" if msg.is_rx else "Tx")
         assert bytes.fromhex("".join(row[6:14])) == bytes(msg.data)
+
+
+def test_a_gap_in_a_stream_is_reported_as_a_timeout(tmp_path: Path) -> None:
+    lines = (DATA / "nav_session.log").read_text().splitlines()
+    state_lines = [i for i, line in enumerate(lines) if " 180#" in line]
+    gone = set(state_lines[10:20])  # 200 ms of VCU_State missing: more than 3 cycles of 20 ms
+    path = tmp_path / "gap.log"
+    path.write_text("\n".join(x for i, x in enumerate(lines) if i not in gone) + "\n")
+    r = augv("can-decode", str(path))
+    assert r.returncode == 0, r.stderr
+    assert "VCU_State_timeouts=1" in r.stdout.splitlines()[-1]
+    clean = augv("can-decode", str(DATA / "nav_session.log"))
+    assert "timeouts" not in clean.stdout.splitlines()[-1]

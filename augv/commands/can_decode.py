@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     ids = cfg.data_ids()
     receivers = {
         codec.frame_id(name): ProtectedReceiver(
-            name, ids[name], cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
+            name, ids[name], cfg.e2e_params(), _timeout(codec, name)
         )
         for name in PROTECTED
     }
@@ -73,9 +73,18 @@ def run(args: argparse.Namespace) -> int:
         ) from None
     finally:
         reader.stop()
+    for rx in receivers.values():
+        if rx.counts["timeout"]:
+            totals[f"{rx.name}_timeouts"] = rx.counts["timeout"]
     if not args.json:
         print("# " + " ".join(f"{k}={v}" for k, v in sorted(totals.items())))
     return 0
+
+
+def _timeout(codec: CanCodec, name: str) -> float:
+    """Three cycle times of the message (the DBC's GenMsgCycleTime) count as a gap."""
+    cycle_ms = codec.db.get_message_by_name(name).cycle_time or 100
+    return 3 * cycle_ms / 1000.0
 
 
 def _record(
