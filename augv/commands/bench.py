@@ -42,18 +42,24 @@ def run(args: argparse.Namespace) -> int:
         raise AugvError(
             f"unknown target {args.target!r}: choose from {', '.join(sorted(modules)) or 'none'}"
         )
-    rows: list[dict[str, object]] = []
-    for module in modules[args.target]:
-        rows.extend(module.run(quick=args.quick))
-    if args.json:
-        for row in rows:
-            print(json.dumps(row))
-        return 0
+    for i, module in enumerate(modules[args.target]):
+        rows = module.run(quick=args.quick)
+        if args.json:
+            for row in rows:
+                print(json.dumps(row), flush=True)
+            continue
+        if i:
+            print()
+        _print_table(rows)
+    return 0
+
+
+def _print_table(rows: list[dict[str, object]]) -> None:
+    """One table per module: its rows share their columns."""
     keys: list[str] = []
     for row in rows:
         keys.extend(k for k in row if k not in keys)
     table = [keys] + [[_format_value(row.get(k, "")) for k in keys] for row in rows]
     widths = [max(len(r[i]) for r in table) for i in range(len(keys))]
     for r in table:
-        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
-    return 0
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip(), flush=True)
