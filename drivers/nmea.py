@@ -26,8 +26,10 @@ the JSON records of ``augv decode nmea`` (docs/decoding.md).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -64,10 +66,13 @@ class NmeaFramer:
     ``rejects`` counts what was dropped by reason: ``garbage`` (bytes outside any sentence, one
     count per run), ``nul_byte`` (per byte), ``truncated`` (a sentence cut by the next ``$``),
     ``too_long``, ``bad_char`` (non-printable byte inside a sentence), ``no_checksum``,
-    ``bad_checksum``. ``comment_lines`` counts skipped ``#`` lines (not a reject)."""
+    ``bad_checksum``. With ``comments`` (recorded files only), ``#`` lines are skipped and
+    counted in ``comment_lines``; on a live port a ``#`` is garbage like any other byte, so a
+    stray one cannot swallow the sentence that follows it on the same line."""
 
-    def __init__(self, max_len: int = MAX_SENTENCE) -> None:
+    def __init__(self, max_len: int = MAX_SENTENCE, comments: bool = False) -> None:
         self.max_len = max_len
+        self.comments = comments
         self.rejects: Counter[str] = Counter()
         self.comment_lines = 0
         self._buf = bytearray()
@@ -98,7 +103,7 @@ class NmeaFramer:
                 continue
             if not self._in_sentence:
                 c = buf[pos]
-                if self._line_start and c == 0x23:  # '#'
+                if self._line_start and c == 0x23 and self.comments:  # '#'
                     self._in_comment = True
                     self.comment_lines += 1
                     continue
@@ -117,8 +122,11 @@ class NmeaFramer:
                 self._line_start = False
                 pos += 1
                 continue
-            # In a sentence starting at pos: find its end (line end or the next '$').
-            stop = _find_end(buf, pos + 1, end)
+            # In a sentence starting at pos: find its end (line end or the next '$'), looking no
+            # further than the longest sentence allowed, so each byte is scanned a bounded
+            # number of times and an overlong run is rejected as soon as it is one byte too long.
+            m = _END.search(buf, pos + 1, min(end, pos + self.max_len + 1))
+            stop = m.start() if m is not None else -1
             if stop < 0:
                 if end - pos > self.max_len:
                     self.rejects["too_long"] += 1
@@ -169,13 +177,7 @@ class NmeaFramer:
         self._line_start = True
 
 
-def _find_end(buf: bytearray, start: int, end: int) -> int:
-    best = -1
-    for term in (b"\r", b"\n", b"$"):
-        i = buf.find(term, start, end)
-        if i >= 0 and (best < 0 or i < best):
-            best = i
-    return best
+_END = re.compile(rb"[\r\n$]")
 
 
 # --- fields -------------------------------------------------------------------------------------
@@ -239,7 +241,9 @@ def _coord(value: str, hemi: str, pos: str, neg: str, max_deg: float) -> float |
     if hemi not in (pos, neg):
         raise FieldError(f"bad hemisphere {hemi!r}")
     deg = pynmea2.nmea_utils.dm_to_sd(value)  # raises ValueError on a malformed coordinate
-    if not 0.0 <= deg <= max_deg or (deg - int(deg)) * 60 >= 60:
+    dot = value.find(".")
+    minutes = float(value[(dot if dot >= 0 else len(value)) - 2 :])
+    if not 0.0 <= deg <= max_deg or not 0.0 <= minutes < 60.0:
         raise FieldError(f"coordinate out of range {value!r}")
     return -deg if hemi == neg else deg
 
@@ -463,22 +467,56 @@ class GpsFix:
         return f"{self.date.isoformat()}T{clock}Z"
 
 
+MAX_EPOCH_PARTS = 32
+"""Sentences one epoch (or the untimed ones waiting for the next) may hold. A multi-constellation
+receiver sends up to a GSA per system besides GGA, RMC, GLL, VTG, GST and ZDA; more is a stream
+that never changes its time, and must not grow memory."""
+
+
 @dataclass
 class _Epoch:
     key: int | None
     parts: list[Sentence] = field(default_factory=list)
+    hosts: list[float] = field(default_factory=list)  # arrival of each part
     kinds: set[str] = field(default_factory=set)
-    last_kind: str = ""
+    last_timed: int = -1  # index of the last part that carries a time field
     emitted: bool = False
     emissions: int = 0
     host_time: float = 0.0
+    first_host_time: float | None = None  # host_time of the first emission
 
     def add(self, s: Sentence, host_time: float) -> None:
         self.parts.append(s)
+        self.hosts.append(host_time)
         self.kinds.add(s.kind)
-        self.last_kind = s.kind
+        if s.kind not in UNTIMED_KINDS:
+            self.last_timed = len(self.parts) - 1
         self.host_time = host_time
         self.emitted = False
+
+    def split_head(self, next_host_time: float) -> list[tuple[Sentence, float]]:
+        """Take off the untimed sentences after the last timed one that belong to the next
+        cycle: those after the longest silence between this epoch's last timed sentence and the
+        next cycle's first. A receiver sends a cycle as one burst, so a VTG that leads a cycle
+        arrives after the pause, a GSA that ends one before it. Without a pause (a recorded file,
+        one read) they stay here, as gpsd keeps them."""
+        lo = self.last_timed
+        if lo < 0 or lo == len(self.parts) - 1:
+            return []
+        times = [*self.hosts[lo:], next_host_time]
+        best, at = 0.0, len(times) - 2  # ties go to the tail: the longest gap found last
+        for i in range(len(times) - 2, -1, -1):
+            gap = times[i + 1] - times[i]
+            if gap > best:
+                best, at = gap, i
+        cut = lo + 1 + at
+        if at == len(times) - 2 or best <= 0.0:
+            return []
+        head = list(zip(self.parts[cut:], self.hosts[cut:], strict=True))
+        del self.parts[cut:], self.hosts[cut:]
+        self.kinds = {p.kind for p in self.parts}
+        self.host_time = self.hosts[-1]
+        return head
 
 
 _DAY_US = 86_400 * 1_000_000
@@ -487,19 +525,36 @@ _DAY_US = 86_400 * 1_000_000
 class EpochAssembler:
     """Merges the sentences of one receiver cycle into one :class:`GpsFix`.
 
-    A cycle is the run of sentences with the same UTC time (GSA and VTG carry none and join the
-    cycle they arrive in). The fix is emitted as soon as the cycle's last sentence arrives, that
-    kind being learnt from the cycles before (gpsd does the same); otherwise when the time
-    changes. A
-    sentence of an already emitted cycle reopens it, and the refined fix is emitted again with
-    the same time. A time that goes backwards starts a new cycle like any other and is counted."""
+    A cycle is the run of sentences with the same UTC time; GSA and VTG carry none. A timed
+    sentence of a kind the open cycle already holds starts a new cycle even with the same time
+    (counted ``repeated_time``): a receiver that repeats its time without a new fix must not
+    have a later "no fix" hidden behind the first sentence of that time.
+
+    The fix is emitted as soon as the cycle's last sentence arrives, that kind being learnt from
+    the cycles before (gpsd does the same); otherwise when the next cycle starts. A kind is
+    learnt as the end only if two cycles in a row end with it and it occurs once in the cycle
+    (a GN receiver's three GSAs end a cycle: the first must not emit it). The cycle's first kind
+    is learnt too: when it is untimed (a receiver that leads with VTG), its arrival closes the
+    open cycle, so a VTG is never merged into the fix before it. Where an untimed sentence
+    between two cycles belongs is decided by the pause before it (:meth:`_Epoch.split_head`).
+
+    A sentence of an already emitted cycle reopens it, and the refined fix is emitted again
+    with the same time, a higher ``revision`` and the ``host_time`` of its first emission (it
+    is not fresher data). A time that goes backwards starts a new cycle and is counted."""
 
     def __init__(self) -> None:
         self.stats: Counter[str] = Counter()
+        self.forget()
+
+    def forget(self) -> None:
+        """Drop the open cycle and everything learnt (after a reconnect: maybe another
+        receiver, another cycle order, another day). ``stats`` are kept."""
         self._cur: _Epoch | None = None
         self._pending: list[tuple[Sentence, float]] = []
         self._ender = ""
-        self._candidate = ""
+        self._end_candidate = ""
+        self._starter = ""
+        self._start_candidate = ""
         self._date: dt.date | None = None
         self._last_time: int | None = None
 
@@ -508,49 +563,81 @@ class EpochAssembler:
         cur = self._cur
         if s.kind in UNTIMED_KINDS:
             if cur is not None and not cur.emitted:
+                if s.kind == self._starter:
+                    out.append(self._emit(cur))  # the next cycle has begun
+                    self._hold(s, host_time)
+                    return out
+                if len(cur.parts) >= MAX_EPOCH_PARTS:
+                    self.stats["epoch_overflow"] += 1
+                    return out
                 cur.add(s, host_time)
                 if s.kind == self._ender:
                     out.append(self._emit(cur))
             else:
-                self._pending.append((s, host_time))
+                self._hold(s, host_time)
             return out
-        same = cur is not None and s.time_us == cur.key
-        if same and s.time_us is None and s.kind in cur.kinds:  # type: ignore[union-attr]
-            same = False  # two cycles without time: a repeated kind starts the next one
+        same = cur is not None and s.time_us == cur.key and s.kind not in cur.kinds
+        if cur is not None and not same and s.time_us is not None and s.time_us == cur.key:
+            self.stats["repeated_time"] += 1
+            log.debug("nmea_repeated_time", kind=s.kind, time_us=s.time_us)
         if same:
             assert cur is not None
             if cur.emitted:
                 self.stats["refined"] += 1
+            if len(cur.parts) + len(self._pending) >= MAX_EPOCH_PARTS:
+                self.stats["epoch_overflow"] += 1
+                self._pending.clear()
+                return out
             for p, t in self._pending:
                 cur.add(p, t)
             self._pending.clear()
         else:
+            head: list[tuple[Sentence, float]] = []
             if cur is not None:
                 if not cur.emitted:
+                    head = cur.split_head(host_time)
                     out.append(self._emit(cur))
-                self._learn_ender(cur.last_kind)
+                self._learn_ender(cur)
             cur = self._cur = _Epoch(s.time_us)
-            for p, t in self._pending:
+            for p, t in [*head, *self._pending]:
                 cur.add(p, t)
             self._pending.clear()
+            self._learn_starter(cur.parts[0].kind if cur.parts else s.kind)
         cur.add(s, host_time)
         if s.kind == self._ender:
             out.append(self._emit(cur))
         return out
 
-    def _learn_ender(self, kind: str) -> None:
+    def _hold(self, s: Sentence, host_time: float) -> None:
+        """Keep an untimed sentence for the cycle that has not started yet."""
+        if len(self._pending) >= MAX_EPOCH_PARTS:
+            self.stats["epoch_overflow"] += 1
+            return
+        self._pending.append((s, host_time))
+
+    def _learn_ender(self, e: _Epoch) -> None:
         # Adopted only when two cycles in a row end with it: one cycle whose tail was lost to a
         # truncated sentence must not make every later fix leave before its RMC.
-        if kind == self._candidate:
+        kind = e.parts[-1].kind if e.parts else ""
+        if sum(p.kind == kind for p in e.parts) > 1:
+            kind = ""  # a kind sent several times a cycle cannot tell its end
+        if kind and kind == self._end_candidate:
             self._ender = kind
-        self._candidate = kind
+        self._end_candidate = kind
+
+    def _learn_starter(self, kind: str) -> None:
+        if kind == self._start_candidate:
+            self._starter = kind
+        self._start_candidate = kind
 
     def flush(self) -> list[GpsFix]:
         """Emit the open cycle (end of a recording, or a device that went away)."""
         out: list[GpsFix] = []
         cur = self._cur
         for p, t in self._pending:
-            if cur is None:
+            if cur is None or cur.emitted:
+                if cur is not None:
+                    self._learn_ender(cur)
                 cur = self._cur = _Epoch(None)
             cur.add(p, t)
         self._pending.clear()
@@ -562,6 +649,10 @@ class EpochAssembler:
     def _emit(self, e: _Epoch) -> GpsFix:
         e.emitted = True
         fix = self._merge(e)
+        if e.first_host_time is None:
+            e.first_host_time = e.host_time
+        else:
+            fix = dataclasses.replace(fix, host_time=e.first_host_time)
         e.emissions += 1
         self.stats["fixes"] += 1
         if fix.valid:
@@ -589,7 +680,8 @@ class EpochAssembler:
         if date is not None:
             self._date = date
 
-        reason = _invalid_reason(gga, rmc, gll, vtg)
+        gsas = [p for p in e.parts if p.kind == "GSA"]
+        reason = _invalid_reason(gga, rmc, gll, vtg, gsas)
         pos = None
         if reason is None:
             for src in (gga, rmc, gll):
@@ -602,8 +694,8 @@ class EpochAssembler:
         alt = gga.alt_m if (gga is not None and valid) else None
         if not valid:
             mode = 1
-        elif gsa is not None and gsa.fix_type in (2, 3):
-            mode = gsa.fix_type
+        elif any(g.fix_type in (2, 3) for g in gsas):
+            mode = max(g.fix_type for g in gsas if g.fix_type in (2, 3))  # type: ignore[type-var]
         else:
             mode = 3 if alt is not None else 2
         speed = course = None
@@ -642,10 +734,16 @@ class EpochAssembler:
 
 
 def _invalid_reason(
-    gga: Sentence | None, rmc: Sentence | None, gll: Sentence | None, vtg: Sentence | None
+    gga: Sentence | None,
+    rmc: Sentence | None,
+    gll: Sentence | None,
+    vtg: Sentence | None,
+    gsas: list[Sentence],
 ) -> str | None:
     """Why the epoch holds no usable fix, or None. Any sentence saying "invalid" wins: a 3 m wide
-    vehicle is better off without a position than with an estimated one."""
+    vehicle is better off without a position than with an estimated one. For GSA that is fix
+    type 1 in every GSA of the epoch: a multi-constellation receiver sends one per system, and
+    one system without satellites in use says 1 while the fix stands on the others."""
     if gga is not None and gga.quality not in VALID_GGA_QUALITY:
         return f"gga_quality_{gga.quality}"
     for s in (rmc, gll):
@@ -659,6 +757,8 @@ def _invalid_reason(
             return f"{s.kind.lower()}_nav_status_U"
     if vtg is not None and vtg.faa_mode in INVALID_FAA_MODES:
         return f"vtg_mode_{vtg.faa_mode}"
+    if gsas and all(g.fix_type == 1 for g in gsas):
+        return "gsa_fix_type_1"
     return None
 
 
@@ -669,8 +769,8 @@ class NmeaDecoder:
     """Bytes in, fixes out. ``rejects`` counts dropped input by reason (framer reasons plus
     ``bad_field``); ``stats`` counts sentences by kind, ignored kinds and assembler events."""
 
-    def __init__(self, max_len: int = MAX_SENTENCE) -> None:
-        self.framer = NmeaFramer(max_len)
+    def __init__(self, max_len: int = MAX_SENTENCE, comments: bool = False) -> None:
+        self.framer = NmeaFramer(max_len, comments)
         self.assembler = EpochAssembler()
         self.rejects = self.framer.rejects
         self.stats: Counter[str] = Counter()
@@ -695,9 +795,10 @@ class NmeaDecoder:
         return self.assembler.flush()
 
     def reset(self) -> None:
-        """After a reconnect: drop the partial line and close the open epoch."""
+        """After a reconnect: drop the partial line, the open epoch and what was learnt about
+        the receiver (call :meth:`flush` first to keep the open epoch)."""
         self.framer.reset()
-        self.assembler.flush()
+        self.assembler.forget()
 
 
 def _round(v: float | None, nd: int) -> float | None:
@@ -738,7 +839,7 @@ def fix_to_record(fix: GpsFix, with_host_time: bool = False) -> dict[str, object
 def decode_stream(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
     """A whole recorded NMEA byte stream -> fix records and reject counts. Never raises on
     device bytes."""
-    dec = NmeaDecoder()
+    dec = NmeaDecoder(comments=True)
     fixes = dec.feed(data, 0.0)
     fixes.extend(dec.flush())
     return [fix_to_record(f) for f in fixes], dict(dec.rejects)

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import datetime as dt
 import functools
+import re
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import drivers.nmea as nmea_module
 from drivers.nmea import (
     EpochAssembler,
     NmeaDecoder,
@@ -19,6 +22,7 @@ from drivers.nmea import (
 )
 
 DATA = Path(__file__).parent / "data" / "gps"
+KNOT = 1852.0 / 3600.0
 
 
 def nmea(body: str) -> str:
@@ -100,14 +104,23 @@ def test_framer_checksums() -> None:
 
 
 def test_framer_comment_lines_anywhere_but_only_at_line_start() -> None:
-    f = NmeaFramer()
+    f = NmeaFramer(comments=True)
     out = f.feed(b"# header $GPGGA,not a sentence*00\n" + line(GGA) + b"# note\r\n" + line(RMC))
     assert out == [nmea(GGA), nmea(RMC)]
     assert f.comment_lines == 2 and not f.rejects
     # '#' inside a line is garbage, not a comment
-    f = NmeaFramer()
+    f = NmeaFramer(comments=True)
     assert f.feed(b"x# y" + line(GGA)) == [nmea(GGA)]
     assert f.rejects == {"garbage": 1}
+
+
+def test_live_port_has_no_comments() -> None:
+    """A stray '#' from a line glitch on a live port must not swallow the sentence after it."""
+    f = NmeaFramer()
+    assert f.feed(b"#" + line(GGA) + line(RMC)) == [nmea(GGA), nmea(RMC)]
+    assert f.comment_lines == 0 and f.rejects == {"garbage": 1}
+    dec = NmeaDecoder()
+    assert len(dec.feed(b"#" + line(GGA) + line(RMC), 0.0) + dec.flush()) == 1
 
 
 def test_framer_bounds_line_length() -> None:
@@ -375,3 +388,179 @@ def test_real_sentences_in_any_order_and_chunking_never_raise(
     b += parts.flush()
     assert a == b  # chunk boundaries change nothing
     assert sum(whole.stats[k] for k in ("GGA", "RMC", "GSA", "VTG", "GLL", "ZDA", "GST")) > 0
+
+
+# --- cycle boundaries: repeated times, untimed sentences leading a cycle, repeated kinds --------
+
+
+def _t(body: str, t: str) -> str:
+    return body.replace("123519", t)
+
+
+GGA0 = "GPGGA,123519.00,,,,,0,00,99.9,,M,,M,,"
+RMCV = "GPRMC,123519.00,V,,,,,,,230394,,,N"
+
+
+def test_repeated_time_with_lost_fix_is_not_hidden() -> None:
+    """A receiver that keeps its last time when it loses the fix: the no-fix must come out."""
+    dec = NmeaDecoder()
+    out = []
+    cycles = [(GGA, RMC, "123519"), (GGA, RMC, "123520"), (GGA, RMC, "123521")]
+    cycles += [(GGA0, RMCV, "123521"), (GGA0, RMCV, "123521")]
+    for i, (a, b, t) in enumerate(cycles):
+        out += dec.feed(line(_t(a, t)) + line(_t(b, t)), float(i))
+    out += dec.flush()
+    assert [f.valid for f in out] == [True, True, True, False, False]
+    assert all(f.revision == 0 for f in out)
+    assert [f.host_time for f in out] == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert out[-1].lat is None and out[-1].invalid_reason == "gga_quality_0"
+    assert dec.assembler.stats["repeated_time"] == 2
+
+
+def test_repeated_time_with_new_positions_publishes_each() -> None:
+    dec = NmeaDecoder()
+    out = []
+    for i in range(200):
+        m = f"48{7 + i % 50:02d}.000"
+        data = line(GGA.replace("4807.038", m)) + line(RMC.replace("4807.038", m))
+        out += dec.feed(data, float(i))
+        assert len(dec.assembler._cur.parts) <= 2  # type: ignore[union-attr]
+    out += dec.flush()
+    assert len(out) == 200 and all(f.valid and f.revision == 0 for f in out)
+    assert [round((f.lat - 48) * 60) for f in out] == [7 + i % 50 for i in range(200)]
+
+
+def test_epoch_parts_are_bounded() -> None:
+    asm = EpochAssembler()
+    gsa = parse_sentence(nmea(GSA))
+    gga = parse_sentence(nmea(GGA))
+    assert gsa is not None and gga is not None
+    asm.push(gga, 0.0)
+    for _ in range(1000):
+        asm.push(gsa, 0.0)
+    assert len(asm._cur.parts) <= 32  # type: ignore[union-attr]
+    assert asm.stats["epoch_overflow"] > 900
+    asm.flush()
+    for _ in range(1000):  # untimed with no epoch open: held, but not without bound
+        asm.push(gsa, 0.0)
+    assert len(asm._pending) <= 32
+
+
+def _vtg_first_cycle(i: int) -> bytes:
+    t = f"1235{19 + i}"
+    vtg = f"GPVTG,{10 * i:05.1f},T,,M,{i:05.1f},N,,K,A"
+    rmc = _t("GPRMC,123519.00,A,4807.038,N,01131.000,E,,,230394,,,A", t)  # no speed in RMC
+    return line(vtg) + line(_t(GGA, t)) + line(rmc)
+
+
+def test_vtg_leading_the_cycle_belongs_to_its_own_fix() -> None:
+    """Order VTG, GGA, RMC, one burst a second: each fix carries its own VTG, is emitted at its
+    own RMC once that is learnt, with its own arrival time."""
+    dec = NmeaDecoder()
+    out: list[tuple[int, object]] = []
+    for i in range(8):
+        out += [(i, f) for f in dec.feed(_vtg_first_cycle(i), float(i))]
+    for i, f in out:
+        k = f.time_us // 1_000_000 - (12 * 3600 + 35 * 60 + 19)  # type: ignore[attr-defined]
+        assert f.sentences == ("VTG", "GGA", "RMC")  # type: ignore[attr-defined]
+        assert round(f.speed_mps / KNOT, 1) == k and f.course_deg == 10.0 * k  # type: ignore
+        assert f.host_time == float(k)  # type: ignore[attr-defined]
+        if i >= 3:
+            assert i == k, "emitted at its own RMC, not one cycle late"
+    assert [k for k, _ in out][-4:] == [4, 5, 6, 7]
+
+
+def test_vtg_leading_cycle_once_learnt_closes_the_epoch_by_itself() -> None:
+    """Once VTG is known to start the cycle, its arrival emits the open epoch at once, pause or
+    not (here with no end kind known and everything at one host time)."""
+    dec = NmeaDecoder()
+    for i in range(4):
+        dec.feed(_vtg_first_cycle(i), float(i))
+    assert dec.assembler._starter == "VTG"
+    dec.assembler._ender = dec.assembler._end_candidate = ""  # as if the end were unknown
+    assert dec.feed(_vtg_first_cycle(4), 4.0) == []
+    vtg5 = _vtg_first_cycle(5)
+    (fix,) = dec.feed(vtg5[: vtg5.index(b"$GPGGA")], 4.0)
+    assert fix.time_us == parse_time("123523") and fix.sentences == ("VTG", "GGA", "RMC")
+    assert round(fix.speed_mps / KNOT, 1) == 4.0  # type: ignore[operator]
+
+
+def test_gsa_at_the_end_stays_with_its_cycle() -> None:
+    """quectel/triton order GGA, VTG, RMC, GSA: the GSA arrives right after the RMC."""
+    dec = NmeaDecoder()
+    out = []
+    for i in range(6):
+        t = f"1235{19 + i}"
+        pdop = f"{1 + i}.5"
+        gsa = f"GPGSA,A,3,04,05,,09,12,,,24,,,,,{pdop},1.3,2.1"
+        burst = line(_t(GGA, t)) + line(VTG) + line(_t(RMC, t)) + line(gsa)
+        out += dec.feed(burst, float(i))
+    for f in out:
+        k = f.time_us // 1_000_000 - (12 * 3600 + 35 * 60 + 19)
+        assert f.pdop == 1.5 + k and f.sentences == ("GGA", "VTG", "RMC", "GSA")
+    assert len(out) >= 5 and dec.assembler._ender == "GSA"
+
+
+def test_gn_multi_gsa_end_is_never_learnt_as_the_end() -> None:
+    """GN receiver: GGA, RMC, then one GSA per system. The first GSA must not emit the fix and
+    the later ones must not become the next fix's."""
+    dec = NmeaDecoder()
+    out = []
+    for i in range(8):
+        t = f"1235{19 + i}"
+        gsas = [f"GNGSA,A,3,04,05,,09,12,,,24,,,,,{i}.{s},1.3,2.1,{s}" for s in (1, 2, 3)]
+        burst = line("GN" + _t(GGA, t)[2:]) + line("GN" + _t(RMC, t)[2:])
+        out += dec.feed(burst + b"".join(line(g) for g in gsas), float(i))
+    out += dec.flush()
+    assert len(out) == 8
+    for i, f in enumerate(out):
+        assert f.sentences == ("GGA", "RMC", "GSA", "GSA", "GSA") and f.revision == 0
+        assert f.pdop == float(f"{i}.1") and f.host_time == float(i)
+    assert dec.assembler._ender == ""
+
+
+def test_gsa_fix_type_1_everywhere_invalidates() -> None:
+    (r,) = decode(GGA, "GPGSA,A,1,,,,,,,,,,,,,99.9,99.9,99.9", RMC)
+    assert not r["valid"] and r["invalid_reason"] == "gsa_fix_type_1" and "lat" not in r
+    gsa1 = "GNGSA,A,1,,,,,,,,,,,,,2.5,1.3,2.1,4"
+    gsa3 = "GNGSA,A,3,04,05,,09,12,,,24,,,,,2.5,1.3,2.1,1"
+    (r,) = decode("GN" + GGA[2:], gsa3, gsa1, "GN" + RMC[2:])
+    assert r["valid"] and r["mode"] == 3, "one system without satellites is not a lost fix"
+
+
+def test_minutes_of_60_or_more_are_rejected() -> None:
+    dec = NmeaDecoder()
+    dec.feed(line(GGA.replace("4807.038", "4875.000")), 0.0)
+    dec.feed(line(RMC.replace("01131.000", "01160.000")), 0.0)
+    assert dec.rejects == {"bad_field": 2}
+    assert parse_sentence(nmea(GGA.replace("4807.038", "4859.999"))) is not None
+
+
+def test_reset_forgets_what_was_learnt() -> None:
+    dec = NmeaDecoder()
+    for i in range(4):
+        dec.feed(_vtg_first_cycle(i), float(i))
+    assert dec.assembler._ender == "RMC" and dec.assembler._starter == "VTG"
+    dec.reset()
+    assert dec.assembler._ender == "" and dec.assembler._starter == ""
+    assert dec.flush() == []
+
+
+def test_framer_is_linear_without_carriage_returns(monkeypatch: pytest.MonkeyPatch) -> None:
+    """LF-only input fed at once: the end of a sentence is searched for within max_len, not to
+    the end of the buffer. Measured in bytes scanned, not in seconds."""
+    scanned = 0
+    real = nmea_module._END
+
+    class Counting:
+        def search(self, buf: bytearray, pos: int, endpos: int) -> re.Match[bytes] | None:
+            nonlocal scanned
+            m = real.search(buf, pos, endpos)
+            scanned += (m.start() + 1 if m else endpos) - pos
+            return m
+
+    monkeypatch.setattr(nmea_module, "_END", Counting())
+    data = b"".join(line(GGA).replace(b"\r\n", b"\n") for _ in range(2000))
+    f = NmeaFramer()
+    assert len(f.feed(data)) == 2000 and not f.rejects
+    assert scanned <= len(data)  # each byte looked at once, whatever the line ends

@@ -175,3 +175,41 @@ def test_nmea41_nav_status_v_is_not_invalid() -> None:
     """Quectel L76K sends RMC status A with navigational status V (= not provided)."""
     records, _ = decode_stream((DATA / "quectel-l76k-nmea.log").read_bytes())
     assert sum(r["valid"] for r in records) >= 150
+
+
+# Our valid fixes at epochs where gpsd reported no fix, the exact set, so that a new spurious
+# fix fails. gpsd reports a cycle at its learnt end sentence; a cycle that never reaches it (the
+# last of a log or of a segment spliced into one, or cut at its start) gives no TPV there, while
+# we emit every cycle whose sentences say it is valid.
+EXTRA_VALID = {
+    "bt451.log": {
+        "2009-12-09T15:25:04.500Z",  # GLL+ZDA, the tail of a cycle cut at the log's start
+        "2009-12-09T15:25:08.500Z",  # RMC..GSA, last cycle before a splice ("# Moving in car")
+        "2009-12-09T14:33:08.500Z",  # RMC+VTG, the log's last cycle
+    },
+    "isync.log": {"2016-02-03T13:15:30.000Z"},  # the log's last cycle
+    "quectel-l76k-nmea.log": {"2026-08-05T05:53:04.000Z"},  # the log's last cycle
+    "rst39.log": {"2014-02-19T20:41:32.100Z"},  # first GGA: gpsd answers it with SKY only
+    "ublox-lea-4h.log": {"2006-08-10T03:15:18.000Z"},  # the log's last cycle
+    "gp-320fw-2019-04-07-coldboot.log": {"DATELESS"},  # 00:03:43.03, before any date is seen
+}
+
+
+@pytest.mark.parametrize("name", LOGS)
+def test_no_valid_fix_where_gpsd_has_none(name: str) -> None:
+    records, _ = decode_stream((DATA / name).read_bytes())
+    gpsd: set[dt.datetime] = set()
+    for tpv in read_chk(DATA / f"{name}.chk"):
+        if "time" in tpv.report and tpv.report["mode"] >= 2:
+            t = _utc(str(tpv.report["time"]))
+            gpsd.update(t - k * ROLLOVER for k in range(-3, 4))
+    extra = set()
+    for r in records:
+        if not r["valid"]:
+            continue
+        t = r["time"]
+        if not (isinstance(t, str) and "T" in t):
+            extra.add("DATELESS")
+        elif _utc(t) not in gpsd:
+            extra.add(t)
+    assert extra == EXTRA_VALID.get(name, set()), name
