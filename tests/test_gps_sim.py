@@ -97,3 +97,32 @@ def test_straight_line_track_moves_at_its_speed() -> None:
     e, n, _ = frame.to_enu(lat, lon)
     assert abs(math.hypot(e, n) - 1000.0) < 1.0
     assert abs(math.degrees(math.atan2(e, n)) - 45.0) < 0.1
+
+
+def test_gsa_has_twelve_satellite_fields_and_the_dops_decode() -> None:
+    for sats in (0, 4, 8, 12, 20):
+        cfg = GpsSimConfig(satellites=sats, hdop=1.5, noise=GpsNoiseConfig(outage_rate_hz=0.0))
+        sim = GpsSimulator(straight_line(*ORIGIN, 5.0, 30.0), cfg, seed=1)
+        epochs = sim.epochs(0.5)
+        gsa = next(s for s in NmeaFramer().feed(sim.nmea(epochs[0])) if s[3:6] == "GSA")
+        fields = gsa.split("*")[0].split(",")
+        assert len(fields) == 18, gsa  # address, mode, fix type, 12 satellites, 3 DOPs
+        assert sum(bool(f) for f in fields[3:15]) == min(sats, 12)
+        dec = NmeaDecoder()
+        fixes = dec.feed(b"".join(sim.nmea(e) for e in epochs), 0.0) + dec.flush()
+        assert fixes and not dec.rejects
+        for f in fixes:
+            assert (f.pdop, f.hdop, f.vdop) == (2.4, 1.5, 2.0), gsa
+            assert f.mode == 3
+
+
+def test_course_and_speed_decode_as_sent() -> None:
+    sim = GpsSimulator(straight_line(*ORIGIN, 5.0, 30.0), seed=9)
+    epochs = [e for e in sim.epochs(3.0) if e.has_fix]
+    dec = NmeaDecoder()
+    fixes = dec.feed(b"".join(sim.nmea(e) for e in epochs), 0.0) + dec.flush()
+    assert len(fixes) == len(epochs) > 20
+    for e, f in zip(epochs, fixes, strict=True):
+        assert f.course_deg is not None and abs(f.course_deg - e.course_deg) <= 0.005 + 1e-9
+        assert abs(f.speed_mps - e.speed_mps) < 1e-3  # type: ignore[operator]
+    assert abs(np.mean([e.course_deg for e in epochs]) - 30.0) < 1.0

@@ -36,6 +36,8 @@ Track = Callable[[float], tuple[float, float, float, float]]
 
 CEP_PER_SIGMA = math.sqrt(2.0 * math.log(2.0))  # 1.1774: median radius of a 2-D Gaussian
 KNOT_MPS = 1852.0 / 3600.0
+PDOP_PER_HDOP = 1.6  # a typical open-sky geometry: PDOP and VDOP a little above HDOP
+VDOP_PER_HDOP = 1.3
 
 
 @dataclass(frozen=True)
@@ -187,12 +189,13 @@ class GpsSimulator:
             f"{tk}GGA,{hms},{lat},{ns},{lon},{ew},1,{c.satellites:02d},{c.hdop:.1f},"
             f"{c.altitude_m:.1f},M,{c.geoid_sep_m:.1f},M,,"
         )
-        sats = ",".join(f"{p:02d}" for p in range(1, min(c.satellites, 12) + 1))
-        sats += "," * (12 - min(c.satellites, 12))
-        pdop, vdop = c.hdop * 1.6, c.hdop * 1.3
+        used = min(c.satellites, 12)
+        # GSA has exactly 12 satellite fields, empty ones included, then PDOP, HDOP, VDOP
+        sats = ",".join([f"{p:02d}" for p in range(1, used + 1)] + [""] * (12 - used))
+        pdop, vdop = c.hdop * PDOP_PER_HDOP, c.hdop * VDOP_PER_HDOP
         return [
             _sentence(gga),
-            _sentence(f"{tk}GSA,A,3,{sats}{pdop:.1f},{c.hdop:.1f},{vdop:.1f}"),
+            _sentence(f"{tk}GSA,A,3,{sats},{pdop:.1f},{c.hdop:.1f},{vdop:.1f}"),
             _sentence(
                 f"{tk}RMC,{hms},A,{lat},{ns},{lon},{ew},{kn:.3f},{e.course_deg:.2f},{date},,,A"
             ),
