@@ -299,12 +299,20 @@ def plan_fast(
     :func:`descend`.
 
     Returns (tmax, largest value, path length); the path length is 0 when the start has no path.
+    A largest value of -1 means ``head`` has fewer than tmax * max(weights) + 1 buckets: nothing
+    was computed.
     ``goal`` and ``start`` are padded flat indices; the caller has checked that the goal is
     passable and that tmax * max(weights) * cells stays below INF (see ``Planner``).
     """
     tmax = pack_costs(cost, impassable, cell)
     if tmax < 1:
         tmax = 1
+    wmax = 0
+    for k in range(8):
+        if weights[k] > wmax:
+            wmax = weights[k]
+    if tmax * wmax + 1 > head.shape[0]:
+        return tmax, -1, 0  # the caller grows ``head`` to tmax * wmax + 1 and calls again
     last = dial_field(cell, offsets, weights, goal, tmax, head, nxt, item)
     n = descend(cell, offsets, weights, start, goal, path)
     return tmax, last, n

@@ -115,7 +115,8 @@ class Planner:
         self._path = np.empty(npad + 1, dtype=np.int64)
         self._cell = np.empty(npad, dtype=np.int64)
         if implementation == "fast":
-            self._head = np.empty(self.impassable * 14 + 1, dtype=np.int64)
+            # buckets for costs up to 15 at weight 14; grown on demand for costlier grids
+            self._head = np.empty(15 * 14 + 1, dtype=np.int64)
             self._nxt = np.empty(8 * npad + 1, dtype=np.int64)
             self._item = np.empty(8 * npad + 1, dtype=np.int64)
         else:
@@ -143,10 +144,7 @@ class Planner:
         self._set_goal(cost, goal)
         g = self._goal
         if self.implementation == "fast":
-            tmax, last, _ = mdt.plan_fast(
-                cost, self.impassable, self._offsets, self._weights, g, g,
-                self._cell, self._head, self._nxt, self._item, self._path,
-            )
+            tmax, last, _ = self._plan_fast(cost, g)
         else:
             tmax = max(1, mdt.pack_costs(cost, self.impassable, self._cell))
             mdt.wavefront_field(self._cell, self._offsets, self._weights, g, self._queue,
@@ -157,6 +155,18 @@ class Planner:
             finite = values[values < mdt.INF]
             last = int(finite.max()) if finite.size else 0
         self._check_range(cost.size, tmax, last)
+
+    def _plan_fast(self, cost: np.ndarray, start: int) -> tuple[int, int, int]:
+        args = (self._offsets, self._weights, self._goal, start, self._cell)
+        tmax, last, n = mdt.plan_fast(
+            cost, self.impassable, *args, self._head, self._nxt, self._item, self._path
+        )
+        if last == -1:  # costlier than the buckets allocated so far: grow once, plan again
+            self._head = np.empty(tmax * self._wmax + 1, dtype=np.int64)
+            tmax, last, n = mdt.plan_fast(
+                cost, self.impassable, *args, self._head, self._nxt, self._item, self._path
+            )
+        return tmax, last, n
 
     def _check_range(self, cells: int, tmax: int, last: int) -> None:
         if cells * tmax * self._wmax >= mdt.INF:
@@ -198,10 +208,7 @@ class Planner:
         s = self._flat(*_check_cell("start", start, self.shape))
         if self.implementation == "fast":
             self._set_goal(cost, goal)
-            tmax, last, n = mdt.plan_fast(
-                cost, self.impassable, self._offsets, self._weights, self._goal, s,
-                self._cell, self._head, self._nxt, self._item, self._path,
-            )
+            tmax, last, n = self._plan_fast(cost, s)
             self._check_range(cost.size, tmax, last)
             if n < 0:  # pragma: no cover - would mean a kernel bug
                 raise RuntimeError("steepest descent found an inconsistent value field")

@@ -187,3 +187,16 @@ def test_grids_up_to_300_match_csgraph(impl: str, case, diagonal: str) -> None:
     np.testing.assert_array_equal(result.values, as_expected(csgraph_field(cost, goal, diagonal)))
     if result.reachable:
         check_path(cost, result.values, result.cells, goal, diagonal)
+
+
+def test_costs_beyond_the_first_bucket_allocation_are_planned_exactly() -> None:
+    rng = np.random.default_rng(11)
+    cost = rng.choice(np.array([1, 40, 900, 5000], dtype=np.int32), size=(40, 40))
+    cost[rng.random((40, 40)) < 0.2] = IMPASSABLE
+    cost[39, 20] = 1
+    planner = Planner(cost.shape, diagonal="1.4", unreachable=10**8)
+    oracle = csgraph_field(cost, (39, 20), "1.4")
+    expected = np.where(np.isfinite(oracle), oracle, 10**8).astype(np.int64)
+    for _ in range(2):  # the second call reuses the grown buffers
+        planner.solve(cost, (39, 20), (0, 20))
+        np.testing.assert_array_equal(planner.values(), expected)
