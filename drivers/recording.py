@@ -20,6 +20,7 @@ The planning functions are pure; :func:`replay` and :func:`record` are the async
 from __future__ import annotations
 
 import asyncio
+import errno
 import io
 import itertools
 import os
@@ -232,15 +233,19 @@ async def wait_listener(
 ) -> bool:
     """Wait until someone opens the slave: the master reads EIO while nobody has it open. Then
     wait ``settle_s`` more, because pyserial flushes the input queue just after opening and
-    would discard what came in between."""
+    would discard what came in between. False on timeout or once the device is closed."""
     loop = asyncio.get_running_loop()
     deadline = None if timeout_s is None else loop.time() + timeout_s
     while deadline is None or loop.time() < deadline:
+        if device.closed:
+            return False
         try:
             os.read(device.master, 1)  # a device end that receives nothing it needs
         except BlockingIOError:
             pass
-        except OSError:
+        except OSError as exc:
+            if exc.errno != errno.EIO:  # EBADF and the like: no listener will ever come
+                return False
             await asyncio.sleep(0.01)
             continue
         await asyncio.sleep(settle_s)

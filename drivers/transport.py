@@ -16,6 +16,7 @@ import abc
 import asyncio
 import contextlib
 import os
+import socket
 from dataclasses import dataclass, field
 
 import serial
@@ -28,6 +29,10 @@ log = get_logger(__name__)
 # A readable descriptor that yields no bytes this many times in a row is at EOF: the pty's
 # other end is closed or the USB adapter is unplugged. More than one tolerates a spurious wake-up.
 EMPTY_READS_GONE = 3
+
+UART_FIFO_BYTES = 64
+"""Bytes a UART (or USB adapter) may still hold after the kernel's output queue is empty: the
+16550's 16, an FTDI's 64 or more. Changing the speed before they are out garbles them."""
 
 
 class DeviceGone(Exception):
@@ -69,6 +74,11 @@ class SerialTransport(Transport):
         self.name = name or port
         self._serial: serial.Serial | None = None
         self._fd: int = -1
+        # Bumped by every open and close: a wait registered on an older descriptor must not
+        # remove the reader of a newer one that happens to reuse its number.
+        self._generation = 0
+        self._waiters: set[asyncio.Future[None]] = set()
+        self._last_write_t = -1e9
 
     @property
     def is_open(self) -> bool:
@@ -87,6 +97,7 @@ class SerialTransport(Transport):
             raise DeviceGone(f"{self.name}: cannot open {self.port}: {exc}") from exc
         self._serial = ser
         self._fd = ser.fileno()
+        self._generation += 1
         os.set_blocking(self._fd, False)
 
     async def read(self, max_bytes: int = 4096) -> bytes:
@@ -112,6 +123,7 @@ class SerialTransport(Transport):
     async def _wait(self, fd: int, *, readable: bool) -> None:
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[None] = loop.create_future()
+        generation = self._generation
 
         def ready() -> None:
             if not fut.done():
@@ -124,13 +136,16 @@ class SerialTransport(Transport):
                 loop.add_writer(fd, ready)
         except (OSError, ValueError) as exc:
             raise DeviceGone(f"{self.name}: cannot wait on descriptor: {exc}") from exc
+        self._waiters.add(fut)
         try:
-            await fut
+            await fut  # close() ends it with DeviceGone
         finally:
-            if readable:
-                loop.remove_reader(fd)
-            else:
-                loop.remove_writer(fd)
+            self._waiters.discard(fut)
+            if generation == self._generation:  # else close() removed it, and fd may be reused
+                if readable:
+                    loop.remove_reader(fd)
+                else:
+                    loop.remove_writer(fd)
 
     async def write(self, data: bytes) -> None:
         if self._serial is None:
@@ -146,9 +161,13 @@ class SerialTransport(Transport):
             view = view[n:]
             if view:
                 await self._wait(self._fd, readable=False)
+            if self._serial is None:
+                raise DeviceGone(f"{self.name}: closed while writing")
+        self._last_write_t = asyncio.get_running_loop().time()
 
-    async def drain(self, timeout_s: float | None = None) -> None:
-        """Wait until the output queue is empty (the UART has sent it all)."""
+    async def drain(self, timeout_s: float | None = None) -> bool:
+        """Wait until the kernel's output queue is empty; False (and logged) if it is not
+        within ``timeout_s`` (a flow-controlled line held off, or a wedged adapter)."""
         if self._serial is None:
             raise DeviceGone(f"{self.name}: not open")
         if timeout_s is None:
@@ -157,20 +176,37 @@ class SerialTransport(Transport):
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         while True:
+            ser = self._serial
+            if ser is None:
+                raise DeviceGone(f"{self.name}: closed while draining")
             try:
-                waiting = self._serial.out_waiting
+                waiting = ser.out_waiting
             except (serial.SerialException, OSError) as exc:
                 raise DeviceGone(f"{self.name}: cannot query output queue: {exc}") from exc
-            if waiting == 0 or loop.time() >= deadline:
-                return
+            if waiting == 0:
+                return True
+            self._last_write_t = loop.time()  # bytes still leaving: the FIFO is being filled
+            if loop.time() >= deadline:
+                log.warning(
+                    "serial_drain_timeout", device=self.name, waiting=waiting, after_s=timeout_s
+                )
+                return False
             await asyncio.sleep(0.002)
 
     async def set_baudrate(self, baudrate: int) -> None:
-        """Change the line speed once everything already written has left the port."""
+        """Change the line speed once everything already written has left the port: the
+        kernel's queue, then the UART's FIFO (:data:`UART_FIFO_BYTES` at the old speed)."""
         if self._serial is None:
             self.baudrate = baudrate
             return
         await self.drain()
+        loop = asyncio.get_running_loop()
+        fifo_s = UART_FIFO_BYTES * 10 / max(self.baudrate, 1)
+        left = self._last_write_t + fifo_s - loop.time()
+        if left > 0:
+            await asyncio.sleep(left)
+        if self._serial is None:
+            raise DeviceGone(f"{self.name}: closed while changing speed")
         try:
             self._serial.baudrate = baudrate
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -179,7 +215,15 @@ class SerialTransport(Transport):
         log.info("serial_baudrate_set", device=self.name, baudrate=baudrate)
 
     async def close(self) -> None:
-        ser, self._serial, self._fd = self._serial, None, -1
+        ser, fd, self._serial, self._fd = self._serial, self._fd, None, -1
+        self._generation += 1
+        if fd >= 0:
+            loop = asyncio.get_running_loop()
+            loop.remove_reader(fd)
+            loop.remove_writer(fd)
+        for fut in list(self._waiters):  # a read or write pending in another task
+            if not fut.done():
+                fut.set_exception(DeviceGone(f"{self.name}: closed"))
         if ser is not None:
             # Closing a port whose device vanished may fail; it is closed either way.
             with contextlib.suppress(serial.SerialException, OSError):
@@ -187,15 +231,30 @@ class SerialTransport(Transport):
 
 
 class TcpTransport(Transport):
-    """A TCP client connection through asyncio streams."""
+    """A TCP client connection through asyncio streams.
+
+    TCP keepalive is on with short timers: a peer that vanishes without closing (power cut,
+    cable pulled between switch and converter) makes a pending read fail with ETIMEDOUT after
+    about ``keepalive_idle_s + keepalive_count * keepalive_interval_s`` instead of never.
+    ``keepalive_idle_s = 0`` leaves it off."""
 
     def __init__(
-        self, host: str, port: int, name: str = "", connect_timeout_s: float = 5.0
+        self,
+        host: str,
+        port: int,
+        name: str = "",
+        connect_timeout_s: float = 5.0,
+        keepalive_idle_s: float = 2.0,
+        keepalive_interval_s: float = 1.0,
+        keepalive_count: int = 3,
     ) -> None:
         self.host = host
         self.port = port
         self.name = name or f"{host}:{port}"
         self.connect_timeout_s = connect_timeout_s
+        self.keepalive_idle_s = keepalive_idle_s
+        self.keepalive_interval_s = keepalive_interval_s
+        self.keepalive_count = keepalive_count
         self._reader: asyncio.StreamReader | None = None
         self._writer: asyncio.StreamWriter | None = None
 
@@ -207,13 +266,20 @@ class TcpTransport(Transport):
         if self._writer is not None:
             return
         try:
-            self._reader, self._writer = await asyncio.wait_for(
-                asyncio.open_connection(self.host, self.port), self.connect_timeout_s
-            )
+            # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation that
+            # arrives as the connection completes, leaving a driver that will not stop.
+            async with asyncio.timeout(self.connect_timeout_s):
+                reader, writer = await asyncio.open_connection(self.host, self.port)
         except (TimeoutError, OSError) as exc:
             raise DeviceGone(
                 f"{self.name}: cannot connect to {self.host}:{self.port}: {exc!r}"
             ) from exc
+        sock = writer.get_extra_info("socket")
+        if sock is not None and self.keepalive_idle_s > 0:
+            _set_keepalive(
+                sock, self.keepalive_idle_s, self.keepalive_interval_s, self.keepalive_count
+            )
+        self._reader, self._writer = reader, writer
 
     async def read(self, max_bytes: int = 4096) -> bytes:
         if self._reader is None:
@@ -242,6 +308,22 @@ class TcpTransport(Transport):
             # The peer may be gone; the socket is closed on our side regardless.
             with contextlib.suppress(TimeoutError, OSError):
                 await asyncio.wait_for(writer.wait_closed(), 1.0)
+
+
+def _set_keepalive(sock: socket.socket, idle_s: float, interval_s: float, count: int) -> None:
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
+    # Linux names; elsewhere the system's (two-hour) defaults apply
+    for opt, value in (
+        ("TCP_KEEPIDLE", idle_s),
+        ("TCP_KEEPINTVL", interval_s),
+        ("TCP_KEEPCNT", count),
+    ):
+        if hasattr(socket, opt):
+            sock.setsockopt(socket.IPPROTO_TCP, getattr(socket, opt), max(1, round(value)))
+    if hasattr(socket, "TCP_USER_TIMEOUT"):
+        # unacknowledged sent data: give up after the same time keepalive would
+        timeout_ms = round((idle_s + interval_s * count) * 1000)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_USER_TIMEOUT, timeout_ms)
 
 
 class Backoff:
@@ -279,6 +361,11 @@ class TransportConfig:
     tcp_port: int = field(default=2111, metadata=spec(min=1, max=65535))
     name: str = field(default="", metadata=spec(doc="name in log events; default from the port"))
     connect_timeout_s: float = field(default=5.0, metadata=spec(min=0.01, max=600.0))
+    keepalive_idle_s: float = field(
+        default=2.0, metadata=spec(min=0.0, max=7200.0, doc="TCP keepalive; 0: off")
+    )
+    keepalive_interval_s: float = field(default=1.0, metadata=spec(min=1.0, max=600.0))
+    keepalive_count: int = field(default=3, metadata=spec(min=1, max=100))
 
 
 def open_transport(cfg: TransportConfig) -> Transport:
@@ -287,6 +374,12 @@ def open_transport(cfg: TransportConfig) -> Transport:
         return SerialTransport(cfg.port, cfg.baudrate, name=cfg.name)
     if cfg.kind == "tcp":
         return TcpTransport(
-            cfg.host, cfg.tcp_port, name=cfg.name, connect_timeout_s=cfg.connect_timeout_s
+            cfg.host,
+            cfg.tcp_port,
+            name=cfg.name,
+            connect_timeout_s=cfg.connect_timeout_s,
+            keepalive_idle_s=cfg.keepalive_idle_s,
+            keepalive_interval_s=cfg.keepalive_interval_s,
+            keepalive_count=cfg.keepalive_count,
         )
     raise ValueError(f"unknown transport kind {cfg.kind!r}")

@@ -274,3 +274,42 @@ def test_record_serial_from_a_pty(tmp_path: Path) -> None:
     assert recording.payload(out_file.read_bytes()) == b"".join(chunks)
     times = [r.t for r in records if r.kind == recording.DATA]
     assert len(times) == 3 and times == sorted(times)
+
+
+def test_wait_listener_gives_up_on_a_closed_device() -> None:
+    """No timeout and a device already unplugged: returns False instead of polling EBADF."""
+    from drivers.sim.pty import PtyDevice
+
+    async def body() -> bool:
+        dev = PtyDevice()
+        dev.close()
+        return await asyncio.wait_for(recording.wait_listener(dev), 5.0)
+
+    assert asyncio.run(body()) is False
+
+
+def test_open_pty_pair_closes_the_master_when_setup_fails(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import tty
+
+    from drivers.sim import pty
+
+    opened: list[int] = []
+    real_openpty = os.openpty
+
+    def spy_openpty() -> tuple[int, int]:
+        m, s = real_openpty()
+        opened.extend((m, s))
+        return m, s
+
+    def failing_setraw(fd: int, *a: object) -> None:
+        raise OSError("setraw failed")
+
+    monkeypatch.setattr(os, "openpty", spy_openpty)
+    monkeypatch.setattr(tty, "setraw", failing_setraw)
+    with pytest.raises(OSError, match="setraw"):
+        pty.open_pty_pair()
+    for fd in opened:
+        with pytest.raises(OSError):
+            os.fstat(fd)  # both ends closed again

@@ -5,14 +5,17 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import socket
 from collections.abc import AsyncIterator, Iterator
 
 import pytest
+import structlog
 
 from augv.config import load_section
 from augv.errors import ConfigError
 from drivers.sim.pty import PtyDevice, open_pty_pair
 from drivers.transport import (
+    UART_FIFO_BYTES,
     Backoff,
     DeviceGone,
     SerialTransport,
@@ -89,22 +92,127 @@ def test_serial_pulled_plug_raises_device_gone_not_busy_loop(pty_device: PtyDevi
     run(body())
 
 
-def test_serial_read_waits_without_spinning(pty_device: PtyDevice) -> None:
-    """An idle but present device is not gone: read blocks until bytes arrive."""
+def test_serial_read_waits_without_spinning(
+    pty_device: PtyDevice, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An idle but present device is not gone: read blocks until bytes arrive, and reads the
+    descriptor about once while idle (a loop of sleep(0) and read would make thousands)."""
+    calls = {"n": 0}
+    real_read = os.read
+
+    async def body() -> None:
+        tr = SerialTransport(pty_device.path, 9600)
+        await tr.open()
+        fd = tr._fd
+
+        def counting_read(f: int, n: int) -> bytes:
+            if f == fd:
+                calls["n"] += 1
+            return real_read(f, n)
+
+        monkeypatch.setattr(os, "read", counting_read)
+        try:
+            task = asyncio.ensure_future(tr.read())
+            await asyncio.sleep(0.2)
+            assert not task.done()
+            idle_reads = calls["n"]
+            pty_device.write_nowait(b"x")
+            assert await asyncio.wait_for(task, T) == b"x"
+        finally:
+            await tr.close()
+        assert 1 <= idle_reads <= 2, idle_reads
+
+    run(body())
+
+
+def test_close_wakes_a_pending_read_and_spares_a_newer_reader(pty_device: PtyDevice) -> None:
+    """close() ends a read pending in another task with DeviceGone; that read's clean-up must
+    not remove the reader a later read registered on the reopened port (same fd number)."""
 
     async def body() -> None:
         tr = SerialTransport(pty_device.path, 9600)
         await tr.open()
         try:
-            task = asyncio.ensure_future(tr.read())
-            await asyncio.sleep(0.1)
-            assert not task.done()
-            pty_device.write_nowait(b"x")
-            assert await asyncio.wait_for(task, T) == b"x"
+            old = asyncio.ensure_future(tr.read())
+            await asyncio.sleep(0.05)
+            await tr.close()
+            await tr.open()
+            new = asyncio.ensure_future(tr.read())
+            await asyncio.sleep(0.05)
+            old.cancel()  # whatever state it is in, its clean-up runs now
+            with pytest.raises((DeviceGone, asyncio.CancelledError)):
+                await asyncio.wait_for(old, T)
+            await asyncio.sleep(0.2)  # pyserial flushed input at the open; write after it
+            pty_device.write_nowait(b"fresh")
+            assert await asyncio.wait_for(new, T) == b"fresh"
         finally:
             await tr.close()
 
     run(body())
+
+
+def test_close_raises_device_gone_in_the_pending_reader(pty_device: PtyDevice) -> None:
+    async def body() -> None:
+        tr = SerialTransport(pty_device.path, 9600)
+        await tr.open()
+        pending = asyncio.ensure_future(tr.read())
+        await asyncio.sleep(0.05)
+        await tr.close()
+        with pytest.raises(DeviceGone, match="closed"):
+            await asyncio.wait_for(pending, T)
+
+    run(body())
+
+
+def test_drain_timeout_is_logged(pty_device: PtyDevice) -> None:
+    class Stuck:  # a pty always reports an empty queue; a held-off UART does not
+        out_waiting = 12
+
+    async def body() -> list[dict[str, object]]:
+        tr = SerialTransport(pty_device.path, 9600, name="laser")
+        await tr.open()
+        real = tr._serial
+        try:
+            tr._serial = Stuck()  # type: ignore[assignment]
+            with structlog.testing.capture_logs() as events:
+                assert await tr.drain(timeout_s=0.05) is False
+        finally:
+            tr._serial = real
+            await tr.close()
+        return events
+
+    (event,) = [e for e in run(body()) if e["event"] == "serial_drain_timeout"]  # type: ignore
+    assert event["device"] == "laser" and event["waiting"] == 12
+
+
+def test_set_baudrate_waits_for_the_uart_fifo(
+    pty_device: PtyDevice, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The last bytes may still sit in the UART after the kernel queue is empty: the speed
+    changes only after the FIFO had time to send them at the old speed (asked sleeps recorded,
+    not timed)."""
+    slept: list[float] = []
+    real_sleep = asyncio.sleep
+
+    async def recording_sleep(delay: float, *a: object) -> None:
+        slept.append(delay)
+        await real_sleep(delay)
+
+    async def body() -> None:
+        tr = SerialTransport(pty_device.path, 9600)
+        await tr.open()
+        try:
+            await tr.set_baudrate(19200)  # nothing written: no wait
+            assert slept == []
+            await tr.write(b"\x02\x00\x02\x00\x20\x42")
+            await tr.set_baudrate(38400)
+        finally:
+            await tr.close()
+
+    monkeypatch.setattr(asyncio, "sleep", recording_sleep)
+    run(body())
+    fifo_s = UART_FIFO_BYTES * 10 / 19200
+    assert slept and fifo_s * 0.5 < sum(slept) <= fifo_s + 1e-9, slept
 
 
 def test_serial_open_missing_device_raises_device_gone(tmp_path) -> None:
@@ -158,6 +266,39 @@ def test_tcp_round_trip_and_peer_close() -> None:
             finally:
                 await tr.close()
                 await tr.close()
+
+    run(body())
+
+
+def test_tcp_keepalive_is_on_with_short_timers() -> None:
+    """A peer that vanishes without a FIN (power cut behind a switch) is found by keepalive."""
+
+    async def body() -> None:
+        async with echo_server() as (port, _clients):
+            tr = open_transport(
+                load_section(
+                    TransportConfig,
+                    {"kind": "tcp", "tcp_port": port, "keepalive_idle_s": 3.0},
+                    "t",
+                )
+            )
+            await tr.open()
+            try:
+                sock = tr._writer.get_extra_info("socket")  # type: ignore[attr-defined]
+                assert sock.getsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE) == 1
+                assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_KEEPIDLE) == 3
+                assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_KEEPINTVL) == 1
+                assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_KEEPCNT) == 3
+                assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_USER_TIMEOUT) == 6000
+            finally:
+                await tr.close()
+            off = TcpTransport("127.0.0.1", port, keepalive_idle_s=0.0)
+            await off.open()
+            try:
+                sock = off._writer.get_extra_info("socket")  # type: ignore[union-attr]
+                assert sock.getsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE) == 0
+            finally:
+                await off.close()
 
     run(body())
 

@@ -1,8 +1,10 @@
 """Pseudo-terminal pairs for simulated serial devices.
 
 The simulated device holds the master end; the unmodified driver opens the slave path as if it
-were ``/dev/ttyUSB0``. Closing the master is pulling the plug: the driver's reads then return
-zero bytes (Linux) or EIO, which its transport turns into ``DeviceGone``. Plugging back in is a
+were ``/dev/ttyUSB0``. Closing the master is pulling the plug: the slave polls readable and its
+reads return zero bytes (pyserial's ``timeout=0`` sets VMIN=0, so a hung-up slave reads empty
+rather than failing), which the transport turns into ``DeviceGone`` after a few in a row. The
+master, for its part, reads EIO while nobody holds the slave open. Plugging back in is a
 new pair whose slave is reached through the same symbolic link (as gpsfake's ``--link`` does),
 because the kernel hands out a new ``/dev/pts/N`` each time.
 """
@@ -26,9 +28,12 @@ def open_pty_pair() -> tuple[int, str]:
         tty.setraw(master)
         tty.setraw(slave)
         path = os.ttyname(slave)
+        os.set_blocking(master, False)
+    except BaseException:
+        os.close(master)
+        raise
     finally:
         os.close(slave)
-    os.set_blocking(master, False)
     return master, path
 
 
