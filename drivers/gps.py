@@ -5,14 +5,23 @@ One asyncio task owns the transport. It opens it, feeds every byte to the pure
 fix. When the device goes away (EOF, EIO, reset; see :mod:`drivers.transport`) it closes,
 discards the partial line and reopens after a capped exponential :class:`Backoff`; the delay
 resets once bytes flow again, not merely when the port opens, because a re-enumerating USB
-adapter can open and then die. The driver does not judge staleness: the supervisor compares
-``latest.host_time`` with its own clock and stops the vehicle on a stale input.
+adapter can open and then die. A device that stays open but sends nothing for
+``reopen_after_silent_s`` is treated as gone too (a TCP converter whose far side died without a
+FIN, a wedged USB adapter); TCP keepalive catches a dead peer on its own as well.
+
+The published stream: every fix the decoder emits, in order. A fix with ``revision > 0``
+refines one already published (same UTC ``time_us``; a sentence of that cycle came late) and
+keeps the ``host_time`` of the first publication, since its data is no fresher: consumers key
+fixes by ``(time_us, revision)`` and let the higher revision replace the lower. The driver does
+not judge staleness: the supervisor compares ``latest.host_time`` with its own clock and stops
+the vehicle on a stale input.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -23,6 +32,9 @@ from drivers.nmea import MAX_SENTENCE, GpsFix, NmeaDecoder
 from drivers.transport import Backoff, DeviceGone, Transport, TransportConfig, open_transport
 
 log = get_logger(__name__)
+
+RECENT_FIXES = 64
+"""Fixes kept for :meth:`GpsDriver.wait_fix` (6 s at 10 Hz)."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +49,10 @@ class GpsConfig:
     silence_s: float = field(
         default=2.0, metadata=spec(min=0.1, max=600.0, doc="log gps_silent after this long")
     )
+    reopen_after_silent_s: float = field(
+        default=10.0,
+        metadata=spec(min=0.0, max=3600.0, doc="close and reopen after this much silence; 0 never"),
+    )
     max_sentence: int = field(default=MAX_SENTENCE, metadata=spec(min=82, max=4096))
     reject_log_s: float = field(
         default=10.0, metadata=spec(min=0.1, max=3600.0, doc="log new rejects at most this often")
@@ -47,6 +63,11 @@ class GpsConfig:
             raise ConfigError(
                 f"{where}: key 'backoff_cap_s' = {self.backoff_cap_s!r} is invalid: allowed is "
                 f"a number >= backoff_initial_s ({self.backoff_initial_s})"
+            )
+        if 0 < self.reopen_after_silent_s < self.silence_s:
+            raise ConfigError(
+                f"{where}: key 'reopen_after_silent_s' = {self.reopen_after_silent_s!r} is "
+                f"invalid: allowed is 0 (never) or a number >= silence_s ({self.silence_s})"
             )
 
 
@@ -71,6 +92,10 @@ class GpsDriver:
         self.connects = 0
         self.disconnects = 0
         self.bytes_in = 0
+        self.published = 0
+        self.on_fix_errors = 0
+        self._recent: deque[GpsFix] = deque(maxlen=RECENT_FIXES)
+        self._handed_out = 0  # fixes returned by wait_fix so far
         self._updated = asyncio.Event()
         self._rejects_logged: dict[str, int] = {}
         self._rejects_logged_at: float | None = None
@@ -84,19 +109,40 @@ class GpsDriver:
         return dict(self.decoder.rejects)
 
     async def wait_fix(self, timeout_s: float) -> GpsFix:
-        """The next fix published (raises TimeoutError)."""
-        self._updated.clear()
-        await asyncio.wait_for(self._updated.wait(), timeout_s)
-        assert self.latest is not None
-        return self.latest
+        """The fix published after the one this method returned last (the first fix on the
+        first call): every fix in order, none skipped when one read completes two, waiting up
+        to ``timeout_s`` for it (raises TimeoutError). A caller more than
+        :data:`RECENT_FIXES` behind continues with the oldest still held."""
+        async with asyncio.timeout(timeout_s):
+            while self._handed_out >= self.published:
+                self._updated.clear()
+                await self._updated.wait()
+        behind = self.published - self._handed_out
+        if behind > len(self._recent):
+            log.warning("gps_wait_fix_behind", skipped=behind - len(self._recent))
+            behind = len(self._recent)
+            self._handed_out = self.published - behind
+        self._handed_out += 1
+        return self._recent[-behind]
 
     def _publish(self, fix: GpsFix) -> None:
         self.latest = fix
         if fix.valid:
             self.latest_valid = fix
+        self._recent.append(fix)
+        self.published += 1
         self._updated.set()
         if self.on_fix is not None:
-            self.on_fix(fix)
+            try:
+                self.on_fix(fix)
+            except Exception as exc:  # a consumer's bug must not stop the GPS
+                self.on_fix_errors += 1
+                log.error(
+                    "gps_on_fix_failed",
+                    device=self.transport.name,
+                    error=repr(exc),
+                    errors=self.on_fix_errors,
+                )
 
     async def run(self) -> None:
         name = self.transport.name
@@ -129,18 +175,27 @@ class GpsDriver:
 
     async def _read_until_gone(self) -> None:
         name = self.transport.name
+        loop = asyncio.get_running_loop()
         flowing = False
         silent = False
+        last_data = loop.time()
+        reopen_s = self.cfg.reopen_after_silent_s
         while True:
             try:
                 data = await asyncio.wait_for(self.transport.read(), self.cfg.silence_s)
             except TimeoutError:
+                quiet = loop.time() - last_data
+                if reopen_s > 0 and quiet >= reopen_s:
+                    # Open but mute this long: a dead TCP peer keepalive has not caught yet, a
+                    # wedged adapter. Reopening costs nothing if the receiver is merely off.
+                    raise DeviceGone(f"{name}: silent for {quiet:.1f} s") from None
                 if not silent:
-                    # Present but mute: a receiver powered down behind its USB adapter. Keep
-                    # waiting; the supervisor sees the fix age grow and acts on it.
+                    # Present but mute: a receiver powered down behind its USB adapter. The
+                    # supervisor sees the fix age grow and acts on it.
                     log.warning("gps_silent", device=name, for_s=self.cfg.silence_s)
                     silent = True
                 continue
+            last_data = loop.time()
             now = self.clock()
             if silent:
                 log.info("gps_talking_again", device=name)

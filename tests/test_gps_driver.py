@@ -12,6 +12,7 @@ import structlog
 from augv.config import load_section
 from augv.errors import ConfigError
 from drivers.gps import GpsConfig, GpsDriver
+from drivers.nmea import GpsFix
 from drivers.sim.gps import GpsSimulator, SimEpoch, run_on_pty, straight_line
 from drivers.sim.pty import PtyDevice
 from drivers.transport import SerialTransport, TransportConfig
@@ -42,13 +43,15 @@ def test_driver_publishes_fixes_from_the_simulated_receiver(tmp_path: Path) -> N
     async def body() -> None:
         dev = PtyDevice(link=tmp_path / "gps0")
         sent: dict[int, SimEpoch] = {}
+        written_at: dict[int, float] = {}
         sim = GpsSimulator(straight_line(*ORIGIN, 4.0, 10.0), seed=11)
+        loop = asyncio.get_running_loop()
 
         def remember(e: SimEpoch) -> None:
             us = (e.utc.hour * 3600 + e.utc.minute * 60 + e.utc.second) * 1_000_000
             sent[us + e.utc.microsecond] = e
+            written_at[us + e.utc.microsecond] = loop.time()  # just after the write
 
-        loop = asyncio.get_running_loop()
         driver = GpsDriver(SerialTransport(dev.path, 9600, name="gps"), CFG, clock=loop.time)
         try:
             async with running(driver.run()), running(run_on_pty(sim, dev, on_epoch=remember)):
@@ -65,9 +68,10 @@ def test_driver_publishes_fixes_from_the_simulated_receiver(tmp_path: Path) -> N
             assert f.valid == e.has_fix
             if f.valid:
                 assert abs(f.lat - e.lat) < 2e-7 and abs(f.lon - e.lon) < 2e-7
-            # published within a few frame periods of the epoch being written
-            assert f.host_time >= hosts[0]
-        assert driver.latest is fixes[-1]
+            # stamped with the arrival of its own bytes, which cannot precede their writing
+            assert f.host_time >= written_at[f.time_us]
+        # wait_fix hands out every fix in order: these are the first 15 published
+        assert driver.published >= 15 and fixes == list(driver._recent)[:15]
 
     run(body())
 
@@ -92,15 +96,16 @@ def test_driver_survives_unplug_and_replug(tmp_path: Path) -> None:
                 assert driver.disconnects == 1
                 await asyncio.sleep(0.4)  # unplugged for a while: retries back off
                 dev = PtyDevice(link=link)  # plug back in: a new /dev/pts/N behind the link
+                after = first.time_us + 9_000_000  # type: ignore[union-attr]
                 try:
                     async with running(run_on_pty(sim, dev, t0=10.0)):
                         fix = await driver.wait_fix(5.0)
-                        while fix.time_us == first.time_us:  # type: ignore[union-attr]
-                            fix = await driver.wait_fix(5.0)
+                        while fix.time_us is None or fix.time_us < after:
+                            fix = await driver.wait_fix(5.0)  # older fixes come first, in order
                 finally:
                     dev.close()
         assert driver.connects == 2
-        assert fix.time_us > first.time_us  # type: ignore[union-attr,operator]
+        assert fix.valid or fix.invalid_reason is not None
         return events
 
     events = run(body())
@@ -213,3 +218,108 @@ def test_driver_over_tcp_chosen_by_configuration() -> None:
     driver = run(body())
     assert driver.connects == 1 and driver.rejects == {}  # type: ignore[attr-defined]
     assert driver.latest_valid is not None  # type: ignore[attr-defined]
+
+
+class _IdleTransport(SerialTransport):
+    """Never opened: the tests below drive the driver's publication directly."""
+
+
+def _fix(t: int, revision: int = 0, host: float = 0.0) -> GpsFix:
+    return GpsFix(
+        host_time=host,
+        time_us=t,
+        date=None,
+        valid=True,
+        mode=2,
+        lat=1.0,
+        lon=2.0,
+        revision=revision,
+    )
+
+
+def test_wait_fix_skips_none_of_two_fixes_from_one_read() -> None:
+    async def body() -> list[GpsFix]:
+        driver = GpsDriver(_IdleTransport("/nonexistent"), CFG)
+        got = []
+        waiter = asyncio.ensure_future(driver.wait_fix(5.0))
+        await asyncio.sleep(0)
+        driver._publish(_fix(1))  # one read completing two epochs
+        driver._publish(_fix(2))
+        got.append(await waiter)
+        got.append(await driver.wait_fix(5.0))
+        with pytest.raises(TimeoutError):
+            await driver.wait_fix(0.05)
+        return got
+
+    assert [f.time_us for f in run(body())] == [1, 2]  # type: ignore[union-attr]
+
+
+def test_on_fix_errors_are_logged_and_counted_not_fatal(tmp_path: Path) -> None:
+    def broken(_fix: GpsFix) -> None:
+        raise RuntimeError("consumer bug")
+
+    async def body() -> tuple[GpsDriver, list[dict[str, object]]]:
+        dev = PtyDevice(link=tmp_path / "gps0")
+        sim = GpsSimulator(straight_line(*ORIGIN, 4.0, 10.0), seed=13)
+        driver = GpsDriver(SerialTransport(dev.path, 9600), CFG, on_fix=broken)
+        try:
+            with structlog.testing.capture_logs() as events:
+                async with running(driver.run()) as task, running(run_on_pty(sim, dev)):
+                    for _ in range(5):
+                        await driver.wait_fix(5.0)
+                    assert not task.done()
+        finally:
+            dev.close()
+        return driver, events
+
+    driver, events = run(body())  # type: ignore[misc]
+    assert driver.on_fix_errors >= 5 and driver.disconnects == 0
+    failed = [e for e in events if e["event"] == "gps_on_fix_failed"]
+    assert failed and "consumer bug" in str(failed[0]["error"])
+
+
+def test_dead_tcp_connection_is_reopened_after_silence() -> None:
+    """A converter that stays connected but sends nothing (its far side died): the driver
+    closes and reconnects after reopen_after_silent_s, and says so."""
+    sim = GpsSimulator(straight_line(*ORIGIN, 2.0, 0.0), seed=4)
+    data = b"".join(sim.nmea(e) for e in sim.epochs(0.5))
+    accepted = 0
+
+    async def body() -> tuple[GpsDriver, list[dict[str, object]]]:
+        async def handle(_r: asyncio.StreamReader, w: asyncio.StreamWriter) -> None:
+            nonlocal accepted
+            accepted += 1
+            w.write(data)
+            await w.drain()
+            await asyncio.sleep(10.0)  # connected and mute; the test ends first
+            w.close()
+
+        server = await asyncio.start_server(handle, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        table = {
+            "transport": {"kind": "tcp", "host": "127.0.0.1", "tcp_port": port},
+            "silence_s": 0.1,
+            "reopen_after_silent_s": 0.3,
+            "backoff_initial_s": 0.02,
+        }
+        driver = GpsDriver.from_config(load_section(GpsConfig, table, "t"))
+        try:
+            with structlog.testing.capture_logs() as events:
+                async with running(driver.run()):
+                    while driver.connects < 2:
+                        await asyncio.sleep(0.02)
+        finally:
+            server.close()
+            await asyncio.wait_for(server.wait_closed(), 5.0)
+        return driver, events
+
+    driver, events = run(body())  # type: ignore[misc]
+    assert driver.disconnects >= 1 and accepted >= 2
+    gone = [e for e in events if e["event"] == "gps_device_gone"]
+    assert gone and "silent for" in str(gone[0]["error"])
+
+
+def test_reopen_after_silence_must_exceed_silence() -> None:
+    with pytest.raises(ConfigError, match="reopen_after_silent_s"):
+        load_section(GpsConfig, {"silence_s": 2.0, "reopen_after_silent_s": 1.0}, "t")
+    assert load_section(GpsConfig, {"reopen_after_silent_s": 0.0}, "t").reopen_after_silent_s == 0

@@ -564,3 +564,18 @@ def test_framer_is_linear_without_carriage_returns(monkeypatch: pytest.MonkeyPat
     f = NmeaFramer()
     assert len(f.feed(data)) == 2000 and not f.rejects
     assert scanned <= len(data)  # each byte looked at once, whatever the line ends
+
+
+def test_a_refined_fix_keeps_the_host_time_of_its_first_publication() -> None:
+    """A late sentence of a cycle already emitted (GLL after the learnt end RMC) gives a
+    revision with the same time; its data is no fresher, so neither is its host_time."""
+    dec = NmeaDecoder()
+    for i in range(3):
+        t = f"1235{19 + i}"
+        dec.feed(line(_t(GGA, t)) + line(_t(RMC, t)), float(i))
+    (first,) = dec.feed(line(_t(GGA, "123530")) + line(_t(RMC, "123530")), 10.0)
+    assert first.revision == 0 and first.host_time == 10.0
+    assert dec.feed(line("GPGLL,4807.038,N,01131.000,E,123530.00,A,A"), 11.0) == []
+    revised = [f for f in dec.feed(line(_t(GGA, "123531")), 12.0) if f.time_us == first.time_us]
+    assert [(f.revision, f.host_time) for f in revised] == [(1, 10.0)]
+    assert revised[0].sentences == ("GGA", "RMC", "GLL")
