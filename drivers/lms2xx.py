@@ -48,7 +48,8 @@ MODE_BAUD = {38400: 0x40, 19200: 0x41, 9600: 0x42, 500000: 0x48}
 BAUD_OF_MODE = {v: k for k, v in MODE_BAUD.items()}
 INSTALLATION_PASSWORD = b"SICK_LMS"
 CONFIG_BLOCK_LEN = 34  # the 0x74/0x77 configuration block (0xF4 reply data)
-CONFIG_UNIT_INDEX = 6  # unit byte, after blanking u16, 3 thresholds, mode: 0 cm, 1 mm
+CONFIG_MODE_INDEX = 5  # measuring mode byte, after blanking u16 and 3 thresholds
+CONFIG_UNIT_INDEX = 6  # unit byte, after the mode: 0 cm, 1 mm
 
 # (angular field deg, resolution in 1/100 deg) by the number of values of a full scan; the
 # count alone tells the variant apart because no two variants share one.
@@ -61,20 +62,51 @@ VARIANT_BY_COUNT: dict[int, tuple[int, int]] = {
 }
 VARIANTS = {(a, r) for a, r in VARIANT_BY_COUNT.values()}
 
-RANGE_MASK = 0x1FFF  # the 8 m / 80 m modes: 13 bits of range, bits 13-15 flags
-FIRST_ERROR_CODE = 8183
-_REASON_OF_CODE = {
-    8191: BeamReason.NO_RETURN,
-    8190: BeamReason.DAZZLE,
-    8189: BeamReason.OVERFLOW,
-    8187: BeamReason.LOW_SNR,
-    8186: BeamReason.READ_ERROR,
-    8183: BeamReason.MAX_EXCEEDED,
+# Measuring modes (byte 5 of the 0x74/0xF4 configuration block) and how many low bits of a
+# value carry the range in each; the bits above are field/reflector flags. The real LMS200 at
+# hand runs mode 4 (16 m, fields A and B): its values run smoothly past 8191 and its error
+# codes are 16379, 16381, 16383, so "range = v & 0x1FFF" holds only for modes 0-2.
+MODE_8M_FA_FB_DAZZLE = 0x00
+MODE_8M_REFLECTOR = 0x01
+MODE_8M_FA_FB_FC = 0x02
+MODE_16M_REFLECTOR = 0x03
+MODE_16M_FA_FB = 0x04
+MODE_32M_REFLECTOR = 0x05
+MODE_32M_FA = 0x06
+RANGE_BITS_OF_MODE: dict[int, int] = {0: 13, 1: 13, 2: 13, 3: 14, 4: 14, 5: 15, 6: 15}
+# 0x0F (32 m immediate, no flags) and 0x3F (reflectivity instead of range) are not decoded:
+# their scans are rejected ("mode") rather than guessed at.
+DEFAULT_MEASURING_MODE = MODE_16M_FA_FB  # what the shared real recordings were taken in
+
+# The error codes sit at the top of the range field: max - k for the k below (8 m: 8191 no
+# return ... 8183 above the maximum; 16 m: 16383 ... 16375; 32 m: 32767 ... 32759).
+N_ERROR_CODES = 9
+_REASON_OF_OFFSET = {
+    0: BeamReason.NO_RETURN,
+    1: BeamReason.DAZZLE,
+    2: BeamReason.OVERFLOW,
+    4: BeamReason.LOW_SNR,
+    5: BeamReason.READ_ERROR,
+    8: BeamReason.MAX_EXCEEDED,
 }
-# lookup for the 9 codes 8183..8191
+# lookup by code - first error code, for the 9 codes of any width
 _REASON_TABLE = np.array(
-    [int(_REASON_OF_CODE.get(c, BeamReason.OTHER_CODE)) for c in range(8183, 8192)], np.uint8
+    [
+        int(_REASON_OF_OFFSET.get(N_ERROR_CODES - 1 - k, BeamReason.OTHER_CODE))
+        for k in range(N_ERROR_CODES)
+    ],
+    np.uint8,
 )
+
+
+def range_bits(measuring_mode: int) -> int | None:
+    """Bits of range in a value for ``measuring_mode``, or None for a mode not decoded."""
+    return RANGE_BITS_OF_MODE.get(measuring_mode)
+
+
+def first_error_code(bits: int) -> int:
+    """The lowest value that is an error code rather than a range (8183 for 13 bits)."""
+    return (1 << bits) - N_ERROR_CODES
 
 
 # --- CRC -----------------------------------------------------------------------------------
@@ -217,12 +249,17 @@ class Framer:
     ``feed(bytes)`` returns the complete events found so far. A candidate telegram is STX +
     expected address + a plausible length; it becomes a :class:`Telegram` only if its CRC
     matches. On a bad CRC the framer drops one byte and hunts again from there, so a reply
-    embedded in a cut-short scan is still found. While hunting after a reject, stray 06/15 bytes
-    are counted as garbage rather than reported as ACK/NAK. :meth:`expire` gives up on a
-    pending partial telegram (the caller saw the line go quiet), which a host command sent
-    during streaming causes. Garbage also starts a hunt, so noise at a wrong baud rate that
-    happens to contain 06 is not taken for an ACK. ``rejects`` counts by reason: crc, length,
-    address, garbage, truncated.
+    embedded in a cut-short scan is still found. :meth:`expire` gives up on a pending partial
+    telegram (the caller saw the line go quiet), which a host command sent during streaming
+    causes. ``rejects`` counts by reason: crc, length, address, garbage, truncated.
+
+    ACK/NAK while hunting (after garbage or a reject, e.g. noise at a wrong baud rate that
+    happens to contain 06): a 06/15 byte counts as garbage unless it is proven by what follows
+    it: a CRC-valid telegram right after it, or the line going quiet right after it
+    (:meth:`expire`; a NAK, or an ACK before a slow reply). That is exactly the shape of the
+    scanner's answer to a command that cut a streamed scan short: ``[cut scan] 06 [reply]``.
+    :meth:`expect_answer` (called by the driver right after writing a request) ends the hunt,
+    so the scanner's next byte is taken as the answer it is.
     """
 
     def __init__(self, addr: int = REPLY_ADDR, has_status: bool | None = None) -> None:
@@ -230,6 +267,7 @@ class Framer:
         self.has_status = (addr == REPLY_ADDR) if has_status is None else has_status
         self._buf = bytearray()
         self._hunting = False
+        self._held: Ack | Nak | None = None  # a 06/15 seen while hunting, not yet proven
         self.rejects: Counter[str] = Counter()
         self.telegrams = 0
 
@@ -240,23 +278,43 @@ class Framer:
     def _reject(self, reason: str, n: int = 1) -> None:
         self.rejects[reason] += n
         self._hunting = True
+        self._drop_held()
+
+    def _drop_held(self) -> None:
+        if self._held is not None:
+            self.rejects["garbage"] += 1
+            self._held = None
+
+    def expect_answer(self) -> None:
+        """A request has just been written: the scanner's next 06/15 is its ACK/NAK."""
+        self._drop_held()
+        self._hunting = False
 
     def feed(self, data: bytes | bytearray) -> list[FramerEvent]:
         self._buf += data
         return self._scan()
 
     def expire(self) -> list[FramerEvent]:
-        """The line went quiet with a partial telegram pending: reject it and rescan its bytes."""
-        if not self._buf:
+        """The line went quiet with a partial telegram pending: reject it and rescan its bytes.
+        A 06/15 that is the last byte before the quiet is reported (an ACK before a slow reply,
+        or a NAK, which has nothing after it)."""
+        if not self._buf and self._held is None:
             return []
-        if self._buf[0] == STX:
+        if self._buf and self._buf[0] == STX:
             self._reject("truncated")
             del self._buf[0]
         out = self._scan()
+        if self._held is not None and not self._buf:
+            out.append(self._held)
+            self._held = None
+        elif len(self._buf) == 1 and self._buf[0] in (ACK, NAK):
+            out.append(ACK_EVENT if self._buf[0] == ACK else NAK_EVENT)
+            self._buf.clear()
         # what is left cannot complete either: count it
         if self._buf:
             self._reject("truncated")
             self._buf.clear()
+        self._drop_held()
         return out
 
     def _scan(self) -> list[FramerEvent]:
@@ -265,19 +323,28 @@ class Framer:
         while buf:
             b0 = buf[0]
             if b0 != STX:
-                if not self._hunting and b0 == ACK:
-                    out.append(ACK_EVENT)
-                elif not self._hunting and b0 == NAK:
-                    out.append(NAK_EVENT)
-                else:
-                    # skip to the next STX in one step
-                    nxt = buf.find(STX)
-                    n = len(buf) if nxt < 0 else nxt
-                    self.rejects["garbage"] += n
-                    self._hunting = True
-                    del buf[:n]
-                    continue
-                del buf[0]
+                if b0 in (ACK, NAK):
+                    ev = ACK_EVENT if b0 == ACK else NAK_EVENT
+                    if not self._hunting:
+                        out.append(ev)
+                        del buf[0]
+                        continue
+                    if len(buf) == 1:
+                        break  # proven (or not) by what comes next
+                    if buf[1] == STX:
+                        self._drop_held()
+                        self._held = ev  # reported if the telegram after it is valid
+                        del buf[0]
+                        continue
+                # skip to the next STX in one step
+                self._drop_held()
+                nxt = buf.find(STX)
+                n = len(buf) if nxt < 0 else nxt
+                if n > 1 and buf[n - 1] in (ACK, NAK):
+                    n -= 1  # a 06/15 right before an STX or the end: it may yet be proven
+                self.rejects["garbage"] += n
+                self._hunting = True
+                del buf[:n]
                 continue
             if len(buf) < 2:
                 break
@@ -302,6 +369,9 @@ class Framer:
                 continue
             del buf[:total]
             self._hunting = False
+            if self._held is not None:
+                out.append(self._held)
+                self._held = None
             self.telegrams += 1
             if self.has_status:
                 tg = Telegram(self.addr, frame[4], frame[5:-3], frame[-3], frame)
@@ -405,40 +475,60 @@ def beam_angles(n: int) -> np.ndarray | None:
     return np.deg2rad(first_deg + np.arange(n) * (res_cdeg / 100.0))
 
 
-_ANGLES = {n: beam_angles(n) for n in VARIANT_BY_COUNT}
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)  # shared by every scan of that size: nobody may change it
+    return a
 
 
-def decode_values(raw: np.ndarray, unit: Unit) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Raw u16 values -> (ranges m with NaN, reasons u8, flags u8)."""
-    rng = raw & RANGE_MASK
-    flags = (raw >> 13).astype(np.uint8)
-    bad = rng >= FIRST_ERROR_CODE
-    scale = {Unit.CM: 0.01, Unit.MM: 0.001, Unit.DM: 0.1}[unit]
-    ranges = rng.astype(np.float64) * scale
+_ANGLES = {n: _frozen(a) for n in VARIANT_BY_COUNT if (a := beam_angles(n)) is not None}
+_SCALE = {Unit.CM: 0.01, Unit.MM: 0.001, Unit.DM: 0.1}
+
+
+def decode_values(
+    raw: np.ndarray, unit: Unit, measuring_mode: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Raw u16 values -> (ranges m with NaN, reasons u8, flags u8). The measuring mode says
+    how many low bits are range (13, 14 or 15); the bits above are returned as ``flags``.
+    Raises ValueError for a mode that is not decoded (callers check :func:`range_bits`)."""
+    bits = range_bits(measuring_mode)
+    if bits is None:
+        raise ValueError(f"LMS2xx measuring mode {measuring_mode:#x} is not decoded")
+    rng = raw & ((1 << bits) - 1)
+    flags = (raw >> bits).astype(np.uint8)
+    first_error = first_error_code(bits)
+    bad = rng >= first_error
+    ranges = rng.astype(np.float64) * _SCALE[unit]
     reasons = np.zeros(raw.shape[0], np.uint8)
     if bad.any():
         ranges[bad] = math.nan
-        reasons[bad] = _REASON_TABLE[rng[bad] - FIRST_ERROR_CODE]
+        reasons[bad] = _REASON_TABLE[rng[bad] - first_error]
     return ranges, reasons, flags
 
 
-def decode_scan(tg: Telegram, host_time: float) -> Scan | Rejected:
-    """0xB0 measured values: count word (bits 0-9 count, 14-15 unit), n LE u16, status."""
+def decode_scan(tg: Telegram, host_time: float, measuring_mode: int) -> Scan | Rejected:
+    """0xB0 measured values: count word (bits 0-9 count, 11-12 partial-scan index, 14-15
+    unit), n LE u16, status. ``measuring_mode`` is the scanner's (from its 0xF4 reply)."""
     d = tg.data
     if len(d) < 2:
         return Rejected("short", tg.cmd)
+    bits = range_bits(measuring_mode)
+    if bits is None:
+        return Rejected("mode", tg.cmd)
     word = d[0] | (d[1] << 8)
     n = word & 0x3FF
     unit_code = word >> 14
     if unit_code > 2:
         return Rejected("unit", tg.cmd)
+    if (word >> 11) & 0x3:
+        # an interlaced part offset by 0.25/0.5/0.75 deg: the angles below would be wrong
+        return Rejected("partial", tg.cmd)
     if len(d) != 2 + 2 * n:
         return Rejected("count", tg.cmd)
     angles = _ANGLES.get(n)
     if angles is None:
         return Rejected("count", tg.cmd)
     raw = np.frombuffer(d, "<u2", count=n, offset=2)
-    ranges, reasons, flags = decode_values(raw, Unit(unit_code))
+    ranges, reasons, flags = decode_values(raw, Unit(unit_code), measuring_mode)
     return Scan(
         source="lms2xx",
         host_time=host_time,
@@ -447,15 +537,23 @@ def decode_scan(tg: Telegram, host_time: float) -> Scan | Rejected:
         reasons=reasons,
         beam_flags=flags,
         status=tg.status or 0,
-        extra={"unit": Unit(unit_code).name.lower(), "partial_bits": (word >> 10) & 0xF},
+        extra={
+            "unit": Unit(unit_code).name.lower(),
+            "measuring_mode": measuring_mode,
+            "range_bits": bits,
+            "partial_bits": (word >> 10) & 0xF,
+        },
     )
 
 
-def decode_reply(tg: Telegram, host_time: float) -> Reply:
-    """A CRC-valid reply telegram -> typed message. Never raises."""
+def decode_reply(tg: Telegram, host_time: float, measuring_mode: int | None = None) -> Reply:
+    """A CRC-valid reply telegram -> typed message. Never raises. A scan (0xB0) needs the
+    scanner's ``measuring_mode``: without it, it is rejected ("mode") rather than guessed."""
     cmd, d, status = tg.cmd, tg.data, tg.status or 0
     if cmd == CMD_GET_SCAN + 0x80:
-        return decode_scan(tg, host_time)
+        if measuring_mode is None:
+            return Rejected("mode", cmd)
+        return decode_scan(tg, host_time, measuring_mode)
     if cmd == CMD_MODE + 0x80:
         if len(d) != 1:
             return Rejected("short", cmd)
@@ -476,8 +574,8 @@ def decode_reply(tg: Telegram, host_time: float) -> Reply:
                 return Rejected("short", cmd)
             ok, d = d[0] == 1, d[1:]
         if len(d) != CONFIG_BLOCK_LEN:
-            return Rejected("length", cmd)
-        return ConfigReply(d, d[CONFIG_UNIT_INDEX], d[CONFIG_UNIT_INDEX - 1], ok, status)
+            return Rejected("config_length", cmd)
+        return ConfigReply(d, d[CONFIG_UNIT_INDEX], d[CONFIG_MODE_INDEX], ok, status)
     return OtherReply(cmd, d, tg.status)
 
 
@@ -520,33 +618,53 @@ def _record(msg: Reply) -> dict[str, object]:
     return {"type": "rejected", "reason": msg.reason, "cmd": msg.cmd}
 
 
-def decode_stream(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
+_CONFIG_REPLIES = (CMD_CONFIG_READ + 0x80, CMD_CONFIG_WRITE + 0x80)
+
+
+def decode_stream(
+    data: bytes, measuring_mode: int | None = None
+) -> tuple[list[dict[str, object]], dict[str, int]]:
     """Decode a recorded scanner -> host byte stream into JSON-ready records and reject counts.
-    Host time is the byte offset of the telegram's end (a file has no clock)."""
+
+    Scans need the scanner's measuring mode (how many bits of a value are range). Given
+    ``measuring_mode`` is used throughout. Otherwise the mode comes from the 0xF4/0xF7
+    configuration replies in the stream itself: the first one applies from the start of the
+    file, each later one from where it appears; a file without any uses
+    :data:`DEFAULT_MEASURING_MODE` (the mode of the shared real recordings). Host time is not
+    known for a file and is left out."""
     framer = Framer(REPLY_ADDR)
-    records: list[dict[str, object]] = []
-    rejects: Counter[str] = Counter()
+    events: list[FramerEvent] = []
     chunk = 4096
     for start in range(0, len(data), chunk):
-        for ev in framer.feed(data[start : start + chunk]):
-            if isinstance(ev, Ack):
-                records.append({"type": "ack"})
-            elif isinstance(ev, Nak):
-                records.append({"type": "nak"})
-            else:
-                msg = decode_reply(ev, 0.0)
-                if isinstance(msg, Rejected):
-                    rejects[msg.reason] += 1
-                records.append(_record(msg))
-    for ev in framer.expire():
-        if isinstance(ev, Telegram):
-            msg = decode_reply(ev, 0.0)
-            if isinstance(msg, Rejected):
-                rejects[msg.reason] += 1
-            records.append(_record(msg))
-    rejects.update(framer.rejects)
-    for rec in records:
+        events += framer.feed(data[start : start + chunk])
+    events += framer.expire()
+    mode = measuring_mode
+    if mode is None:
+        mode = DEFAULT_MEASURING_MODE
+        for ev in events:
+            if isinstance(ev, Telegram) and ev.cmd in _CONFIG_REPLIES:
+                conf = decode_reply(ev, 0.0)
+                if isinstance(conf, ConfigReply):
+                    mode = conf.measuring_mode
+                    break
+    records: list[dict[str, object]] = []
+    rejects: Counter[str] = Counter()
+    for ev in events:
+        if isinstance(ev, Ack):
+            records.append({"type": "ack"})
+            continue
+        if isinstance(ev, Nak):
+            records.append({"type": "nak"})
+            continue
+        msg = decode_reply(ev, 0.0, mode)
+        if isinstance(msg, ConfigReply) and measuring_mode is None:
+            mode = msg.measuring_mode
+        if isinstance(msg, Rejected):
+            rejects[msg.reason] += 1
+        rec = _record(msg)
         rec.pop("host_time", None)
+        records.append(rec)
+    rejects.update(framer.rejects)
     if rejects:
         log.info("lms2xx_rejects", **dict(rejects))
     return records, dict(rejects)

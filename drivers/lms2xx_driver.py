@@ -6,10 +6,13 @@ Sequence, run again from the top after any timeout and after the device vanishes
    19200, 38400, 500 k) send "stop streaming" (a command sent while it streams cuts the current
    scan short, so stopping comes before anything else) and accept the rate on an ACK or a
    CRC-valid telegram;
-2. set the variant (field and resolution) and, in installation mode, the millimetre unit;
+2. set the variant (field and resolution); read the configuration (0x74): its measuring mode
+   says how many bits of each value are range, and every scan is decoded with it; set the
+   millimetre unit in installation mode if needed;
 3. switch both ends to the configured baud rate and check the scanner answers there;
-4. start streaming and publish every scan; a stream silent for ``stream_timeout_s`` restarts
-   the sequence.
+4. start streaming and publish every scan; no complete scan for the stream timeout (at least
+   ``stream_timeout_s``, and at least two scan telegrams' time at the line's baud rate)
+   restarts the sequence.
 
 A NAK (bad CRC at the scanner) is answered by waiting >= 30 ms and sending again.
 """
@@ -95,6 +98,7 @@ class Lms2xxDriver:
         self._events: list[L.FramerEvent] = []
         self._old_rejects: Counter[str] = Counter()
         self._last_good_baud: int | None = None
+        self.measuring_mode: int | None = None  # from the scanner's 0xF4 reply
         self._backoff = Backoff(
             cfg.backoff_initial_s, 2.0, max(cfg.backoff_cap_s, cfg.backoff_initial_s)
         )
@@ -144,18 +148,43 @@ class Lms2xxDriver:
             left = deadline - loop.time()
             if left <= 0:
                 return None
+            wait = min(left, self.cfg.quiet_gap_s)
+            started = loop.time()
             try:
                 # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
                 # that arrives as the read completes, and the driver would never stop
-                async with asyncio.timeout(min(left, self.cfg.quiet_gap_s)):
+                async with asyncio.timeout(wait):
                     data = await self.transport.read(4096)
             except TimeoutError:
-                if self.framer.pending:
-                    # a quiet line with a partial telegram: it was cut short, rescan its bytes
-                    self._events.extend(self.framer.expire())
+                if self.framer.pending and wait >= self.cfg.quiet_gap_s:
+                    await self._quiet_line(loop.time() - started - wait)
                 continue
             self._events.extend(self.framer.feed(data))
         return self._events.pop(0)
+
+    async def _quiet_line(self, late_s: float) -> None:
+        """The read timed out with a partial telegram pending. The line only counts as quiet
+        (the telegram cut short: :meth:`L.Framer.expire`) if nothing is waiting to be read and
+        the loop woke on time: a loop blocked past the timeout has not watched the line."""
+        data = await self._read_ready()
+        if data:
+            self.stats["late_reads"] += 1
+            self._events.extend(self.framer.feed(data))
+            return
+        if late_s > self.cfg.quiet_gap_s / 2:
+            self.stats["late_wakeups"] += 1
+            return  # watch the line for another quiet gap before giving up on the telegram
+        self._events.extend(self.framer.expire())
+
+    async def _read_ready(self) -> bytes:
+        """What is already waiting on the port, without waiting for more. The transport's read
+        tries the descriptor before it waits, so a zero timeout returns waiting bytes and
+        times out otherwise."""
+        try:
+            async with asyncio.timeout(0):
+                return await self.transport.read(4096)
+        except TimeoutError:
+            return b""
 
     def _flush_input(self) -> None:
         self._events.clear()
@@ -176,6 +205,11 @@ class Lms2xxDriver:
             attempt += 1
             await self.transport.write(request)
             self.stats["requests"] += 1
+            # what came before the request is not its answer, and the next 06/15 is
+            if self._events:
+                self.stats["stale_events"] += len(self._events)
+                self._events.clear()
+            self.framer.expect_answer()
             acked = False
             deadline = loop.time() + self.cfg.ack_timeout_s
             while True:
@@ -238,6 +272,7 @@ class Lms2xxDriver:
         conf = L.decode_reply(tg, self.clock())
         if not isinstance(conf, L.ConfigReply):
             raise _Timeout("config read unreadable")
+        self._take_measuring_mode(conf)
         unit = int(L.Unit.MM if cfg.unit == "mm" else L.Unit.CM)
         if conf.unit != unit:
             await self._mode(L.request_installation_mode(), "installation mode")
@@ -247,6 +282,7 @@ class Lms2xxDriver:
             written = L.decode_reply(tg, self.clock())
             if not isinstance(written, L.ConfigReply) or not written.ok:
                 raise _Timeout("config write refused")
+            self._take_measuring_mode(written)
             await self._mode(L.request_stop_stream(), "back to polling")
         log.info(
             "lms2xx_configured",
@@ -254,7 +290,20 @@ class Lms2xxDriver:
             angle_deg=cfg.angle_deg,
             resolution_cdeg=cfg.resolution_cdeg,
             unit=cfg.unit,
+            measuring_mode=self.measuring_mode,
         )
+
+    def _take_measuring_mode(self, conf: L.ConfigReply) -> None:
+        """Scans are decoded in the scanner's own measuring mode (13, 14 or 15 range bits);
+        a mode the decoder does not know is refused, not guessed at."""
+        if L.range_bits(conf.measuring_mode) is None:
+            log.error(
+                "lms2xx_measuring_mode_unsupported",
+                device=self.cfg.name,
+                measuring_mode=conf.measuring_mode,
+            )
+            raise _Timeout(f"measuring mode {conf.measuring_mode:#x} not decoded")
+        self.measuring_mode = conf.measuring_mode
 
     async def _switch_baud(self) -> None:
         target = self.cfg.baudrate
@@ -270,24 +319,42 @@ class Lms2xxDriver:
         await self._mode(L.request_stop_stream(), f"check {target}")
         log.info("lms2xx_baud_switched", device=self.cfg.name, baudrate=target)
 
+    def stream_timeout_s(self) -> float:
+        """No complete scan for this long ends the stream: at least ``stream_timeout_s``, and
+        at least two scan telegrams' line time (a 361-value scan takes 0.76 s at 9600 baud)."""
+        n = self.cfg.angle_deg * 100 // self.cfg.resolution_cdeg + 1
+        frame_s = (2 * n + 10) * 10 / self.transport.baudrate
+        return max(self.cfg.stream_timeout_s, 2.0 * frame_s)
+
     async def _stream(self) -> None:
         self.state = "starting"
         await self._mode(L.request_stream(), "start stream")
         self.state = "streaming"
         log.info("lms2xx_streaming", device=self.cfg.name, baudrate=self.transport.baudrate)
         loop = asyncio.get_running_loop()
+        timeout_s = self.stream_timeout_s()
         first = True
+        # liveness is per scan: ACKs, stray telegrams or noise do not keep a stream alive
+        deadline = loop.time() + timeout_s
         while True:
-            ev = await self._next_event(loop.time() + self.cfg.stream_timeout_s)
+            ev = await self._next_event(deadline)
             if ev is None:
                 self.stats["stream_stalls"] += 1
                 raise _Timeout("stream silent")
             if not isinstance(ev, L.Telegram):
                 continue
-            msg = L.decode_reply(ev, self.clock())
+            try:
+                msg = L.decode_reply(ev, self.clock(), self.measuring_mode)
+            except Exception as exc:  # a decoder bug must cost one telegram, not the driver
+                self.stats["decode_errors"] += 1
+                log.exception("lms2xx_decode_error", device=self.cfg.name, error=repr(exc))
+                continue
             if not isinstance(msg, Scan):
                 self.stats["stray_telegrams"] += 1
+                if isinstance(msg, L.Rejected):
+                    self.stats[f"rejected_{msg.reason}"] += 1
                 continue
+            deadline = loop.time() + timeout_s
             self.stats["scans"] += 1
             if first:
                 first = False
@@ -295,7 +362,11 @@ class Lms2xxDriver:
                 log.info("lms2xx_first_scan", device=self.cfg.name, beams=msg.n_beams)
             self.latest = msg
             if self.on_scan is not None:
-                self.on_scan(msg)
+                try:
+                    self.on_scan(msg)
+                except Exception as exc:  # the consumer's bug must not stop the laser
+                    self.stats["on_scan_errors"] += 1
+                    log.exception("lms2xx_on_scan_error", device=self.cfg.name, error=repr(exc))
 
     @property
     def rejects(self) -> dict[str, int]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import time
 from collections.abc import Awaitable, Callable
 from pathlib import Path
 
@@ -13,8 +14,9 @@ from structlog.testing import capture_logs
 
 from drivers import lms2xx as L
 from drivers.lms2xx_driver import Lms2xxConfig, Lms2xxDriver
-from drivers.scan import Scan
+from drivers.scan import BeamReason, Scan
 from drivers.sim.lms2xx import Lms2xxSim
+from drivers.transport import SerialTransport
 
 TIMEOUT_S = 30.0
 
@@ -24,6 +26,20 @@ def ramp(angles: np.ndarray) -> np.ndarray:
     r = 4.0 + 3.0 * angles / (np.pi / 2)
     r[np.abs(angles) < np.radians(1.1)] = np.nan
     return r
+
+
+def record_backoff(drv: Lms2xxDriver) -> list[float]:
+    """The back-off delays the driver sleeps, in order (patched before its task runs)."""
+    delays: list[float] = []
+    nxt = drv._backoff.next_delay
+
+    def recorded() -> float:
+        d = nxt()
+        delays.append(d)
+        return d
+
+    drv._backoff.next_delay = recorded  # type: ignore[method-assign]
+    return delays
 
 
 async def wait_for(cond: Callable[[], bool], timeout_s: float, what: str) -> None:
@@ -138,12 +154,13 @@ def test_silent_scanner_restarts_the_sequence(tmp_path: Path) -> None:
 def test_unplug_and_plug_back(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 5, 15, "streaming")
+        delays = record_backoff(drv)
         await sim.unplug()
-        await wait_for(lambda: drv.stats["device_gone"] >= 2, 5, "the loss and a failed reopen")
-        gone = drv.stats["device_gone"]
-        await asyncio.sleep(1.0)
-        # failed reopens are spaced by the back-off (0.1, 0.2, 0.4, 0.8 s), not a busy loop
-        assert 1 <= drv.stats["device_gone"] - gone <= 4
+        await wait_for(lambda: drv.stats["device_gone"] >= 4, 5, "the loss and failed reopens")
+        # every failed reopen is followed by one back-off sleep, doubling from 0.1 s: no busy
+        # loop (asserted on the delays, not on counts inside a wall-clock window)
+        assert len(delays) in (drv.stats["device_gone"], drv.stats["device_gone"] - 1)
+        assert delays[:3] == [0.1, 0.2, 0.4]
         n = len(scans)
         await sim.plug()  # powers up at 9600 again
         await wait_for(lambda: len(scans) >= n + 5, 15, "scans after plugging back")
@@ -171,3 +188,163 @@ def test_slow_mode_change_waits_for_the_reply_after_the_ack(tmp_path: Path) -> N
         sim_kwargs={"mode_change_s": 0.3},
         cfg_kwargs={"ack_timeout_s": 0.1, "reply_timeout_s": 1.0},
     )
+
+
+def far(angles: np.ndarray) -> np.ndarray:
+    """12 m everywhere: beyond 8.191 m, the 8 m modes' limit."""
+    return np.full(angles.shape, 12.0)
+
+
+@pytest.mark.parametrize("mode", [L.MODE_16M_FA_FB, L.MODE_8M_FA_FB_DAZZLE])
+def test_scans_are_decoded_in_the_scanners_measuring_mode(tmp_path: Path, mode: int) -> None:
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        sim.ranges_fn = far
+        await wait_for(lambda: len(scans) >= 3, 15, "scans")
+        assert drv.measuring_mode == mode
+        s = scans[-1]
+        assert s.extra["measuring_mode"] == mode
+        if mode == L.MODE_16M_FA_FB:
+            # 12000 mm in 14 bits; read with 13 it would be 12000 & 0x1FFF = 3.808 m
+            assert s.ranges == pytest.approx(np.full(361, 12.0))
+        else:
+            # the 8 m mode cannot say 12 m: "above the maximum", never a made-up distance
+            assert np.isnan(s.ranges).all() and (s.reasons == BeamReason.MAX_EXCEEDED).all()
+
+    run_with(tmp_path, body, sim_kwargs={"baud": 500000, "measuring_mode": mode})
+
+
+def test_a_measuring_mode_not_decoded_is_refused(tmp_path: Path) -> None:
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        sim.config[L.CONFIG_MODE_INDEX] = 0x3F  # reflectivity values, not ranges
+        await wait_for(lambda: drv.stats["timeouts"] >= 1, 15, "the refusal")
+        assert scans == [] and drv.measuring_mode is None
+
+    with capture_logs() as logs:
+        run_with(tmp_path, body, sim_kwargs={"baud": 500000})
+    assert any(e["event"] == "lms2xx_measuring_mode_unsupported" for e in logs)
+
+
+def test_streams_at_9600_baud(tmp_path: Path) -> None:
+    # a 361-value scan is 732 bytes: 0.76 s at 9600 baud, longer than stream_timeout_s 0.5
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 3, 25, "3 scans at 9600")
+        assert drv.transport.baudrate == 9600 and scans[-1].n_beams == 361
+        assert drv.stats["stream_stalls"] == 0 and drv.stats["timeouts"] == 0
+        assert drv.stream_timeout_s() == pytest.approx(2 * 732 * 10 / 9600)
+
+    run_with(tmp_path, body, cfg_kwargs={"baudrate": 9600})
+
+
+def test_a_busy_event_loop_loses_no_scans(tmp_path: Path) -> None:
+    # something else on the loop blocks it for 40 ms every 90 ms: longer than the 30 ms quiet
+    # gap, so the read timeout fires while the scanner's bytes are already waiting
+    async def blocker() -> None:
+        while True:
+            await asyncio.sleep(0.05)
+            time.sleep(0.04)
+
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 5, 15, "streaming")
+        task = asyncio.create_task(blocker())
+        try:
+            n = len(scans)
+            await wait_for(lambda: len(scans) >= n + 60, 20, "60 scans while blocked")
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        assert drv.rejects.get("truncated", 0) == 0 and drv.rejects.get("crc", 0) == 0
+        assert drv.stats["late_reads"] + drv.stats["late_wakeups"] > 0  # it did happen
+        assert drv.stats["timeouts"] == 0
+
+    run_with(tmp_path, body, sim_kwargs={"baud": 500000})
+
+
+def test_an_error_in_on_scan_does_not_stop_the_driver(tmp_path: Path) -> None:
+    async def main() -> None:
+        link = tmp_path / "lms"
+        sim = Lms2xxSim(link=link, ranges_fn=ramp, baud=500000)
+        await sim.start()
+        got: list[Scan] = []
+
+        def on_scan(scan: Scan) -> None:
+            got.append(scan)
+            if len(got) % 2:
+                raise RuntimeError("consumer bug")
+
+        drv = Lms2xxDriver(Lms2xxConfig(port=str(link)), on_scan=on_scan)
+        task = asyncio.create_task(drv.run())
+        try:
+            async with asyncio.timeout(TIMEOUT_S):
+                await wait_for(lambda: len(got) >= 6, 15, "scans despite the errors")
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+            await sim.stop()
+        assert drv.stats["on_scan_errors"] >= 3 and drv.stats["timeouts"] == 0
+        assert drv.latest is not None
+
+    with capture_logs() as logs:
+        asyncio.run(main())
+    assert any(e["event"] == "lms2xx_on_scan_error" for e in logs)
+
+
+def test_stop_while_streaming_with_a_slow_mode_change(tmp_path: Path) -> None:
+    # the scanner is streaming; the driver's first "stop" cuts a scan short, the scanner stops
+    # streaming, ACKs at once and replies after 0.3 s, past the 0.1 s ACK timeout: the ACK
+    # behind the cut scan must be seen for the driver to wait for the reply
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 3, 20, "streaming")
+        assert sim.stats["stream_stopped_by_mode_change"] >= 1
+        assert drv.stats["timeouts"] == 0
+
+    with capture_logs() as logs:
+        run_with(
+            tmp_path,
+            body,
+            sim_kwargs={"baud": 500000, "streaming": True, "mode_change_s": 0.3},
+            cfg_kwargs={"ack_timeout_s": 0.1, "reply_timeout_s": 1.0},
+        )
+    found = [e["baudrate"] for e in logs if e["event"] == "lms2xx_baud_found"]
+    assert found == [500000]
+
+
+def test_simulator_stops_streaming_on_a_mode_change(tmp_path: Path) -> None:
+    async def main() -> None:
+        link = tmp_path / "lms"
+        sim = Lms2xxSim(link=link, baud=500000, streaming=True, mode_change_s=0.2)
+        await sim.start()
+        port = SerialTransport(str(link), 500000)
+        await port.open()
+        try:
+            async with asyncio.timeout(TIMEOUT_S):
+                got = bytearray()
+                while len(got) < 3 * 732:
+                    got += await port.read()
+                await port.write(L.request_stop_stream())
+                after = bytearray()
+                loop = asyncio.get_running_loop()
+                end = loop.time() + 0.6
+                while loop.time() < end:
+                    with contextlib.suppress(TimeoutError):
+                        async with asyncio.timeout(max(0.0, end - loop.time())):
+                            after += await port.read()
+        finally:
+            await port.close()
+            await sim.stop()
+        f = L.Framer()
+        f.feed(bytes(got))
+        f.expect_answer()  # as the driver does once the request is written
+        events = f.feed(bytes(after)) + f.expire()
+        kinds = [
+            "ack" if isinstance(e, L.Ack) else "nak" if isinstance(e, L.Nak) else e.cmd
+            for e in events
+        ]
+        # after the stop: an ACK, then the 0xA0 reply, and no scan after the ACK
+        assert "ack" in kinds and 0xA0 in kinds
+        assert kinds.index("ack") < kinds.index(0xA0)
+        assert 0xB0 not in kinds[kinds.index("ack") :]
+        assert not sim.streaming and sim.stats["stream_stopped_by_mode_change"] == 1
+
+    asyncio.run(main())

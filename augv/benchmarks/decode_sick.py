@@ -34,11 +34,13 @@ def _median_rate(fn: Callable[[], int], repeats: int) -> float:
 
 
 def _lms2xx_typed(data: bytes) -> Callable[[], int]:
+    mode = L.DEFAULT_MEASURING_MODE  # the recording's (its session's 0xF4 says mode 4)
+
     def run() -> int:
         n = 0
         framer = L.Framer()
         for ev in framer.feed(data):
-            if isinstance(ev, L.Telegram) and isinstance(L.decode_reply(ev, 0.0), L.Scan):
+            if isinstance(ev, L.Telegram) and isinstance(L.decode_reply(ev, 0.0, mode), L.Scan):
                 n += 1
         return n
 

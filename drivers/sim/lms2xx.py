@@ -65,6 +65,7 @@ class Lms2xxSim:
         streaming: bool = False,
         variant: tuple[int, int] = (180, 100),
         unit: L.Unit = L.Unit.CM,
+        measuring_mode: int = L.MODE_16M_FA_FB,
         mode_change_s: float = 0.01,
         ack_delay_s: float = 0.002,
         seed: int = 1,
@@ -76,6 +77,9 @@ class Lms2xxSim:
         self.variant = variant
         self.config = bytearray(_REAL_CONFIG)
         self.config[L.CONFIG_UNIT_INDEX] = int(unit)
+        if L.range_bits(measuring_mode) is None:
+            raise ValueError(f"the simulator models measuring modes 0-6, not {measuring_mode}")
+        self.config[L.CONFIG_MODE_INDEX] = measuring_mode
         self.installation = False
         self.mode_change_s = mode_change_s
         self.ack_delay_s = ack_delay_s
@@ -242,6 +246,11 @@ class Lms2xxSim:
             await self._replies.put(self._reply(0x12, bytes([cmd])))  # 0x92: not acknowledged
 
     async def _mode(self, mode: int, password: bytes) -> None:
+        # the real scanner stops streaming as soon as a mode change arrives (the scan in
+        # progress is cut short by the ACK) and is silent until the change is done
+        if self.streaming:
+            self.stats["stream_stopped_by_mode_change"] += 1
+        self.streaming = False
         await asyncio.sleep(self.mode_change_s)
         if mode == L.MODE_INSTALLATION:
             ok = password == L.INSTALLATION_PASSWORD
@@ -272,11 +281,15 @@ class Lms2xxSim:
         ranges = np.asarray(self.ranges_fn(angles), np.float64)
         unit = L.Unit(self.config[L.CONFIG_UNIT_INDEX])
         scale = {L.Unit.CM: 100.0, L.Unit.MM: 1000.0, L.Unit.DM: 10.0}[unit]
-        raw = np.where(
-            np.isfinite(ranges) & (ranges > 0),
-            np.clip(np.round(np.nan_to_num(ranges) * scale), 0, L.FIRST_ERROR_CODE - 1),
-            8191,
-        ).astype("<u2")
+        # the measuring mode sets the range width and so where the error codes start
+        bits = L.range_bits(self.config[L.CONFIG_MODE_INDEX]) or 13
+        no_return = (1 << bits) - 1
+        first_error = L.first_error_code(bits)
+        finite = np.isfinite(ranges) & (ranges > 0)
+        code = np.round(np.where(finite, ranges, 0.0) * scale)
+        # beyond the range: the "above the maximum" code, never a distance
+        code = np.where(code >= first_error, first_error, code)
+        raw = np.where(finite, code, no_return).astype("<u2")
         word = n | (int(unit) << 14)
         self.stats["scans"] += 1
         return self._reply(L.CMD_GET_SCAN, struct.pack("<H", word) + raw.tobytes())
