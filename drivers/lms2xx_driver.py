@@ -34,6 +34,9 @@ from drivers.transport import Backoff, DeviceGone, SerialTransport
 log = get_logger(__name__)
 
 BAUD_SEARCH = (9600, 19200, 38400, 500000)
+# a read timeout firing this much after it was due means the loop was held up, not that the
+# line was watched and found quiet
+LATE_WAKEUP_S = 0.005
 
 
 @dataclass(frozen=True)
@@ -166,12 +169,14 @@ class Lms2xxDriver:
         """The read timed out with a partial telegram pending. The line only counts as quiet
         (the telegram cut short: :meth:`L.Framer.expire`) if nothing is waiting to be read and
         the loop woke on time: a loop blocked past the timeout has not watched the line."""
+        # let whatever woke with us run first (a stalled loop wakes many at once)
+        await asyncio.sleep(0)
         data = await self._read_ready()
         if data:
             self.stats["late_reads"] += 1
             self._events.extend(self.framer.feed(data))
             return
-        if late_s > self.cfg.quiet_gap_s / 2:
+        if late_s > min(self.cfg.quiet_gap_s / 2, LATE_WAKEUP_S):
             self.stats["late_wakeups"] += 1
             return  # watch the line for another quiet gap before giving up on the telegram
         self._events.extend(self.framer.expire())
