@@ -16,6 +16,7 @@ forward, positive to the left) is therefore ``sick_deg - 90``.
 from __future__ import annotations
 
 import math
+import re
 import struct
 from collections import Counter
 from collections.abc import Callable
@@ -31,7 +32,10 @@ log = get_logger(__name__)
 STX = 0x02
 ETX = 0x03
 B_MAGIC = b"\x02\x02\x02\x02"
-MAX_PAYLOAD = 256 * 1024  # far above the largest scan (5 echoes x 1141 points + RSSI)
+# The largest scan, 5 echoes x 1141 points with RSSI, is about 57 KB in CoLa A (<= 5 characters
+# a value) and 23 KB in CoLa B: a frame beyond 64 KiB is garbage, not a scan.
+MAX_PAYLOAD = 64 * 1024
+FULL_CIRCLE = 3_600_000  # 360 deg in LMDscandata's 1/10000 deg
 
 # SOPAS error codes carried by sFA.
 SOPAS_ERRORS: dict[int, str] = {
@@ -290,13 +294,44 @@ def parse_b(payload: bytes) -> Telegram | ColaError | None:
     return Telegram(kind, name, args, payload)
 
 
-def parse_number(tok: bytes) -> int | None:
-    try:
-        if tok[:1] in (b"+", b"-"):
-            return int(tok, 10)
-        return int(tok, 16)
-    except ValueError:
+# CoLa A numbers: up to 8 hex digits (a u32), or a sign and up to 10 decimal digits. Python's
+# int() would also take "0x", "_", surrounding whitespace and any length.
+_NUMBER = re.compile(rb"[0-9A-Fa-f]{1,8}|[+-][0-9]{1,10}")
+_HEX8 = re.compile(rb"[0-9A-Fa-f]{8}")
+_HEX_DIGIT = np.full(256, 255, np.uint8)  # character -> hex digit value, 255 for a non-digit
+for _i, _c in enumerate(b"0123456789ABCDEF"):
+    _HEX_DIGIT[_c] = _i
+    _HEX_DIGIT[bytes([_c]).lower()[0]] = _i
+_POW16 = 16 ** np.arange(8, dtype=np.int64)
+
+
+def parse_hex_run(toks: tuple[bytes, ...] | list[bytes]) -> np.ndarray | None:
+    """Tokens of 1 to 8 hex digits each -> int64 array, or None if any is not one. Vectorised
+    (the channel values are most of a telegram): digits by table look-up, each weighted by its
+    power of 16 from the token's end, summed per token."""
+    n = len(toks)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    lens = np.fromiter(map(len, toks), np.int64, n)
+    if lens.min() < 1 or lens.max() > 8:
         return None
+    digits = _HEX_DIGIT[np.frombuffer(b"".join(toks), np.uint8)]
+    if digits.max() == 255:
+        return None
+    ends = np.cumsum(lens)
+    starts = ends - lens
+    # power of each character: characters left in its token after it
+    pos = np.repeat(ends - 1, lens) - np.arange(int(ends[-1]))
+    return np.add.reduceat(digits.astype(np.int64) * _POW16[pos], starts)
+
+
+def parse_number(tok: bytes) -> int | None:
+    """A CoLa A number token -> int, or None if it is not one."""
+    if _NUMBER.fullmatch(tok) is None:
+        return None
+    if tok[:1] in (b"+", b"-"):
+        return int(tok, 10)
+    return int(tok, 16)
 
 
 # --- LMDscandata ---------------------------------------------------------------------------
@@ -382,7 +417,7 @@ class ScanData:
         reasons = np.zeros(raw.shape[0], np.uint8)
         # 0 is SICK's "no return"; a scale or offset that makes a range non-positive is no
         # measurement either
-        bad = (raw == 0) | ~(ranges > 0)
+        bad = (raw == 0) | ~(ranges > 0) | ~np.isfinite(ranges)
         if bad.any():
             ranges[bad] = math.nan
             reasons[bad] = BeamReason.NO_RETURN
@@ -444,22 +479,23 @@ class _Tokens:
             raise BadScan("syntax")
         if t[:1] not in (b"+", b"-") and v >= 0x80000000:
             v -= 1 << 32
+        if not -0x80000000 <= v <= 0x7FFFFFFF:
+            raise BadScan("syntax")
         return v
 
     def real(self) -> float:
         t = self.take()
-        if len(t) != 8:
+        if _HEX8.fullmatch(t) is None:
             raise BadScan("syntax")
-        try:
-            return struct.unpack(">f", bytes.fromhex(t.decode("ascii")))[0]
-        except (ValueError, UnicodeDecodeError):
-            raise BadScan("syntax") from None
+        return struct.unpack(">f", bytes.fromhex(t.decode("ascii")))[0]
 
     def string(self) -> str:
         """A length-prefixed string that may contain spaces: join tokens until the length."""
         n = self.num()
         if n < 0 or n > MAX_PAYLOAD:
             raise BadScan("syntax")
+        if n == 0:
+            return ""  # an empty string has no token of its own
         parts: list[bytes] = []
         got = -1
         while got < n:
@@ -474,12 +510,21 @@ class _Tokens:
         end = self.i + n
         if end > len(self.toks):
             raise BadScan("field_count")
-        try:
-            vals = np.array([int(t, 16) for t in self.toks[self.i : end]], np.int64)
-        except ValueError:
-            raise BadScan("syntax") from None
+        vals = parse_hex_run(self.toks[self.i : end])
+        if vals is None:
+            raise BadScan("syntax")
         self.i = end
         return vals
+
+
+def _check_angles(start: int, step: int, count: int) -> None:
+    """A plausible field: start within +-360 deg, a positive step, at most a full circle."""
+    if not -FULL_CIRCLE <= start <= FULL_CIRCLE:
+        raise BadScan("angle")
+    if count > 1 and not 0 < step <= FULL_CIRCLE:
+        raise BadScan("angle")
+    if count > 1 and (count - 1) * step > FULL_CIRCLE:
+        raise BadScan("angle")
 
 
 def _sane(ch: Channel, width: int) -> None:
@@ -518,6 +563,7 @@ def decode_scandata_a(args: tuple[bytes, ...]) -> ScanData:
             start, step, count = t.i32(), t.num(), t.num()
             if not 0 <= count <= 65535:
                 raise BadScan("syntax")
+            _check_angles(start, step, count)
             ch = Channel(name, scale, offset, start, step, t.values(count))
             _sane(ch, width)
             cs.append(ch)
@@ -618,6 +664,7 @@ def decode_scandata_b(args: bytes) -> ScanData:
             name = bytes(mv[p : p + 5]).decode("latin-1")
             scale, offset, start, step, count = struct.unpack_from(">ffiHH", mv, p + 5)
             p += 21
+            _check_angles(start, step, count)
             size = count * (width // 8)
             need(size)
             vals = np.frombuffer(args, dtype, count=count, offset=p)
@@ -774,6 +821,10 @@ def _decode_payloads(
                 sd = decode_telegram(tg)
             except BadScan as exc:
                 rejects[str(exc.args[0])] += 1
+                continue
+            except Exception as exc:  # a decoder bug must cost one telegram, not the stream
+                rejects["decoder_error"] += 1
+                log.exception("cola_decoder_error", error=repr(exc))
                 continue
             last_scan = payload
             if sd.channel("DIST") is None:

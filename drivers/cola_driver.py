@@ -9,7 +9,8 @@ reconnects after a capped exponential back-off, so a device that takes a minute 
 retried calmly rather than in a busy loop.
 
 The u16 telegram counter and the u32 µs clock wrap; the driver unwraps both (in the scan's
-``extra``) and drops a telegram repeating the previous one's counter and bytes.
+``extra``) per connection: a reconnect may be to a device that rebooted, so the unwrapped values
+start again from the raw ones. A telegram repeating the previous one's bytes is dropped.
 """
 
 from __future__ import annotations
@@ -94,6 +95,7 @@ class ColaDriver:
         self._tcount = CounterUnwrapper(16)
         self._clock_us = CounterUnwrapper(32)
         self._last_payload: bytes | None = None
+        self._old_rejects: Counter[str] = Counter()
 
     def _new_framer(self) -> C.FramerA | C.FramerB:
         return C.FramerA() if self.cfg.protocol == "a" else C.FramerB()
@@ -132,8 +134,13 @@ class ColaDriver:
     async def _connect(self) -> None:
         self.state = "connecting"
         await self.transport.open()
+        self._old_rejects.update(self._framer.rejects)
         self._framer = self._new_framer()
         self._queue.clear()
+        # a reconnect may be to a rebooted device: a fresh counter is no wrap of the old one
+        self._tcount = CounterUnwrapper(16)
+        self._clock_us = CounterUnwrapper(32)
+        self._last_payload = None
         self.stats["connects"] += 1
         log.info("cola_connected", device=self.cfg.name, host=self.cfg.host, port=self.cfg.port)
 
@@ -211,8 +218,11 @@ class ColaDriver:
         self.state = "streaming"
         log.info("cola_streaming", device=cfg.name, protocol=cfg.protocol)
         first = True
+        loop = asyncio.get_running_loop()
+        # liveness is per scan: other telegrams (or unusable scans) do not keep a stream alive
+        deadline = loop.time() + cfg.stream_timeout_s
         while True:
-            payload = await self._next_payload(cfg.stream_timeout_s, "stream silent")
+            payload = await self._next_payload(max(0.0, deadline - loop.time()), "stream silent")
             tg = self._parse(payload)
             if isinstance(tg, C.ColaError):
                 raise DeviceError("stream", tg.code, tg.meaning)
@@ -223,19 +233,10 @@ class ColaDriver:
                 self.stats["duplicates"] += 1
                 continue
             self._last_payload = payload
-            try:
-                sd = C.decode_telegram(tg)
-            except C.BadScan as exc:
-                self.stats[f"bad_scan_{exc.args[0]}"] += 1
-                continue
-            scan = sd.to_scan(self.clock())
+            scan = self._decode(tg)
             if scan is None:
-                self.stats["no_distance_channel"] += 1
                 continue
-            extra = dict(scan.extra)
-            extra["telegram_counter_unwrapped"] = self._tcount.update(sd.telegram_counter)
-            extra["device_time_us_unwrapped"] = self._clock_us.update(sd.time_since_startup_us)
-            scan = dataclasses.replace(scan, extra=extra)
+            deadline = loop.time() + cfg.stream_timeout_s
             self.stats["scans"] += 1
             if first:
                 first = False
@@ -243,8 +244,34 @@ class ColaDriver:
                 log.info("cola_first_scan", device=cfg.name, beams=scan.n_beams)
             self.latest = scan
             if self.on_scan is not None:
-                self.on_scan(scan)
+                try:
+                    self.on_scan(scan)
+                except Exception as exc:  # the consumer's bug must not stop the laser
+                    self.stats["on_scan_errors"] += 1
+                    log.exception("cola_on_scan_error", device=cfg.name, error=repr(exc))
+
+    def _decode(self, tg: C.Telegram) -> Scan | None:
+        """One LMDscandata -> Scan with the unwrapped counters, or None (counted, logged):
+        whatever goes wrong costs this telegram only, never the session."""
+        try:
+            sd = C.decode_telegram(tg)
+            scan = sd.to_scan(self.clock())
+        except C.BadScan as exc:
+            self.stats[f"bad_scan_{exc.args[0]}"] += 1
+            return None
+        except Exception as exc:
+            self.stats["decode_errors"] += 1
+            log.exception("cola_decode_error", device=self.cfg.name, error=repr(exc))
+            return None
+        if scan is None:
+            self.stats["no_distance_channel"] += 1
+            return None
+        extra = dict(scan.extra)
+        extra["telegram_counter_unwrapped"] = self._tcount.update(sd.telegram_counter)
+        extra["device_time_us_unwrapped"] = self._clock_us.update(sd.time_since_startup_us)
+        return dataclasses.replace(scan, extra=extra)
 
     @property
     def rejects(self) -> dict[str, int]:
-        return dict(self._framer.rejects)
+        """Framer rejects by reason since the driver started (across reconnects)."""
+        return dict(self._old_rejects + self._framer.rejects)

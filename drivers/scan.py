@@ -8,6 +8,7 @@ valid return has NaN in ``ranges`` and its reason in ``reasons`` (never a fake d
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,7 +72,10 @@ class Scan:
             "scan_frequency_hz": self.scan_frequency_hz,
         }
         if self.intensities is not None:
-            rec["intensities"] = self.intensities.tolist()
+            # a device scale can overflow a float: such an intensity is unknown (null)
+            rec["intensities"] = [
+                None if not math.isfinite(v) else v for v in self.intensities.tolist()
+            ]
         if self.beam_flags is not None:
             rec["beam_flags"] = self.beam_flags.tolist()
         rec.update(self.extra)

@@ -257,9 +257,142 @@ def test_cola_a_scandata_with_random_numbers_never_raises(data) -> None:
                     b"B",
                     b"",
                     b"x",
+                    b"F" * 20,
+                    b"F" * 9,
+                    b"7F7FFFFF",
+                    b"+" + b"9" * 25,
+                    b"-" + b"9" * 25,
+                    b"0x10",
+                    b"1_0",
+                    b"3F\t80000",
                 ]
             )
         )
     records, rejects = C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
     assert len(records) + sum(rejects.values()) == 1
     json.dumps(records, allow_nan=False)
+
+
+def _tim_tokens() -> list[bytes]:
+    return read(TIM_SRA)[1:-1].split(b" ")
+
+
+def _decode_tokens(toks: list[bytes]) -> tuple[list[dict], dict[str, int]]:
+    return C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+
+
+# token positions in the real TiM sRA telegram (split on spaces, "sRA" = 0): 20 "DIST1",
+# 21 scale "3F800000", 23 start "FFF92230", 24 step "2710", 25 count "10F", 26 first value "116"
+@pytest.mark.parametrize(
+    ("pos", "tok"),
+    [
+        (26, b"F" * 20),  # >= 2^63: np.int64 overflowed (OverflowError escaped the decoder)
+        (26, b"F" * 9),  # more than a u32
+        (26, b"0x1F"),  # int(t, 16) takes a 0x prefix
+        (26, b"1_0"),  # ... and underscores
+        (26, b"\t1F"),  # ... and surrounding whitespace
+        (21, b"3F\t80000"),  # fromhex skipped the tab: struct.error escaped the decoder
+        (23, b"+" + b"9" * 30),  # a signed start angle far beyond an i32
+        (7, b"F" * 20),  # the telegram counter
+        (9, b"+" + b"9" * 11),  # the µs clock
+    ],
+)
+def test_loose_or_oversized_numbers_are_syntax_rejects(pos: int, tok: bytes) -> None:
+    toks = _tim_tokens()
+    toks[pos] = tok
+    records, rejects = _decode_tokens(toks)
+    assert records == [] and rejects == {"syntax": 1}
+
+
+@pytest.mark.parametrize(
+    ("pos", "tok"),
+    [
+        (24, b"0"),  # step 0: every beam at the same angle
+        (23, b"7FFFFFFF"),  # start 214748 deg
+        (24, b"FFFF"),  # 271 x 6.5535 deg: more than a circle
+    ],
+)
+def test_implausible_angles_are_rejected(pos: int, tok: bytes) -> None:
+    toks = _tim_tokens()
+    toks[pos] = tok
+    records, rejects = _decode_tokens(toks)
+    assert records == [] and rejects == {"angle": 1}
+
+
+def test_implausible_cola_b_angles_are_rejected() -> None:
+    raw = bytearray(read(LMS_B))
+    # DIST1 at payload offset 46 (worked out: 16 name bytes + 26 header + 2 + 2), then
+    # scale (4), offset (4), start (4), step (2) at 13 + 46 + 8 .. : patch the step to 0
+    p = 8 + raw[8:].index(b"DIST1") + 5 + 8 + 4
+    assert raw[p : p + 2] == b"\x13\x88"  # 5000 = 0.5 deg, as in the worked example
+    raw[p : p + 2] = b"\x00\x00"
+    raw[-1] = C.xor(raw[8:-1])
+    records, rejects = C.decode_stream_b(bytes(raw))
+    assert records == [] and rejects == {"angle": 1}
+
+
+def test_an_empty_name_does_not_swallow_the_next_field() -> None:
+    toks = _tim_tokens()
+    i = toks.index(b"not")
+    assert toks[i - 2 : i + 2] == [b"1", b"B", b"not", b"defined"]
+    toks[i - 1 : i + 2] = [b"0"]  # name present, of length 0
+    records, rejects = _decode_tokens(toks)
+    assert rejects == {} and records[0]["name"] == "" and records[0]["comment"] is None
+
+
+def test_a_decoder_bug_costs_one_telegram_not_the_stream(monkeypatch: pytest.MonkeyPatch) -> None:
+    real = C.decode_telegram
+    calls = {"n": 0}
+
+    def flaky(tg: C.Telegram) -> C.ScanData:
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise RuntimeError("decoder bug")
+        return real(tg)
+
+    monkeypatch.setattr(C, "decode_telegram", flaky)
+    records, rejects = C.decode_stream_a(read(TIM_SRA) + read(TIM_SSN))
+    assert [r["type"] for r in records] == ["scan"] and rejects == {"decoder_error": 1}
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.sampled_from(
+            [
+                b"0",
+                b"1",
+                b"FF",
+                b"DIST1",
+                b"3F800000",
+                b"7F7FFFFF",
+                b"-1",
+                b"+2",
+                b"Z",
+                b"F" * 20,
+                b"F" * 9,
+                b"+" + b"9" * 25,
+                b"0x1",
+                b"1_0",
+                b"\t1",
+            ]
+        ),
+        max_size=80,
+    )
+)
+def test_random_token_telegrams_with_huge_numbers_never_raise(toks: list[bytes]) -> None:
+    records, _ = C.decode_stream_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
+    json.dumps(records, allow_nan=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.binary(min_size=0, max_size=10), max_size=40))
+def test_hex_runs_parse_exactly_the_strict_hex_tokens(toks: list[bytes]) -> None:
+    strict = all(
+        1 <= len(t) <= 8 and all(c in b"0123456789abcdefABCDEF" for c in t) for t in toks
+    )
+    got = C.parse_hex_run(toks)
+    if strict:
+        assert got is not None and got.tolist() == [int(t, 16) for t in toks]
+    else:
+        assert got is None

@@ -28,6 +28,20 @@ def wall(angles: np.ndarray) -> np.ndarray:
     return r
 
 
+def record_backoff(drv: ColaDriver) -> list[float]:
+    """The back-off delays the driver sleeps, in order (patched before its task runs)."""
+    delays: list[float] = []
+    nxt = drv._backoff.next_delay
+
+    def recorded() -> float:
+        d = nxt()
+        delays.append(d)
+        return d
+
+    drv._backoff.next_delay = recorded  # type: ignore[method-assign]
+    return delays
+
+
 async def wait_for(cond: Callable[[], bool], timeout_s: float, what: str) -> None:
     loop = asyncio.get_running_loop()
     end = loop.time() + timeout_s
@@ -109,13 +123,14 @@ def test_session_streams_scans_across_counter_wraps(protocol: str) -> None:
 @pytest.mark.parametrize("protocol", ["a", "b"])
 def test_server_stopped_and_back_runs_the_whole_sequence_again(protocol: str) -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
+        delays = record_backoff(drv)
         await wait_for(lambda: len(scans) >= 5, 10, "streaming")
         await sim.stop()
-        await wait_for(lambda: drv.stats["device_gone"] >= 2, 5, "loss and a refused reconnect")
-        gone = drv.stats["device_gone"]
-        await asyncio.sleep(1.0)
-        # refused connects are spaced by the back-off (0.05 .. 0.4 s), not a busy loop
-        assert 1 <= drv.stats["device_gone"] - gone <= 6
+        await wait_for(lambda: drv.stats["device_gone"] >= 5, 5, "loss and refused reconnects")
+        # every refused connect is followed by one back-off sleep (0.05 doubling to the 0.4 s
+        # cap): no busy loop, asserted on the delays rather than counted in a time window
+        assert len(delays) in (drv.stats["device_gone"], drv.stats["device_gone"] - 1)
+        assert delays[:5] == [0.05, 0.1, 0.2, 0.4, 0.4]
         n = len(scans)
         await sim.start()
         await wait_for(lambda: len(scans) >= n + 5, 10, "scans after restart")
@@ -159,11 +174,14 @@ def test_wrong_password_is_reported_not_streamed() -> None:
 
 def test_stream_silence_reconnects_without_a_busy_loop() -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
+        delays = record_backoff(drv)
         await wait_for(lambda: len(scans) >= 3, 10, "streaming")
         sim.scan_hz = 0.5  # a scan every 2 s: longer than the 0.3 s stream timeout
-        await asyncio.sleep(2.0)
-        # reconnects are spaced by the back-off (0.05, 0.1, 0.2, 0.4 s cap), not a spin
-        assert 1 <= drv.stats["timeouts"] <= 8
+        await wait_for(lambda: drv.stats["timeouts"] >= 3, 10, "three silent streams")
+        # each silent stream closes the connection and sleeps one back-off before the next
+        # connect (each session's first scan resets it to the initial 0.05 s): never a spin
+        assert len(delays) in (drv.stats["timeouts"], drv.stats["timeouts"] - 1)
+        assert all(d >= 0.05 for d in delays)
         assert drv.stats["connects"] <= drv.stats["timeouts"] + 1
 
     run_with("b", body)
@@ -213,3 +231,69 @@ def test_booting_device_that_accepts_but_does_not_answer() -> None:
         assert sim.stats["connections"] == drv.stats["connects"]
 
     run_with("a", body, sim_kwargs={"boot_s": 0.6}, cfg_kwargs={"reply_timeout_s": 0.2})
+
+
+def test_counters_are_unwrapped_per_connection() -> None:
+    # a device up for > 35.8 min (µs clock past 2^31) reboots: its small new clock and counter
+    # are not a wrap of the old ones (that would add 71.6 min / 65536 telegrams)
+    async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 5, 10, "streaming")
+        assert scans[-1].device_time_us > 0x80000000
+        await sim.stop()
+        await wait_for(lambda: drv.stats["device_gone"] >= 1, 5, "the loss")
+        sim.time_us, sim.telegram_counter = 0, 0  # rebooted
+        n = len(scans)
+        await sim.start()
+        await wait_for(lambda: len(scans) >= n + 3, 10, "scans after the reboot")
+        for s in scans[n:]:
+            assert s.extra["device_time_us_unwrapped"] == s.device_time_us < 1_000_000
+            assert s.extra["telegram_counter_unwrapped"] == s.telegram_counter < 10
+
+    run_with("b", body, sim_kwargs={"first_time_us": 0x90000000})
+
+
+@pytest.mark.parametrize("where", ["on_scan", "decoder"])
+def test_an_error_in_a_telegram_or_callback_does_not_stop_the_driver(
+    where: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls = {"n": 0}
+    if where == "decoder":
+        real = C.decode_telegram
+
+        def flaky(tg: C.Telegram) -> C.ScanData:
+            calls["n"] += 1
+            if calls["n"] % 2:
+                raise OverflowError("decoder bug")
+            return real(tg)
+
+        monkeypatch.setattr(C, "decode_telegram", flaky)
+
+    async def main() -> None:
+        sim = ColaSim("a", ranges_fn=wall)
+        await sim.start()
+        got: list[Scan] = []
+
+        def on_scan(scan: Scan) -> None:
+            got.append(scan)
+            if where == "on_scan" and len(got) % 2:
+                raise RuntimeError("consumer bug")
+
+        cfg = ColaConfig(host="127.0.0.1", port=sim.port, protocol="a")
+        drv = ColaDriver(cfg, on_scan=on_scan)
+        task = asyncio.create_task(drv.run())
+        try:
+            async with asyncio.timeout(TIMEOUT_S):
+                await wait_for(lambda: len(got) >= 6, 10, "scans despite the errors")
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+            await sim.stop()
+        key = "on_scan_errors" if where == "on_scan" else "decode_errors"
+        assert drv.stats[key] >= 3
+        assert drv.stats["connects"] == 1 and drv.stats["timeouts"] == 0
+
+    with capture_logs() as logs:
+        asyncio.run(main())
+    event = "cola_on_scan_error" if where == "on_scan" else "cola_decode_error"
+    assert any(e["event"] == event for e in logs)
