@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +18,9 @@ from drivers import lms2xx as L
 from drivers.scan import BeamReason, Scan
 
 DATA = Path(__file__).parent / "data" / "sick"
+
+
+STREAM50 = "lms2xx_atlas_b0_stream50.bin"
 
 
 def read(name: str) -> bytes:
@@ -412,3 +418,23 @@ def test_random_scan_values_decode_to_valid_or_reasoned_beams(
     bits = L.RANGE_BITS_OF_MODE[mode]
     scale = {0: 0.01, 1: 0.001, 2: 0.1}[unit]
     assert np.nanmax(scan.ranges, initial=0.0) < L.first_error_code(bits) * scale
+
+
+def test_augv_decode_lms2xx_cli_reads_the_real_stream_in_16_m_mode() -> None:
+    root = Path(__file__).resolve().parent.parent
+    r = subprocess.run(
+        [sys.executable, "-m", "augv", "decode", "lms2xx", str(DATA / STREAM50)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=root,
+        env=dict(os.environ, PYTHONPATH=str(root)),
+    )
+    assert r.returncode == 0, r.stderr
+    recs = [json.loads(line) for line in r.stdout.splitlines()]
+    scans = [x for x in recs if x["type"] == "scan"]
+    assert len(scans) == 50 and all(s["measuring_mode"] == 4 for s in scans)
+    # frame 0, beam 236 holds 8304: 8.304 m, not 0.112 m
+    assert scans[0]["ranges"][236] == pytest.approx(8.304)
+    valid = [v for s in scans for v in s["ranges"] if v is not None]
+    assert sum(8.19 < v < 8.57 for v in valid) == 243  # none folded down to 0.0-0.38 m
