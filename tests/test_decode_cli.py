@@ -82,3 +82,19 @@ def test_decode_every_gps_recording(capsys: pytest.CaptureFixture[str]) -> None:
         assert main(["decode", "nmea", str(log)]) == 0, log
         summary = json.loads(capsys.readouterr().out.splitlines()[-1])
         assert summary["messages"] > 0, log
+
+
+def test_lms2xx_mode_option_changes_how_ranges_are_read() -> None:
+    path = str(Path(__file__).parent / "data" / "sick" / "lms2xx_atlas_b0_stream50.bin")
+
+    def ranges(*extra: str) -> list[float | None]:
+        r = augv("decode", "lms2xx", *extra, path)
+        assert r.returncode == 0, r.stderr
+        return [x for line in r.stdout.splitlines()[:-1] for x in json.loads(line)["ranges"]]
+
+    default, mode4, mode0 = ranges(), ranges("--lms2xx-mode", "4"), ranges("--lms2xx-mode", "0")
+    assert default == mode4, "the shared recording is decoded in its own 16 m mode by default"
+    assert max(x for x in mode4 if x is not None) > 8.2  # 14-bit ranges beyond 8.19 m
+    assert max(x for x in mode0 if x is not None) < 8.2  # 13-bit reading of the same bytes
+    wrong = augv("decode", "nmea", "--lms2xx-mode", "4", path)
+    assert wrong.returncode == 2 and b"lms2xx" in wrong.stderr

@@ -24,6 +24,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("family", choices=sorted(families.FAMILIES), help="protocol family")
     p.add_argument("file", help="raw bytes or an augv-raw recording ('-' for standard input)")
+    p.add_argument(
+        "--lms2xx-mode",
+        type=int,
+        choices=range(7),
+        metavar="0..6",
+        help="lms2xx measuring mode (0-2: 8 m, 13-bit ranges; 3-4: 16 m; 5-6: 32 m); default: "
+        "from a 0xF4/0xF7 configuration reply in the stream, else the shared recordings' mode 4",
+    )
     p.set_defaults(func=run)
 
 
@@ -58,7 +66,12 @@ def load_decoder(family: str) -> families.DecodeStream:
 def run(args: argparse.Namespace) -> int:
     decode_stream = load_decoder(args.family)
     data = recording.payload(_read(args.file))
-    records, rejects = decode_stream(data)
+    if args.lms2xx_mode is not None:
+        if args.family != "lms2xx":
+            raise InputError(f"--lms2xx-mode applies to the lms2xx family, not {args.family}")
+        records, rejects = decode_stream(data, measuring_mode=args.lms2xx_mode)  # type: ignore[call-arg]
+    else:
+        records, rejects = decode_stream(data)
     out = sys.stdout
     for rec in records:
         out.write(json.dumps(rec, allow_nan=False) + "\n")
