@@ -68,6 +68,15 @@ class _Timeout(Exception):
     pass
 
 
+def _honour_cancellation() -> None:
+    """Raise CancelledError if this task was asked to stop and the request was lost: on 3.11
+    ``asyncio.wait_for`` (the transport's close waits with it) can swallow a cancellation
+    that arrives as the awaited close completes, and the driver would reconnect for ever."""
+    task = asyncio.current_task()
+    if task is not None and task.cancelling():
+        raise asyncio.CancelledError
+
+
 class ColaDriver:
     """Owns one TCP transport; :meth:`run` until cancelled. ``latest`` is the newest scan,
     ``on_scan`` (if given) is called with each; ``stats`` counts what happened;
@@ -125,6 +134,7 @@ class ColaDriver:
                     self.stats["timeouts"] += 1
                     log.warning("cola_timeout", device=self.cfg.name, step=str(exc))
                 await self.transport.close()
+                _honour_cancellation()
                 self.state = "closed"
                 await asyncio.sleep(self._backoff.next_delay())
         finally:

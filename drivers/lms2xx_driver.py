@@ -80,6 +80,14 @@ class _Timeout(Exception):
     """A step of the sequence got no answer: the sequence restarts."""
 
 
+def _honour_cancellation() -> None:
+    """Raise CancelledError if this task was asked to stop and an await inside the transport
+    lost the request (3.11's ``asyncio.wait_for`` can): else the driver would run for ever."""
+    task = asyncio.current_task()
+    if task is not None and task.cancelling():
+        raise asyncio.CancelledError
+
+
 class Lms2xxDriver:
     """Owns one serial transport; :meth:`run` until cancelled. ``latest`` is the newest scan,
     ``on_scan`` (if given) is called with each; ``stats`` counts what happened."""
@@ -118,6 +126,7 @@ class Lms2xxDriver:
                     self.stats["device_gone"] += 1
                     log.warning("lms2xx_device_gone", device=self.cfg.name, error=str(exc))
                     await self.transport.close()
+                    _honour_cancellation()
                     self.state = "closed"
                     await asyncio.sleep(self._backoff.next_delay())
                 except _Timeout as exc:

@@ -297,3 +297,34 @@ def test_an_error_in_a_telegram_or_callback_does_not_stop_the_driver(
         asyncio.run(main())
     event = "cola_on_scan_error" if where == "on_scan" else "cola_decode_error"
     assert any(e["event"] == event for e in logs)
+
+
+def test_a_cancellation_lost_inside_the_transport_still_stops_the_driver() -> None:
+    # 3.11's asyncio.wait_for (used by TcpTransport.close) can swallow a cancellation that
+    # arrives as the awaited close completes; the driver then reconnected for ever and a
+    # test's `await task` hung. Model that close and cancel the driver inside it.
+    async def main() -> None:
+        sim = ColaSim("b", ranges_fn=wall)
+        await sim.start()
+        port = sim.port
+        await sim.stop()  # nothing listens: every connect fails and the transport is closed
+        drv = ColaDriver(
+            ColaConfig(host="127.0.0.1", port=port, backoff_initial_s=0.01, backoff_cap_s=0.01)
+        )
+        in_close = asyncio.Event()
+
+        async def swallowing_close() -> None:
+            in_close.set()
+            with contextlib.suppress(asyncio.CancelledError):  # lost, as wait_for can lose it
+                await asyncio.sleep(0.05)
+
+        drv.transport.close = swallowing_close  # type: ignore[method-assign]
+        task = asyncio.create_task(drv.run())
+        async with asyncio.timeout(10):
+            await in_close.wait()
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        assert task.cancelled() or task.done()
+
+    asyncio.run(main())
