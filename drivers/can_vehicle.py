@@ -588,7 +588,8 @@ class VehicleLink:
         await self.session.stop()
 
     async def wait_open(self, timeout_s: float) -> None:
-        await asyncio.wait_for(self.session.opened.wait(), timeout_s)
+        async with asyncio.timeout(timeout_s):
+            await self.session.opened.wait()
 
     def _on_message(self, msg: can.Message, now: float) -> None:
         if msg.arbitration_id != self._state_frame_id or msg.is_extended_id:

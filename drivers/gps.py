@@ -182,7 +182,9 @@ class GpsDriver:
         reopen_s = self.cfg.reopen_after_silent_s
         while True:
             try:
-                data = await asyncio.wait_for(self.transport.read(), self.cfg.silence_s)
+                # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
+                async with asyncio.timeout(self.cfg.silence_s):
+                    data = await self.transport.read()
             except TimeoutError:
                 quiet = loop.time() - last_data
                 if reopen_s > 0 and quiet >= reopen_s:

@@ -273,11 +273,13 @@ async def record(
     try:
         while (rem := left()) is None or rem > 0:
             try:
-                await asyncio.wait_for(transport.open(), rem)
+                async with asyncio.timeout(rem):
+                    await transport.open()
                 writer.note(clock() - t0, "open")
                 log.info("record_open", device=transport.name)
                 while (rem := left()) is None or rem > 0:
-                    data = await asyncio.wait_for(transport.read(), rem)
+                    async with asyncio.timeout(rem):
+                        data = await transport.read()
                     writer.write(clock() - t0, data)
                     backoff.reset()
             except DeviceGone as exc:

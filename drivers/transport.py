@@ -306,8 +306,10 @@ class TcpTransport(Transport):
         if writer is not None:
             writer.close()
             # The peer may be gone; the socket is closed on our side regardless.
+            # asyncio.timeout, not wait_for: a cancellation must never be swallowed here
             with contextlib.suppress(TimeoutError, OSError):
-                await asyncio.wait_for(writer.wait_closed(), 1.0)
+                async with asyncio.timeout(1.0):
+                    await writer.wait_closed()
 
 
 def _set_keepalive(sock: socket.socket, idle_s: float, interval_s: float, count: int) -> None:

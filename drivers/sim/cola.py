@@ -222,8 +222,9 @@ class ColaSim:
             with contextlib.suppress(asyncio.CancelledError):
                 await t
         if self._server is not None:
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._server.wait_closed(), 1.0)
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(1.0):
+                    await self._server.wait_closed()
             self._server = None
         log.info("cola_sim_stopped", port=self.port)
 
