@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from augv.config import spec
 from augv.log import get_logger
 from drivers import cola as C
+from drivers.laser import deliver_scan, honour_cancellation
 from drivers.scan import CounterUnwrapper, Scan
 from drivers.transport import Backoff, DeviceGone, TcpTransport
 
@@ -66,15 +67,6 @@ class DeviceError(Exception):
 
 class _Timeout(Exception):
     pass
-
-
-def _honour_cancellation() -> None:
-    """Raise CancelledError if this task was asked to stop and the request was lost: on 3.11
-    ``asyncio.wait_for`` (the transport's close waits with it) can swallow a cancellation
-    that arrives as the awaited close completes, and the driver would reconnect for ever."""
-    task = asyncio.current_task()
-    if task is not None and task.cancelling():
-        raise asyncio.CancelledError
 
 
 class ColaDriver:
@@ -134,7 +126,7 @@ class ColaDriver:
                     self.stats["timeouts"] += 1
                     log.warning("cola_timeout", device=self.cfg.name, step=str(exc))
                 await self.transport.close()
-                _honour_cancellation()
+                honour_cancellation()
                 self.state = "closed"
                 await asyncio.sleep(self._backoff.next_delay())
         finally:
@@ -253,12 +245,7 @@ class ColaDriver:
                 self._backoff.reset()
                 log.info("cola_first_scan", device=cfg.name, beams=scan.n_beams)
             self.latest = scan
-            if self.on_scan is not None:
-                try:
-                    self.on_scan(scan)
-                except Exception as exc:  # the consumer's bug must not stop the laser
-                    self.stats["on_scan_errors"] += 1
-                    log.exception("cola_on_scan_error", device=cfg.name, error=repr(exc))
+            deliver_scan(self.on_scan, scan, self.stats, "cola_on_scan_error", cfg.name)
 
     def _decode(self, tg: C.Telegram) -> Scan | None:
         """One LMDscandata -> Scan with the unwrapped counters, or None (counted, logged):

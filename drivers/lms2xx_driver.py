@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from augv.config import spec
 from augv.log import get_logger
 from drivers import lms2xx as L
+from drivers.laser import deliver_scan, honour_cancellation
 from drivers.scan import Scan
 from drivers.transport import Backoff, DeviceGone, SerialTransport
 
@@ -80,14 +81,6 @@ class _Timeout(Exception):
     """A step of the sequence got no answer: the sequence restarts."""
 
 
-def _honour_cancellation() -> None:
-    """Raise CancelledError if this task was asked to stop and an await inside the transport
-    lost the request (3.11's ``asyncio.wait_for`` can): else the driver would run for ever."""
-    task = asyncio.current_task()
-    if task is not None and task.cancelling():
-        raise asyncio.CancelledError
-
-
 class Lms2xxDriver:
     """Owns one serial transport; :meth:`run` until cancelled. ``latest`` is the newest scan,
     ``on_scan`` (if given) is called with each; ``stats`` counts what happened."""
@@ -126,7 +119,7 @@ class Lms2xxDriver:
                     self.stats["device_gone"] += 1
                     log.warning("lms2xx_device_gone", device=self.cfg.name, error=str(exc))
                     await self.transport.close()
-                    _honour_cancellation()
+                    honour_cancellation()
                     self.state = "closed"
                     await asyncio.sleep(self._backoff.next_delay())
                 except _Timeout as exc:
@@ -375,12 +368,7 @@ class Lms2xxDriver:
                 self._backoff.reset()
                 log.info("lms2xx_first_scan", device=self.cfg.name, beams=msg.n_beams)
             self.latest = msg
-            if self.on_scan is not None:
-                try:
-                    self.on_scan(msg)
-                except Exception as exc:  # the consumer's bug must not stop the laser
-                    self.stats["on_scan_errors"] += 1
-                    log.exception("lms2xx_on_scan_error", device=self.cfg.name, error=repr(exc))
+            deliver_scan(self.on_scan, msg, self.stats, "lms2xx_on_scan_error", self.cfg.name)
 
     @property
     def rejects(self) -> dict[str, int]:

@@ -16,6 +16,7 @@ from drivers import cola as C
 from drivers.cola_driver import ColaConfig, ColaDriver
 from drivers.scan import Scan
 from drivers.sim.cola import ColaSim, ScanLayout, encode_scandata
+from tests.driver_helpers import record_backoff, wait_for
 
 TIMEOUT_S = 30.0
 
@@ -26,29 +27,6 @@ def wall(angles: np.ndarray) -> np.ndarray:
         r = 2.0 / np.cos(angles)
     r[(np.abs(angles) > np.radians(80))] = np.nan
     return r
-
-
-def record_backoff(drv: ColaDriver) -> list[float]:
-    """The back-off delays the driver sleeps, in order (patched before its task runs)."""
-    delays: list[float] = []
-    nxt = drv._backoff.next_delay
-
-    def recorded() -> float:
-        d = nxt()
-        delays.append(d)
-        return d
-
-    drv._backoff.next_delay = recorded  # type: ignore[method-assign]
-    return delays
-
-
-async def wait_for(cond: Callable[[], bool], timeout_s: float, what: str) -> None:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout_s
-    while not cond():
-        if loop.time() > end:
-            raise AssertionError(f"timed out waiting for {what}")
-        await asyncio.sleep(0.01)
 
 
 def run_with(

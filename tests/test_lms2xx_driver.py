@@ -17,6 +17,7 @@ from drivers.lms2xx_driver import Lms2xxConfig, Lms2xxDriver
 from drivers.scan import BeamReason, Scan
 from drivers.sim.lms2xx import Lms2xxSim
 from drivers.transport import SerialTransport
+from tests.driver_helpers import record_backoff, wait_for
 
 TIMEOUT_S = 30.0
 
@@ -26,29 +27,6 @@ def ramp(angles: np.ndarray) -> np.ndarray:
     r = 4.0 + 3.0 * angles / (np.pi / 2)
     r[np.abs(angles) < np.radians(1.1)] = np.nan
     return r
-
-
-def record_backoff(drv: Lms2xxDriver) -> list[float]:
-    """The back-off delays the driver sleeps, in order (patched before its task runs)."""
-    delays: list[float] = []
-    nxt = drv._backoff.next_delay
-
-    def recorded() -> float:
-        d = nxt()
-        delays.append(d)
-        return d
-
-    drv._backoff.next_delay = recorded  # type: ignore[method-assign]
-    return delays
-
-
-async def wait_for(cond: Callable[[], bool], timeout_s: float, what: str) -> None:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout_s
-    while not cond():
-        if loop.time() > end:
-            raise AssertionError(f"timed out waiting for {what}")
-        await asyncio.sleep(0.01)
 
 
 def run_with(

@@ -1,0 +1,31 @@
+"""Helpers shared by the end-to-end driver tests."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from typing import Any
+
+
+def record_backoff(drv: Any) -> list[float]:
+    """The back-off delays the driver sleeps, in order (patched before its task runs)."""
+    delays: list[float] = []
+    nxt = drv._backoff.next_delay
+
+    def recorded() -> float:
+        d = nxt()
+        delays.append(d)
+        return d
+
+    drv._backoff.next_delay = recorded
+    return delays
+
+
+async def wait_for(cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+    """Poll ``cond`` until true; fail the test after ``timeout_s`` (a bound, not a measurement)."""
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout_s
+    while not cond():
+        if loop.time() > end:
+            raise AssertionError(f"timed out waiting for {what}")
+        await asyncio.sleep(0.01)
