@@ -282,6 +282,15 @@ def descend(
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
+def flat_to_cells(flat: np.ndarray, n: int, padded_cols: int, out: np.ndarray) -> None:
+    """(row, col) of the first ``n`` padded flat indices, into ``out`` (N, 2)."""
+    for i in range(n):
+        f = flat[i]
+        out[i, 0] = f // padded_cols - 1
+        out[i, 1] = f % padded_cols - 1
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
 def plan_fast(
     cost: np.ndarray,
     impassable: int,
@@ -294,15 +303,16 @@ def plan_fast(
     nxt: np.ndarray,
     item: np.ndarray,
     path: np.ndarray,
-) -> tuple[int, int, int]:
+    path_cells: np.ndarray,
+) -> tuple[int, int, int, int]:
     """One frame's planning in a single call: :func:`pack_costs`, :func:`dial_field`,
-    :func:`descend`.
+    :func:`descend`, and the path as (row, col) in ``path_cells``.
 
-    Returns (tmax, largest value, path length); the path length is 0 when the start has no path.
-    A largest value of -1 means ``head`` has fewer than tmax * max(weights) + 1 buckets: nothing
-    was computed.
-    ``goal`` and ``start`` are padded flat indices; the caller has checked that the goal is
-    passable and that tmax * max(weights) * cells stays below INF (see ``Planner``).
+    Returns (tmax, largest value, path length, V(start)); the path length is 0 when the start
+    has no path (V(start) is then INF). ``goal`` and ``start`` are padded flat indices; the
+    caller has checked that the goal is passable and that tmax * max(weights) * cells stays
+    below INF (see ``Planner``). A largest value of -1 means ``head`` has fewer than
+    tmax * max(weights) + 1 buckets: nothing was computed.
     """
     tmax = pack_costs(cost, impassable, cell)
     if tmax < 1:
@@ -312,7 +322,9 @@ def plan_fast(
         if weights[k] > wmax:
             wmax = weights[k]
     if tmax * wmax + 1 > head.shape[0]:
-        return tmax, -1, 0  # the caller grows ``head`` to tmax * wmax + 1 and calls again
+        return tmax, -1, 0, INF  # the caller grows ``head`` to tmax * wmax + 1 and calls again
     last = dial_field(cell, offsets, weights, goal, tmax, head, nxt, item)
     n = descend(cell, offsets, weights, start, goal, path)
-    return tmax, last, n
+    if n > 0:
+        flat_to_cells(path, n, cost.shape[1] + 2, path_cells)
+    return tmax, last, n, value_of(cell[start])

@@ -113,6 +113,7 @@ class Planner:
         self._weights = mdt.weights_for(diagonal)
         self._wmax = int(self._weights.max())
         self._path = np.empty(npad + 1, dtype=np.int64)
+        self._path_cells = np.empty((npad + 1, 2), dtype=np.int64)
         self._cell = np.empty(npad, dtype=np.int64)
         if implementation == "fast":
             # buckets for costs up to 15 at weight 14; grown on demand for costlier grids
@@ -144,7 +145,7 @@ class Planner:
         self._set_goal(cost, goal)
         g = self._goal
         if self.implementation == "fast":
-            tmax, last, _ = self._plan_fast(cost, g)
+            tmax, last, _, _ = self._plan_fast(cost, g)
         else:
             tmax = max(1, mdt.pack_costs(cost, self.impassable, self._cell))
             mdt.wavefront_field(self._cell, self._offsets, self._weights, g, self._queue,
@@ -156,17 +157,14 @@ class Planner:
             last = int(finite.max()) if finite.size else 0
         self._check_range(cost.size, tmax, last)
 
-    def _plan_fast(self, cost: np.ndarray, start: int) -> tuple[int, int, int]:
+    def _plan_fast(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
         args = (self._offsets, self._weights, self._goal, start, self._cell)
-        tmax, last, n = mdt.plan_fast(
-            cost, self.impassable, *args, self._head, self._nxt, self._item, self._path
-        )
-        if last == -1:  # costlier than the buckets allocated so far: grow once, plan again
-            self._head = np.empty(tmax * self._wmax + 1, dtype=np.int64)
-            tmax, last, n = mdt.plan_fast(
-                cost, self.impassable, *args, self._head, self._nxt, self._item, self._path
-            )
-        return tmax, last, n
+        bufs = (self._nxt, self._item, self._path, self._path_cells)
+        out = mdt.plan_fast(cost, self.impassable, *args, self._head, *bufs)
+        if out[1] == -1:  # costlier than the buckets allocated so far: grow once, plan again
+            self._head = np.empty(out[0] * self._wmax + 1, dtype=np.int64)
+            out = mdt.plan_fast(cost, self.impassable, *args, self._head, *bufs)
+        return out
 
     def _check_range(self, cells: int, tmax: int, last: int) -> None:
         if cells * tmax * self._wmax >= mdt.INF:
@@ -191,6 +189,7 @@ class Planner:
         n = mdt.descend(self._cell, self._offsets, self._weights, start, self._goal, self._path)
         if n < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
             raise RuntimeError("steepest descent found an inconsistent value field")
+        mdt.flat_to_cells(self._path, n, self._pc, self._path_cells)
         self._n_path = n
 
     def path(self, start: tuple[int, int]) -> np.ndarray:
@@ -208,14 +207,14 @@ class Planner:
         s = self._flat(*_check_cell("start", start, self.shape))
         if self.implementation == "fast":
             self._set_goal(cost, goal)
-            tmax, last, n = self._plan_fast(cost, s)
+            tmax, last, n, v_start = self._plan_fast(cost, s)
             self._check_range(cost.size, tmax, last)
             if n < 0:  # pragma: no cover - would mean a kernel bug
                 raise RuntimeError("steepest descent found an inconsistent value field")
             self._n_path = n
-        else:
-            self.compute(cost, goal)
-            self._descend(s)
+            return v_start if n > 0 else self.unreachable
+        self.compute(cost, goal)
+        self._descend(s)
         return self._value_flat(s) if self._n_path > 0 else self.unreachable
 
     def _value_flat(self, s: int) -> int:
@@ -224,18 +223,10 @@ class Planner:
 
     def last_path(self) -> np.ndarray:
         """Cells (N, 2) of the path found by the last :meth:`solve`."""
-        return self._cells(self._n_path)
+        return self._path_cells[: self._n_path].copy()
 
     def value_at(self, cell: tuple[int, int]) -> int:
         return self._value_flat(self._flat(*_check_cell("cell", cell, self.shape)))
-
-    def _cells(self, n: int) -> np.ndarray:
-        flat = self._path[:n]
-        out = np.empty((n, 2), dtype=np.int64)
-        np.floor_divide(flat, self._pc, out=out[:, 0])
-        np.remainder(flat, self._pc, out=out[:, 1])
-        out -= 1
-        return out
 
     def plan(self, cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]) -> PlanResult:
         """:meth:`solve`, with the field and path copied out into a :class:`PlanResult`."""

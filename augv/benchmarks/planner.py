@@ -5,8 +5,9 @@ Rows: the fast MDT (field + path), the reference MDT, scikit-image MCP, scipy cs
 A*, one path only) and a plain Python heap Dijkstra (75² only), at 75², 150², 300² and 1000² with
 mixed costs and ~20 % obstacles; the 75² cost map build with C-space growth; and, in fresh
 processes, Numba's compile time (empty cache) and the first plan with a warm cache.
-Figures are medians and 99th percentiles in milliseconds, with the ratio of each median to the
-fast MDT's median on the same grid. Peers that are not installed are reported as missing.
+Figures are medians and 99th percentiles in milliseconds of single calls, measured in interleaved
+rounds (every candidate runs in every round), with the ratio of each median to the fast MDT's
+median on the same grid. Peers that are not installed are reported as missing.
 """
 
 from __future__ import annotations
@@ -145,42 +146,69 @@ def _fresh_process(cache_dir: str) -> dict[str, float]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def measure_interleaved(
+    candidates: list[tuple[str, Callable[[], object], int]], rounds: int
+) -> dict[str, np.ndarray]:
+    """Per-call times (s) of every candidate, measured in interleaved rounds: each round runs
+    every candidate ``batch`` times, so a burst of load on the machine (a shared VM here) falls
+    on all candidates alike instead of on whichever happened to be running."""
+    for _, fn, _ in candidates:  # warm-up: compile, fill caches
+        fn()
+        fn()
+    times: dict[str, list[float]] = {name: [] for name, _, _ in candidates}
+    gc.disable()
+    try:
+        for _ in range(rounds):
+            for name, fn, batch in candidates:
+                out = times[name]
+                for _ in range(batch):
+                    t0 = time.perf_counter()
+                    fn()
+                    out.append(time.perf_counter() - t0)
+    finally:
+        gc.enable()
+    return {name: np.asarray(v) for name, v in times.items()}
+
+
 def _bench_side(side: int, scale: float) -> list[dict[str, object]]:
-    rows: list[dict[str, object]] = []
     label = f"{side}x{side}"
     cost, goal, start = make_grid(side)
-    n_fast = max(5, int(scale * {75: 2000, 150: 500, 300: 100, 1000: 15}[side]))
-    n_peer = max(3, int(scale * {75: 300, 150: 100, 300: 30, 1000: 5}[side]))
+    rounds = max(3, int(scale * {75: 200, 150: 60, 300: 15, 1000: 5}[side]))
+    fast_batch = {75: 10, 150: 5, 300: 3, 1000: 1}[side]
 
     def mdt(planner: Planner) -> Callable[[], object]:
         # the frame loop's call: the whole field, then the path cells
         return lambda: (planner.solve(cost, goal, start), planner.last_path())
 
-    base, base_p99 = measure(mdt(Planner(cost.shape, diagonal="1")), n_fast)
     whole_planner = Planner(cost.shape, diagonal="1")
 
     def whole() -> object:
         return whole_planner.plan(cost, goal, start)
 
-    rows.append({"grid": label, "name": "fast MDT field+path (diag 1)",
-                 "median_ms": base, "p99_ms": base_p99, "ratio": 1.0})
+    base_name = "fast MDT field+path (diag 1)"
     candidates: list[tuple[str, Callable[[], object] | None, int]] = [
-        ("fast MDT field+path (diag 1.4)", mdt(Planner(cost.shape, diagonal="1.4")), n_fast),
-        ("fast MDT plan() (+ copies into PlanResult)", whole, n_fast),
+        (base_name, mdt(Planner(cost.shape, diagonal="1")), fast_batch),
+        ("fast MDT field+path (diag 1.4)", mdt(Planner(cost.shape, diagonal="1.4")), fast_batch),
+        ("fast MDT plan() (+ copies into PlanResult)", whole, fast_batch),
         ("reference MDT (FIFO + reduce)",
-         mdt(Planner(cost.shape, diagonal="1", implementation="reference")), n_peer),
+         mdt(Planner(cost.shape, diagonal="1", implementation="reference")), 1),
     ]
-    candidates += [(name, fn, n_peer) for name, fn in _peers(cost, goal, start)]
+    candidates += [(name, fn, 1) for name, fn in _peers(cost, goal, start)]
     if side == 75:
-        candidates.append(("plain Python heap Dijkstra", lambda: _python_dijkstra(cost, goal),
-                           max(3, int(20 * scale))))
-    for name, fn, n in candidates:
+        candidates.append(("plain Python heap Dijkstra", lambda: _python_dijkstra(cost, goal), 1))
+    present = [(n, f, b) for n, f, b in candidates if f is not None]
+    times = measure_interleaved(present, rounds)  # type: ignore[arg-type]
+    base = float(np.median(times[base_name]) * 1e3)
+    rows: list[dict[str, object]] = []
+    for name, fn, _ in candidates:
         if fn is None:
             rows.append({"grid": label, "name": name, "median_ms": "missing"})
             continue
-        m, p99 = measure(fn, n)
-        rows.append({"grid": label, "name": name, "median_ms": m, "p99_ms": p99,
-                     "ratio": m / base})
+        t = times[name]
+        m = float(np.median(t) * 1e3)
+        rows.append({"grid": label, "name": name, "median_ms": m,
+                     "p99_ms": float(np.percentile(t, 99) * 1e3), "ratio": m / base,
+                     "calls": len(t)})
     return rows
 
 
