@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import Callable
 from typing import Any
 
@@ -29,3 +30,20 @@ async def wait_for(cond: Callable[[], bool], timeout_s: float, what: str) -> Non
         if loop.time() > end:
             raise AssertionError(f"timed out waiting for {what}")
         await asyncio.sleep(0.01)
+
+
+async def run_driver(
+    sim: Any, drv: Any, scans: list[Any], body: Callable[..., Any], timeout_s: float
+) -> None:
+    """Run ``drv`` against the started ``sim`` while ``body(sim, drv, scans)`` runs; stop both
+    whatever happens, and check the driver let its device go."""
+    task = asyncio.create_task(drv.run())
+    try:
+        async with asyncio.timeout(timeout_s):
+            await body(sim, drv, scans)
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        await sim.stop()
+    assert not drv.transport.is_open

@@ -16,7 +16,7 @@ from drivers import cola as C
 from drivers.cola_driver import ColaConfig, ColaDriver
 from drivers.scan import Scan
 from drivers.sim.cola import ColaSim, ScanLayout, encode_scandata
-from tests.driver_helpers import record_backoff, wait_for
+from tests.driver_helpers import record_backoff, run_driver, wait_for
 
 TIMEOUT_S = 30.0
 
@@ -52,16 +52,7 @@ def run_with(
             **(cfg_kwargs or {}),
         )
         drv = ColaDriver(cfg, on_scan=scans.append)
-        task = asyncio.create_task(drv.run())
-        try:
-            async with asyncio.timeout(TIMEOUT_S):
-                await body(sim, drv, scans)
-        finally:
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
-            await sim.stop()
-        assert not drv.transport.is_open
+        await run_driver(sim, drv, scans, body, TIMEOUT_S)
 
     asyncio.run(main())
 

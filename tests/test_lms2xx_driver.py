@@ -17,7 +17,7 @@ from drivers.lms2xx_driver import Lms2xxConfig, Lms2xxDriver
 from drivers.scan import BeamReason, Scan
 from drivers.sim.lms2xx import Lms2xxSim
 from drivers.transport import SerialTransport
-from tests.driver_helpers import record_backoff, wait_for
+from tests.driver_helpers import record_backoff, run_driver, wait_for
 
 TIMEOUT_S = 30.0
 
@@ -43,16 +43,7 @@ def run_with(
         await sim.start()
         scans: list[Scan] = []
         drv = Lms2xxDriver(Lms2xxConfig(port=str(link), **(cfg_kwargs or {})), on_scan=scans.append)
-        task = asyncio.create_task(drv.run())
-        try:
-            async with asyncio.timeout(TIMEOUT_S):
-                await body(sim, drv, scans)
-        finally:
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
-            await sim.stop()
-        assert not drv.transport.is_open
+        await run_driver(sim, drv, scans, body, TIMEOUT_S)
 
     asyncio.run(main())
 
