@@ -217,6 +217,13 @@ class CSpaceConfig:
     )
     longitudinal_max_m: float = field(default=4.0, metadata=spec(min=0.0, max=50.0))
 
+    def check(self, where: str) -> None:
+        if self.longitudinal_max_m < self.longitudinal_base_m:
+            raise _fail(
+                where, "longitudinal_max_m", self.longitudinal_max_m,
+                f"a number >= longitudinal_base_m ({self.longitudinal_base_m})",
+            )
+
 
 @dataclass(frozen=True)
 class PlannerConfig:
@@ -237,6 +244,24 @@ class AugvConfig:
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def check(self, where: str) -> None:
+        """Combinations the planner could not serve on an ordinary frame."""
+        costs, grid = self.costs, self.grid
+        w = 14 if self.planner.diagonal == "1.4" else 1
+        tmax = max(costs.road, costs.cross_country, costs.trench)
+        if grid.rows * grid.cols * tmax * w >= 2**30:
+            raise ConfigError(
+                f"{where}: grid {grid.rows}x{grid.cols} with costs up to {tmax} (diagonal "
+                f"{self.planner.diagonal}) is too large for exact 32-bit values: allowed is "
+                f"rows * cols * max cost * {w} < 2**30"
+            )
+        across = (grid.rows + grid.cols) * tmax * w  # a path along two sides of the grid
+        if costs.unreachable <= across:
+            raise _fail(
+                where + " [costs]", "unreachable", costs.unreachable,
+                f"an integer > {across}, the cost of a path along two sides of the grid",
+            )
 
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "augv.toml"

@@ -235,9 +235,14 @@ def build_cost_map(
     if base is None:
         cost = np.full(shape, params.cross_country, dtype=np.int32)
     else:
-        cost = np.array(base, dtype=np.int32, copy=True)
-        if cost.shape != shape:
-            raise ValueError(f"base has shape {cost.shape}, the grid is {shape}")
+        given = np.asarray(base)
+        if given.shape != shape:
+            raise ValueError(f"base has shape {given.shape}, the grid is {shape}")
+        if given.dtype.kind not in "iu" or given.min() < 1:
+            raise ValueError("base costs must be integers >= 1")
+        cost = np.minimum(given, params.obstacle).astype(np.int32)
+        # a cell impassable by its base cost is an obstacle like any other: grown into C-space
+        obst = obst | (cost >= params.obstacle)
     road = np.zeros(shape, np.bool_)
     if terrain is not None:
         classes = np.asarray(terrain)
@@ -250,7 +255,7 @@ def build_cost_map(
         obst = obst | (classes == Terrain.OBSTACLE)
     for line in roads:
         road |= rasterise_polyline(line, grid, params.road_half_width_m)
-    cost[road] = params.road
+    cost[road & (cost < params.obstacle)] = params.road
     if tr.any():
         narrow = trench_width(tr, grid.resolution_m) <= params.crossable_trench_width_m + _EPS
         crossable = tr & narrow

@@ -72,7 +72,9 @@ def with_value(x: np.int64, v: np.int64) -> np.int64:
 @njit(cache=True, boundscheck=False, nogil=True)
 def pack_costs(cost: np.ndarray, impassable: int, cell: np.ndarray) -> int:
     """Fill the packed grid from ``cost`` (rows, cols) with every V = INF; cells with cost
-    >= ``impassable`` and the border get T = BLOCKED. Returns the largest passable cost."""
+    >= ``impassable`` and the border get T = BLOCKED. Returns the largest passable cost, or -1
+    if a passable cost is below 1: the kernels need T >= 1 (a zero-cost cell would never be
+    expanded, a negative one would relax for ever), so nothing may run on such a grid."""
     rows, cols = cost.shape
     pc = cols + 2
     blocked = (np.int64(BLOCKED) << 32) | INF
@@ -84,6 +86,8 @@ def pack_costs(cost: np.ndarray, impassable: int, cell: np.ndarray) -> int:
         for c in range(cols):
             t = cost[r, c]
             if t < impassable:
+                if t < 1:
+                    return -1
                 cell[base + c] = (np.int64(t) << 32) | INF
                 if t > tmax:
                     tmax = t
@@ -312,9 +316,11 @@ def plan_fast(
     has no path (V(start) is then INF). ``goal`` and ``start`` are padded flat indices; the
     caller has checked that the goal is passable and that tmax * max(weights) * cells stays
     below INF (see ``Planner``). A largest value of -1 means ``head`` has fewer than
-    tmax * max(weights) + 1 buckets: nothing was computed.
+    tmax * max(weights) + 1 buckets, -2 a passable cost below 1: nothing was computed then.
     """
     tmax = pack_costs(cost, impassable, cell)
+    if tmax < 0:
+        return tmax, -2, 0, INF  # a passable cost below 1: refused, nothing computed
     if tmax < 1:
         tmax = 1
     wmax = 0

@@ -50,6 +50,8 @@ def validate_costs(cost: object, impassable: int = IMPASSABLE) -> np.ndarray:
     Allowed: a non-empty 2-D array of integers, or of integral finite floats, every value >= 1;
     values >= ``impassable`` mean impassable.
     """
+    if not 2 <= int(impassable) <= mdt.BLOCKED:
+        raise InputError(f"impassable must be 2..{mdt.BLOCKED}, not {impassable!r}")
     a = np.asarray(cost)
     if a.ndim != 2 or a.shape[0] < 1 or a.shape[1] < 1:
         raise InputError(f"cost must be a non-empty 2-D array, got shape {a.shape}")
@@ -105,6 +107,14 @@ class Planner:
         self.implementation = implementation
         self.impassable = int(impassable)
         self.unreachable = int(unreachable)
+        if not 2 <= self.impassable <= mdt.BLOCKED:
+            # costs are stored in 32 bits next to the values: a larger threshold would wrap
+            raise InputError(f"impassable must be 2..{mdt.BLOCKED}, not {impassable!r}")
+        if not self.impassable < self.unreachable <= mdt.INF:
+            raise InputError(
+                f"unreachable must be above impassable ({self.impassable}) and at most "
+                f"{mdt.INF}, not {unreachable!r}"
+            )
         self.scale = 10 if diagonal == "1.4" else 1
         rows, cols = self.shape
         self._pc = cols + 2
@@ -147,7 +157,11 @@ class Planner:
         if self.implementation == "fast":
             tmax, last, _, _ = self._plan_fast(cost, g)
         else:
-            tmax = max(1, mdt.pack_costs(cost, self.impassable, self._cell))
+            tmax = mdt.pack_costs(cost, self.impassable, self._cell)
+            if tmax < 0:
+                raise InputError("cost contains passable values below 1; allowed: integers >= 1")
+            tmax = max(1, tmax)
+            self._check_range(cost.size, tmax, 0)
             mdt.wavefront_field(self._cell, self._offsets, self._weights, g, self._queue,
                                 self._flags)
             mdt.reduce_field(self._cell, self._offsets, self._weights, g, self._queue,
@@ -161,7 +175,10 @@ class Planner:
         args = (self._offsets, self._weights, self._goal, start, self._cell)
         bufs = (self._nxt, self._item, self._path, self._path_cells)
         out = mdt.plan_fast(cost, self.impassable, *args, self._head, *bufs)
+        if out[1] == -2:
+            raise InputError("cost contains passable values below 1; allowed: integers >= 1")
         if out[1] == -1:  # costlier than the buckets allocated so far: grow once, plan again
+            self._check_range(cost.size, out[0], 0)  # before allocating anything
             self._head = np.empty(out[0] * self._wmax + 1, dtype=np.int64)
             out = mdt.plan_fast(cost, self.impassable, *args, self._head, *bufs)
         return out
@@ -259,7 +276,8 @@ def wavefront_values(
     gr, gc = _check_cell("goal", goal, t.shape)
     if t[gr, gc] >= impassable:
         raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {t[gr, gc]})")
-    mdt.pack_costs(t, impassable, p._cell)
+    if mdt.pack_costs(t, impassable, p._cell) < 0:  # pragma: no cover - validated above
+        raise InputError("cost contains passable values below 1")
     mdt.wavefront_field(p._cell, p._offsets, p._weights, p._flat(gr, gc), p._queue, p._flags)
     return p.values()
 

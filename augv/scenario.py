@@ -64,6 +64,11 @@ class ShapeSpec:
             )
         if self.polygon_m is not None and len(self.polygon_m) < 3:
             raise ConfigError(f"{where}: key 'polygon_m' needs at least 3 points")
+        if self.rect_cells is not None and min(self.rect_cells) < 0:
+            raise ConfigError(
+                f"{where}: key 'rect_cells' = {list(self.rect_cells)} is invalid: allowed are "
+                "cell indices >= 0"
+            )
         if self.circle_m is not None and self.circle_m[2] < 0:
             raise ConfigError(f"{where}: key 'circle_m' has a negative radius {self.circle_m[2]}")
 

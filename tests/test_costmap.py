@@ -154,3 +154,14 @@ def test_terrain_classes_map_to_table_costs() -> None:
     assert cm.cost[60, 5] == 9999 and cm.cspace[60, 14] and not cm.cspace[60, 15]
     with pytest.raises(ValueError, match="terrain classes"):
         build_cost_map(PARAMS, GRID, terrain=np.full(GRID.shape, 7))
+
+
+def test_impassable_base_cells_are_grown_and_not_paved_by_a_road() -> None:
+    base = np.full(GRID.shape, CFG.costs.cross_country, dtype=np.int32)
+    base[40, 20] = 20000  # impassable by its cost
+    road = [np.array([[3.0, GRID.cell_centre(40, 20)[1]], [18.0, GRID.cell_centre(40, 20)[1]]])]
+    cm = build_cost_map(PARAMS, GRID, base=base, roads=road)
+    assert cm.cost[40, 20] == 9999, "a road does not make an impassable cell passable"
+    assert cm.cspace[40, 20 + 9] and not cm.cspace[40, 20 + 10], "grown like an obstacle"
+    with pytest.raises(ValueError, match=">= 1"):
+        build_cost_map(PARAMS, GRID, base=np.zeros(GRID.shape, dtype=np.int32))

@@ -200,3 +200,27 @@ def test_costs_beyond_the_first_bucket_allocation_are_planned_exactly() -> None:
     for _ in range(2):  # the second call reuses the grown buffers
         planner.solve(cost, (39, 20), (0, 20))
         np.testing.assert_array_equal(planner.values(), expected)
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_costs_below_one_reaching_the_planner_are_refused(impl: str) -> None:
+    planner = Planner((6, 6), implementation=impl)
+    for bad in (0, -4):
+        cost = np.full((6, 6), 3, dtype=np.int32)
+        cost[2, :] = bad
+        with pytest.raises(InputError, match="below 1"):
+            planner.solve(cost, (5, 5), (0, 0))
+
+
+def test_thresholds_that_do_not_fit_the_packed_cells_are_refused() -> None:
+    cost = np.array([[1, 3_000_000_000], [1, 1]])
+    with pytest.raises(InputError, match="impassable must be"):
+        plan(cost, (0, 0), (1, 1), impassable=5_000_000_000)
+    with pytest.raises(InputError, match="unreachable must be"):
+        Planner((2, 2), impassable=9999, unreachable=2**31)
+
+
+def test_huge_passable_costs_are_refused_before_any_allocation() -> None:
+    cost = np.array([[1, 2**29], [1, 1]])
+    with pytest.raises(InputError, match="too large"):
+        plan(cost, (0, 0), (1, 1), impassable=2**30 - 1, unreachable=2**30)

@@ -191,3 +191,11 @@ def test_plan_cli_round_trip(tmp_path: Path) -> None:
     off = subprocess.run([*cmd[:7], "80,0", *cmd[8:10]], capture_output=True, text=True,
                          check=False)
     assert off.returncode == 2 and "outside the grid" in off.stderr
+
+
+def test_negative_cell_indices_are_refused(tmp_path: Path) -> None:
+    p = tmp_path / "neg.toml"
+    p.write_text('name = "x"\nstart_cell = [0,0]\ngoal_cell = [1,1]\n'
+                 '[[obstacle]]\nrect_cells = [-5, 0, -2, 3]\n')
+    with pytest.raises(ConfigError, match="indices >= 0"):
+        load_scenario(p)
