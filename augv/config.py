@@ -199,6 +199,9 @@ class CostConfig:
 
 @dataclass(frozen=True)
 class VehicleConfig:
+    """The cost map uses the width (C-space) and the crossable trench width; the length is for
+    the navigation step that follows the path."""
+
     width_m: float = field(default=3.0, metadata=spec(min=0.1, max=20.0))
     length_m: float = field(default=5.0, metadata=spec(min=0.1, max=50.0))
     crossable_trench_width_m: float = field(

@@ -24,6 +24,12 @@ chords of trench cells through it (along its row, its column and both diagonals;
 of n cells measures n * resolution * sqrt 2). For a straight trench this is within one cell of its
 width across its axis, and it lets the vehicle cross a trench where it is narrow even if the same
 trench is too wide elsewhere.
+
+Known limits: the trench rule is local and takes no direction into account (a 0.8 m wide, 3 m
+long slot is crossable whichever way it is entered; the planner's costs make the path cross the
+short way). C-space keeps cell centres clear; a diagonal step between two free cells whose shared
+neighbours are both grown passes that corner and can lose up to half a cell of clearance (0.1 m
+at 0.2 m cells), which the lateral margin (0.3 m by default) is there to cover.
 """
 
 from __future__ import annotations
