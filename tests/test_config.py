@@ -39,6 +39,11 @@ def test_config_is_immutable() -> None:
         ("[vehicle]\nwidth_m = nan\n", ["'width_m'", "finite"]),
         ("grid = 3\n", ["grid", "a table"]),
         ("[grid\n", ["not valid TOML", "line 1"]),
+        # combinations the planner could not serve on an ordinary frame
+        ("[cspace]\nlongitudinal_base_m = 2.0\nlongitudinal_max_m = 0.5\n",
+         ["longitudinal_max_m", ">= longitudinal_base_m"]),
+        ("[grid]\nrows = 4096\ncols = 4096\n", ["too large", "2**30"]),
+        ("[costs]\ncross_country = 1000\nobstacle = 100000\n", ["'unreachable'", "two sides"]),
     ],
 )
 def test_bad_config_names_key_value_and_allowed(
@@ -76,23 +81,3 @@ def test_cli_exits_2_without_traceback(tmp_path: Path) -> None:
         check=False,
     )
     assert ok.returncode == 0, ok.stderr
-
-
-@pytest.mark.parametrize(
-    ("text", "needles"),
-    [
-        ("[cspace]\nlongitudinal_base_m = 2.0\nlongitudinal_max_m = 0.5\n",
-         ["longitudinal_max_m", ">= longitudinal_base_m"]),
-        ("[grid]\nrows = 4096\ncols = 4096\n", ["too large", "2**30"]),
-        ("[costs]\ncross_country = 1000\nobstacle = 100000\n", ["'unreachable'", "two sides"]),
-    ],
-)
-def test_combinations_the_planner_cannot_serve_are_refused(
-    tmp_path: Path, text: str, needles: list[str]
-) -> None:
-    path = tmp_path / "bad.toml"
-    path.write_text(text)
-    with pytest.raises(ConfigError) as info:
-        load_config(path)
-    for needle in needles:
-        assert needle in str(info.value)
