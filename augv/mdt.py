@@ -1,39 +1,37 @@
 """Modified Distance Transform kernels (paper §2.2-2.3), compiled with Numba.
 
-Every kernel works on one *padded, packed* grid: the cost grid with a one-cell border, flattened,
-each cell an int64 holding its cost T in the high 32 bits and its value V in the low 32 bits.
-One load then gives a neighbour's cost and value together, which halves the fast kernel's memory
-traffic. Neighbour ``k`` of flat cell ``u`` is ``u + offsets[k]``; the border and every
-impassable cell have T = ``BLOCKED``, so the grid edge is an ordinary impassable cell and the
-inner loops need no bounds tests. ``BLOCKED`` equals ``INF``, the V of a cell not (yet) reached,
-so a step into a blocked cell costs at least ``INF`` and never improves a value: the fast
-kernel's inner loop has a single comparison per neighbour. Arithmetic is in 64 bits; stored values
-stay below ``INF`` = 2**30. ``weights[k]`` multiplies a cell's cost for a step in direction ``k``:
-all 1 as the paper reads, or 10 straight / 14 diagonal for paths closer to the straight line.
-
 The value field satisfies V(goal) = 0 and, for every other passable cell,
 V(c) = min over passable neighbours n of V(n) + w(c, n) * T(c); cells with no path keep ``INF``.
+``weights[k]`` multiplies a cell's cost for a step in direction ``k``: all 1 as the paper reads,
+or 10 straight / 14 diagonal for paths closer to the straight line.
 
-- :func:`plan_fast` (:func:`pack_costs`, :func:`dial_field`, :func:`descend`): the production
-  path, Dijkstra with a bucket queue (Dial's algorithm), exact because the costs are small
-  positive integers; every cell is settled once.
+Every kernel works on *padded* grids: the cost grid with a one-cell border, flattened, so that
+neighbour ``k`` of flat cell ``u`` is ``u + offsets[k]`` and the grid edge is an ordinary
+impassable cell: the inner loops need no bounds tests. Values stay below ``INF`` = 2**30.
+
+- :func:`plan_fast` (:func:`pack_fast`, :func:`dial_fast`, :func:`finish_fast`,
+  :func:`descend`): the production path, Dijkstra with a bucket queue (Dial's algorithm), exact
+  because the costs are small positive integers. See :func:`dial_fast` for why it is fast.
 - :func:`wavefront_field`: the paper's single FIFO wavefront from C_end. Exact only for constant T
   (its Figure 5); with varying T it leaves the fault line of Figure 6.
 - :func:`reduce_field`: the paper's RECURSIVE_REDUCE_COST applied to every cell, written with an
   explicit stack so no grid size can overflow a call stack. Wavefront + reduce is the readable
-  reference MDT (Figure 7) and converges to the same field as :func:`dial_field`.
-- :func:`descend`: the path by steepest descent from C_start.
+  reference MDT (Figure 7) and converges to the same field as :func:`dial_fast`. These two work
+  on one *packed* grid, each cell an int64 holding T in its high and V in its low 32 bits.
+- :func:`descend`: the path by steepest descent from C_start, on either implementation's field.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba import uint64 as ix
 
 INF = 2**30
-BLOCKED = INF
+BLOCKED = INF  # T of an impassable cell in the packed grid of the reference kernels
 LOW = (1 << 32) - 1  # the value half of a packed cell
 HIGH = ~LOW  # its cost half
+CHUNK = 128  # cells taken from a bucket per scan-and-push round of dial_fast
 
 # Direction order: the four straight neighbours first, so a tie in the descent prefers a straight
 # step (a path of fewer turns) over a diagonal one.
@@ -92,73 +90,6 @@ def pack_costs(cost: np.ndarray, impassable: int, cell: np.ndarray) -> int:
                 if t > tmax:
                     tmax = t
     return tmax
-
-
-@njit(cache=True, boundscheck=False, nogil=True)
-def dial_field(
-    cell: np.ndarray,
-    offsets: np.ndarray,
-    weights: np.ndarray,
-    goal: int,
-    tmax: int,
-    head: np.ndarray,
-    nxt: np.ndarray,
-    item: np.ndarray,
-) -> int:
-    """Exact value field by Dial's bucket queue; returns the largest value.
-
-    ``head`` needs at least tmax * max(weights) + 1 entries, ``nxt`` and ``item`` at least
-    8 * len(cell) + 1 (every successful relaxation pushes once). Bucket ``b`` holds the cells of
-    value d = b (mod nb) as a stack threaded through ``nxt``; a relaxation adds at most
-    tmax * max(weights) < nb, so every entry of the current bucket has value exactly d, and a cell
-    whose value dropped since its push is recognised by V != d. Costs are >= 1, so nothing is
-    pushed into the bucket being emptied.
-    """
-    wmax = 0
-    for k in range(8):
-        if weights[k] > wmax:
-            wmax = weights[k]
-    nb = tmax * wmax + 1
-    for i in range(nb):
-        head[i] = -1
-    cell[goal] = with_value(cell[goal], 0)
-    item[0] = goal
-    nxt[0] = -1
-    head[0] = 0
-    used = 1
-    pending = 1
-    d = 0
-    b = 0
-    last = 0
-    while pending > 0:
-        p = head[b]
-        head[b] = -1
-        while p != -1:
-            pending -= 1
-            u = item[p]
-            p = nxt[p]
-            if value_of(cell[u]) != d:
-                continue
-            last = d
-            for k in range(8):
-                v = u + offsets[k]
-                x = cell[v]
-                nd = d + cost_of(x) * weights[k]
-                if nd < value_of(x):
-                    cell[v] = with_value(x, nd)
-                    bb = b + (nd - d)
-                    if bb >= nb:
-                        bb -= nb
-                    item[used] = v
-                    nxt[used] = head[bb]
-                    head[bb] = used
-                    used += 1
-                    pending += 1
-        d += 1
-        b += 1
-        if b == nb:
-            b = 0
-    return last
 
 
 @njit(cache=True, boundscheck=False, nogil=True, inline="always")
@@ -257,80 +188,279 @@ def reduce_field(
     return reductions
 
 
+
+
+# Return codes of plan_fast in place of the largest value: nothing was planned.
+FEW_BUCKETS = -1  # fewer than tmax * max(weights) + 1 buckets: allocate more, call again
+COST_BELOW_ONE = -2  # a passable cost below 1
+OUT_OF_RANGE = -3  # cells * tmax * max(weights) >= INF: a value could reach INF
+GOAL_BLOCKED = -4  # the goal cell is impassable
+BUCKET_FULL = -5  # a bucket outgrew its capacity: allocate deeper buckets, call again
+
+
+def workspace_size(padded_cells: int) -> int:
+    """Length of the int32 workspace :func:`plan_fast` needs for a padded grid of this size."""
+    return 4 * padded_cells + 8 * CHUNK
+
+
 @njit(cache=True, boundscheck=False, nogil=True)
-def descend(
-    cell: np.ndarray, offsets: np.ndarray, weights: np.ndarray, start: int, goal: int,
-    out: np.ndarray,
-) -> int:
-    """Steepest descent from ``start``: each step goes to the neighbour n minimising
-    V(n) + w * T(cur) (with unit weights simply the lowest-valued neighbour). Writes the flat
-    padded cells to ``out`` and returns how many; 0 when the start has no path.
+def pack_fast(cost: np.ndarray, impassable: int, ws: int, wd: int, tcost: np.ndarray,
+              key_s: np.ndarray, key_d: np.ndarray) -> int:
+    """Fill the padded grids of :func:`dial_fast` from ``cost`` (rows, cols): ``tcost`` = T, 0 on
+    impassable cells and the border; ``key_s`` = V - ws*T and ``key_d`` = V - wd*T with V = INF,
+    -1 on impassable cells. Returns the largest passable cost, or -1 if a passable cost is below 1
+    (T >= 1 is what makes every key test in dial_fast exact). Row by row in 32 bits and without
+    branches, so that it vectorises (a tenth of the instructions of the plain loop)."""
+    rows, cols = cost.shape
+    pc = cols + 2
+    n = tcost.shape[0]
+    for lo, hi in ((0, pc), (n - pc, n)):  # the border rows
+        tcost[lo:hi] = 0
+        key_s[lo:hi] = -1
+        key_d[lo:hi] = -1
+    imp = np.int32(min(impassable, INF))
+    top = np.int32(INF)
+    w1 = np.int32(ws)
+    w2 = np.int32(wd)
+    zero = np.int32(0)
+    none = np.int32(-1)
+    tmax = zero
+    low = zero
+    for r in range(rows):
+        base = (r + 1) * pc + 1
+        for j in (base - 1, base + cols):  # the border columns
+            tcost[j] = 0
+            key_s[j] = -1
+            key_d[j] = -1
+        crow = cost[r]
+        trow = tcost[base : base + cols]
+        srow = key_s[base : base + cols]
+        drow = key_d[base : base + cols]
+        for c in range(cols):
+            t = np.int32(crow[c])
+            ok = t < imp
+            low |= np.int32(ok & (t < 1))
+            tt = t if ok else zero
+            trow[c] = tt
+            srow[c] = (top - w1 * tt) if ok else none
+            drow[c] = (top - w2 * tt) if ok else none
+            tmax = max(tmax, tt)
+    return -1 if low else tmax
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def dial_fast(tcost: np.ndarray, key_s: np.ndarray, key_d: np.ndarray, pc: int, ws: int, wd: int,
+              goal: int, nb: int, top: np.ndarray, bucket: np.ndarray, stage_s: np.ndarray,
+              stage_d: np.ndarray) -> bool:
+    """Exact value field by Dial's bucket queue, held as keys: V = key_s + ws*T = key_d + wd*T.
+
+    A cell u settled at value d improves its straight neighbour v iff d + ws*T(v) < V(v), that is
+    iff key_s[v] > d (key_d for a diagonal one): one load and one compare per neighbour, and
+    impassable cells (key -1) and settled ones fail it without a test of their own. Bucket
+    ``b`` = d mod ``nb`` (nb = tmax * max(ws, wd) + 1, so a step never wraps onto the bucket being
+    emptied) is row ``b`` of ``bucket``, ``top[b]`` deep. Each round takes up to CHUNK cells of
+    the bucket and first only *stages* the neighbours that pass the test, counting them without a
+    branch; a second loop re-tests each (two cells of the round may share a neighbour), lowers its
+    keys and pushes it. Whether a neighbour improves is random on a real grid, and as a branch it
+    mispredicted about once per cell; staged, the scan has no data-dependent branch and the push
+    loop's test nearly always passes (measured: about 2x faster than the branching loop).
+
+    A bucket only ever holds cells of one value, each at most once, so a depth of the cell count
+    always suffices; returns False (nothing valid) if a bucket outgrows ``bucket``'s depth. A
+    stale entry (a cell improved after its push) is scanned once more and finds nothing to
+    improve, so it needs no test either.
+    """
+    cap = bucket.shape[1]
+    for i in range(nb):
+        top[ix(i)] = 0
+    t = np.int64(tcost[ix(goal)])
+    key_s[ix(goal)] = -ws * t
+    key_d[ix(goal)] = -wd * t
+    bucket[0, 0] = goal
+    top[0] = 1
+    pending = 1
+    d = 0
+    b = 0
+    while pending > 0:
+        n = np.int64(top[ix(b)])
+        if n > 0:
+            top[ix(b)] = 0
+            pending -= n
+            for first in range(0, n, CHUNK):
+                ns = 0
+                ndg = 0
+                for j in range(first, min(n, first + CHUNK)):
+                    u = np.int64(bucket[ix(b), ix(j)])
+                    v = u - pc
+                    stage_s[ix(ns)] = v
+                    ns += key_s[ix(v)] > d
+                    v = u + pc
+                    stage_s[ix(ns)] = v
+                    ns += key_s[ix(v)] > d
+                    v = u - 1
+                    stage_s[ix(ns)] = v
+                    ns += key_s[ix(v)] > d
+                    v = u + 1
+                    stage_s[ix(ns)] = v
+                    ns += key_s[ix(v)] > d
+                    v = u - pc - 1
+                    stage_d[ix(ndg)] = v
+                    ndg += key_d[ix(v)] > d
+                    v = u - pc + 1
+                    stage_d[ix(ndg)] = v
+                    ndg += key_d[ix(v)] > d
+                    v = u + pc - 1
+                    stage_d[ix(ndg)] = v
+                    ndg += key_d[ix(v)] > d
+                    v = u + pc + 1
+                    stage_d[ix(ndg)] = v
+                    ndg += key_d[ix(v)] > d
+                for i in range(ns):
+                    v = np.int64(stage_s[ix(i)])
+                    if key_s[ix(v)] > d:
+                        t = np.int64(tcost[ix(v)])
+                        key_s[ix(v)] = d
+                        key_d[ix(v)] = d + (ws - wd) * t
+                        bb = b + ws * t
+                        bb = bb - nb if bb >= nb else bb
+                        k = np.int64(top[ix(bb)])
+                        if k == cap:
+                            return False
+                        bucket[ix(bb), ix(k)] = v
+                        top[ix(bb)] = k + 1
+                        pending += 1
+                for i in range(ndg):
+                    v = np.int64(stage_d[ix(i)])
+                    if key_d[ix(v)] > d:
+                        t = np.int64(tcost[ix(v)])
+                        key_d[ix(v)] = d
+                        key_s[ix(v)] = d + (wd - ws) * t
+                        bb = b + wd * t
+                        bb = bb - nb if bb >= nb else bb
+                        k = np.int64(top[ix(bb)])
+                        if k == cap:
+                            return False
+                        bucket[ix(bb), ix(k)] = v
+                        top[ix(bb)] = k + 1
+                        pending += 1
+        d += 1
+        b += 1
+        if b == nb:
+            b = 0
+    return True
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def finish_fast(tcost: np.ndarray, key_s: np.ndarray, ws: int, value: np.ndarray) -> int:
+    """V = key_s + ws*T into ``value``, INF where there is no path (an unreached cell's key
+    gives INF by construction, an impassable one's -1); returns the largest finite V."""
+    w = np.int32(ws)
+    inf = np.int32(INF)
+    vmax = np.int32(0)
+    for i in range(value.shape[0]):
+        v = key_s[i] + w * tcost[i]
+        v = v if v >= 0 else inf
+        value[i] = v
+        vmax = max(vmax, v if v < inf else np.int32(0))
+    return vmax
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def unpack_values(cell: np.ndarray, tcost: np.ndarray, value: np.ndarray) -> int:
+    """The reference kernels' packed grid as the ``tcost``/``value`` grids :func:`descend`
+    reads (T 0 where impassable); returns the largest finite V."""
+    vmax = 0
+    for i in range(cell.shape[0]):
+        t = cost_of(cell[i])
+        v = value_of(cell[i])
+        tcost[i] = t if t < BLOCKED else 0
+        value[i] = v
+        vmax = max(vmax, v if v < INF else 0)
+    return vmax
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def descend(value: np.ndarray, tcost: np.ndarray, pc: int, ws: int, wd: int, start: int,
+            goal: int, out: np.ndarray) -> int:
+    """Steepest descent from ``start`` (padded flat indices): each step goes to the neighbour n
+    minimising V(n) + w * T(cur) (with unit weights simply the lowest-valued neighbour); ties go
+    to the first in ``DIRS`` order, straight before diagonal. Writes the (row, col) cells of the
+    unpadded grid to ``out`` (N, 2) and returns how many; 0 when the start has no path.
 
     On a converged field every step satisfies V(next) = V(cur) - w * T(cur); the walk stops (and
     returns -1) if that ever fails, rather than wander on a broken field.
     """
-    if cost_of(cell[start]) >= BLOCKED or value_of(cell[start]) >= INF:
+    if value[ix(start)] >= INF:
         return 0
+    offsets = (-pc, pc, -1, 1, -pc - 1, -pc + 1, pc - 1, pc + 1)
+    drow = (-1, 1, 0, 0, -1, -1, 1, 1)
+    dcol = (0, 0, -1, 1, -1, 1, -1, 1)
     cur = start
+    r = start // pc - 1
+    c = start % pc - 1
+    out[0, 0] = r
+    out[0, 1] = c
     count = 1
-    out[0] = cur
     limit = out.shape[0]
     while cur != goal:
-        best, nxt_cell = _best_neighbour(cell, offsets, weights, cur)
-        if nxt_cell < 0 or best != value_of(cell[cur]) or count >= limit:
+        t = np.int64(tcost[ix(cur)])
+        best = np.int64(INF)
+        arg = -1
+        for k in range(8):
+            vn = np.int64(value[ix(cur + offsets[k])])
+            if vn < INF:
+                cand = vn + (ws if k < 4 else wd) * t
+                if cand < best:
+                    best = cand
+                    arg = k
+        if arg < 0 or best != value[ix(cur)] or count >= limit:
             return -1
-        cur = nxt_cell
-        out[count] = cur
+        cur += offsets[arg]
+        r += drow[arg]
+        c += dcol[arg]
+        out[count, 0] = r
+        out[count, 1] = c
         count += 1
     return count
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
-def flat_to_cells(flat: np.ndarray, n: int, padded_cols: int, out: np.ndarray) -> None:
-    """(row, col) of the first ``n`` padded flat indices, into ``out`` (N, 2)."""
-    for i in range(n):
-        f = flat[i]
-        out[i, 0] = f // padded_cols - 1
-        out[i, 1] = f % padded_cols - 1
-
-
-@njit(cache=True, boundscheck=False, nogil=True)
-def plan_fast(
-    cost: np.ndarray,
-    impassable: int,
-    offsets: np.ndarray,
-    weights: np.ndarray,
-    goal: int,
-    start: int,
-    cell: np.ndarray,
-    head: np.ndarray,
-    nxt: np.ndarray,
-    item: np.ndarray,
-    path: np.ndarray,
-    path_cells: np.ndarray,
-) -> tuple[int, int, int, int]:
-    """One frame's planning in a single call: :func:`pack_costs`, :func:`dial_field`,
-    :func:`descend`, and the path as (row, col) in ``path_cells``.
+def plan_fast(cost: np.ndarray, impassable: int, ws: int, wd: int, goal: int, start: int,
+              work: np.ndarray, top: np.ndarray, bucket: np.ndarray,
+              path: np.ndarray) -> tuple[int, int, int, int]:
+    """One frame's planning in a single call: :func:`pack_fast`, :func:`dial_fast`,
+    :func:`finish_fast` and :func:`descend` on ``work`` (int32, :func:`workspace_size` long: T,
+    V, the two key grids, the stages) and the buckets (``top`` (B,), ``bucket`` (B, depth)), the
+    path's (row, col) cells into ``path``.
 
     Returns (tmax, largest value, path length, V(start)); the path length is 0 when the start
-    has no path (V(start) is then INF). ``goal`` and ``start`` are padded flat indices; the
-    caller has checked that the goal is passable and that tmax * max(weights) * cells stays
-    below INF (see ``Planner``). A largest value of -1 means ``head`` has fewer than
-    tmax * max(weights) + 1 buckets, -2 a passable cost below 1: nothing was computed then.
+    has no path (V(start) is then INF), -1 if the descent found an inconsistent field. ``goal``
+    and ``start`` are padded flat indices. In place of the largest value a negative code says
+    nothing was planned: FEW_BUCKETS, BUCKET_FULL, COST_BELOW_ONE, OUT_OF_RANGE, GOAL_BLOCKED.
     """
-    tmax = pack_costs(cost, impassable, cell)
+    rows, cols = cost.shape
+    pc = cols + 2
+    n = (rows + 2) * pc
+    tcost = work[0:n]
+    value = work[n : 2 * n]
+    key_s = work[2 * n : 3 * n]
+    key_d = work[3 * n : 4 * n]
+    stage_s = work[4 * n : 4 * n + 4 * CHUNK]
+    stage_d = work[4 * n + 4 * CHUNK : 4 * n + 8 * CHUNK]
+    tmax = pack_fast(cost, impassable, ws, wd, tcost, key_s, key_d)
     if tmax < 0:
-        return tmax, -2, 0, INF  # a passable cost below 1: refused, nothing computed
-    if tmax < 1:
-        tmax = 1
-    wmax = 0
-    for k in range(8):
-        if weights[k] > wmax:
-            wmax = weights[k]
-    if tmax * wmax + 1 > head.shape[0]:
-        return tmax, -1, 0, INF  # the caller grows ``head`` to tmax * wmax + 1 and calls again
-    last = dial_field(cell, offsets, weights, goal, tmax, head, nxt, item)
-    n = descend(cell, offsets, weights, start, goal, path)
-    if n > 0:
-        flat_to_cells(path, n, cost.shape[1] + 2, path_cells)
-    return tmax, last, n, value_of(cell[start])
+        return tmax, COST_BELOW_ONE, 0, INF
+    tmax = max(tmax, 1)
+    wmax = max(ws, wd)
+    if rows * cols * tmax * wmax >= INF:
+        return tmax, OUT_OF_RANGE, 0, INF
+    nb = tmax * wmax + 1
+    if nb > top.shape[0]:
+        return tmax, FEW_BUCKETS, 0, INF
+    if tcost[ix(goal)] == 0:
+        return tmax, GOAL_BLOCKED, 0, INF
+    if not dial_fast(tcost, key_s, key_d, pc, ws, wd, goal, nb, top, bucket, stage_s, stage_d):
+        return tmax, BUCKET_FULL, 0, INF
+    vmax = finish_fast(tcost, key_s, ws, value)
+    count = descend(value, tcost, pc, ws, wd, start, goal, path)
+    return tmax, vmax, count, value[ix(start)]

@@ -116,23 +116,28 @@ class Planner:
                 f"{mdt.INF}, not {unreachable!r}"
             )
         self.scale = 10 if diagonal == "1.4" else 1
+        self._ws, self._wd = (10, 14) if diagonal == "1.4" else (1, 1)
         rows, cols = self.shape
         self._pc = cols + 2
         npad = (rows + 2) * (cols + 2)
-        self._offsets = mdt.offsets_for(self._pc)
-        self._weights = mdt.weights_for(diagonal)
-        self._wmax = int(self._weights.max())
-        self._path = np.empty(npad + 1, dtype=np.int64)
         self._path_cells = np.empty((npad + 1, 2), dtype=np.int64)
-        self._cell = np.empty(npad, dtype=np.int64)
         if implementation == "fast":
-            # buckets for costs up to 15 at weight 14; grown on demand for costlier grids
-            self._head = np.empty(15 * 14 + 1, dtype=np.int64)
-            self._nxt = np.empty(8 * npad + 1, dtype=np.int64)
-            self._item = np.empty(8 * npad + 1, dtype=np.int64)
+            self._work = np.empty(mdt.workspace_size(npad), dtype=np.int32)
+            self._tcost = self._work[:npad]
+            self._value = self._work[npad : 2 * npad]
+            # Buckets for costs up to 15, each as deep as a wide front needs; a costlier grid or
+            # a deeper front grows them (at most to the cell count, which always suffices).
+            self._npad = npad
+            self._buckets(15 * self._wd + 1, min(npad, max(4096, 8 * (rows + cols))))
         else:
+            self._cell = np.empty(npad, dtype=np.int64)
+            self._offsets = mdt.offsets_for(self._pc)
+            self._weights = mdt.weights_for(diagonal)
             self._queue = np.empty(npad, dtype=np.int64)
             self._flags = np.empty(npad, dtype=np.bool_)
+            self._tcost = np.empty(npad, dtype=np.int32)
+            self._value = np.empty(npad, dtype=np.int32)
+        self._value[:] = mdt.INF
         self._goal = -1
         self._n_path = 0
 
@@ -153,38 +158,47 @@ class Planner:
         Raises InputError for a goal off the grid or on an impassable cell.
         """
         self._set_goal(cost, goal)
-        g = self._goal
         if self.implementation == "fast":
-            tmax, last, _, _ = self._plan_fast(cost, g)
-        else:
-            tmax = mdt.pack_costs(cost, self.impassable, self._cell)
-            if tmax < 0:
-                raise InputError("cost contains passable values below 1; allowed: integers >= 1")
-            tmax = max(1, tmax)
-            self._check_range(cost.size, tmax, 0)
-            mdt.wavefront_field(self._cell, self._offsets, self._weights, g, self._queue,
-                                self._flags)
-            mdt.reduce_field(self._cell, self._offsets, self._weights, g, self._queue,
-                             self._flags)
-            values = self._cell & mdt.LOW
-            finite = values[values < mdt.INF]
-            last = int(finite.max()) if finite.size else 0
-        self._check_range(cost.size, tmax, last)
+            self._plan_fast(cost, self._goal)
+            return
+        tmax = mdt.pack_costs(cost, self.impassable, self._cell)
+        if tmax < 0:
+            raise InputError("cost contains passable values below 1; allowed: integers >= 1")
+        self._check_range(cost.size, max(1, tmax), 0)
+        mdt.wavefront_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
+                            self._flags)
+        mdt.reduce_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
+                         self._flags)
+        self._check_range(cost.size, tmax, mdt.unpack_values(self._cell, self._tcost, self._value))
+
+    def _buckets(self, count: int, depth: int) -> None:
+        self._top = np.empty(count, dtype=np.int32)
+        self._bucket = np.empty((count, depth), dtype=np.int32)
 
     def _plan_fast(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
-        args = (self._offsets, self._weights, self._goal, start, self._cell)
-        bufs = (self._nxt, self._item, self._path, self._path_cells)
-        out = mdt.plan_fast(cost, self.impassable, *args, self._head, *bufs)
-        if out[1] == -2:
+        while True:
+            out = mdt.plan_fast(cost, self.impassable, self._ws, self._wd, self._goal, start,
+                                self._work, self._top, self._bucket, self._path_cells)
+            if out[1] == mdt.FEW_BUCKETS:  # costlier than the buckets so far: more of them
+                self._buckets(out[0] * self._wd + 1, self._bucket.shape[1])
+            elif out[1] == mdt.BUCKET_FULL:  # a deeper front than so far: deeper buckets
+                self._buckets(self._top.shape[0], min(self._npad, 2 * self._bucket.shape[1]))
+            else:
+                break
+        code = out[1]
+        if code == mdt.COST_BELOW_ONE:
             raise InputError("cost contains passable values below 1; allowed: integers >= 1")
-        if out[1] == -1:  # costlier than the buckets allocated so far: grow once, plan again
-            self._check_range(cost.size, out[0], 0)  # before allocating anything
-            self._head = np.empty(out[0] * self._wmax + 1, dtype=np.int64)
-            out = mdt.plan_fast(cost, self.impassable, *args, self._head, *bufs)
+        if code == mdt.OUT_OF_RANGE:
+            self._check_range(cost.size, out[0], 0)
+        if code == mdt.GOAL_BLOCKED:  # pragma: no cover - _set_goal refuses it first
+            raise InputError("goal is on an impassable cell")
+        self._check_range(cost.size, out[0], code)
+        if out[2] < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
+            raise RuntimeError("steepest descent found an inconsistent value field")
         return out
 
     def _check_range(self, cells: int, tmax: int, last: int) -> None:
-        if cells * tmax * self._wmax >= mdt.INF:
+        if cells * tmax * self._wd >= mdt.INF:
             # a value could reach INF and be mistaken for "unreachable": refuse, never guess
             raise InputError(
                 f"grid {self.shape} with costs up to {tmax} is too large for exact 32-bit values"
@@ -198,15 +212,15 @@ class Planner:
     def values(self) -> np.ndarray:
         """The last computed field, (rows, cols) int64 with ``unreachable`` where no path."""
         rows, cols = self.shape
-        v = (self._cell & mdt.LOW).reshape(rows + 2, cols + 2)[1:-1, 1:-1]
+        v = self._value.reshape(rows + 2, cols + 2)[1:-1, 1:-1].astype(np.int64)
         v[v >= mdt.INF] = self.unreachable
         return v
 
     def _descend(self, start: int) -> None:
-        n = mdt.descend(self._cell, self._offsets, self._weights, start, self._goal, self._path)
+        n = mdt.descend(self._value, self._tcost, self._pc, self._ws, self._wd, start,
+                        self._goal, self._path_cells)
         if n < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
             raise RuntimeError("steepest descent found an inconsistent value field")
-        mdt.flat_to_cells(self._path, n, self._pc, self._path_cells)
         self._n_path = n
 
     def path(self, start: tuple[int, int]) -> np.ndarray:
@@ -224,10 +238,7 @@ class Planner:
         s = self._flat(*_check_cell("start", start, self.shape))
         if self.implementation == "fast":
             self._set_goal(cost, goal)
-            tmax, last, n, v_start = self._plan_fast(cost, s)
-            self._check_range(cost.size, tmax, last)
-            if n < 0:  # pragma: no cover - would mean a kernel bug
-                raise RuntimeError("steepest descent found an inconsistent value field")
+            _, _, n, v_start = self._plan_fast(cost, s)
             self._n_path = n
             return v_start if n > 0 else self.unreachable
         self.compute(cost, goal)
@@ -235,7 +246,7 @@ class Planner:
         return self._value_flat(s) if self._n_path > 0 else self.unreachable
 
     def _value_flat(self, s: int) -> int:
-        v = int(self._cell[s] & mdt.LOW)
+        v = int(self._value[s])
         return self.unreachable if v >= mdt.INF else v
 
     def last_path(self) -> np.ndarray:
@@ -279,6 +290,7 @@ def wavefront_values(
     if mdt.pack_costs(t, impassable, p._cell) < 0:  # pragma: no cover - validated above
         raise InputError("cost contains passable values below 1")
     mdt.wavefront_field(p._cell, p._offsets, p._weights, p._flat(gr, gc), p._queue, p._flags)
+    mdt.unpack_values(p._cell, p._tcost, p._value)
     return p.values()
 
 

@@ -224,3 +224,18 @@ def test_huge_passable_costs_are_refused_before_any_allocation() -> None:
     cost = np.array([[1, 2**29], [1, 1]])
     with pytest.raises(InputError, match="too large"):
         plan(cost, (0, 0), (1, 1), impassable=2**30 - 1, unreachable=2**30)
+
+
+@pytest.mark.parametrize("diagonal", ["1", "1.4"])
+def test_a_front_deeper_than_the_buckets_grows_them_and_stays_exact(diagonal: str) -> None:
+    # A real grid's front fits the first allocation; start from buckets two cells deep so that
+    # every deepening step runs, each one re-planning from scratch.
+    cost, goal, start = np.full((60, 60), 3, dtype=np.int32), (31, 30), (0, 0)
+    cost[10:50:4, 5:55] = IMPASSABLE
+    planner = Planner(cost.shape, diagonal=diagonal)
+    planner._buckets(planner._top.shape[0], 2)
+    planner.solve(cost, goal, start)
+    assert planner._bucket.shape[1] > 2
+    expected = as_expected(csgraph_field(cost, goal, diagonal))
+    np.testing.assert_array_equal(planner.values(), expected)
+    check_path(cost, planner.values(), planner.last_path(), goal, diagonal)
