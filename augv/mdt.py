@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numba import uint64 as ix
+from numba import uint64 as ix  # an unsigned index: Numba emits no negative-index wraparound
 
 INF = 2**30
 BLOCKED = INF  # T of an impassable cell in the packed grid of the reference kernels
@@ -263,7 +263,8 @@ def dial_fast(tcost: np.ndarray, key_s: np.ndarray, key_d: np.ndarray, pc: int, 
     branch; a second loop re-tests each (two cells of the round may share a neighbour), lowers its
     keys and pushes it. Whether a neighbour improves is random on a real grid, and as a branch it
     mispredicted about once per cell; staged, the scan has no data-dependent branch and the push
-    loop's test nearly always passes (measured: about 2x faster than the branching loop).
+    loop's test nearly always passes (measured at 75x75, unit weights: 32 us against 51 us for
+    the same loop with the test as a branch, and 74 us for a 64-bit packed cost/value cell).
 
     A bucket only ever holds cells of one value, each at most once, so a depth of the cell count
     always suffices; returns False (nothing valid) if a bucket outgrows ``bucket``'s depth. A

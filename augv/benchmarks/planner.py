@@ -4,7 +4,10 @@ Rows: the fast MDT (field + path), the reference MDT, scikit-image MCP, scipy cs
 (graph prebuilt, and including the graph build), dijkstra3d (a C++ distance field), pyastar2d (C++
 A*, one path only) and a plain Python heap Dijkstra (75² only), at 75², 150², 300² and 1000² with
 mixed costs and ~20 % obstacles; the 75² cost map build with C-space growth; and, in fresh
-processes, Numba's compile time (empty cache) and the first plan with a warm cache.
+processes, Numba's compile time (empty cache) and the first plan with a warm cache, both in this
+environment and with the runtime dependencies only: where scipy is installed (a test extra here),
+Numba's first compile of the process imports ``scipy.linalg`` to look for BLAS, which costs
+about 0.25 s the vehicle's install does not pay.
 Figures are medians and 99th percentiles in milliseconds of single calls, measured in interleaved
 rounds (every candidate runs in every round), with the ratio of each median to the fast MDT's
 median on the same grid. Peers that are not installed are reported as missing.
@@ -126,7 +129,10 @@ def _peers(cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]):
 
 
 _FRESH = r"""
-import json, time
+import json, sys, time
+if sys.argv[1:] == ["runtime-only"]:
+    # as on a vehicle without the test extras: Numba's first compile looks for scipy's BLAS
+    sys.modules["scipy"] = None
 t0 = time.perf_counter()
 import numpy as np
 from augv.planner import Planner
@@ -139,10 +145,10 @@ print(json.dumps({"import_s": t1 - t0, "first_plan_s": t2 - t1, "total_s": t2 - 
 """
 
 
-def _fresh_process(cache_dir: str) -> dict[str, float]:
+def _fresh_process(cache_dir: str, runtime_only: bool = False) -> dict[str, float]:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run([sys.executable, "-c", _FRESH], env=env, capture_output=True,
-                         text=True, check=True)
+    argv = [sys.executable, "-c", _FRESH] + (["runtime-only"] if runtime_only else [])
+    out = subprocess.run(argv, env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -229,11 +235,13 @@ def run(quick: bool) -> list[dict[str, object]]:
                  "median_ms": m, "p99_ms": p99})
     with tempfile.TemporaryDirectory() as cache:
         cold = _fresh_process(cache)
-        warm = [_fresh_process(cache) for _ in range(3 if quick else 5)]
+        runs = 3 if quick else 5
+        warm = {only: [_fresh_process(cache, only) for _ in range(runs)] for only in (False, True)}
     rows.append({"grid": "75x75", "name": "fresh process, empty cache: compile + first plan",
                  "median_ms": cold["first_plan_s"] * 1e3})
-    rows.append({"grid": "75x75", "name": "fresh process, warm cache: first plan",
-                 "median_ms": float(np.median([w["first_plan_s"] for w in warm]) * 1e3)})
-    rows.append({"grid": "75x75", "name": "fresh process, warm cache: import + first plan",
-                 "median_ms": float(np.median([w["total_s"] for w in warm]) * 1e3)})
+    for only, label in ((False, "this venv (scipy installed)"), (True, "runtime deps only")):
+        for key, what in (("first_plan_s", "first plan"), ("total_s", "import + first plan")):
+            rows.append({"grid": "75x75",
+                         "name": f"fresh process, warm cache, {label}: {what}",
+                         "median_ms": float(np.median([w[key] for w in warm[only]]) * 1e3)})
     return rows
