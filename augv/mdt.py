@@ -195,7 +195,19 @@ FEW_BUCKETS = -1  # fewer than tmax * max(weights) + 1 buckets: allocate more, c
 COST_BELOW_ONE = -2  # a passable cost below 1
 OUT_OF_RANGE = -3  # cells * tmax * max(weights) >= INF: a value could reach INF
 GOAL_BLOCKED = -4  # the goal cell is impassable
-BUCKET_FULL = -5  # a bucket outgrew its capacity: allocate deeper buckets, call again
+BUCKET_FULL = -5  # a bucket outgrew its depth: allocate deeper buckets, call again
+
+BUCKET_ENTRIES = 1 << 22  # all buckets together hold at most this many cells: 16 MB of int32
+BUCKET_DEPTH = 4096  # deeper than any front of a 75x75 grid, which has 5,777 cells in all
+
+
+def bucket_depth(count: int, rows: int, cols: int, deeper_than: int = 0) -> int:
+    """Depth of ``count`` buckets for a rows x cols grid: as deep as a wide front needs (or twice
+    ``deeper_than``), never deeper than the cell count (which always suffices) nor than
+    BUCKET_ENTRIES allow, so that however costly the grid the buckets stay within 16 MB."""
+    padded = (rows + 2) * (cols + 2)
+    want = max(BUCKET_DEPTH, 8 * (rows + cols), 2 * deeper_than)
+    return max(1, min(padded, want, BUCKET_ENTRIES // count))
 
 
 def workspace_size(padded_cells: int) -> int:

@@ -125,10 +125,9 @@ class Planner:
             self._work = np.empty(mdt.workspace_size(npad), dtype=np.int32)
             self._tcost = self._work[:npad]
             self._value = self._work[npad : 2 * npad]
-            # Buckets for costs up to 15, each as deep as a wide front needs; a costlier grid or
-            # a deeper front grows them (at most to the cell count, which always suffices).
-            self._npad = npad
-            self._buckets(15 * self._wd + 1, min(npad, max(4096, 8 * (rows + cols))))
+            # buckets for costs up to 15; a costlier grid gets more of them, a deeper front
+            # deeper ones (see mdt.bucket_depth)
+            self._buckets(15 * self._wd + 1)
         else:
             self._cell = np.empty(npad, dtype=np.int64)
             self._offsets = mdt.offsets_for(self._pc)
@@ -171,8 +170,9 @@ class Planner:
                          self._flags)
         self._check_range(cost.size, tmax, mdt.unpack_values(self._cell, self._tcost, self._value))
 
-    def _buckets(self, count: int, depth: int) -> None:
+    def _buckets(self, count: int, depth: int | None = None) -> None:
         self._top = np.empty(count, dtype=np.int32)
+        depth = mdt.bucket_depth(count, *self.shape) if depth is None else depth
         self._bucket = np.empty((count, depth), dtype=np.int32)
 
     def _plan_fast(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
@@ -180,11 +180,19 @@ class Planner:
             out = mdt.plan_fast(cost, self.impassable, self._ws, self._wd, self._goal, start,
                                 self._work, self._top, self._bucket, self._path_cells)
             if out[1] == mdt.FEW_BUCKETS:  # costlier than the buckets so far: more of them
-                self._buckets(out[0] * self._wd + 1, self._bucket.shape[1])
-            elif out[1] == mdt.BUCKET_FULL:  # a deeper front than so far: deeper buckets
-                self._buckets(self._top.shape[0], min(self._npad, 2 * self._bucket.shape[1]))
-            else:
+                self._buckets(out[0] * self._wd + 1)
+                continue
+            if out[1] != mdt.BUCKET_FULL:
                 break
+            depth = self._bucket.shape[1]
+            deeper = mdt.bucket_depth(self._top.shape[0], *self.shape, deeper_than=depth)
+            if deeper > depth:  # a deeper front than so far: deeper buckets
+                self._buckets(self._top.shape[0], deeper)
+                continue
+            # So many buckets (huge costs) that the memory bound keeps them shallower than this
+            # front: the reference kernels are exact in bounded memory, only slower.
+            out = self._plan_reference(cost, start)
+            break
         code = out[1]
         if code == mdt.COST_BELOW_ONE:
             raise InputError("cost contains passable values below 1; allowed: integers >= 1")
@@ -196,6 +204,25 @@ class Planner:
         if out[2] < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
             raise RuntimeError("steepest descent found an inconsistent value field")
         return out
+
+    def _plan_reference(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
+        """The reference kernels, for a grid the fast one's buckets cannot hold; same results."""
+        if not hasattr(self, "_cell"):
+            npad = self._tcost.shape[0]
+            self._cell = np.empty(npad, dtype=np.int64)
+            self._offsets = mdt.offsets_for(self._pc)
+            self._weights = mdt.weights_for(self.diagonal)
+            self._queue = np.empty(npad, dtype=np.int64)
+            self._flags = np.empty(npad, dtype=np.bool_)
+        tmax = mdt.pack_costs(cost, self.impassable, self._cell)
+        mdt.wavefront_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
+                            self._flags)
+        mdt.reduce_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
+                         self._flags)
+        vmax = mdt.unpack_values(self._cell, self._tcost, self._value)
+        n = mdt.descend(self._value, self._tcost, self._pc, self._ws, self._wd, start,
+                        self._goal, self._path_cells)
+        return tmax, vmax, n, int(self._value[start])
 
     def _check_range(self, cells: int, tmax: int, last: int) -> None:
         if cells * tmax * self._wd >= mdt.INF:

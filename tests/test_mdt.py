@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from augv import mdt
 from augv.errors import InputError
 from augv.planner import IMPASSABLE, UNREACHABLE, Planner, plan, validate_costs
 from tests.oracles import csgraph_field, mcp_field
@@ -239,3 +240,28 @@ def test_a_front_deeper_than_the_buckets_grows_them_and_stays_exact(diagonal: st
     expected = as_expected(csgraph_field(cost, goal, diagonal))
     np.testing.assert_array_equal(planner.values(), expected)
     check_path(cost, planner.values(), planner.last_path(), goal, diagonal)
+
+
+@pytest.mark.parametrize("diagonal", ["1", "1.4"])
+def test_bucket_memory_stays_bounded_however_costly_the_grid(diagonal: str) -> None:
+    rng = np.random.default_rng(5)
+    cost = rng.choice(np.array([1, 3, 9000], dtype=np.int32), size=(75, 75))
+    planner = Planner(cost.shape, diagonal=diagonal, unreachable=2**30)
+    planner.solve(cost, (74, 37), (0, 0))
+    assert planner._bucket.nbytes <= 4 * mdt.BUCKET_ENTRIES
+    expected = np.where(np.isfinite(f := csgraph_field(cost, (74, 37), diagonal)), f, 2**30)
+    np.testing.assert_array_equal(planner.values(), expected.astype(np.int64))
+    check_path(cost, planner.values(), planner.last_path(), (74, 37), diagonal)
+
+
+def test_a_front_too_deep_for_bounded_buckets_is_planned_by_the_reference_kernels() -> None:
+    # 9,001 buckets leave 465 cells of depth each within the memory bound; the unit-cost ring of
+    # 8r cells around the goal outgrows that, so this frame runs the reference kernels instead.
+    cost = np.full((200, 200), 1, dtype=np.int32)
+    cost[0, 0] = 9000
+    planner = Planner(cost.shape, diagonal="1", unreachable=2**30)
+    planner.solve(cost, (100, 100), (0, 1))
+    assert planner._bucket.shape[1] < 8 * 99 and hasattr(planner, "_cell")
+    expected = np.where(np.isfinite(f := csgraph_field(cost, (100, 100), "1")), f, 2**30)
+    np.testing.assert_array_equal(planner.values(), expected.astype(np.int64))
+    check_path(cost, planner.values(), planner.last_path(), (100, 100), "1")
