@@ -230,7 +230,6 @@ def pack_fast(cost: np.ndarray, impassable: int, ws: int, wd: int, tcost: np.nda
         tcost[lo:hi] = 0
         key_s[lo:hi] = -1
         key_d[lo:hi] = -1
-    imp = np.int32(min(impassable, INF))
     top = np.int32(INF)
     w1 = np.int32(ws)
     w2 = np.int32(wd)
@@ -249,10 +248,10 @@ def pack_fast(cost: np.ndarray, impassable: int, ws: int, wd: int, tcost: np.nda
         srow = key_s[base : base + cols]
         drow = key_d[base : base + cols]
         for c in range(cols):
-            t = np.int32(crow[c])
-            ok = t < imp
-            low |= np.int32(ok & (t < 1))
-            tt = t if ok else zero
+            x = crow[c]  # tested in its own dtype: a cast first could wrap a wall into a road
+            ok = x < impassable
+            low |= np.int32(ok & (x < 1))
+            tt = np.int32(x) if ok else zero
             trow[c] = tt
             srow[c] = (top - w1 * tt) if ok else none
             drow[c] = (top - w2 * tt) if ok else none

@@ -152,10 +152,20 @@ class Planner:
         self._goal = self._flat(gr, gc)
 
     def compute(self, cost: np.ndarray, goal: tuple[int, int]) -> None:
-        """Value field for ``cost`` (int32, shape ``self.shape``, values >= 1) towards ``goal``.
+        """Value field for ``cost`` (int32, shape ``self.shape``, values >= 1) towards ``goal``;
+        read it with :meth:`values`, :meth:`value_at` and :meth:`path`.
 
-        Raises InputError for a goal off the grid or on an impassable cell.
+        Raises InputError for a goal off the grid or on an impassable cell, or costs the planner
+        cannot serve; the planner then holds no field until the next successful call.
         """
+        try:
+            self._compute(cost, goal)
+        except InputError:
+            self._invalidate()
+            raise
+        self._n_path = 0  # the descent of the fast kernel ran from the goal: no path to show
+
+    def _compute(self, cost: np.ndarray, goal: tuple[int, int]) -> None:
         self._set_goal(cost, goal)
         if self.implementation == "fast":
             self._plan_fast(cost, self._goal)
@@ -169,6 +179,13 @@ class Planner:
         mdt.reduce_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
                          self._flags)
         self._check_range(cost.size, tmax, mdt.unpack_values(self._cell, self._tcost, self._value))
+
+    def _invalidate(self) -> None:
+        """After a refused frame: no goal, no path, every value unreachable, rather than a field
+        that no longer matches the costs half-packed into the buffers."""
+        self._goal = -1
+        self._n_path = 0
+        self._value[:] = mdt.INF
 
     def _buckets(self, count: int, depth: int | None = None) -> None:
         self._top = np.empty(count, dtype=np.int32)
@@ -253,7 +270,7 @@ class Planner:
     def path(self, start: tuple[int, int]) -> np.ndarray:
         """Cells (N, 2) from ``start`` to the goal of the last :meth:`compute`; empty if none."""
         if self._goal < 0:
-            raise InputError("path() called before compute()")
+            raise InputError("path() needs a field: no compute() or solve() has succeeded")
         self._descend(self._flat(*_check_cell("start", start, self.shape)))
         return self.last_path()
 
@@ -264,8 +281,12 @@ class Planner:
         """
         s = self._flat(*_check_cell("start", start, self.shape))
         if self.implementation == "fast":
-            self._set_goal(cost, goal)
-            _, _, n, v_start = self._plan_fast(cost, s)
+            try:
+                self._set_goal(cost, goal)
+                _, _, n, v_start = self._plan_fast(cost, s)
+            except InputError:
+                self._invalidate()
+                raise
             self._n_path = n
             return v_start if n > 0 else self.unreachable
         self.compute(cost, goal)

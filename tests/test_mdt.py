@@ -265,3 +265,43 @@ def test_a_front_too_deep_for_bounded_buckets_is_planned_by_the_reference_kernel
     expected = np.where(np.isfinite(f := csgraph_field(cost, (100, 100), "1")), f, 2**30)
     np.testing.assert_array_equal(planner.values(), expected.astype(np.int64))
     check_path(cost, planner.values(), planner.last_path(), (100, 100), "1")
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize(
+    ("dtype", "wall"),
+    [(np.int64, 2**32 + 1), (np.uint32, 2**32 - 1), (np.float64, np.inf), (np.float64, 1e10)],
+)
+def test_walls_of_any_dtype_stay_walls(impl: str, dtype, wall) -> None:
+    # solve() takes int32 in the frame loop, but a wider wall value must never wrap into a road
+    cost = np.full((7, 5), 1, dtype=dtype)
+    cost[:6, 2] = wall
+    planner = Planner(cost.shape, diagonal="1", implementation=impl)
+    v = planner.solve(cost, (0, 4), (0, 0))
+    cells = planner.last_path()
+    assert v == 12 and all(c != 2 or r == 6 for r, c in cells.tolist())  # around the wall
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_compute_after_solve_leaves_no_stale_path(impl: str) -> None:
+    cost = np.full((4, 4), 1, dtype=np.int32)
+    planner = Planner(cost.shape, diagonal="1", implementation=impl)
+    planner.solve(cost, (3, 3), (0, 0))
+    planner.compute(cost, (0, 3))
+    assert planner.last_path().shape == (0, 2)
+    assert planner.path((3, 0)).tolist() == [[3, 0], [2, 1], [1, 2], [0, 3]]
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_a_refused_frame_leaves_no_field_behind(impl: str) -> None:
+    cost = np.full((4, 4), 3, dtype=np.int32)
+    planner = Planner(cost.shape, diagonal="1", implementation=impl)
+    planner.solve(cost, (3, 3), (0, 0))
+    bad = cost.copy()
+    bad[1, 1] = 0
+    with pytest.raises(InputError, match="below 1"):
+        planner.solve(bad, (3, 3), (0, 0))
+    assert (planner.values() == UNREACHABLE).all() and planner.last_path().shape == (0, 2)
+    with pytest.raises(InputError, match="needs a field"):
+        planner.path((0, 0))
+    assert planner.solve(cost, (3, 3), (0, 0)) == 9  # the next good frame plans as before
