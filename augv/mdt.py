@@ -363,17 +363,24 @@ def dial_fast(tcost: np.ndarray, key_s: np.ndarray, key_d: np.ndarray, pc: int, 
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
-def finish_fast(tcost: np.ndarray, key_s: np.ndarray, ws: int, value: np.ndarray) -> int:
+def finish_fast(tcost: np.ndarray, key_s: np.ndarray, ws: int, value: np.ndarray) -> None:
     """V = key_s + ws*T into ``value``, INF where there is no path (an unreached cell's key
-    gives INF by construction, an impassable one's -1); returns the largest finite V."""
+    gives INF by construction, an impassable one's -1). Kept free of a running maximum, which
+    stops it vectorising (3.2 us instead of 0.9 at 75x75)."""
     w = np.int32(ws)
     inf = np.int32(INF)
-    vmax = np.int32(0)
     for i in range(value.shape[0]):
         v = key_s[i] + w * tcost[i]
-        v = v if v >= 0 else inf
-        value[i] = v
-        vmax = max(vmax, v if v < inf else np.int32(0))
+        value[i] = v if v >= 0 else inf
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def largest_value(value: np.ndarray) -> int:
+    """The largest V below INF (0 if none)."""
+    vmax = 0
+    for i in range(value.shape[0]):
+        v = np.int64(value[i])
+        vmax = max(vmax, v if v < INF else 0)
     return vmax
 
 
@@ -437,8 +444,8 @@ def descend(value: np.ndarray, tcost: np.ndarray, pc: int, ws: int, wd: int, sta
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
-def plan_fast(cost: np.ndarray, impassable: int, ws: int, wd: int, goal: int, start: int,
-              work: np.ndarray, top: np.ndarray, bucket: np.ndarray,
+def plan_fast(cost: np.ndarray, impassable: int, limit: int, ws: int, wd: int, goal: int,
+              start: int, work: np.ndarray, top: np.ndarray, bucket: np.ndarray,
               path: np.ndarray) -> tuple[int, int, int, int]:
     """One frame's planning in a single call: :func:`pack_fast`, :func:`dial_fast`,
     :func:`finish_fast` and :func:`descend` on ``work`` (int32, :func:`workspace_size` long: T,
@@ -447,8 +454,11 @@ def plan_fast(cost: np.ndarray, impassable: int, ws: int, wd: int, goal: int, st
 
     Returns (tmax, largest value, path length, V(start)); the path length is 0 when the start
     has no path (V(start) is then INF), -1 if the descent found an inconsistent field. ``goal``
-    and ``start`` are padded flat indices. In place of the largest value a negative code says
-    nothing was planned: FEW_BUCKETS, BUCKET_FULL, COST_BELOW_ONE, OUT_OF_RANGE, GOAL_BLOCKED.
+    and ``start`` are padded flat indices. The largest value is exact only where it could reach
+    ``limit`` (the caller's k): where cells * tmax * max(weights), a bound on every value, is
+    below it, that bound is returned instead. In place of the largest value a negative code
+    says nothing was planned: FEW_BUCKETS, BUCKET_FULL, COST_BELOW_ONE, OUT_OF_RANGE,
+    GOAL_BLOCKED.
     """
     rows, cols = cost.shape
     pc = cols + 2
@@ -473,6 +483,8 @@ def plan_fast(cost: np.ndarray, impassable: int, ws: int, wd: int, goal: int, st
         return tmax, GOAL_BLOCKED, 0, INF
     if not dial_fast(tcost, key_s, key_d, pc, ws, wd, goal, nb, top, bucket, stage_s, stage_d):
         return tmax, BUCKET_FULL, 0, INF
-    vmax = finish_fast(tcost, key_s, ws, value)
+    finish_fast(tcost, key_s, ws, value)
+    bound = rows * cols * tmax * wmax
+    vmax = bound if bound < limit else largest_value(value)
     count = descend(value, tcost, pc, ws, wd, start, goal, path)
     return tmax, vmax, count, value[ix(start)]

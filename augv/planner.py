@@ -194,8 +194,9 @@ class Planner:
 
     def _plan_fast(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
         while True:
-            out = mdt.plan_fast(cost, self.impassable, self._ws, self._wd, self._goal, start,
-                                self._work, self._top, self._bucket, self._path_cells)
+            out = mdt.plan_fast(cost, self.impassable, self.unreachable, self._ws, self._wd,
+                                self._goal, start, self._work, self._top, self._bucket,
+                                self._path_cells)
             if out[1] == mdt.FEW_BUCKETS:  # costlier than the buckets so far: more of them
                 self._buckets(out[0] * self._wd + 1)
                 continue
