@@ -363,15 +363,17 @@ def dial_fast(tcost: np.ndarray, key_s: np.ndarray, key_d: np.ndarray, pc: int, 
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
-def finish_fast(tcost: np.ndarray, key_s: np.ndarray, ws: int, value: np.ndarray) -> None:
-    """V = key_s + ws*T into ``value``, INF where there is no path (an unreached cell's key
-    gives INF by construction, an impassable one's -1). Kept free of a running maximum, which
-    stops it vectorising (3.2 us instead of 0.9 at 75x75)."""
+def finish_fast(tcost: np.ndarray, key_s: np.ndarray, ws: int, scale: int,
+                value: np.ndarray) -> None:
+    """V = scale * (key_s + ws*T) into ``value``, INF where there is no path (an unreached
+    cell's key gives INF by construction, an impassable one's -1). Kept free of a running
+    maximum, which stops it vectorising (3.2 us instead of 0.9 at 75x75)."""
     w = np.int32(ws)
+    k = np.int32(scale)
     inf = np.int32(INF)
     for i in range(value.shape[0]):
         v = key_s[i] + w * tcost[i]
-        value[i] = v if v >= 0 else inf
+        value[i] = v * k if (v >= 0) & (v < inf) else inf
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
@@ -469,21 +471,26 @@ def plan_fast(cost: np.ndarray, impassable: int, limit: int, ws: int, wd: int, g
     key_d = work[3 * n : 4 * n]
     stage_s = work[4 * n : 4 * n + 4 * CHUNK]
     stage_d = work[4 * n + 4 * CHUNK : 4 * n + 8 * CHUNK]
-    tmax = pack_fast(cost, impassable, ws, wd, tcost, key_s, key_d)
+    # Dial walks every value from 0 to the largest: on the weights divided by their common
+    # factor (5/7 for 10/14) it walks half as many, and finish_fast scales V back (-5 % time).
+    scale = np.int64(np.gcd(ws, wd))
+    ks = ws // scale
+    kd = wd // scale
+    tmax = pack_fast(cost, impassable, ks, kd, tcost, key_s, key_d)
     if tmax < 0:
         return tmax, COST_BELOW_ONE, 0, INF
     tmax = max(tmax, 1)
     wmax = max(ws, wd)
     if rows * cols * tmax * wmax >= INF:
         return tmax, OUT_OF_RANGE, 0, INF
-    nb = tmax * wmax + 1
+    nb = tmax * max(ks, kd) + 1
     if nb > top.shape[0]:
         return tmax, FEW_BUCKETS, 0, INF
     if tcost[ix(goal)] == 0:
         return tmax, GOAL_BLOCKED, 0, INF
-    if not dial_fast(tcost, key_s, key_d, pc, ws, wd, goal, nb, top, bucket, stage_s, stage_d):
+    if not dial_fast(tcost, key_s, key_d, pc, ks, kd, goal, nb, top, bucket, stage_s, stage_d):
         return tmax, BUCKET_FULL, 0, INF
-    finish_fast(tcost, key_s, ws, value)
+    finish_fast(tcost, key_s, ks, scale, value)
     bound = rows * cols * tmax * wmax
     vmax = bound if bound < limit else largest_value(value)
     count = descend(value, tcost, pc, ws, wd, start, goal, path)
