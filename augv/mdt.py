@@ -23,6 +23,8 @@ impassable cell: the inner loops need no bounds tests. Values stay below ``INF``
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 from numba import uint64 as ix  # an unsigned index: Numba emits no negative-index wraparound
@@ -201,13 +203,23 @@ BUCKET_ENTRIES = 1 << 22  # all buckets together hold at most this many cells: 1
 BUCKET_DEPTH = 4096  # deeper than any front of a 75x75 grid, which has 5,777 cells in all
 
 
+MAX_BUCKETS = BUCKET_ENTRIES // 2  # more, and the reference kernels plan instead
+
+
+def bucket_count(tmax: int, ws: int, wd: int) -> int:
+    """Buckets :func:`plan_fast` needs for costs up to ``tmax``: it runs Dial on the weights
+    divided by their common factor."""
+    return tmax * (max(ws, wd) // math.gcd(ws, wd)) + 1
+
+
 def bucket_depth(count: int, rows: int, cols: int, deeper_than: int = 0) -> int:
-    """Depth of ``count`` buckets for a rows x cols grid: as deep as a wide front needs (or twice
-    ``deeper_than``), never deeper than the cell count (which always suffices) nor than
-    BUCKET_ENTRIES allow, so that however costly the grid the buckets stay within 16 MB."""
+    """Depth of ``count`` (<= MAX_BUCKETS) buckets for a rows x cols grid: as deep as a wide
+    front needs (or twice ``deeper_than``), never deeper than the cell count (which always
+    suffices), and shallow enough that rows and counts together hold at most BUCKET_ENTRIES
+    int32 (16 MB) however costly the grid."""
     padded = (rows + 2) * (cols + 2)
     want = max(BUCKET_DEPTH, 8 * (rows + cols), 2 * deeper_than)
-    return max(1, min(padded, want, BUCKET_ENTRIES // count))
+    return max(1, min(padded, want, BUCKET_ENTRIES // count - 1))
 
 
 def workspace_size(padded_cells: int) -> int:

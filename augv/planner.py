@@ -127,7 +127,7 @@ class Planner:
             self._value = self._work[npad : 2 * npad]
             # buckets for costs up to 15; a costlier grid gets more of them, a deeper front
             # deeper ones (see mdt.bucket_depth)
-            self._buckets(15 * self._wd + 1)
+            self._buckets(mdt.bucket_count(15, self._ws, self._wd))
         else:
             self._cell = np.empty(npad, dtype=np.int64)
             self._offsets = mdt.offsets_for(self._pc)
@@ -198,17 +198,20 @@ class Planner:
                                 self._goal, start, self._work, self._top, self._bucket,
                                 self._path_cells)
             if out[1] == mdt.FEW_BUCKETS:  # costlier than the buckets so far: more of them
-                self._buckets(out[0] * self._wd + 1)
-                continue
-            if out[1] != mdt.BUCKET_FULL:
+                count = mdt.bucket_count(out[0], self._ws, self._wd)
+                if count <= mdt.MAX_BUCKETS:
+                    self._buckets(count)
+                    continue
+            elif out[1] == mdt.BUCKET_FULL:
+                depth = self._bucket.shape[1]
+                deeper = mdt.bucket_depth(self._top.shape[0], *self.shape, deeper_than=depth)
+                if deeper > depth:  # a deeper front than so far: deeper buckets
+                    self._buckets(self._top.shape[0], deeper)
+                    continue
+            else:
                 break
-            depth = self._bucket.shape[1]
-            deeper = mdt.bucket_depth(self._top.shape[0], *self.shape, deeper_than=depth)
-            if deeper > depth:  # a deeper front than so far: deeper buckets
-                self._buckets(self._top.shape[0], deeper)
-                continue
-            # So many buckets (huge costs) that the memory bound keeps them shallower than this
-            # front: the reference kernels are exact in bounded memory, only slower.
+            # So many buckets (huge costs) that the memory bound leaves too few or too shallow
+            # ones: the reference kernels are exact in bounded memory, only slower.
             out = self._plan_reference(cost, start)
             break
         code = out[1]
@@ -280,7 +283,11 @@ class Planner:
         ``unreachable`` when there is no path; read the results with :meth:`values`,
         :meth:`last_path` and :meth:`value_at`. ``cost`` must be int32 of ``self.shape``.
         """
-        s = self._flat(*_check_cell("start", start, self.shape))
+        try:
+            s = self._flat(*_check_cell("start", start, self.shape))
+        except InputError:
+            self._invalidate()
+            raise
         if self.implementation == "fast":
             try:
                 self._set_goal(cost, goal)

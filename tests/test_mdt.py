@@ -248,7 +248,7 @@ def test_bucket_memory_stays_bounded_however_costly_the_grid(diagonal: str) -> N
     cost = rng.choice(np.array([1, 3, 9000], dtype=np.int32), size=(75, 75))
     planner = Planner(cost.shape, diagonal=diagonal, unreachable=2**30)
     planner.solve(cost, (74, 37), (0, 0))
-    assert planner._bucket.nbytes <= 4 * mdt.BUCKET_ENTRIES
+    assert planner._top.nbytes + planner._bucket.nbytes <= 4 * mdt.BUCKET_ENTRIES
     expected = np.where(np.isfinite(f := csgraph_field(cost, (74, 37), diagonal)), f, 2**30)
     np.testing.assert_array_equal(planner.values(), expected.astype(np.int64))
     check_path(cost, planner.values(), planner.last_path(), (74, 37), diagonal)
@@ -305,3 +305,23 @@ def test_a_refused_frame_leaves_no_field_behind(impl: str) -> None:
     with pytest.raises(InputError, match="needs a field"):
         planner.path((0, 0))
     assert planner.solve(cost, (3, 3), (0, 0)) == 9  # the next good frame plans as before
+
+
+@pytest.mark.parametrize("diagonal", ["1", "1.4"])
+def test_too_many_buckets_for_the_memory_bound_go_to_the_reference_kernels(diagonal: str) -> None:
+    cost = np.array([[1, 10_000_000, 1]], dtype=np.int32)  # 1e7 or 7e7 buckets: never allocated
+    kw = {"diagonal": diagonal, "impassable": 2**30 - 1, "unreachable": 2**30}
+    planner = Planner(cost.shape, **kw)
+    v = planner.solve(cost, (0, 0), (0, 2))
+    assert planner._top.nbytes + planner._bucket.nbytes <= 4 * mdt.BUCKET_ENTRIES
+    reference = Planner(cost.shape, implementation="reference", **kw)
+    assert v == reference.solve(cost, (0, 0), (0, 2)) == planner.scale * 10_000_001
+    np.testing.assert_array_equal(planner.values(), reference.values())
+
+
+def test_a_start_off_the_grid_refuses_the_frame_too() -> None:
+    planner = Planner((4, 4), diagonal="1")
+    planner.solve(np.full((4, 4), 3, dtype=np.int32), (3, 3), (0, 0))
+    with pytest.raises(InputError, match="outside the grid"):
+        planner.solve(np.full((4, 4), 3, dtype=np.int32), (3, 3), (9, 0))
+    assert (planner.values() == UNREACHABLE).all() and planner.last_path().shape == (0, 2)
