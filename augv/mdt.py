@@ -425,9 +425,6 @@ def descend(value: np.ndarray, tcost: np.ndarray, pc: int, ws: int, wd: int, sta
     """
     if value[ix(start)] >= INF:
         return 0
-    offsets = (-pc, pc, -1, 1, -pc - 1, -pc + 1, pc - 1, pc + 1)
-    drow = (-1, 1, 0, 0, -1, -1, 1, 1)
-    dcol = (0, 0, -1, 1, -1, 1, -1, 1)
     cur = start
     r = start // pc - 1
     c = start % pc - 1
@@ -440,7 +437,7 @@ def descend(value: np.ndarray, tcost: np.ndarray, pc: int, ws: int, wd: int, sta
         best = np.int64(INF)
         arg = -1
         for k in range(8):
-            vn = np.int64(value[ix(cur + offsets[k])])
+            vn = np.int64(value[ix(cur + DIRS[k, 0] * pc + DIRS[k, 1])])
             if vn < INF:
                 cand = vn + (ws if k < 4 else wd) * t
                 if cand < best:
@@ -448,9 +445,9 @@ def descend(value: np.ndarray, tcost: np.ndarray, pc: int, ws: int, wd: int, sta
                     arg = k
         if arg < 0 or best != value[ix(cur)] or count >= limit:
             return -1
-        cur += offsets[arg]
-        r += drow[arg]
-        c += dcol[arg]
+        r += DIRS[arg, 0]
+        c += DIRS[arg, 1]
+        cur += DIRS[arg, 0] * pc + DIRS[arg, 1]
         out[count, 0] = r
         out[count, 1] = c
         count += 1

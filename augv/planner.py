@@ -129,13 +129,9 @@ class Planner:
             # deeper ones (see mdt.bucket_depth)
             self._buckets(mdt.bucket_count(15, self._ws, self._wd))
         else:
-            self._cell = np.empty(npad, dtype=np.int64)
-            self._offsets = mdt.offsets_for(self._pc)
-            self._weights = mdt.weights_for(diagonal)
-            self._queue = np.empty(npad, dtype=np.int64)
-            self._flags = np.empty(npad, dtype=np.bool_)
             self._tcost = np.empty(npad, dtype=np.int32)
             self._value = np.empty(npad, dtype=np.int32)
+            self._reference_buffers()
         self._value[:] = mdt.INF
         self._goal = -1
         self._n_path = 0
@@ -169,7 +165,19 @@ class Planner:
         self._set_goal(cost, goal)
         if self.implementation == "fast":
             self._plan_fast(cost, self._goal)
-            return
+        else:
+            self._reference_field(cost)
+
+    def _reference_buffers(self) -> None:
+        npad = self._tcost.shape[0]
+        self._cell = np.empty(npad, dtype=np.int64)
+        self._offsets = mdt.offsets_for(self._pc)
+        self._weights = mdt.weights_for(self.diagonal)
+        self._queue = np.empty(npad, dtype=np.int64)
+        self._flags = np.empty(npad, dtype=np.bool_)
+
+    def _reference_field(self, cost: np.ndarray) -> tuple[int, int]:
+        """The paper's wavefront and recursive reduce into the value grid; (tmax, largest V)."""
         tmax = mdt.pack_costs(cost, self.impassable, self._cell)
         if tmax < 0:
             raise InputError("cost contains passable values below 1; allowed: integers >= 1")
@@ -178,7 +186,9 @@ class Planner:
                             self._flags)
         mdt.reduce_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
                          self._flags)
-        self._check_range(cost.size, tmax, mdt.unpack_values(self._cell, self._tcost, self._value))
+        vmax = mdt.unpack_values(self._cell, self._tcost, self._value)
+        self._check_range(cost.size, tmax, vmax)
+        return tmax, vmax
 
     def _invalidate(self) -> None:
         """After a refused frame: no goal, no path, every value unreachable, rather than a field
@@ -229,18 +239,8 @@ class Planner:
     def _plan_reference(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
         """The reference kernels, for a grid the fast one's buckets cannot hold; same results."""
         if not hasattr(self, "_cell"):
-            npad = self._tcost.shape[0]
-            self._cell = np.empty(npad, dtype=np.int64)
-            self._offsets = mdt.offsets_for(self._pc)
-            self._weights = mdt.weights_for(self.diagonal)
-            self._queue = np.empty(npad, dtype=np.int64)
-            self._flags = np.empty(npad, dtype=np.bool_)
-        tmax = mdt.pack_costs(cost, self.impassable, self._cell)
-        mdt.wavefront_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
-                            self._flags)
-        mdt.reduce_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
-                         self._flags)
-        vmax = mdt.unpack_values(self._cell, self._tcost, self._value)
+            self._reference_buffers()
+        tmax, vmax = self._reference_field(cost)
         n = mdt.descend(self._value, self._tcost, self._pc, self._ws, self._wd, start,
                         self._goal, self._path_cells)
         return tmax, vmax, n, int(self._value[start])
@@ -285,19 +285,15 @@ class Planner:
         """
         try:
             s = self._flat(*_check_cell("start", start, self.shape))
+            if self.implementation == "fast":
+                self._set_goal(cost, goal)
+                _, _, n, v_start = self._plan_fast(cost, s)
+                self._n_path = n
+                return v_start if n > 0 else self.unreachable
+            self._compute(cost, goal)
         except InputError:
             self._invalidate()
             raise
-        if self.implementation == "fast":
-            try:
-                self._set_goal(cost, goal)
-                _, _, n, v_start = self._plan_fast(cost, s)
-            except InputError:
-                self._invalidate()
-                raise
-            self._n_path = n
-            return v_start if n > 0 else self.unreachable
-        self.compute(cost, goal)
         self._descend(s)
         return self._value_flat(s) if self._n_path > 0 else self.unreachable
 
