@@ -353,6 +353,8 @@ def dial_fast(tcost: np.ndarray, key_s: np.ndarray, key_d: np.ndarray, pc: int, 
                         bucket[ix(bb), ix(k)] = v
                         top[ix(bb)] = k + 1
                         pending += 1
+                # The straight loop again for the diagonal stage, written out: Numba would
+                # reference-count every array handed to a shared inlined helper (measured 3x).
                 for i in range(ndg):
                     v = np.int64(stage_d[ix(i)])
                     if key_d[ix(v)] > d:
