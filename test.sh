@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Quick start, tests: installs into .venv if needed, then runs every check CI runs:
-# ruff and the whole pytest suite.
+# ruff, the import-linter layers contract and the whole pytest suite.
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/tools/env.sh"
 cd "$AUGV_ROOT"
 echo "== ruff"
 ruff check .
+echo "== import-linter (layers)"
+lint-imports --no-cache
 echo "== pytest"
 set +e
 python -m pytest "$@"

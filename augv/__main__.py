@@ -1,5 +1,5 @@
 import sys
 
-from augv.cli import main
+from augv.app.cli import main
 
 sys.exit(main())

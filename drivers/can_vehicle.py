@@ -5,7 +5,7 @@ Three layers, from pure to I/O:
 - :class:`CanCodec` encodes and decodes the messages of ``config/augv.dbc`` through cantools.
   Encoding is strict: a value outside the DBC range, a non-finite number or an unknown choice is
   a :class:`CanEncodeError` at the sender, never a wrapped value on the bus. Protected messages get
-  their alive counter and CRC (:mod:`drivers.e2e`) here.
+  their alive counter and CRC (:mod:`augv.core.protocols.e2e`) here.
 - :class:`ProtectedReceiver` checks each received protected message (CRC, counter, timeout) and
   counts every verdict; it is pure (the host receive time is passed in), so the simulated VCU uses
   the same checks.
@@ -32,14 +32,15 @@ import can
 import cantools
 from cantools.database.can import Database
 
-from augv.config import spec
-from augv.errors import ConfigError, InputError
-from augv.log import get_logger
-from drivers import e2e
+from augv.core.config import spec
+from augv.core.errors import ConfigError, InputError
+from augv.core.log import get_logger
+from augv.core.protocols import e2e
+from augv.core.resources import shipped_path
 
 log = get_logger(__name__)
 
-DEFAULT_DBC_PATH = Path(__file__).resolve().parent.parent / "config" / "augv.dbc"
+DEFAULT_DBC_PATH = shipped_path("augv.dbc")
 
 COMMAND = "NAV_Command"
 STATE = "VCU_State"

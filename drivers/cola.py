@@ -1,863 +1,274 @@
-"""SICK CoLa A (ASCII) and CoLa B (binary) telegrams and the LMDscandata decoder.
+"""The CoLa A/B TCP session for SICK LMS1xx/5xx/TiM scanners.
 
-Pure: bytes in, typed messages out; no I/O, no clock (the caller passes the host receive time).
+Sequence, run again in full after every reconnect (a power-cycled or re-cabled device has
+forgotten the session): connect, log in (``sMN SetAccessMode``), write the scan configuration
+(``sWN LMDscandatacfg``), ``sMN LMCstartmeas``, ``sMN Run``, ``sEN LMDscandata 1``, then publish
+every ``sSN LMDscandata``. An ``sFA`` answer is logged with its code and meaning and ends the
+session. A dead socket or a stream silent for ``stream_timeout_s`` closes the connection and
+reconnects after a capped exponential back-off, so a device that takes a minute to boot is
+retried calmly rather than in a busy loop.
 
-CoLa A: ``02 <ASCII tokens separated by single spaces> 03``, numbers in hex (or signed decimal
-with a leading + or -). It has no checksum: a scan telegram is checked by its field count.
-CoLa B: ``02 02 02 02 | u32 BE payload length | payload | XOR of the payload``; the payload
-starts with the ASCII command type and name, then binary big-endian arguments.
-
-Angles: LMDscandata's start angle is in 1/10000 deg, signed, in SICK's convention where 90 deg
-is the scanner's forward direction and angles grow counter-clockwise (the LMS111 reports
--45..225 deg, a 270 deg field symmetric about 90 deg). The scanner-frame angle (REP-103, 0 =
-forward, positive to the left) is therefore ``sick_deg - 90``.
+The u16 telegram counter and the u32 µs clock wrap; the driver unwraps both (in the scan's
+``extra``) per connection: a reconnect may be to a device that rebooted, so the unwrapped values
+start again from the raw ones. A telegram repeating the previous one's bytes is dropped.
 """
 
 from __future__ import annotations
 
-import math
-import re
+import asyncio
+import dataclasses
 import struct
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from augv.log import get_logger
-from drivers.scan import BeamReason, Scan
+from augv.core.config import spec
+from augv.core.log import get_logger
+from augv.core.protocols import cola as C
+from augv.core.protocols.scan import CounterUnwrapper, Scan
+from drivers.laser import deliver_scan, honour_cancellation
+from drivers.transport import Backoff, DeviceGone, TcpTransport
 
 log = get_logger(__name__)
 
-STX = 0x02
-ETX = 0x03
-B_MAGIC = b"\x02\x02\x02\x02"
-# The largest scan, 5 echoes x 1141 points with RSSI, is about 57 KB in CoLa A (<= 5 characters
-# a value) and 23 KB in CoLa B: a frame beyond 64 KiB is garbage, not a scan.
-MAX_PAYLOAD = 64 * 1024
-FULL_CIRCLE = 3_600_000  # 360 deg in LMDscandata's 1/10000 deg
 
-# SOPAS error codes carried by sFA.
-SOPAS_ERRORS: dict[int, str] = {
-    0: "no error",
-    1: "access denied (log in first)",
-    2: "unknown method index",
-    3: "unknown variable index",
-    4: "local condition failed",
-    5: "invalid data",
-    6: "unknown error",
-    7: "buffer overflow",
-    8: "buffer underflow",
-    9: "unknown type",
-    10: "variable write access denied",
-    11: "unknown command for name server",
-    12: "unknown CoLa command",
-    13: "method server busy",
-    14: "flex array out of bounds",
-    15: "unknown event index",
-    16: "CoLa A value overflow",
-    17: "CoLa A invalid character",
-    18: "OSAI no message",
-    19: "OSAI no answer message",
-    20: "internal error",
-    21: "hub address corrupted",
-    22: "hub address decoding",
-    23: "hub address exceeded",
-    24: "hub address blank expected",
-    25: "asynchronous methods are suppressed",
-    32: "complex arrays not supported",
-}
+@dataclass(frozen=True)
+class ColaConfig:
+    """``[lasers.<name>]`` for a CoLa scanner (example in docs/sick.md)."""
 
-# SetAccessMode levels and their well-known default passwords (hashes as SICK documents them).
-ACCESS_AUTHORIZED_CLIENT = 0x03
-PASSWORD_AUTHORIZED_CLIENT = 0xF4724744
+    host: str = field(default="192.168.0.1", metadata=spec(doc="scanner address"))
+    port: int = field(default=2112, metadata=spec(min=1, max=65535, doc="2111 A/B, 2112 B"))
+    protocol: str = field(default="b", metadata=spec(choices=("a", "b")))
+    name: str = field(default="cola", metadata=spec(doc="name in log events"))
+    access_level: int = field(default=3, metadata=spec(min=1, max=255))
+    password: int = field(
+        default=C.PASSWORD_AUTHORIZED_CLIENT, metadata=spec(min=0, max=0xFFFFFFFF)
+    )
+    configure: bool = field(default=True, metadata=spec(doc="write LMDscandatacfg"))
+    remission: bool = field(default=True, metadata=spec(doc="ask for the RSSI channel"))
+    time_block: bool = field(default=True, metadata=spec(doc="ask for the device time"))
+    connect_timeout_s: float = field(default=5.0, metadata=spec(min=0.01, max=120.0))
+    reply_timeout_s: float = field(default=5.0, metadata=spec(min=0.01, max=120.0))
+    stream_timeout_s: float = field(default=1.0, metadata=spec(min=0.01, max=60.0))
+    backoff_initial_s: float = field(default=0.2, metadata=spec(min=0.001, max=10.0))
+    backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=120.0))
 
 
-# --- framing -------------------------------------------------------------------------------
+class DeviceError(Exception):
+    """The scanner answered ``sFA code`` (or refused the log-in)."""
+
+    def __init__(self, step: str, code: int | None, meaning: str) -> None:
+        super().__init__(f"{step}: {meaning}" + ("" if code is None else f" (sFA {code})"))
+        self.step = step
+        self.code = code
+        self.meaning = meaning
 
 
-class FramerA:
-    """STX..ETX framer. Bytes outside a frame are garbage; an STX inside a frame means the
-    previous frame was cut short (counted truncated) and a new one starts."""
-
-    def __init__(self, max_len: int = MAX_PAYLOAD) -> None:
-        self.max_len = max_len
-        self._buf = bytearray()
-        self._in_frame = False
-        self.rejects: Counter[str] = Counter()
-
-    def feed(self, data: bytes | bytearray) -> list[bytes]:
-        out: list[bytes] = []
-        buf = self._buf
-        i = 0
-        n = len(data)
-        while i < n:
-            if not self._in_frame:
-                j = data.find(STX, i)
-                if j < 0:
-                    self.rejects["garbage"] += n - i
-                    break
-                if j > i:
-                    self.rejects["garbage"] += j - i
-                self._in_frame = True
-                buf.clear()
-                i = j + 1
-                continue
-            j_etx = data.find(ETX, i)
-            j_stx = data.find(STX, i)
-            if j_stx >= 0 and (j_etx < 0 or j_stx < j_etx):
-                self.rejects["truncated"] += 1
-                buf.clear()
-                i = j_stx + 1
-                continue
-            end = n if j_etx < 0 else j_etx
-            buf += data[i:end]
-            if len(buf) > self.max_len:
-                self.rejects["length"] += 1
-                buf.clear()
-                self._in_frame = False
-                i = end
-                continue
-            if j_etx < 0:
-                break
-            out.append(bytes(buf))
-            buf.clear()
-            self._in_frame = False
-            i = j_etx + 1
-        return out
-
-    def flush(self) -> None:
-        """End of input: a frame still open is truncated."""
-        if self._in_frame:
-            self.rejects["truncated"] += 1
-        self._in_frame = False
-        self._buf.clear()
+class _Timeout(Exception):
+    pass
 
 
-class FramerB:
-    """``02020202 | len | payload | xor`` framer. Frames are taken by their length (payloads
-    may contain 02020202); an implausible length or a bad XOR drops one byte and hunts for the
-    next magic, so a frame embedded in a corrupted one is still found."""
+class ColaDriver:
+    """Owns one TCP transport; :meth:`run` until cancelled. ``latest`` is the newest scan,
+    ``on_scan`` (if given) is called with each; ``stats`` counts what happened;
+    ``last_error`` is the last :class:`DeviceError`."""
 
-    def __init__(self, max_len: int = MAX_PAYLOAD) -> None:
-        self.max_len = max_len
-        self._buf = bytearray()
-        self.rejects: Counter[str] = Counter()
+    def __init__(
+        self,
+        cfg: ColaConfig,
+        on_scan: Callable[[Scan], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.cfg = cfg
+        self.on_scan = on_scan
+        self.clock = clock
+        self.transport = TcpTransport(cfg.host, cfg.port, cfg.name, cfg.connect_timeout_s)
+        self.latest: Scan | None = None
+        self.state = "closed"
+        self.stats: Counter[str] = Counter()
+        self.last_error: DeviceError | None = None
+        self._framer: C.FramerA | C.FramerB = self._new_framer()
+        self._queue: list[bytes] = []
+        self._backoff = Backoff(
+            cfg.backoff_initial_s, 2.0, max(cfg.backoff_cap_s, cfg.backoff_initial_s)
+        )
+        self._tcount = CounterUnwrapper(16)
+        self._clock_us = CounterUnwrapper(32)
+        self._last_payload: bytes | None = None
+        self._old_rejects: Counter[str] = Counter()
 
-    @property
-    def pending(self) -> int:
-        return len(self._buf)
+    def _new_framer(self) -> C.FramerA | C.FramerB:
+        return C.FramerA() if self.cfg.protocol == "a" else C.FramerB()
 
-    def feed(self, data: bytes | bytearray) -> list[bytes]:
-        out: list[bytes] = []
-        buf = self._buf
-        buf += data
-        pos = 0
+    # --- the outer loop ----------------------------------------------------------------------
+
+    async def run(self) -> None:
+        try:
+            while True:
+                try:
+                    await self._connect()
+                    await self._session()
+                except DeviceGone as exc:
+                    self.stats["device_gone"] += 1
+                    log.warning("cola_device_gone", device=self.cfg.name, error=str(exc))
+                except DeviceError as exc:
+                    self.stats["device_errors"] += 1
+                    self.last_error = exc
+                    log.error(
+                        "cola_device_error",
+                        device=self.cfg.name,
+                        step=exc.step,
+                        code=exc.code,
+                        meaning=exc.meaning,
+                    )
+                except _Timeout as exc:
+                    self.stats["timeouts"] += 1
+                    log.warning("cola_timeout", device=self.cfg.name, step=str(exc))
+                await self.transport.close()
+                honour_cancellation()
+                self.state = "closed"
+                await asyncio.sleep(self._backoff.next_delay())
+        finally:
+            await self.transport.close()
+            self.state = "closed"
+
+    async def _connect(self) -> None:
+        self.state = "connecting"
+        await self.transport.open()
+        self._old_rejects.update(self._framer.rejects)
+        self._framer = self._new_framer()
+        self._queue.clear()
+        # a reconnect may be to a rebooted device: a fresh counter is no wrap of the old one
+        self._tcount = CounterUnwrapper(16)
+        self._clock_us = CounterUnwrapper(32)
+        self._last_payload = None
+        self.stats["connects"] += 1
+        log.info("cola_connected", device=self.cfg.name, host=self.cfg.host, port=self.cfg.port)
+
+    # --- telegrams ---------------------------------------------------------------------------
+
+    def _encode(self, kind: str, name: str, a_args: list[str], b_args: bytes) -> bytes:
+        if self.cfg.protocol == "a":
+            return C.encode_a(kind, name, *a_args)
+        return C.encode_b(kind, name, b_args)
+
+    def _parse(self, payload: bytes) -> C.Telegram | C.ColaError | None:
+        return C.parse_a(payload) if self.cfg.protocol == "a" else C.parse_b(payload)
+
+    async def _next_payload(self, timeout_s: float, step: str) -> bytes:
+        try:
+            async with asyncio.timeout(timeout_s):
+                while not self._queue:
+                    self._queue.extend(self._framer.feed(await self.transport.read(65536)))
+        except TimeoutError:
+            raise _Timeout(step) from None
+        return self._queue.pop(0)
+
+    async def _call(
+        self, kind: str, name: str, a_args: list[str], b_args: bytes, want: str
+    ) -> C.Telegram:
+        """Send a request and wait for the answer ``want name``; sFA -> DeviceError."""
+        await self.transport.write(self._encode(kind, name, a_args, b_args))
+        step = f"{kind} {name}"
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + self.cfg.reply_timeout_s
         while True:
-            j = buf.find(B_MAGIC, pos)
-            if j < 0:
-                # keep a tail that may be the start of a magic
-                keep = 0
-                for k in (3, 2, 1):
-                    if len(buf) - pos >= k and buf[len(buf) - k :] == B_MAGIC[:k]:
-                        keep = k
-                        break
-                if len(buf) - pos - keep:
-                    self.rejects["garbage"] += len(buf) - pos - keep
-                pos = len(buf) - keep
-                break
-            if j > pos:
-                self.rejects["garbage"] += j - pos
-                pos = j
-            if len(buf) - pos < 8:
-                break
-            length = int.from_bytes(buf[pos + 4 : pos + 8], "big")
-            if length < 3 or length > self.max_len:
-                self.rejects["length"] += 1
-                self.rejects["garbage"] += 1
-                pos += 1
+            payload = await self._next_payload(max(0.0, deadline - loop.time()), step)
+            tg = self._parse(payload)
+            if isinstance(tg, C.ColaError):
+                raise DeviceError(step, tg.code, tg.meaning)
+            if tg is None:
+                self.stats["unparsable"] += 1
                 continue
-            total = 8 + length + 1
-            if len(buf) - pos < total:
-                break
-            payload = bytes(buf[pos + 8 : pos + 8 + length])
-            if xor(payload) != buf[pos + 8 + length]:
-                self.rejects["checksum"] += 1
-                self.rejects["garbage"] += 1
-                pos += 1
-                continue
-            out.append(payload)
-            pos += total
-        del buf[:pos]
-        return out
+            if tg.kind == want and tg.name == name:
+                return tg
+            self.stats["stray_telegrams"] += 1
 
-    def flush(self) -> None:
-        if self._buf:
-            self.rejects["truncated"] += 1
-        self._buf.clear()
+    @staticmethod
+    def _first_int(tg: C.Telegram) -> int | None:
+        if isinstance(tg.args, bytes):
+            return tg.args[0] if tg.args else None
+        return C.parse_number(tg.args[0]) if tg.args else None
 
-
-def xor(data: bytes | bytearray) -> int:
-    if len(data) > 64:
-        return int(np.bitwise_xor.reduce(np.frombuffer(data, np.uint8)))
-    x = 0
-    for b in data:
-        x ^= b
-    return x
-
-
-# --- telegram encoders ---------------------------------------------------------------------
-
-
-def encode_a(kind: str, name: str, *args: str | int) -> bytes:
-    """``02 kind name args... 03``; ints are written in hex, as the device writes them."""
-    parts = [kind, name] + [format(a, "X") if isinstance(a, int) else a for a in args]
-    return b"\x02" + " ".join(parts).encode("ascii") + b"\x03"
-
-
-def encode_b(kind: str, name: str, args: bytes = b"") -> bytes:
-    payload = f"{kind} {name}".encode("ascii") + (b" " + args if args else b"")
-    return B_MAGIC + struct.pack(">I", len(payload)) + payload + bytes([xor(payload)])
-
-
-# --- telegrams -----------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Telegram:
-    """A framed CoLa telegram: command type (sRA, sSN, sEA, sAN, sFA...), name and arguments:
-    CoLa A tokens after the name, or the CoLa B binary bytes after the name."""
-
-    kind: str
-    name: str
-    args: tuple[bytes, ...] | bytes
-    payload: bytes
-
-
-@dataclass(frozen=True, slots=True)
-class ColaError:
-    """``sFA code``: the device refused the last request."""
-
-    code: int
-
-    @property
-    def meaning(self) -> str:
-        return SOPAS_ERRORS.get(self.code, "unknown code")
-
-
-def parse_a(payload: bytes) -> Telegram | ColaError | None:
-    """CoLa A payload (between STX and ETX) -> telegram, or None if it is not CoLa A text."""
-    toks = payload.split(b" ")
-    if not toks or len(toks[0]) != 3 or not toks[0].isalpha():
-        return None
-    kind = toks[0].decode("ascii")
-    if kind == "sFA":
-        if len(toks) != 2:
-            return None
-        code = parse_number(toks[1])
-        return None if code is None else ColaError(code)
-    if len(toks) < 2 or not toks[1]:
-        return None
-    try:
-        name = toks[1].decode("ascii")
-    except UnicodeDecodeError:
-        return None
-    return Telegram(kind, name, tuple(toks[2:]), payload)
-
-
-def parse_b(payload: bytes) -> Telegram | ColaError | None:
-    """CoLa B payload -> telegram, or None if it does not start with ``kind name``."""
-    if len(payload) < 3 or not payload[:3].isalpha():
-        return None
-    try:
-        kind = payload[:3].decode("ascii")
-    except UnicodeDecodeError:
-        return None
-    if kind == "sFA":
-        rest = payload[3:]
-        if rest[:1] == b" ":
-            rest = rest[1:]
-        if not 1 <= len(rest) <= 2:
-            return None
-        return ColaError(int.from_bytes(rest, "big"))
-    if payload[3:4] != b" ":
-        return None
-    end = payload.find(b" ", 4)
-    name_b = payload[4:] if end < 0 else payload[4:end]
-    args = b"" if end < 0 else payload[end + 1 :]
-    try:
-        name = name_b.decode("ascii")
-    except UnicodeDecodeError:
-        return None
-    if not name:
-        return None
-    return Telegram(kind, name, args, payload)
-
-
-# CoLa A numbers: up to 8 hex digits (a u32), or a sign and up to 10 decimal digits. Python's
-# int() would also take "0x", "_", surrounding whitespace and any length.
-_NUMBER = re.compile(rb"[0-9A-Fa-f]{1,8}|[+-][0-9]{1,10}")
-_HEX8 = re.compile(rb"[0-9A-Fa-f]{8}")
-_HEX_DIGIT = np.full(256, 255, np.uint8)  # character -> hex digit value, 255 for a non-digit
-for _i, _c in enumerate(b"0123456789ABCDEF"):
-    _HEX_DIGIT[_c] = _i
-    _HEX_DIGIT[bytes([_c]).lower()[0]] = _i
-_POW16 = 16 ** np.arange(8, dtype=np.int64)
-
-
-def parse_hex_run(toks: tuple[bytes, ...] | list[bytes]) -> np.ndarray | None:
-    """Tokens of 1 to 8 hex digits each -> int64 array, or None if any is not one. Vectorised
-    (the channel values are most of a telegram): digits by table look-up, each weighted by its
-    power of 16 from the token's end, summed per token."""
-    n = len(toks)
-    if n == 0:
-        return np.zeros(0, np.int64)
-    lens = np.fromiter(map(len, toks), np.int64, n)
-    if lens.min() < 1 or lens.max() > 8:
-        return None
-    digits = _HEX_DIGIT[np.frombuffer(b"".join(toks), np.uint8)]
-    if digits.max() == 255:
-        return None
-    ends = np.cumsum(lens)
-    starts = ends - lens
-    # power of each character: characters left in its token after it
-    pos = np.repeat(ends - 1, lens) - np.arange(int(ends[-1]))
-    return np.add.reduceat(digits.astype(np.int64) * _POW16[pos], starts)
-
-
-def parse_number(tok: bytes) -> int | None:
-    """A CoLa A number token -> int, or None if it is not one."""
-    if _NUMBER.fullmatch(tok) is None:
-        return None
-    if tok[:1] in (b"+", b"-"):
-        return int(tok, 10)
-    return int(tok, 16)
-
-
-# --- LMDscandata ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Channel:
-    """One output channel: DIST1..5 (16-bit) or RSSI1..5 (8- or 16-bit)."""
-
-    name: str
-    scale: float
-    offset: float
-    start_angle: int  # 1/10000 deg, SICK convention (90 deg = forward)
-    step: int  # 1/10000 deg
-    values: np.ndarray  # raw integers
-
-    @property
-    def angles_rad(self) -> np.ndarray:
-        """Scanner-frame angles (REP-103): SICK angle minus 90 deg."""
-        idx = np.arange(self.values.shape[0], dtype=np.float64)
-        deg = (self.start_angle + idx * self.step) / 10000.0 - 90.0
-        return np.deg2rad(deg)
-
-
-@dataclass(frozen=True, slots=True)
-class DeviceTime:
-    year: int
-    month: int
-    day: int
-    hour: int
-    minute: int
-    second: int
-    microsecond: int
-
-    @property
-    def clock_unset(self) -> bool:
-        """Devices whose clock was never set report 1970: not a usable absolute time."""
-        return self.year < 2000
-
-
-@dataclass(frozen=True, slots=True)
-class ScanData:
-    """Every field of an LMDscandata telegram, in order."""
-
-    version: int
-    device_number: int
-    serial: int
-    status: tuple[int, int]
-    telegram_counter: int  # u16, wraps
-    scan_counter: int  # u16, wraps
-    time_since_startup_us: int  # u32, wraps every 71.6 min
-    time_of_transmission_us: int  # u32
-    inputs: tuple[int, int]
-    outputs: tuple[int, int]
-    reserved: int
-    scan_frequency: int  # 1/100 Hz
-    measurement_frequency: int  # 100 Hz
-    encoders: tuple[tuple[int, int], ...]  # (position, speed)
-    channels16: tuple[Channel, ...]
-    channels8: tuple[Channel, ...]
-    position: tuple[float, ...] | None
-    name: str | None
-    comment: str | None
-    time: DeviceTime | None
-    event: tuple[bytes, int, int, int] | None
-    source: str = "cola"
-    extra: dict[str, object] = field(default_factory=dict)
-
-    def channel(self, prefix: str) -> Channel | None:
-        for ch in self.channels16 + self.channels8:
-            if ch.name.startswith(prefix):
-                return ch
-        return None
-
-    def to_scan(self, host_time: float) -> Scan | None:
-        """The common scan message from DIST1 (and RSSI1 as intensities when it matches);
-        None if the telegram carries no distance channel."""
-        dist = self.channel("DIST")
-        if dist is None:
-            return None
-        raw = dist.values
-        ranges = (raw.astype(np.float64) * dist.scale + dist.offset) * 0.001
-        reasons = np.zeros(raw.shape[0], np.uint8)
-        # 0 is SICK's "no return"; a scale or offset that makes a range non-positive is no
-        # measurement either
-        bad = (raw == 0) | ~(ranges > 0) | ~np.isfinite(ranges)
-        if bad.any():
-            ranges[bad] = math.nan
-            reasons[bad] = BeamReason.NO_RETURN
-        rssi = self.channel("RSSI")
-        intens = None
-        if rssi is not None and rssi.values.shape == raw.shape:
-            intens = rssi.values.astype(np.float64) * rssi.scale + rssi.offset
-        return Scan(
-            source=self.source,
-            host_time=host_time,
-            angles=dist.angles_rad,
-            ranges=ranges,
-            reasons=reasons,
-            intensities=intens,
-            status=(self.status[0] << 8) | self.status[1],
-            scan_counter=self.scan_counter,
-            telegram_counter=self.telegram_counter,
-            device_time_us=self.time_since_startup_us,
-            transmit_time_us=self.time_of_transmission_us,
-            scan_frequency_hz=self.scan_frequency / 100.0,
-            extra={"serial": self.serial},
+    async def _session(self) -> None:
+        cfg = self.cfg
+        self.state = "login"
+        tg = await self._call(
+            "sMN",
+            "SetAccessMode",
+            [f"{cfg.access_level:02X}", f"{cfg.password:08X}"],
+            struct.pack(">BI", cfg.access_level, cfg.password),
+            "sAN",
         )
-
-
-class BadScan(Exception):
-    """Internal: the telegram does not hold a well-formed LMDscandata (reason in args[0])."""
-
-
-class _Tokens:
-    __slots__ = ("i", "toks")
-
-    def __init__(self, toks: tuple[bytes, ...]) -> None:
-        self.toks = toks
-        self.i = 0
-
-    def take(self) -> bytes:
-        if self.i >= len(self.toks):
-            raise BadScan("field_count")
-        t = self.toks[self.i]
-        self.i += 1
-        return t
-
-    def num(self) -> int:
-        v = parse_number(self.take())
-        if v is None:
-            raise BadScan("syntax")
-        return v
-
-    def u32(self) -> int:
-        v = self.num()
-        if not 0 <= v <= 0xFFFFFFFF:
-            raise BadScan("syntax")
-        return v
-
-    def i32(self) -> int:
-        t = self.take()
-        v = parse_number(t)
-        if v is None:
-            raise BadScan("syntax")
-        if t[:1] not in (b"+", b"-") and v >= 0x80000000:
-            v -= 1 << 32
-        if not -0x80000000 <= v <= 0x7FFFFFFF:
-            raise BadScan("syntax")
-        return v
-
-    def real(self) -> float:
-        t = self.take()
-        if _HEX8.fullmatch(t) is None:
-            raise BadScan("syntax")
-        return struct.unpack(">f", bytes.fromhex(t.decode("ascii")))[0]
-
-    def string(self) -> str:
-        """A length-prefixed string that may contain spaces: join tokens until the length."""
-        n = self.num()
-        if n < 0 or n > MAX_PAYLOAD:
-            raise BadScan("syntax")
-        if n == 0:
-            return ""  # an empty string has no token of its own
-        parts: list[bytes] = []
-        got = -1
-        while got < n:
-            t = self.take()
-            parts.append(t)
-            got += len(t) + 1
-        if got != n:
-            raise BadScan("field_count")
-        return b" ".join(parts).decode("latin-1")
-
-    def values(self, n: int) -> np.ndarray:
-        end = self.i + n
-        if end > len(self.toks):
-            raise BadScan("field_count")
-        vals = parse_hex_run(self.toks[self.i : end])
-        if vals is None:
-            raise BadScan("syntax")
-        self.i = end
-        return vals
-
-
-def _check_angles(start: int, step: int, count: int) -> None:
-    """A plausible field: start within +-360 deg, a positive step, at most a full circle."""
-    if not -FULL_CIRCLE <= start <= FULL_CIRCLE:
-        raise BadScan("angle")
-    if count > 1 and not 0 < step <= FULL_CIRCLE:
-        raise BadScan("angle")
-    if count > 1 and (count - 1) * step > FULL_CIRCLE:
-        raise BadScan("angle")
-
-
-def _sane(ch: Channel, width: int) -> None:
-    if not math.isfinite(ch.scale) or not math.isfinite(ch.offset):
-        raise BadScan("scale")
-    if ch.values.size and (ch.values.min() < 0 or ch.values.max() >= (1 << width)):
-        raise BadScan("syntax")
-
-
-def decode_scandata_a(args: tuple[bytes, ...]) -> ScanData:
-    """The tokens after ``sSN|sRA LMDscandata`` -> ScanData; raises BadScan(reason)."""
-    t = _Tokens(args)
-    version = t.num()
-    device = t.num()
-    serial = t.u32()
-    status = (t.num(), t.num())
-    tcount, scount = t.num(), t.num()
-    t_start, t_tx = t.u32(), t.u32()
-    inputs = (t.num(), t.num())
-    outputs = (t.num(), t.num())
-    reserved = t.num()
-    scan_f, meas_f = t.u32(), t.u32()
-    n_enc = t.num()
-    if not 0 <= n_enc <= 16:
-        raise BadScan("syntax")
-    encoders = tuple((t.u32(), t.num()) for _ in range(n_enc))
-    chans: list[tuple[Channel, ...]] = []
-    for width in (16, 8):
-        n_ch = t.num()
-        if not 0 <= n_ch <= 16:
-            raise BadScan("syntax")
-        cs = []
-        for _ in range(n_ch):
-            name = t.take().decode("latin-1")
-            scale, offset = t.real(), t.real()
-            start, step, count = t.i32(), t.num(), t.num()
-            if not 0 <= count <= 65535:
-                raise BadScan("syntax")
-            _check_angles(start, step, count)
-            ch = Channel(name, scale, offset, start, step, t.values(count))
-            _sane(ch, width)
-            cs.append(ch)
-        chans.append(tuple(cs))
-    position = None
-    if t.num():
-        position = (*(t.real() for _ in range(6)), float(t.num()))
-    name = t.string() if t.num() else None
-    comment = t.string() if t.num() else None
-    dtime = None
-    if t.num():
-        dtime = DeviceTime(*(t.num() for _ in range(6)), t.u32())
-    event = None
-    if t.num():
-        event = (t.take(), t.u32(), t.u32(), t.i32())
-    if t.i != len(args):
-        raise BadScan("field_count")
-    return ScanData(
-        version,
-        device,
-        serial,
-        status,
-        tcount,
-        scount,
-        t_start,
-        t_tx,
-        inputs,
-        outputs,
-        reserved,
-        scan_f,
-        meas_f,
-        encoders,
-        chans[0],
-        chans[1],
-        position,
-        name,
-        comment,
-        dtime,
-        event,
-        source="cola-a",
-    )
-
-
-_HEAD_B = struct.Struct(">HHIBBHHIIBBBBHII")
-
-
-def decode_scandata_b(args: bytes) -> ScanData:
-    """The binary arguments after ``sSN|sRA LMDscandata `` -> ScanData; raises BadScan."""
-    mv = memoryview(args)
-    n = len(args)
-    if n < _HEAD_B.size + 2:
-        raise BadScan("length")
-    (
-        version,
-        device,
-        serial,
-        st0,
-        st1,
-        tcount,
-        scount,
-        t_start,
-        t_tx,
-        in0,
-        in1,
-        out0,
-        out1,
-        reserved,
-        scan_f,
-        meas_f,
-    ) = _HEAD_B.unpack_from(mv, 0)
-    p = _HEAD_B.size
-
-    def need(k: int) -> None:
-        if p + k > n:
-            raise BadScan("length")
-
-    def u16() -> int:
-        nonlocal p
-        need(2)
-        v = (args[p] << 8) | args[p + 1]
-        p += 2
-        return v
-
-    n_enc = u16()
-    if n_enc > 16:
-        raise BadScan("syntax")
-    need(6 * n_enc)
-    encoders = tuple(struct.unpack_from(">IH", mv, p + 6 * k) for k in range(n_enc))
-    p += 6 * n_enc
-    chans: list[tuple[Channel, ...]] = []
-    for width, dtype in ((16, ">u2"), (8, "u1")):
-        n_ch = u16()
-        if n_ch > 16:
-            raise BadScan("syntax")
-        cs = []
-        for _ in range(n_ch):
-            need(21)
-            name = bytes(mv[p : p + 5]).decode("latin-1")
-            scale, offset, start, step, count = struct.unpack_from(">ffiHH", mv, p + 5)
-            p += 21
-            _check_angles(start, step, count)
-            size = count * (width // 8)
-            need(size)
-            vals = np.frombuffer(args, dtype, count=count, offset=p)
-            p += size
-            ch = Channel(name, scale, offset, start, step, vals)
-            if not math.isfinite(scale) or not math.isfinite(offset):
-                raise BadScan("scale")
-            cs.append(ch)
-        chans.append(tuple(cs))
-    position = None
-    if u16():
-        need(25)
-        position = (*struct.unpack_from(">ffffff", mv, p), float(args[p + 24]))
-        p += 25
-    name = None
-    if u16():
-        k = u16()
-        need(k)
-        name = bytes(mv[p : p + k]).decode("latin-1")
-        p += k
-    comment = None
-    if u16():
-        k = u16()
-        need(k)
-        comment = bytes(mv[p : p + k]).decode("latin-1")
-        p += k
-    dtime = None
-    if u16():
-        need(11)
-        dtime = DeviceTime(*struct.unpack_from(">HBBBBBI", mv, p))
-        p += 11
-    event = None
-    if u16():
-        need(16)
-        typ = bytes(mv[p : p + 4])
-        enc, t_ev, ang = struct.unpack_from(">IIi", mv, p + 4)
-        event = (typ, enc, t_ev, ang)
-        p += 16
-    if p != n:
-        raise BadScan("length")
-    return ScanData(
-        version,
-        device,
-        serial,
-        (st0, st1),
-        tcount,
-        scount,
-        t_start,
-        t_tx,
-        (in0, in1),
-        (out0, out1),
-        reserved,
-        scan_f,
-        meas_f,
-        encoders,
-        chans[0],
-        chans[1],
-        position,
-        name,
-        comment,
-        dtime,
-        event,
-        source="cola-b",
-    )
-
-
-def is_scandata(tg: Telegram) -> bool:
-    return tg.name == "LMDscandata" and tg.kind in ("sSN", "sRA")
-
-
-def decode_telegram(tg: Telegram) -> ScanData:
-    """LMDscandata telegram (either family) -> ScanData; raises BadScan."""
-    if isinstance(tg.args, bytes):
-        return decode_scandata_b(tg.args)
-    return decode_scandata_a(tg.args)
-
-
-# --- whole streams (augv decode cola-a | cola-b) -------------------------------------------
-
-
-def _scan_record(sd: ScanData) -> dict[str, object]:
-    scan = sd.to_scan(0.0)
-    rec: dict[str, object] = {"type": "scan"} if scan is None else scan.to_record()
-    rec.pop("host_time", None)
-    rec.update(
-        {
-            "command": "LMDscandata",
-            "version": sd.version,
-            "device_number": sd.device_number,
-            "serial": sd.serial,
-            "status": list(sd.status),
-            "inputs": list(sd.inputs),
-            "outputs": list(sd.outputs),
-            "measurement_frequency": sd.measurement_frequency,
-            "encoders": [list(e) for e in sd.encoders],
-            "channels": [
-                {
-                    "name": c.name,
-                    "bits": 16 if c in sd.channels16 else 8,
-                    "scale": c.scale,
-                    "offset": c.offset,
-                    "start_angle_deg": c.start_angle / 10000.0,
-                    "step_deg": c.step / 10000.0,
-                    "count": int(c.values.shape[0]),
-                }
-                for c in sd.channels16 + sd.channels8
-            ],
-            "name": sd.name,
-            "comment": sd.comment,
-            "time": None
-            if sd.time is None
-            else {
-                "year": sd.time.year,
-                "month": sd.time.month,
-                "day": sd.time.day,
-                "hour": sd.time.hour,
-                "minute": sd.time.minute,
-                "second": sd.time.second,
-                "microsecond": sd.time.microsecond,
-                "clock_unset": sd.time.clock_unset,
-            },
-        }
-    )
-    return rec
-
-
-def _args_json(args: tuple[bytes, ...] | bytes) -> object:
-    if isinstance(args, bytes):
-        return args.hex()
-    return [a.decode("latin-1") for a in args]
-
-
-def _decode_payloads(
-    payloads: list[bytes],
-    parse: Callable[[bytes], Telegram | ColaError | None],
-    rejects: Counter[str],
-) -> list[dict[str, object]]:
-    records: list[dict[str, object]] = []
-    last_scan: bytes | None = None
-    for payload in payloads:
-        tg = parse(payload)
-        if tg is None:
-            rejects["syntax"] += 1
-            continue
-        if isinstance(tg, ColaError):
-            records.append({"type": "error", "code": tg.code, "meaning": tg.meaning})
-            continue
-        if is_scandata(tg):
-            if payload == last_scan:
-                # TCP captures carry retransmitted segments: the same scan twice
-                rejects["duplicate"] += 1
+        if self._first_int(tg) != 1:
+            raise DeviceError("sMN SetAccessMode", None, "log-in refused (wrong password?)")
+        if cfg.configure:
+            self.state = "configuring"
+            rem, tim = int(cfg.remission), int(cfg.time_block)
+            a_args = ["01", "00", str(rem), "0", "0", "00", "00", "0", "0", "0", str(tim), "+1"]
+            b_args = struct.pack(">BBBBBBBBBBBH", 1, 0, rem, 0, 0, 0, 0, 0, 0, 0, tim, 1)
+            await self._call("sWN", "LMDscandatacfg", a_args, b_args, "sWA")
+            tg = await self._call("sMN", "LMCstartmeas", [], b"", "sAN")
+            if self._first_int(tg) != 0:  # 0 = measurement started
+                raise DeviceError("sMN LMCstartmeas", None, "start of measurement refused")
+            tg = await self._call("sMN", "Run", [], b"", "sAN")
+            if self._first_int(tg) != 1:  # 1 = parameters taken over
+                raise DeviceError("sMN Run", None, "Run refused")
+        self.state = "starting"
+        await self._call("sEN", "LMDscandata", ["1"], b"\x01", "sEA")
+        self.state = "streaming"
+        log.info("cola_streaming", device=cfg.name, protocol=cfg.protocol)
+        first = True
+        loop = asyncio.get_running_loop()
+        # liveness is per scan: other telegrams (or unusable scans) do not keep a stream alive
+        deadline = loop.time() + cfg.stream_timeout_s
+        while True:
+            payload = await self._next_payload(max(0.0, deadline - loop.time()), "stream silent")
+            tg = self._parse(payload)
+            if isinstance(tg, C.ColaError):
+                raise DeviceError("stream", tg.code, tg.meaning)
+            if tg is None or not C.is_scandata(tg):
+                self.stats["stray_telegrams"] += 1
                 continue
-            try:
-                sd = decode_telegram(tg)
-            except BadScan as exc:
-                rejects[str(exc.args[0])] += 1
+            if payload == self._last_payload:
+                self.stats["duplicates"] += 1
                 continue
-            except Exception as exc:  # a decoder bug must cost one telegram, not the stream
-                rejects["decoder_error"] += 1
-                log.exception("cola_decoder_error", error=repr(exc))
+            self._last_payload = payload
+            scan = self._decode(tg)
+            if scan is None:
                 continue
-            last_scan = payload
-            if sd.channel("DIST") is None:
-                # well-formed but without distances (or a corrupted channel name): no scan
-                rejects["no_distance"] += 1
-                continue
-            records.append(_scan_record(sd))
-            continue
-        records.append(
-            {"type": "telegram", "kind": tg.kind, "name": tg.name, "args": _args_json(tg.args)}
-        )
-    return records
+            deadline = loop.time() + cfg.stream_timeout_s
+            self.stats["scans"] += 1
+            if first:
+                first = False
+                self._backoff.reset()
+                log.info("cola_first_scan", device=cfg.name, beams=scan.n_beams)
+            self.latest = scan
+            deliver_scan(self.on_scan, scan, self.stats, "cola_on_scan_error", cfg.name)
 
+    def _decode(self, tg: C.Telegram) -> Scan | None:
+        """One LMDscandata -> Scan with the unwrapped counters, or None (counted, logged):
+        whatever goes wrong costs this telegram only, never the session."""
+        try:
+            sd = C.decode_telegram(tg)
+            scan = sd.to_scan(self.clock())
+        except C.BadScan as exc:
+            self.stats[f"bad_scan_{exc.args[0]}"] += 1
+            return None
+        except Exception as exc:
+            self.stats["decode_errors"] += 1
+            log.exception("cola_decode_error", device=self.cfg.name, error=repr(exc))
+            return None
+        if scan is None:
+            self.stats["no_distance_channel"] += 1
+            return None
+        extra = dict(scan.extra)
+        extra["telegram_counter_unwrapped"] = self._tcount.update(sd.telegram_counter)
+        extra["device_time_us_unwrapped"] = self._clock_us.update(sd.time_since_startup_us)
+        return dataclasses.replace(scan, extra=extra)
 
-def decode_stream_a(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """A recorded CoLa A byte stream -> JSON-ready records and reject counts."""
-    framer = FramerA()
-    payloads = framer.feed(data)
-    framer.flush()
-    rejects: Counter[str] = Counter(framer.rejects)
-    records = _decode_payloads(payloads, parse_a, rejects)
-    if rejects:
-        log.info("cola_a_rejects", **dict(rejects))
-    return records, dict(rejects)
-
-
-def decode_stream_b(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """A recorded CoLa B byte stream (one direction or a capture of both) -> records, rejects."""
-    framer = FramerB()
-    payloads = framer.feed(data)
-    framer.flush()
-    rejects: Counter[str] = Counter(framer.rejects)
-    records = _decode_payloads(payloads, parse_b, rejects)
-    if rejects:
-        log.info("cola_b_rejects", **dict(rejects))
-    return records, dict(rejects)
+    @property
+    def rejects(self) -> dict[str, int]:
+        """Framer rejects by reason since the driver started (across reconnects)."""
+        return dict(self._old_rejects + self._framer.rejects)

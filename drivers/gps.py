@@ -1,8 +1,9 @@
 """The GPS driver task: a transport in, the newest fix (with its host receive time) out.
 
 One asyncio task owns the transport. It opens it, feeds every byte to the pure
-:class:`~drivers.nmea.NmeaDecoder` with the host's monotonic time of arrival, and publishes each
-fix. When the device goes away (EOF, EIO, reset; see :mod:`drivers.transport`) it closes,
+:class:`~augv.core.protocols.nmea.NmeaDecoder` with the host's monotonic time of arrival, and
+publishes each fix. When the device goes away (EOF, EIO, reset; see :mod:`drivers.transport`) it
+closes,
 discards the partial line and reopens after a capped exponential :class:`Backoff`; the delay
 resets once bytes flow again, not merely when the port opens, because a re-enumerating USB
 adapter can open and then die. A device that stays open but sends nothing for
@@ -25,10 +26,10 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from augv.config import spec
-from augv.errors import ConfigError
-from augv.log import get_logger
-from drivers.nmea import MAX_SENTENCE, GpsFix, NmeaDecoder
+from augv.core.config import spec
+from augv.core.errors import ConfigError
+from augv.core.log import get_logger
+from augv.core.protocols.nmea import MAX_SENTENCE, GpsFix, NmeaDecoder
 from drivers.transport import Backoff, DeviceGone, Transport, TransportConfig, open_transport
 
 log = get_logger(__name__)

@@ -6,8 +6,8 @@ import asyncio
 from collections import Counter
 from collections.abc import Callable
 
-from augv.log import get_logger
-from drivers.scan import Scan
+from augv.core.log import get_logger
+from augv.core.protocols.scan import Scan
 
 log = get_logger(__name__)
 

@@ -1,670 +1,376 @@
-"""SICK LMS2xx serial protocol: CRC, telegram framer, request encoder, reply decoder.
+"""The LMS2xx serial driver: an asyncio state machine over a :class:`SerialTransport`.
 
-Pure: bytes in, typed messages out; no I/O, no clock (the caller passes the host receive time).
+Sequence, run again from the top after any timeout and after the device vanishes:
 
-Telegram: ``02 | addr | len lo | len hi | cmd | data | [status] | crc lo | crc hi``. The host
-sends to address 0x00, the scanner replies from 0x80; ``len`` counts cmd..status; the CRC is
-SICK's own (polynomial 0x8005 in a shifted byte-pair form) over STX..status, sent low byte first.
-A single ``06`` is an ACK, ``15`` a NAK.
+1. find the scanner's baud rate: at each candidate rate (the last good one first, then 9600,
+   19200, 38400, 500 k) send "stop streaming" (a command sent while it streams cuts the current
+   scan short, so stopping comes before anything else) and accept the rate on an ACK or a
+   CRC-valid telegram;
+2. set the variant (field and resolution); read the configuration (0x74): its measuring mode
+   says how many bits of each value are range, and every scan is decoded with it; set the
+   millimetre unit in installation mode if needed;
+3. switch both ends to the configured baud rate and check the scanner answers there;
+4. start streaming and publish every scan; no complete scan for the stream timeout (at least
+   ``stream_timeout_s``, and at least two scan telegrams' time at the line's baud rate)
+   restarts the sequence.
+
+A NAK (bad CRC at the scanner) is answered by waiting >= 30 ms and sending again.
 """
 
 from __future__ import annotations
 
-import enum
-import math
-import struct
+import asyncio
+import time
 from collections import Counter
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
-import numpy as np
-
-from augv.log import get_logger
-from drivers.scan import BeamReason, Scan
+from augv.core.config import spec
+from augv.core.log import get_logger
+from augv.core.protocols import lms2xx as L
+from augv.core.protocols.scan import Scan
+from drivers.laser import deliver_scan, honour_cancellation
+from drivers.transport import Backoff, DeviceGone, SerialTransport
 
 log = get_logger(__name__)
 
-STX = 0x02
-ACK = 0x06
-NAK = 0x15
-HOST_ADDR = 0x00
-REPLY_ADDR = 0x80
-MAX_TELEGRAM = 812  # the longest reply, STX to CRC
-MAX_LEN = MAX_TELEGRAM - 6  # the largest sensible len field
-
-# Commands (request codes); a reply's code is the request's + 0x80.
-CMD_MODE = 0x20
-CMD_GET_SCAN = 0x30
-CMD_STATUS = 0x31
-CMD_ERRORS = 0x32
-CMD_TYPE = 0x3A
-CMD_VARIANT = 0x3B
-CMD_CONFIG_READ = 0x74
-CMD_CONFIG_WRITE = 0x77
-
-MODE_INSTALLATION = 0x00
-MODE_STREAM_ALL = 0x24
-MODE_POLLING = 0x25
-MODE_BAUD = {38400: 0x40, 19200: 0x41, 9600: 0x42, 500000: 0x48}
-BAUD_OF_MODE = {v: k for k, v in MODE_BAUD.items()}
-INSTALLATION_PASSWORD = b"SICK_LMS"
-CONFIG_BLOCK_LEN = 34  # the 0x74/0x77 configuration block (0xF4 reply data)
-CONFIG_MODE_INDEX = 5  # measuring mode byte, after blanking u16 and 3 thresholds
-CONFIG_UNIT_INDEX = 6  # unit byte, after the mode: 0 cm, 1 mm
-
-# (angular field deg, resolution in 1/100 deg) by the number of values of a full scan; the
-# count alone tells the variant apart because no two variants share one.
-VARIANT_BY_COUNT: dict[int, tuple[int, int]] = {
-    101: (100, 100),
-    201: (100, 50),
-    401: (100, 25),
-    181: (180, 100),
-    361: (180, 50),
-}
-VARIANTS = {(a, r) for a, r in VARIANT_BY_COUNT.values()}
-
-# Measuring modes (byte 5 of the 0x74/0xF4 configuration block) and how many low bits of a
-# value carry the range in each; the bits above are field/reflector flags. The real LMS200 at
-# hand runs mode 4 (16 m, fields A and B): its values run smoothly past 8191 and its error
-# codes are 16379, 16381, 16383, so "range = v & 0x1FFF" holds only for modes 0-2.
-MODE_8M_FA_FB_DAZZLE = 0x00
-MODE_8M_REFLECTOR = 0x01
-MODE_8M_FA_FB_FC = 0x02
-MODE_16M_REFLECTOR = 0x03
-MODE_16M_FA_FB = 0x04
-MODE_32M_REFLECTOR = 0x05
-MODE_32M_FA = 0x06
-RANGE_BITS_OF_MODE: dict[int, int] = {0: 13, 1: 13, 2: 13, 3: 14, 4: 14, 5: 15, 6: 15}
-# 0x0F (32 m immediate, no flags) and 0x3F (reflectivity instead of range) are not decoded:
-# their scans are rejected ("mode") rather than guessed at.
-DEFAULT_MEASURING_MODE = MODE_16M_FA_FB  # what the shared real recordings were taken in
-
-# The error codes sit at the top of the range field: max - k for the k below (8 m: 8191 no
-# return ... 8183 above the maximum; 16 m: 16383 ... 16375; 32 m: 32767 ... 32759).
-N_ERROR_CODES = 9
-_REASON_OF_OFFSET = {
-    0: BeamReason.NO_RETURN,
-    1: BeamReason.DAZZLE,
-    2: BeamReason.OVERFLOW,
-    4: BeamReason.LOW_SNR,
-    5: BeamReason.READ_ERROR,
-    8: BeamReason.MAX_EXCEEDED,
-}
-# lookup by code - first error code, for the 9 codes of any width
-_REASON_TABLE = np.array(
-    [
-        int(_REASON_OF_OFFSET.get(N_ERROR_CODES - 1 - k, BeamReason.OTHER_CODE))
-        for k in range(N_ERROR_CODES)
-    ],
-    np.uint8,
-)
-
-
-def range_bits(measuring_mode: int) -> int | None:
-    """Bits of range in a value for ``measuring_mode``, or None for a mode not decoded."""
-    return RANGE_BITS_OF_MODE.get(measuring_mode)
-
-
-def first_error_code(bits: int) -> int:
-    """The lowest value that is an error code rather than a range (8183 for 13 bits)."""
-    return (1 << bits) - N_ERROR_CODES
-
-
-# --- CRC -----------------------------------------------------------------------------------
-
-
-def crc_reference(data: bytes | bytearray | memoryview) -> int:
-    """SICK's CRC as the manual writes it, byte by byte (the readable reference)."""
-    crc = 0
-    prev = 0
-    for b in bytes(data):
-        crc = (((crc & 0x7FFF) << 1) ^ 0x8005) if crc & 0x8000 else (crc << 1) & 0xFFFF
-        crc ^= b | (prev << 8)
-        prev = b
-    return crc
-
-
-def _shift_tables(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The CRC step is linear over GF(2): crc_n = XOR_i M^(n-1-i) (d_i | d_(i-1) << 8), with M
-    the one-bit shift-and-reduce. LO[j][b] = M^j(b), HI[j][b] = M^j(b << 8)."""
-    basis = np.zeros((n, 16), np.uint16)
-    vecs = np.array([1 << k for k in range(16)], np.uint32)
-    for j in range(n):
-        basis[j] = vecs
-        top = (vecs & 0x8000) != 0
-        vecs = np.where(top, ((vecs & 0x7FFF) << 1) ^ 0x8005, (vecs << 1) & 0xFFFF)
-    bits = ((np.arange(256)[:, None] >> np.arange(8)[None, :]) & 1).astype(bool)  # (256, 8)
-    lo = np.zeros((n, 256), np.uint16)
-    hi = np.zeros((n, 256), np.uint16)
-    for k in range(8):
-        lo ^= np.where(bits[None, :, k], basis[:, k, None], 0).astype(np.uint16)
-        hi ^= np.where(bits[None, :, k], basis[:, k + 8, None], 0).astype(np.uint16)
-    return lo, hi
-
-
-_LO, _HI = _shift_tables(MAX_TELEGRAM)
-
-
-def crc(data: bytes | bytearray | memoryview) -> int:
-    """SICK's CRC, vectorised with numpy (same result as :func:`crc_reference`)."""
-    n = len(data)
-    if n == 0:
-        return 0
-    if n > MAX_TELEGRAM:
-        return crc_reference(data)
-    d = np.frombuffer(data, np.uint8)
-    j = np.arange(n - 1, -1, -1)
-    acc = np.bitwise_xor.reduce(_LO[j, d])
-    if n > 1:
-        acc ^= np.bitwise_xor.reduce(_HI[j[1:], d[:-1]])
-    return int(acc)
-
-
-# --- requests ------------------------------------------------------------------------------
-
-
-def encode(cmd: int, data: bytes = b"", addr: int = HOST_ADDR, status: int | None = None) -> bytes:
-    """One telegram. Requests (to 0x00) carry no status byte; replies (from 0x80) carry one."""
-    body = bytes([cmd]) + data + (b"" if status is None else bytes([status]))
-    head = bytes([STX, addr]) + struct.pack("<H", len(body))
-    frame = head + body
-    return frame + struct.pack("<H", crc(frame))
-
-
-def request_mode(mode: int, password: bytes = b"") -> bytes:
-    return encode(CMD_MODE, bytes([mode]) + password)
-
-
-def request_installation_mode(password: bytes = INSTALLATION_PASSWORD) -> bytes:
-    return request_mode(MODE_INSTALLATION, password)
-
-
-def request_baud(baud: int) -> bytes:
-    return request_mode(MODE_BAUD[baud])
-
-
-def request_stream() -> bytes:
-    return request_mode(MODE_STREAM_ALL)
-
-
-def request_stop_stream() -> bytes:
-    return request_mode(MODE_POLLING)
-
-
-def request_one_scan() -> bytes:
-    return encode(CMD_GET_SCAN, b"\x01")
-
-
-def request_status() -> bytes:
-    return encode(CMD_STATUS)
-
-
-def request_type() -> bytes:
-    return encode(CMD_TYPE)
-
-
-def request_variant(angle_deg: int, resolution_cdeg: int) -> bytes:
-    if (angle_deg, resolution_cdeg) not in VARIANTS:
-        raise ValueError(f"no LMS2xx variant {angle_deg} deg at {resolution_cdeg / 100} deg")
-    return encode(CMD_VARIANT, struct.pack("<HH", angle_deg, resolution_cdeg))
-
-
-# --- framer --------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Telegram:
-    addr: int
-    cmd: int
-    data: bytes  # between cmd and status (replies) or CRC (requests)
-    status: int | None
-    raw: bytes
-
-
-class Ack:
-    """A single ACK byte (the request was accepted)."""
-
-    __slots__ = ()
-
-    def __repr__(self) -> str:
-        return "Ack()"
-
-
-class Nak:
-    """A single NAK byte (the request's CRC was bad: wait >= 30 ms and send it again)."""
-
-    __slots__ = ()
-
-    def __repr__(self) -> str:
-        return "Nak()"
-
-
-ACK_EVENT = Ack()
-NAK_EVENT = Nak()
-FramerEvent = Telegram | Ack | Nak
-
-
-class Framer:
-    """Incremental telegram framer with resynchronisation.
-
-    ``feed(bytes)`` returns the complete events found so far. A candidate telegram is STX +
-    expected address + a plausible length; it becomes a :class:`Telegram` only if its CRC
-    matches. On a bad CRC the framer drops one byte and hunts again from there, so a reply
-    embedded in a cut-short scan is still found. :meth:`expire` gives up on a pending partial
-    telegram (the caller saw the line go quiet), which a host command sent during streaming
-    causes. ``rejects`` counts by reason: crc, length, address, garbage, truncated.
-
-    ACK/NAK while hunting (after garbage or a reject, e.g. noise at a wrong baud rate that
-    happens to contain 06): a 06/15 byte counts as garbage unless it is proven by what follows
-    it: a CRC-valid telegram right after it, or the line going quiet right after it
-    (:meth:`expire`; a NAK, or an ACK before a slow reply). That is exactly the shape of the
-    scanner's answer to a command that cut a streamed scan short: ``[cut scan] 06 [reply]``.
-    :meth:`expect_answer` (called by the driver right after writing a request) ends the hunt,
-    so the scanner's next byte is taken as the answer it is.
-    """
-
-    def __init__(self, addr: int = REPLY_ADDR, has_status: bool | None = None) -> None:
-        self.addr = addr
-        self.has_status = (addr == REPLY_ADDR) if has_status is None else has_status
-        self._buf = bytearray()
-        self._hunting = False
-        self._held: Ack | Nak | None = None  # a 06/15 seen while hunting, not yet proven
-        self.rejects: Counter[str] = Counter()
-        self.telegrams = 0
-
-    @property
-    def pending(self) -> int:
-        return len(self._buf)
-
-    def _reject(self, reason: str, n: int = 1) -> None:
-        self.rejects[reason] += n
-        self._hunting = True
-        self._drop_held()
-
-    def _drop_held(self) -> None:
-        if self._held is not None:
-            self.rejects["garbage"] += 1
-            self._held = None
-
-    def expect_answer(self) -> None:
-        """A request has just been written: the scanner's next 06/15 is its ACK/NAK."""
-        self._drop_held()
-        self._hunting = False
-
-    def feed(self, data: bytes | bytearray) -> list[FramerEvent]:
-        self._buf += data
-        return self._scan()
-
-    def expire(self) -> list[FramerEvent]:
-        """The line went quiet with a partial telegram pending: reject it and rescan its bytes.
-        A 06/15 that is the last byte before the quiet is reported (an ACK before a slow reply,
-        or a NAK, which has nothing after it)."""
-        if not self._buf and self._held is None:
-            return []
-        if self._buf and self._buf[0] == STX:
-            self._reject("truncated")
-            del self._buf[0]
-        out = self._scan()
-        if self._held is not None and not self._buf:
-            out.append(self._held)
-            self._held = None
-        elif len(self._buf) == 1 and self._buf[0] in (ACK, NAK):
-            out.append(ACK_EVENT if self._buf[0] == ACK else NAK_EVENT)
-            self._buf.clear()
-        # what is left cannot complete either: count it
-        if self._buf:
-            self._reject("truncated")
-            self._buf.clear()
-        self._drop_held()
-        return out
-
-    def _scan(self) -> list[FramerEvent]:
-        out: list[FramerEvent] = []
-        buf = self._buf
-        while buf:
-            b0 = buf[0]
-            if b0 != STX:
-                if b0 in (ACK, NAK):
-                    ev = ACK_EVENT if b0 == ACK else NAK_EVENT
-                    if not self._hunting:
-                        out.append(ev)
-                        del buf[0]
-                        continue
-                    if len(buf) == 1:
-                        break  # proven (or not) by what comes next
-                    if buf[1] == STX:
-                        self._drop_held()
-                        self._held = ev  # reported if the telegram after it is valid
-                        del buf[0]
-                        continue
-                # skip to the next STX in one step
-                self._drop_held()
-                nxt = buf.find(STX)
-                n = len(buf) if nxt < 0 else nxt
-                if n > 1 and buf[n - 1] in (ACK, NAK):
-                    n -= 1  # a 06/15 right before an STX or the end: it may yet be proven
-                self.rejects["garbage"] += n
-                self._hunting = True
-                del buf[:n]
-                continue
-            if len(buf) < 2:
-                break
-            if buf[1] != self.addr:
-                self._reject("address")
-                del buf[0]
-                continue
-            if len(buf) < 4:
-                break
-            length = buf[2] | (buf[3] << 8)
-            if length < (2 if self.has_status else 1) or length > MAX_LEN:
-                self._reject("length")
-                del buf[0]
-                continue
-            total = 4 + length + 2
-            if len(buf) < total:
-                break
-            frame = bytes(buf[:total])
-            if crc(memoryview(frame)[:-2]) != (frame[-2] | (frame[-1] << 8)):
-                self._reject("crc")
-                del buf[0]
-                continue
-            del buf[:total]
-            self._hunting = False
-            if self._held is not None:
-                out.append(self._held)
-                self._held = None
-            self.telegrams += 1
-            if self.has_status:
-                tg = Telegram(self.addr, frame[4], frame[5:-3], frame[-3], frame)
-            else:
-                tg = Telegram(self.addr, frame[4], frame[5:-2], None, frame)
-            out.append(tg)
-        return out
-
-
-# --- replies -------------------------------------------------------------------------------
-
-
-class Unit(enum.IntEnum):
-    CM = 0
-    MM = 1
-    DM = 2
-
-
-@dataclass(frozen=True, slots=True)
-class ModeReply:
-    """0xA0: the answer to a mode change; ``ok`` when the scanner accepted it."""
-
-    result: int  # 0 = success, 1 = wrong password, 2 = failure (e.g. baud not supported)
-    status: int
-
-    @property
-    def ok(self) -> bool:
-        return self.result == 0
-
-
-@dataclass(frozen=True, slots=True)
-class StatusReply:
-    """0xB1: the status block; only the version string is interpreted."""
-
-    version: str
-    data: bytes
-    status: int
-
-
-@dataclass(frozen=True, slots=True)
-class TypeReply:
-    """0xBA: the device type string, e.g. ``LMS200;S18063;V02.19``."""
-
-    text: str
-    status: int
-
-
-@dataclass(frozen=True, slots=True)
-class VariantReply:
-    """0xBB: the answer to a variant change."""
-
-    ok: bool
-    angle_deg: int
-    resolution_cdeg: int
-    status: int
-
-
-@dataclass(frozen=True, slots=True)
-class ConfigReply:
-    """0xF4 (configuration read) or 0xF7 (configuration written, ``ok`` its result byte): the
-    34-byte block; only what configuration needs is interpreted."""
-
-    block: bytes
-    unit: int  # Unit value, or another code the decoder does not know
-    measuring_mode: int
-    ok: bool | None  # None for 0xF4
-    status: int
-
-
-@dataclass(frozen=True, slots=True)
-class OtherReply:
-    """A valid telegram this decoder does not interpret (0xB2 errors, 0xF4/0xF7 config...)."""
-
-    cmd: int
-    data: bytes
-    status: int | None
-
-
-@dataclass(frozen=True, slots=True)
-class Rejected:
-    """A CRC-valid telegram whose contents do not make sense (counted by ``reason``)."""
-
-    reason: str
-    cmd: int
-
-
-Reply = (
-    Scan | ModeReply | StatusReply | TypeReply | VariantReply | ConfigReply | OtherReply | Rejected
-)
-
-
-def beam_angles(n: int) -> np.ndarray | None:
-    """Beam angles (rad, scanner frame) of a full scan of ``n`` values, or None if no variant
-    has ``n`` values. LMS2xx 0 deg (right) .. 180 deg (left) maps to -90 deg .. +90 deg; the
-    100-degree field is the centred 40..140 deg."""
-    v = VARIANT_BY_COUNT.get(n)
-    if v is None:
-        return None
-    field_deg, res_cdeg = v
-    first_deg = -field_deg / 2.0
-    return np.deg2rad(first_deg + np.arange(n) * (res_cdeg / 100.0))
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)  # shared by every scan of that size: nobody may change it
-    return a
-
-
-_ANGLES = {n: _frozen(a) for n in VARIANT_BY_COUNT if (a := beam_angles(n)) is not None}
-_SCALE = {Unit.CM: 0.01, Unit.MM: 0.001, Unit.DM: 0.1}
-
-
-def decode_values(
-    raw: np.ndarray, unit: Unit, measuring_mode: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Raw u16 values -> (ranges m with NaN, reasons u8, flags u8). The measuring mode says
-    how many low bits are range (13, 14 or 15); the bits above are returned as ``flags``.
-    Raises ValueError for a mode that is not decoded (callers check :func:`range_bits`)."""
-    bits = range_bits(measuring_mode)
-    if bits is None:
-        raise ValueError(f"LMS2xx measuring mode {measuring_mode:#x} is not decoded")
-    rng = raw & ((1 << bits) - 1)
-    flags = (raw >> bits).astype(np.uint8)
-    first_error = first_error_code(bits)
-    bad = rng >= first_error
-    ranges = rng.astype(np.float64) * _SCALE[unit]
-    reasons = np.zeros(raw.shape[0], np.uint8)
-    if bad.any():
-        ranges[bad] = math.nan
-        reasons[bad] = _REASON_TABLE[rng[bad] - first_error]
-    return ranges, reasons, flags
-
-
-def decode_scan(tg: Telegram, host_time: float, measuring_mode: int) -> Scan | Rejected:
-    """0xB0 measured values: count word (bits 0-9 count, 11-12 partial-scan index, 14-15
-    unit), n LE u16, status. ``measuring_mode`` is the scanner's (from its 0xF4 reply)."""
-    d = tg.data
-    if len(d) < 2:
-        return Rejected("short", tg.cmd)
-    bits = range_bits(measuring_mode)
-    if bits is None:
-        return Rejected("mode", tg.cmd)
-    word = d[0] | (d[1] << 8)
-    n = word & 0x3FF
-    unit_code = word >> 14
-    if unit_code > 2:
-        return Rejected("unit", tg.cmd)
-    if (word >> 11) & 0x3:
-        # an interlaced part offset by 0.25/0.5/0.75 deg: the angles below would be wrong
-        return Rejected("partial", tg.cmd)
-    if len(d) != 2 + 2 * n:
-        return Rejected("count", tg.cmd)
-    angles = _ANGLES.get(n)
-    if angles is None:
-        return Rejected("count", tg.cmd)
-    raw = np.frombuffer(d, "<u2", count=n, offset=2)
-    ranges, reasons, flags = decode_values(raw, Unit(unit_code), measuring_mode)
-    return Scan(
-        source="lms2xx",
-        host_time=host_time,
-        angles=angles,
-        ranges=ranges,
-        reasons=reasons,
-        beam_flags=flags,
-        status=tg.status or 0,
-        extra={
-            "unit": Unit(unit_code).name.lower(),
-            "measuring_mode": measuring_mode,
-            "range_bits": bits,
-            "partial_bits": (word >> 10) & 0xF,
-        },
+BAUD_SEARCH = (9600, 19200, 38400, 500000)
+# a read timeout firing this much after it was due means the loop was held up, not that the
+# line was watched and found quiet
+LATE_WAKEUP_S = 0.005
+
+
+@dataclass(frozen=True)
+class Lms2xxConfig:
+    """``[lasers.<name>]`` for an LMS2xx (example in docs/sick.md)."""
+
+    port: str = field(default="/dev/ttyUSB0", metadata=spec(doc="serial device path"))
+    name: str = field(default="lms2xx", metadata=spec(doc="name in log events"))
+    baudrate: int = field(default=500000, metadata=spec(choices=(9600, 19200, 38400, 500000)))
+    angle_deg: int = field(default=180, metadata=spec(choices=(100, 180)))
+    resolution_cdeg: int = field(default=50, metadata=spec(choices=(25, 50, 100)))
+    unit: str = field(default="mm", metadata=spec(choices=("mm", "cm")))
+    ack_timeout_s: float = field(
+        default=0.2, metadata=spec(min=0.06, max=5.0, doc="ACK due within 60 ms; margin")
     )
+    reply_timeout_s: float = field(
+        default=3.5, metadata=spec(min=0.1, max=30.0, doc="a mode change can take 3 s")
+    )
+    retries: int = field(default=3, metadata=spec(min=1, max=20))
+    nak_wait_s: float = field(default=0.03, metadata=spec(min=0.03, max=1.0))
+    quiet_gap_s: float = field(
+        default=0.03, metadata=spec(min=0.001, max=1.0, doc="silence that ends a cut telegram")
+    )
+    baud_settle_s: float = field(default=0.02, metadata=spec(min=0.0, max=1.0))
+    stream_timeout_s: float = field(default=0.5, metadata=spec(min=0.05, max=30.0))
+    backoff_initial_s: float = field(default=0.1, metadata=spec(min=0.001, max=10.0))
+    backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=60.0))
+
+    def check(self, where: str) -> None:
+        if (self.angle_deg, self.resolution_cdeg) not in L.VARIANTS:
+            from augv.core.errors import ConfigError
+
+            raise ConfigError(
+                f"{where}: angle_deg = {self.angle_deg} with resolution_cdeg = "
+                f"{self.resolution_cdeg} is invalid: allowed are "
+                + ", ".join(f"{a}/{r}" for a, r in sorted(L.VARIANTS))
+            )
 
 
-def decode_reply(tg: Telegram, host_time: float, measuring_mode: int | None = None) -> Reply:
-    """A CRC-valid reply telegram -> typed message. Never raises. A scan (0xB0) needs the
-    scanner's ``measuring_mode``: without it, it is rejected ("mode") rather than guessed."""
-    cmd, d, status = tg.cmd, tg.data, tg.status or 0
-    if cmd == CMD_GET_SCAN + 0x80:
-        if measuring_mode is None:
-            return Rejected("mode", cmd)
-        return decode_scan(tg, host_time, measuring_mode)
-    if cmd == CMD_MODE + 0x80:
-        if len(d) != 1:
-            return Rejected("short", cmd)
-        return ModeReply(d[0], status)
-    if cmd == CMD_STATUS + 0x80:
-        return StatusReply(d[:7].decode("ascii", "replace").strip("\x00 "), d, status)
-    if cmd == CMD_TYPE + 0x80:
-        return TypeReply(d.decode("ascii", "replace").strip("\x00 "), status)
-    if cmd == CMD_VARIANT + 0x80:
-        if len(d) < 5:
-            return Rejected("short", cmd)
-        angle, res = struct.unpack_from("<HH", d, 1)
-        return VariantReply(d[0] == 1, angle, res, status)
-    if cmd in (CMD_CONFIG_READ + 0x80, CMD_CONFIG_WRITE + 0x80):
-        ok = None
-        if cmd == CMD_CONFIG_WRITE + 0x80:
-            if not d:
-                return Rejected("short", cmd)
-            ok, d = d[0] == 1, d[1:]
-        if len(d) != CONFIG_BLOCK_LEN:
-            return Rejected("config_length", cmd)
-        return ConfigReply(d, d[CONFIG_UNIT_INDEX], d[CONFIG_MODE_INDEX], ok, status)
-    return OtherReply(cmd, d, tg.status)
+class _Timeout(Exception):
+    """A step of the sequence got no answer: the sequence restarts."""
 
 
-# --- whole streams (augv decode lms2xx) ----------------------------------------------------
+class Lms2xxDriver:
+    """Owns one serial transport; :meth:`run` until cancelled. ``latest`` is the newest scan,
+    ``on_scan`` (if given) is called with each; ``stats`` counts what happened."""
 
+    def __init__(
+        self,
+        cfg: Lms2xxConfig,
+        on_scan: Callable[[Scan], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.cfg = cfg
+        self.on_scan = on_scan
+        self.clock = clock
+        self.transport = SerialTransport(cfg.port, BAUD_SEARCH[0], name=cfg.name)
+        self.framer = L.Framer()
+        self.latest: Scan | None = None
+        self.state = "closed"
+        self.stats: Counter[str] = Counter()
+        self._events: list[L.FramerEvent] = []
+        self._old_rejects: Counter[str] = Counter()
+        self._last_good_baud: int | None = None
+        self.measuring_mode: int | None = None  # from the scanner's 0xF4 reply
+        self._backoff = Backoff(
+            cfg.backoff_initial_s, 2.0, max(cfg.backoff_cap_s, cfg.backoff_initial_s)
+        )
 
-def _record(msg: Reply) -> dict[str, object]:
-    if isinstance(msg, Scan):
-        return msg.to_record()
-    if isinstance(msg, ModeReply):
-        return {"type": "mode_reply", "ok": msg.ok, "result": msg.result, "status": msg.status}
-    if isinstance(msg, StatusReply):
-        return {
-            "type": "status_reply",
-            "version": msg.version,
-            "status": msg.status,
-            "length": len(msg.data),
-        }
-    if isinstance(msg, TypeReply):
-        return {"type": "type_reply", "text": msg.text, "status": msg.status}
-    if isinstance(msg, VariantReply):
-        return {
-            "type": "variant_reply",
-            "ok": msg.ok,
-            "angle_deg": msg.angle_deg,
-            "resolution_cdeg": msg.resolution_cdeg,
-            "status": msg.status,
-        }
-    if isinstance(msg, ConfigReply):
-        return {
-            "type": "config_reply",
-            "ok": msg.ok,
-            "unit": msg.unit,
-            "measuring_mode": msg.measuring_mode,
-            "block": msg.block.hex(),
-            "status": msg.status,
-        }
-    if isinstance(msg, OtherReply):
-        return {"type": "reply", "cmd": msg.cmd, "data": msg.data.hex(), "status": msg.status}
-    return {"type": "rejected", "reason": msg.reason, "cmd": msg.cmd}
+    # --- the outer loop ----------------------------------------------------------------------
 
+    async def run(self) -> None:
+        try:
+            while True:
+                try:
+                    await self._open()
+                    await self._session()
+                except DeviceGone as exc:
+                    self.stats["device_gone"] += 1
+                    log.warning("lms2xx_device_gone", device=self.cfg.name, error=str(exc))
+                    await self.transport.close()
+                    honour_cancellation()
+                    self.state = "closed"
+                    await asyncio.sleep(self._backoff.next_delay())
+                except _Timeout as exc:
+                    self.stats["timeouts"] += 1
+                    log.warning("lms2xx_timeout", device=self.cfg.name, step=str(exc))
+                    await asyncio.sleep(self._backoff.next_delay())
+        finally:
+            await self.transport.close()
+            self.state = "closed"
 
-_CONFIG_REPLIES = (CMD_CONFIG_READ + 0x80, CMD_CONFIG_WRITE + 0x80)
+    async def _open(self) -> None:
+        if self.transport.is_open:
+            return
+        self.state = "opening"
+        await self.transport.open()
+        self._flush_input()
+        log.info("lms2xx_opened", device=self.cfg.name, port=self.cfg.port)
 
+    async def _session(self) -> None:
+        await self._find_baud()
+        await self._configure()
+        await self._switch_baud()
+        await self._stream()
 
-def decode_stream(
-    data: bytes, measuring_mode: int | None = None
-) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """Decode a recorded scanner -> host byte stream into JSON-ready records and reject counts.
+    # --- reading -----------------------------------------------------------------------------
 
-    Scans need the scanner's measuring mode (how many bits of a value are range). Given
-    ``measuring_mode`` is used throughout. Otherwise the mode comes from the 0xF4/0xF7
-    configuration replies in the stream itself: the first one applies from the start of the
-    file, each later one from where it appears; a file without any uses
-    :data:`DEFAULT_MEASURING_MODE` (the mode of the shared real recordings). Host time is not
-    known for a file and is left out."""
-    framer = Framer(REPLY_ADDR)
-    events: list[FramerEvent] = []
-    chunk = 4096
-    for start in range(0, len(data), chunk):
-        events += framer.feed(data[start : start + chunk])
-    events += framer.expire()
-    mode = measuring_mode
-    if mode is None:
-        mode = DEFAULT_MEASURING_MODE
-        for ev in events:
-            if isinstance(ev, Telegram) and ev.cmd in _CONFIG_REPLIES:
-                conf = decode_reply(ev, 0.0)
-                if isinstance(conf, ConfigReply):
-                    mode = conf.measuring_mode
+    async def _next_event(self, deadline: float) -> L.FramerEvent | None:
+        """The next framer event before ``deadline`` (loop time), or None at the deadline."""
+        loop = asyncio.get_running_loop()
+        while not self._events:
+            left = deadline - loop.time()
+            if left <= 0:
+                return None
+            wait = min(left, self.cfg.quiet_gap_s)
+            started = loop.time()
+            try:
+                # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
+                # that arrives as the read completes, and the driver would never stop
+                async with asyncio.timeout(wait):
+                    data = await self.transport.read(4096)
+            except TimeoutError:
+                if self.framer.pending and wait >= self.cfg.quiet_gap_s:
+                    await self._quiet_line(loop.time() - started - wait)
+                continue
+            self._events.extend(self.framer.feed(data))
+        return self._events.pop(0)
+
+    async def _quiet_line(self, late_s: float) -> None:
+        """The read timed out with a partial telegram pending. The line only counts as quiet
+        (the telegram cut short: :meth:`L.Framer.expire`) if nothing is waiting to be read and
+        the loop woke on time: a loop blocked past the timeout has not watched the line."""
+        # let whatever woke with us run first (a stalled loop wakes many at once)
+        await asyncio.sleep(0)
+        data = await self._read_ready()
+        if data:
+            self.stats["late_reads"] += 1
+            self._events.extend(self.framer.feed(data))
+            return
+        if late_s > min(self.cfg.quiet_gap_s / 2, LATE_WAKEUP_S):
+            self.stats["late_wakeups"] += 1
+            return  # watch the line for another quiet gap before giving up on the telegram
+        self._events.extend(self.framer.expire())
+
+    async def _read_ready(self) -> bytes:
+        """What is already waiting on the port, without waiting for more. The transport's read
+        tries the descriptor before it waits, so a zero timeout returns waiting bytes and
+        times out otherwise."""
+        try:
+            async with asyncio.timeout(0):
+                return await self.transport.read(4096)
+        except TimeoutError:
+            return b""
+
+    def _flush_input(self) -> None:
+        self._events.clear()
+        self._old_rejects.update(self.framer.rejects)
+        self.framer = L.Framer()
+
+    # --- commands ----------------------------------------------------------------------------
+
+    async def _command(self, request: bytes, step: str, probe: bool = False) -> L.Telegram:
+        """Send ``request`` until its reply (cmd + 0x80) arrives. NAK -> wait, resend; no ACK
+        in time -> resend; ``retries`` exhausted -> _Timeout. With ``probe`` (baud search) one
+        attempt, unless a NAK or a streamed telegram proves the rate right: then ``retries``."""
+        loop = asyncio.get_running_loop()
+        want = request[4] + 0x80
+        attempts = 1 if probe else self.cfg.retries
+        attempt = 0
+        while attempt < attempts:
+            attempt += 1
+            await self.transport.write(request)
+            self.stats["requests"] += 1
+            # what came before the request is not its answer, and the next 06/15 is
+            if self._events:
+                self.stats["stale_events"] += len(self._events)
+                self._events.clear()
+            self.framer.expect_answer()
+            acked = False
+            deadline = loop.time() + self.cfg.ack_timeout_s
+            while True:
+                ev = await self._next_event(deadline)
+                if ev is None:
                     break
-    records: list[dict[str, object]] = []
-    rejects: Counter[str] = Counter()
-    for ev in events:
-        if isinstance(ev, Ack):
-            records.append({"type": "ack"})
-            continue
-        if isinstance(ev, Nak):
-            records.append({"type": "nak"})
-            continue
-        msg = decode_reply(ev, 0.0, mode)
-        if isinstance(msg, ConfigReply) and measuring_mode is None:
-            mode = msg.measuring_mode
-        if isinstance(msg, Rejected):
-            rejects[msg.reason] += 1
-        rec = _record(msg)
-        rec.pop("host_time", None)
-        records.append(rec)
-    rejects.update(framer.rejects)
-    if rejects:
-        log.info("lms2xx_rejects", **dict(rejects))
-    return records, dict(rejects)
+                if isinstance(ev, L.Nak):
+                    # the scanner heard us at this rate but our CRC was bad: send it again
+                    self.stats["naks"] += 1
+                    log.info("lms2xx_nak", device=self.cfg.name, step=step, attempt=attempt)
+                    attempts = max(attempts, self.cfg.retries)
+                    await asyncio.sleep(self.cfg.nak_wait_s)
+                    break
+                if isinstance(ev, L.Ack):
+                    if not acked:
+                        acked = True
+                        deadline = loop.time() + self.cfg.reply_timeout_s
+                    continue
+                if ev.cmd == want:
+                    return ev
+                if probe:
+                    # a scan streamed at this rate proves the rate: worth sending again
+                    attempts = max(attempts, self.cfg.retries)
+                self.stats["stray_telegrams"] += 1
+        raise _Timeout(step)
+
+    async def _mode(self, request: bytes, step: str, probe: bool = False) -> None:
+        tg = await self._command(request, step, probe)
+        reply = L.decode_reply(tg, self.clock())
+        if not isinstance(reply, L.ModeReply) or not reply.ok:
+            log.warning("lms2xx_mode_refused", device=self.cfg.name, step=step, reply=repr(reply))
+            raise _Timeout(f"{step} refused")
+
+    async def _find_baud(self) -> None:
+        self.state = "baud_search"
+        order: list[int] = []
+        for b in (self._last_good_baud, self.cfg.baudrate, *BAUD_SEARCH):
+            if b is not None and b not in order:
+                order.append(b)
+        for baud in order:
+            await self.transport.set_baudrate(baud)
+            self._flush_input()
+            try:
+                await self._mode(L.request_stop_stream(), f"probe {baud}", probe=True)
+            except _Timeout:
+                continue
+            self._last_good_baud = baud
+            log.info("lms2xx_baud_found", device=self.cfg.name, baudrate=baud)
+            return
+        raise _Timeout("baud search")
+
+    async def _configure(self) -> None:
+        self.state = "configuring"
+        cfg = self.cfg
+        tg = await self._command(L.request_variant(cfg.angle_deg, cfg.resolution_cdeg), "variant")
+        reply = L.decode_reply(tg, self.clock())
+        if not isinstance(reply, L.VariantReply) or not reply.ok:
+            raise _Timeout("variant refused")
+        tg = await self._command(L.encode(L.CMD_CONFIG_READ), "config read")
+        conf = L.decode_reply(tg, self.clock())
+        if not isinstance(conf, L.ConfigReply):
+            raise _Timeout("config read unreadable")
+        self._take_measuring_mode(conf)
+        unit = int(L.Unit.MM if cfg.unit == "mm" else L.Unit.CM)
+        if conf.unit != unit:
+            await self._mode(L.request_installation_mode(), "installation mode")
+            block = bytearray(conf.block)
+            block[L.CONFIG_UNIT_INDEX] = unit
+            tg = await self._command(L.encode(L.CMD_CONFIG_WRITE, bytes(block)), "config write")
+            written = L.decode_reply(tg, self.clock())
+            if not isinstance(written, L.ConfigReply) or not written.ok:
+                raise _Timeout("config write refused")
+            self._take_measuring_mode(written)
+            await self._mode(L.request_stop_stream(), "back to polling")
+        log.info(
+            "lms2xx_configured",
+            device=cfg.name,
+            angle_deg=cfg.angle_deg,
+            resolution_cdeg=cfg.resolution_cdeg,
+            unit=cfg.unit,
+            measuring_mode=self.measuring_mode,
+        )
+
+    def _take_measuring_mode(self, conf: L.ConfigReply) -> None:
+        """Scans are decoded in the scanner's own measuring mode (13, 14 or 15 range bits);
+        a mode the decoder does not know is refused, not guessed at."""
+        if L.range_bits(conf.measuring_mode) is None:
+            log.error(
+                "lms2xx_measuring_mode_unsupported",
+                device=self.cfg.name,
+                measuring_mode=conf.measuring_mode,
+            )
+            raise _Timeout(f"measuring mode {conf.measuring_mode:#x} not decoded")
+        self.measuring_mode = conf.measuring_mode
+
+    async def _switch_baud(self) -> None:
+        target = self.cfg.baudrate
+        if self.transport.baudrate == target:
+            return
+        self.state = "baud_switch"
+        await self._mode(L.request_baud(target), f"baud {target}")
+        await self.transport.set_baudrate(target)
+        # the scanner switches once its reply has left: give it that moment
+        await asyncio.sleep(self.cfg.baud_settle_s)
+        self._flush_input()
+        self._last_good_baud = target
+        await self._mode(L.request_stop_stream(), f"check {target}")
+        log.info("lms2xx_baud_switched", device=self.cfg.name, baudrate=target)
+
+    def stream_timeout_s(self) -> float:
+        """No complete scan for this long ends the stream: at least ``stream_timeout_s``, and
+        at least two scan telegrams' line time (a 361-value scan takes 0.76 s at 9600 baud)."""
+        n = self.cfg.angle_deg * 100 // self.cfg.resolution_cdeg + 1
+        frame_s = (2 * n + 10) * 10 / self.transport.baudrate
+        return max(self.cfg.stream_timeout_s, 2.0 * frame_s)
+
+    async def _stream(self) -> None:
+        self.state = "starting"
+        await self._mode(L.request_stream(), "start stream")
+        self.state = "streaming"
+        log.info("lms2xx_streaming", device=self.cfg.name, baudrate=self.transport.baudrate)
+        loop = asyncio.get_running_loop()
+        timeout_s = self.stream_timeout_s()
+        first = True
+        # liveness is per scan: ACKs, stray telegrams or noise do not keep a stream alive
+        deadline = loop.time() + timeout_s
+        while True:
+            ev = await self._next_event(deadline)
+            if ev is None:
+                self.stats["stream_stalls"] += 1
+                raise _Timeout("stream silent")
+            if not isinstance(ev, L.Telegram):
+                continue
+            try:
+                msg = L.decode_reply(ev, self.clock(), self.measuring_mode)
+            except Exception as exc:  # a decoder bug must cost one telegram, not the driver
+                self.stats["decode_errors"] += 1
+                log.exception("lms2xx_decode_error", device=self.cfg.name, error=repr(exc))
+                continue
+            if not isinstance(msg, Scan):
+                self.stats["stray_telegrams"] += 1
+                if isinstance(msg, L.Rejected):
+                    self.stats[f"rejected_{msg.reason}"] += 1
+                continue
+            deadline = loop.time() + timeout_s
+            self.stats["scans"] += 1
+            if first:
+                first = False
+                self._backoff.reset()
+                log.info("lms2xx_first_scan", device=self.cfg.name, beams=msg.n_beams)
+            self.latest = msg
+            deliver_scan(self.on_scan, msg, self.stats, "lms2xx_on_scan_error", self.cfg.name)
+
+    @property
+    def rejects(self) -> dict[str, int]:
+        """Framer rejects by reason since the driver started."""
+        return dict(self._old_rejects + self.framer.rejects)

@@ -32,9 +32,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import BinaryIO
 
-from augv.errors import InputError
-from augv.log import get_logger
-from drivers.sim.pty import PtyDevice
+from augv.core.errors import InputError
+from augv.core.log import get_logger
+from drivers.pty import PtyDevice
 from drivers.transport import Backoff, DeviceGone, Transport
 
 log = get_logger(__name__)

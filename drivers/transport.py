@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import serial
 
-from augv.config import spec
-from augv.log import get_logger
+from augv.core.config import spec
+from augv.core.log import get_logger
 
 log = get_logger(__name__)
 

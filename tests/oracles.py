@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse.csgraph
 import skimage.graph
 
-from augv.benchmarks.graphs import grid_graph
+from augv.app.benchmarks.graphs import grid_graph
 
 IMPASSABLE = 9999
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from augv.benchmarks import planner as bench
-from augv.planner import IMPASSABLE, Planner
+from augv.app.benchmarks import planner as bench
+from augv.core.planner import IMPASSABLE, Planner
 
 
 def test_benchmark_rows_cover_every_peer_on_the_same_grid() -> None:

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers import e2e
+from augv.core.protocols import e2e
 from drivers.can_vehicle import (
     COMMAND,
     PROTECTED,

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from augv.config import load_section
-from augv.errors import ConfigError
+from augv.core.config import load_section
+from augv.core.errors import ConfigError
+from augv.world.vcu import VcuConfig
 from drivers.can_vehicle import CanConfig
-from drivers.sim.vcu import VcuConfig
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "can.md"
 
@@ -45,8 +45,8 @@ def test_bad_values_are_named(cls: type, table: dict[str, object], needles: list
 
 
 def test_data_ids_that_collide_under_the_crc_are_refused() -> None:
-    from augv.config import load_section
-    from augv.errors import ConfigError
+    from augv.core.config import load_section
+    from augv.core.errors import ConfigError
     from drivers.can_vehicle import CanConfig
 
     with pytest.raises(ConfigError, match="collide under the CRC"):

@@ -14,7 +14,8 @@ import can
 import pytest
 from can.interfaces.virtual import VirtualBus
 
-from drivers import e2e
+from augv.core.protocols import e2e
+from augv.world.vcu import SimVcu, VcuConfig
 from drivers.can_vehicle import (
     CAN_ERR_BUSOFF,
     COMMAND,
@@ -27,7 +28,6 @@ from drivers.can_vehicle import (
     open_bus,
     replay_log,
 )
-from drivers.sim.vcu import SimVcu, VcuConfig
 
 T = TypeVar("T")
 CODEC = CanCodec()

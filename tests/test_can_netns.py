@@ -226,8 +226,7 @@ def main() -> int:
     p.add_argument("--interface", required=True)
     p.add_argument("--channel", required=True)
     args = p.parse_args()
-    from augv import log
-
+    from augv.core import log
     log.configure(sys.stderr)
     try:
         verdict = asyncio.run(asyncio.wait_for(_helper(args.interface, args.channel), 60.0))

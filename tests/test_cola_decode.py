@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers import cola as C
+from augv.core.protocols import cola as C
 
 DATA = Path(__file__).parent / "data" / "sick"
 TIM_SRA = "colaa_tim55x_sRA_271pts_dist_rssi.raw"

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from structlog.testing import capture_logs
 
-from drivers import cola as C
-from drivers.cola_driver import ColaConfig, ColaDriver
-from drivers.scan import Scan
+from augv.core.protocols import cola as C
+from augv.core.protocols.scan import Scan
+from drivers.cola import ColaConfig, ColaDriver
 from drivers.sim.cola import ColaSim, ScanLayout, encode_scandata
 from tests.driver_helpers import record_backoff, run_driver, wait_for
 

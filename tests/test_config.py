@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from augv.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
-from augv.errors import ConfigError
+from augv.core.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
+from augv.core.errors import ConfigError
 
 
 def test_shipped_config_is_the_paper_defaults() -> None:

@@ -11,8 +11,8 @@ import skimage.draw
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from augv.config import load_config
-from augv.costmap import (
+from augv.core.config import load_config
+from augv.core.costmap import (
     CostMapParams,
     build_cost_map,
     cells_within,
@@ -20,7 +20,7 @@ from augv.costmap import (
     rasterise_polyline,
     trench_width,
 )
-from augv.grid import Grid
+from augv.core.grid import Grid
 
 CFG = load_config()
 GRID = Grid.from_config(CFG.grid)
@@ -141,7 +141,7 @@ def test_road_points_outside_grid_and_nan_are_ignored() -> None:
 
 
 def test_terrain_classes_map_to_table_costs() -> None:
-    from augv.costmap import Terrain
+    from augv.core.costmap import Terrain
 
     terrain = np.full(GRID.shape, Terrain.CROSS_COUNTRY, dtype=np.uint8)
     terrain[:, 30:45] = Terrain.ROAD

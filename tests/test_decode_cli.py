@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import structlog
 
-from augv.cli import main
-from drivers import families
+from augv.app.cli import main
+from augv.core.protocols import records as families
 
 ROOT = Path(__file__).resolve().parent.parent
 GPS = ROOT / "tests" / "data" / "gps"
@@ -20,7 +20,7 @@ GPS = ROOT / "tests" / "data" / "gps"
 
 @pytest.fixture(autouse=True)
 def _restore_logging() -> Iterator[None]:
-    """augv.cli.main points structlog at the sys.stderr of the moment, which pytest's capture
+    """augv.app.cli.main points structlog at the sys.stderr of the moment, which pytest's capture
     closes after the test; later tests must not log into it."""
     yield
     structlog.reset_defaults()
@@ -72,7 +72,7 @@ def test_decode_unavailable_family_says_so(
     assert rc == 1
     err = capsys.readouterr().err
     assert "lms2xx decoder is not available" in err and "drivers.no_such_module" in err
-    monkeypatch.setitem(families.FAMILIES, "lms2xx", "drivers.nmea:no_such_function")
+    monkeypatch.setitem(families.FAMILIES, "lms2xx", "augv.core.protocols.nmea:no_such_function")
     assert main(["decode", "lms2xx", str(GPS / "ublox-lea-4h.log")]) == 1
     assert "not defined" in capsys.readouterr().err
 

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers import e2e
-from drivers.e2e import CheckState, E2EParams, Verdict
+from augv.core.protocols import e2e
+from augv.core.protocols.e2e import CheckState, E2EParams, Verdict
 
 DATA_ID = 0x1200
 PARAMS = E2EParams(max_delta=2, frozen_after=3, sync_frames=3)

@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 import structlog
 
-from augv.config import load_section
-from augv.errors import ConfigError
+from augv.core.config import load_section
+from augv.core.errors import ConfigError
+from augv.core.protocols.nmea import GpsFix
 from drivers.gps import GpsConfig, GpsDriver
-from drivers.nmea import GpsFix
+from drivers.pty import PtyDevice
 from drivers.sim.gps import GpsSimulator, SimEpoch, run_on_pty, straight_line
-from drivers.sim.pty import PtyDevice
 from drivers.transport import SerialTransport, TransportConfig
 
 ORIGIN = (1.3000, 103.8000)

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.geodesy import WGS84_A, LocalFrame, ecef_to_geodetic, geodetic_to_ecef
+from augv.core.geodesy import WGS84_A, LocalFrame, ecef_to_geodetic, geodetic_to_ecef
 
 
 def test_ecef_known_points() -> None:

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from drivers.nmea import NmeaDecoder, NmeaFramer
+from augv.core.protocols.nmea import NmeaDecoder, NmeaFramer
 from drivers.sim.gps import GpsNoiseConfig, GpsSimConfig, GpsSimulator, straight_line
 
 ORIGIN = (1.3000, 103.8000)
@@ -89,7 +89,7 @@ def test_outages_send_no_fix_sentences() -> None:
 
 
 def test_straight_line_track_moves_at_its_speed() -> None:
-    from drivers.geodesy import LocalFrame
+    from augv.core.geodesy import LocalFrame
 
     track = straight_line(*ORIGIN, 10.0, 45.0)
     frame = LocalFrame(*ORIGIN)

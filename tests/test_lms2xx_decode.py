@@ -14,8 +14,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drivers import lms2xx as L
-from drivers.scan import BeamReason, Scan
+from augv.core.protocols import lms2xx as L
+from augv.core.protocols.scan import BeamReason, Scan
 
 DATA = Path(__file__).parent / "data" / "sick"
 

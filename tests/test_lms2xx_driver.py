@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from structlog.testing import capture_logs
 
-from drivers import lms2xx as L
-from drivers.lms2xx_driver import Lms2xxConfig, Lms2xxDriver
-from drivers.scan import BeamReason, Scan
+from augv.core.protocols import lms2xx as L
+from augv.core.protocols.scan import BeamReason, Scan
+from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
 from drivers.sim.lms2xx import Lms2xxSim
 from drivers.transport import SerialTransport
 from tests.driver_helpers import record_backoff, run_driver, wait_for

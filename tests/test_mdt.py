@@ -9,9 +9,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from augv import mdt
-from augv.errors import InputError
-from augv.planner import IMPASSABLE, UNREACHABLE, Planner, plan, validate_costs
+from augv.core import mdt
+from augv.core.errors import InputError
+from augv.core.planner import IMPASSABLE, UNREACHABLE, Planner, plan, validate_costs
 from tests.oracles import csgraph_field, mcp_field
 
 IMPLS = ("fast", "reference")

@@ -11,8 +11,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import drivers.nmea as nmea_module
-from drivers.nmea import (
+import augv.core.protocols.nmea as nmea_module
+from augv.core.protocols.nmea import (
     EpochAssembler,
     NmeaDecoder,
     NmeaFramer,

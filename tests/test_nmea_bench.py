@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from augv.benchmarks import decode_gps
+from augv.app.benchmarks import decode_gps
 
 
 def test_decode_gps_benchmark_rows() -> None:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from drivers.nmea import decode_stream
+from augv.core.protocols.nmea import decode_stream
 
 DATA = Path(__file__).parent / "data" / "gps"
 LOGS = sorted(p.name for p in DATA.glob("*.log"))

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from augv.errors import InputError
+from augv.core.errors import InputError
+from augv.core.protocols.nmea import decode_stream
 from drivers import recording
-from drivers.nmea import decode_stream
 from drivers.transport import Backoff, DeviceGone, SerialTransport, TcpTransport
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -247,7 +247,7 @@ def test_record_bad_arguments(tmp_path: Path) -> None:
 
 
 def test_record_serial_from_a_pty(tmp_path: Path) -> None:
-    from drivers.sim.pty import PtyDevice
+    from drivers.pty import PtyDevice
 
     out_file = tmp_path / "gps.raw"
     chunks = [b"$GPGGA,1*00\r\n", b"\x00garbage", b"$GPRMC,2*00\r\n"]
@@ -278,7 +278,7 @@ def test_record_serial_from_a_pty(tmp_path: Path) -> None:
 
 def test_wait_listener_gives_up_on_a_closed_device() -> None:
     """No timeout and a device already unplugged: returns False instead of polling EBADF."""
-    from drivers.sim.pty import PtyDevice
+    from drivers.pty import PtyDevice
 
     async def body() -> bool:
         dev = PtyDevice()
@@ -293,8 +293,7 @@ def test_open_pty_pair_closes_the_master_when_setup_fails(
 ) -> None:
     import tty
 
-    from drivers.sim import pty
-
+    from drivers import pty
     opened: list[int] = []
     real_openpty = os.openpty
 

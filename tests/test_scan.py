@@ -12,13 +12,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from augv.config import load_section
-from augv.errors import ConfigError
-from drivers import cola as C
-from drivers import lms2xx as L
-from drivers.cola_driver import ColaConfig
-from drivers.lms2xx_driver import Lms2xxConfig
-from drivers.scan import BeamReason, CounterUnwrapper, Scan
+from augv.core.config import load_section
+from augv.core.errors import ConfigError
+from augv.core.protocols import cola as C
+from augv.core.protocols import lms2xx as L
+from augv.core.protocols.scan import BeamReason, CounterUnwrapper, Scan
+from drivers.cola import ColaConfig
+from drivers.lms2xx import Lms2xxConfig
 from drivers.sim.cola import ColaSim
 
 DATA = Path(__file__).parent / "data" / "sick"

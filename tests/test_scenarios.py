@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from augv.errors import ConfigError
-from augv.planner import wavefront_values
-from augv.scenario import list_scenarios, load_scenario, run_scenario
+from augv.core.errors import ConfigError
+from augv.core.planner import wavefront_values
+from augv.core.scene import list_scenarios, load_scenario, run_scenario
 from tests.oracles import mcp_field
 
 IMPASSABLE = 9999

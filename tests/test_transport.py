@@ -11,9 +11,9 @@ from collections.abc import AsyncIterator, Iterator
 import pytest
 import structlog
 
-from augv.config import load_section
-from augv.errors import ConfigError
-from drivers.sim.pty import PtyDevice, open_pty_pair
+from augv.core.config import load_section
+from augv.core.errors import ConfigError
+from drivers.pty import PtyDevice, open_pty_pair
 from drivers.transport import (
     UART_FIFO_BYTES,
     Backoff,

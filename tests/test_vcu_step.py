@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers import e2e
+from augv.core.protocols import e2e
+from augv.world.vcu import Frame, VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
 from drivers.can_vehicle import COMMAND, STATE, CanCodec, CanConfig, VcuState
-from drivers.sim.vcu import Frame, VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
 
 CODEC = CanCodec()
 CAN = CanConfig(interface="virtual", channel="test")

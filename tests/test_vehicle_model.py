@@ -7,7 +7,7 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.sim.vehicle_model import VehicleLimits, VehicleState, steer_for_heading, step
+from augv.world.plant import VehicleLimits, VehicleState, steer_for_heading, step
 
 LIMITS = VehicleLimits(
     wheelbase_m=3.5,

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from augv.log import get_logger
-from drivers import cola as C
+from augv.core.log import get_logger
+from augv.core.protocols import cola as C
 
 log = get_logger(__name__)
 

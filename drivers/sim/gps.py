@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from augv.config import spec
-from drivers.geodesy import WGS84_A, WGS84_E2
-from drivers.sim.pty import PtyDevice
+from augv.core.config import spec
+from augv.core.geodesy import WGS84_A, WGS84_E2
+from drivers.pty import PtyDevice
 
 Track = Callable[[float], tuple[float, float, float, float]]
 """Seconds since the start -> (latitude deg, longitude deg, speed m/s, course deg true)."""

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from augv.log import get_logger
-from drivers import lms2xx as L
-from drivers.sim.pty import PtyDevice
+from augv.core.log import get_logger
+from augv.core.protocols import lms2xx as L
+from drivers.pty import PtyDevice
 
 log = get_logger(__name__)
 

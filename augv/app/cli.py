@@ -1,0 +1,51 @@
+"""The ``augv`` entry point: one program, many subcommands.
+
+Subcommands live in :mod:`augv.app.commands`, one module each, every module exposing
+``register(subparsers)``; new commands need no edit here. A subcommand's handler returns the exit
+status. An :class:`~augv.core.errors.AugvError` becomes its message on stderr and its exit code,
+with no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+
+from augv import __version__
+from augv.app import commands
+from augv.core.errors import AugvError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="augv", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"augv {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        register = getattr(module, "register", None)
+        if register is not None:
+            register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from augv.core import log
+    log.configure()
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except AugvError as exc:
+        print(f"augv {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,276 @@
+"""The cost map T (paper §2.2, Table 1): terrain, roads, trenches, obstacles in C-space.
+
+Layers, in increasing precedence:
+
+1. base: cross-country cost everywhere (or a given per-cell base array);
+2. roads: the cells the road-centroid polylines pass through (widened by ``road_half_width_m``)
+   get the road cost;
+3. trenches: trench cells whose local width is at most the vehicle's crossable trench width get
+   the trench cost; wider trench cells are obstacles;
+4. obstacles (laser obstacles and too-wide trench cells) grown into configuration space get the
+   obstacle cost (impassable).
+
+Configuration-space growth (exact shape): every obstacle cell grows into the axis-aligned
+rectangle of cells whose centres lie within ``lateral`` of its centre along y and within
+``longitudinal`` along x, where ``lateral = vehicle width / 2 + lateral margin`` and
+``longitudinal = min(base + gain * speed, max)``; both are rounded down to whole cells
+(``floor(d / resolution)``). The grown region is the union of these rectangles (a Minkowski sum of
+the obstacle cells with the rectangle), so a path of the vehicle's reference point that avoids it
+keeps the body ``lateral margin`` clear of every obstacle cell centre to either side, and more
+distance ahead and behind as speed rises.
+
+Trench width (exact definition): a trench cell's local width is the shortest of the four straight
+chords of trench cells through it (along its row, its column and both diagonals; a diagonal chord
+of n cells measures n * resolution * sqrt 2). For a straight trench this is within one cell of its
+width across its axis, and it lets the vehicle cross a trench where it is narrow even if the same
+trench is too wide elsewhere.
+
+Known limits: the trench rule is local and takes no direction into account (a 0.8 m wide, 3 m
+long slot is crossable whichever way it is entered; the planner's costs make the path cross the
+short way). C-space keeps cell centres clear; a diagonal step between two free cells whose shared
+neighbours are both grown passes that corner and can lose up to half a cell of clearance (0.1 m
+at 0.2 m cells), which the lateral margin (0.3 m by default) is there to cover.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from numba import njit
+
+from augv.core.config import AugvConfig
+from augv.core.grid import Grid
+
+_EPS = 1e-9
+
+
+class Terrain(IntEnum):
+    """Terrain classes of a per-cell classification (e.g. from elevation analysis)."""
+
+    CROSS_COUNTRY = 0
+    ROAD = 1
+    TRENCH = 2
+    OBSTACLE = 3
+
+
+@dataclass(frozen=True)
+class CostMapParams:
+    road: int
+    cross_country: int
+    trench: int
+    obstacle: int
+    road_half_width_m: float
+    lateral_m: float
+    longitudinal_base_m: float
+    longitudinal_gain_s: float
+    longitudinal_max_m: float
+    crossable_trench_width_m: float
+
+    @classmethod
+    def from_config(cls, cfg: AugvConfig) -> CostMapParams:
+        return cls(
+            road=cfg.costs.road,
+            cross_country=cfg.costs.cross_country,
+            trench=cfg.costs.trench,
+            obstacle=cfg.costs.obstacle,
+            road_half_width_m=cfg.costs.road_half_width_m,
+            lateral_m=cfg.vehicle.width_m / 2 + cfg.cspace.lateral_margin_m,
+            longitudinal_base_m=cfg.cspace.longitudinal_base_m,
+            longitudinal_gain_s=cfg.cspace.longitudinal_gain_s,
+            longitudinal_max_m=cfg.cspace.longitudinal_max_m,
+            crossable_trench_width_m=cfg.vehicle.crossable_trench_width_m,
+        )
+
+    def longitudinal_m(self, speed_mps: float) -> float:
+        grow = self.longitudinal_base_m + self.longitudinal_gain_s * max(0.0, speed_mps)
+        return min(grow, self.longitudinal_max_m)
+
+
+@dataclass(frozen=True)
+class CostMap:
+    cost: np.ndarray  # (rows, cols) int32 T
+    road: np.ndarray  # bool: road cells
+    trench: np.ndarray  # bool: crossable trench cells (trench cost)
+    obstacle: np.ndarray  # bool: obstacle cells before growth (lasers + too-wide trench)
+    cspace: np.ndarray  # bool: the grown, impassable region (obstacle included)
+
+
+def cells_within(distance_m: float, resolution_m: float) -> int:
+    return max(0, math.floor(distance_m / resolution_m + _EPS))
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _dilate_axis(src: np.ndarray, radius: int, axis: int, out: np.ndarray) -> None:
+    """out = src dilated by 2*radius + 1 cells along ``axis`` (running count of set cells)."""
+    rows, cols = src.shape
+    n_lines = cols if axis == 0 else rows
+    length = rows if axis == 0 else cols
+    for line in range(n_lines):
+        count = 0
+        # window [i - radius, i + radius]: prime with the first radius cells
+        for j in range(min(radius, length)):
+            if (src[j, line] if axis == 0 else src[line, j]):
+                count += 1
+        for i in range(length):
+            add = i + radius
+            if add < length and (src[add, line] if axis == 0 else src[line, add]):
+                count += 1
+            drop = i - radius - 1
+            if drop >= 0 and (src[drop, line] if axis == 0 else src[line, drop]):
+                count -= 1
+            if axis == 0:
+                out[i, line] = count > 0
+            else:
+                out[line, i] = count > 0
+
+
+def grow_obstacles(obstacle: np.ndarray, lateral_cells: int, longitudinal_cells: int) -> np.ndarray:
+    """Union of (2*longitudinal+1) x (2*lateral+1) rectangles centred on every obstacle cell."""
+    tmp = np.empty_like(obstacle, dtype=np.bool_)
+    out = np.empty_like(obstacle, dtype=np.bool_)
+    _dilate_axis(np.ascontiguousarray(obstacle, dtype=np.bool_), longitudinal_cells, 0, tmp)
+    _dilate_axis(tmp, lateral_cells, 1, out)
+    return out
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _chord_lengths(mask: np.ndarray, dr: int, dc: int, out: np.ndarray) -> None:
+    """out[cell] = length in cells of the run of set cells through it along (dr, dc)."""
+    rows, cols = mask.shape
+    out[:] = 0
+    for r in range(rows):
+        for c in range(cols):
+            if not mask[r, c] or out[r, c] != 0:
+                continue
+            # walk back to the start of this run, then forward to its end
+            r0, c0 = r, c
+            while 0 <= r0 - dr < rows and 0 <= c0 - dc < cols and mask[r0 - dr, c0 - dc]:
+                r0 -= dr
+                c0 -= dc
+            n = 0
+            r1, c1 = r0, c0
+            while 0 <= r1 < rows and 0 <= c1 < cols and mask[r1, c1]:
+                n += 1
+                r1 += dr
+                c1 += dc
+            r1, c1 = r0, c0
+            for _ in range(n):
+                out[r1, c1] = n
+                r1 += dr
+                c1 += dc
+
+
+def trench_width(trench: np.ndarray, resolution_m: float) -> np.ndarray:
+    """Local width in metres of every trench cell (see the module docstring); 0 elsewhere."""
+    mask = np.ascontiguousarray(trench, dtype=np.bool_)
+    runs = np.empty(mask.shape, dtype=np.int32)
+    width = np.full(mask.shape, np.inf)
+    for dr, dc, scale in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2))):
+        _chord_lengths(mask, dr, dc, runs)
+        np.minimum(width, runs * (resolution_m * scale), out=width, where=mask)
+    width[~mask] = 0.0
+    return width
+
+
+def rasterise_polyline(points_m: np.ndarray, grid: Grid, half_width_m: float = 0.0) -> np.ndarray:
+    """Cells crossed by the polyline through ``points_m`` ((N, 2) x, y metres), or whose centre
+    lies within ``half_width_m`` of it. Points outside the grid are fine: only the part of the line
+    inside the grid marks cells."""
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    mask = np.zeros(grid.shape, dtype=np.bool_)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        return mask
+    res = grid.resolution_m
+    if len(pts) == 1:
+        samples = pts
+    else:
+        parts = []
+        for a, b in itertools.pairwise(pts):
+            n = max(2, math.ceil(float(np.hypot(*(b - a))) / (res / 4)) + 1)
+            t = np.linspace(0.0, 1.0, n)[:, None]
+            parts.append(a + t * (b - a))
+        samples = np.concatenate(parts)
+    r = np.floor((samples[:, 0] - grid.x_min_m) / res).astype(np.int64)
+    c = np.floor((grid.y_max_m - samples[:, 1]) / res).astype(np.int64)
+    inside = (r >= 0) & (r < grid.rows) & (c >= 0) & (c < grid.cols)
+    mask[r[inside], c[inside]] = True
+    if half_width_m > 0 and len(pts) >= 1:
+        xs, ys = grid.cell_centres()
+        near = np.zeros(grid.shape, dtype=np.bool_)
+        segs = itertools.pairwise(pts) if len(pts) > 1 else [(pts[0], pts[0])]
+        for a, b in segs:
+            ab = b - a
+            denom = float(ab @ ab)
+            if denom > 0:
+                t = np.clip(((xs - a[0]) * ab[0] + (ys - a[1]) * ab[1]) / denom, 0.0, 1.0)
+            else:
+                t = np.zeros_like(xs)
+            d = np.hypot(xs - (a[0] + t * ab[0]), ys - (a[1] + t * ab[1]))
+            near |= d <= half_width_m + _EPS
+        mask |= near
+    return mask
+
+
+def build_cost_map(
+    params: CostMapParams,
+    grid: Grid,
+    *,
+    obstacles: np.ndarray | None = None,
+    trench: np.ndarray | None = None,
+    roads: Sequence[np.ndarray] = (),
+    speed_mps: float = 0.0,
+    base: np.ndarray | None = None,
+    terrain: np.ndarray | None = None,
+) -> CostMap:
+    """Build T for one frame. ``obstacles`` and ``trench`` are (rows, cols) masks; ``roads`` are
+    road-centroid polylines in vehicle-frame metres; ``base`` overrides the cross-country cost
+    per cell; ``terrain`` is a per-cell :class:`Terrain` classification whose road cells get the
+    road cost and whose trench and obstacle cells join the two masks."""
+    shape = grid.shape
+    obst = np.zeros(shape, np.bool_) if obstacles is None else np.asarray(obstacles, np.bool_)
+    tr = np.zeros(shape, np.bool_) if trench is None else np.asarray(trench, np.bool_)
+    for name, m in (("obstacles", obst), ("trench", tr)):
+        if m.shape != shape:
+            raise ValueError(f"{name} mask has shape {m.shape}, the grid is {shape}")
+    if base is None:
+        cost = np.full(shape, params.cross_country, dtype=np.int32)
+    else:
+        given = np.asarray(base)
+        if given.shape != shape:
+            raise ValueError(f"base has shape {given.shape}, the grid is {shape}")
+        if given.dtype.kind not in "iu" or given.min() < 1:
+            raise ValueError("base costs must be integers >= 1")
+        cost = np.minimum(given, params.obstacle).astype(np.int32)
+        # a cell impassable by its base cost is an obstacle like any other: grown into C-space
+        obst = obst | (cost >= params.obstacle)
+    road = np.zeros(shape, np.bool_)
+    if terrain is not None:
+        classes = np.asarray(terrain)
+        if classes.shape != shape:
+            raise ValueError(f"terrain has shape {classes.shape}, the grid is {shape}")
+        if classes.size and (classes.min() < 0 or classes.max() > max(Terrain)):
+            raise ValueError(f"terrain classes must be 0..{max(Terrain)} ({list(Terrain)})")
+        road |= classes == Terrain.ROAD
+        tr = tr | (classes == Terrain.TRENCH)
+        obst = obst | (classes == Terrain.OBSTACLE)
+    for line in roads:
+        road |= rasterise_polyline(line, grid, params.road_half_width_m)
+    cost[road & (cost < params.obstacle)] = params.road
+    if tr.any():
+        narrow = trench_width(tr, grid.resolution_m) <= params.crossable_trench_width_m + _EPS
+        crossable = tr & narrow
+        obst = obst | (tr & ~narrow)
+    else:
+        crossable = tr
+    cost[crossable] = params.trench
+    lat = cells_within(params.lateral_m, grid.resolution_m)
+    lon = cells_within(params.longitudinal_m(speed_mps), grid.resolution_m)
+    grown = grow_obstacles(obst, lat, lon) if obst.any() else obst.copy()
+    cost[grown] = params.obstacle
+    return CostMap(cost=cost, road=road, trench=crossable & ~grown, obstacle=obst, cspace=grown)
