@@ -24,11 +24,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from augv.core.config import spec
+from augv.core.errors import ConfigError, DeviceRefused, DeviceTimeout
 from augv.core.log import get_logger
 from augv.core.protocols import cola as C
 from augv.core.protocols.scan import CounterUnwrapper, Scan
-from drivers.laser import deliver_scan, honour_cancellation
-from drivers.transport import Backoff, DeviceGone, TcpTransport
+from drivers.lifecycle import Backoff, Device
+from drivers.transport import TcpTransport, Transport
 
 log = get_logger(__name__)
 
@@ -54,45 +55,41 @@ class ColaConfig:
     backoff_initial_s: float = field(default=0.2, metadata=spec(min=0.001, max=10.0))
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=120.0))
 
-
-class DeviceError(Exception):
-    """The scanner answered ``sFA code`` (or refused the log-in)."""
-
-    def __init__(self, step: str, code: int | None, meaning: str) -> None:
-        super().__init__(f"{step}: {meaning}" + ("" if code is None else f" (sFA {code})"))
-        self.step = step
-        self.code = code
-        self.meaning = meaning
+    def check(self, where: str) -> None:
+        if self.backoff_cap_s < self.backoff_initial_s:
+            raise ConfigError(
+                f"{where}: key 'backoff_cap_s' = {self.backoff_cap_s!r} is invalid: allowed is "
+                f"a number >= backoff_initial_s ({self.backoff_initial_s})"
+            )
 
 
-class _Timeout(Exception):
-    pass
+class ColaDriver(Device[Scan]):
+    """One CoLa scanner on one TCP (or other byte) transport; :meth:`run` until cancelled.
+    ``latest`` is the newest scan, ``on_message`` (if given) is called with each; ``health``
+    says what happened; ``last_refusal`` is the newest ``sFA`` (or refused log-in)."""
 
-
-class ColaDriver:
-    """Owns one TCP transport; :meth:`run` until cancelled. ``latest`` is the newest scan,
-    ``on_scan`` (if given) is called with each; ``stats`` counts what happened;
-    ``last_error`` is the last :class:`DeviceError`."""
+    kind = "cola"
 
     def __init__(
         self,
         cfg: ColaConfig,
-        on_scan: Callable[[Scan], None] | None = None,
+        *,
+        transport: Transport | None = None,
+        on_message: Callable[[Scan], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
+        super().__init__(
+            cfg.name,
+            transport or TcpTransport(cfg.host, cfg.port, cfg.name, cfg.connect_timeout_s),
+            backoff=Backoff(cfg.backoff_initial_s, 2.0, cfg.backoff_cap_s),
+            on_message=on_message,
+            clock=clock,
+        )
         self.cfg = cfg
-        self.on_scan = on_scan
-        self.clock = clock
-        self.transport = TcpTransport(cfg.host, cfg.port, cfg.name, cfg.connect_timeout_s)
-        self.latest: Scan | None = None
-        self.state = "closed"
-        self.stats: Counter[str] = Counter()
-        self.last_error: DeviceError | None = None
+        self.transport: Transport
+        self.last_refusal: DeviceRefused | None = None
         self._framer: C.FramerA | C.FramerB = self._new_framer()
         self._queue: list[bytes] = []
-        self._backoff = Backoff(
-            cfg.backoff_initial_s, 2.0, max(cfg.backoff_cap_s, cfg.backoff_initial_s)
-        )
         self._tcount = CounterUnwrapper(16)
         self._clock_us = CounterUnwrapper(32)
         self._last_payload: bytes | None = None
@@ -101,41 +98,7 @@ class ColaDriver:
     def _new_framer(self) -> C.FramerA | C.FramerB:
         return C.FramerA() if self.cfg.protocol == "a" else C.FramerB()
 
-    # --- the outer loop ----------------------------------------------------------------------
-
-    async def run(self) -> None:
-        try:
-            while True:
-                try:
-                    await self._connect()
-                    await self._session()
-                except DeviceGone as exc:
-                    self.stats["device_gone"] += 1
-                    log.warning("cola_device_gone", device=self.cfg.name, error=str(exc))
-                except DeviceError as exc:
-                    self.stats["device_errors"] += 1
-                    self.last_error = exc
-                    log.error(
-                        "cola_device_error",
-                        device=self.cfg.name,
-                        step=exc.step,
-                        code=exc.code,
-                        meaning=exc.meaning,
-                    )
-                except _Timeout as exc:
-                    self.stats["timeouts"] += 1
-                    log.warning("cola_timeout", device=self.cfg.name, step=str(exc))
-                await self.transport.close()
-                honour_cancellation()
-                self.state = "closed"
-                await asyncio.sleep(self._backoff.next_delay())
-        finally:
-            await self.transport.close()
-            self.state = "closed"
-
-    async def _connect(self) -> None:
-        self.state = "connecting"
-        await self.transport.open()
+    def _opened(self) -> None:
         self._old_rejects.update(self._framer.rejects)
         self._framer = self._new_framer()
         self._queue.clear()
@@ -143,8 +106,13 @@ class ColaDriver:
         self._tcount = CounterUnwrapper(16)
         self._clock_us = CounterUnwrapper(32)
         self._last_payload = None
-        self.stats["connects"] += 1
-        log.info("cola_connected", device=self.cfg.name, host=self.cfg.host, port=self.cfg.port)
+        log.info("cola_session", device=self.cfg.name, host=self.cfg.host, port=self.cfg.port)
+
+    def _refused(self, step: str, code: int | None, meaning: str) -> DeviceRefused:
+        exc = DeviceRefused(step, code, meaning)
+        self.last_refusal = exc
+        log.error("cola_refused", device=self.cfg.name, step=step, code=code, meaning=meaning)
+        return exc
 
     # --- telegrams ---------------------------------------------------------------------------
 
@@ -162,13 +130,13 @@ class ColaDriver:
                 while not self._queue:
                     self._queue.extend(self._framer.feed(await self.transport.read(65536)))
         except TimeoutError:
-            raise _Timeout(step) from None
+            raise DeviceTimeout(step) from None
         return self._queue.pop(0)
 
     async def _call(
         self, kind: str, name: str, a_args: list[str], b_args: bytes, want: str
     ) -> C.Telegram:
-        """Send a request and wait for the answer ``want name``; sFA -> DeviceError."""
+        """Send a request and wait for the answer ``want name``; sFA -> DeviceRefused."""
         await self.transport.write(self._encode(kind, name, a_args, b_args))
         step = f"{kind} {name}"
         loop = asyncio.get_running_loop()
@@ -177,13 +145,13 @@ class ColaDriver:
             payload = await self._next_payload(max(0.0, deadline - loop.time()), step)
             tg = self._parse(payload)
             if isinstance(tg, C.ColaError):
-                raise DeviceError(step, tg.code, tg.meaning)
+                raise self._refused(step, tg.code, tg.meaning)
             if tg is None:
-                self.stats["unparsable"] += 1
+                self.counts["unparsable"] += 1
                 continue
             if tg.kind == want and tg.name == name:
                 return tg
-            self.stats["stray_telegrams"] += 1
+            self.counts["stray_telegrams"] += 1
 
     @staticmethod
     def _first_int(tg: C.Telegram) -> int | None:
@@ -193,7 +161,7 @@ class ColaDriver:
 
     async def _session(self) -> None:
         cfg = self.cfg
-        self.state = "login"
+        self._set_state("login")
         tg = await self._call(
             "sMN",
             "SetAccessMode",
@@ -202,22 +170,22 @@ class ColaDriver:
             "sAN",
         )
         if self._first_int(tg) != 1:
-            raise DeviceError("sMN SetAccessMode", None, "log-in refused (wrong password?)")
+            raise self._refused("sMN SetAccessMode", None, "log-in refused (wrong password?)")
         if cfg.configure:
-            self.state = "configuring"
+            self._set_state("configuring")
             rem, tim = int(cfg.remission), int(cfg.time_block)
             a_args = ["01", "00", str(rem), "0", "0", "00", "00", "0", "0", "0", str(tim), "+1"]
             b_args = struct.pack(">BBBBBBBBBBBH", 1, 0, rem, 0, 0, 0, 0, 0, 0, 0, tim, 1)
             await self._call("sWN", "LMDscandatacfg", a_args, b_args, "sWA")
             tg = await self._call("sMN", "LMCstartmeas", [], b"", "sAN")
             if self._first_int(tg) != 0:  # 0 = measurement started
-                raise DeviceError("sMN LMCstartmeas", None, "start of measurement refused")
+                raise self._refused("sMN LMCstartmeas", None, "start of measurement refused")
             tg = await self._call("sMN", "Run", [], b"", "sAN")
             if self._first_int(tg) != 1:  # 1 = parameters taken over
-                raise DeviceError("sMN Run", None, "Run refused")
-        self.state = "starting"
+                raise self._refused("sMN Run", None, "Run refused")
+        self._set_state("starting")
         await self._call("sEN", "LMDscandata", ["1"], b"\x01", "sEA")
-        self.state = "streaming"
+        self._set_state("streaming")
         log.info("cola_streaming", device=cfg.name, protocol=cfg.protocol)
         first = True
         loop = asyncio.get_running_loop()
@@ -227,25 +195,24 @@ class ColaDriver:
             payload = await self._next_payload(max(0.0, deadline - loop.time()), "stream silent")
             tg = self._parse(payload)
             if isinstance(tg, C.ColaError):
-                raise DeviceError("stream", tg.code, tg.meaning)
+                raise self._refused("stream", tg.code, tg.meaning)
             if tg is None or not C.is_scandata(tg):
-                self.stats["stray_telegrams"] += 1
+                self.counts["stray_telegrams"] += 1
                 continue
             if payload == self._last_payload:
-                self.stats["duplicates"] += 1
+                self.counts["duplicates"] += 1
                 continue
             self._last_payload = payload
             scan = self._decode(tg)
             if scan is None:
                 continue
             deadline = loop.time() + cfg.stream_timeout_s
-            self.stats["scans"] += 1
+            self.counts["scans"] += 1
             if first:
                 first = False
-                self._backoff.reset()
                 log.info("cola_first_scan", device=cfg.name, beams=scan.n_beams)
-            self.latest = scan
-            deliver_scan(self.on_scan, scan, self.stats, "cola_on_scan_error", cfg.name)
+            self.health.rejects = self.rejects
+            self._publish(scan, scan.host_time)
 
     def _decode(self, tg: C.Telegram) -> Scan | None:
         """One LMDscandata -> Scan with the unwrapped counters, or None (counted, logged):
@@ -254,14 +221,14 @@ class ColaDriver:
             sd = C.decode_telegram(tg)
             scan = sd.to_scan(self.clock())
         except C.BadScan as exc:
-            self.stats[f"bad_scan_{exc.args[0]}"] += 1
+            self.counts[f"bad_scan_{exc.args[0]}"] += 1
             return None
         except Exception as exc:
-            self.stats["decode_errors"] += 1
+            self.counts["decode_errors"] += 1
             log.exception("cola_decode_error", device=self.cfg.name, error=repr(exc))
             return None
         if scan is None:
-            self.stats["no_distance_channel"] += 1
+            self.counts["no_distance_channel"] += 1
             return None
         extra = dict(scan.extra)
         extra["telegram_counter_unwrapped"] = self._tcount.update(sd.telegram_counter)

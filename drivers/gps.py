@@ -1,14 +1,12 @@
 """The GPS driver task: a transport in, the newest fix (with its host receive time) out.
 
-One asyncio task owns the transport. It opens it, feeds every byte to the pure
-:class:`~augv.core.protocols.nmea.NmeaDecoder` with the host's monotonic time of arrival, and
-publishes each fix. When the device goes away (EOF, EIO, reset; see :mod:`drivers.transport`) it
-closes,
-discards the partial line and reopens after a capped exponential :class:`Backoff`; the delay
-resets once bytes flow again, not merely when the port opens, because a re-enumerating USB
-adapter can open and then die. A device that stays open but sends nothing for
-``reopen_after_silent_s`` is treated as gone too (a TCP converter whose far side died without a
-FIN, a wedged USB adapter); TCP keepalive catches a dead peer on its own as well.
+A :class:`~drivers.lifecycle.Device`: its session feeds every byte to the pure
+:class:`~augv.core.protocols.nmea.NmeaDecoder` with the host's monotonic time of arrival and
+publishes each fix; the lifecycle closes, backs off and reopens when the device goes away (EOF,
+EIO, reset; see :mod:`drivers.transport`), and the decoder's partial line is discarded then. A
+device that stays open but sends nothing for ``reopen_after_silent_s`` is treated as gone too (a
+TCP converter whose far side died without a FIN, a wedged USB adapter); TCP keepalive catches a
+dead peer on its own as well.
 
 The published stream: every fix the decoder emits, in order. A fix with ``revision > 0``
 refines one already published (same UTC ``time_us``; a sentence of that cycle came late) and
@@ -27,10 +25,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from augv.core.config import spec
-from augv.core.errors import ConfigError
+from augv.core.errors import ConfigError, DeviceGone
 from augv.core.log import get_logger
 from augv.core.protocols.nmea import MAX_SENTENCE, GpsFix, NmeaDecoder
-from drivers.transport import Backoff, DeviceGone, Transport, TransportConfig, open_transport
+from drivers.lifecycle import Backoff, Device
+from drivers.transport import Transport, TransportConfig, open_transport
 
 log = get_logger(__name__)
 
@@ -72,42 +71,37 @@ class GpsConfig:
             )
 
 
-class GpsDriver:
+class GpsDriver(Device[GpsFix]):
     """Run with ``await driver.run()`` (cancel to stop); read ``latest`` / ``latest_valid``."""
+
+    kind = "gps"
 
     def __init__(
         self,
-        transport: Transport,
         cfg: GpsConfig | None = None,
+        *,
+        transport: Transport | None = None,
+        on_message: Callable[[GpsFix], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
-        on_fix: Callable[[GpsFix], None] | None = None,
     ) -> None:
-        self.cfg = cfg or GpsConfig()
-        self.transport = transport
-        self.clock = clock
-        self.on_fix = on_fix
-        self.decoder = NmeaDecoder(self.cfg.max_sentence)
-        self.backoff = Backoff(self.cfg.backoff_initial_s, 2.0, self.cfg.backoff_cap_s)
-        self.latest: GpsFix | None = None
+        cfg = cfg or GpsConfig()
+        transport = transport or open_transport(cfg.transport)
+        super().__init__(
+            transport.name,
+            transport,
+            backoff=Backoff(cfg.backoff_initial_s, 2.0, cfg.backoff_cap_s),
+            on_message=on_message,
+            clock=clock,
+        )
+        self.cfg = cfg
+        self.transport: Transport = transport
+        self.decoder = NmeaDecoder(cfg.max_sentence)
         self.latest_valid: GpsFix | None = None
-        self.connects = 0
-        self.disconnects = 0
-        self.bytes_in = 0
-        self.published = 0
-        self.on_fix_errors = 0
         self._recent: deque[GpsFix] = deque(maxlen=RECENT_FIXES)
         self._handed_out = 0  # fixes returned by wait_fix so far
         self._updated = asyncio.Event()
         self._rejects_logged: dict[str, int] = {}
         self._rejects_logged_at: float | None = None
-
-    @classmethod
-    def from_config(cls, cfg: GpsConfig, **kwargs: object) -> GpsDriver:
-        return cls(open_transport(cfg.transport), cfg, **kwargs)  # type: ignore[arg-type]
-
-    @property
-    def rejects(self) -> dict[str, int]:
-        return dict(self.decoder.rejects)
 
     async def wait_fix(self, timeout_s: float) -> GpsFix:
         """The fix published after the one this method returned last (the first fix on the
@@ -115,69 +109,34 @@ class GpsDriver:
         to ``timeout_s`` for it (raises TimeoutError). A caller more than
         :data:`RECENT_FIXES` behind continues with the oldest still held."""
         async with asyncio.timeout(timeout_s):
-            while self._handed_out >= self.published:
+            while self._handed_out >= self.health.messages:
                 self._updated.clear()
                 await self._updated.wait()
-        behind = self.published - self._handed_out
+        behind = self.health.messages - self._handed_out
         if behind > len(self._recent):
             log.warning("gps_wait_fix_behind", skipped=behind - len(self._recent))
             behind = len(self._recent)
-            self._handed_out = self.published - behind
+            self._handed_out = self.health.messages - behind
         self._handed_out += 1
         return self._recent[-behind]
 
-    def _publish(self, fix: GpsFix) -> None:
-        self.latest = fix
+    def _fix(self, fix: GpsFix) -> None:
         if fix.valid:
             self.latest_valid = fix
         self._recent.append(fix)
-        self.published += 1
+        self._publish(fix, fix.host_time)
         self._updated.set()
-        if self.on_fix is not None:
-            try:
-                self.on_fix(fix)
-            except Exception as exc:  # a consumer's bug must not stop the GPS
-                self.on_fix_errors += 1
-                log.error(
-                    "gps_on_fix_failed",
-                    device=self.transport.name,
-                    error=repr(exc),
-                    errors=self.on_fix_errors,
-                )
 
-    async def run(self) -> None:
-        name = self.transport.name
-        try:
-            while True:
-                try:
-                    await self.transport.open()
-                except DeviceGone as exc:
-                    delay = self.backoff.next_delay()
-                    log.warning("gps_open_failed", device=name, error=str(exc), retry_s=delay)
-                    await asyncio.sleep(delay)
-                    continue
-                self.connects += 1
-                log.info("gps_connected", device=name, connects=self.connects)
-                try:
-                    await self._read_until_gone()
-                except DeviceGone as exc:
-                    self.disconnects += 1
-                    log.warning("gps_device_gone", device=name, error=str(exc))
-                    self._log_rejects(self.clock(), force=True)
-                await self.transport.close()
-                for fix in self.decoder.flush():
-                    self._publish(fix)
-                self.decoder.reset()
-                delay = self.backoff.next_delay()
-                log.info("gps_reconnecting", device=name, after_s=delay)
-                await asyncio.sleep(delay)
-        finally:
-            await self.transport.close()
+    def _closed(self) -> None:
+        self._log_rejects(self.clock(), force=True)
+        for fix in self.decoder.flush():
+            self._fix(fix)
+        self.decoder.reset()
 
-    async def _read_until_gone(self) -> None:
-        name = self.transport.name
+    async def _session(self) -> None:
+        name = self.name
         loop = asyncio.get_running_loop()
-        flowing = False
+        self._set_state("streaming")
         silent = False
         last_data = loop.time()
         reopen_s = self.cfg.reopen_after_silent_s
@@ -196,19 +155,19 @@ class GpsDriver:
                     # Present but mute: a receiver powered down behind its USB adapter. The
                     # supervisor sees the fix age grow and acts on it.
                     log.warning("gps_silent", device=name, for_s=self.cfg.silence_s)
+                    self._set_state("silent")
                     silent = True
                 continue
             last_data = loop.time()
             now = self.clock()
             if silent:
                 log.info("gps_talking_again", device=name)
+                self._set_state("streaming")
                 silent = False
-            if not flowing:
-                flowing = True
-                self.backoff.reset()
-            self.bytes_in += len(data)
+            self.counts["bytes_in"] += len(data)
             for fix in self.decoder.feed(data, now):
-                self._publish(fix)
+                self._fix(fix)
+            self.health.rejects = dict(self.decoder.rejects)
             self._log_rejects(now)
 
     def _log_rejects(self, now: float, force: bool = False) -> None:
@@ -221,6 +180,6 @@ class GpsDriver:
         new = {k: v - self._rejects_logged.get(k, 0) for k, v in counts.items()}
         new = {k: v for k, v in new.items() if v}
         if new:
-            log.warning("gps_rejects", device=self.transport.name, new=new, total=dict(counts))
+            log.warning("gps_rejects", device=self.name, new=new, total=dict(counts))
             self._rejects_logged = dict(counts)
             self._rejects_logged_at = now

@@ -26,11 +26,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from augv.core.config import spec
+from augv.core.errors import ConfigError, DeviceTimeout
 from augv.core.log import get_logger
 from augv.core.protocols import lms2xx as L
 from augv.core.protocols.scan import Scan
-from drivers.laser import deliver_scan, honour_cancellation
-from drivers.transport import Backoff, DeviceGone, SerialTransport
+from drivers.lifecycle import Backoff, Device
+from drivers.transport import SerialTransport
 
 log = get_logger(__name__)
 
@@ -67,9 +68,12 @@ class Lms2xxConfig:
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=60.0))
 
     def check(self, where: str) -> None:
+        if self.backoff_cap_s < self.backoff_initial_s:
+            raise ConfigError(
+                f"{where}: key 'backoff_cap_s' = {self.backoff_cap_s!r} is invalid: allowed is "
+                f"a number >= backoff_initial_s ({self.backoff_initial_s})"
+            )
         if (self.angle_deg, self.resolution_cdeg) not in L.VARIANTS:
-            from augv.core.errors import ConfigError
-
             raise ConfigError(
                 f"{where}: angle_deg = {self.angle_deg} with resolution_cdeg = "
                 f"{self.resolution_cdeg} is invalid: allowed are "
@@ -77,64 +81,36 @@ class Lms2xxConfig:
             )
 
 
-class _Timeout(Exception):
-    """A step of the sequence got no answer: the sequence restarts."""
+class Lms2xxDriver(Device[Scan]):
+    """One LMS2xx on one serial transport; :meth:`run` until cancelled. ``latest`` is the newest
+    scan, ``on_message`` (if given) is called with each; ``health`` says what happened."""
 
-
-class Lms2xxDriver:
-    """Owns one serial transport; :meth:`run` until cancelled. ``latest`` is the newest scan,
-    ``on_scan`` (if given) is called with each; ``stats`` counts what happened."""
+    kind = "lms2xx"
 
     def __init__(
         self,
         cfg: Lms2xxConfig,
-        on_scan: Callable[[Scan], None] | None = None,
+        *,
+        transport: SerialTransport | None = None,
+        on_message: Callable[[Scan], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
+        super().__init__(
+            cfg.name,
+            transport or SerialTransport(cfg.port, BAUD_SEARCH[0], name=cfg.name),
+            backoff=Backoff(cfg.backoff_initial_s, 2.0, cfg.backoff_cap_s),
+            on_message=on_message,
+            clock=clock,
+        )
         self.cfg = cfg
-        self.on_scan = on_scan
-        self.clock = clock
-        self.transport = SerialTransport(cfg.port, BAUD_SEARCH[0], name=cfg.name)
+        self.transport: SerialTransport
         self.framer = L.Framer()
-        self.latest: Scan | None = None
-        self.state = "closed"
-        self.stats: Counter[str] = Counter()
         self._events: list[L.FramerEvent] = []
         self._old_rejects: Counter[str] = Counter()
         self._last_good_baud: int | None = None
         self.measuring_mode: int | None = None  # from the scanner's 0xF4 reply
-        self._backoff = Backoff(
-            cfg.backoff_initial_s, 2.0, max(cfg.backoff_cap_s, cfg.backoff_initial_s)
-        )
 
-    # --- the outer loop ----------------------------------------------------------------------
-
-    async def run(self) -> None:
-        try:
-            while True:
-                try:
-                    await self._open()
-                    await self._session()
-                except DeviceGone as exc:
-                    self.stats["device_gone"] += 1
-                    log.warning("lms2xx_device_gone", device=self.cfg.name, error=str(exc))
-                    await self.transport.close()
-                    honour_cancellation()
-                    self.state = "closed"
-                    await asyncio.sleep(self._backoff.next_delay())
-                except _Timeout as exc:
-                    self.stats["timeouts"] += 1
-                    log.warning("lms2xx_timeout", device=self.cfg.name, step=str(exc))
-                    await asyncio.sleep(self._backoff.next_delay())
-        finally:
-            await self.transport.close()
-            self.state = "closed"
-
-    async def _open(self) -> None:
-        if self.transport.is_open:
-            return
-        self.state = "opening"
-        await self.transport.open()
+    def _opened(self) -> None:
         self._flush_input()
         log.info("lms2xx_opened", device=self.cfg.name, port=self.cfg.port)
 
@@ -175,11 +151,11 @@ class Lms2xxDriver:
         await asyncio.sleep(0)
         data = await self._read_ready()
         if data:
-            self.stats["late_reads"] += 1
+            self.counts["late_reads"] += 1
             self._events.extend(self.framer.feed(data))
             return
         if late_s > min(self.cfg.quiet_gap_s / 2, LATE_WAKEUP_S):
-            self.stats["late_wakeups"] += 1
+            self.counts["late_wakeups"] += 1
             return  # watch the line for another quiet gap before giving up on the telegram
         self._events.extend(self.framer.expire())
 
@@ -211,10 +187,10 @@ class Lms2xxDriver:
         while attempt < attempts:
             attempt += 1
             await self.transport.write(request)
-            self.stats["requests"] += 1
+            self.counts["requests"] += 1
             # what came before the request is not its answer, and the next 06/15 is
             if self._events:
-                self.stats["stale_events"] += len(self._events)
+                self.counts["stale_events"] += len(self._events)
                 self._events.clear()
             self.framer.expect_answer()
             acked = False
@@ -225,7 +201,7 @@ class Lms2xxDriver:
                     break
                 if isinstance(ev, L.Nak):
                     # the scanner heard us at this rate but our CRC was bad: send it again
-                    self.stats["naks"] += 1
+                    self.counts["naks"] += 1
                     log.info("lms2xx_nak", device=self.cfg.name, step=step, attempt=attempt)
                     attempts = max(attempts, self.cfg.retries)
                     await asyncio.sleep(self.cfg.nak_wait_s)
@@ -240,18 +216,18 @@ class Lms2xxDriver:
                 if probe:
                     # a scan streamed at this rate proves the rate: worth sending again
                     attempts = max(attempts, self.cfg.retries)
-                self.stats["stray_telegrams"] += 1
-        raise _Timeout(step)
+                self.counts["stray_telegrams"] += 1
+        raise DeviceTimeout(step)
 
     async def _mode(self, request: bytes, step: str, probe: bool = False) -> None:
         tg = await self._command(request, step, probe)
         reply = L.decode_reply(tg, self.clock())
         if not isinstance(reply, L.ModeReply) or not reply.ok:
             log.warning("lms2xx_mode_refused", device=self.cfg.name, step=step, reply=repr(reply))
-            raise _Timeout(f"{step} refused")
+            raise DeviceTimeout(f"{step} refused")
 
     async def _find_baud(self) -> None:
-        self.state = "baud_search"
+        self._set_state("baud_search")
         order: list[int] = []
         for b in (self._last_good_baud, self.cfg.baudrate, *BAUD_SEARCH):
             if b is not None and b not in order:
@@ -261,24 +237,24 @@ class Lms2xxDriver:
             self._flush_input()
             try:
                 await self._mode(L.request_stop_stream(), f"probe {baud}", probe=True)
-            except _Timeout:
+            except DeviceTimeout:
                 continue
             self._last_good_baud = baud
             log.info("lms2xx_baud_found", device=self.cfg.name, baudrate=baud)
             return
-        raise _Timeout("baud search")
+        raise DeviceTimeout("baud search")
 
     async def _configure(self) -> None:
-        self.state = "configuring"
+        self._set_state("configuring")
         cfg = self.cfg
         tg = await self._command(L.request_variant(cfg.angle_deg, cfg.resolution_cdeg), "variant")
         reply = L.decode_reply(tg, self.clock())
         if not isinstance(reply, L.VariantReply) or not reply.ok:
-            raise _Timeout("variant refused")
+            raise DeviceTimeout("variant refused")
         tg = await self._command(L.encode(L.CMD_CONFIG_READ), "config read")
         conf = L.decode_reply(tg, self.clock())
         if not isinstance(conf, L.ConfigReply):
-            raise _Timeout("config read unreadable")
+            raise DeviceTimeout("config read unreadable")
         self._take_measuring_mode(conf)
         unit = int(L.Unit.MM if cfg.unit == "mm" else L.Unit.CM)
         if conf.unit != unit:
@@ -288,7 +264,7 @@ class Lms2xxDriver:
             tg = await self._command(L.encode(L.CMD_CONFIG_WRITE, bytes(block)), "config write")
             written = L.decode_reply(tg, self.clock())
             if not isinstance(written, L.ConfigReply) or not written.ok:
-                raise _Timeout("config write refused")
+                raise DeviceTimeout("config write refused")
             self._take_measuring_mode(written)
             await self._mode(L.request_stop_stream(), "back to polling")
         log.info(
@@ -309,14 +285,15 @@ class Lms2xxDriver:
                 device=self.cfg.name,
                 measuring_mode=conf.measuring_mode,
             )
-            raise _Timeout(f"measuring mode {conf.measuring_mode:#x} not decoded")
+            raise DeviceTimeout(f"measuring mode {conf.measuring_mode:#x} not decoded")
         self.measuring_mode = conf.measuring_mode
+        self.health.detail["measuring_mode"] = conf.measuring_mode
 
     async def _switch_baud(self) -> None:
         target = self.cfg.baudrate
         if self.transport.baudrate == target:
             return
-        self.state = "baud_switch"
+        self._set_state("baud_switch")
         await self._mode(L.request_baud(target), f"baud {target}")
         await self.transport.set_baudrate(target)
         # the scanner switches once its reply has left: give it that moment
@@ -334,9 +311,9 @@ class Lms2xxDriver:
         return max(self.cfg.stream_timeout_s, 2.0 * frame_s)
 
     async def _stream(self) -> None:
-        self.state = "starting"
+        self._set_state("starting")
         await self._mode(L.request_stream(), "start stream")
-        self.state = "streaming"
+        self._set_state("streaming")
         log.info("lms2xx_streaming", device=self.cfg.name, baudrate=self.transport.baudrate)
         loop = asyncio.get_running_loop()
         timeout_s = self.stream_timeout_s()
@@ -346,29 +323,28 @@ class Lms2xxDriver:
         while True:
             ev = await self._next_event(deadline)
             if ev is None:
-                self.stats["stream_stalls"] += 1
-                raise _Timeout("stream silent")
+                self.counts["stream_stalls"] += 1
+                raise DeviceTimeout("stream silent")
             if not isinstance(ev, L.Telegram):
                 continue
             try:
                 msg = L.decode_reply(ev, self.clock(), self.measuring_mode)
             except Exception as exc:  # a decoder bug must cost one telegram, not the driver
-                self.stats["decode_errors"] += 1
+                self.counts["decode_errors"] += 1
                 log.exception("lms2xx_decode_error", device=self.cfg.name, error=repr(exc))
                 continue
             if not isinstance(msg, Scan):
-                self.stats["stray_telegrams"] += 1
+                self.counts["stray_telegrams"] += 1
                 if isinstance(msg, L.Rejected):
-                    self.stats[f"rejected_{msg.reason}"] += 1
+                    self.counts[f"rejected_{msg.reason}"] += 1
                 continue
             deadline = loop.time() + timeout_s
-            self.stats["scans"] += 1
+            self.counts["scans"] += 1
             if first:
                 first = False
-                self._backoff.reset()
                 log.info("lms2xx_first_scan", device=self.cfg.name, beams=msg.n_beams)
-            self.latest = msg
-            deliver_scan(self.on_scan, msg, self.stats, "lms2xx_on_scan_error", self.cfg.name)
+            self.health.rejects = self.rejects
+            self._publish(msg, msg.host_time)
 
     @property
     def rejects(self) -> dict[str, int]:

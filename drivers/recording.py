@@ -34,8 +34,9 @@ from typing import BinaryIO
 
 from augv.core.errors import InputError
 from augv.core.log import get_logger
+from drivers.lifecycle import Backoff, Device
 from drivers.pty import PtyDevice
-from drivers.transport import Backoff, DeviceGone, Transport
+from drivers.transport import Transport
 
 log = get_logger(__name__)
 
@@ -253,46 +254,57 @@ async def wait_listener(
     return False
 
 
+class Recorder(Device[bytes]):
+    """Writes everything a transport delivers to a :class:`RecordingWriter`, with notes for
+    every open and every loss; the lifecycle reopens it with back-off like any device."""
+
+    kind = "record"
+
+    def __init__(
+        self,
+        transport: Transport,
+        writer: RecordingWriter,
+        *,
+        backoff: Backoff | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        super().__init__(transport.name, transport, backoff=backoff or Backoff(), clock=clock)
+        self.transport: Transport
+        self.writer = writer
+        self.t0 = clock()
+
+    def _opened(self) -> None:
+        self.writer.note(self.clock() - self.t0, "open")
+
+    def _closed(self) -> None:
+        self.writer.note(self.clock() - self.t0, f"gone: {self.health.last_error}")
+
+    async def _session(self) -> None:
+        self._set_state("recording")
+        while True:
+            data = await self.transport.read()
+            now = self.clock()
+            self.writer.write(now - self.t0, data)
+            self._publish(data, now)
+
+
 async def record(
     transport: Transport,
     writer: RecordingWriter,
     duration_s: float | None = None,
     clock: Callable[[], float] = time.monotonic,
     backoff: Backoff | None = None,
-) -> None:
-    """Record everything ``transport`` delivers until ``duration_s`` (or cancelled), reopening
-    it with backoff when the device goes away; opens and losses are written as notes."""
-    backoff = backoff or Backoff()
-    t0 = clock()
-    loop = asyncio.get_running_loop()
-    end = None if duration_s is None else loop.time() + duration_s
-
-    def left() -> float | None:
-        return None if end is None else end - loop.time()
-
+) -> Recorder:
+    """Record everything ``transport`` delivers for ``duration_s`` (or until cancelled),
+    reopening it with back-off when the device goes away; returns the recorder, whose
+    ``health`` says whether the device ever opened and what it delivered."""
+    recorder = Recorder(transport, writer, backoff=backoff, clock=clock)
     try:
-        while (rem := left()) is None or rem > 0:
-            try:
-                async with asyncio.timeout(rem):
-                    await transport.open()
-                writer.note(clock() - t0, "open")
-                log.info("record_open", device=transport.name)
-                while (rem := left()) is None or rem > 0:
-                    async with asyncio.timeout(rem):
-                        data = await transport.read()
-                    writer.write(clock() - t0, data)
-                    backoff.reset()
-            except DeviceGone as exc:
-                writer.note(clock() - t0, f"gone: {exc}")
-                log.warning("record_device_gone", device=transport.name, error=str(exc))
-                await transport.close()
-                delay = backoff.next_delay()
-                rem = left()
-                await asyncio.sleep(delay if rem is None else max(0.0, min(delay, rem)))
-            except TimeoutError:
-                break
-    finally:
-        await transport.close()
+        async with asyncio.timeout(duration_s):
+            await recorder.run()
+    except TimeoutError:
+        pass
+    return recorder
 
 
 def iter_data(records: list[Record]) -> Iterator[bytes]:

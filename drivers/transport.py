@@ -3,7 +3,8 @@
 A driver owns one :class:`Transport`, reads whatever bytes arrive and hands them to a pure
 decoder. Every way a device can vanish (EOF, a readable port that yields no bytes, EIO on an
 unplugged USB adapter or a closed pty, a reset socket) surfaces as :class:`DeviceGone`, so the
-driver has one thing to catch before it closes, waits a :class:`Backoff` delay and reopens.
+driver's lifecycle (:mod:`drivers.lifecycle`) has one thing to catch before it closes, backs
+off and reopens.
 
 The serial transport puts the port's file descriptor in non-blocking mode and waits on it with
 ``loop.add_reader``: no thread per port, and a dead port cannot become a busy loop because a
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 import serial
 
 from augv.core.config import spec
+from augv.core.errors import DeviceGone
 from augv.core.log import get_logger
 
 log = get_logger(__name__)
@@ -33,10 +35,6 @@ EMPTY_READS_GONE = 3
 UART_FIFO_BYTES = 64
 """Bytes a UART (or USB adapter) may still hold after the kernel's output queue is empty: the
 16550's 16, an FTDI's 64 or more. Changing the speed before they are out garbles them."""
-
-
-class DeviceGone(Exception):
-    """The device vanished: EOF, zero-byte reads, I/O error or socket reset. Close and reopen."""
 
 
 class Transport(abc.ABC):
@@ -326,28 +324,6 @@ def _set_keepalive(sock: socket.socket, idle_s: float, interval_s: float, count:
         # unacknowledged sent data: give up after the same time keepalive would
         timeout_ms = round((idle_s + interval_s * count) * 1000)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_USER_TIMEOUT, timeout_ms)
-
-
-class Backoff:
-    """Capped exponential delays: initial, initial*factor, ... up to cap. Deterministic (no
-    jitter): one vehicle has one of each device, so there is no herd to spread out, and tests
-    can assert the sequence."""
-
-    def __init__(self, initial_s: float = 0.1, factor: float = 2.0, cap_s: float = 5.0) -> None:
-        if initial_s <= 0 or factor < 1 or cap_s < initial_s:
-            raise ValueError(f"bad backoff initial={initial_s} factor={factor} cap={cap_s}")
-        self.initial_s = initial_s
-        self.factor = factor
-        self.cap_s = cap_s
-        self._next = initial_s
-
-    def next_delay(self) -> float:
-        delay = self._next
-        self._next = min(self._next * self.factor, self.cap_s)
-        return delay
-
-    def reset(self) -> None:
-        self._next = self.initial_s
 
 
 @dataclass(frozen=True)

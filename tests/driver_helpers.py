@@ -4,22 +4,27 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Any
 
 
 def record_backoff(drv: Any) -> list[float]:
     """The back-off delays the driver sleeps, in order (patched before its task runs)."""
     delays: list[float] = []
-    nxt = drv._backoff.next_delay
+    nxt = drv.backoff.next_delay
 
     def recorded() -> float:
         d = nxt()
         delays.append(d)
         return d
 
-    drv._backoff.next_delay = recorded
+    drv.backoff.next_delay = recorded
     return delays
+
+
+def losses(drv: Any) -> int:
+    """Sessions lost plus opens that failed: each one is followed by one back-off delay."""
+    return int(drv.counts["device_gone"] + drv.counts["open_failures"])
 
 
 async def wait_for(cond: Callable[[], bool], timeout_s: float, what: str) -> None:
@@ -47,3 +52,16 @@ async def run_driver(
             await task
         await sim.stop()
     assert not drv.transport.is_open
+
+
+@contextlib.asynccontextmanager
+async def running(coro: Awaitable[Any]) -> AsyncIterator[asyncio.Future[Any]]:
+    """Run ``coro`` as a task for the body of the ``async with``; cancel and await it after,
+    whatever happens."""
+    task = asyncio.ensure_future(coro)
+    try:
+        yield task
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task

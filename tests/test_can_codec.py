@@ -9,15 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from augv.core.protocols import e2e
-from drivers.can_vehicle import (
-    COMMAND,
-    PROTECTED,
-    STATE,
-    STATUS,
-    CanCodec,
-    CanConfig,
-    CanEncodeError,
-)
+from augv.core.protocols.can import COMMAND, PROTECTED, STATE, STATUS, CanCodec, CanEncodeError
+from drivers.can_bus import CanConfig
 
 CODEC = CanCodec()
 IDS = CanConfig().data_ids()

@@ -11,7 +11,7 @@ import pytest
 from augv.core.config import load_section
 from augv.core.errors import ConfigError
 from augv.world.vcu import VcuConfig
-from drivers.can_vehicle import CanConfig
+from drivers.can_bus import CanConfig
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "can.md"
 
@@ -31,7 +31,7 @@ def test_the_documented_example_is_the_defaults() -> None:
         (CanConfig, {"interface": "pcan"}, ["'interface'", "'pcan'", "'socketcan'"]),
         (CanConfig, {"command_data_id": 0x10000}, ["'command_data_id'", "from 0 to 65535"]),
         (CanConfig, {"state_data_id": 0x1200}, ["data IDs must differ"]),
-        (CanConfig, {"reopen_min_s": 2.0, "reopen_max_s": 1.0}, ["'reopen_max_s'", ">="]),
+        (CanConfig, {"backoff_initial_s": 2.0, "backoff_cap_s": 1.0}, ["'backoff_cap_s'", ">="]),
         (CanConfig, {"chanel": "can0"}, ["unknown key 'chanel'", "channel"]),
         (VcuConfig, {"command_timeout_ms": 0}, ["'command_timeout_ms'", "from 20.0"]),
         (VcuConfig, {"drive_mode": "auto"}, ["'drive_mode'", "'AUTO', 'MANUAL'"]),
@@ -47,7 +47,7 @@ def test_bad_values_are_named(cls: type, table: dict[str, object], needles: list
 def test_data_ids_that_collide_under_the_crc_are_refused() -> None:
     from augv.core.config import load_section
     from augv.core.errors import ConfigError
-    from drivers.can_vehicle import CanConfig
+    from drivers.can_bus import CanConfig
 
     with pytest.raises(ConfigError, match="collide under the CRC"):
         load_section(CanConfig, {"command_data_id": 0x1200, "status_data_id": 0x0F01}, "t [can]")

@@ -6,7 +6,7 @@ import asyncio
 import itertools
 import threading
 import uuid
-from collections.abc import Awaitable, Callable, Coroutine
+from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -15,32 +15,24 @@ import pytest
 from can.interfaces.virtual import VirtualBus
 
 from augv.core.protocols import e2e
+from augv.core.protocols.can import COMMAND, STATE, STATUS, CanCodec, CanEncodeError
 from augv.world.vcu import SimVcu, VcuConfig
-from drivers.can_vehicle import (
-    CAN_ERR_BUSOFF,
-    COMMAND,
-    STATE,
-    STATUS,
-    CanCodec,
-    CanConfig,
-    CanEncodeError,
-    VehicleLink,
-    open_bus,
-    replay_log,
-)
+from drivers.can_bus import CAN_ERR_BUSOFF, CanConfig, open_bus, replay_log
+from drivers.vehicle_link import VehicleLink
 
 T = TypeVar("T")
 CODEC = CanCodec()
 
 
-def run(coro: Coroutine[Any, Any, T], timeout_s: float = 20.0) -> T:
-    return asyncio.run(asyncio.wait_for(coro, timeout_s))
 
 
 @pytest.fixture
 def cfg() -> CanConfig:
     return CanConfig(
-        interface="virtual", channel=f"test-{uuid.uuid4().hex}", reopen_min_s=0.02, reopen_max_s=0.1
+        interface="virtual",
+        channel=f"test-{uuid.uuid4().hex}",
+        backoff_initial_s=0.02,
+        backoff_cap_s=0.1,
     )
 
 
@@ -92,7 +84,7 @@ async def drive(
         await asyncio.sleep(max(0.0, deadline - loop.time()))
 
 
-def test_navigation_drives_the_simulated_vcu_and_silence_stops_it(cfg: CanConfig) -> None:
+def test_navigation_drives_the_simulated_vcu_and_silence_stops_it(run, cfg: CanConfig) -> None:
     async def scenario() -> None:
         vcfg = VcuConfig(max_accel_mps2=4.0)
         async with SimVcu(vcfg, cfg) as vcu, VehicleLink(cfg) as link:
@@ -108,14 +100,14 @@ def test_navigation_drives_the_simulated_vcu_and_silence_stops_it(cfg: CanConfig
             latest = link.latest_state()
             assert latest.valid and latest.state is not None
             assert latest.state.supervision == "SAFE_STOP"
-            h = link.health()
+            h = link.counts
             assert h["vcu_state_ok"] > 50 and h["tx_frames"] >= 14
             assert h.get("vcu_state_crc_error", 0) == 0
 
     run(scenario())
 
 
-def test_counter_advances_only_when_a_command_is_sent(cfg: CanConfig, tap: Tap) -> None:
+def test_counter_advances_only_when_a_command_is_sent(run, cfg: CanConfig, tap: Tap) -> None:
     async def scenario() -> None:
         async with VehicleLink(cfg) as link:
             await link.wait_open(2.0)
@@ -160,7 +152,7 @@ def _state_frame(counter: int, data_id: int, speed: float = 1.0) -> can.Message:
     return can.Message(arbitration_id=CODEC.frame_id(STATE), data=data, is_extended_id=False)
 
 
-def test_received_state_is_checked_counted_and_times_out(cfg: CanConfig, tap: Tap) -> None:
+def test_received_state_is_checked_counted_and_times_out(run, cfg: CanConfig, tap: Tap) -> None:
     async def scenario() -> None:
         async with VehicleLink(cfg) as link:
             await link.wait_open(2.0)
@@ -175,8 +167,8 @@ def test_received_state_is_checked_counted_and_times_out(cfg: CanConfig, tap: Ta
             tap.bus.send(good[5])  # repeated
             tap.bus.send(good[7])  # skipped one: accepted, counted as lost
             tap.bus.send(_state_frame(12, cfg.state_data_id))  # wrong sequence
-            await until(lambda: link.health().get("vcu_state_wrong_sequence", 0) == 1)
-            h = link.health()
+            await until(lambda: link.counts["vcu_state_wrong_sequence"] == 1)
+            h = link.counts
             assert h["vcu_state_initial"] == 1 and h["vcu_state_syncing"] == cfg.sync_frames
             assert h["vcu_state_ok"] == 2
             assert h["vcu_state_crc_error"] == 2 and h["vcu_state_repeated"] == 1
@@ -191,12 +183,12 @@ def test_received_state_is_checked_counted_and_times_out(cfg: CanConfig, tap: Ta
             assert not later.valid and later.state == latest.state
             await asyncio.sleep(0.15)
             tap.bus.send(_state_frame(13, cfg.state_data_id))
-            await until(lambda: link.health().get("vcu_state_timeout", 0) == 1)
+            await until(lambda: link.counts["vcu_state_timeout"] == 1)
 
     run(scenario())
 
 
-def test_status_is_sent_protected_and_saturates(cfg: CanConfig, tap: Tap) -> None:
+def test_status_is_sent_protected_and_saturates(run, cfg: CanConfig, tap: Tap) -> None:
     async def scenario() -> None:
         async with VehicleLink(cfg) as link:
             await link.wait_open(2.0)
@@ -222,7 +214,7 @@ def test_status_is_sent_protected_and_saturates(cfg: CanConfig, tap: Tap) -> Non
     assert d.signals["FrameOverruns"] == 65535 and d.signals["Laser2Health"] == "STALE"
 
 
-def test_bus_off_is_reported_and_the_bus_reopened(cfg: CanConfig, tap: Tap) -> None:
+def test_bus_off_is_reported_and_the_bus_reopened(run, cfg: CanConfig, tap: Tap) -> None:
     async def scenario() -> None:
         async with VehicleLink(cfg) as link:
             await link.wait_open(2.0)
@@ -231,12 +223,12 @@ def test_bus_off_is_reported_and_the_bus_reopened(cfg: CanConfig, tap: Tap) -> N
                     arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True, dlc=8, data=bytes(8)
                 )
             )
-            await until(lambda: link.health().get("reopens", 0) == 1)
+            await until(lambda: link.counts["reopens"] == 1)
             await link.wait_open(2.0)
-            h = link.health()
+            h = link.counts
             assert h["bus_off"] == 1 and h["error_frames"] == 1
             tap.bus.send(_state_frame(0, cfg.state_data_id))
-            await until(lambda: link.health().get("vcu_state_initial", 0) == 1)
+            await until(lambda: link.counts["vcu_state_initial"] == 1)
             assert link.send_command(0.0, 0.0, "STOP", "OPERATOR")
             await until(lambda: len(tap.of(COMMAND)) == 1)
 
@@ -255,7 +247,7 @@ class FlakyBus(VirtualBus):  # type: ignore[misc]
         return super()._recv_internal(timeout)
 
 
-def test_receive_error_is_reported_and_the_bus_reopened(cfg: CanConfig, tap: Tap) -> None:
+def test_receive_error_is_reported_and_the_bus_reopened(run, cfg: CanConfig, tap: Tap) -> None:
     opened: list[int] = []
     attempts = {"n": 0}
 
@@ -270,18 +262,18 @@ def test_receive_error_is_reported_and_the_bus_reopened(cfg: CanConfig, tap: Tap
         async with VehicleLink(cfg, bus_factory=factory) as link:
             await link.wait_open(2.0)
             FlakyBus.fail.set()
-            await until(lambda: link.health().get("reopens", 0) == 1)
+            await until(lambda: link.counts["reopens"] == 1)
             await link.wait_open(2.0)
-            h = link.health()
+            h = link.counts
             assert h["bus_errors"] == 1 and h["open_failures"] == 2
             tap.bus.send(_state_frame(0, cfg.state_data_id))
-            await until(lambda: link.health().get("vcu_state_initial", 0) == 1)
+            await until(lambda: link.counts["vcu_state_initial"] == 1)
 
     run(scenario())
     assert opened == [1, 4]
 
 
-def test_traffic_logs_to_candump_and_replays(cfg: CanConfig, tmp_path: Path) -> None:
+def test_traffic_logs_to_candump_and_replays(run, cfg: CanConfig, tmp_path: Path) -> None:
     log_path = tmp_path / "nav.log"
 
     async def scenario() -> None:
@@ -332,7 +324,7 @@ class DeadTxBus(VirtualBus):  # type: ignore[misc]
         super().send(msg, timeout)
 
 
-def test_a_run_of_refused_sends_reopens_the_bus(cfg: CanConfig, tap: Tap) -> None:
+def test_a_run_of_refused_sends_reopens_the_bus(run, cfg: CanConfig, tap: Tap) -> None:
     async def scenario() -> None:
         factory = lambda c: DeadTxBus(channel=c.channel)  # noqa: E731
         async with VehicleLink(cfg, bus_factory=factory) as link:
@@ -342,22 +334,22 @@ def test_a_run_of_refused_sends_reopens_the_bus(cfg: CanConfig, tap: Tap) -> Non
                 results = [link.send_command(0.0, 1.0, "DRIVE", "NONE") for _ in range(4)]
                 assert results == [False] * 4
                 await asyncio.sleep(0.1)
-                assert link.health().get("reopens", 0) == 0, "a few refused frames: no reopen"
+                assert link.counts["reopens"] == 0, "a few refused frames: no reopen"
                 assert not link.send_command(0.0, 1.0, "DRIVE", "NONE")
-                await until(lambda: link.health().get("reopens", 0) == 1)
+                await until(lambda: link.counts["reopens"] == 1)
             finally:
                 DeadTxBus.dead.clear()
             await link.wait_open(2.0)
             assert link.send_command(0.0, 1.0, "DRIVE", "NONE")
             await until(lambda: len(tap.of(COMMAND)) == 1)
-            assert link.health()["tx_errors"] == 5
+            assert link.counts["tx_errors"] == 5
 
     run(scenario())
     # Five frames never reached the bus; the counter kept advancing, so the VCU sees the gap.
     assert e2e.counter_of(tap.of(COMMAND)[0]) == 5
 
 
-def test_a_failing_frame_handler_is_counted_and_reception_continues(
+def test_a_failing_frame_handler_is_counted_and_reception_continues(run,
     cfg: CanConfig, tap: Tap, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     async def scenario() -> None:
@@ -377,8 +369,8 @@ def test_a_failing_frame_handler_is_counted_and_reception_continues(
             first_decoded = 1 + cfg.sync_frames
             for i in range(first_decoded + 1):
                 tap.bus.send(_state_frame(i, cfg.state_data_id))
-            await until(lambda: link.health().get("internal_errors", 0) == 1)
-            assert link.health()["bus_open"] == 1 and link.health().get("reopens", 0) == 0
+            await until(lambda: link.counts["internal_errors"] == 1)
+            assert link.session.bus_open and link.counts["reopens"] == 0
             tap.bus.send(_state_frame(first_decoded + 1, cfg.state_data_id))
             await until(lambda: link.latest_state().valid)
 

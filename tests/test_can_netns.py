@@ -127,7 +127,8 @@ async def _wait_line(stream: asyncio.StreamReader, event: str, timeout_s: float)
 
 
 async def _helper(interface: str, channel: str) -> dict[str, Any]:
-    from drivers.can_vehicle import CanConfig, VehicleLink
+    from drivers.can_bus import CanConfig
+    from drivers.vehicle_link import VehicleLink
 
     cfg = CanConfig(interface=interface, channel=channel)
     vcu = await asyncio.create_subprocess_exec(
@@ -195,7 +196,7 @@ async def _helper(interface: str, channel: str) -> dict[str, Any]:
                 2.0,
             )
             result["phases"]["estop"] = snap()
-            result["health"] = link.health()
+            result["health"] = dict(link.counts)
         vcu.send_signal(signal.SIGTERM)
         result["sim_vcu"] = await _wait_line(vcu.stdout, "stopped", 10.0)
         result["sim_vcu_exit"] = await asyncio.wait_for(vcu.wait(), 10.0)

@@ -16,7 +16,7 @@ from augv.core.protocols import cola as C
 from augv.core.protocols.scan import Scan
 from drivers.cola import ColaConfig, ColaDriver
 from drivers.sim.cola import ColaSim, ScanLayout, encode_scandata
-from tests.driver_helpers import record_backoff, run_driver, wait_for
+from tests.driver_helpers import losses, record_backoff, run_driver, wait_for
 
 TIMEOUT_S = 30.0
 
@@ -51,7 +51,7 @@ def run_with(
             backoff_cap_s=0.4,
             **(cfg_kwargs or {}),
         )
-        drv = ColaDriver(cfg, on_scan=scans.append)
+        drv = ColaDriver(cfg, on_message=scans.append)
         await run_driver(sim, drv, scans, body, TIMEOUT_S)
 
     asyncio.run(main())
@@ -95,10 +95,10 @@ def test_server_stopped_and_back_runs_the_whole_sequence_again(protocol: str) ->
         delays = record_backoff(drv)
         await wait_for(lambda: len(scans) >= 5, 10, "streaming")
         await sim.stop()
-        await wait_for(lambda: drv.stats["device_gone"] >= 5, 5, "loss and refused reconnects")
+        await wait_for(lambda: losses(drv) >= 5, 5, "loss and refused reconnects")
         # every refused connect is followed by one back-off sleep (0.05 doubling to the 0.4 s
         # cap): no busy loop, asserted on the delays rather than counted in a time window
-        assert len(delays) in (drv.stats["device_gone"], drv.stats["device_gone"] - 1)
+        assert len(delays) in (losses(drv), losses(drv) - 1)
         assert delays[:5] == [0.05, 0.1, 0.2, 0.4, 0.4]
         n = len(scans)
         await sim.start()
@@ -114,16 +114,16 @@ def test_server_stopped_and_back_runs_the_whole_sequence_again(protocol: str) ->
 
 def test_sfa_is_surfaced_by_code_and_retried_with_backoff() -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
-        await wait_for(lambda: drv.stats["device_errors"] >= 2, 5, "two refusals")
-        assert drv.last_error is not None and drv.last_error.code == 5
-        assert drv.last_error.step == "sWN LMDscandatacfg"
+        await wait_for(lambda: drv.counts["device_errors"] >= 2, 5, "two refusals")
+        assert drv.last_refusal is not None and drv.last_refusal.code == 5
+        assert drv.last_refusal.step == "sWN LMDscandatacfg"
         assert scans == []
         del sim.errors["LMDscandatacfg"]
         await wait_for(lambda: len(scans) >= 3, 10, "scans once the device accepts")
 
     with capture_logs() as logs:
         run_with("b", body, setup=_with_errors)
-    errs = [e for e in logs if e["event"] == "cola_device_error"]
+    errs = [e for e in logs if e["event"] == "cola_refused"]
     assert errs and errs[0]["code"] == 5 and errs[0]["meaning"] == "invalid data"
 
 
@@ -133,8 +133,8 @@ def _with_errors(sim: ColaSim) -> None:
 
 def test_wrong_password_is_reported_not_streamed() -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
-        await wait_for(lambda: drv.stats["device_errors"] >= 1, 5, "log-in refusal")
-        assert drv.last_error is not None and "log-in refused" in drv.last_error.meaning
+        await wait_for(lambda: drv.counts["device_errors"] >= 1, 5, "log-in refusal")
+        assert drv.last_refusal is not None and "log-in refused" in drv.last_refusal.meaning
         # the next step is never tried without access
         assert sim.stats["sWN LMDscandatacfg"] == 0 and scans == []
 
@@ -146,12 +146,12 @@ def test_stream_silence_reconnects_without_a_busy_loop() -> None:
         delays = record_backoff(drv)
         await wait_for(lambda: len(scans) >= 3, 10, "streaming")
         sim.scan_hz = 0.5  # a scan every 2 s: longer than the 0.3 s stream timeout
-        await wait_for(lambda: drv.stats["timeouts"] >= 3, 10, "three silent streams")
+        await wait_for(lambda: drv.counts["timeouts"] >= 3, 10, "three silent streams")
         # each silent stream closes the connection and sleeps one back-off before the next
         # connect (each session's first scan resets it to the initial 0.05 s): never a spin
-        assert len(delays) in (drv.stats["timeouts"], drv.stats["timeouts"] - 1)
+        assert len(delays) in (drv.counts["timeouts"], drv.counts["timeouts"] - 1)
         assert all(d >= 0.05 for d in delays)
-        assert drv.stats["connects"] <= drv.stats["timeouts"] + 1
+        assert drv.health.connects <= drv.counts["timeouts"] + 1
 
     run_with("b", body)
 
@@ -196,8 +196,8 @@ def test_booting_device_that_accepts_but_does_not_answer() -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 3, 10, "scans once booted")
         assert sim.stats["ignored_while_booting"] >= 1
-        assert drv.stats["timeouts"] >= 1  # log-in unanswered: reconnect, log in again
-        assert sim.stats["connections"] == drv.stats["connects"]
+        assert drv.counts["timeouts"] >= 1  # log-in unanswered: reconnect, log in again
+        assert sim.stats["connections"] == drv.health.connects
 
     run_with("a", body, sim_kwargs={"boot_s": 0.6}, cfg_kwargs={"reply_timeout_s": 0.2})
 
@@ -209,7 +209,7 @@ def test_counters_are_unwrapped_per_connection() -> None:
         await wait_for(lambda: len(scans) >= 5, 10, "streaming")
         assert scans[-1].device_time_us > 0x80000000
         await sim.stop()
-        await wait_for(lambda: drv.stats["device_gone"] >= 1, 5, "the loss")
+        await wait_for(lambda: losses(drv) >= 1, 5, "the loss")
         sim.time_us, sim.telegram_counter = 0, 0  # rebooted
         n = len(scans)
         await sim.start()
@@ -248,7 +248,7 @@ def test_an_error_in_a_telegram_or_callback_does_not_stop_the_driver(
                 raise RuntimeError("consumer bug")
 
         cfg = ColaConfig(host="127.0.0.1", port=sim.port, protocol="a")
-        drv = ColaDriver(cfg, on_scan=on_scan)
+        drv = ColaDriver(cfg, on_message=on_scan)
         task = asyncio.create_task(drv.run())
         try:
             async with asyncio.timeout(TIMEOUT_S):
@@ -258,13 +258,13 @@ def test_an_error_in_a_telegram_or_callback_does_not_stop_the_driver(
             with contextlib.suppress(asyncio.CancelledError):
                 await task
             await sim.stop()
-        key = "on_scan_errors" if where == "on_scan" else "decode_errors"
-        assert drv.stats[key] >= 3
-        assert drv.stats["connects"] == 1 and drv.stats["timeouts"] == 0
+        key = "on_message_errors" if where == "on_scan" else "decode_errors"
+        assert drv.counts[key] >= 3
+        assert drv.health.connects == 1 and drv.counts["timeouts"] == 0
 
     with capture_logs() as logs:
         asyncio.run(main())
-    event = "cola_on_scan_error" if where == "on_scan" else "cola_decode_error"
+    event = "cola_on_message_failed" if where == "on_scan" else "cola_decode_error"
     assert any(e["event"] == event for e in logs)
 
 
@@ -274,11 +274,10 @@ def test_a_cancellation_lost_inside_the_transport_still_stops_the_driver() -> No
     # test's `await task` hung. Model that close and cancel the driver inside it.
     async def main() -> None:
         sim = ColaSim("b", ranges_fn=wall)
+        sim.errors["LMDscandatacfg"] = 5  # every session fails: the transport is closed each time
         await sim.start()
-        port = sim.port
-        await sim.stop()  # nothing listens: every connect fails and the transport is closed
         drv = ColaDriver(
-            ColaConfig(host="127.0.0.1", port=port, backoff_initial_s=0.01, backoff_cap_s=0.01)
+            ColaConfig(host="127.0.0.1", port=sim.port, backoff_initial_s=0.01, backoff_cap_s=0.01)
         )
         in_close = asyncio.Event()
 
@@ -289,11 +288,16 @@ def test_a_cancellation_lost_inside_the_transport_still_stops_the_driver() -> No
 
         drv.transport.close = swallowing_close  # type: ignore[method-assign]
         task = asyncio.create_task(drv.run())
-        async with asyncio.timeout(10):
-            await in_close.wait()
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
-        assert task.cancelled() or task.done()
+        try:
+            # the bound is the test: a driver that lost the cancellation reconnects for ever
+            async with asyncio.timeout(10):
+                await in_close.wait()
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
+        finally:
+            await sim.stop()
+        assert task.cancelled()  # it ended because it was cancelled, not by an error
+        assert drv.counts["device_errors"] >= 1  # the close it was cancelled in followed a session
 
     asyncio.run(main())

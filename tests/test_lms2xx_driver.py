@@ -17,7 +17,7 @@ from augv.core.protocols.scan import BeamReason, Scan
 from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
 from drivers.sim.lms2xx import Lms2xxSim
 from drivers.transport import SerialTransport
-from tests.driver_helpers import record_backoff, run_driver, wait_for
+from tests.driver_helpers import losses, record_backoff, run_driver, wait_for
 
 TIMEOUT_S = 30.0
 
@@ -42,7 +42,8 @@ def run_with(
         sim = Lms2xxSim(link=link, ranges_fn=ramp, **(sim_kwargs or {}))
         await sim.start()
         scans: list[Scan] = []
-        drv = Lms2xxDriver(Lms2xxConfig(port=str(link), **(cfg_kwargs or {})), on_scan=scans.append)
+        cfg = Lms2xxConfig(port=str(link), **(cfg_kwargs or {}))
+        drv = Lms2xxDriver(cfg, on_message=scans.append)
         await run_driver(sim, drv, scans, body, TIMEOUT_S)
 
     asyncio.run(main())
@@ -89,7 +90,7 @@ def test_stream_cut_mid_frame_recovers(tmp_path: Path) -> None:
         sim.cut_next_frame()
         await wait_for(lambda: drv.rejects.get("crc", 0) > crc_before, 5, "a CRC reject")
         await wait_for(lambda: len(scans) >= n + 10, 5, "scans after the cut")
-        assert drv.stats["timeouts"] == 0  # recovered by resync alone, no restart
+        assert drv.counts["timeouts"] == 0  # recovered by resync alone, no restart
 
     run_with(tmp_path, body, sim_kwargs={"baud": 500000})
 
@@ -98,8 +99,8 @@ def test_nak_is_retried(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         sim.corrupt_next_request()
         await wait_for(lambda: len(scans) >= 3, 15, "streaming after a NAK")
-        assert sim.stats["naks"] == 1 and drv.stats["naks"] == 1
-        assert drv.stats["timeouts"] == 0
+        assert sim.stats["naks"] == 1 and drv.counts["naks"] == 1
+        assert drv.counts["timeouts"] == 0
 
     run_with(tmp_path, body, sim_kwargs={"baud": 500000})
 
@@ -108,8 +109,8 @@ def test_silent_scanner_restarts_the_sequence(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 5, 15, "streaming")
         sim.stall(True)
-        await wait_for(lambda: drv.stats["stream_stalls"] >= 1, 5, "a stall")
-        await wait_for(lambda: drv.state == "baud_search", 5, "a new baud search")
+        await wait_for(lambda: drv.counts["stream_stalls"] >= 1, 5, "a stall")
+        await wait_for(lambda: drv.health.state == "baud_search", 5, "a new baud search")
         n = len(scans)
         sim.stall(False)
         await wait_for(lambda: len(scans) >= n + 5, 15, "scans after the stall")
@@ -125,10 +126,10 @@ def test_unplug_and_plug_back(tmp_path: Path) -> None:
         await wait_for(lambda: len(scans) >= 5, 15, "streaming")
         delays = record_backoff(drv)
         await sim.unplug()
-        await wait_for(lambda: drv.stats["device_gone"] >= 3, 10, "the loss and failed reopens")
+        await wait_for(lambda: losses(drv) >= 3, 10, "the loss and failed reopens")
         # every failed reopen is followed by one back-off sleep, doubling from 0.1 s: no busy
         # loop (asserted on the delays, not on counts inside a wall-clock window)
-        assert len(delays) in (drv.stats["device_gone"], drv.stats["device_gone"] - 1)
+        assert len(delays) in (losses(drv), losses(drv) - 1)
         assert delays[:2] == [0.1, 0.2]
         n = len(scans)
         await sim.plug()  # powers up at 9600 again
@@ -149,7 +150,7 @@ def test_slow_mode_change_waits_for_the_reply_after_the_ack(tmp_path: Path) -> N
     # far beyond the 0.1 s ACK timeout, within the reply timeout that starts with the ACK
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 3, 20, "streaming")
-        assert drv.stats["timeouts"] == 0
+        assert drv.counts["timeouts"] == 0
 
     run_with(
         tmp_path,
@@ -185,7 +186,7 @@ def test_scans_are_decoded_in_the_scanners_measuring_mode(tmp_path: Path, mode: 
 def test_a_measuring_mode_not_decoded_is_refused(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         sim.config[L.CONFIG_MODE_INDEX] = 0x3F  # reflectivity values, not ranges
-        await wait_for(lambda: drv.stats["timeouts"] >= 1, 15, "the refusal")
+        await wait_for(lambda: drv.counts["timeouts"] >= 1, 15, "the refusal")
         assert scans == [] and drv.measuring_mode is None
 
     with capture_logs() as logs:
@@ -198,7 +199,7 @@ def test_streams_at_9600_baud(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 3, 25, "3 scans at 9600")
         assert drv.transport.baudrate == 9600 and scans[-1].n_beams == 361
-        assert drv.stats["stream_stalls"] == 0 and drv.stats["timeouts"] == 0
+        assert drv.counts["stream_stalls"] == 0 and drv.counts["timeouts"] == 0
         assert drv.stream_timeout_s() == pytest.approx(2 * 732 * 10 / 9600)
 
     run_with(tmp_path, body, cfg_kwargs={"baudrate": 9600})
@@ -225,7 +226,7 @@ def test_a_busy_event_loop_loses_no_scans(tmp_path: Path) -> None:
         # before the fix, timeouts fired with the bytes already waiting expired frames in
         # progress: "truncated" (and the frame lost)
         assert drv.rejects.get("truncated", 0) == 0 and drv.rejects.get("crc", 0) == 0
-        assert drv.stats["timeouts"] == 0
+        assert drv.counts["timeouts"] == 0
 
     run_with(tmp_path, body, sim_kwargs={"baud": 500000})
 
@@ -242,7 +243,7 @@ def test_an_error_in_on_scan_does_not_stop_the_driver(tmp_path: Path) -> None:
             if len(got) % 2:
                 raise RuntimeError("consumer bug")
 
-        drv = Lms2xxDriver(Lms2xxConfig(port=str(link)), on_scan=on_scan)
+        drv = Lms2xxDriver(Lms2xxConfig(port=str(link)), on_message=on_scan)
         task = asyncio.create_task(drv.run())
         try:
             async with asyncio.timeout(TIMEOUT_S):
@@ -252,12 +253,12 @@ def test_an_error_in_on_scan_does_not_stop_the_driver(tmp_path: Path) -> None:
             with contextlib.suppress(asyncio.CancelledError):
                 await task
             await sim.stop()
-        assert drv.stats["on_scan_errors"] >= 3 and drv.stats["timeouts"] == 0
+        assert drv.counts["on_message_errors"] >= 3 and drv.counts["timeouts"] == 0
         assert drv.latest is not None
 
     with capture_logs() as logs:
         asyncio.run(main())
-    assert any(e["event"] == "lms2xx_on_scan_error" for e in logs)
+    assert any(e["event"] == "lms2xx_on_message_failed" for e in logs)
 
 
 def test_stop_while_streaming_with_a_slow_mode_change(tmp_path: Path) -> None:
@@ -267,7 +268,7 @@ def test_stop_while_streaming_with_a_slow_mode_change(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 3, 20, "streaming")
         assert sim.stats["stream_stopped_by_mode_change"] >= 1
-        assert drv.stats["timeouts"] == 0
+        assert drv.counts["timeouts"] == 0
 
     with capture_logs() as logs:
         run_with(

@@ -17,14 +17,13 @@ import pytest
 from augv.core.errors import InputError
 from augv.core.protocols.nmea import decode_stream
 from drivers import recording
-from drivers.transport import Backoff, DeviceGone, SerialTransport, TcpTransport
+from drivers.lifecycle import Backoff
+from drivers.transport import DeviceGone, SerialTransport, TcpTransport
 
 ROOT = Path(__file__).resolve().parent.parent
 GPS = ROOT / "tests" / "data" / "gps"
 
 
-def run(coro: object) -> object:
-    return asyncio.run(asyncio.wait_for(coro, 30.0))  # type: ignore[arg-type]
 
 
 # --- format -------------------------------------------------------------------------------------
@@ -108,7 +107,7 @@ async def device_server(sessions: list[list[bytes]]):  # type: ignore[no-untyped
         await asyncio.wait_for(server.wait_closed(), 5.0)
 
 
-def test_recorder_keeps_bytes_and_times_across_a_reconnect() -> None:
+def test_recorder_keeps_bytes_and_times_across_a_reconnect(run) -> None:
     sessions = [[b"$GPGGA,a\r\n", b"$GPRMC,b\r\n"], [b"$GPGGA,c\r\n"]]
 
     async def body() -> bytes:
@@ -174,7 +173,7 @@ async def _read_pty_until_gone(path: Path, timeout_s: float = 15.0) -> bytes:
     return bytes(got)
 
 
-def test_replay_serial_plain_log_through_a_pty(tmp_path: Path) -> None:
+def test_replay_serial_plain_log_through_a_pty(run, tmp_path: Path) -> None:
     log = GPS / "ublox-lea-4h.log"
     link = tmp_path / "gps0"
 
@@ -198,7 +197,7 @@ def test_replay_serial_plain_log_through_a_pty(tmp_path: Path) -> None:
     assert not link.exists(), "the link is removed when the replay ends"
 
 
-def test_record_tcp_then_decode_and_replay_the_recording(tmp_path: Path) -> None:
+def test_record_tcp_then_decode_and_replay_the_recording(run, tmp_path: Path) -> None:
     nmea = (GPS / "triton400.log").read_bytes()
     chunks = [nmea[i : i + 300] for i in range(0, len(nmea), 300)]
     out_file = tmp_path / "rec.raw"
@@ -237,7 +236,7 @@ def test_record_tcp_then_decode_and_replay_the_recording(tmp_path: Path) -> None
     assert [json.loads(s) for s in lines[:-1]] == decode_stream(nmea)[0]
 
 
-def test_record_bad_arguments(tmp_path: Path) -> None:
+def test_record_bad_arguments(run, tmp_path: Path) -> None:
     async def body() -> tuple[int, bytes, bytes]:
         return await _finish(await _augv("record", "--tcp", "nohost", "--out", str(tmp_path / "x")))
 
@@ -246,7 +245,7 @@ def test_record_bad_arguments(tmp_path: Path) -> None:
     assert not os.path.exists(tmp_path / "x")
 
 
-def test_record_serial_from_a_pty(tmp_path: Path) -> None:
+def test_record_serial_from_a_pty(run, tmp_path: Path) -> None:
     from drivers.pty import PtyDevice
 
     out_file = tmp_path / "gps.raw"

@@ -13,10 +13,10 @@ import structlog
 
 from augv.core.config import load_section
 from augv.core.errors import ConfigError
+from drivers.lifecycle import Backoff
 from drivers.pty import PtyDevice, open_pty_pair
 from drivers.transport import (
     UART_FIFO_BYTES,
-    Backoff,
     DeviceGone,
     SerialTransport,
     TcpTransport,
@@ -27,9 +27,6 @@ from drivers.transport import (
 T = 5.0  # every await in these tests has a timeout
 
 
-def run(coro) -> object:
-    """pytest has no asyncio plugin here: each test runs its own loop, bounded in time."""
-    return asyncio.run(asyncio.wait_for(coro, 20.0))
 
 
 @pytest.fixture
@@ -55,7 +52,7 @@ def test_open_pty_pair_is_raw_and_nonblocking() -> None:
         os.close(master)
 
 
-def test_serial_reads_and_writes_through_pty(pty_device: PtyDevice) -> None:
+def test_serial_reads_and_writes_through_pty(run, pty_device: PtyDevice) -> None:
     async def body() -> None:
         tr = SerialTransport(pty_device.path, 9600, name="gps")
         await tr.open()
@@ -78,7 +75,7 @@ def test_serial_reads_and_writes_through_pty(pty_device: PtyDevice) -> None:
     run(body())
 
 
-def test_serial_pulled_plug_raises_device_gone_not_busy_loop(pty_device: PtyDevice) -> None:
+def test_serial_pulled_plug_raises_device_gone_not_busy_loop(run, pty_device: PtyDevice) -> None:
     async def body() -> None:
         tr = SerialTransport(pty_device.path, 9600)
         await tr.open()
@@ -92,7 +89,7 @@ def test_serial_pulled_plug_raises_device_gone_not_busy_loop(pty_device: PtyDevi
     run(body())
 
 
-def test_serial_read_waits_without_spinning(
+def test_serial_read_waits_without_spinning(run,
     pty_device: PtyDevice, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """An idle but present device is not gone: read blocks until bytes arrive, and reads the
@@ -125,7 +122,7 @@ def test_serial_read_waits_without_spinning(
     run(body())
 
 
-def test_close_wakes_a_pending_read_and_spares_a_newer_reader(pty_device: PtyDevice) -> None:
+def test_close_wakes_a_pending_read_and_spares_a_newer_reader(run, pty_device: PtyDevice) -> None:
     """close() ends a read pending in another task with DeviceGone; that read's clean-up must
     not remove the reader a later read registered on the reopened port (same fd number)."""
 
@@ -151,7 +148,7 @@ def test_close_wakes_a_pending_read_and_spares_a_newer_reader(pty_device: PtyDev
     run(body())
 
 
-def test_close_raises_device_gone_in_the_pending_reader(pty_device: PtyDevice) -> None:
+def test_close_raises_device_gone_in_the_pending_reader(run, pty_device: PtyDevice) -> None:
     async def body() -> None:
         tr = SerialTransport(pty_device.path, 9600)
         await tr.open()
@@ -164,7 +161,7 @@ def test_close_raises_device_gone_in_the_pending_reader(pty_device: PtyDevice) -
     run(body())
 
 
-def test_drain_timeout_is_logged(pty_device: PtyDevice) -> None:
+def test_drain_timeout_is_logged(run, pty_device: PtyDevice) -> None:
     class Stuck:  # a pty always reports an empty queue; a held-off UART does not
         out_waiting = 12
 
@@ -185,7 +182,7 @@ def test_drain_timeout_is_logged(pty_device: PtyDevice) -> None:
     assert event["device"] == "laser" and event["waiting"] == 12
 
 
-def test_set_baudrate_waits_for_the_uart_fifo(
+def test_set_baudrate_waits_for_the_uart_fifo(run,
     pty_device: PtyDevice, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The last bytes may still sit in the UART after the kernel queue is empty: the speed
@@ -215,7 +212,7 @@ def test_set_baudrate_waits_for_the_uart_fifo(
     assert slept and fifo_s * 0.5 < sum(slept) <= fifo_s + 1e-9, slept
 
 
-def test_serial_open_missing_device_raises_device_gone(tmp_path) -> None:
+def test_serial_open_missing_device_raises_device_gone(run, tmp_path) -> None:
     async def body() -> None:
         tr = SerialTransport(str(tmp_path / "nothing"), 9600)
         with pytest.raises(DeviceGone, match="cannot open"):
@@ -252,7 +249,7 @@ async def echo_server() -> AsyncIterator[tuple[int, list[asyncio.StreamWriter]]]
     await asyncio.wait_for(server.wait_closed(), T)
 
 
-def test_tcp_round_trip_and_peer_close() -> None:
+def test_tcp_round_trip_and_peer_close(run) -> None:
     async def body() -> None:
         async with echo_server() as (port, clients):
             tr = TcpTransport("127.0.0.1", port, name="laser")
@@ -270,7 +267,7 @@ def test_tcp_round_trip_and_peer_close() -> None:
     run(body())
 
 
-def test_tcp_keepalive_is_on_with_short_timers() -> None:
+def test_tcp_keepalive_is_on_with_short_timers(run) -> None:
     """A peer that vanishes without a FIN (power cut behind a switch) is found by keepalive."""
 
     async def body() -> None:
@@ -303,7 +300,7 @@ def test_tcp_keepalive_is_on_with_short_timers() -> None:
     run(body())
 
 
-def test_tcp_connection_refused_is_device_gone() -> None:
+def test_tcp_connection_refused_is_device_gone(run) -> None:
     async def body() -> None:
         server = await asyncio.start_server(lambda r, w: None, "127.0.0.1", 0)
         port = server.sockets[0].getsockname()[1]

@@ -11,8 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from augv.core.protocols import e2e
+from augv.core.protocols.can import COMMAND, STATE, CanCodec, VcuState
 from augv.world.vcu import Frame, VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
-from drivers.can_vehicle import COMMAND, STATE, CanCodec, CanConfig, VcuState
+from drivers.can_bus import CanConfig
 
 CODEC = CanCodec()
 CAN = CanConfig(interface="virtual", channel="test")

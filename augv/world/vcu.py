@@ -31,14 +31,9 @@ import can
 from augv.core.config import spec
 from augv.core.log import get_logger
 from augv.core.protocols import e2e
+from augv.core.protocols.can import COMMAND, STATE, CanCodec
 from augv.world.plant import VehicleLimits, VehicleState, steer_for_heading, step
-from drivers.can_vehicle import (
-    COMMAND,
-    STATE,
-    BusSession,
-    CanCodec,
-    CanConfig,
-)
+from drivers.can_bus import BusSession, CanConfig
 
 log = get_logger(__name__)
 

@@ -12,7 +12,8 @@ import can
 
 from augv.core.config import load_section, read_toml
 from augv.core.errors import InputError
-from drivers.can_vehicle import PROTECTED, CanCodec, CanConfig, ProtectedReceiver
+from augv.core.protocols.can import PROTECTED, CanCodec, ProtectedReceiver
+from drivers.can_bus import CanConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:

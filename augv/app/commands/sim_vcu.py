@@ -17,7 +17,7 @@ import sys
 
 from augv.core.config import load_section, read_toml
 from augv.world.vcu import SimVcu, VcuConfig
-from drivers.can_vehicle import CanConfig
+from drivers.can_bus import CanConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:

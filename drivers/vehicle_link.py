@@ -1,0 +1,178 @@
+"""The navigation side of the CAN link to the vehicle control unit (VCU).
+
+:class:`VehicleLink` owns a :class:`~drivers.can_bus.BusSession`, checks every ``VCU_State``
+(CRC over the data ID, alive counter, timeout) with the pure
+:class:`~augv.core.protocols.can.ProtectedReceiver`, and sends ``NAV_Command`` and
+``NAV_Status``. It has no periodic sender: the command's counter advances only in
+:meth:`VehicleLink.send_command`, called once per navigation frame, so a dead planner looks dead
+on the bus and the VCU stops the vehicle.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+
+from augv.core.log import get_logger
+from augv.core.protocols import e2e
+from augv.core.protocols.can import (
+    COMMAND,
+    STATE,
+    STATUS,
+    CanCodec,
+    ProtectedReceiver,
+    VcuState,
+)
+from drivers.can_bus import BusSession, CanConfig, open_bus
+from drivers.lifecycle import Health
+
+log = get_logger(__name__)
+
+
+@dataclass(frozen=True)
+class LatestState:
+    """What the frame loop knows about the vehicle: the newest accepted VCU_State."""
+
+    state: VcuState | None
+    rx_time: float | None  # host time.monotonic() of its reception
+    valid: bool  # received, accepted and younger than the state timeout
+    age_s: float | None
+
+
+class VehicleLink:
+    """The navigation side of the CAN link, for the frame loop.
+
+    ``send_command`` once per frame; ``latest_state()`` for the vehicle state and its validity;
+    ``health`` (the bus session's record, with every ``VCU_State`` verdict counted as
+    ``vcu_state_<verdict>``) for the status socket. Use as ``async with VehicleLink(cfg) as link:``.
+    """
+
+    def __init__(
+        self,
+        cfg: CanConfig,
+        codec: CanCodec | None = None,
+        *,
+        bus_factory: Callable[[CanConfig], can.BusABC] = open_bus,
+        log_path: str | Path | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.cfg = cfg
+        self.codec = codec or CanCodec(cfg.dbc or None)
+        self._clock = clock
+        self._ids = cfg.data_ids()
+        # the first frame of each message carries counter 0
+        self._counters = {COMMAND: e2e.COUNTER_MODULO - 1, STATUS: e2e.COUNTER_MODULO - 1}
+        self.state_rx = ProtectedReceiver(
+            STATE, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
+        )
+        self._latest: VcuState | None = None
+        self._last_verdict: e2e.Verdict | None = None
+        self._latest_rx: float | None = None
+        self._state_frame_id = self.codec.frame_id(STATE)
+        self.session = BusSession(
+            cfg,
+            self._on_message,
+            bus_factory=bus_factory,
+            log_path=log_path,
+            clock=clock,
+            name="nav",
+            receive_ids=(self._state_frame_id,),
+        )
+
+    @property
+    def health(self) -> Health:
+        return self.session.health
+
+    @property
+    def counts(self) -> Counter[str]:
+        return self.session.counts
+
+    async def __aenter__(self) -> VehicleLink:
+        await self.session.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.session.stop()
+
+    async def wait_open(self, timeout_s: float) -> None:
+        async with asyncio.timeout(timeout_s):
+            await self.session.opened.wait()
+
+    def _on_message(self, msg: can.Message, now: float) -> None:
+        if msg.arbitration_id != self._state_frame_id or msg.is_extended_id:
+            self.counts["rx_other"] += 1
+            return
+        data = bytes(msg.data)
+        verdict = self.state_rx.on_frame(data, now)
+        self._sync_counts()
+        if verdict is not self._last_verdict:  # transitions only: a bad stream is 50 lines/s
+            if verdict.accepted or verdict is e2e.Verdict.INITIAL:
+                log.info("vcu_state_stream", verdict=verdict.value)
+            else:
+                log.warning("vcu_state_rejected", verdict=verdict.value)
+            self._last_verdict = verdict
+        if not verdict.accepted:
+            return
+        decoded = self.codec.decode(msg.arbitration_id, data)
+        if decoded is None or decoded.out_of_range:
+            self.counts["state_undecodable"] += 1
+            log.warning("vcu_state_undecodable", out_of_range=decoded and decoded.out_of_range)
+            return
+        self._latest = VcuState.from_signals(decoded.signals)
+        self._latest_rx = now
+
+    def _sync_counts(self) -> None:
+        """The VCU_State verdicts into the one health record, as ``vcu_state_<verdict>``."""
+        counts = self.counts
+        for k, v in self.state_rx.counts.items():
+            counts[f"vcu_state_{k}"] = v
+        counts["vcu_state_lost_frames"] = self.state_rx.lost_frames
+
+    def _send_protected(self, name: str, signals: Mapping[str, float | int | str]) -> bool:
+        """Advance ``name``'s counter, encode strictly, send. An encoding error raises before
+        the counter moves (nothing was sent); a refused frame still used its counter value, so
+        the receiver sees the gap."""
+        counter = e2e.next_counter(self._counters[name])
+        data = self.codec.encode(name, signals, counter=counter, data_id=self._ids[name])
+        self._counters[name] = counter
+        msg = can.Message(arbitration_id=self.codec.frame_id(name), data=data, is_extended_id=False)
+        return self.session.send(msg)
+
+    def send_command(
+        self, heading_deg: float, speed_mps: float, mode: str, stop_reason: str = "NONE"
+    ) -> bool:
+        """Advance the counter, encode strictly, send. Raises CanEncodeError for a value the DBC
+        does not allow (nothing is sent then); returns False if the bus refused the frame."""
+        return self._send_protected(
+            COMMAND,
+            {"Heading": heading_deg, "Speed": speed_mps, "Mode": mode, "StopReason": stop_reason},
+        )
+
+    def send_status(self, signals: Mapping[str, float | int | str]) -> bool:
+        """Send NAV_Status; the caller passes the health signals (counters saturate at 65535)."""
+        values = dict(signals)
+        for key in ("FrameOverruns", "CanRejects"):
+            if key in values and isinstance(values[key], int):
+                values[key] = min(int(values[key]), 0xFFFF)
+        return self._send_protected(STATUS, values)
+
+    def latest_state(self, now: float | None = None) -> LatestState:
+        t = self._clock() if now is None else now
+        self.state_rx.observe(t)
+        self._sync_counts()
+        if self._latest is None or self._latest_rx is None:
+            return LatestState(None, None, False, None)
+        age = t - self._latest_rx
+        return LatestState(self._latest, self._latest_rx, age <= self.state_rx.timeout_s, age)
+
+    def rejected_states(self) -> int:
+        c = self.state_rx.counts
+        # start-up and re-synchronisation frames are not faults of the frame itself
+        not_rejects = ("ok", "ok_some_lost", "timeout", "initial", "syncing")
+        return sum(v for k, v in c.items() if k not in not_rejects)
