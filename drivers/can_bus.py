@@ -29,7 +29,7 @@ from augv.core.errors import ConfigError, DeviceGone
 from augv.core.log import get_logger
 from augv.core.protocols import e2e
 from augv.core.protocols.can import COMMAND, STATE, STATUS
-from drivers.lifecycle import Backoff, Device
+from drivers.lifecycle import Backoff, Device, check_backoff
 
 log = get_logger(__name__)
 
@@ -93,11 +93,7 @@ class CanConfig:
                 f"{where}: data IDs {[hex(i) for i in ids]} collide under the CRC "
                 "(a frame of one would pass as the other): choose other data IDs"
             )
-        if self.backoff_cap_s < self.backoff_initial_s:
-            raise ConfigError(
-                f"{where}: key 'backoff_cap_s' = {self.backoff_cap_s!r} is invalid: "
-                f"allowed is a number >= backoff_initial_s ({self.backoff_initial_s})"
-            )
+        check_backoff(where, self.backoff_initial_s, self.backoff_cap_s)
 
     def data_ids(self) -> dict[str, int]:
         return {
@@ -276,7 +272,7 @@ class BusSession(Device[can.Message]):
         super().__init__(
             name,
             port,
-            backoff=Backoff(cfg.backoff_initial_s, 2.0, cfg.backoff_cap_s),
+            backoff=Backoff.from_config(cfg),
             clock=clock,
         )
         self.cfg = cfg

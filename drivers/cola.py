@@ -24,11 +24,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from augv.core.config import spec
-from augv.core.errors import ConfigError, DeviceRefused, DeviceTimeout
+from augv.core.errors import DeviceRefused, DeviceTimeout
 from augv.core.log import get_logger
 from augv.core.protocols import cola as C
 from augv.core.protocols.scan import CounterUnwrapper, Scan
-from drivers.lifecycle import Backoff, Device
+from drivers.lifecycle import Backoff, Device, check_backoff
 from drivers.transport import TcpTransport, Transport
 
 log = get_logger(__name__)
@@ -56,11 +56,7 @@ class ColaConfig:
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=120.0))
 
     def check(self, where: str) -> None:
-        if self.backoff_cap_s < self.backoff_initial_s:
-            raise ConfigError(
-                f"{where}: key 'backoff_cap_s' = {self.backoff_cap_s!r} is invalid: allowed is "
-                f"a number >= backoff_initial_s ({self.backoff_initial_s})"
-            )
+        check_backoff(where, self.backoff_initial_s, self.backoff_cap_s)
 
 
 class ColaDriver(Device[Scan]):
@@ -81,7 +77,7 @@ class ColaDriver(Device[Scan]):
         super().__init__(
             cfg.name,
             transport or TcpTransport(cfg.host, cfg.port, cfg.name, cfg.connect_timeout_s),
-            backoff=Backoff(cfg.backoff_initial_s, 2.0, cfg.backoff_cap_s),
+            backoff=Backoff.from_config(cfg),
             on_message=on_message,
             clock=clock,
         )

@@ -28,7 +28,7 @@ from augv.core.config import spec
 from augv.core.errors import ConfigError, DeviceGone
 from augv.core.log import get_logger
 from augv.core.protocols.nmea import MAX_SENTENCE, GpsFix, NmeaDecoder
-from drivers.lifecycle import Backoff, Device
+from drivers.lifecycle import Backoff, Device, check_backoff
 from drivers.transport import Transport, TransportConfig, open_transport
 
 log = get_logger(__name__)
@@ -59,11 +59,7 @@ class GpsConfig:
     )
 
     def check(self, where: str) -> None:
-        if self.backoff_cap_s < self.backoff_initial_s:
-            raise ConfigError(
-                f"{where}: key 'backoff_cap_s' = {self.backoff_cap_s!r} is invalid: allowed is "
-                f"a number >= backoff_initial_s ({self.backoff_initial_s})"
-            )
+        check_backoff(where, self.backoff_initial_s, self.backoff_cap_s)
         if 0 < self.reopen_after_silent_s < self.silence_s:
             raise ConfigError(
                 f"{where}: key 'reopen_after_silent_s' = {self.reopen_after_silent_s!r} is "
@@ -89,7 +85,7 @@ class GpsDriver(Device[GpsFix]):
         super().__init__(
             transport.name,
             transport,
-            backoff=Backoff(cfg.backoff_initial_s, 2.0, cfg.backoff_cap_s),
+            backoff=Backoff.from_config(cfg),
             on_message=on_message,
             clock=clock,
         )

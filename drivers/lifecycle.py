@@ -39,7 +39,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Generic, Protocol, TypeVar
 
-from augv.core.errors import DeviceError, DeviceGone
+from augv.core.errors import ConfigError, DeviceError, DeviceGone
 from augv.core.log import get_logger
 
 log = get_logger(__name__)
@@ -74,6 +74,11 @@ class Backoff:
         self.cap_s = cap_s
         self._next = initial_s
 
+    @classmethod
+    def from_config(cls, cfg: object) -> Backoff:
+        """From a driver section's ``backoff_initial_s`` and ``backoff_cap_s``."""
+        return cls(cfg.backoff_initial_s, 2.0, cfg.backoff_cap_s)  # type: ignore[attr-defined]
+
     def next_delay(self) -> float:
         delay = self._next
         self._next = min(self._next * self.factor, self.cap_s)
@@ -81,6 +86,15 @@ class Backoff:
 
     def reset(self) -> None:
         self._next = self.initial_s
+
+
+def check_backoff(where: str, initial_s: float, cap_s: float) -> None:
+    """The check every driver section makes of its two back-off keys."""
+    if cap_s < initial_s:
+        raise ConfigError(
+            f"{where}: key 'backoff_cap_s' = {cap_s!r} is invalid: allowed is a number >= "
+            f"backoff_initial_s ({initial_s})"
+        )
 
 
 @dataclass

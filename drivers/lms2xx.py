@@ -30,7 +30,7 @@ from augv.core.errors import ConfigError, DeviceTimeout
 from augv.core.log import get_logger
 from augv.core.protocols import lms2xx as L
 from augv.core.protocols.scan import Scan
-from drivers.lifecycle import Backoff, Device
+from drivers.lifecycle import Backoff, Device, check_backoff
 from drivers.transport import SerialTransport
 
 log = get_logger(__name__)
@@ -68,11 +68,7 @@ class Lms2xxConfig:
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=60.0))
 
     def check(self, where: str) -> None:
-        if self.backoff_cap_s < self.backoff_initial_s:
-            raise ConfigError(
-                f"{where}: key 'backoff_cap_s' = {self.backoff_cap_s!r} is invalid: allowed is "
-                f"a number >= backoff_initial_s ({self.backoff_initial_s})"
-            )
+        check_backoff(where, self.backoff_initial_s, self.backoff_cap_s)
         if (self.angle_deg, self.resolution_cdeg) not in L.VARIANTS:
             raise ConfigError(
                 f"{where}: angle_deg = {self.angle_deg} with resolution_cdeg = "
@@ -98,7 +94,7 @@ class Lms2xxDriver(Device[Scan]):
         super().__init__(
             cfg.name,
             transport or SerialTransport(cfg.port, BAUD_SEARCH[0], name=cfg.name),
-            backoff=Backoff(cfg.backoff_initial_s, 2.0, cfg.backoff_cap_s),
+            backoff=Backoff.from_config(cfg),
             on_message=on_message,
             clock=clock,
         )
