@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from augv.core.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
+from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
+from augv.core.config import NavConfig
 from augv.core.errors import ConfigError
 
 
@@ -17,7 +19,13 @@ def test_shipped_config_is_the_paper_defaults() -> None:
     assert (cfg.grid.rows, cfg.grid.cols, cfg.grid.resolution_m) == (75, 75, 0.2)
     assert (cfg.costs.road, cfg.costs.cross_country, cfg.costs.trench) == (1, 3, 5)
     assert cfg.costs.obstacle == 9999 and cfg.costs.unreachable == 999999
-    assert cfg == AugvConfig(), "shipped file and dataclass defaults drifted apart"
+    nav = {f.name for f in dataclasses.fields(NavConfig)}
+    for name in nav:  # the navigation sections are the dataclass defaults
+        assert getattr(cfg, name) == getattr(AugvConfig(), name), f"[{name}] drifted apart"
+    # the vehicle's devices: the paper's pair of scanners, the GPS, the bus
+    assert {n: la.driver for n, la in cfg.lasers.items()} == {"front": "lms2xx", "terrain": "cola"}
+    assert cfg.lasers["front"].device.port == "/dev/ttyUSB1"  # type: ignore[union-attr]
+    assert cfg.gps.transport.port == "/dev/ttyUSB0" and cfg.can.channel == "can0"
 
 
 def test_config_is_immutable() -> None:
@@ -44,6 +52,21 @@ def test_config_is_immutable() -> None:
          ["longitudinal_max_m", ">= longitudinal_base_m"]),
         ("[grid]\nrows = 4096\ncols = 4096\n", ["too large", "2**30"]),
         ("[costs]\ncross_country = 1000\nobstacle = 100000\n", ["'unreachable'", "two sides"]),
+        # the device sections compose into the same file, checked the same way
+        ("[gps]\nbackoff_cap_s = -1\n", ["[gps]", "'backoff_cap_s'", "-1"]),
+        ("[gps.transport]\nkind = \"usb\"\n", ["[gps.transport]", "'kind'", "'serial', 'tcp'"]),
+        ("[can]\ninterface = \"pcan\"\n", ["[can]", "'interface'", "'socketcan'"]),
+        ("[lasers.front]\ndriver = \"lms5xx\"\n", ["[lasers.front]", "'driver'", "'cola'"]),
+        ("[lasers.front]\ndriver = \"cola\"\n", ["[lasers.front]", "[lasers.front.cola]"]),
+        ("[lasers.front]\ndriver = \"cola\"\n[lasers.front.cola]\n[lasers.front.lms2xx]\n",
+         ["'lms2xx'", "driver = 'cola'"]),
+        ("[lasers.front]\n[lasers.front.lms2xx]\nbaudrate = 1200\n",
+         ["[lasers.front.lms2xx]", "'baudrate'", "1200", "38400"]),
+        ("[lasers.\"front left\"]\n", ["[lasers]", "'front left'", "a name"]),
+        ("lasers = 3\n", ["'lasers'", "a table"]),
+        ("[lasers.a]\n[lasers.a.lms2xx]\nport = \"/dev/ttyUSB0\"\n",
+         ["'/dev/ttyUSB0'", "[gps]", "[lasers.a]", "one device per port"]),
+        ("[lasers.a]\n[lasers.a.lms2xx]\nportt = 3\n", ["unknown key 'portt'", "port"]),
     ],
 )
 def test_bad_config_names_key_value_and_allowed(

@@ -11,7 +11,7 @@ import skimage.draw
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from augv.core.config import load_config
+from augv.app.config import load_config
 from augv.core.costmap import (
     CostMapParams,
     build_cost_map,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 import types
 import typing
@@ -21,9 +22,10 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from augv.core.errors import ConfigError
-from augv.core.resources import shipped_path
 
 T = TypeVar("T")
+
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]*")  # a key naming an item of a table of tables
 
 
 def spec(
@@ -67,6 +69,17 @@ def _convert(where: str, key: str, value: object, typ: Any, meta: Mapping[str, A
         if not isinstance(value, Mapping):
             raise _fail(where, key, value, "a table")
         return load_section(typ, value, _sub_where(where, key))
+    if origin is dict:
+        key_type, value_type = typing.get_args(typ)
+        if not isinstance(value, Mapping):
+            raise _fail(where, key, value, "a table")
+        sub = _sub_where(where, key)
+        out_map: dict[object, object] = {}
+        for k, v in value.items():
+            if key_type is str and not _NAME.fullmatch(str(k)):
+                raise _fail(sub, str(k), v, "a name of letters, digits, '_' and '-'")
+            out_map[k] = _convert(sub, str(k), v, value_type, meta)
+        return out_map
     if origin is tuple:
         args = typing.get_args(typ)
         if not isinstance(value, list):
@@ -145,6 +158,11 @@ def read_toml(path: str | Path) -> dict[str, object]:
         raise ConfigError(f"{p}: no such file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        bad = exc.object[exc.start]
+        raise ConfigError(
+            f"{p}: not valid TOML: not UTF-8 text (byte {exc.start} is {bad:#04x})"
+        ) from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot be read: {exc.strerror}") from None
 
@@ -243,7 +261,10 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True)
-class AugvConfig:
+class NavConfig:
+    """The navigation core's sections. The process's root configuration
+    (:class:`augv.app.config.AugvConfig`) adds the device and bus sections to these."""
+
     grid: GridConfig = field(default_factory=GridConfig)
     costs: CostConfig = field(default_factory=CostConfig)
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
@@ -267,12 +288,3 @@ class AugvConfig:
                 where + " [costs]", "unreachable", costs.unreachable,
                 f"an integer > {across}, the cost of a path along two sides of the grid",
             )
-
-
-DEFAULT_CONFIG_PATH = shipped_path("augv.toml")
-
-
-def load_config(path: str | Path | None = None) -> AugvConfig:
-    """Load the navigation configuration; ``None`` means the shipped ``config/augv.toml``."""
-    p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
-    return load_section(AugvConfig, read_toml(p), str(p))

@@ -43,7 +43,7 @@ from enum import IntEnum
 import numpy as np
 from numba import njit
 
-from augv.core.config import AugvConfig
+from augv.core.config import NavConfig
 from augv.core.grid import Grid
 
 _EPS = 1e-9
@@ -72,7 +72,7 @@ class CostMapParams:
     crossable_trench_width_m: float
 
     @classmethod
-    def from_config(cls, cfg: AugvConfig) -> CostMapParams:
+    def from_config(cls, cfg: NavConfig) -> CostMapParams:
         return cls(
             road=cfg.costs.road,
             cross_country=cfg.costs.cross_country,

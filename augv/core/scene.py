@@ -29,12 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from augv.core.config import (
-    AugvConfig,
     CostConfig,
     CSpaceConfig,
     GridConfig,
+    NavConfig,
     VehicleConfig,
-    load_config,
     load_section,
     read_toml,
     spec,
@@ -145,7 +144,7 @@ class ScenarioSpec:
 class Scenario:
     spec: ScenarioSpec
     path: Path
-    config: AugvConfig
+    config: NavConfig
     grid: Grid
     start: tuple[int, int]
     goal: tuple[int, int]
@@ -190,7 +189,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     path = resolve_scenario_path(name_or_path)
     where = str(path)
     spec_ = load_section(ScenarioSpec, read_toml(path), where)
-    base = load_config()
+    base = NavConfig()
     cfg = replace(
         base, grid=spec_.grid, costs=spec_.costs, vehicle=spec_.vehicle, cspace=spec_.cspace
     )

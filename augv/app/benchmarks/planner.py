@@ -27,7 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from augv.core.config import AugvConfig
+from augv.core.config import NavConfig
 from augv.core.costmap import CostMapParams, build_cost_map
 from augv.core.grid import Grid
 from augv.core.planner import IMPASSABLE, Planner
@@ -223,7 +223,7 @@ def run(quick: bool) -> list[dict[str, object]]:
     rows: list[dict[str, object]] = []
     for side in SIDES:
         rows.extend(_bench_side(side, scale))
-    cfg = AugvConfig()
+    cfg = NavConfig()
     grid = Grid.from_config(cfg.grid)
     params = CostMapParams.from_config(cfg)
     cost, _, _ = make_grid(75)

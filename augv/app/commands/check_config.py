@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from augv.core.config import load_config
+from augv.app.config import LaserConfig, load_config
+from drivers.lms2xx import Lms2xxConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -13,11 +14,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _where(laser: LaserConfig) -> str:
+    dev = laser.device
+    return dev.port if isinstance(dev, Lms2xxConfig) else f"{dev.host}:{dev.port}"
+
+
 def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.file)
     g = cfg.grid
+    t = cfg.gps.transport
+    gps = f"{t.port} {t.baudrate} Bd" if t.kind == "serial" else f"tcp {t.host}:{t.tcp_port}"
+    lasers = ", ".join(f"{n} {laser.driver} {_where(laser)}" for n, laser in cfg.lasers.items())
     print(
         f"{args.file}: ok (grid {g.rows}x{g.cols} at {g.resolution_m} m, "
-        f"diagonal {cfg.planner.diagonal}, planner {cfg.planner.implementation})"
+        f"diagonal {cfg.planner.diagonal}, planner {cfg.planner.implementation}; "
+        f"gps {gps}; lasers {lasers or 'none'}; can {cfg.can.interface} {cfg.can.channel})"
     )
     return 0

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from augv.core.config import load_config
+from augv.app.config import load_config
 from augv.core.errors import InputError
 from augv.core.grid import Grid
 from augv.core.planner import plan
