@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from augv.app.config import LaserConfig, load_config
+from augv.app.config import DEFAULT_CONFIG_PATH, LaserConfig, load_config
 from drivers.lms2xx import Lms2xxConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("check-config", help="validate a configuration file (exit 2 if invalid)")
-    p.add_argument("file", help="TOML configuration file")
+    p.add_argument(
+        "file", nargs="?", help="TOML configuration file (default: the shipped config/augv.toml)"
+    )
     p.set_defaults(func=run)
 
 
@@ -20,13 +22,14 @@ def _where(laser: LaserConfig) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = load_config(args.file)
+    path = args.file or str(DEFAULT_CONFIG_PATH)
+    cfg = load_config(path)
     g = cfg.grid
     t = cfg.gps.transport
     gps = f"{t.port} {t.baudrate} Bd" if t.kind == "serial" else f"tcp {t.host}:{t.tcp_port}"
     lasers = ", ".join(f"{n} {laser.driver} {_where(laser)}" for n, laser in cfg.lasers.items())
     print(
-        f"{args.file}: ok (grid {g.rows}x{g.cols} at {g.resolution_m} m, "
+        f"{path}: ok (grid {g.rows}x{g.cols} at {g.resolution_m} m, "
         f"diagonal {cfg.planner.diagonal}, planner {cfg.planner.implementation}; "
         f"gps {gps}; lasers {lasers or 'none'}; can {cfg.can.interface} {cfg.can.channel})"
     )
