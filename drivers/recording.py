@@ -288,23 +288,14 @@ class Recorder(Device[bytes]):
             self._publish(data, now)
 
 
-async def record(
-    transport: Transport,
-    writer: RecordingWriter,
-    duration_s: float | None = None,
-    clock: Callable[[], float] = time.monotonic,
-    backoff: Backoff | None = None,
-) -> Recorder:
-    """Record everything ``transport`` delivers for ``duration_s`` (or until cancelled),
-    reopening it with back-off when the device goes away; returns the recorder, whose
-    ``health`` says whether the device ever opened and what it delivered."""
-    recorder = Recorder(transport, writer, backoff=backoff, clock=clock)
+async def record_for(recorder: Recorder, duration_s: float | None = None) -> None:
+    """Run ``recorder`` for ``duration_s`` (``None``: until cancelled); its ``health`` and its
+    writer say afterwards whether the device ever opened and what it delivered."""
     try:
         async with asyncio.timeout(duration_s):
             await recorder.run()
     except TimeoutError:
         pass
-    return recorder
 
 
 def iter_data(records: list[Record]) -> Iterator[bytes]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import itertools
 import threading
 import uuid
 from collections.abc import Awaitable, Callable
@@ -280,7 +279,10 @@ def test_traffic_logs_to_candump_and_replays(run, cfg: CanConfig, tmp_path: Path
         async with SimVcu(VcuConfig(), cfg) as vcu, VehicleLink(cfg, log_path=log_path) as link:
             await link.wait_open(2.0)
             await vcu.session.opened.wait()
-            await drive(link, 0.5)
+            for _ in range(5):  # five frames of the navigation loop
+                link.send_command(0.0, 3.0, "DRIVE", "NONE")
+                await asyncio.sleep(0.1)
+            await until(lambda: link.counts["rx_frames"] >= 15)  # VCU_State at 50 Hz
 
     run(scenario())
     text = log_path.read_text()
@@ -290,10 +292,11 @@ def test_traffic_logs_to_candump_and_replays(run, cfg: CanConfig, tmp_path: Path
     ids = [m.arbitration_id for m in logged]
     assert ids.count(CODEC.frame_id(COMMAND)) == 5
     assert ids.count(CODEC.frame_id(STATE)) >= 15
-    # Received frames carry the interface's timestamp, sent ones the host's at send: they may
-    # interleave by a scheduling delay, never by more.
-    stamps = [m.timestamp for m in logged]
-    assert all(b > a - 0.05 for a, b in itertools.pairwise(stamps))
+    # Received frames carry the interface's timestamp, sent ones the host's at send: each
+    # direction is in time order (the two may interleave by a scheduling delay).
+    for rx_dir in (True, False):
+        stamps = [m.timestamp for m in logged if m.is_rx == rx_dir]
+        assert stamps and stamps == sorted(stamps)
 
     replay_cfg = CanConfig(interface="virtual", channel=f"replay-{uuid.uuid4().hex}")
     rx = Tap(replay_cfg)

@@ -8,6 +8,7 @@ import contextlib
 import io
 import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -115,7 +116,9 @@ def test_recorder_keeps_bytes_and_times_across_a_reconnect(run) -> None:
             buf = io.BytesIO()
             w = recording.RecordingWriter(buf, kind="tcp", source=f"127.0.0.1:{port}")
             tr = TcpTransport("127.0.0.1", port, name="laser")
-            await recording.record(tr, w, duration_s=0.6, backoff=Backoff(0.02, 2.0, 0.05))
+            recorder = recording.Recorder(tr, w, backoff=Backoff(0.02, 2.0, 0.05))
+            await recording.record_for(recorder, duration_s=0.6)
+            assert recorder.health.connects >= 2 and recorder.counts["device_gone"] >= 1
             assert not tr.is_open
             return buf.getvalue()
 
@@ -311,3 +314,16 @@ def test_open_pty_pair_closes_the_master_when_setup_fails(
     for fd in opened:
         with pytest.raises(OSError):
             os.fstat(fd)  # both ends closed again
+
+
+def test_record_of_a_device_that_never_opens_fails_with_its_reason(tmp_path: Path) -> None:
+    out = tmp_path / "x.raw"
+    proc = subprocess.run(
+        [sys.executable, "-m", "augv", "record", "--serial", str(tmp_path / "no-such-tty"),
+         "--out", str(out), "--duration", "0.3"],
+        capture_output=True, text=True, timeout=60, check=False,
+    )
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert "never opened" in proc.stderr and "no-such-tty" in proc.stderr
+    notes = [r.data for r in recording.parse_recording(out.read_bytes())[1]]
+    assert notes == []  # nothing opened: not even an open note

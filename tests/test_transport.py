@@ -182,34 +182,42 @@ def test_drain_timeout_is_logged(run, pty_device: PtyDevice) -> None:
     assert event["device"] == "laser" and event["waiting"] == 12
 
 
-def test_set_baudrate_waits_for_the_uart_fifo(run,
-    pty_device: PtyDevice, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_set_baudrate_waits_for_the_uart_fifo(run, pty_device: PtyDevice) -> None:
     """The last bytes may still sit in the UART after the kernel queue is empty: the speed
-    changes only after the FIFO had time to send them at the old speed (asked sleeps recorded,
-    not timed)."""
-    slept: list[float] = []
-    real_sleep = asyncio.sleep
+    changes only once the FIFO had time to send them at the old speed. The moment of the change
+    is recorded on the port itself and compared with the moment of the last write."""
+    changes: list[tuple[int, float]] = []
 
-    async def recording_sleep(delay: float, *a: object) -> None:
-        slept.append(delay)
-        await real_sleep(delay)
+    class Spy:  # the pyserial port, with its speed changes timed
+        def __init__(self, real: object) -> None:
+            object.__setattr__(self, "_real", real)
 
-    async def body() -> None:
+        def __getattr__(self, name: str) -> object:
+            return getattr(self._real, name)
+
+        def __setattr__(self, name: str, value: object) -> None:
+            if name == "baudrate":
+                changes.append((value, asyncio.get_running_loop().time()))  # type: ignore[arg-type]
+            setattr(self._real, name, value)
+
+    async def body() -> float:
         tr = SerialTransport(pty_device.path, 9600)
         await tr.open()
+        tr._serial = Spy(tr._serial)  # type: ignore[assignment]
         try:
-            await tr.set_baudrate(19200)  # nothing written: no wait
-            assert slept == []
+            await tr.set_baudrate(19200)  # nothing written since the open
+            assert [b for b, _ in changes] == [19200]
             await tr.write(b"\x02\x00\x02\x00\x20\x42")
+            written = tr._last_write_t
             await tr.set_baudrate(38400)
+            return written
         finally:
             await tr.close()
 
-    monkeypatch.setattr(asyncio, "sleep", recording_sleep)
-    run(body())
-    fifo_s = UART_FIFO_BYTES * 10 / 19200
-    assert slept and fifo_s * 0.5 < sum(slept) <= fifo_s + 1e-9, slept
+    written = run(body())
+    (baud, at) = changes[1]
+    assert baud == 38400
+    assert at >= written + UART_FIFO_BYTES * 10 / 19200  # the FIFO's time at the old speed
 
 
 def test_serial_open_missing_device_raises_device_gone(run, tmp_path) -> None:

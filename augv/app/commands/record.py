@@ -3,6 +3,8 @@
 Every read is written with its host arrival time in the augv-raw v1 format (docs/drivers.md),
 which ``augv replay-serial`` and ``augv decode`` read. The device is reopened with backoff when
 it goes away; opens and losses are recorded as notes. Stops after ``--duration`` or on Ctrl-C.
+Exits 1 with the reason when the device never opened or delivered no byte at all: the file then
+holds only the notes of the attempts.
 """
 
 from __future__ import annotations
@@ -11,9 +13,10 @@ import argparse
 import asyncio
 import contextlib
 import datetime as dt
+import math
 from pathlib import Path
 
-from augv.core.errors import InputError
+from augv.core.errors import AugvError, InputError
 from drivers import recording
 from drivers.transport import TransportConfig, open_transport
 
@@ -46,8 +49,8 @@ def _config(args: argparse.Namespace) -> TransportConfig:
 
 def run(args: argparse.Namespace) -> int:
     cfg = _config(args)
-    if args.duration is not None and args.duration <= 0:
-        raise InputError(f"--duration {args.duration}: must be > 0")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InputError(f"--duration {args.duration}: allowed is a number of seconds > 0")
     source = cfg.port if cfg.kind == "serial" else f"{cfg.host}:{cfg.tcp_port}"
     try:
         fh = Path(args.out).open("wb")  # noqa: SIM115 - closed by the with below
@@ -61,7 +64,14 @@ def run(args: argparse.Namespace) -> int:
             baud=str(cfg.baudrate) if cfg.kind == "serial" else "",
             start_utc=dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds"),
         )
+        recorder = recording.Recorder(open_transport(cfg), writer)
         with contextlib.suppress(KeyboardInterrupt):
-            asyncio.run(recording.record(open_transport(cfg), writer, args.duration))
+            asyncio.run(recording.record_for(recorder, args.duration))
     print(f"{args.out}: {writer.records} records, {writer.bytes} bytes from {source}")
+    health = recorder.health
+    if health.connects == 0:
+        raise AugvError(f"{source} never opened: {health.last_error}")
+    if writer.bytes == 0:
+        raise AugvError(f"{source} opened but sent no byte (last error: {health.last_error})")
     return 0
+
