@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import can
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -57,7 +58,7 @@ def _af_can_problem() -> str | None:
 
 
 @pytest.mark.parametrize("interface", ["udp_multicast", "socketcan"])
-def test_navigation_and_sim_vcu_in_separate_processes(interface: str) -> None:
+def test_navigation_and_sim_vcu_in_separate_processes(interface: str, tmp_path: Path) -> None:
     problem = _unshare_problem()
     if problem:
         pytest.skip(problem)
@@ -78,6 +79,8 @@ def test_navigation_and_sim_vcu_in_separate_processes(interface: str) -> None:
             interface,
             "--channel",
             channel,
+            "--vcu-log",
+            str(tmp_path / "vcu.log"),
         ]
     )
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -107,6 +110,23 @@ def test_navigation_and_sim_vcu_in_separate_processes(interface: str) -> None:
     health = verdict["health"]
     assert health["vcu_state_ok"] > 100 and health.get("vcu_state_crc_error", 0) == 0
     assert verdict["leftover_children"] == []
+    # the simulated VCU's log holds each frame once, on the bus it was on: no echo of its own
+    # sent frames (udp_multicast loops them back), so a receiver's check finds no repetition
+    logged = list(can.LogReader(str(tmp_path / "vcu.log")))
+    assert logged and {m.channel for m in logged} == {channel}
+    counts = verdict["sim_vcu"]["counts"]
+    sent = [m for m in logged if not m.is_rx]
+    received = [m for m in logged if m.is_rx]
+    assert len(sent) == counts["bus_tx_frames"] and len(received) == counts["bus_rx_frames"]
+    state_id = 0x180  # VCU_State: only the VCU sends it, so it is never logged as received
+    assert {m.arbitration_id for m in sent} == {state_id}
+    assert state_id not in {m.arbitration_id for m in received}
+    assert counts["bus_own_echoes"] >= len(sent) - 5  # the loop-back copies, recognised
+    decoded = subprocess.run(
+        [sys.executable, "-m", "augv", "can-decode", "--json", str(tmp_path / "vcu.log")],
+        capture_output=True, text=True, timeout=60, cwd=ROOT, check=True,
+    )
+    assert "repeated" not in decoded.stdout
 
 
 # --- the helper, run inside the namespace ------------------------------------------------------
@@ -126,7 +146,7 @@ async def _wait_line(stream: asyncio.StreamReader, event: str, timeout_s: float)
     return await asyncio.wait_for(read(), timeout_s)
 
 
-async def _helper(interface: str, channel: str) -> dict[str, Any]:
+async def _helper(interface: str, channel: str, vcu_log: str) -> dict[str, Any]:
     from drivers.can_bus import CanConfig
     from drivers.vehicle_link import VehicleLink
 
@@ -143,6 +163,8 @@ async def _helper(interface: str, channel: str) -> dict[str, Any]:
         # a bound on its life even if this helper is killed before it can stop it
         "--duration",
         "60",
+        "--log",
+        vcu_log,
         stdout=asyncio.subprocess.PIPE,
         cwd=ROOT,
     )
@@ -226,11 +248,12 @@ def main() -> int:
     p = argparse.ArgumentParser(description="cross-process CAN helper (run inside unshare -n)")
     p.add_argument("--interface", required=True)
     p.add_argument("--channel", required=True)
+    p.add_argument("--vcu-log", required=True)
     args = p.parse_args()
     from augv.core import log
     log.configure(sys.stderr)
     try:
-        verdict = asyncio.run(asyncio.wait_for(_helper(args.interface, args.channel), 60.0))
+        verdict = asyncio.run(asyncio.wait_for(_helper(args.interface, args.channel, args.vcu_log), 60.0))
     except OSError as exc:
         if exc.errno == errno.EAFNOSUPPORT:
             print(f"address family not supported: {exc}", file=sys.stderr)

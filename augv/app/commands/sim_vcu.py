@@ -1,8 +1,10 @@
 """``augv sim-vcu``: the simulated vehicle control unit as its own process.
 
 Prints one JSON line ``{"event": "ready", ...}`` on stdout once its bus is open, and
-``{"event": "stopped", ...}`` with its counters on SIGTERM/SIGINT. SIGUSR1 presses the emergency
-stop, SIGUSR2 releases it.
+``{"event": "stopped", ...}`` with its counters on SIGTERM/SIGINT or after ``--duration``.
+SIGUSR1 presses the emergency stop, SIGUSR2 releases it. Exits 1 when its bus never opened (the
+reason in the message) or its task died; 2 for a bad option or configuration value. Options and
+the configuration file's ``[can]`` table are checked by the same rules.
 """
 
 from __future__ import annotations
@@ -10,12 +12,15 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import dataclasses
 import json
+import math
 import signal
 import sys
+from pathlib import Path
+from typing import Any
 
 from augv.core.config import load_section, read_toml
+from augv.core.errors import AugvError, InputError
 from augv.world.vcu import SimVcu, VcuConfig
 from drivers.can_bus import CanConfig
 
@@ -32,19 +37,29 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _configs(args: argparse.Namespace) -> tuple[CanConfig, VcuConfig]:
-    tables: dict[str, object] = read_toml(args.config) if args.config else {}
+    tables: dict[str, Any] = read_toml(args.config) if args.config else {}
     where = args.config or "defaults"
-    can_cfg = load_section(CanConfig, tables.get("can", {}), f"{where} [can]")  # type: ignore[arg-type]
-    vcu_cfg = load_section(VcuConfig, tables.get("sim_vcu", {}), f"{where} [sim_vcu]")  # type: ignore[arg-type]
-    overrides = {
-        k: getattr(args, k)
-        for k in ("interface", "channel", "port")
-        if getattr(args, k) is not None
-    }
-    if overrides:
-        can_cfg = dataclasses.replace(can_cfg, **overrides)
-        can_cfg.check("command line")
+    options = {k: getattr(args, k) for k in ("interface", "channel", "port")}
+    options = {k: v for k, v in options.items() if v is not None}
+    # the options join the file's table, so both are checked by the same rules
+    can_table = {**tables.get("can", {}), **options}
+    can_where = f"{where} [can]" + (f" with --{' --'.join(options)}" if options else "")
+    can_cfg = load_section(CanConfig, can_table, can_where)
+    vcu_cfg = load_section(VcuConfig, tables.get("sim_vcu", {}), f"{where} [sim_vcu]")
     return can_cfg, vcu_cfg
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InputError(f"--duration {args.duration}: allowed is a number of seconds > 0")
+    if args.log is not None:
+        log_path = Path(args.log)
+        if log_path.is_dir():
+            raise InputError(f"--log {args.log}: is a directory, allowed is a .log file path")
+        try:
+            log_path.open("a").close()
+        except OSError as exc:
+            raise InputError(f"--log {args.log}: cannot be written: {exc.strerror}") from None
 
 
 def _emit(record: dict[str, object]) -> None:
@@ -79,7 +94,8 @@ async def _main(
                 async with asyncio.timeout(remaining):
                     await stopping
         stopping.cancel()
-        failed = vcu.failure is not None
+        never_opened = vcu.session.health.connects == 0
+        failed = vcu.failure is not None or never_opened
         counts = dict(vcu.state.counts)
         counts.update({f"bus_{k}": v for k, v in vcu.session.counts.items()})
         _emit(
@@ -90,13 +106,19 @@ async def _main(
                 "ticks": vcu.ticks,
                 "overruns": vcu.overruns,
                 "counts": counts,
-                **({"error": repr(vcu.failure)} if failed else {}),
+                **({"error": repr(vcu.failure)} if vcu.failure is not None else {}),
             }
+        )
+    if never_opened:
+        raise AugvError(
+            f"the {can_cfg.interface} bus {can_cfg.channel} never opened: "
+            f"{vcu.session.health.last_error}"
         )
     return 1 if failed else 0
 
 
 def run(args: argparse.Namespace) -> int:
+    _check_args(args)
     can_cfg, vcu_cfg = _configs(args)
     # Events go to stderr: stdout carries the ready/stopped lines a supervisor waits for.
     from augv.core import log
