@@ -253,7 +253,8 @@ def main() -> int:
     from augv.core import log
     log.configure(sys.stderr)
     try:
-        verdict = asyncio.run(asyncio.wait_for(_helper(args.interface, args.channel, args.vcu_log), 60.0))
+        helper = _helper(args.interface, args.channel, args.vcu_log)
+        verdict = asyncio.run(asyncio.wait_for(helper, 60.0))
     except OSError as exc:
         if exc.errno == errno.EAFNOSUPPORT:
             print(f"address family not supported: {exc}", file=sys.stderr)

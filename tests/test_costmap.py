@@ -20,6 +20,7 @@ from augv.core.costmap import (
     rasterise_polyline,
     trench_width,
 )
+from augv.core.errors import InputError
 from augv.core.grid import Grid
 
 CFG = load_config()
@@ -152,7 +153,7 @@ def test_terrain_classes_map_to_table_costs() -> None:
     assert cm.cost[5, 10] == CFG.costs.cross_country
     assert cm.cost[21, 10] == CFG.costs.trench and cm.cost[21, 37] == CFG.costs.trench
     assert cm.cost[60, 5] == 9999 and cm.cspace[60, 14] and not cm.cspace[60, 15]
-    with pytest.raises(ValueError, match="terrain classes"):
+    with pytest.raises(InputError, match="terrain classes"):
         build_cost_map(PARAMS, GRID, terrain=np.full(GRID.shape, 7))
 
 
@@ -163,5 +164,5 @@ def test_impassable_base_cells_are_grown_and_not_paved_by_a_road() -> None:
     cm = build_cost_map(PARAMS, GRID, base=base, roads=road)
     assert cm.cost[40, 20] == 9999, "a road does not make an impassable cell passable"
     assert cm.cspace[40, 20 + 9] and not cm.cspace[40, 20 + 10], "grown like an obstacle"
-    with pytest.raises(ValueError, match=">= 1"):
+    with pytest.raises(InputError, match=">= 1"):
         build_cost_map(PARAMS, GRID, base=np.zeros(GRID.shape, dtype=np.int32))

@@ -44,6 +44,7 @@ import numpy as np
 from numba import njit
 
 from augv.core.config import NavConfig
+from augv.core.errors import InputError
 from augv.core.grid import Grid
 
 _EPS = 1e-9
@@ -237,15 +238,15 @@ def build_cost_map(
     tr = np.zeros(shape, np.bool_) if trench is None else np.asarray(trench, np.bool_)
     for name, m in (("obstacles", obst), ("trench", tr)):
         if m.shape != shape:
-            raise ValueError(f"{name} mask has shape {m.shape}, the grid is {shape}")
+            raise InputError(f"{name} mask has shape {m.shape}, the grid is {shape}")
     if base is None:
         cost = np.full(shape, params.cross_country, dtype=np.int32)
     else:
         given = np.asarray(base)
         if given.shape != shape:
-            raise ValueError(f"base has shape {given.shape}, the grid is {shape}")
+            raise InputError(f"base has shape {given.shape}, the grid is {shape}")
         if given.dtype.kind not in "iu" or given.min() < 1:
-            raise ValueError("base costs must be integers >= 1")
+            raise InputError("base costs must be integers >= 1")
         cost = np.minimum(given, params.obstacle).astype(np.int32)
         # a cell impassable by its base cost is an obstacle like any other: grown into C-space
         obst = obst | (cost >= params.obstacle)
@@ -253,9 +254,9 @@ def build_cost_map(
     if terrain is not None:
         classes = np.asarray(terrain)
         if classes.shape != shape:
-            raise ValueError(f"terrain has shape {classes.shape}, the grid is {shape}")
+            raise InputError(f"terrain has shape {classes.shape}, the grid is {shape}")
         if classes.size and (classes.min() < 0 or classes.max() > max(Terrain)):
-            raise ValueError(f"terrain classes must be 0..{max(Terrain)} ({list(Terrain)})")
+            raise InputError(f"terrain classes must be 0..{max(Terrain)} ({list(Terrain)})")
         road |= classes == Terrain.ROAD
         tr = tr | (classes == Terrain.TRENCH)
         obst = obst | (classes == Terrain.OBSTACLE)
