@@ -19,9 +19,11 @@ def test_shipped_config_is_the_paper_defaults() -> None:
     assert (cfg.grid.rows, cfg.grid.cols, cfg.grid.resolution_m) == (75, 75, 0.2)
     assert (cfg.costs.road, cfg.costs.cross_country, cfg.costs.trench) == (1, 3, 5)
     assert cfg.costs.obstacle == 9999 and cfg.costs.unreachable == 999999
-    nav = {f.name for f in dataclasses.fields(NavConfig)}
+    nav = {f.name for f in dataclasses.fields(NavConfig)} - {"clearance"}
     for name in nav:  # the navigation sections are the dataclass defaults
         assert getattr(cfg, name) == getattr(AugvConfig(), name), f"[{name}] drifted apart"
+    # the vehicle keeps a soft clearance band off obstacles; the paper's figures do not
+    assert cfg.clearance.band_m == 1.0 and NavConfig().clearance.band_m == 0.0
     # the vehicle's devices: the paper's pair of scanners, the GPS, the bus
     assert {n: la.driver for n, la in cfg.lasers.items()} == {"front": "lms2xx", "terrain": "cola"}
     assert cfg.lasers["front"].device.port == "/dev/ttyUSB1"  # type: ignore[union-attr]

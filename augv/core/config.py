@@ -249,6 +249,19 @@ class CSpaceConfig:
 
 
 @dataclass(frozen=True)
+class ClearanceConfig:
+    """The cost map's soft clearance band (see :mod:`augv.core.costmap`): passable cells within
+    ``band_m`` of the grown obstacles cost up to ``max_cost`` more. ``band_m = 0``: off."""
+
+    band_m: float = field(
+        default=0.0, metadata=spec(min=0.0, max=20.0, doc="width of the band; 0 turns it off")
+    )
+    max_cost: int = field(
+        default=6, metadata=spec(min=0, max=1000, doc="extra cost next to the C-space edge")
+    )
+
+
+@dataclass(frozen=True)
 class PlannerConfig:
     diagonal: str = field(
         default="1.4",
@@ -269,13 +282,15 @@ class NavConfig:
     costs: CostConfig = field(default_factory=CostConfig)
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
+    clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def check(self, where: str) -> None:
         """Combinations the planner could not serve on an ordinary frame."""
         costs, grid = self.costs, self.grid
         w = 14 if self.planner.diagonal == "1.4" else 1
-        tmax = max(costs.road, costs.cross_country, costs.trench)
+        band = self.clearance.max_cost if self.clearance.band_m > 0 else 0
+        tmax = max(costs.road, costs.cross_country, costs.trench) + band
         if grid.rows * grid.cols * tmax * w >= 2**30:
             raise ConfigError(
                 f"{where}: grid {grid.rows}x{grid.cols} with costs up to {tmax} (diagonal "

@@ -8,7 +8,13 @@ Layers, in increasing precedence:
 3. trenches: trench cells whose local width is at most the vehicle's crossable trench width get
    the trench cost; wider trench cells are obstacles;
 4. obstacles (laser obstacles and too-wide trench cells) grown into configuration space get the
-   obstacle cost (impassable).
+   obstacle cost (impassable);
+5. an optional soft clearance band (``[clearance]``, off when ``band_m`` is 0), the way
+   costmap_2d's inflation layer keeps paths off walls: every passable cell whose centre lies
+   within ``band_m`` of the nearest C-space cell centre costs
+   ``round(max_cost * (1 - d / band_m))`` more, d being that Euclidean distance. The costs stay
+   finite, so a path keeps its distance where the room allows and still squeezes through a gap
+   that only the C-space leaves open.
 
 Configuration-space growth (exact shape): every obstacle cell grows into the axis-aligned
 rectangle of cells whose centres lie within ``lateral`` of its centre along y and within
@@ -67,6 +73,8 @@ class CostMapParams:
     obstacle: int
     road_half_width_m: float
     lateral_m: float
+    clearance_band_m: float
+    clearance_max_cost: int
     longitudinal_base_m: float
     longitudinal_gain_s: float
     longitudinal_max_m: float
@@ -81,6 +89,8 @@ class CostMapParams:
             obstacle=cfg.costs.obstacle,
             road_half_width_m=cfg.costs.road_half_width_m,
             lateral_m=cfg.vehicle.width_m / 2 + cfg.cspace.lateral_margin_m,
+            clearance_band_m=cfg.clearance.band_m,
+            clearance_max_cost=cfg.clearance.max_cost,
             longitudinal_base_m=cfg.cspace.longitudinal_base_m,
             longitudinal_gain_s=cfg.cspace.longitudinal_gain_s,
             longitudinal_max_m=cfg.cspace.longitudinal_max_m,
@@ -164,6 +174,80 @@ def _chord_lengths(mask: np.ndarray, dr: int, dc: int, out: np.ndarray) -> None:
                 out[r1, c1] = n
                 r1 += dr
                 c1 += dc
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _edt_1d(f: np.ndarray, d: np.ndarray, v: np.ndarray, z: np.ndarray) -> None:
+    """Squared distance transform of one line of sampled values ``f`` into ``d``: the lower
+    envelope of parabolas (Felzenszwalb and Huttenlocher, 2012). ``v``/``z`` are scratch."""
+    n = f.shape[0]
+    k = 0
+    v[0] = 0
+    z[0] = -np.inf
+    z[1] = np.inf
+    for q in range(1, n):
+        p = v[k]
+        s = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * q - 2.0 * p)
+        while s <= z[k]:  # z[0] is -inf: the loop ends at k = 0 at the latest
+            k -= 1
+            p = v[k]
+            s = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * q - 2.0 * p)
+        k += 1
+        v[k] = q
+        z[k] = s
+        z[k + 1] = np.inf
+    k = 0
+    for q in range(n):
+        while z[k + 1] < q:
+            k += 1
+        p = v[k]
+        d[q] = (q - p) * (q - p) + f[p]
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _distance_cells(mask: np.ndarray, out: np.ndarray) -> None:
+    """Euclidean distance, in cells, from every cell centre to the nearest set cell's centre
+    (infinite where nothing is set): exact, two separable passes."""
+    rows, cols = mask.shape
+    big = 1e18
+    n = max(rows, cols)
+    f = np.empty(n)
+    d = np.empty(n)
+    v = np.empty(n, np.int64)
+    z = np.empty(n + 1)
+    tmp = np.empty((rows, cols))
+    for c in range(cols):
+        for r in range(rows):
+            f[r] = 0.0 if mask[r, c] else big
+        _edt_1d(f[:rows], d[:rows], v, z)
+        for r in range(rows):
+            tmp[r, c] = d[r]
+    for r in range(rows):
+        for c in range(cols):
+            f[c] = tmp[r, c]
+        _edt_1d(f[:cols], d[:cols], v, z)
+        for c in range(cols):
+            out[r, c] = np.sqrt(d[c]) if d[c] < big / 2 else np.inf
+
+
+def distance_m(mask: np.ndarray, resolution_m: float) -> np.ndarray:
+    """Euclidean distance in metres from every cell centre to the nearest cell of ``mask``."""
+    out = np.empty(mask.shape, dtype=np.float64)
+    _distance_cells(np.ascontiguousarray(mask, dtype=np.bool_), out)
+    return out * resolution_m
+
+
+def clearance_cost(
+    grown: np.ndarray, resolution_m: float, band_m: float, max_cost: int
+) -> np.ndarray:
+    """The soft clearance band's extra cost per cell (0 beyond the band and inside ``grown``)."""
+    extra = np.zeros(grown.shape, dtype=np.int32)
+    if band_m <= 0 or max_cost <= 0 or not grown.any():
+        return extra
+    d = distance_m(grown, resolution_m)
+    near = (d > 0) & (d < band_m)
+    extra[near] = np.rint(max_cost * (1.0 - d[near] / band_m)).astype(np.int32)
+    return extra
 
 
 def trench_width(trench: np.ndarray, resolution_m: float) -> np.ndarray:
@@ -273,5 +357,10 @@ def build_cost_map(
     lat = cells_within(params.lateral_m, grid.resolution_m)
     lon = cells_within(params.longitudinal_m(speed_mps), grid.resolution_m)
     grown = grow_obstacles(obst, lat, lon) if obst.any() else obst.copy()
+    if params.clearance_band_m > 0:
+        cost += clearance_cost(
+            grown, grid.resolution_m, params.clearance_band_m, params.clearance_max_cost
+        )
+        np.minimum(cost, params.obstacle - 1, out=cost, where=~grown)
     cost[grown] = params.obstacle
     return CostMap(cost=cost, road=road, trench=crossable & ~grown, obstacle=obst, cspace=grown)
