@@ -109,6 +109,7 @@ class CostMap:
     trench: np.ndarray  # bool: crossable trench cells (trench cost)
     obstacle: np.ndarray  # bool: obstacle cells before growth (lasers + too-wide trench)
     cspace: np.ndarray  # bool: the grown, impassable region (obstacle included)
+    clearance_m: np.ndarray | None = None  # distance to cspace, when the clearance band made it
 
 
 def cells_within(distance_m: float, resolution_m: float) -> int:
@@ -237,14 +238,12 @@ def distance_m(mask: np.ndarray, resolution_m: float) -> np.ndarray:
     return out * resolution_m
 
 
-def clearance_cost(
-    grown: np.ndarray, resolution_m: float, band_m: float, max_cost: int
-) -> np.ndarray:
-    """The soft clearance band's extra cost per cell (0 beyond the band and inside ``grown``)."""
-    extra = np.zeros(grown.shape, dtype=np.int32)
-    if band_m <= 0 or max_cost <= 0 or not grown.any():
+def clearance_cost(d: np.ndarray, band_m: float, max_cost: int) -> np.ndarray:
+    """The soft clearance band's extra cost per cell from ``d``, the distance of every cell to
+    the grown obstacles (0 beyond the band and inside them)."""
+    extra = np.zeros(d.shape, dtype=np.int32)
+    if band_m <= 0 or max_cost <= 0:
         return extra
-    d = distance_m(grown, resolution_m)
     near = (d > 0) & (d < band_m)
     extra[near] = np.rint(max_cost * (1.0 - d[near] / band_m)).astype(np.int32)
     return extra
@@ -357,10 +356,17 @@ def build_cost_map(
     lat = cells_within(params.lateral_m, grid.resolution_m)
     lon = cells_within(params.longitudinal_m(speed_mps), grid.resolution_m)
     grown = grow_obstacles(obst, lat, lon) if obst.any() else obst.copy()
+    clearance = None
     if params.clearance_band_m > 0:
-        cost += clearance_cost(
-            grown, grid.resolution_m, params.clearance_band_m, params.clearance_max_cost
-        )
+        clearance = distance_m(grown, grid.resolution_m)
+        cost += clearance_cost(clearance, params.clearance_band_m, params.clearance_max_cost)
         np.minimum(cost, params.obstacle - 1, out=cost, where=~grown)
     cost[grown] = params.obstacle
-    return CostMap(cost=cost, road=road, trench=crossable & ~grown, obstacle=obst, cspace=grown)
+    return CostMap(
+        cost=cost,
+        road=road,
+        trench=crossable & ~grown,
+        obstacle=obst,
+        cspace=grown,
+        clearance_m=clearance,
+    )
