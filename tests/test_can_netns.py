@@ -250,7 +250,7 @@ def main() -> int:
     p.add_argument("--channel", required=True)
     p.add_argument("--vcu-log", required=True)
     args = p.parse_args()
-    from augv.core import log
+    from augv.app import log
     log.configure(sys.stderr)
     try:
         helper = _helper(args.interface, args.channel, args.vcu_log)

@@ -39,10 +39,16 @@ def test_the_package_list_is_whole() -> None:
 def test_installed_wheel_runs_outside_the_checkout(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
+    # built from a copy: an in-tree build would leave build/ and *.egg-info in the checkout
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "*.egg-info", ".numba_cache", "out", "__pycache__",
+        ".hypothesis", ".pytest_cache", ".ruff_cache",
+    ))
     wheels = tmp_path / "wheels"
     _run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-         "--no-index", "-q", "-w", str(wheels), str(ROOT)],
+         "--no-index", "-q", "-w", str(wheels), str(src)],
         tmp_path, env,
     )
     (wheel,) = wheels.glob("augv-*.whl")

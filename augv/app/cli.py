@@ -32,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from augv.core import log
+    from augv.app import log
     log.configure()
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -121,6 +121,6 @@ def run(args: argparse.Namespace) -> int:
     _check_args(args)
     can_cfg, vcu_cfg = _configs(args)
     # Events go to stderr: stdout carries the ready/stopped lines a supervisor waits for.
-    from augv.core import log
+    from augv.app import log
     log.configure(sys.stderr)
     return asyncio.run(_main(can_cfg, vcu_cfg, args.log, args.duration))
