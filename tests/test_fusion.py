@@ -369,6 +369,9 @@ def test_long_turning_drive_leaves_no_ghosts_as_the_window_rolls() -> None:
         if frame.index % 5:
             continue
         assert report.odometry in (OdometryStatus.OK, OdometryStatus.FIRST)
+        # the clearing's block counts are the obstacle cells of each 16 x 16 block of the ring
+        held = np.isfinite(state.obstacle_height).reshape(16, 16, 16, 16).sum(axis=(1, 3))
+        np.testing.assert_array_equal(state.obstacle_blocks, held)
         classes = sample_grid(state, WIDE)
         obstacle = classes == Terrain.OBSTACLE
         seen_obstacle += int(obstacle.any())

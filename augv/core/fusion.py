@@ -10,11 +10,12 @@ drives onto it.
 **The map.** A square of ``map_cells`` x ``map_cells`` cells of ``map_resolution_m`` in the
 odometry frame, axis-aligned with it; cell ``(X, Y)`` covers ``x`` in ``[X*res, (X+1)*res)`` and
 ``y`` in ``[Y*res, (Y+1)*res)`` counted from the state's lattice origin (see
-:func:`new_fusion_state`). The window of cells held is re-centred on the vehicle every frame:
-``X0 = floor(x / res) - map_cells // 2`` (likewise ``Y0``), cells ``X0 .. X0+map_cells-1``.
-It is stored as a ring (cell ``(X, Y)`` at ``(X mod n, Y mod n)``), so re-centring only forgets
-the rows and columns that leave the window; nothing is copied or resampled, so an observation
-stays exactly where it was seen. Each cell holds the time of the last obstacle hit, the highest
+:func:`new_fusion_state`). The window of cells held, ``X0 .. X0+map_cells-1`` by
+``Y0 .. Y0+map_cells-1``, follows the vehicle: ``X0`` becomes ``floor(x / res) - map_cells // 2``
+whenever that differs from it by :data:`RECENTRE_CELLS` (8) or more, likewise ``Y0``. It is
+stored as a ring (cell ``(X, Y)`` at ``(X mod n, Y mod n)``), so following the vehicle only
+forgets the rows and columns that leave the window; nothing is copied or resampled, so an
+observation stays exactly where it was seen. Each cell holds the time of the last obstacle hit, the highest
 obstacle return seen there, and the time of the last trench observation.
 
 **Beams** (exact rules, per beam, with the scanner's pose at the scan's ``host_time``; the
@@ -88,6 +89,7 @@ what only the pitched line saw is forgotten after ``memory_s`` even if the vehic
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import enum
 import functools
@@ -110,11 +112,17 @@ from augv.core.protocols.scan import BeamReason, Scan
 # counts in the cell this far past it, so a surface on a cell boundary (a wall, a box's face)
 # belongs to the cell of the solid behind it and not to the free cell in front
 SURFACE_M = 1e-3
+# the window follows the vehicle in steps of at least this many cells: forgetting a strip of
+# columns costs about as much as forgetting one (see _scroll)
+RECENTRE_CELLS = 8
 ABSURD_RANGE_M = 1000.0
 MAX_BEAMS = 100_000
 
 # beam kinds (kernel-internal)
 _BAD, _UNMEASURED, _NEAR, _NO_RETURN, _OVERHANG, _OBSTACLE, _GROUND, _BELOW = range(8)
+# the clearing walks blocks of 16 x 16 cells first and the cells only of blocks with an obstacle
+_BLOCK_SHIFT = 4
+_BLOCK = 1 << _BLOCK_SHIFT
 # counter slots, in BeamCounts field order
 _N_COUNTS = 9
 
@@ -186,13 +194,14 @@ class FusionConfig:
             for x in (grid.x_min_m, grid.x_max_m)
             for y in (grid.y_min_m, grid.y_max_m)
         )
-        usable = self.map_half_width_m - self.map_resolution_m
+        # the vehicle is up to RECENTRE_CELLS off the window's centre cell
+        usable = self.map_half_width_m - (RECENTRE_CELLS + 1) * self.map_resolution_m
         if reach > usable:
             raise ConfigError(
                 f"{where}: key 'map_cells' = {self.map_cells} is invalid: the map "
                 f"({self.map_cells} x {self.map_resolution_m} m) must reach the grid's far corner "
                 f"{reach:.2f} m away in any heading: allowed is map_cells * map_resolution_m / 2 "
-                f"- map_resolution_m >= {reach:.2f}"
+                f"- {RECENTRE_CELLS + 1} * map_resolution_m >= {reach:.2f}"
             )
         for name, sc in scanners.items():
             if sc.max_age_s > self.pose_history_s:
@@ -291,6 +300,8 @@ class FusionState:
     window_y0: int
     obstacle_time: np.ndarray  # (n, n) float64, -inf: none
     obstacle_height: np.ndarray  # (n, n) float64 m, -inf: none
+    # (n/16, n/16) int32: how many cells of each 16 x 16 block of the ring hold an obstacle
+    obstacle_blocks: np.ndarray
     trench_time: np.ndarray  # (n, n) float64, -inf: none
     last_scan_s: dict[str, float] = field(default_factory=dict)
     totals: dict[str, ScannerTotals] = field(default_factory=dict)
@@ -307,6 +318,7 @@ class FusionState:
             self,
             obstacle_time=self.obstacle_time.copy(),
             obstacle_height=self.obstacle_height.copy(),
+            obstacle_blocks=self.obstacle_blocks.copy(),
             trench_time=self.trench_time.copy(),
             last_scan_s=dict(self.last_scan_s),
             totals={k: dataclasses.replace(v) for k, v in self.totals.items()},
@@ -315,8 +327,9 @@ class FusionState:
     def _take(self) -> FusionState:
         if self.consumed:
             raise StateConsumedError("this FusionState was consumed by fusion_update")
+        new = copy.copy(self)  # shallow: the new state owns the buffers from here on
         self.consumed = True
-        return dataclasses.replace(self, consumed=False)
+        return new
 
 
 def new_fusion_state(cfg: FusionConfig, grid: Grid | None = None) -> FusionState:
@@ -344,6 +357,7 @@ def new_fusion_state(cfg: FusionConfig, grid: Grid | None = None) -> FusionState
         window_y0=-(n // 2),
         obstacle_time=np.full((n, n), -np.inf),
         obstacle_height=np.full((n, n), -np.inf),
+        obstacle_blocks=np.zeros((n >> _BLOCK_SHIFT, n >> _BLOCK_SHIFT), dtype=np.int32),
         trench_time=np.full((n, n), -np.inf),
     )
 
@@ -367,21 +381,23 @@ def _clip(
 @njit(cache=True, nogil=True)
 def _ray_start(
     ox: float, oy: float, dx: float, dy: float, t0: float, t1: float,
-    wx0: int, wy0: int, n: int, res: float,
+    wx0: int, wy0: int, nx_cells: int, ny_cells: int, res: float,
 ) -> tuple[bool, float, float, int, int, int, int, float, float, float, float]:
-    """Set-up of an Amanatides-Woo walk over the cells the ground projection of ``O + t*d``,
-    t in [t0, t1], crosses inside the window: whether any, the clipped [ta, tb], the first cell,
-    the steps, the parameters of the next x and y cell boundaries and their spacings."""
+    """Set-up of an Amanatides-Woo walk over the cells of size ``res`` that the ground
+    projection of ``O + t*d``, t in [t0, t1], crosses inside the window of cells ``wx0 ..
+    wx0 + nx_cells - 1`` by ``wy0 .. wy0 + ny_cells - 1``: whether any, the clipped [ta, tb], the
+    first cell, the steps, the parameters of the next x and y cell boundaries and their
+    spacings."""
     inf = math.inf
     # clip [t0, t1] to the window (Liang-Barsky)
-    ta, tb, inside = _clip(ox, dx, wx0 * res, (wx0 + n) * res, t0, t1)
+    ta, tb, inside = _clip(ox, dx, wx0 * res, (wx0 + nx_cells) * res, t0, t1)
     if inside:
-        ta, tb, inside = _clip(oy, dy, wy0 * res, (wy0 + n) * res, ta, tb)
+        ta, tb, inside = _clip(oy, dy, wy0 * res, (wy0 + ny_cells) * res, ta, tb)
     if not inside:
         return False, ta, tb, 0, 0, 0, 0, inf, inf, inf, inf
     # the clipped start can round onto the window's far edge
-    cx = min(max(math.floor((ox + ta * dx) / res), wx0), wx0 + n - 1)
-    cy = min(max(math.floor((oy + ta * dy) / res), wy0), wy0 + n - 1)
+    cx = min(max(math.floor((ox + ta * dx) / res), wx0), wx0 + nx_cells - 1)
+    cy = min(max(math.floor((oy + ta * dy) / res), wy0), wy0 + ny_cells - 1)
     if dx > 0.0:
         sx, nx, ddx = 1, ((cx + 1) * res - ox) / dx, res / dx
     elif dx < 0.0:
@@ -398,16 +414,16 @@ def _ray_start(
 
 
 @njit(cache=True, nogil=True)
-def _clear_ray(
+def _clear_cells(
     ox: float, oy: float, oz: float, dx: float, dy: float, dz: float,
     t0: float, t1: float, skip_last: bool, clear_tol: float,
-    obst_t: np.ndarray, obst_z: np.ndarray, wx0: int, wy0: int, res: float,
+    obst_t: np.ndarray, obst_z: np.ndarray, blocks: np.ndarray, wx0: int, wy0: int, res: float,
 ) -> None:
     """Clear the obstacles the beam ``O + t*d``, t in [t0, t1], contradicts (module docstring)."""
     n = obst_t.shape[0]
     mask = n - 1
     ok, t_in, tb, cx, cy, sx, sy, nx, ny, ddx, ddy = _ray_start(
-        ox, oy, dx, dy, t0, t1, wx0, wy0, n, res
+        ox, oy, dx, dy, t0, t1, wx0, wy0, n, n, res
     )
     if not ok:
         return
@@ -420,9 +436,8 @@ def _clear_ray(
             t_out = tb
         i, j = cx & mask, cy & mask
         top = obst_z[i, j]
-        # almost every cell holds no obstacle (-inf): the height test is skipped for them; the
-        # beam's highest point over the cell decides (where it passes higher, it may have passed
-        # over the part of the cell an obstacle fills)
+        # the beam's highest point over the cell decides: where it passes higher, it may have
+        # passed over the part of the cell an obstacle fills
         if (
             top != -math.inf
             and not (skip_last and last)
@@ -430,6 +445,7 @@ def _clear_ray(
         ):
             obst_z[i, j] = -math.inf
             obst_t[i, j] = -math.inf
+            blocks[i >> _BLOCK_SHIFT, j >> _BLOCK_SHIFT] -= 1
         if last:
             return
         t_in = t_out
@@ -446,6 +462,49 @@ def _clear_ray(
 
 
 @njit(cache=True, nogil=True)
+def _clear_ray(
+    ox: float, oy: float, oz: float, dx: float, dy: float, dz: float,
+    t0: float, t1: float, skip_last: bool, clear_tol: float,
+    obst_t: np.ndarray, obst_z: np.ndarray, blocks: np.ndarray, wx0: int, wy0: int, res: float,
+) -> None:
+    """:func:`_clear_cells` over the parts of the beam that cross blocks holding an obstacle:
+    almost every block of the map holds none, and a beam crosses a block in a sixteenth of the
+    steps it takes to cross its cells."""
+    n = obst_t.shape[0]
+    bmask = (n >> _BLOCK_SHIFT) - 1
+    bx0, by0 = wx0 >> _BLOCK_SHIFT, wy0 >> _BLOCK_SHIFT  # floor division, also below 0
+    nbx = ((wx0 + n - 1) >> _BLOCK_SHIFT) - bx0 + 1
+    nby = ((wy0 + n - 1) >> _BLOCK_SHIFT) - by0 + 1
+    ok, t_in, tb, bx, by, sx, sy, nx, ny, ddx, ddy = _ray_start(
+        ox, oy, dx, dy, t0, t1, bx0, by0, nbx, nby, res * _BLOCK
+    )
+    if not ok:
+        return
+    while True:
+        step_x = nx < ny
+        t_out = nx if step_x else ny
+        last = t_out >= tb
+        if last:
+            t_out = tb
+        if blocks[bx & bmask, by & bmask] > 0:
+            _clear_cells(ox, oy, oz, dx, dy, dz, t_in, t_out, skip_last and last, clear_tol,
+                         obst_t, obst_z, blocks, wx0, wy0, res)
+        if last:
+            return
+        t_in = t_out
+        if step_x:
+            bx += sx
+            nx += ddx
+            if bx < bx0 or bx >= bx0 + nbx:
+                return
+        else:
+            by += sy
+            ny += ddy
+            if by < by0 or by >= by0 + nby:
+                return
+
+
+@njit(cache=True, nogil=True)
 def _mark_ray(
     ox: float, oy: float, dx: float, dy: float, t0: float, t1: float, t_obs: float,
     trench_t: np.ndarray, wx0: int, wy0: int, res: float,
@@ -454,7 +513,7 @@ def _mark_ray(
     n = trench_t.shape[0]
     mask = n - 1
     ok, _, tb, cx, cy, sx, sy, nx, ny, ddx, ddy = _ray_start(
-        ox, oy, dx, dy, t0, t1, wx0, wy0, n, res
+        ox, oy, dx, dy, t0, t1, wx0, wy0, n, n, res
     )
     if not ok:
         return
@@ -483,7 +542,7 @@ def _integrate_scan(
     rot: np.ndarray, origin: np.ndarray, px: float, py: float, pyaw: float,
     range_min: float, range_max: float, obstacle_h: float, clearance_h: float,
     trench_d: float, dropoff_len: float, clear_tol: float, t_obs: float, memory_s: float,
-    obst_t: np.ndarray, obst_z: np.ndarray, trench_t: np.ndarray,
+    obst_t: np.ndarray, obst_z: np.ndarray, trench_t: np.ndarray, blocks: np.ndarray,
     wx0: int, wy0: int, res: float, counts: np.ndarray,
 ) -> None:
     n_beams = angles.shape[0]
@@ -538,10 +597,10 @@ def _integrate_scan(
             continue
         if kind == _NO_RETURN:
             _clear_ray(ox, oy, oz, dx, dy, dz, range_min, range_max, False, clear_tol,
-                       obst_t, obst_z, wx0, wy0, res)
+                       obst_t, obst_z, blocks, wx0, wy0, res)
         else:
             _clear_ray(ox, oy, oz, dx, dy, dz, range_min, r + SURFACE_M, True, clear_tol,
-                       obst_t, obst_z, wx0, wy0, res)
+                       obst_t, obst_z, blocks, wx0, wy0, res)
             if kind == _GROUND:
                 gx = math.floor((ox + (r + SURFACE_M) * dx) / res)
                 gy = math.floor((oy + (r + SURFACE_M) * dy) / res)
@@ -561,6 +620,8 @@ def _integrate_scan(
             hy = math.floor((oy + (r + SURFACE_M) * dy) / res)
             if wx0 <= hx < wx0 + n and wy0 <= hy < wy0 + n:
                 i, j = hx & mask, hy & mask
+                if obst_z[i, j] == -math.inf:
+                    blocks[i >> _BLOCK_SHIFT, j >> _BLOCK_SHIFT] += 1
                 if obst_t[i, j] < horizon or z > obst_z[i, j]:
                     obst_z[i, j] = z
                 if obst_t[i, j] < t_obs:
@@ -584,7 +645,7 @@ def _integrate_scan(
 
 @njit(cache=True, nogil=True)
 def _scroll(
-    obst_t: np.ndarray, obst_z: np.ndarray, trench_t: np.ndarray,
+    obst_t: np.ndarray, obst_z: np.ndarray, trench_t: np.ndarray, blocks: np.ndarray,
     old_x0: int, old_y0: int, new_x0: int, new_y0: int,
 ) -> None:
     """Forget the ring's rows and columns that now hold cells entering the window."""
@@ -595,23 +656,34 @@ def _scroll(
         obst_t[:, :] = -inf
         obst_z[:, :] = -inf
         trench_t[:, :] = -inf
+        blocks[:, :] = 0
         return
     if new_x0 > old_x0:
         first, stop = old_x0 + n, new_x0 + n
     else:
         first, stop = new_x0, old_x0
     for x in range(first, stop):
-        obst_t[x & mask, :] = -inf
-        obst_z[x & mask, :] = -inf
-        trench_t[x & mask, :] = -inf
+        i = x & mask
+        for j in range(n):
+            if obst_z[i, j] != -inf:
+                blocks[i >> _BLOCK_SHIFT, j >> _BLOCK_SHIFT] -= 1
+                obst_z[i, j] = -inf
+            obst_t[i, j] = -inf
+            trench_t[i, j] = -inf
     if new_y0 > old_y0:
         first, stop = old_y0 + n, new_y0 + n
     else:
         first, stop = new_y0, old_y0
-    for y in range(first, stop):
-        obst_t[:, y & mask] = -inf
-        obst_z[:, y & mask] = -inf
-        trench_t[:, y & mask] = -inf
+    # row by row: the columns of a row lie side by side in memory, and a column is a cache line
+    # per row, so a strip of columns costs about as much as a single one
+    for i in range(n):
+        for y in range(first, stop):
+            j = y & mask
+            if obst_z[i, j] != -inf:
+                blocks[i >> _BLOCK_SHIFT, j >> _BLOCK_SHIFT] -= 1
+                obst_z[i, j] = -inf
+            obst_t[i, j] = -inf
+            trench_t[i, j] = -inf
 
 
 @njit(cache=True, nogil=True)
@@ -686,6 +758,7 @@ def _rates_ok(speed: float, yaw_rate: float, cfg: FusionConfig) -> bool:
 def _clear_map(state: FusionState) -> None:
     state.obstacle_time.fill(-np.inf)
     state.obstacle_height.fill(-np.inf)
+    state.obstacle_blocks.fill(0)
     state.trench_time.fill(-np.inf)
 
 
@@ -733,9 +806,13 @@ def _move(
     half = cfg.map_cells // 2
     x0 = math.floor((pose.x_m - state.lattice_x_m) / cfg.map_resolution_m) - half
     y0 = math.floor((pose.y_m - state.lattice_y_m) / cfg.map_resolution_m) - half
+    if abs(x0 - state.window_x0) < RECENTRE_CELLS:
+        x0 = state.window_x0
+    if abs(y0 - state.window_y0) < RECENTRE_CELLS:
+        y0 = state.window_y0
     if (x0, y0) != (state.window_x0, state.window_y0):
         _scroll(state.obstacle_time, state.obstacle_height, state.trench_time,
-                state.window_x0, state.window_y0, x0, y0)
+                state.obstacle_blocks, state.window_x0, state.window_y0, x0, y0)
         state.window_x0, state.window_y0 = x0, y0
     return status, dt, reset
 
@@ -760,10 +837,10 @@ def _integrate(
         sc.range_min_m, sc.range_max_m,
         cfg.obstacle_height_m, cfg.clearance_height_m, cfg.trench_depth_m,
         cfg.dropoff_length_m, cfg.clear_tolerance_m, host, cfg.memory_s,
-        state.obstacle_time, state.obstacle_height, state.trench_time,
+        state.obstacle_time, state.obstacle_height, state.trench_time, state.obstacle_blocks,
         state.window_x0, state.window_y0, cfg.map_resolution_m, counts,
     )
-    return BeamCounts(*(int(v) for v in counts))
+    return BeamCounts(*counts.tolist())
 
 
 def fusion_update(
