@@ -25,10 +25,10 @@ from augv.core.fusion import (
     sample_grid,
 )
 from augv.core.grid import Grid
-from augv.core.mounts import default_scanners
+from augv.core.mounts import MountPose, ScannerConfig, default_scanners
 from augv.core.planner import Planner
 from augv.core.scene import ScenarioSpec
-from tests.fusion_world import Box, Frame, Trench, World, frames, world_mask
+from tests.fusion_world import Box, Frame, Sensor, Trench, World, frames, sensor_scan, world_mask
 
 CFG = FusionConfig()
 SCANNERS = default_scanners()
@@ -136,6 +136,32 @@ def test_obstacle_lands_where_it_is(shape: Box, speed: float, yaw_rate: float) -
         assert face.any()
         assert_covers(near_class(state, GRID, Terrain.OBSTACLE), face, f"frame {frame.index} face")
         assert not (classes == Terrain.TRENCH).any(), "flat ground has no trench"
+
+
+@pytest.mark.parametrize(
+    ("sensor", "box"),
+    [
+        (Sensor(-1.0, 1.2, 1.0, 4.0, 3.0, 60.0, 180.0), Box(4.0, 5.0, 7.0, 8.0, z1=2.0)),
+        (Sensor(-4.0, -1.0, 0.8, -3.0, 0.0, 180.0, 270.0), Box(-12.0, -11.0, -3.0, 1.0, 1.5)),
+        (Sensor(0.5, 0.0, 2.5, 0.0, 35.0, -20.0, 180.0), Box(3.5, 4.5, -2.5, -1.5, z1=2.0)),
+    ],
+    ids=["left, rolled", "rear", "steep, turned right"],
+)
+def test_any_mount_places_what_it_sees(sensor: Sensor, box: Box) -> None:
+    """The fusion's own beam geometry against scipy's, for mounts turned every way."""
+    mount = MountPose(sensor.x, sensor.y, sensor.z, sensor.roll, sensor.pitch, sensor.yaw)
+    scanners = {"side": ScannerConfig(mount=mount, range_min_m=0.5, range_max_m=30.0)}
+    state = new_fusion_state(CFG, WIDE)
+    pose = (2.0, -1.0, 0.3)
+    scan = sensor_scan(World(boxes=[box]), sensor, pose, 99.97)
+    state, report = fusion_update(state, {"side": scan}, speed_mps=0.0, yaw_rate_rps=0.0,
+                                  now_s=100.0, cfg=CFG, scanners=scanners)
+    assert report.scans["side"].counts.obstacle >= 10
+    big = Grid(rows=200, cols=200, resolution_m=0.2, x_min_m=-20.0, y_max_m=20.0)
+    obstacle = sample_grid(state, big) == Terrain.OBSTACLE
+    assert obstacle.sum() >= 5
+    # the vehicle of the fusion stands at its first pose, the world's at ``pose``
+    assert_within_one_cell(obstacle, big, pose, [box], "marks")
 
 
 def test_low_obstacle_only_the_pitched_scanner_sees_is_kept_while_driving_onto_it() -> None:

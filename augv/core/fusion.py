@@ -15,8 +15,8 @@ odometry frame, axis-aligned with it; cell ``(X, Y)`` covers ``x`` in ``[X*res, 
 whenever that differs from it by :data:`RECENTRE_CELLS` (8) or more, likewise ``Y0``. It is
 stored as a ring (cell ``(X, Y)`` at ``(X mod n, Y mod n)``), so following the vehicle only
 forgets the rows and columns that leave the window; nothing is copied or resampled, so an
-observation stays exactly where it was seen. Each cell holds the time of the last obstacle hit, the highest
-obstacle return seen there, and the time of the last trench observation.
+observation stays exactly where it was seen. Each cell holds the time of the last obstacle hit,
+the highest obstacle return seen there, and the time of the last trench observation.
 
 **Beams** (exact rules, per beam, with the scanner's pose at the scan's ``host_time``; the
 vehicle is taken to be level on a flat ground plane z = 0, since nothing measures its pitch or
