@@ -34,3 +34,4 @@ def test_benchmark_rows() -> None:
     for r in rows:
         assert isinstance(r["median_ms"], float) and r["median_ms"] > 0
         assert r["p99_ms"] >= r["median_ms"] and r["calls"] == 5
+        assert r["cpu_p99_ms"] >= 0

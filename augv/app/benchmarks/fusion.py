@@ -7,7 +7,8 @@ a box, no return elsewhere: long clearing rays) and one 541-beam scan from the p
 scanner (flat ground with a trench across the line), ``sample_grid`` into the 75 x 75 grid, and
 the chain fusion + sampling + cost map + fast MDT that a frame runs; and, for reading the 99th
 percentiles, a busy loop as long as that chain's median, measured the same way: what the machine's
-scheduling alone does to a call of that length.
+scheduling alone does to a call of that length. ``cpu_p99_ms`` is the 99th percentile of the
+calling thread's CPU time per call, which time slices given to other processes do not count.
 """
 
 from __future__ import annotations
@@ -56,24 +57,28 @@ def _terrain_ranges(
     return r, reasons
 
 
-def _measure(fn: Callable[[], object], calls: int) -> np.ndarray:
+def _measure(fn: Callable[[], object], calls: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-call wall times and the calling thread's CPU times (s): a call the scheduler
+    interrupted is long in the first and not in the second."""
     for _ in range(20):  # compile, fill caches
         fn()
-    times = np.empty(calls)
+    wall, cpu = np.empty(calls), np.empty(calls)
     gc.disable()
     try:
         for i in range(calls):
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             fn()
-            times[i] = time.perf_counter() - t0
+            wall[i], cpu[i] = time.perf_counter() - t0, time.thread_time() - c0
     finally:
         gc.enable()
-    return times
+    return wall, cpu
 
 
-def _row(name: str, times: np.ndarray) -> dict[str, object]:
-    return {"name": name, "median_ms": float(np.median(times) * 1e3),
-            "p99_ms": float(np.percentile(times, 99) * 1e3), "calls": len(times)}
+def _row(name: str, times: tuple[np.ndarray, np.ndarray]) -> dict[str, object]:
+    wall, cpu = times
+    return {"name": name, "median_ms": float(np.median(wall) * 1e3),
+            "p99_ms": float(np.percentile(wall, 99) * 1e3),
+            "cpu_p99_ms": float(np.percentile(cpu, 99) * 1e3), "calls": len(wall)}
 
 
 def run(quick: bool) -> list[dict[str, object]]:
@@ -131,7 +136,7 @@ def measure_rows(calls: int) -> list[dict[str, object]]:
     rows.append(_row("frame core: fusion + sample + cost map + MDT", _measure(frame, calls)))
     # what the machine does to a call of the same length that does nothing but wait: on a shared
     # machine the p99s above are mostly this, other processes' time slices
-    spin_s = float(np.median(_measure(frame, 100)))
+    spin_s = float(np.median(_measure(frame, 100)[0]))
 
     def busy() -> None:
         end = time.perf_counter() + spin_s
