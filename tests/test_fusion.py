@@ -406,3 +406,40 @@ def test_long_turning_drive_leaves_no_ghosts_as_the_window_rolls() -> None:
         assert_within_one_cell(classes == Terrain.TRENCH, WIDE, frame.pose, world.trenches,
                                f"frame {frame.index} trenches")
     assert seen_obstacle >= 10
+
+
+def _fast_drive(every_scan: bool, offset_s: float) -> bool:
+    """8 m/s past a 0.8 m trench, frames at 10 Hz, the pitched scanner at 50 Hz. Whether the
+    trench ever shows in the grid, given each frame the newest scan or all five since the last."""
+    from tests.fusion_world import TERRAIN, arc_pose
+
+    trench = Trench(12.0, 12.8, -20.0, 20.0, depth=1.0)
+    world = World(trenches=[trench])
+    state = new_fusion_state(CFG, GRID)
+    seen = False
+    t0 = 1000.0
+    for k in range(20):
+        t = k * 0.1
+        hosts = [t - offset_s - 0.02 * j for j in range(4, -1, -1)]  # oldest first
+        batch = [sensor_scan(world, TERRAIN, arc_pose(8.0, 0.0, h), t0 + h) for h in hosts]
+        scans = {"terrain": batch if every_scan else batch[-1]}
+        state, report = fusion_update(
+            state, scans, speed_mps=8.0, yaw_rate_rps=0.0, now_s=t0 + t, cfg=CFG,
+            scanners={"terrain": SCANNERS["terrain"]},
+        )
+        if k > 0:
+            assert report.scans["terrain"].scans == (5 if every_scan else 1)
+        seen |= bool((sample_grid(state, GRID) == Terrain.TRENCH).any())
+    return seen
+
+
+@pytest.mark.parametrize("offset_s", [0.0, 0.01])
+def test_every_scan_since_the_last_frame_catches_a_narrow_trench_at_speed(offset_s: float) -> None:
+    # at 8 m/s the pitched line moves 0.8 m a frame and sees the trench in one scan of five
+    assert _fast_drive(every_scan=True, offset_s=offset_s)
+
+
+def test_the_newest_scan_alone_can_miss_it() -> None:
+    # the same drive with one scan a frame misses it for some phase of the scans: why the frame
+    # passes the fusion every scan
+    assert not all(_fast_drive(every_scan=False, offset_s=o) for o in (0.0, 0.01, 0.03, 0.05))

@@ -94,7 +94,7 @@ import dataclasses
 import enum
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -252,6 +252,7 @@ class ScanReport:
     beams: int = 0
     counts: BeamCounts = field(default_factory=BeamCounts)
     reason: str = ""  # why a malformed scan was left out
+    scans: int = 1  # scans of the scanner used this frame (beams and counts are their sums)
 
 
 @dataclass
@@ -845,7 +846,7 @@ def _integrate(
 
 def fusion_update(
     state: FusionState,
-    scans: Mapping[str, Scan | None],
+    scans: Mapping[str, Scan | Sequence[Scan] | None],
     *,
     speed_mps: float,
     yaw_rate_rps: float,
@@ -853,7 +854,8 @@ def fusion_update(
     cfg: FusionConfig,
     scanners: Mapping[str, ScannerConfig],
 ) -> tuple[FusionState, FusionReport]:
-    """One frame: move by dead reckoning to ``now_s`` and integrate the scans (by scanner name).
+    """One frame: move by dead reckoning to ``now_s`` and integrate the scans (by scanner name:
+    one scan, or every scan of that scanner since the last frame, oldest first).
 
     ``speed_mps`` (signed, negative when reversing) and ``yaw_rate_rps`` (counter-clockwise) are
     the vehicle's measured motion over the interval since the previous update; ``now_s`` is the
@@ -883,35 +885,43 @@ def fusion_update(
     reports: dict[str, ScanReport] = {}
     ready: list[tuple[float, str, np.ndarray, np.ndarray, np.ndarray]] = []
     for name in sorted(set(scanners) | {str(k) for k in scans}):
-        scan = scans.get(name)
+        given = scans.get(name)
         sc = scanners.get(name)
         totals = new.totals.setdefault(name, ScannerTotals())
         if sc is None:
             reports[name] = ScanReport(ScanStatus.UNKNOWN)
             continue
-        if scan is None:
+        # one scan, or every scan of the scanner since the last frame (oldest first): a fast
+        # scanner sees a narrow trench in one scan of five, not necessarily the newest
+        batch = list(given) if isinstance(given, list | tuple) else [given]
+        batch = [one for one in batch if one is not None]
+        if not batch:
             totals.missing += 1
             reports[name] = ScanReport(ScanStatus.MISSING)
             continue
-        got = _scan_arrays(scan)
-        if isinstance(got, str):
-            totals.malformed += 1
-            reports[name] = ScanReport(ScanStatus.MALFORMED, reason=got)
-            continue
-        host, angles, ranges, reasons = got
-        age = now - host
-        beams = int(angles.shape[0])
-        if age > sc.max_age_s:
-            totals.stale += 1
-            reports[name] = ScanReport(ScanStatus.STALE, age, beams)
-        elif age < 0:
-            totals.future += 1
-            reports[name] = ScanReport(ScanStatus.FUTURE, age, beams)
-        elif host <= new.last_scan_s.get(name, -math.inf):
-            totals.repeated += 1
-            reports[name] = ScanReport(ScanStatus.REPEATED, age, beams)
-        else:
-            ready.append((host, name, angles, ranges, reasons))
+        newest = new.last_scan_s.get(name, -math.inf)
+        for scan in batch:
+            got = _scan_arrays(scan)
+            if isinstance(got, str):
+                totals.malformed += 1
+                reports[name] = ScanReport(ScanStatus.MALFORMED, reason=got)
+                continue
+            host, angles, ranges, reasons = got
+            age = now - host
+            beams = int(angles.shape[0])
+            if age > sc.max_age_s:
+                totals.stale += 1
+                reports[name] = ScanReport(ScanStatus.STALE, age, beams)
+            elif age < 0:
+                totals.future += 1
+                reports[name] = ScanReport(ScanStatus.FUTURE, age, beams)
+            elif host <= newest:
+                totals.repeated += 1
+                reports[name] = ScanReport(ScanStatus.REPEATED, age, beams)
+            else:
+                newest = host
+                ready.append((host, name, angles, ranges, reasons))
+    used: dict[str, list[tuple[float, int, BeamCounts]]] = {}
     for host, name, angles, ranges, reasons in sorted(ready, key=lambda e: (e[0], e[1])):
         counts = _integrate(new, name, scanners[name], host, angles, ranges, reasons, cfg)
         if counts is None:
@@ -922,7 +932,18 @@ def fusion_update(
         totals = new.totals[name]
         totals.used += 1
         totals.bad_beams += counts.bad
-        reports[name] = ScanReport(ScanStatus.USED, now - host, int(angles.shape[0]), counts)
+        used.setdefault(name, []).append((host, int(angles.shape[0]), counts))
+    for name, scans_used in used.items():
+        # the report of a scanner that had scans used: the newest one's age, the beams and
+        # counts of all of them
+        summed = BeamCounts(*(
+            sum(getattr(c, f.name) for _, _, c in scans_used)
+            for f in dataclasses.fields(BeamCounts)
+        ))
+        beams = sum(b for _, b, _ in scans_used)
+        reports[name] = ScanReport(
+            ScanStatus.USED, now - scans_used[-1][0], beams, summed, scans=len(scans_used)
+        )
     report = FusionReport(now, dt, odo, new.pose, reset, reports)
     return new, report
 
