@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from augv.core.config import load_section
@@ -190,12 +190,25 @@ def walk(pts: list[tuple[float, float]], step: float) -> list[tuple[float, float
     return out
 
 
+def _apart(pts: list[tuple[float, float]], margin: float) -> bool:
+    """No waypoint within ``margin`` of a leg before the one that leads to it: a route
+    that folds back onto itself closer than the acceptance radius has waypoints reached from
+    an earlier leg, by any radius rule."""
+    a = np.array(pts)
+    return all(
+        _segment_distance(a[k], a[j], a[j + 1]) > margin
+        for k in range(2, len(pts))
+        for j in range(k - 1)
+    )
+
+
 @settings(max_examples=80, deadline=None)
 @given(polylines())
 def test_on_the_route_every_waypoint_is_passed_in_order_at_its_place(
     pts: list[tuple[float, float]],
 ) -> None:
     cfg = WaypointConfig()
+    assume(_apart(pts, max(cfg.acceptance_radius_m, cfg.arrival_radius_m) + 1.0))
     arcs = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(np.array(pts), axis=0).T))])
     t = WaypointTracker(route(pts), cfg)
     switched: dict[int, float] = {}

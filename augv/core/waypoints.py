@@ -16,9 +16,10 @@ from where the vehicle was first seen), B the leg that starts there:
    (p crossed the perpendicular to A at Pk). A lateral error does not change the projection, and
    an error along the leg only moves the switch by that much.
 4. **Corner cut.** Pk is passed when p is within ``corner_zone_m`` of Pk along A (projection at
-   least ``|A| - corner_zone_m``) and nearer to B than to A. The look-ahead point turns the
-   vehicle onto B before Pk, so at a sharp corner it may never cross A's perpendicular at Pk;
-   the zone keeps a B that runs back beside A (a hairpin) from taking the switch early.
+   least ``|A| - corner_zone_m``, and not behind A's start) and nearer to B than to A. The
+   look-ahead point turns the vehicle onto B before Pk, so at a sharp corner it may never cross
+   A's perpendicular at Pk; the zone keeps a B that runs back beside A (a hairpin) from taking
+   the switch early.
 5. **Arrival.** The last waypoint has rule 2 with ``arrival_radius_m`` and rule 3 (passed the
    end along the last leg); then the tracker is ARRIVED and stays so.
 
@@ -168,8 +169,8 @@ class WaypointTracker:
         s, length, _ = self._project(p, a, b)
         if s >= length:
             return True
-        if last or s < length - c.corner_zone_m:
-            return False
+        if last or s < max(0.0, length - c.corner_zone_m):
+            return False  # the zone lies on the leg: never behind its start
         nxt = self._pts[k + 1]
         return self._segment_distance(p, wp, nxt) < self._segment_distance(p, a, b)
 
