@@ -166,6 +166,7 @@ def test_heading_holds_at_a_standstill_and_through_a_turn_on_the_spot() -> None:
     # the course-speed rule is what holds it: trusted at any speed, the receiver's course at a
     # standstill (noise) takes the heading away
     loose = _heading_errors(EstimatorConfig(course_min_speed_mps=0.05), 0)
+    print("course trusted at any speed: " + ", ".join(f"{k} {v:.1f}" for k, v in loose.items()))
     assert max(loose["parked"], loose["creep"]) > 20.0
 
 

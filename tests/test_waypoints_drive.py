@@ -5,6 +5,7 @@ circling (distance driven within 15 % of the route's length), ARRIVED at the end
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -76,3 +77,14 @@ def test_with_the_radius_rule_alone_the_same_drive_circles(
     route = local_route(ROUTES["loop"])
     log, _, _ = drive(follow_guidance(), 400.0, 3, route=route)
     assert log.odometer_m > 1.15 * route.length_m()
+
+
+def test_same_inputs_same_guidance_bit_for_bit() -> None:
+    def run(seed: int) -> list[tuple[object, ...]]:
+        route = local_route(ROUTES["zigzag"])
+        log, _, _ = drive(follow_guidance(), 40.0, seed, route=route)
+        return [dataclasses.astuple(g) for g in log.guidance if g is not None]
+
+    a, b = run(1), run(1)
+    assert a == b and len(a) > 300
+    assert run(2) != a

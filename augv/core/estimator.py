@@ -155,7 +155,9 @@ class EstimatorConfig:
     )
     course_relock_after_s: float = field(
         default=5.0,
-        metadata=spec(min=0.1, max=3600.0, doc="courses refused this long: heading from course"),
+        metadata=spec(
+            min=0.1, max=3600.0, doc="courses refused this long: the heading restarts from one"
+        ),
     )
     max_fix_lag_s: float = field(
         default=0.5,
@@ -164,7 +166,9 @@ class EstimatorConfig:
     course_min_speed_mps: float = field(
         default=2.0, metadata=spec(min=0.1, max=30.0, doc="course over ground counts above this")
     )
-    course_sigma_deg: float = field(default=2.0, metadata=spec(min=0.01, max=90.0))
+    course_sigma_deg: float = field(
+        default=2.0, metadata=spec(min=0.01, max=90.0, doc="course over ground noise, moving")
+    )
     gps_speed_sigma_mps: float = field(
         default=0.2, metadata=spec(min=0.01, max=10.0, doc="the receiver's Doppler speed")
     )
@@ -172,7 +176,9 @@ class EstimatorConfig:
         default=0.03,
         metadata=spec(min=0.0, max=0.5, doc="initial uncertainty of the VCU speed's scale error"),
     )
-    speed_scale_walk_per_sqrt_s: float = field(default=1e-4, metadata=spec(min=0.0, max=0.1))
+    speed_scale_walk_per_sqrt_s: float = field(
+        default=1e-4, metadata=spec(min=0.0, max=0.1, doc="drift of that scale error")
+    )
     vcu_timeout_s: float = field(
         default=0.5,
         metadata=spec(min=0.01, max=60.0, doc="no VCU input this long: its last values lapse"),
@@ -196,7 +202,7 @@ class EstimatorConfig:
         default=1.0, metadata=spec(min=0.0, max=100.0, doc="initial uncertainty of the bias")
     )
     yaw_rate_bias_walk_dps_per_sqrt_s: float = field(
-        default=0.005, metadata=spec(min=0.0, max=10.0)
+        default=0.005, metadata=spec(min=0.0, max=10.0, doc="drift of the yaw-rate bias")
     )
     yaw_rate_missing_dps: float = field(
         default=30.0,
