@@ -116,20 +116,31 @@ def test_the_simulators_jumps_each_move_the_estimate_less_than_1_m() -> None:
             assert moved < 1.0
 
 
-def test_the_covariance_is_honest() -> None:
-    # normalised estimation error squared, 2 dof: mean 2 for an honest covariance; a filter
-    # that took the fixes for independent white noise would be at hundreds
+def _nees(seeds: range, cfg: EstimatorConfig | None = None) -> tuple[float, float]:
+    """Mean normalised estimation error squared (2 dof) and the share of samples inside the
+    99 % ellipse, over 40 s drives."""
     nees, inside = [], []
-    for seed in range(100, 120):
-        log, _, _ = drive(follow_truth_route(LOOP), 40.0, seed)
+    for seed in seeds:
+        log, _, _ = drive(follow_truth_route(LOOP), 40.0, seed, est_cfg=cfg)
         a = log.arrays()
         err2 = (a["e"] - a["true_e"]) ** 2 + (a["n"] - a["true_n"]) ** 2
         x = err2 / a["sigma"] ** 2
         nees.append(x.mean())
-        inside.append(np.mean(x < 9.21))  # the 99 % ellipse
-    print(f"mean NEES {np.mean(nees):.2f}, inside the 99 % ellipse {np.mean(inside):.3f}")
-    assert 1.0 < np.mean(nees) < 3.5
-    assert np.mean(inside) > 0.9
+        inside.append(np.mean(x < 9.21))
+    return float(np.mean(nees)), float(np.mean(inside))
+
+
+def test_the_covariance_is_honest() -> None:
+    # mean 2 for an honest covariance
+    nees, inside = _nees(range(100, 120))
+    print(f"mean NEES {nees:.2f}, inside the 99 % ellipse {inside:.3f}")
+    assert 1.0 < nees < 3.5
+    assert inside > 0.9
+    # the same filter told the wander decorrelates in a second (fixes nearly independent)
+    # averages it away on paper: over-confident
+    white, _ = _nees(range(100, 106), EstimatorConfig(gps_bias_time_constant_s=1.0))
+    print(f"with a 1 s time constant: mean NEES {white:.1f}")
+    assert white > 8.0
 
 
 def _park_and_pivot(
