@@ -498,11 +498,6 @@ class PoseEstimator:
             self._decouple_heading()
         return True, d2
 
-    def _update_scalar(self, index: int, z: float, var: float) -> None:
-        H = np.zeros((1, NX))
-        H[0, index] = 1.0
-        self._update(np.array([z - self.x[index]]), H, np.array([[var]]), None)
-
     def _fix_position(self, fix: GpsFix) -> tuple[float, float] | None:
         if not fix.valid or fix.lat is None or fix.lon is None:
             return None
