@@ -14,6 +14,18 @@ Values: V(goal) = 0; for every other passable cell V = min over its 8 neighbours
 V(n) + w * T(cell), with w = 1 for every step (``diagonal="1"``, the paper's text) or w = 10
 straight / 14 diagonal (``diagonal="1.4"``: V is then in tenths of a cost unit). Cells with no
 path to the goal, impassable cells included, hold ``unreachable`` (the paper's k).
+
+Costs may come in any integer dtype or as integral floats. A cost >= ``impassable`` (9999 by
+default) is impassable; an integer dtype too narrow to hold that threshold marks an impassable
+cell with its largest value instead: 255 in ``uint8``, 127 in ``int8`` (``int16``, at most
+32767, holds 9999 and keeps it), as 8-bit cost maps elsewhere reserve their top values (ROS
+costmap_2d: 254 lethal, 255 unknown). Every other value is the cell's cost, so a ``uint8`` map of
+roads 1, cross-country 3 and walls 255 plans as the same map in ``int32`` with walls 9999:
+
+>>> u8 = np.full((3, 3), 3, dtype=np.uint8)
+>>> u8[1, :2] = 255
+>>> plan(u8, goal=(2, 0), start=(0, 0), diagonal="1").cost  # four cells of 3 around the wall
+12
 """
 
 from __future__ import annotations
@@ -44,11 +56,24 @@ class PlanResult:
         return grid.cells_to_metres(self.cells)
 
 
+def impassable_for(dtype: np.dtype | type, impassable: int = IMPASSABLE) -> int:
+    """The threshold at and above which a cost of ``dtype`` is impassable: ``impassable``, or the
+    dtype's largest value where ``impassable`` does not fit in it (255 for ``uint8``)."""
+    dt = np.dtype(dtype)
+    if dt.kind in "iu":
+        top = int(np.iinfo(dt).max)
+        if top < impassable:
+            return top
+    return int(impassable)
+
+
 def validate_costs(cost: object, impassable: int = IMPASSABLE) -> np.ndarray:
-    """Return ``cost`` as a C-contiguous int32 array, or raise :class:`InputError`.
+    """Return ``cost`` as a C-contiguous int32 array, impassable cells set to ``impassable``, or
+    raise :class:`InputError`.
 
     Allowed: a non-empty 2-D array of integers, or of integral finite floats, every value >= 1;
-    values >= ``impassable`` mean impassable.
+    values >= ``impassable`` mean impassable (>= the dtype's largest value for a dtype too narrow
+    to hold ``impassable``, see :func:`impassable_for`).
     """
     if not 2 <= int(impassable) <= mdt.BLOCKED:
         raise InputError(f"impassable must be 2..{mdt.BLOCKED}, not {impassable!r}")
@@ -63,9 +88,16 @@ def validate_costs(cost: object, impassable: int = IMPASSABLE) -> np.ndarray:
     elif a.dtype.kind not in "iu":
         raise InputError(f"cost has dtype {a.dtype}; allowed: integers (or integral floats)")
     lo = a.min()
+    threshold = impassable_for(a.dtype, impassable)
     if lo < 1:
-        raise InputError(f"cost contains {lo}; allowed: integers >= 1 (>= {impassable} impassable)")
-    return np.ascontiguousarray(np.minimum(a, impassable), dtype=np.int32)
+        raise InputError(f"cost contains {lo}; allowed: integers >= 1 (>= {threshold} impassable)")
+    # Compared in their own dtype, then cast: a wide wall value never wraps into a road, and a
+    # narrow dtype's walls become the common threshold.
+    wall = a >= threshold
+    out = np.empty(a.shape, dtype=np.int32)
+    np.copyto(out, a, casting="unsafe", where=~wall)
+    out[wall] = impassable
+    return out
 
 
 def _check_cell(name: str, cell: tuple[int, int], shape: tuple[int, int]) -> tuple[int, int]:
@@ -135,6 +167,28 @@ class Planner:
         self._value[:] = mdt.INF
         self._goal = -1
         self._n_path = 0
+        self._thresholds: dict[np.dtype, int] = {}
+        #: which kernels computed the last field: "fast", or "reference" (the reference
+        #: implementation, or a fast planner's frame whose costs need more buckets than the
+        #: memory bound allows); "" before the first field
+        self.last_kernels = ""
+        #: frames a fast planner handed to the reference kernels because of that bound
+        self.fallbacks = 0
+
+    @property
+    def bucket_bytes(self) -> int:
+        """Memory held by the fast kernel's bucket queue (0 for the reference planner); at most
+        4 * mdt.BUCKET_ENTRIES (16 MB) however costly the grid."""
+        if self.implementation != "fast":
+            return 0
+        return int(self._top.nbytes + self._bucket.nbytes)
+
+    def _threshold(self, cost: np.ndarray) -> int:
+        """:func:`impassable_for` the dtype of ``cost``, looked up once per dtype."""
+        t = self._thresholds.get(cost.dtype)
+        if t is None:
+            t = self._thresholds[cost.dtype] = impassable_for(cost.dtype, self.impassable)
+        return t
 
     def _flat(self, r: int, c: int) -> int:
         return (r + 1) * self._pc + (c + 1)
@@ -143,7 +197,7 @@ class Planner:
         if cost.shape != self.shape:
             raise InputError(f"cost shape {cost.shape} does not match the planner's {self.shape}")
         gr, gc = _check_cell("goal", goal, self.shape)
-        if cost[gr, gc] >= self.impassable:
+        if cost[gr, gc] >= self._threshold(cost):
             raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {cost[gr, gc]})")
         self._goal = self._flat(gr, gc)
 
@@ -178,7 +232,7 @@ class Planner:
 
     def _reference_field(self, cost: np.ndarray) -> tuple[int, int]:
         """The paper's wavefront and recursive reduce into the value grid; (tmax, largest V)."""
-        tmax = mdt.pack_costs(cost, self.impassable, self._cell)
+        tmax = mdt.pack_costs(cost, self._threshold(cost), self._cell)
         if tmax < 0:
             raise InputError("cost contains passable values below 1; allowed: integers >= 1")
         self._check_range(cost.size, max(1, tmax), 0)
@@ -188,6 +242,7 @@ class Planner:
                          self._flags)
         vmax = mdt.unpack_values(self._cell, self._tcost, self._value)
         self._check_range(cost.size, tmax, vmax)
+        self.last_kernels = "reference"
         return tmax, vmax
 
     def _invalidate(self) -> None:
@@ -196,6 +251,7 @@ class Planner:
         self._goal = -1
         self._n_path = 0
         self._value[:] = mdt.INF
+        self.last_kernels = ""
 
     def _buckets(self, count: int, depth: int | None = None) -> None:
         self._top = np.empty(count, dtype=np.int32)
@@ -203,8 +259,9 @@ class Planner:
         self._bucket = np.empty((count, depth), dtype=np.int32)
 
     def _plan_fast(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
+        threshold = self._threshold(cost)
         while True:
-            out = mdt.plan_fast(cost, self.impassable, self.unreachable, self._ws, self._wd,
+            out = mdt.plan_fast(cost, threshold, self.unreachable, self._ws, self._wd,
                                 self._goal, start, self._work, self._top, self._bucket,
                                 self._path_cells)
             if out[1] == mdt.FEW_BUCKETS:  # costlier than the buckets so far: more of them
@@ -219,10 +276,12 @@ class Planner:
                     self._buckets(self._top.shape[0], deeper)
                     continue
             else:
+                self.last_kernels = "fast"
                 break
             # So many buckets (huge costs) that the memory bound leaves too few or too shallow
             # ones: the reference kernels are exact in bounded memory, only slower.
             out = self._plan_reference(cost, start)
+            self.fallbacks += 1
             break
         code = out[1]
         if code == mdt.COST_BELOW_ONE:
@@ -248,8 +307,15 @@ class Planner:
     def _check_range(self, cells: int, tmax: int, last: int) -> None:
         if cells * tmax * self._wd >= mdt.INF:
             # a value could reach INF and be mistaken for "unreachable": refuse, never guess
+            rows, cols = self.shape
+            fit = (mdt.INF - 1) // (cells * self._wd)
+            remedy = f"passable costs up to {fit} fit" if fit >= 1 else "no costs fit"
+            if self._wd > 1:
+                remedy += f", or up to {(mdt.INF - 1) // cells} with diagonal 1 (unit weights)"
             raise InputError(
-                f"grid {self.shape} with costs up to {tmax} is too large for exact 32-bit values"
+                f"grid {rows}x{cols} with passable costs up to {tmax} is too large for exact "
+                f"32-bit values: rows * cols * max cost * {self._wd} must be below 2**30; "
+                f"{remedy}"
             )
         if last >= self.unreachable:
             raise InputError(
