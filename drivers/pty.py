@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import os
+import secrets
 import tty
 from pathlib import Path
 
@@ -37,14 +39,50 @@ def open_pty_pair() -> tuple[int, str]:
     return master, path
 
 
+PTY_SLAVES = "/dev/pts/"  # where the kernel puts pseudo-terminal slaves (os.ttyname)
+
+
+class LinkRefused(FileExistsError):
+    """The link path holds something that is not a link to a pseudo-terminal: a user's file, a
+    directory, a link elsewhere. It is left as it is."""
+
+
+def is_pty_link(link: str | Path) -> bool:
+    """True if ``link`` is a symbolic link to a pseudo-terminal slave, the only kind of entry
+    :func:`link_slave` makes and therefore the only kind it may replace (a dangling one from an
+    earlier run, gpsfake's, or a simulator's before it was plugged back in)."""
+    try:
+        return os.readlink(link).startswith(PTY_SLAVES)
+    except OSError:  # absent, or not a symbolic link
+        return False
+
+
 def link_slave(path: str, link: str | Path) -> None:
-    """Point the symlink ``link`` at the slave ``path``, replacing an older link atomically."""
+    """Point the symbolic link ``link`` at the slave ``path``.
+
+    A path that does not exist is created as the link in one step (``symlink`` never overwrites);
+    an existing link to a pseudo-terminal is replaced atomically (a new link beside it, renamed
+    over it), so a driver opening the path sees the old device or the new one, never none.
+    Anything else at ``link`` raises :class:`LinkRefused` and is not touched; a missing folder
+    or a denied write raises the ``OSError`` of ``symlink``. No temporary link outlives the call.
+    """
     link = Path(link)
-    tmp = link.with_name(f".{link.name}.{os.getpid()}.tmp")
-    with contextlib.suppress(FileNotFoundError):
-        tmp.unlink()
+    try:
+        os.symlink(path, link)
+        return
+    except FileExistsError:
+        pass
+    if not is_pty_link(link):
+        what = "a directory" if link.is_dir() and not link.is_symlink() else "not a link to a pty"
+        raise LinkRefused(errno.EEXIST, f"exists and is {what}: refusing to replace it", str(link))
+    tmp = link.with_name(f".{link.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     os.symlink(path, tmp)
-    os.replace(tmp, link)
+    try:
+        os.replace(tmp, link)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
 
 
 class PtyDevice:
@@ -58,7 +96,11 @@ class PtyDevice:
         self.master, self.slave_path = open_pty_pair()
         self.link = Path(link) if link is not None else None
         if self.link is not None:
-            link_slave(self.slave_path, self.link)
+            try:
+                link_slave(self.slave_path, self.link)
+            except BaseException:
+                self.close()
+                raise
         self.dropped_bytes = 0
 
     @property
@@ -129,3 +171,16 @@ class PtyDevice:
         fd, self.master = self.master, -1
         if fd >= 0:
             os.close(fd)
+
+    def remove_link(self) -> bool:
+        """Remove the link if it still points at this device's slave; whatever else has taken
+        its place since (a newer device's link, a user's file) stays. True if removed."""
+        if self.link is None:
+            return False
+        try:
+            if os.readlink(self.link) != self.slave_path:
+                return False
+            self.link.unlink()
+        except OSError:
+            return False
+        return True
