@@ -182,8 +182,11 @@ def test_plan_cli_round_trip(tmp_path: Path) -> None:
     doc = json.loads((tmp_path / "path.json").read_text())
     values = np.load(tmp_path / "V.npy")
     assert doc["reachable"] and doc["cells"][0] == [0, 37] and doc["cells"][-1] == [74, 37]
-    assert doc["cost"] == values[0, 37]
-    assert len(doc["metres"]) == len(doc["cells"])
+    # the cost in the cost map's units; V.npy holds it times values_scale (10 for diagonal 1.4)
+    assert doc["diagonal"] == "1.4" and doc["values_scale"] == 10
+    assert round(doc["cost"] * 10) == values[0, 37]
+    assert doc["path_cells"] == len(doc["cells"]) == len(doc["metres"])
+    assert json.loads(proc.stdout) == {k: v for k, v in doc.items() if k not in ("cells", "metres")}
     np.save(tmp_path / "nan.npy", np.full((4, 4), np.nan))
     bad = subprocess.run([*cmd[:5], str(tmp_path / "nan.npy"), *cmd[6:10]],
                          capture_output=True, text=True, check=False)
