@@ -2,16 +2,23 @@
 
 One line per decoded message, then one summary line with the reject counts by reason. The
 file is raw device bytes, or an ``augv record`` recording (its device bytes are decoded). The
-schema of every family is in docs/decoding.md.
+schema of every family is in docs/decoding.md. A file in which nothing decodes (empty, or not
+that family's bytes) is an error, exit status 2, whose message names the families it does
+decode as, if any.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
 import sys
-from pathlib import Path
+from collections.abc import Iterator
 
+import structlog
+
+from augv.app.files import read_input
 from augv.core.errors import AugvError, InputError
 from augv.core.protocols import records as families
 from drivers import recording
@@ -36,19 +43,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _read(path: str) -> bytes:
-    if path == "-":
-        return sys.stdin.buffer.read()
-    try:
-        return Path(path).read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, not a recording") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot be read: {exc.strerror}") from None
-
-
 def load_decoder(family: str) -> families.DecodeStream:
     """The family's ``decode_stream``, or an AugvError saying which module is missing."""
     target = families.FAMILIES[family]
@@ -64,9 +58,50 @@ def load_decoder(family: str) -> families.DecodeStream:
         ) from None
 
 
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Info events off while other families are tried: their reject counts are not the user's."""
+    saved = structlog.get_config()
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
+    try:
+        yield
+    finally:
+        structlog.configure(**saved)
+
+
+def _other_families(family: str, data: bytes) -> list[str]:
+    """The other families that find messages in ``data``, as "nmea (12 messages)"."""
+    found = []
+    for other in sorted(families.FAMILIES):
+        if other == family:
+            continue
+        try:
+            with _quiet():
+                records, _ = families.decoder(other)(data)
+        except (ImportError, AttributeError):
+            continue  # an unavailable decoder cannot hint
+        if records:
+            found.append(f"{other} ({len(records)} messages)")
+    return found
+
+
+def _nothing_decoded(name: str, family: str, data: bytes, rejects: dict[str, int]) -> InputError:
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(rejects.items())) or "none"
+    hint = _other_families(family, data)
+    advice = (
+        f"it decodes as {' and '.join(hint)}" if hint else "no other family decodes it either"
+    )
+    return InputError(
+        f"{name}: no {family} messages in {len(data)} bytes (rejected: {counts}); {advice}"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     decode_stream = load_decoder(args.family)
-    data = recording.payload(_read(args.file))
+    name = "standard input" if args.file == "-" else args.file
+    data = recording.payload(read_input(args.file, "recording"))
+    if not data:
+        raise InputError(f"{name}: empty, no bytes to decode")
     if args.lms2xx_mode is not None:
         if args.family != "lms2xx":
             raise InputError(f"--lms2xx-mode applies to the lms2xx family, not {args.family}")
@@ -84,4 +119,7 @@ def run(args: argparse.Namespace) -> int:
         "rejects": dict(sorted(rejects.items())),
     }
     out.write(json.dumps(summary) + "\n")
+    if not records:
+        out.flush()
+        raise _nothing_decoded(name, args.family, data, rejects)
     return 0
