@@ -107,7 +107,8 @@ def test_can_decode_errors_exit_2_without_traceback(tmp_path: Path) -> None:
     bad = tmp_path / "bad.log"
     bad.write_text("this is not candump\n")
     r = augv("can-decode", str(bad))
-    assert r.returncode == 2 and "not a readable log" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "not a readable candump log" in r.stderr
+    assert "Traceback" not in r.stderr
 
 
 def test_sim_vcu_runs_and_stops_cleanly() -> None:
