@@ -1,14 +1,23 @@
 """Benchmarks behind ``augv bench TARGET``.
 
 Every module here defines ``TARGET`` (a name such as ``"planner"`` or ``"decode"``) and
-``run(quick: bool) -> list[dict]``: rows of measured figures, each with at least ``name``; several
-modules may contribute rows to one target. Figures are medians and ratios against peers measured
-in the same run; nothing here is asserted by a test.
+``run(quick: bool, progress: Progress = silent) -> Iterator[dict]``: rows of measured figures,
+each yielded as soon as it is measured and each with a ``name``; ``progress`` is told in a few
+words what is about to be measured before every long step. Several modules may contribute rows
+to one target. Figures are medians and ratios against peers measured in the same run; nothing
+here is asserted by a test.
 """
 
+from collections.abc import Callable
 from pathlib import Path
 
 from augv.core.errors import AugvError
+
+Progress = Callable[[str], None]
+
+
+def silent(message: str) -> None:
+    """A ``progress`` that says nothing (the default)."""
 
 
 def recorded_data(family: str) -> Path:

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Iterator
 
-from augv.app.benchmarks import recorded_data
+from augv.app.benchmarks import Progress, recorded_data, silent
 from augv.core.protocols.nmea import NmeaDecoder
 from drivers.sim.gps import GpsSimulator, straight_line
 
@@ -48,19 +49,19 @@ def _measure(data: bytes, repeats: int) -> tuple[float, int, int]:
     return statistics.median(times), fixes, sentences
 
 
-def run(quick: bool) -> list[dict[str, object]]:
+def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]:
     repeats = 3 if quick else 7
     inputs: list[tuple[str, bytes]] = [("nmea sim 10 Hz", _simulated(20.0 if quick else 120.0))]
     recorded = _recorded()
     if recorded is not None:
         inputs.append(("nmea gpsd logs", recorded))
-    rows: list[dict[str, object]] = []
     for name, data in inputs:
+        progress(f"{name}: {len(data)} bytes, {repeats} repeats")
         t, fixes, sentences = _measure(data, repeats)
         fps, sps = fixes / t, sentences / t
-        rows.append(
+        yield (
             {
-                "bench": name,
+                "name": name,
                 "bytes": len(data),
                 "median_s": t,
                 "fixes_per_s": fps,
@@ -70,4 +71,3 @@ def run(quick: bool) -> list[dict[str, object]]:
                 "x_real_rate": min(fps / REAL_FIXES_PER_S, sps / REAL_SENTENCES_PER_S),
             }
         )
-    return rows

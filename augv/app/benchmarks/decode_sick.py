@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
-from augv.app.benchmarks import recorded_data
+from augv.app.benchmarks import Progress, recorded_data, silent
 from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
 
@@ -124,7 +124,7 @@ def _distinct_a(frame: bytes, n: int) -> bytes:
     return bytes(out)
 
 
-def run(quick: bool) -> list[dict[str, object]]:
+def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]:
     repeats = 3 if quick else 15
     data = recorded_data("sick")
     lms2xx = (data / "lms2xx_atlas_b0_stream50.bin").read_bytes()
@@ -141,12 +141,12 @@ def run(quick: bool) -> list[dict[str, object]]:
         ("json: augv decode cola-a", _json(C.decode_stream_a, tim), TIM_RATE_HZ),
         ("json: augv decode cola-b", _json(C.decode_stream_b, lms111), LMS1XX_RATE_HZ),
     ]
-    rows: list[dict[str, object]] = []
     for name, fn, device_hz in cases:
         if name.startswith("json") and quick:
             continue
+        progress(f"{name}: {repeats} repeats")
         rate = _median_rate(fn, repeats)
-        rows.append(
+        yield (
             {
                 "name": name,
                 "scans_per_s": rate,
@@ -155,4 +155,3 @@ def run(quick: bool) -> list[dict[str, object]]:
                 "us_per_scan": 1e6 / rate,
             }
         )
-    return rows

@@ -23,10 +23,11 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from augv.app.benchmarks import Progress, silent
 from augv.core.config import AugvConfig
 from augv.core.costmap import CostMapParams, build_cost_map
 from augv.core.grid import Grid
@@ -218,11 +219,12 @@ def _bench_side(side: int, scale: float) -> list[dict[str, object]]:
     return rows
 
 
-def run(quick: bool) -> list[dict[str, object]]:
+def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]:
     scale = 0.2 if quick else 1.0
-    rows: list[dict[str, object]] = []
     for side in SIDES:
-        rows.extend(_bench_side(side, scale))
+        progress(f"{side}x{side}: the MDT and its peers in interleaved rounds")
+        yield from _bench_side(side, scale)
+    progress("75x75 cost map build")
     cfg = AugvConfig()
     grid = Grid.from_config(cfg.grid)
     params = CostMapParams.from_config(cfg)
@@ -231,17 +233,17 @@ def run(quick: bool) -> list[dict[str, object]]:
     roads = [np.array([[3.0, 0.0], [10.0, 1.0], [18.0, 0.0]])]
     m, p99 = measure(lambda: build_cost_map(params, grid, obstacles=obstacles, roads=roads,
                                             speed_mps=5.0), int(2000 * scale))
-    rows.append({"grid": "75x75", "name": "cost map build (20% obstacles, C-space, road)",
-                 "median_ms": m, "p99_ms": p99})
+    yield {"grid": "75x75", "name": "cost map build (20% obstacles, C-space, road)",
+           "median_ms": m, "p99_ms": p99}
+    progress("fresh processes: Numba compile and first plan")
     with tempfile.TemporaryDirectory() as cache:
         cold = _fresh_process(cache)
         runs = 3 if quick else 5
         warm = {only: [_fresh_process(cache, only) for _ in range(runs)] for only in (False, True)}
-    rows.append({"grid": "75x75", "name": "fresh process, empty cache: compile + first plan",
-                 "median_ms": cold["first_plan_s"] * 1e3})
+    yield {"grid": "75x75", "name": "fresh process, empty cache: compile + first plan",
+           "median_ms": cold["first_plan_s"] * 1e3}
     for only, label in ((False, "this venv (scipy installed)"), (True, "runtime deps only")):
         for key, what in (("first_plan_s", "first plan"), ("total_s", "import + first plan")):
-            rows.append({"grid": "75x75",
-                         "name": f"fresh process, warm cache, {label}: {what}",
-                         "median_ms": float(np.median([w[key] for w in warm[only]]) * 1e3)})
-    return rows
+            yield {"grid": "75x75",
+                   "name": f"fresh process, warm cache, {label}: {what}",
+                   "median_ms": float(np.median([w[key] for w in warm[only]]) * 1e3)}

@@ -1,4 +1,9 @@
-"""``augv bench TARGET [--json] [--quick]``: run the benchmarks of one target."""
+"""``augv bench TARGET [--json] [--quick]``: run the benchmarks of one target.
+
+Rows go to standard output as each is measured (one JSON object a line with ``--json``, else one
+line of ``key=value`` fields); what is being measured goes to standard error before each step,
+so a run of half a minute is never silent.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +11,11 @@ import argparse
 import importlib
 import json
 import pkgutil
+import sys
+import time
 from types import ModuleType
 
 from augv.app import benchmarks
-from augv.core.errors import AugvError
 
 
 def _modules() -> dict[str, list[ModuleType]]:
@@ -23,8 +29,14 @@ def _modules() -> dict[str, list[ModuleType]]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="measure speed: medians and ratios against peers in one run")
-    p.add_argument("target", help="what to measure (see the list printed for an unknown target)")
+    targets = sorted(_modules())
+    p = sub.add_parser(
+        "bench",
+        help="measure speed: medians and ratios against peers in one run",
+        description=__doc__.split("\n\n", 1)[1],
+    )
+    p.add_argument("target", choices=targets, metavar="TARGET",
+                   help=f"what to measure: {', '.join(targets)}")
     p.add_argument("--json", action="store_true", help="print one JSON object per row")
     p.add_argument("--quick", action="store_true", help="fewer repetitions, for a smoke run")
     p.set_defaults(func=run)
@@ -33,33 +45,29 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _format_value(v: object) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
-    return str(v)
+    text = str(v)
+    return json.dumps(text) if (" " in text or not text) else text
+
+
+def format_row(row: dict[str, object]) -> str:
+    """``name="fast MDT" grid=75x75 median_ms=0.046``: the name first, then the rest in order."""
+    keys = ["name", *[k for k in row if k != "name"]] if "name" in row else list(row)
+    return " ".join(f"{k}={_format_value(row[k])}" for k in keys)
 
 
 def run(args: argparse.Namespace) -> int:
-    modules = _modules()
-    if args.target not in modules:
-        raise AugvError(
-            f"unknown target {args.target!r}: choose from {', '.join(sorted(modules)) or 'none'}"
-        )
-    for i, module in enumerate(modules[args.target]):
-        rows = module.run(quick=args.quick)
-        if args.json:
-            for row in rows:
-                print(json.dumps(row), flush=True)
-            continue
-        if i:
-            print()
-        _print_table(rows)
+    modules = _modules()[args.target]
+    t0 = time.monotonic()
+
+    def progress(message: str) -> None:
+        print(f"augv bench {args.target} [{time.monotonic() - t0:5.1f} s]: {message}",
+              file=sys.stderr, flush=True)
+
+    rows = 0
+    for module in modules:
+        progress(f"{module.__name__.rsplit('.', 1)[-1]} ...")
+        for row in module.run(quick=args.quick, progress=progress):
+            print(json.dumps(row) if args.json else format_row(row), flush=True)
+            rows += 1
+    progress(f"done: {rows} rows")
     return 0
-
-
-def _print_table(rows: list[dict[str, object]]) -> None:
-    """One table per module: its rows share their columns."""
-    keys: list[str] = []
-    for row in rows:
-        keys.extend(k for k in row if k not in keys)
-    table = [keys] + [[_format_value(row.get(k, "")) for k in keys] for row in rows]
-    widths = [max(len(r[i]) for r in table) for i in range(len(keys))]
-    for r in table:
-        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip(), flush=True)
