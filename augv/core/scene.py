@@ -23,6 +23,7 @@ edge; polygons by the even-odd rule).
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -182,8 +183,18 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     candidate = SCENARIO_DIR / f"{name_or_path}.toml"
     if candidate.exists():
         return candidate
-    known = ", ".join(sorted(s.stem for s in SCENARIO_DIR.glob("*.toml")))
-    raise ConfigError(f"no scenario file or name {str(name_or_path)!r}: known names are {known}")
+    names = sorted(s.stem for s in SCENARIO_DIR.glob("*.toml"))
+    if not names:
+        raise ConfigError(
+            f"no scenario file {str(name_or_path)!r}, and no shipped scenarios to name: "
+            f"{SCENARIO_DIR} holds none (an incomplete installation)"
+        )
+    close = difflib.get_close_matches(str(name_or_path), names, n=1, cutoff=0.4)
+    hint = f"; did you mean {close[0]}?" if close else ""
+    raise ConfigError(
+        f"no scenario file or name {str(name_or_path)!r}: known names are "
+        f"{', '.join(names)}{hint}"
+    )
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -1,27 +1,39 @@
-"""``augv figures --out DIR``: plan every scenario in config/scenarios/ and draw each."""
+"""``augv figures --out DIR``: plan every shipped scenario and draw each into DIR."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from augv.app.commands.render import draw
-from augv.core.scene import list_scenarios, load_scenario, run_scenario
+from augv.app.files import output_dir
+from augv.app.render import cost_units, draw, picture_formats
+from augv.core.errors import AugvError
+from augv.core.scene import SCENARIO_DIR, list_scenarios, load_scenario, run_scenario
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("figures", help="plan and draw every scenario (the paper's figures)")
-    p.add_argument("--out", type=Path, default=Path("out/figures"), help="output directory")
+    p.add_argument("--out", default="out/figures",
+                   help="output directory, created if needed (default out/figures)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    for path in list_scenarios():
+    paths = list_scenarios()
+    if not paths:
+        # nothing to draw is a broken installation, not a success
+        raise AugvError(
+            f"no scenario files (*.toml) in {SCENARIO_DIR}: the installation is incomplete "
+            "(the shipped configuration package augv_config holds them in scenes/)"
+        )
+    picture_formats()  # matplotlib missing: say so before any work
+    out_dir = output_dir(args.out, "--out")
+    for path in paths:
         sc = load_scenario(path)
         run_ = run_scenario(sc)
-        out = args.out / f"{path.stem}.png"
+        out = out_dir / f"{path.stem}.png"
         draw(run_, out, as_ascii=False)
         res = run_.result
-        cost = res.cost / res.scale if res.reachable else None
-        print(f"{path.stem}: {sc.name}: path {len(res.cells)} cells, cost {cost} -> {out}")
+        what = (f"path {len(res.cells)} cells, cost {cost_units(res.cost, res.scale):g}"
+                if res.reachable else "no path")
+        print(f"{path.stem}: {sc.name}: {what} -> {out}", flush=True)
     return 0
