@@ -189,13 +189,21 @@ class CostConfig:
     )
 
     def check(self, where: str) -> None:
+        # Either key of a pair may be the one that is wrong (obstacle = 5 leaves trench = 5, a
+        # default, impassable): both are named, with their values and the rule.
         for key in ("road", "cross_country", "trench"):
             v = getattr(self, key)
             if v >= self.obstacle:
-                raise _fail(where, key, v, f"an integer < obstacle ({self.obstacle})")
+                raise ConfigError(
+                    f"{where}: keys '{key}' = {v} and 'obstacle' = {self.obstacle} are invalid "
+                    f"together: allowed is {key} < obstacle ({self.obstacle}), costs at or above "
+                    "obstacle being impassable; lower the one or raise the other"
+                )
         if self.unreachable <= self.obstacle:
-            raise _fail(
-                where, "unreachable", self.unreachable, f"an integer > obstacle ({self.obstacle})"
+            raise ConfigError(
+                f"{where}: keys 'unreachable' = {self.unreachable} and 'obstacle' = "
+                f"{self.obstacle} are invalid together: allowed is unreachable > obstacle "
+                f"({self.obstacle})"
             )
 
 
