@@ -3,7 +3,8 @@
 Subcommands live in :mod:`augv.app.commands`, one module each, every module exposing
 ``register(subparsers)``; new commands need no edit here. A subcommand's handler returns the exit
 status. An :class:`~augv.core.errors.AugvError` becomes its message on stderr and its exit code,
-with no traceback.
+with no traceback: 2 for bad input (as argparse's usage errors), 1 for a failure of the
+environment. Every error is one line, ``augv COMMAND: error: ...``.
 """
 
 from __future__ import annotations
@@ -31,11 +32,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices[command]
+    return parser  # pragma: no cover - build_parser always adds the subcommands
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from augv.core import log
     log.configure()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        # said by the subcommand's parser, so the message names the command and its usage
+        _subparser(parser, args.command).error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return int(args.func(args) or 0)
     except AugvError as exc:

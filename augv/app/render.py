@@ -99,6 +99,8 @@ def picture_formats() -> dict[str, str]:
 def check_picture_path(path: str | Path, option: str) -> Path:
     """Refuse, before any planning, a picture path whose format or folder cannot serve."""
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{option} {p}: is a directory; give a file name such as fig.png")
     formats = picture_formats()
     suffix = p.suffix.lstrip(".").lower()
     if suffix not in formats:

@@ -6,8 +6,9 @@ import argparse
 
 from augv.app.files import output_dir
 from augv.app.render import cost_units, draw, picture_formats
+from augv.core import scene
 from augv.core.errors import AugvError
-from augv.core.scene import SCENARIO_DIR, list_scenarios, load_scenario, run_scenario
+from augv.core.scene import list_scenarios, load_scenario, run_scenario
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
     if not paths:
         # nothing to draw is a broken installation, not a success
         raise AugvError(
-            f"no scenario files (*.toml) in {SCENARIO_DIR}: the installation is incomplete "
+            f"no scenario files (*.toml) in {scene.SCENARIO_DIR}: the installation is incomplete "
             "(the shipped configuration package augv_config holds them in scenes/)"
         )
     picture_formats()  # matplotlib missing: say so before any work

@@ -102,7 +102,14 @@ async def _serve(args: argparse.Namespace, schedule: recording.Schedule, how: st
     task = asyncio.current_task()
     assert task is not None
     loop = asyncio.get_running_loop()
-    loop.add_signal_handler(signal.SIGTERM, task.cancel)
+    terminated = False
+
+    def on_sigterm() -> None:
+        nonlocal terminated
+        terminated = True
+        task.cancel()
+
+    loop.add_signal_handler(signal.SIGTERM, on_sigterm)
     dev = _open(args.link)
     try:
         span = schedule[-1][0] if schedule else 0.0
@@ -118,8 +125,8 @@ async def _serve(args: argparse.Namespace, schedule: recording.Schedule, how: st
         log.info("replay_done", log=args.log, bytes=sent, dropped=dev.dropped_bytes)
         await asyncio.sleep(args.hold_s)
     except asyncio.CancelledError:
-        log.info("replay_stopped", log=args.log)
-        return 143
+        log.info("replay_stopped", log=args.log, signal="SIGTERM" if terminated else "SIGINT")
+        return 143 if terminated else 130  # 128 + the signal, as a shell reports it
     finally:
         dev.close()
         dev.remove_link()
