@@ -146,8 +146,21 @@ def _trench_cells(run_: ScenarioRun) -> np.ndarray:
 
 def render_png(out: Path, run_: ScenarioRun, extra_fields: dict[str, np.ndarray] | None = None,
                ) -> None:
+    """:func:`figure` written to ``out`` (its suffix names the format)."""
+    plt = _pyplot()
+    fig = figure(run_, extra_fields)
+    try:
+        fig.savefig(out, dpi=110)
+    except OSError as exc:
+        raise os_error(exc, out, "--out", "written") from None
+    finally:
+        plt.close(fig)
+
+
+def figure(run_: ScenarioRun, extra_fields: dict[str, np.ndarray] | None = None) -> Any:
     """Cost classes and path on the left, V beside it, then any ``extra_fields`` (value fields of
-    the same grid, drawn without the path, which belongs to V) on V's colour scale."""
+    the same grid, drawn without the path, which belongs to V) on V's colour scale: a matplotlib
+    Figure, to be closed by the caller."""
     plt = _pyplot()
     from matplotlib.colors import ListedColormap, Normalize
     from matplotlib.lines import Line2D
@@ -162,6 +175,8 @@ def render_png(out: Path, run_: ScenarioRun, extra_fields: dict[str, np.ndarray]
     fig, axes = plt.subplots(1, n, figsize=(5.0 * n + 1.0, height), squeeze=False,
                              layout="constrained")
     axes = axes[0]
+    # room between panels, legend and titles: the legend's box includes its padding
+    fig.get_layout_engine().set(h_pad=0.12, w_pad=0.06)
     extent = (grid.y_max_m, grid.y_min_m, grid.x_min_m, grid.x_max_m)
     path_xy = res.metres(grid) if res.reachable else np.zeros((0, 2))
     s_xy = grid.cell_centre(*sc.start)
@@ -246,25 +261,26 @@ def render_png(out: Path, run_: ScenarioRun, extra_fields: dict[str, np.ndarray]
     steps = ("a straight step costs the cell's T, a diagonal one 1.4 T" if res.scale == 10
              else "every step, straight or diagonal, costs the cell's T (as in the paper)")
     fig.suptitle(f"{sc.name}\n{steps}", fontsize=10)
-    try:
-        fig.savefig(out, dpi=110)
-    except OSError as exc:
-        raise os_error(exc, out, "--out", "written") from None
-    finally:
-        plt.close(fig)
+    return fig
+
+
+def comparison_fields(run_: ScenarioRun) -> dict[str, np.ndarray]:
+    """For the paper's small figures with unit diagonal steps, the single FIFO wavefront's field
+    to draw beside the MDT's (its Figure 6 beside Figure 7); nothing for the others."""
+    sc = run_.scenario
+    if sc.spec.diagonal != "1" or sc.grid.rows * sc.grid.cols > 400:
+        return {}
+    return {WAVEFRONT_LABEL: wavefront_values(
+        run_.costmap.cost, sc.goal, diagonal="1",
+        impassable=sc.config.costs.obstacle, unreachable=sc.config.costs.unreachable,
+    )}
 
 
 def draw(run_: ScenarioRun, out: Path | None, as_ascii: bool) -> None:
     """The picture into ``out`` (if given) and/or the ASCII rendering on standard output."""
     sc = run_.scenario
     res = run_.result
-    extra: dict[str, np.ndarray] = {}
-    if sc.spec.diagonal == "1" and sc.grid.rows * sc.grid.cols <= 400:
-        # small paper figures: show what the single wavefront gives beside the MDT (Fig. 6 vs 7)
-        extra[WAVEFRONT_LABEL] = wavefront_values(
-            run_.costmap.cost, sc.goal, diagonal="1",
-            impassable=sc.config.costs.obstacle, unreachable=sc.config.costs.unreachable,
-        )
+    extra = comparison_fields(run_)
     if out is not None:
         render_png(out, run_, extra)
     if as_ascii:
