@@ -45,25 +45,38 @@ def test_growth_is_the_rectangle_dilation(rows, cols, lat, lon, seed, density) -
     np.testing.assert_array_equal(ours, oracle)
 
 
-def test_single_obstacle_grows_by_half_width_plus_margin_and_speed() -> None:
+# Worked out by hand from the shipped configuration (0.2 m cells, 3.0 m wide vehicle, 0.3 m
+# lateral margin, longitudinal 0.4 m + 0.3 s * speed up to 4.0 m), whole cells rounded down:
+# lateral 1.5 + 0.3 = 1.8 m = 9 cells; longitudinal per speed below.
+LATERAL_CELLS = 9
+LONGITUDINAL_CELLS = {
+    0.0: 2,  # 0.4 m
+    2.0: 5,  # 0.4 + 0.6 = 1.0 m
+    5.0: 9,  # 0.4 + 1.5 = 1.9 m: 9.5 cells, rounded down
+    10.0: 17,  # 0.4 + 3.0 = 3.4 m
+    50.0: 20,  # 15.4 m, capped at 4.0 m
+}
+
+
+@pytest.mark.parametrize(("speed", "lon"), LONGITUDINAL_CELLS.items())
+def test_single_obstacle_grows_by_half_width_plus_margin_and_speed(speed: float, lon: int) -> None:
     obstacle = np.zeros(GRID.shape, bool)
     obstacle[40, 37] = True
-    lat = cells_within(CFG.vehicle.width_m / 2 + CFG.cspace.lateral_margin_m, 0.2)
-    assert lat == 9  # 1.5 m + 0.3 m at 0.2 m
-    previous = 0
-    for speed in (0.0, 2.0, 5.0, 10.0, 50.0):
-        cm = build_cost_map(PARAMS, GRID, obstacles=obstacle, speed_mps=speed)
-        rows = np.flatnonzero(cm.cspace.any(axis=1))
-        cols = np.flatnonzero(cm.cspace.any(axis=0))
-        lon = cells_within(PARAMS.longitudinal_m(speed), 0.2)
-        assert (cols.min(), cols.max()) == (37 - lat, 37 + lat)
-        assert (rows.min(), rows.max()) == (40 - lon, 40 + lon)
-        assert cm.cspace.sum() == (2 * lat + 1) * (2 * lon + 1)
-        assert np.all(cm.cost[cm.cspace] == 9999)
-        assert cm.cspace.sum() >= previous
-        previous = cm.cspace.sum()
-    capped = cells_within(CFG.cspace.longitudinal_max_m, 0.2)
-    assert cells_within(PARAMS.longitudinal_m(50.0), 0.2) == capped
+    cm = build_cost_map(PARAMS, GRID, obstacles=obstacle, speed_mps=speed)
+    rows = np.flatnonzero(cm.cspace.any(axis=1))
+    cols = np.flatnonzero(cm.cspace.any(axis=0))
+    assert (cols.min(), cols.max()) == (37 - LATERAL_CELLS, 37 + LATERAL_CELLS)
+    assert (rows.min(), rows.max()) == (40 - lon, 40 + lon)
+    # a solid rectangle: 19 columns by 2 * lon + 1 rows (95, 209, 361, 665, 779 cells)
+    assert cm.cspace.sum() == {2: 95, 5: 209, 9: 361, 17: 665, 20: 779}[lon]
+    assert cm.cspace[40 - lon : 41 + lon, 28:47].all()
+    assert np.all(cm.cost[cm.cspace] == 9999)
+
+
+def test_cells_within_rounds_down_to_whole_cells() -> None:
+    assert [cells_within(d, 0.2) for d in (0.0, 0.19, 0.2, 0.39, 1.8, 1.9, 3.4, -1.0)] == [
+        0, 0, 1, 1, 9, 9, 17, 0,
+    ]
 
 
 @pytest.mark.parametrize("width_cells", [1, 2, 3, 4, 5, 6, 7, 10])
