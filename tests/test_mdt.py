@@ -248,7 +248,7 @@ def test_bucket_memory_stays_bounded_however_costly_the_grid(diagonal: str) -> N
     cost = rng.choice(np.array([1, 3, 9000], dtype=np.int32), size=(75, 75))
     planner = Planner(cost.shape, diagonal=diagonal, unreachable=2**30)
     planner.solve(cost, (74, 37), (0, 0))
-    assert planner._top.nbytes + planner._bucket.nbytes <= 4 * mdt.BUCKET_ENTRIES
+    assert planner.bucket_bytes <= 4 * mdt.BUCKET_ENTRIES
     expected = np.where(np.isfinite(f := csgraph_field(cost, (74, 37), diagonal)), f, 2**30)
     np.testing.assert_array_equal(planner.values(), expected.astype(np.int64))
     check_path(cost, planner.values(), planner.last_path(), (74, 37), diagonal)
@@ -260,8 +260,10 @@ def test_a_front_too_deep_for_bounded_buckets_is_planned_by_the_reference_kernel
     cost = np.full((200, 200), 1, dtype=np.int32)
     cost[0, 0] = 9000
     planner = Planner(cost.shape, diagonal="1", unreachable=2**30)
+    assert (planner.last_kernels, planner.fallbacks) == ("", 0)
     planner.solve(cost, (100, 100), (0, 1))
-    assert planner._bucket.shape[1] < 8 * 99 and hasattr(planner, "_cell")
+    assert planner.last_kernels == "reference" and planner.fallbacks == 1
+    assert planner.bucket_bytes <= 4 * mdt.BUCKET_ENTRIES
     expected = np.where(np.isfinite(f := csgraph_field(cost, (100, 100), "1")), f, 2**30)
     np.testing.assert_array_equal(planner.values(), expected.astype(np.int64))
     check_path(cost, planner.values(), planner.last_path(), (100, 100), "1")
@@ -313,7 +315,8 @@ def test_too_many_buckets_for_the_memory_bound_go_to_the_reference_kernels(diago
     kw = {"diagonal": diagonal, "impassable": 2**30 - 1, "unreachable": 2**30}
     planner = Planner(cost.shape, **kw)
     v = planner.solve(cost, (0, 0), (0, 2))
-    assert planner._top.nbytes + planner._bucket.nbytes <= 4 * mdt.BUCKET_ENTRIES
+    assert planner.bucket_bytes <= 4 * mdt.BUCKET_ENTRIES
+    assert planner.last_kernels == "reference" and planner.fallbacks == 1
     reference = Planner(cost.shape, implementation="reference", **kw)
     assert v == reference.solve(cost, (0, 0), (0, 2)) == planner.scale * 10_000_001
     np.testing.assert_array_equal(planner.values(), reference.values())
@@ -325,3 +328,104 @@ def test_a_start_off_the_grid_refuses_the_frame_too() -> None:
     with pytest.raises(InputError, match="outside the grid"):
         planner.solve(np.full((4, 4), 3, dtype=np.int32), (3, 3), (9, 0))
     assert (planner.values() == UNREACHABLE).all() and planner.last_path().shape == (0, 2)
+
+
+def test_an_ordinary_frame_runs_the_fast_kernels() -> None:
+    planner = Planner((75, 75), diagonal="1.4")
+    planner.solve(np.full((75, 75), 3, dtype=np.int32), (74, 37), (0, 37))
+    assert planner.last_kernels == "fast" and planner.fallbacks == 0
+    reference = Planner((75, 75), implementation="reference")
+    reference.solve(np.full((75, 75), 3, dtype=np.int32), (74, 37), (0, 37))
+    assert reference.last_kernels == "reference" and reference.bucket_bytes == 0
+    assert reference.fallbacks == 0, "a reference planner falls back from nothing"
+
+
+# Worked out by hand: T = 1 everywhere but 5 in the middle, goal in the corner (0, 0). A step
+# into a cell from a neighbour costs that cell's T, times 1, or 10 straight / 14 diagonal.
+HAND_COST = np.array([[1, 1, 1], [1, 5, 1], [1, 1, 1]], dtype=np.int32)
+HAND_VALUES = {
+    "1": [[0, 1, 2], [1, 5, 2], [2, 2, 3]],
+    # (1, 1): straight onto (0, 1), 10 * 5 + 10 (diagonally onto the goal: 14 * 5 = 70);
+    # (1, 2): diagonally onto (0, 1), 14 + 10; (2, 2): straight onto (1, 2), 10 + 24
+    "1.4": [[0, 10, 20], [10, 60, 24], [20, 24, 34]],
+}
+
+
+@pytest.mark.parametrize("diagonal", ["1", "1.4"])
+@pytest.mark.parametrize("impl", IMPLS)
+def test_the_planner_and_the_oracles_on_a_grid_worked_by_hand(impl: str, diagonal: str) -> None:
+    expected = np.array(HAND_VALUES[diagonal])
+    np.testing.assert_array_equal(csgraph_field(HAND_COST, (0, 0), diagonal), expected)
+    if diagonal == "1":
+        np.testing.assert_array_equal(mcp_field(HAND_COST, (0, 0)), expected)
+    result = plan(HAND_COST, (0, 0), (2, 2), diagonal=diagonal, implementation=impl)
+    np.testing.assert_array_equal(result.values, expected)
+    assert result.cost == expected[2, 2]
+
+
+# Every dtype a cost map comes in, with the walls each can hold: a dtype too narrow for 9999
+# marks them with its largest value; the value below it is an ordinary (dear) cost.
+WALLS = {
+    np.uint8: (255, 254),
+    np.int8: (127, 126),
+    np.int16: (9999, 200),
+    np.uint16: (65535, 9998),
+    np.int64: (2**40, 9998),
+    np.float32: (1e9, 9998.0),
+}
+
+
+@st.composite
+def typed_grids(draw):
+    dtype = draw(st.sampled_from(list(WALLS)))
+    wall, dear = WALLS[dtype]
+    rows, cols = draw(st.integers(1, 25)), draw(st.integers(1, 25))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    cost = rng.choice(np.array([1, 3, 5, 15, dear, wall], dtype=dtype), size=(rows, cols),
+                      p=[0.3, 0.3, 0.1, 0.05, 0.05, 0.2])
+    goal = (draw(st.integers(0, rows - 1)), draw(st.integers(0, cols - 1)))
+    start = (draw(st.integers(0, rows - 1)), draw(st.integers(0, cols - 1)))
+    cost[goal] = 1
+    return cost, wall, goal, start
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=typed_grids(), diagonal=st.sampled_from(["1", "1.4"]))
+def test_costs_of_every_dtype_plan_as_the_oracle_says(impl: str, case, diagonal: str) -> None:
+    cost, wall, goal, start = case
+    as_int = np.where(cost == wall, IMPASSABLE, cost.astype(np.int64))  # the same map, wide
+    expected = as_expected(csgraph_field(as_int, goal, diagonal))
+    result = plan(cost, goal, start, diagonal=diagonal, implementation=impl)
+    np.testing.assert_array_equal(result.values, expected)
+    planner = Planner(cost.shape, diagonal=diagonal, implementation=impl)
+    planner.solve(cost, goal, start)  # the frame loop's call, on the narrow array itself
+    np.testing.assert_array_equal(planner.values(), expected)
+    if result.reachable:
+        check_path(as_int, result.values, result.cells, goal, diagonal)
+
+
+def test_a_narrow_goal_on_its_wall_value_is_refused() -> None:
+    cost = np.full((3, 3), 3, dtype=np.uint8)
+    cost[2, 2] = 255
+    with pytest.raises(InputError, match=r"goal \(2, 2\) is on an impassable cell \(cost 255\)"):
+        plan(cost, (2, 2), (0, 0))
+    with pytest.raises(InputError, match=r">= 127 impassable"):
+        validate_costs(np.array([[1, 0]], dtype=np.int8))
+
+
+@pytest.mark.parametrize(
+    ("diagonal", "fit", "remedy"),
+    [("1.4", 76, "or up to 1073 with diagonal 1"), ("1", 1073, "")],
+)
+def test_a_grid_too_costly_for_32_bits_is_refused_with_the_bound_and_the_remedy(
+    diagonal: str, fit: int, remedy: str
+) -> None:
+    # 1000 * 1000 cells * 1100 * 14 (or 1) >= 2**30; (2**30 - 1) // (10**6 * 14) = 76
+    cost = np.full((1000, 1000), 1100, dtype=np.int32)
+    with pytest.raises(InputError) as info:
+        plan(cost, (0, 0), (1, 1), diagonal=diagonal)
+    text = str(info.value)
+    assert "grid 1000x1000 with passable costs up to 1100" in text
+    assert "must be below 2**30" in text and f"passable costs up to {fit} fit" in text
+    assert remedy in text

@@ -66,6 +66,27 @@ def test_figures6_7_wavefront_fault_line_and_mdt_repairs_it(impl: str) -> None:
     assert run.result.values[sc.start] < wave[sc.start]
 
 
+def test_figure6_values_beside_the_wall_are_the_papers() -> None:
+    """Right of the wall (columns 9..16), rows 3..5: the single wavefront brings 30, 33, 36 up
+    from the expensive lower half beside the 16, 17, 18 that came round the top (Figure 6); the
+    MDT gives every cell of row 5 the 13 above it plus its T = 3, and so on down (Figure 7)."""
+    sc = load_scenario("fig6_7_varying_cost")
+    run = run_scenario(sc)
+    wave = wavefront_values(run.costmap.cost, sc.goal, diagonal="1")
+    right = np.s_[3:6, 9:17]
+    assert wave[right][::-1].tolist() == [
+        [30, 30, 30, 30, 33, 16, 17, 18],  # row 5
+        [27, 27, 27, 30, 33, 36, 19, 20],  # row 4
+        [24, 24, 27, 30, 33, 36, 39, 22],  # row 3
+    ]
+    assert (wave[4, 14], wave[5, 14]) == (36, 16), "36 beside 16: a fault of 17 over T = 3"
+    assert run.result.values[right][::-1].tolist() == [
+        [16, 16, 16, 16, 16, 16, 17, 18],
+        [19, 19, 19, 19, 19, 19, 19, 20],
+        [22, 22, 22, 22, 22, 22, 22, 22],
+    ]
+
+
 def test_figure8_path_leaves_the_road_around_the_obstacle_and_rejoins() -> None:
     sc = load_scenario("fig8_road_side_obstacle")
     run = run_scenario(sc)

@@ -428,6 +428,9 @@ def plan(
     off the grid or on an impassable cell, or an invalid cost array, raises InputError.
     """
     t = validate_costs(cost, impassable)
+    g = _check_cell("goal", goal, t.shape)
+    if t[g] >= impassable:  # said with the caller's own value (255 in a uint8 map)
+        raise InputError(f"goal {g} is on an impassable cell (cost {np.asarray(cost)[g]})")
     planner = Planner(
         t.shape,
         diagonal=diagonal,
