@@ -5,16 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
-import sqlite3
-import struct
 from collections import Counter
 from pathlib import Path
 
 import can
 
+from augv.app.can_logs import frames
 from augv.core.config import load_section, read_toml
-from augv.core.errors import AugvError, InputError
+from augv.core.errors import InputError
 from drivers.can_vehicle import PROTECTED, CanCodec, CanConfig, ProtectedReceiver
 
 
@@ -37,58 +35,6 @@ def _can_config(path: str | None) -> CanConfig:
     return load_section(CanConfig, table, f"{path} [can]")  # type: ignore[arg-type]
 
 
-# What python-can's readers raise on a file that is not in the format its suffix names: its own
-# parse errors, and whatever the text, binary, gzip and sqlite layers below them raise.
-_NOT_THE_FORMAT = (
-    ValueError, IndexError, KeyError, struct.error, EOFError, OSError, sqlite3.Error,
-    can.io.blf.BLFParseError,
-)
-_CANDUMP_LINE = re.compile(rb"^\(\d+\.\d+\) \S+ [0-9A-Fa-f]{3,8}#")
-
-
-def _format_hint(path: Path) -> str:
-    """What to do with a file that gave no frames: rename a candump log that is not ``.log``."""
-    try:
-        with path.open("rb") as fh:
-            head = fh.read(4096)
-    except OSError:
-        return ""
-    first = next((line for line in head.splitlines() if line.strip()), b"")
-    if _CANDUMP_LINE.match(first) and not path.name.endswith((".log", ".log.gz")):
-        return "; it looks like a candump log: those are read from a file named .log"
-    return ""
-
-
-def _reader(path: Path) -> can.LogReader:
-    suffix = _suffix(path)
-    if suffix not in _FORMATS:
-        known = ", ".join(f"{k} ({v})" for k, v in _FORMATS.items())
-        raise InputError(f"{path}: unknown CAN log format {suffix or '(no suffix)'!r}: known are "
-                         f"{known}, each optionally .gz")
-    try:
-        return can.LogReader(str(path))
-    except NotImplementedError as exc:  # a reader whose optional package is not installed
-        raise AugvError(f"{path}: cannot be read here: {exc}") from None
-    except _NOT_THE_FORMAT as exc:
-        raise InputError(f"{path}: not a readable {_kind(path)} log: {exc}") from None
-
-
-# python-can's readers by suffix, and what to call each format in a message.
-_FORMATS = {
-    ".log": "candump", ".asc": "Vector ASC", ".blf": "Vector BLF", ".csv": "CSV",
-    ".db": "SQLite", ".trc": "PCAN TRC", ".mf4": "ASAM MDF4",
-}
-
-
-def _suffix(path: Path) -> str:
-    name = path.name[:-3] if path.name.endswith(".gz") else path.name
-    return Path(name).suffix.lower()
-
-
-def _kind(path: Path) -> str:
-    return _FORMATS.get(_suffix(path), "CAN")
-
-
 def _fmt(v: float | int | str) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
@@ -96,13 +42,12 @@ def _fmt(v: float | int | str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    path = Path(args.log)
+    if not path.is_file():  # said before the DBC is parsed
+        what = "is a directory, not a CAN log" if path.is_dir() else "no such file"
+        raise InputError(f"{path}: {what}")
     cfg = _can_config(args.config)
     codec = CanCodec(args.dbc or cfg.dbc or None)
-    path = Path(args.log)
-    if path.is_dir():
-        raise InputError(f"{path}: is a directory, not a CAN log")
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
     ids = cfg.data_ids()
     receivers = {
         codec.frame_id(name): ProtectedReceiver(
@@ -111,27 +56,14 @@ def run(args: argparse.Namespace) -> int:
         for name in PROTECTED
     }
     totals: Counter[str] = Counter()
-    reader = _reader(path)
-    try:
-        for msg in reader:
-            totals["frames"] += 1
-            record = _record(msg, codec, receivers)
-            totals[str(record.get("e2e") or record["kind"])] += 1
-            if args.json:
-                print(json.dumps(record))
-            else:
-                print(_text(record))
-    except _NOT_THE_FORMAT as exc:
-        raise InputError(
-            f"{path}: not a readable {_kind(path)} log after {totals['frames']} frames: {exc}"
-        ) from None
-    finally:
-        reader.stop()
-    if not totals["frames"]:
-        raise InputError(
-            f"{path}: no CAN frames read as {_kind(path)} (the format follows the suffix)"
-            + _format_hint(path)
-        )
+    for msg in frames(path):  # refuses a file not in its suffix's format, or with no frames
+        totals["frames"] += 1
+        record = _record(msg, codec, receivers)
+        totals[str(record.get("e2e") or record["kind"])] += 1
+        if args.json:
+            print(json.dumps(record))
+        else:
+            print(_text(record))
     for rx in receivers.values():
         if rx.counts["timeout"]:
             totals[f"{rx.name}_timeouts"] = rx.counts["timeout"]
