@@ -9,9 +9,8 @@ from pathlib import Path
 import pytest
 
 from augv.app.args import add_field_option, allowed, field_type
-from augv.core.config import PlannerConfig, load_section, read_toml, spec
+from augv.core.config import GridConfig, PlannerConfig, load_section, read_toml, spec
 from augv.core.errors import ConfigError
-from drivers.can_vehicle import CanConfig
 
 
 @dataclass(frozen=True)
@@ -20,6 +19,7 @@ class Options:
     count: int | None = field(default=None, metadata=spec(min=1, max=10))
     mode: str = field(default="a", metadata=spec(choices=("a", "b")))
     loud: bool = False
+    port: int = field(default=43113, metadata=spec(min=1, max=65535, doc="UDP port"))
 
 
 def parser() -> argparse.ArgumentParser:
@@ -27,7 +27,8 @@ def parser() -> argparse.ArgumentParser:
     add_field_option(p, "--rate", Options, "rate", default=1.0)
     add_field_option(p, "--count", Options, "count")
     add_field_option(p, "--mode", Options, "mode")
-    add_field_option(p, "--port", CanConfig, "port")
+    add_field_option(p, "--port", Options, "port")
+    add_field_option(p, "--rows", GridConfig, "rows")
     add_field_option(p, "--loud", Options, "loud")
     return p
 
@@ -43,9 +44,10 @@ def file_says(tmp_path: Path, cls: type, table: str, text: str) -> str:
 @pytest.mark.parametrize(
     ("cls", "table", "key", "flag", "file_value", "cli_value"),
     [
-        (CanConfig, "can", "port", "--port", "70000", "70000"),
-        (CanConfig, "can", "port", "--port", "0", "0"),
-        (CanConfig, "can", "port", "--port", '"x"', "x"),
+        (Options, "o", "port", "--port", "70000", "70000"),
+        (Options, "o", "port", "--port", "0", "0"),
+        (Options, "o", "port", "--port", '"x"', "x"),
+        (GridConfig, "grid", "rows", "--rows", "-3", "-3"),
         (Options, "o", "rate", "--rate", "nan", "nan"),
         (Options, "o", "rate", "--rate", "-inf", "-inf"),
         (Options, "o", "rate", "--rate", "-1", "-1"),
@@ -73,11 +75,10 @@ def test_good_values_are_converted_and_absent_ones_stay_none() -> None:
 def test_help_ends_with_what_is_allowed() -> None:
     text = parser().format_help()
     assert "pace (a number from 0.0 to 100.0; default 1.0)" in " ".join(text.split())
-    assert "{a,b}" in text and "udp_multicast only (an integer from 1 to 65535)" in " ".join(
-        text.split())
+    assert "{a,b}" in text and "UDP port (an integer from 1 to 65535)" in " ".join(text.split())
     assert allowed(PlannerConfig, "diagonal") == "one of '1', '1.4'"
 
 
 def test_a_cli_value_is_the_value_a_file_would_give() -> None:
-    convert = field_type(CanConfig, "port")
-    assert convert("43113") == load_section(CanConfig, {"port": 43113}, "x").port
+    convert = field_type(GridConfig, "rows")
+    assert convert("75") == load_section(GridConfig, {"rows": 75}, "x").rows == 75
