@@ -28,6 +28,7 @@ def augv(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess[str
     )
 
 
+@pytest.mark.slow
 def test_can_utils_candump_line_is_decoded_as_text_and_json() -> None:
     r = augv("can-decode", str(DATA / "candump_line.log"))
     assert r.returncode == 0, r.stderr
@@ -51,6 +52,7 @@ def test_can_utils_candump_line_is_decoded_as_text_and_json() -> None:
     assert rec["signals"]["Heading"] == 130.9 and rec["e2e"] == "crc_error"
 
 
+@pytest.mark.slow
 def test_a_log_written_by_the_project_reads_back_and_decodes_clean() -> None:
     path = DATA / "nav_session.log"
     msgs = list(can.LogReader(str(path)))
@@ -101,6 +103,7 @@ def test_a_corrupt_and_a_replayed_frame_are_flagged(tmp_path: Path) -> None:
     ]
 
 
+@pytest.mark.slow
 def test_can_decode_errors_exit_2_without_traceback(tmp_path: Path) -> None:
     r = augv("can-decode", str(tmp_path / "missing.log"))
     assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
@@ -111,6 +114,7 @@ def test_can_decode_errors_exit_2_without_traceback(tmp_path: Path) -> None:
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_sim_vcu_runs_and_stops_cleanly() -> None:
     r = augv("sim-vcu", "--interface", "virtual", "--channel", "cli-test", "--duration", "0.3")
     assert r.returncode == 0, r.stderr
@@ -145,6 +149,7 @@ def test_can_utils_log2asc_reads_a_project_log() -> None:
         assert bytes.fromhex("".join(row[6:14])) == bytes(msg.data)
 
 
+@pytest.mark.slow
 def test_a_gap_in_a_stream_is_reported_as_a_timeout(tmp_path: Path) -> None:
     lines = (DATA / "nav_session.log").read_text().splitlines()
     state_lines = [i for i, line in enumerate(lines) if " 180#" in line]

@@ -92,6 +92,7 @@ async def drive(
         await asyncio.sleep(max(0.0, deadline - loop.time()))
 
 
+@pytest.mark.slow
 def test_navigation_drives_the_simulated_vcu_and_silence_stops_it(cfg: CanConfig) -> None:
     async def scenario() -> None:
         vcfg = VcuConfig(max_accel_mps2=4.0)
@@ -281,6 +282,7 @@ def test_receive_error_is_reported_and_the_bus_reopened(cfg: CanConfig, tap: Tap
     assert opened == [1, 4]
 
 
+@pytest.mark.slow
 def test_traffic_logs_to_candump_and_replays(cfg: CanConfig, tmp_path: Path) -> None:
     log_path = tmp_path / "nav.log"
 

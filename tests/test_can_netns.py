@@ -56,6 +56,7 @@ def _af_can_problem() -> str | None:
     return None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("interface", ["udp_multicast", "socketcan"])
 def test_navigation_and_sim_vcu_in_separate_processes(interface: str) -> None:
     problem = _unshare_problem()

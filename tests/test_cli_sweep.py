@@ -372,6 +372,7 @@ ENTRY_POINT_ROWS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv", ENTRY_POINT_ROWS, ids=lambda a: a[0])
 def test_the_entry_point_agrees(argv: tuple[str, ...], tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "augv", *_resolve(argv, tmp_path)],

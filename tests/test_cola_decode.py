@@ -181,6 +181,7 @@ def test_random_token_telegrams_never_raise(toks: list[bytes]) -> None:
     C.decode_stream_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.sampled_from([LMS_B, SESSION]), st.data())
 def test_mutated_cola_b_frames_give_no_scan_from_the_bad_frame(name: str, data) -> None:

@@ -57,6 +57,7 @@ def run_with(
     asyncio.run(main())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("protocol", ["a", "b"])
 def test_session_streams_scans_across_counter_wraps(protocol: str) -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
@@ -89,6 +90,7 @@ def test_session_streams_scans_across_counter_wraps(protocol: str) -> None:
     run_with(protocol, body)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("protocol", ["a", "b"])
 def test_server_stopped_and_back_runs_the_whole_sequence_again(protocol: str) -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
@@ -141,6 +143,7 @@ def test_wrong_password_is_reported_not_streamed() -> None:
     run_with("a", body, cfg_kwargs={"password": 0x12345678})
 
 
+@pytest.mark.slow
 def test_stream_silence_reconnects_without_a_busy_loop() -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
         delays = record_backoff(drv)
@@ -192,6 +195,7 @@ def test_encoder_round_trip_with_name_time_and_rssi(protocol: str) -> None:
     assert rec["angle_min_rad"] == pytest.approx(math.radians(85 - 90))
 
 
+@pytest.mark.slow
 def test_booting_device_that_accepts_but_does_not_answer() -> None:
     async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 3, 10, "scans once booted")

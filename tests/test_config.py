@@ -62,6 +62,7 @@ def test_missing_file_is_a_config_error(tmp_path: Path) -> None:
         load_config(tmp_path / "absent.toml")
 
 
+@pytest.mark.slow
 def test_cli_exits_2_without_traceback(tmp_path: Path) -> None:
     path = tmp_path / "bad.toml"
     path.write_text("[cspace]\nlateral_margin_m = -1\n")

@@ -37,6 +37,7 @@ def augv(*args: str, stdin: bytes | None = None) -> subprocess.CompletedProcess[
     )
 
 
+@pytest.mark.slow
 def test_decode_nmea_prints_fixes_and_a_summary() -> None:
     p = augv("decode", "nmea", str(GPS / "gp-320fw-2019-04-07-coldboot.log"))
     assert p.returncode == 0, p.stderr
@@ -51,6 +52,7 @@ def test_decode_nmea_prints_fixes_and_a_summary() -> None:
     assert all("lat" not in f and "lon" not in f for f in fixes if not f["valid"])
 
 
+@pytest.mark.slow
 def test_decode_from_stdin() -> None:
     data = (GPS / "ublox-lea-4h.log").read_bytes()
     p = augv("decode", "nmea", "-", stdin=data)
@@ -58,6 +60,7 @@ def test_decode_from_stdin() -> None:
     assert json.loads(p.stdout.decode().splitlines()[-1])["bytes"] == len(data)
 
 
+@pytest.mark.slow
 def test_decode_missing_file_is_an_input_error(tmp_path: Path) -> None:
     p = augv("decode", "nmea", str(tmp_path / "nope.log"))
     assert p.returncode == 2
@@ -84,6 +87,7 @@ def test_decode_every_gps_recording(capsys: pytest.CaptureFixture[str]) -> None:
         assert summary["messages"] > 0, log
 
 
+@pytest.mark.slow
 def test_lms2xx_mode_option_changes_how_ranges_are_read() -> None:
     path = str(Path(__file__).parent / "data" / "sick" / "lms2xx_atlas_b0_stream50.bin")
 

@@ -39,6 +39,7 @@ async def running(coro: object):  # type: ignore[no-untyped-def]
 CFG = GpsConfig(transport=TransportConfig(kind="serial"), backoff_initial_s=0.02, backoff_cap_s=0.2)
 
 
+@pytest.mark.slow
 def test_driver_publishes_fixes_from_the_simulated_receiver(tmp_path: Path) -> None:
     async def body() -> None:
         dev = PtyDevice(link=tmp_path / "gps0")

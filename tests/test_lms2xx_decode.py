@@ -420,6 +420,7 @@ def test_random_scan_values_decode_to_valid_or_reasoned_beams(
     assert np.nanmax(scan.ranges, initial=0.0) < L.first_error_code(bits) * scale
 
 
+@pytest.mark.slow
 def test_augv_decode_lms2xx_cli_reads_the_real_stream_in_16_m_mode() -> None:
     root = Path(__file__).resolve().parent.parent
     r = subprocess.run(

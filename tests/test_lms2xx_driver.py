@@ -48,6 +48,7 @@ def run_with(
     asyncio.run(main())
 
 
+@pytest.mark.slow
 def test_baud_search_finds_a_scanner_left_streaming_at_38400(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 20, 15, "20 scans")
@@ -69,6 +70,7 @@ def test_baud_search_finds_a_scanner_left_streaming_at_38400(tmp_path: Path) -> 
     assert [e["event"] for e in logs].count("lms2xx_streaming") == 1
 
 
+@pytest.mark.slow
 def test_power_up_scanner_at_9600_in_cm_polling(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 5, 15, "5 scans")
@@ -104,6 +106,7 @@ def test_nak_is_retried(tmp_path: Path) -> None:
     run_with(tmp_path, body, sim_kwargs={"baud": 500000})
 
 
+@pytest.mark.slow
 def test_silent_scanner_restarts_the_sequence(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 5, 15, "streaming")
@@ -120,6 +123,7 @@ def test_silent_scanner_restarts_the_sequence(tmp_path: Path) -> None:
     assert "lms2xx_timeout" in events and events.count("lms2xx_streaming") >= 2
 
 
+@pytest.mark.slow
 def test_unplug_and_plug_back(tmp_path: Path) -> None:
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
         await wait_for(lambda: len(scans) >= 5, 15, "streaming")
@@ -144,6 +148,7 @@ def test_unplug_and_plug_back(tmp_path: Path) -> None:
     assert bauds == [500000, 9600]
 
 
+@pytest.mark.slow
 def test_slow_mode_change_waits_for_the_reply_after_the_ack(tmp_path: Path) -> None:
     # the ACK comes at once, the 0xA0 reply 0.3 s later (a real mode change takes up to 3 s):
     # far beyond the 0.1 s ACK timeout, within the reply timeout that starts with the ACK
@@ -193,6 +198,7 @@ def test_a_measuring_mode_not_decoded_is_refused(tmp_path: Path) -> None:
     assert any(e["event"] == "lms2xx_measuring_mode_unsupported" for e in logs)
 
 
+@pytest.mark.slow
 def test_streams_at_9600_baud(tmp_path: Path) -> None:
     # a 361-value scan is 732 bytes: 0.76 s at 9600 baud, longer than stream_timeout_s 0.5
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
@@ -204,6 +210,7 @@ def test_streams_at_9600_baud(tmp_path: Path) -> None:
     run_with(tmp_path, body, cfg_kwargs={"baudrate": 9600})
 
 
+@pytest.mark.slow
 def test_a_busy_event_loop_loses_no_scans(tmp_path: Path) -> None:
     # something else on the loop blocks it for 40 ms every 90 ms: longer than the 30 ms quiet
     # gap, so the read timeout fires while the scanner's bytes are already waiting
@@ -260,6 +267,7 @@ def test_an_error_in_on_scan_does_not_stop_the_driver(tmp_path: Path) -> None:
     assert any(e["event"] == "lms2xx_on_scan_error" for e in logs)
 
 
+@pytest.mark.slow
 def test_stop_while_streaming_with_a_slow_mode_change(tmp_path: Path) -> None:
     # the scanner is streaming; the driver's first "stop" cuts a scan short, the scanner stops
     # streaming, ACKs at once and replies after 0.3 s, past the 0.1 s ACK timeout: the ACK

@@ -93,6 +93,7 @@ def test_scaled_diagonal_matches_csgraph(impl: str, case) -> None:
         assert result.cost == result.values[start]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("impl", IMPLS)
 @pytest.mark.parametrize("diagonal", ["1", "1.4"])
 @pytest.mark.parametrize("side", [1, 2, 75, 150, 300])
@@ -179,6 +180,7 @@ def test_values_beyond_k_are_refused_not_wrapped() -> None:
         plan(cost, (0, 0), (0, 59), diagonal="1.4", unreachable=10000)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("impl", IMPLS)
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=grids(max_side=300), diagonal=st.sampled_from(["1", "1.4"]))

@@ -371,6 +371,7 @@ def test_mutated_real_sentences(sentence: str, edits: list[tuple[str, int]], byt
     assert after[-1] == nmea(GGA)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.lists(st.sampled_from(REAL_SENTENCES), min_size=1, max_size=30), st.randoms())
 def test_real_sentences_in_any_order_and_chunking_never_raise(

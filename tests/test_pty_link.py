@@ -102,6 +102,7 @@ def test_the_command_refuses_it_too_and_exits_2(
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_the_data_loss_of_the_issue_cannot_happen(tmp_path: Path) -> None:
     """``echo precious > f; augv replay-serial LOG --link f --no-wait --rate 0 --hold 0``"""
     f = tmp_path / "f"
@@ -180,6 +181,7 @@ def _start_replay(link: Path, *extra: str) -> subprocess.Popen[str]:
     return proc
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_stopped_replay_removes_its_link_and_nothing_else(
     sig: signal.Signals, code: int, tmp_path: Path
@@ -199,6 +201,7 @@ def test_a_stopped_replay_removes_its_link_and_nothing_else(
     assert snapshot(tmp_path) == {"neighbour.txt": ("file", b"kept\n".hex())}
 
 
+@pytest.mark.slow
 def test_a_file_put_at_the_link_during_the_replay_survives_its_end(tmp_path: Path) -> None:
     link = tmp_path / "gps"
     proc = _start_replay(link, "--rate", "0", "--hold", "2")
@@ -215,6 +218,7 @@ def test_a_file_put_at_the_link_during_the_replay_survives_its_end(tmp_path: Pat
     assert [p.name for p in tmp_path.iterdir()] == ["gps"]
 
 
+@pytest.mark.slow
 def test_a_finished_replay_leaves_the_folder_as_it_found_it(tmp_path: Path) -> None:
     link = tmp_path / "gps"
     link.symlink_to("/dev/pts/999")  # an earlier run's link: replaced, then removed

@@ -174,6 +174,7 @@ async def _read_pty_until_gone(path: Path, timeout_s: float = 15.0) -> bytes:
     return bytes(got)
 
 
+@pytest.mark.slow
 def test_replay_serial_plain_log_through_a_pty(tmp_path: Path) -> None:
     log = GPS / "ublox-lea-4h.log"
     link = tmp_path / "gps0"
@@ -198,6 +199,7 @@ def test_replay_serial_plain_log_through_a_pty(tmp_path: Path) -> None:
     assert not link.exists(), "the link is removed when the replay ends"
 
 
+@pytest.mark.slow
 def test_record_tcp_then_decode_and_replay_the_recording(tmp_path: Path) -> None:
     nmea = (GPS / "triton400.log").read_bytes()
     chunks = [nmea[i : i + 300] for i in range(0, len(nmea), 300)]
@@ -246,6 +248,7 @@ def test_record_bad_arguments(tmp_path: Path) -> None:
     assert not os.path.exists(tmp_path / "x")
 
 
+@pytest.mark.slow
 def test_record_serial_from_a_pty(tmp_path: Path) -> None:
     from drivers.pty import PtyDevice
 

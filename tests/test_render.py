@@ -60,6 +60,7 @@ def _legend_texts(fig: Any) -> list[str]:
     return [t.get_text() for t in legend.get_texts()]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", list_scenarios(), ids=lambda p: p.stem)
 def test_titles_labels_and_legend_do_not_overlap(path: Path, drawn: Any) -> None:
     fig = drawn(run_scenario(load_scenario(path)))
@@ -77,6 +78,7 @@ def test_titles_labels_and_legend_do_not_overlap(path: Path, drawn: Any) -> None
             assert not boxes[a].overlaps(boxes[b]), f"{a} runs into {b}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", list_scenarios(), ids=lambda p: p.stem)
 def test_start_and_goal_are_never_clipped_at_the_edge(path: Path, drawn: Any) -> None:
     fig = drawn(run_scenario(load_scenario(path)))

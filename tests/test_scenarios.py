@@ -172,6 +172,7 @@ def test_malformed_scenarios_are_clear_errors(tmp_path: Path, text: str, needle:
     assert needle in str(info.value)
 
 
+@pytest.mark.slow
 def test_render_writes_png_and_ascii(tmp_path: Path) -> None:
     out = tmp_path / "fig.png"
     proc = subprocess.run(
@@ -189,6 +190,7 @@ def test_render_writes_png_and_ascii(tmp_path: Path) -> None:
     assert "Traceback" not in bad.stderr
 
 
+@pytest.mark.slow
 def test_plan_cli_round_trip(tmp_path: Path) -> None:
     rng = np.random.default_rng(3)
     cost = rng.choice(np.array([1, 3, 5, 9999], dtype=np.int32), size=(75, 75))

@@ -300,6 +300,7 @@ def test_a_late_step_never_bursts_state_frames() -> None:
         max_size=40,
     )
 )
+@pytest.mark.slow
 def test_safety_invariant_without_fresh_valid_commands(slots: list[str]) -> None:
     """Whatever arrives: if no intact frame with a new counter was sent in the last 300 ms, the
     VCU is not tracking and the vehicle does not speed up. (One-sided: the VCU may be stricter.)
