@@ -73,6 +73,7 @@ def test_a_log_written_by_the_project_reads_back_and_decodes_clean() -> None:
     assert all(x["out_of_range"] == [] for x in recs)
 
 
+@pytest.mark.slow
 def test_a_corrupt_and_a_replayed_frame_are_flagged(tmp_path: Path) -> None:
     lines = (DATA / "nav_session.log").read_text().splitlines()
     cmd_lines = [i for i, line in enumerate(lines) if " 200#" in line]
@@ -123,6 +124,7 @@ def test_sim_vcu_runs_and_stops_cleanly() -> None:
     assert events[1]["supervision"] == "NO_COMMAND" and events[1]["counts"]["bus_tx_frames"] >= 5
 
 
+@pytest.mark.slow
 def test_sim_vcu_rejects_a_bad_configuration(tmp_path: Path) -> None:
     cfg = tmp_path / "vcu.toml"
     cfg.write_text("[sim_vcu]\ncommand_timeout_ms = 5\n")
