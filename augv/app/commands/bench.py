@@ -16,6 +16,7 @@ import time
 from types import ModuleType
 
 from augv.app import benchmarks
+from augv.core.errors import AugvError
 
 
 def _modules() -> dict[str, list[ModuleType]]:
@@ -70,4 +71,6 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(row) if args.json else format_row(row), flush=True)
             rows += 1
     progress(f"done: {rows} rows")
+    if not rows:  # a benchmark that measured nothing has not succeeded
+        raise AugvError(f"the {args.target} benchmarks measured nothing")
     return 0
