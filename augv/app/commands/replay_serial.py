@@ -42,7 +42,7 @@ class ReplayOptions:
         default=None,
         metadata=spec(
             min=0.01, max=1000.0,
-            doc="plain logs: receiver cycles per second (default: inferred from the time fields)",
+            doc="plain logs: receiver cycles per second, else inferred from the time fields",
         ),
     )
     hold_s: float = field(
