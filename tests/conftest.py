@@ -7,10 +7,18 @@ exceeds it fails with the traceback of where it was stuck)."""
 from __future__ import annotations
 
 import asyncio
+import os
 from collections.abc import Callable, Coroutine
 from typing import Any, TypeVar
 
 import pytest
+from hypothesis import settings
+
+# In CI the property tests run the same examples every time (a red main must be reproducible);
+# elsewhere each run explores new ones.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("dev", print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 T = TypeVar("T")
 

@@ -22,6 +22,7 @@ ORIGIN = (1.3000, 103.8000)
 CFG = GpsConfig(transport=TransportConfig(kind="serial"), backoff_initial_s=0.02, backoff_cap_s=0.2)
 
 
+@pytest.mark.slow
 def test_driver_publishes_fixes_from_the_simulated_receiver(run, tmp_path: Path) -> None:
     async def body() -> None:
         dev = PtyDevice(link=tmp_path / "gps0")

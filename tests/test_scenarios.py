@@ -66,6 +66,27 @@ def test_figures6_7_wavefront_fault_line_and_mdt_repairs_it(impl: str) -> None:
     assert run.result.values[sc.start] < wave[sc.start]
 
 
+def test_figure6_values_beside_the_wall_are_the_papers() -> None:
+    """Right of the wall (columns 9..16), rows 3..5: the single wavefront brings 30, 33, 36 up
+    from the expensive lower half beside the 16, 17, 18 that came round the top (Figure 6); the
+    MDT gives every cell of row 5 the 13 above it plus its T = 3, and so on down (Figure 7)."""
+    sc = load_scenario("fig6_7_varying_cost")
+    run = run_scenario(sc)
+    wave = wavefront_values(run.costmap.cost, sc.goal, diagonal="1")
+    right = np.s_[3:6, 9:17]
+    assert wave[right][::-1].tolist() == [
+        [30, 30, 30, 30, 33, 16, 17, 18],  # row 5
+        [27, 27, 27, 30, 33, 36, 19, 20],  # row 4
+        [24, 24, 27, 30, 33, 36, 39, 22],  # row 3
+    ]
+    assert (wave[4, 14], wave[5, 14]) == (36, 16), "36 beside 16: a fault of 17 over T = 3"
+    assert run.result.values[right][::-1].tolist() == [
+        [16, 16, 16, 16, 16, 16, 17, 18],
+        [19, 19, 19, 19, 19, 19, 19, 20],
+        [22, 22, 22, 22, 22, 22, 22, 22],
+    ]
+
+
 def test_figure8_path_leaves_the_road_around_the_obstacle_and_rejoins() -> None:
     sc = load_scenario("fig8_road_side_obstacle")
     run = run_scenario(sc)
@@ -151,6 +172,7 @@ def test_malformed_scenarios_are_clear_errors(tmp_path: Path, text: str, needle:
     assert needle in str(info.value)
 
 
+@pytest.mark.slow
 def test_render_writes_png_and_ascii(tmp_path: Path) -> None:
     out = tmp_path / "fig.png"
     proc = subprocess.run(
@@ -168,6 +190,7 @@ def test_render_writes_png_and_ascii(tmp_path: Path) -> None:
     assert "Traceback" not in bad.stderr
 
 
+@pytest.mark.slow
 def test_plan_cli_round_trip(tmp_path: Path) -> None:
     rng = np.random.default_rng(3)
     cost = rng.choice(np.array([1, 3, 5, 9999], dtype=np.int32), size=(75, 75))
@@ -182,8 +205,11 @@ def test_plan_cli_round_trip(tmp_path: Path) -> None:
     doc = json.loads((tmp_path / "path.json").read_text())
     values = np.load(tmp_path / "V.npy")
     assert doc["reachable"] and doc["cells"][0] == [0, 37] and doc["cells"][-1] == [74, 37]
-    assert doc["cost"] == values[0, 37]
-    assert len(doc["metres"]) == len(doc["cells"])
+    # the cost in the cost map's units; V.npy holds it times values_scale (10 for diagonal 1.4)
+    assert doc["diagonal"] == "1.4" and doc["values_scale"] == 10
+    assert round(doc["cost"] * 10) == values[0, 37]
+    assert doc["path_cells"] == len(doc["cells"]) == len(doc["metres"])
+    assert json.loads(proc.stdout) == {k: v for k, v in doc.items() if k not in ("cells", "metres")}
     np.save(tmp_path / "nan.npy", np.full((4, 4), np.nan))
     bad = subprocess.run([*cmd[:5], str(tmp_path / "nan.npy"), *cmd[6:10]],
                          capture_output=True, text=True, check=False)

@@ -191,15 +191,20 @@ def walk(pts: list[tuple[float, float]], step: float) -> list[tuple[float, float
 
 
 def _apart(pts: list[tuple[float, float]], margin: float) -> bool:
-    """No waypoint within ``margin`` of a leg before the one that leads to it: a route
-    that folds back onto itself closer than the acceptance radius has waypoints reached from
-    an earlier leg, by any radius rule."""
+    """No two legs that do not share a waypoint come within ``margin`` of each other: a route
+    that folds back onto itself that closely has waypoints reached from another leg, by the
+    radius rule or the corner cut (the next leg running back beside the vehicle)."""
     a = np.array(pts)
-    return all(
-        _segment_distance(a[k], a[j], a[j + 1]) > margin
-        for k in range(2, len(pts))
-        for j in range(k - 1)
-    )
+    for k in range(len(pts) - 1):
+        # points every 0.25 m along leg k, against every leg not adjacent to it
+        n = max(2, int(np.hypot(*(a[k + 1] - a[k])) / 0.25) + 1)
+        samples = a[k] + np.linspace(0.0, 1.0, n)[:, None] * (a[k + 1] - a[k])
+        for j in range(len(pts) - 1):
+            if abs(j - k) < 2:
+                continue
+            if min(_segment_distance(q, a[j], a[j + 1]) for q in samples) <= margin:
+                return False
+    return True
 
 
 @settings(max_examples=80, deadline=None)

@@ -16,10 +16,11 @@ from __future__ import annotations
 import gc
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from augv.app.benchmarks import Progress, silent
 from augv.core.config import NavConfig
 from augv.core.costmap import CostMapParams, build_cost_map
 from augv.core.fusion import FusionConfig, FusionState, fusion_update, new_fusion_state, sample_grid
@@ -81,8 +82,9 @@ def _row(name: str, times: tuple[np.ndarray, np.ndarray]) -> dict[str, object]:
             "cpu_p99_ms": float(np.percentile(cpu, 99) * 1e3), "calls": len(wall)}
 
 
-def run(quick: bool) -> list[dict[str, object]]:
-    return measure_rows(500 if quick else 5000)
+def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]:
+    progress("fusion, sampling and the frame's core on two scans")
+    yield from measure_rows(500 if quick else 5000)
 
 
 def bench_scans(t: float) -> dict[str, Scan]:

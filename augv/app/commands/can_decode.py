@@ -10,6 +10,7 @@ from pathlib import Path
 
 import can
 
+from augv.app.can_logs import frames
 from augv.core.config import load_section, read_toml
 from augv.core.errors import InputError
 from augv.core.protocols.can import PROTECTED, CanCodec, ProtectedReceiver
@@ -42,11 +43,12 @@ def _fmt(v: float | int | str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    path = Path(args.log)
+    if not path.is_file():  # said before the DBC is parsed
+        what = "is a directory, not a CAN log" if path.is_dir() else "no such file"
+        raise InputError(f"{path}: {what}")
     cfg = _can_config(args.config)
     codec = CanCodec(args.dbc or cfg.dbc or None)
-    path = Path(args.log)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
     ids = cfg.data_ids()
     receivers = {
         codec.frame_id(name): ProtectedReceiver(
@@ -55,25 +57,14 @@ def run(args: argparse.Namespace) -> int:
         for name in PROTECTED
     }
     totals: Counter[str] = Counter()
-    try:
-        reader = can.LogReader(str(path))
-    except ValueError as exc:
-        raise InputError(f"{path}: {exc}") from None
-    try:
-        for msg in reader:
-            totals["frames"] += 1
-            record = _record(msg, codec, receivers)
-            totals[str(record.get("e2e") or record["kind"])] += 1
-            if args.json:
-                print(json.dumps(record))
-            else:
-                print(_text(record))
-    except (ValueError, IndexError) as exc:
-        raise InputError(
-            f"{path}: not a readable log after {totals['frames']} frames: {exc}"
-        ) from None
-    finally:
-        reader.stop()
+    for msg in frames(path):  # refuses a file not in its suffix's format, or with no frames
+        totals["frames"] += 1
+        record = _record(msg, codec, receivers)
+        totals[str(record.get("e2e") or record["kind"])] += 1
+        if args.json:
+            print(json.dumps(record))
+        else:
+            print(_text(record))
     for rx in receivers.values():
         if rx.counts["timeout"]:
             totals[f"{rx.name}_timeouts"] = rx.counts["timeout"]
