@@ -19,11 +19,13 @@ def test_shipped_config_is_the_paper_defaults() -> None:
     assert (cfg.grid.rows, cfg.grid.cols, cfg.grid.resolution_m) == (75, 75, 0.2)
     assert (cfg.costs.road, cfg.costs.cross_country, cfg.costs.trench) == (1, 3, 5)
     assert cfg.costs.obstacle == 9999 and cfg.costs.unreachable == 999999
-    nav = {f.name for f in dataclasses.fields(NavConfig)} - {"clearance"}
+    nav = {f.name for f in dataclasses.fields(NavConfig)} - {"clearance", "cspace"}
     for name in nav:  # the navigation sections are the dataclass defaults
         assert getattr(cfg, name) == getattr(AugvConfig(), name), f"[{name}] drifted apart"
     # the vehicle keeps a soft clearance band off obstacles; the paper's figures do not
     assert cfg.clearance.band_m == 1.0 and NavConfig().clearance.band_m == 0.0
+    assert cfg.cspace.body_behind and not NavConfig().cspace.body_behind
+    assert dataclasses.replace(cfg.cspace, body_behind=False) == NavConfig().cspace
     # the vehicle's devices: the paper's pair of scanners, the GPS, the bus
     assert {n: la.driver for n, la in cfg.lasers.items()} == {"front": "lms2xx", "terrain": "cola"}
     assert cfg.lasers["front"].device.port == "/dev/ttyUSB1"  # type: ignore[union-attr]
@@ -34,6 +36,11 @@ def test_config_is_immutable() -> None:
     cfg = load_config()
     with pytest.raises(AttributeError):
         cfg.grid.rows = 10  # type: ignore[misc]
+
+
+# mounts for the laser rows below (written before their own [lasers.X] table, as TOML allows)
+MF = "[lasers.front.mount]\n"
+MA = "[lasers.a.mount]\n"
 
 
 @pytest.mark.parametrize(
@@ -58,17 +65,22 @@ def test_config_is_immutable() -> None:
         ("[gps]\nbackoff_cap_s = -1\n", ["[gps]", "'backoff_cap_s'", "-1"]),
         ("[gps.transport]\nkind = \"usb\"\n", ["[gps.transport]", "'kind'", "'serial', 'tcp'"]),
         ("[can]\ninterface = \"pcan\"\n", ["[can]", "'interface'", "'socketcan'"]),
-        ("[lasers.front]\ndriver = \"lms5xx\"\n", ["[lasers.front]", "'driver'", "'cola'"]),
-        ("[lasers.front]\ndriver = \"cola\"\n", ["[lasers.front]", "[lasers.front.cola]"]),
-        ("[lasers.front]\ndriver = \"cola\"\n[lasers.front.cola]\n[lasers.front.lms2xx]\n",
+        (MF + "[lasers.front]\ndriver = \"lms5xx\"\n", ["[lasers.front]", "'driver'", "'cola'"]),
+        (MF + "[lasers.front]\ndriver = \"cola\"\n", ["[lasers.front]", "[lasers.front.cola]"]),
+        (MF + "[lasers.front]\ndriver = \"cola\"\n[lasers.front.cola]\n[lasers.front.lms2xx]\n",
          ["'lms2xx'", "driver = 'cola'"]),
-        ("[lasers.front]\n[lasers.front.lms2xx]\nbaudrate = 1200\n",
+        (MF + "[lasers.front]\n[lasers.front.lms2xx]\nbaudrate = 1200\n",
          ["[lasers.front.lms2xx]", "'baudrate'", "1200", "38400"]),
         ("[lasers.\"front left\"]\n", ["[lasers]", "'front left'", "a name"]),
+        ("[lasers.a]\n[lasers.a.lms2xx]\n", ["[lasers.a]", "missing required key 'mount'"]),
+        ("[scanners.a]\n", ["'scanners'", "[lasers.<name>]"]),
+        (MF + "[lasers.front]\nrange_min_m = 5.0\nrange_max_m = 2.0\n[lasers.front.lms2xx]\n",
+         ["'range_max_m'", "> range_min_m"]),
+        ("[process]\nframe_budget_s = 0.2\n", ["[process]", "'frame_budget_s'", "frame_period_s"]),
         ("lasers = 3\n", ["'lasers'", "a table"]),
-        ("[lasers.a]\n[lasers.a.lms2xx]\nport = \"/dev/ttyUSB0\"\n",
+        (MA + "[lasers.a]\n[lasers.a.lms2xx]\nport = \"/dev/ttyUSB0\"\n",
          ["'/dev/ttyUSB0'", "[gps]", "[lasers.a]", "one device per port"]),
-        ("[lasers.a]\n[lasers.a.lms2xx]\nportt = 3\n", ["unknown key 'portt'", "port"]),
+        (MA + "[lasers.a]\n[lasers.a.lms2xx]\nportt = 3\n", ["unknown key 'portt'", "port"]),
     ],
 )
 def test_bad_config_names_key_value_and_allowed(

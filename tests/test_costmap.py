@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,7 +12,7 @@ import skimage.draw
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from augv.app.config import load_config
+from augv.core.config import CSpaceConfig, NavConfig
 from augv.core.costmap import (
     CostMapParams,
     build_cost_map,
@@ -23,7 +24,7 @@ from augv.core.costmap import (
 from augv.core.errors import InputError
 from augv.core.grid import Grid
 
-CFG = load_config()
+CFG = NavConfig()  # the paper's rules: symmetric growth, no clearance band
 GRID = Grid.from_config(CFG.grid)
 PARAMS = CostMapParams.from_config(CFG)
 
@@ -179,3 +180,15 @@ def test_impassable_base_cells_are_grown_and_not_paved_by_a_road() -> None:
     assert cm.cspace[40, 20 + 9] and not cm.cspace[40, 20 + 10], "grown like an obstacle"
     with pytest.raises(InputError, match=">= 1"):
         build_cost_map(PARAMS, GRID, base=np.zeros(GRID.shape, dtype=np.int32))
+
+
+def test_with_body_behind_obstacles_grow_beyond_themselves_by_the_vehicle_length() -> None:
+    cfg = dataclasses.replace(CFG, cspace=CSpaceConfig(body_behind=True))
+    params = CostMapParams.from_config(cfg)
+    obstacle = np.zeros(GRID.shape, bool)
+    obstacle[20, 37] = True
+    cm = build_cost_map(params, GRID, obstacles=obstacle, speed_mps=0.0)
+    rows = np.flatnonzero(cm.cspace.any(axis=1))
+    # 0.4 m (2 cells) ahead of it; beyond it 2 cells and the 5 m body (25 cells): rows 18..47
+    assert (rows.min(), rows.max()) == (18, 47)
+    assert cm.cspace.sum() == 19 * 30

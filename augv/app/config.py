@@ -3,14 +3,18 @@
 One file (``config/augv.toml`` on the vehicle) holds every section; each is a frozen dataclass
 defined beside the code it configures, and :class:`AugvConfig` composes them:
 
-- the navigation core's sections, :class:`augv.core.config.NavConfig`: ``[grid]``, ``[costs]``,
-  ``[vehicle]``, ``[cspace]``, ``[planner]``;
+- the navigation core's sections, :class:`augv.core.frame.FrameConfig`: ``[grid]``, ``[costs]``,
+  ``[vehicle]``, ``[cspace]``, ``[clearance]``, ``[planner]``, ``[fusion]``, ``[roads]``,
+  ``[estimator]``, ``[route]``, ``[waypoints]``, ``[guidance]``, ``[limits]``;
+- ``[lasers.<name>]``: one table per scanner, :class:`LaserConfig`: where it is mounted and
+  which returns it trusts (``[lasers.<name>.mount]``, ``range_min_m``, ``range_max_m``,
+  ``max_age_s``: the fusion's scanner, :class:`augv.core.mounts.ScannerConfig`), its ``driver``
+  and that driver's table (``[lasers.<name>.lms2xx]`` or ``[lasers.<name>.cola]``);
 - ``[gps]``: :class:`drivers.gps.GpsConfig`;
-- ``[lasers.<name>]``: one table per scanner, :class:`LaserConfig`, naming its ``driver`` and
-  holding that driver's table (``[lasers.<name>.lms2xx]`` or ``[lasers.<name>.cola]``);
-- ``[can]``: :class:`drivers.can_bus.CanConfig`.
+- ``[can]``: :class:`drivers.can_bus.CanConfig`;
+- ``[process]``: :class:`ProcessConfig`, the frame loop and the route.
 
-Every key is optional except a laser's driver table. A wrong key or value is a
+Every key is optional except a laser's mount and driver table. A wrong key or value is a
 :class:`~augv.core.errors.ConfigError` that names the file, the table, the key, the value and what
 is allowed; ``augv check-config FILE`` reports it with exit status 2. The navigation core never
 sees this module: the frame code takes the :class:`NavConfig` part.
@@ -21,8 +25,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from augv.core.config import NavConfig, load_section, read_toml, spec
+from augv.core.config import load_section, read_toml, spec
 from augv.core.errors import ConfigError
+from augv.core.frame import FrameConfig
+from augv.core.mounts import MountPose, ScannerConfig
 from augv.core.resources import shipped_path
 from drivers.can_bus import CanConfig
 from drivers.cola import ColaConfig
@@ -36,14 +42,26 @@ LASER_DRIVERS = ("lms2xx", "cola")
 
 @dataclass(frozen=True)
 class LaserConfig:
-    """``[lasers.<name>]``: one scanner, the driver that speaks its protocol, and that driver's
-    own table, e.g. ``driver = "cola"`` with ``[lasers.terrain.cola]``."""
+    """``[lasers.<name>]``: one scanner: its mount and range window (what the fusion needs),
+    the driver that speaks its protocol and that driver's own table, e.g. ``driver = "cola"``
+    with ``[lasers.terrain.cola]``."""
 
+    mount: MountPose
     driver: str = field(default="lms2xx", metadata=spec(choices=LASER_DRIVERS))
+    range_min_m: float = field(default=0.5, metadata=spec(min=0.0, max=1000.0))
+    range_max_m: float = field(default=20.0, metadata=spec(min=0.1, max=1000.0))
+    max_age_s: float = field(
+        default=0.2, metadata=spec(min=0.0, max=10.0, doc="older scans are left out")
+    )
     lms2xx: Lms2xxConfig | None = None
     cola: ColaConfig | None = None
 
+    @property
+    def scanner(self) -> ScannerConfig:
+        return ScannerConfig(self.mount, self.range_min_m, self.range_max_m, self.max_age_s)
+
     def check(self, where: str) -> None:
+        self.scanner.check(where)
         if getattr(self, self.driver) is None:
             raise ConfigError(
                 f"{where}: driver = {self.driver!r} needs its table [{where_table(where)}."
@@ -69,12 +87,54 @@ def where_table(where: str) -> str:
 
 
 @dataclass(frozen=True)
-class AugvConfig(NavConfig):
-    """The root: the navigation sections (inherited) and the devices."""
+class ProcessConfig:
+    """``[process]``: the frame loop of ``augv run`` and what it drives to."""
+
+    route_file: str = field(
+        default="", metadata=spec(doc="GPX or CSV route; empty: follow the view straight ahead")
+    )
+    frame_period_s: float = field(default=0.1, metadata=spec(min=0.01, max=1.0))
+    frame_budget_s: float = field(
+        default=0.08,
+        metadata=spec(min=0.001, max=1.0, doc="a frame computed longer: STOP with OVERRUN"),
+    )
+    nav_status_period_s: float = field(default=1.0, metadata=spec(min=0.1, max=60.0))
+    road_host: str = field(default="127.0.0.1", metadata=spec(doc="road-centroid datagrams"))
+    road_port: int = field(
+        default=0, metadata=spec(min=0, max=65535, doc="0: no road-detection input")
+    )
+    realtime_priority: int = field(
+        default=20, metadata=spec(min=0, max=99, doc="SCHED_FIFO priority; 0: normal")
+    )
+    lock_memory: bool = field(default=True, metadata=spec(doc="mlockall where allowed"))
+    log_format: str = field(default="json", metadata=spec(choices=("json", "console")))
+    log_rate_limit_s: float = field(
+        default=10.0,
+        metadata=spec(min=0.0, max=3600.0, doc="a repeated warning at most this often"),
+    )
+
+    def check(self, where: str) -> None:
+        if self.frame_budget_s > self.frame_period_s:
+            raise ConfigError(
+                f"{where}: key 'frame_budget_s' = {self.frame_budget_s!r} is invalid: allowed is "
+                f"a number <= frame_period_s ({self.frame_period_s})"
+            )
+
+
+@dataclass(frozen=True)
+class AugvConfig(FrameConfig):
+    """The root: the navigation sections (inherited) and the devices. The fusion's
+    ``scanners`` are the ``[lasers.<name>]`` tables' mounts and range windows."""
 
     gps: GpsConfig = field(default_factory=GpsConfig)
     lasers: dict[str, LaserConfig] = field(default_factory=dict)
     can: CanConfig = field(default_factory=CanConfig)
+    process: ProcessConfig = field(default_factory=ProcessConfig)
+
+    def __post_init__(self) -> None:
+        if self.lasers:
+            scanners = {name: laser.scanner for name, laser in self.lasers.items()}
+            object.__setattr__(self, "scanners", scanners)
 
     def check(self, where: str) -> None:
         super().check(where)
@@ -97,4 +157,10 @@ class AugvConfig(NavConfig):
 def load_config(path: str | Path | None = None) -> AugvConfig:
     """Load a configuration file; ``None`` means the shipped ``config/augv.toml``."""
     p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
-    return load_section(AugvConfig, read_toml(p), str(p))
+    table = read_toml(p)
+    if "scanners" in table:
+        raise ConfigError(
+            f"{p}: table 'scanners' is not read here: a scanner's mount and range window go in "
+            "its [lasers.<name>] table, with its driver"
+        )
+    return load_section(AugvConfig, table, str(p))

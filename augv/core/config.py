@@ -247,6 +247,13 @@ class CSpaceConfig:
         default=0.3, metadata=spec(min=0.0, max=10.0, doc="extra growth in metres per m/s")
     )
     longitudinal_max_m: float = field(default=4.0, metadata=spec(min=0.0, max=50.0))
+    body_behind: bool = field(
+        default=False,
+        metadata=spec(
+            doc="grow obstacles beyond themselves by the vehicle's length: the body trailing "
+            "the front axle stays clear until it has passed"
+        ),
+    )
 
     def check(self, where: str) -> None:
         if self.longitudinal_max_m < self.longitudinal_base_m:

@@ -23,7 +23,12 @@ rectangle of cells whose centres lie within ``lateral`` of its centre along y an
 (``floor(d / resolution)``). The grown region is the union of these rectangles (a Minkowski sum of
 the obstacle cells with the rectangle), so a path of the vehicle's reference point that avoids it
 keeps the body ``lateral margin`` clear of every obstacle cell centre to either side, and more
-distance ahead and behind as speed rises.
+distance ahead and behind as speed rises. With ``[cspace] body_behind`` the rectangle reaches
+``vehicle length`` further beyond the obstacle (towards the far rows): the vehicle's reference
+point is the front axle and its body trails it, so after passing an obstacle the reference point
+may turn back across the obstacle's line only once the whole body is past it. For that the
+growth must also come from obstacles in the blind zone beside and behind the front axle; the
+frame builds its cost map on a grid reaching that far back (see :mod:`augv.core.frame`).
 
 Trench width (exact definition): a trench cell's local width is the shortest of the four straight
 chords of trench cells through it (along its row, its column and both diagonals; a diagonal chord
@@ -73,6 +78,7 @@ class CostMapParams:
     obstacle: int
     road_half_width_m: float
     lateral_m: float
+    behind_m: float
     clearance_band_m: float
     clearance_max_cost: int
     longitudinal_base_m: float
@@ -89,6 +95,7 @@ class CostMapParams:
             obstacle=cfg.costs.obstacle,
             road_half_width_m=cfg.costs.road_half_width_m,
             lateral_m=cfg.vehicle.width_m / 2 + cfg.cspace.lateral_margin_m,
+            behind_m=cfg.vehicle.length_m if cfg.cspace.body_behind else 0.0,
             clearance_band_m=cfg.clearance.band_m,
             clearance_max_cost=cfg.clearance.max_cost,
             longitudinal_base_m=cfg.cspace.longitudinal_base_m,
@@ -111,28 +118,42 @@ class CostMap:
     cspace: np.ndarray  # bool: the grown, impassable region (obstacle included)
     clearance_m: np.ndarray | None = None  # distance to cspace, when the clearance band made it
 
+    def rows_from(self, first: int) -> CostMap:
+        """The same map without its first ``first`` rows (views, no copies)."""
+        if first == 0:
+            return self
+        return CostMap(
+            cost=self.cost[first:],
+            road=self.road[first:],
+            trench=self.trench[first:],
+            obstacle=self.obstacle[first:],
+            cspace=self.cspace[first:],
+            clearance_m=None if self.clearance_m is None else self.clearance_m[first:],
+        )
+
 
 def cells_within(distance_m: float, resolution_m: float) -> int:
     return max(0, math.floor(distance_m / resolution_m + _EPS))
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
-def _dilate_axis(src: np.ndarray, radius: int, axis: int, out: np.ndarray) -> None:
-    """out = src dilated by 2*radius + 1 cells along ``axis`` (running count of set cells)."""
+def _dilate_axis(src: np.ndarray, before: int, after: int, axis: int, out: np.ndarray) -> None:
+    """out[i] = any src[j] for j in [i - before, i + after] along ``axis`` (a running count of
+    the set cells in the window)."""
     rows, cols = src.shape
     n_lines = cols if axis == 0 else rows
     length = rows if axis == 0 else cols
     for line in range(n_lines):
         count = 0
-        # window [i - radius, i + radius]: prime with the first radius cells
-        for j in range(min(radius, length)):
+        # prime the window with the cells [0, after)
+        for j in range(min(after, length)):
             if (src[j, line] if axis == 0 else src[line, j]):
                 count += 1
         for i in range(length):
-            add = i + radius
+            add = i + after
             if add < length and (src[add, line] if axis == 0 else src[line, add]):
                 count += 1
-            drop = i - radius - 1
+            drop = i - before - 1
             if drop >= 0 and (src[drop, line] if axis == 0 else src[line, drop]):
                 count -= 1
             if axis == 0:
@@ -141,12 +162,18 @@ def _dilate_axis(src: np.ndarray, radius: int, axis: int, out: np.ndarray) -> No
                 out[line, i] = count > 0
 
 
-def grow_obstacles(obstacle: np.ndarray, lateral_cells: int, longitudinal_cells: int) -> np.ndarray:
-    """Union of (2*longitudinal+1) x (2*lateral+1) rectangles centred on every obstacle cell."""
+def grow_obstacles(
+    obstacle: np.ndarray, lateral_cells: int, longitudinal_cells: int, behind_cells: int = 0
+) -> np.ndarray:
+    """Union of rectangles on every obstacle cell: ``lateral_cells`` to either side,
+    ``longitudinal_cells`` ahead (towards row 0) and ``longitudinal_cells + behind_cells``
+    beyond it (towards the far rows)."""
     tmp = np.empty_like(obstacle, dtype=np.bool_)
     out = np.empty_like(obstacle, dtype=np.bool_)
-    _dilate_axis(np.ascontiguousarray(obstacle, dtype=np.bool_), longitudinal_cells, 0, tmp)
-    _dilate_axis(tmp, lateral_cells, 1, out)
+    src = np.ascontiguousarray(obstacle, dtype=np.bool_)
+    # out row i is blocked by an obstacle in rows [i - (lon + behind), i + lon]
+    _dilate_axis(src, longitudinal_cells + behind_cells, longitudinal_cells, 0, tmp)
+    _dilate_axis(tmp, lateral_cells, lateral_cells, 1, out)
     return out
 
 
@@ -355,7 +382,8 @@ def build_cost_map(
     cost[crossable] = params.trench
     lat = cells_within(params.lateral_m, grid.resolution_m)
     lon = cells_within(params.longitudinal_m(speed_mps), grid.resolution_m)
-    grown = grow_obstacles(obst, lat, lon) if obst.any() else obst.copy()
+    behind = cells_within(params.behind_m, grid.resolution_m)
+    grown = grow_obstacles(obst, lat, lon, behind) if obst.any() else obst.copy()
     clearance = None
     if params.clearance_band_m > 0:
         clearance = distance_m(grown, grid.resolution_m)

@@ -4,18 +4,35 @@ Three pure steps of the navigation frame, in the vehicle frame (x forward, y lef
 origin at the front axle centre):
 
 1. **Local goal** (paper §2.5, made safe): the paper takes the point of the local view nearest
-   the global target. Here it is the *reachable* cell nearest the target: a distance pass from
-   the start cell (the MDT field rooted at the start) marks every cell the vehicle can reach this
-   frame; among them the one whose centre is nearest the target wins, ties going to the cheaper
-   one. So a target behind a wall gives a goal on the near side of the wall that a path reaches,
-   not a goal the planner cannot serve.
+   the global target. Here it is a *reachable* cell near the target: a distance pass from the
+   start cell (the MDT field V rooted at the start) marks every cell the vehicle can reach this
+   frame, and among them the one with the least ``d + goal_cost_weight * v`` wins, d being the
+   distance of its centre from the target and v its V in metres of cross-country driving (off
+   by default: a weight on the path's cost favours the near side of an obstacle over the way
+   round it). So a target behind a wall gives a goal on the near side of the wall that a path
+   reaches, not a goal the planner cannot serve. Exact ties go to the first cell in row-major
+   order.
+
+   *Hysteresis.* Round a symmetric obstacle two goals, or two ways to one goal, are about
+   equally good; chosen afresh each frame they alternate, and the vehicle, steering left and
+   right in turn, drives straight into the obstacle. So the last frame's goal, carried to this
+   frame by dead reckoning, holds its place while it is still reachable: cells within
+   ``goal_hold_radius_m`` of it score ``goal_hold_m`` less. And while the goal is held and the
+   last path is still free, the path keeps to its side: every passable cell farther than
+   ``path_hold_radius_m`` from the last path costs ``path_hold_cost`` more (:func:`hold_path`).
+   When an obstacle appears on the last path, or the goal moves, the new path is planned
+   without the hold, so it turns away as early as it likes rather than hugging the old line.
 2. **Heading** by pure pursuit on the planned path: the look-ahead point is the first path cell
    whose centre is at least ``lookahead_m + lookahead_gain_s * speed`` from the origin (the last
-   cell if the path is shorter); the desired heading is its bearing, positive to the left, as
-   ``NAV_Command.Heading`` has it.
+   cell if the path is shorter), or the farthest path cell within ``lookahead_max_m`` seen in a
+   straight line through cells outside the C-space if that is farther (:func:`pursue`); the
+   desired heading is its bearing, positive to the left, as ``NAV_Command.Heading`` has it.
 3. **Speed** from what lies under the next ``preview_m`` of path: the slowest terrain on it
-   (road faster than cross-country, a trench slowest), the curvature of the pursuit arc
-   (``v <= sqrt(max_lateral_accel / curvature)``), the clearance of those path cells to the
+   (road faster than cross-country, a trench slowest), the curvature of the pursuit arc and the
+   sharpest turn of the path itself (``v <= sqrt(max_lateral_accel / curvature)``; the path's
+   curvature is its change of direction over each ``turn_window_m`` of its length, measured
+   between points ``turn_window_m`` apart, so a kink the vehicle must round is slowed for before
+   the look-ahead point reaches it), the clearance of those path cells to the
    grown obstacles (linearly down to ``close_speed_mps`` at the C-space edge), a large heading
    error (``turn_speed_mps`` beyond ``turn_heading_deg``) and the position estimate's
    uncertainty; the result rises from the last command by at most ``accel_mps2`` per second (it
@@ -30,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from augv.core.config import spec
-from augv.core.costmap import CostMap, distance_m
+from augv.core.costmap import CostMap, distance_m, rasterise_polyline
 from augv.core.grid import Grid
 from augv.core.planner import Planner
 
@@ -40,19 +57,26 @@ class GuidanceConfig:
     """``[guidance]``: look-ahead and speed limits (the DBC allows 0 to 30 m/s)."""
 
     lookahead_m: float = field(
-        default=5.0, metadata=spec(min=0.5, max=50.0, doc="pure-pursuit look-ahead at rest")
+        default=6.0, metadata=spec(min=0.5, max=50.0, doc="pure-pursuit look-ahead at rest")
     )
     lookahead_gain_s: float = field(
-        default=0.5, metadata=spec(min=0.0, max=10.0, doc="extra look-ahead per m/s of speed")
+        default=0.6, metadata=spec(min=0.0, max=10.0, doc="extra look-ahead per m/s of speed")
+    )
+    lookahead_max_m: float = field(
+        default=12.0,
+        metadata=spec(min=0.5, max=100.0, doc="farthest path point aimed at in a clear line"),
     )
     max_speed_mps: float = field(default=8.0, metadata=spec(min=0.0, max=30.0))
     road_speed_mps: float = field(default=8.0, metadata=spec(min=0.0, max=30.0))
     cross_country_speed_mps: float = field(default=5.0, metadata=spec(min=0.0, max=30.0))
     trench_speed_mps: float = field(default=1.5, metadata=spec(min=0.0, max=30.0))
     preview_m: float = field(
-        default=6.0, metadata=spec(min=0.2, max=50.0, doc="path length whose terrain counts")
+        default=10.0, metadata=spec(min=0.2, max=50.0, doc="path length whose terrain counts")
     )
     max_lateral_accel_mps2: float = field(default=1.5, metadata=spec(min=0.1, max=10.0))
+    turn_window_m: float = field(
+        default=2.0, metadata=spec(min=0.4, max=20.0, doc="length over which path turns count")
+    )
     close_m: float = field(
         default=1.0, metadata=spec(min=0.0, max=10.0, doc="slow down nearer the C-space edge")
     )
@@ -61,6 +85,23 @@ class GuidanceConfig:
         default=45.0, metadata=spec(min=1.0, max=180.0, doc="beyond this heading: turn speed")
     )
     turn_speed_mps: float = field(default=1.5, metadata=spec(min=0.0, max=30.0))
+    goal_hold_m: float = field(
+        default=3.0, metadata=spec(min=0.0, max=50.0, doc="how much the last goal is preferred")
+    )
+    goal_hold_radius_m: float = field(
+        default=2.0, metadata=spec(min=0.0, max=20.0, doc="cells this near the last goal")
+    )
+    path_hold_cost: int = field(
+        default=1,
+        metadata=spec(min=0, max=100, doc="extra cost of cells off the last path's corridor"),
+    )
+    path_hold_radius_m: float = field(
+        default=1.0, metadata=spec(min=0.0, max=10.0, doc="half width of that corridor")
+    )
+    goal_cost_weight: float = field(
+        default=0.0,
+        metadata=spec(min=0.0, max=10.0, doc="metres of target distance one metre of path costs"),
+    )
     uncertain_std_m: float = field(
         default=25.0, metadata=spec(min=0.1, max=1000.0, doc="estimate std beyond which...")
     )
@@ -72,14 +113,22 @@ class GuidanceConfig:
     )
 
 
-@dataclass(frozen=True)
-class Guidance:
-    """What the frame decided: the heading and speed, and why that speed."""
-
-    heading_deg: float
-    speed_mps: float
-    lookahead_cell: tuple[int, int]
-    limits: dict[str, float]  # each limit on the speed this frame, m/s
+def view_exit(grid: Grid, bearing_rad: float) -> tuple[float, float]:
+    """Where the ray from the vehicle's origin at ``bearing_rad`` (positive left) leaves the
+    grid's rectangle; for a bearing that misses the grid (behind the blind zone's edge), the
+    point at the grid's far-edge distance along it."""
+    c, s = math.cos(bearing_rad), math.sin(bearing_rad)
+    ends = []
+    if c > 1e-9:
+        ends.append(grid.x_max_m / c)
+    if s > 1e-9:
+        ends.append(grid.y_max_m / s)
+    elif s < -1e-9:
+        ends.append(grid.y_min_m / s)
+    t = min((e for e in ends if e > 0), default=grid.x_max_m)
+    if c * t < grid.x_min_m:  # the ray leaves by a side before it reaches the grid
+        t = grid.x_max_m
+    return (c * t, s * t)
 
 
 def start_cell(grid: Grid) -> tuple[int, int] | None:
@@ -94,24 +143,83 @@ def select_goal(
     target_xy: tuple[float, float],
     grid: Grid,
     centres: tuple[np.ndarray, np.ndarray],
+    *,
+    cost_weight: float = 0.0,
+    metres_per_value: float = 0.0,
+    held: tuple[float, float] | None = None,
+    hold_m: float = 0.0,
+    hold_radius_m: float = 0.0,
 ) -> tuple[int, int] | None:
-    """The reachable cell nearest ``target_xy`` (vehicle frame, metres); None if the start is
-    blocked. ``reach`` is a planner kept for this pass (its field is rooted at the start);
-    ``centres`` are the grid's cell centres (:meth:`Grid.cell_centres`, computed once)."""
+    """The reachable cell of least ``distance to target_xy + cost_weight * V * metres_per_value``
+    (vehicle frame, metres; see the module docstring); None if the start is blocked. ``reach``
+    is a planner kept for this pass (its field is rooted at the start); ``centres`` are the grid's
+    cell centres (:meth:`Grid.cell_centres`, computed once); ``metres_per_value`` turns V into
+    metres of cross-country driving (:func:`metres_per_value`); ``held`` is the last goal in this
+    frame's vehicle frame, whose neighbourhood scores ``hold_m`` less."""
     if cost[start] >= reach.impassable:
         return None
     reach.compute(cost, start)
     values = reach.values()
     reachable = values < reach.unreachable
     xs, ys = centres
-    d2 = (xs - target_xy[0]) ** 2 + (ys - target_xy[1]) ** 2
-    d2 = np.where(reachable, d2, np.inf)
-    best = float(d2.min())
-    # ties (within a millimetre) go to the cheaper cell, then to the first in row-major order
-    ties = d2 <= best + 1e-6
-    pick = np.where(ties, values, np.iinfo(np.int64).max)
-    r, c = np.unravel_index(int(np.argmin(pick)), grid.shape)
+    score = np.hypot(xs - target_xy[0], ys - target_xy[1])
+    if cost_weight > 0:
+        score = score + (cost_weight * metres_per_value) * values
+    held_cell = grid.cell_of(*held) if held is not None else None
+    if held is not None and held_cell is not None and reachable[held_cell] and hold_m > 0:
+        # only while the last goal is still reachable: one that an obstacle now covers must move
+        near = np.hypot(xs - held[0], ys - held[1]) <= hold_radius_m
+        score = score - hold_m * near
+    score = np.where(reachable, score, np.inf)
+    r, c = np.unravel_index(int(np.argmin(score)), grid.shape)
     return (int(r), int(c))
+
+
+def hold_path(
+    cost: np.ndarray,
+    last_path_xy: np.ndarray | None,
+    grid: Grid,
+    impassable: int,
+    extra: int,
+    radius_m: float,
+) -> None:
+    """Add ``extra`` to the passable cells of ``cost`` (in place) farther than ``radius_m`` from
+    the polyline ``last_path_xy`` (the last frame's path in this frame's vehicle frame)."""
+    if last_path_xy is None or len(last_path_xy) < 2 or extra <= 0:
+        return
+    on_path = rasterise_polyline(last_path_xy, grid)
+    if (cost[on_path] >= impassable).any():
+        return  # an obstacle on the last path: no reason left to keep to it
+    corridor = rasterise_polyline(last_path_xy, grid, radius_m)
+    if not corridor.any():
+        return
+    off = ~corridor & (cost < impassable)
+    cost[off] = np.minimum(cost[off] + extra, impassable - 1)
+
+
+def metres_per_value(cross_country_cost: int, planner_scale: int, resolution_m: float) -> float:
+    """Metres of straight cross-country driving per unit of V (a straight step of one cell
+    costs ``cross_country_cost * planner_scale``)."""
+    return resolution_m / (cross_country_cost * planner_scale)
+
+
+def _visible(pts: np.ndarray, blocked: np.ndarray, grid: Grid) -> np.ndarray:
+    """For each point (N, 2), whether the straight line from the vehicle's origin to it crosses
+    no blocked cell of the grid (the part of the line in the blind zone is not seen)."""
+    if len(pts) == 0:
+        return np.zeros(0, dtype=np.bool_)
+    res = grid.resolution_m
+    length = np.hypot(pts[:, 0], pts[:, 1])
+    n = math.ceil(float(length.max()) / (res / 2)) + 1
+    t = np.linspace(0.0, 1.0, n)[None, :]
+    xs = pts[:, 0:1] * t
+    ys = pts[:, 1:2] * t
+    r = np.floor((xs - grid.x_min_m) / res).astype(np.int64)
+    c = np.floor((grid.y_max_m - ys) / res).astype(np.int64)
+    inside = (r >= 0) & (r < grid.rows) & (c >= 0) & (c < grid.cols)
+    hit = np.zeros(r.shape, dtype=np.bool_)
+    hit[inside] = blocked[r[inside], c[inside]]
+    return ~hit.any(axis=1)
 
 
 def pursue(
@@ -119,14 +227,27 @@ def pursue(
     grid: Grid,
     speed_mps: float,
     cfg: GuidanceConfig,
+    blocked: np.ndarray | None = None,
 ) -> tuple[float, tuple[int, int], float]:
     """(heading in degrees, positive left; the look-ahead cell; its distance) along ``path``
-    ((N, 2) cells from the start), by pure pursuit."""
+    ((N, 2) cells from the start), by pure pursuit: the first path cell at least the look-ahead
+    distance from the origin, or, with ``blocked`` (the C-space), the farthest path cell within
+    ``lookahead_max_m`` that the vehicle sees in a straight line through free cells, if that is
+    farther. The MDT's path runs straight and turns at the last moment (of the equally short
+    ways round an obstacle, the one that cuts its corner pays least clearance band); a vehicle
+    that aims at the farthest point it can see turns away in time and rounds the corner
+    smoothly, while the straight line keeps its body out of the grown obstacles."""
     pts = grid.cells_to_metres(path)
     dist = np.hypot(pts[:, 0], pts[:, 1])
     want = cfg.lookahead_m + cfg.lookahead_gain_s * max(0.0, speed_mps)
     beyond = np.nonzero(dist >= want)[0]
     i = int(beyond[0]) if len(beyond) else len(path) - 1
+    if blocked is not None and cfg.lookahead_max_m > dist[i]:
+        ahead = np.arange(i, len(path))
+        ahead = ahead[dist[ahead] <= cfg.lookahead_max_m]
+        seen = ahead[_visible(pts[ahead], blocked, grid)]
+        if len(seen):
+            i = max(i, int(seen.max()))
     x, y = float(pts[i, 0]), float(pts[i, 1])
     heading = math.degrees(math.atan2(y, x))
     return heading, (int(path[i, 0]), int(path[i, 1])), float(dist[i])
@@ -139,6 +260,27 @@ def path_length_index(pts: np.ndarray, length_m: float) -> int:
     steps = np.hypot(np.diff(pts[:, 0]), np.diff(pts[:, 1]))
     along = np.concatenate(([0.0], np.cumsum(steps)))
     return int(np.searchsorted(along, length_m, side="right"))
+
+
+def path_curvature(pts: np.ndarray, window_m: float) -> float:
+    """The sharpest turn of a polyline in 1/m: the change of direction between the chords over
+    successive ``window_m`` of it, divided by ``window_m`` (0 for a straight or short one)."""
+    if len(pts) < 3:
+        return 0.0
+    steps = np.hypot(np.diff(pts[:, 0]), np.diff(pts[:, 1]))
+    along = np.concatenate(([0.0], np.cumsum(steps)))
+    if along[-1] < 2 * window_m:
+        return 0.0
+    marks = np.arange(0.0, along[-1] + 1e-9, window_m / 2)
+    xs = np.interp(marks, along, pts[:, 0])
+    ys = np.interp(marks, along, pts[:, 1])
+    # chords of one window, every half window: their directions, and how fast they turn
+    k = 2
+    dirs = np.arctan2(ys[k:] - ys[:-k], xs[k:] - xs[:-k])
+    if len(dirs) < 3:
+        return 0.0
+    turn = np.abs((dirs[k:] - dirs[:-k] + np.pi) % (2 * np.pi) - np.pi)
+    return float(turn.max() / window_m)
 
 
 def choose_speed(
@@ -168,6 +310,7 @@ def choose_speed(
     limits["terrain"] = terrain
     alpha = math.radians(heading_deg)
     curvature = 2.0 * abs(math.sin(alpha)) / max(lookahead_dist_m, 1e-3)
+    curvature = max(curvature, path_curvature(pts[:n], cfg.turn_window_m))
     if curvature > 1e-6:
         limits["curvature"] = math.sqrt(cfg.max_lateral_accel_mps2 / curvature)
     if cfg.close_m > 0 and costmap.cspace.any():

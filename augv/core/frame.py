@@ -1,0 +1,506 @@
+"""The navigation frame as one pure function: inputs snapshot + state -> command, state, record.
+
+Every 100 ms the process takes a snapshot of the newest input of each kind — each scanner's
+scan, the GPS fix, the VCU state, the road centroids, each with its host receive time — and
+calls :func:`step` with it, the state the previous call returned and the configuration.
+:func:`step` reads no clock, does no I/O and keeps no global state: the same inputs and the same
+state give the same command and record, bit for bit (the optional ``timer``, for the per-stage
+timings, is the one thing read from outside, and only into ``record.timings``).
+
+Order of work (paper Figure 3):
+
+1. **Inputs**: the age of each against its limit (``[limits]``), its health (OK / STALE /
+   FAULT / ABSENT: never seen is ABSENT, older than its limit STALE, a fault the supervisor
+   reports FAULT);
+2. **Ego-motion and laser memory** (:mod:`augv.core.fusion`) from the VCU's speed and yaw rate;
+3. **Position estimate** (:mod:`augv.core.estimator`) from the VCU and each new GPS fix;
+4. **Grid** of terrain classes sampled from the memory, road centroids carried to now
+   (:mod:`augv.core.roads`), **cost map** with C-space growth for the current speed and the
+   clearance band (:mod:`augv.core.costmap`). With ``[cspace] body_behind`` the cost map is
+   built on a grid reaching back past the vehicle's body (``vehicle.length_m`` plus the largest
+   longitudinal growth) and then cut to the view, so obstacles beside and behind the front axle,
+   which the laser memory still holds, grow into the view and keep the path from turning the
+   body into them; marks inside the vehicle's own footprint are ignored (nothing can be there);
+5. **Target**: the bearing of the route's look-ahead point (:mod:`augv.core.waypoints`) in the
+   vehicle frame, taken out to where it leaves the view while the route goes on beyond that
+   point (the point itself near the route's end); while the heading is not known yet (the
+   vehicle has not moved), straight ahead at the ``[limits]`` start speed until the course over
+   ground gives it;
+6. **Local goal** (the reachable cell nearest the target), **MDT** path, **heading** by pure
+   pursuit and **speed** (:mod:`augv.core.guidance`);
+7. **Decision**, the first that applies: ``OPERATOR`` (the VCU is in MANUAL or its emergency
+   stop is on), ``STALE_VEHICLE_STATE``, ``STALE_LASER`` (a scanner stale, absent or faulted),
+   ``STALE_GPS`` (no GPS message within ``gps_timeout_s``, no valid fix within
+   ``gps_fix_timeout_s``, or no position yet), ``ARRIVED``, ``NO_PATH``; otherwise ``DRIVE``.
+   A STOP command asks for speed 0 and keeps the path's heading.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from augv.core.config import NavConfig, spec
+from augv.core.costmap import CostMap, CostMapParams, Terrain, build_cost_map
+from augv.core.estimator import EstimatorConfig, Pose, PoseEstimator
+from augv.core.fusion import (
+    FusionConfig,
+    FusionReport,
+    FusionState,
+    fusion_update,
+    new_fusion_state,
+    sample_grid,
+)
+from augv.core.geodesy import LocalFrame
+from augv.core.grid import Grid
+from augv.core.guidance import (
+    GuidanceConfig,
+    choose_speed,
+    hold_path,
+    metres_per_value,
+    pursue,
+    select_goal,
+    start_cell,
+    view_exit,
+)
+from augv.core.mounts import ScannerConfig, default_scanners
+from augv.core.planner import Planner
+from augv.core.protocols.can import VcuState
+from augv.core.protocols.nmea import GpsFix
+from augv.core.protocols.scan import Scan
+from augv.core.roads import RoadCentroids, RoadConfig, RoadReport, roads_in_vehicle_frame
+from augv.core.route import LocalRoute, RouteConfig
+from augv.core.waypoints import Guidance, WaypointConfig, WaypointTracker
+
+OK, STALE, FAULT, ABSENT = "OK", "STALE", "FAULT", "ABSENT"
+DRIVE, STOP = "DRIVE", "STOP"
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """``[limits]``: how old each input may be before the frame stops the vehicle, and how the
+    vehicle starts before its heading is known."""
+
+    laser_timeout_s: float = field(
+        default=0.15, metadata=spec(min=0.01, max=10.0, doc="scan older: STALE_LASER")
+    )
+    gps_timeout_s: float = field(
+        default=0.18, metadata=spec(min=0.01, max=60.0, doc="no GPS message for this: STALE_GPS")
+    )
+    gps_fix_timeout_s: float = field(
+        default=3.0,
+        metadata=spec(min=0.05, max=600.0, doc="no valid fix for this (outage): STALE_GPS"),
+    )
+    vcu_timeout_s: float = field(
+        default=0.1, metadata=spec(min=0.01, max=10.0, doc="VCU_State older: STALE_VEHICLE_STATE")
+    )
+    road_timeout_s: float = field(
+        default=0.5, metadata=spec(min=0.01, max=60.0, doc="centroids older: road input STALE")
+    )
+    start_speed_mps: float = field(
+        default=2.5,
+        metadata=spec(min=0.0, max=10.0, doc="speed cap while the heading is not yet known"),
+    )
+
+
+@dataclass(frozen=True)
+class FrameInputs:
+    """The snapshot of one frame. Times are host monotonic seconds, the base of ``now_s``."""
+
+    now_s: float
+    scans: Mapping[str, Scan | None]
+    fix: GpsFix | None = None
+    vcu: VcuState | None = None
+    vcu_rx_s: float | None = None
+    roads: RoadCentroids | None = None
+    faults: Mapping[str, str] = field(default_factory=dict)  # input -> why it is FAULT
+
+
+@dataclass(frozen=True)
+class Command:
+    mode: str  # DRIVE or STOP
+    heading_deg: float  # relative, positive to the left
+    speed_mps: float
+    stop_reason: str = "NONE"
+
+    def signals(self) -> dict[str, float | str]:
+        return {
+            "Heading": self.heading_deg,
+            "Speed": self.speed_mps,
+            "Mode": self.mode,
+            "StopReason": self.stop_reason,
+        }
+
+
+def stop_command(reason: str, heading_deg: float = 0.0) -> Command:
+    """A STOP that asks for speed 0 and says why."""
+    return Command(STOP, heading_deg, 0.0, reason)
+
+
+@dataclass(frozen=True)
+class FrameConfig(NavConfig):
+    """The navigation core's configuration: the planning sections and the frame's own."""
+
+    scanners: dict[str, ScannerConfig] = field(default_factory=default_scanners)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    roads: RoadConfig = field(default_factory=RoadConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    route: RouteConfig = field(default_factory=RouteConfig)
+    waypoints: WaypointConfig = field(default_factory=WaypointConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+
+    def check(self, where: str) -> None:
+        super().check(where)
+        self.fusion.check_setup(Grid.from_config(self.grid), self.scanners, where + " [fusion]")
+
+
+@dataclass(frozen=True)
+class InputHealth:
+    health: str  # OK / STALE / FAULT / ABSENT
+    age_s: float | None  # since the input's newest message; None: never
+    why: str = ""
+
+
+@dataclass
+class Workspace:
+    """Buffers a frame reuses (planners, cell centres). Scratch: they hold no state between
+    frames that changes a result."""
+
+    grid: Grid
+    params: CostMapParams
+    planner: Planner
+    reach: Planner
+    centres: tuple[np.ndarray, np.ndarray]
+    start: tuple[int, int] | None
+    metres_per_value: float
+    # the grid the cost map is built on: the view, reaching ``back_rows`` further back when the
+    # body's sweep counts (obstacles in the blind zone grow into the view); ``body`` marks the
+    # vehicle's own footprint on it, where nothing can be (a mark there is a false one)
+    costmap_grid: Grid
+    back_rows: int
+    body: np.ndarray
+
+
+def _costmap_grid(cfg: FrameConfig, grid: Grid) -> tuple[Grid, int, np.ndarray]:
+    back_m = 0.0
+    if cfg.cspace.body_behind:
+        back_m = cfg.vehicle.length_m + cfg.cspace.longitudinal_max_m
+    rows = math.ceil(back_m / grid.resolution_m - 1e-9)
+    ext = Grid(grid.rows + rows, grid.cols, grid.resolution_m,
+               grid.x_min_m - rows * grid.resolution_m, grid.y_max_m)
+    xs, ys = ext.cell_centres()
+    body = (xs <= 0.0) & (xs >= -cfg.vehicle.length_m) & (np.abs(ys) <= cfg.vehicle.width_m / 2)
+    return ext, rows, body
+
+
+@dataclass
+class FrameState:
+    """What one frame hands the next. The laser memory and the estimator are updated in place:
+    :func:`step` consumes the state it is given (see :class:`augv.core.fusion.FusionState`)."""
+
+    fusion: FusionState
+    estimator: PoseEstimator | None  # None until a first fix gives the frame (no route)
+    tracker: WaypointTracker | None
+    work: Workspace
+    time_s: float | None = None
+    command: Command = field(default_factory=lambda: stop_command("STARTUP"))
+    last_fix_key: tuple[object, ...] | None = None
+    last_valid_fix_s: float | None = None
+    last_vcu_rx_s: float | None = None
+    seq: int = 0
+    started: bool = False  # a frame has seen every input: until then a STOP says STARTUP
+    goal_odom: np.ndarray | None = None  # the last goal in the odometry frame (goal hysteresis)
+    path_odom: np.ndarray | None = None  # the last path, (N, 2) in the odometry frame (ditto)
+
+
+def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
+    """The state before the first frame. Without a route the target is straight ahead (a
+    vehicle that follows the view), and the local frame's origin is the route configuration's
+    or, lacking one, the first fix's."""
+    grid = Grid.from_config(cfg.grid)
+    planner_args = {
+        "diagonal": cfg.planner.diagonal,
+        "implementation": cfg.planner.implementation,
+        "impassable": cfg.costs.obstacle,
+        "unreachable": cfg.costs.unreachable,
+    }
+    planner = Planner(grid.shape, **planner_args)  # type: ignore[arg-type]
+    cm_grid, back_rows, body = _costmap_grid(cfg, grid)
+    work = Workspace(
+        grid=grid,
+        params=CostMapParams.from_config(cfg),
+        planner=planner,
+        reach=Planner(grid.shape, **planner_args),  # type: ignore[arg-type]
+        centres=grid.cell_centres(),
+        start=start_cell(grid),
+        metres_per_value=metres_per_value(
+            cfg.costs.cross_country, planner.scale, grid.resolution_m
+        ),
+        costmap_grid=cm_grid,
+        back_rows=back_rows,
+        body=body,
+    )
+    return FrameState(
+        fusion=new_fusion_state(cfg.fusion, grid),
+        estimator=PoseEstimator(route.frame, cfg.estimator) if route is not None else None,
+        tracker=WaypointTracker(route, cfg.waypoints) if route is not None else None,
+        work=work,
+    )
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """Everything a person needs to see one frame (the status socket, the pictures, replays)."""
+
+    seq: int
+    time_s: float
+    command: Command
+    inputs: dict[str, InputHealth]
+    classes: np.ndarray  # (rows, cols) uint8 Terrain, sampled from the laser memory
+    costmap: CostMap
+    start: tuple[int, int] | None
+    goal: tuple[int, int] | None
+    path: np.ndarray  # (N, 2) cells from start to goal; empty: none
+    lookahead: tuple[int, int] | None
+    target_xy: tuple[float, float]  # the target in the vehicle frame, metres
+    pose: Pose | None
+    waypoint: Guidance | None
+    speed_limits: dict[str, float]
+    fusion: FusionReport
+    roads: RoadReport
+    fix_outcome: str | None  # what the estimator did with this frame's new fix
+    timings: dict[str, float]  # seconds per stage, when a timer was given
+
+
+def _age(now: float, t: float | None) -> float | None:
+    return None if t is None else now - t
+
+
+def _health(age: float | None, limit: float, fault: str | None) -> InputHealth:
+    if fault:
+        return InputHealth(FAULT, age, fault)
+    if age is None:
+        return InputHealth(ABSENT, None, "never received")
+    if not age <= limit:
+        return InputHealth(STALE, age, f"{age:.3f} s old, limit {limit} s")
+    return InputHealth(OK, age)
+
+
+def assess_inputs(
+    inputs: FrameInputs, state: FrameState, cfg: FrameConfig
+) -> dict[str, InputHealth]:
+    """Each input's health this frame: ``lasers.<name>``, ``gps``, ``gps_fix``, ``vehicle``,
+    ``roads``."""
+    now, lim, faults = inputs.now_s, cfg.limits, inputs.faults
+    out: dict[str, InputHealth] = {}
+    for name in sorted(cfg.scanners):
+        key = f"lasers.{name}"
+        scan = inputs.scans.get(name)
+        out[key] = _health(_age(now, scan.host_time if scan else None), lim.laser_timeout_s,
+                           faults.get(key))
+    fix = inputs.fix
+    out["gps"] = _health(_age(now, fix.host_time if fix else None), lim.gps_timeout_s,
+                         faults.get("gps"))
+    valid_s = fix.host_time if fix is not None and fix.valid else state.last_valid_fix_s
+    out["gps_fix"] = _health(_age(now, valid_s), lim.gps_fix_timeout_s, None)
+    out["vehicle"] = _health(_age(now, inputs.vcu_rx_s), lim.vcu_timeout_s, faults.get("vehicle"))
+    roads = inputs.roads
+    out["roads"] = _health(_age(now, roads.time_s if roads else None), lim.road_timeout_s,
+                           faults.get("roads"))
+    return out
+
+
+def decide(
+    health: Mapping[str, InputHealth],
+    vcu: VcuState | None,
+    pose: Pose | None,
+    waypoint: Guidance | None,
+    has_path: bool,
+) -> str | None:
+    """The stop reason, or None to drive (the order of the module docstring)."""
+    if health["vehicle"].health == OK and vcu is not None and (
+        vcu.drive_mode != "AUTO" or vcu.emergency_stop
+    ):
+        return "OPERATOR"
+    if health["vehicle"].health != OK:
+        return "STALE_VEHICLE_STATE"
+    if any(h.health != OK for k, h in health.items() if k.startswith("lasers.")):
+        return "STALE_LASER"
+    if health["gps"].health != OK or health["gps_fix"].health != OK:
+        return "STALE_GPS"
+    if pose is None or not pose.initialised:
+        return "STALE_GPS"
+    if waypoint is not None and waypoint.arrived:
+        return "ARRIVED"
+    if not has_path:
+        return "NO_PATH"
+    return None
+
+
+def step(
+    inputs: FrameInputs,
+    state: FrameState,
+    cfg: FrameConfig,
+    timer: Callable[[], float] | None = None,
+) -> tuple[Command, FrameState, FrameRecord]:
+    """One navigation frame (see the module docstring). Consumes ``state``."""
+    marks: list[tuple[str, float]] = []
+
+    def lap(stage: str) -> None:
+        if timer is not None:
+            marks.append((stage, timer()))
+
+    lap("start")
+    now = inputs.now_s
+    work = state.work
+    grid = work.grid
+    health = assess_inputs(inputs, state, cfg)
+    vcu = inputs.vcu if health["vehicle"].health == OK else None
+    speed = vcu.speed_mps if vcu is not None else math.nan
+    yaw_dps = vcu.yaw_rate_dps if vcu is not None else math.nan
+
+    fusion, freport = fusion_update(
+        state.fusion, inputs.scans, speed_mps=speed, yaw_rate_rps=math.radians(yaw_dps),
+        now_s=now, cfg=cfg.fusion, scanners=cfg.scanners,
+    )
+    lap("fusion")
+
+    estimator = state.estimator
+    fix = inputs.fix
+    fix_outcome = None
+    last_valid = state.last_valid_fix_s
+    key = None if fix is None else (fix.time_us, fix.revision, fix.host_time)
+    if fix is not None and key != state.last_fix_key and fix.valid:
+        if estimator is None and fix.lat is not None and fix.lon is not None:
+            estimator = PoseEstimator(LocalFrame(fix.lat, fix.lon), cfg.estimator)
+        last_valid = fix.host_time
+    if estimator is not None:
+        fresh_vcu = inputs.vcu_rx_s is not None and inputs.vcu_rx_s != state.last_vcu_rx_s
+        if vcu is not None and fresh_vcu:
+            estimator.update_vcu(inputs.vcu_rx_s, vcu.speed_mps, vcu.yaw_rate_dps)
+        if fix is not None and key != state.last_fix_key:
+            fix_outcome = str(estimator.update_gps(fix).value)
+        estimator.advance(now)
+    pose = estimator.pose() if estimator is not None else None
+    lap("estimate")
+
+    classes = sample_grid(fusion, work.costmap_grid)
+    classes[work.body] = Terrain.CROSS_COUNTRY
+    roads, rreport = roads_in_vehicle_frame(fusion.poses, inputs.roads, cfg.roads)
+    costmap = build_cost_map(
+        work.params, work.costmap_grid, terrain=classes, roads=roads,
+        speed_mps=max(0.0, speed) if math.isfinite(speed) else 0.0,
+    ).rows_from(work.back_rows)
+    classes = classes[work.back_rows :]
+    lap("costmap")
+
+    waypoint = None
+    target = view_exit(grid, 0.0)
+    heading_known = pose is not None and pose.initialised and pose.heading_known
+    if state.tracker is not None and heading_known and pose is not None:
+        waypoint = state.tracker.update(pose.east_m, pose.north_m, pose.heading_rad)
+        target = (waypoint.lookahead_x_m, waypoint.lookahead_y_m)
+        if waypoint.remaining_m > math.hypot(*target) + 1.0:
+            # the route goes on past the look-ahead point: aim at where its bearing leaves the
+            # view, not at the point itself (a point hidden behind an obstacle would make the
+            # goal the near side of the obstacle: the vehicle would drive up to it)
+            target = view_exit(grid, math.atan2(target[1], target[0]))
+    start = work.start
+    goal = None
+    path = np.empty((0, 2), dtype=np.int64)
+    g = cfg.guidance
+    held = None
+    if state.goal_odom is not None:
+        x, y = fusion.pose.to_vehicle(state.goal_odom)[0]
+        held = (float(x), float(y))
+    if start is not None:
+        goal = select_goal(
+            work.reach, costmap.cost, start, target, grid, work.centres,
+            cost_weight=g.goal_cost_weight, metres_per_value=work.metres_per_value,
+            held=held, hold_m=g.goal_hold_m, hold_radius_m=g.goal_hold_radius_m,
+        )
+    if goal is not None and held is not None and state.path_odom is not None:
+        gx, gy = grid.cell_centre(*goal)
+        if math.hypot(gx - held[0], gy - held[1]) <= g.goal_hold_radius_m:
+            # the same goal as last frame: keep to the last path's side (a new goal is planned
+            # for afresh, so a path that went to a stopgap goal is not kept to)
+            hold_path(costmap.cost, fusion.pose.to_vehicle(state.path_odom), grid,
+                      cfg.costs.obstacle, g.path_hold_cost, g.path_hold_radius_m)
+    if (
+        goal is not None
+        and start is not None
+        and work.planner.solve(costmap.cost, goal, start) < work.planner.unreachable
+    ):
+        path = work.planner.last_path()
+    lap("plan")
+
+    heading = 0.0
+    speed_cmd = 0.0
+    lookahead = None
+    limits: dict[str, float] = {}
+    last_speed = state.command.speed_mps
+    dt = 0.0 if state.time_s is None else max(0.0, now - state.time_s)
+    if len(path) > 0:
+        current = speed if math.isfinite(speed) else 0.0
+        heading, lookahead, la_dist = pursue(
+            path, grid, current, cfg.guidance, blocked=costmap.cspace
+        )
+        std = pose.position_sigma_m if pose is not None else math.inf
+        speed_cmd, limits = choose_speed(
+            path, costmap, grid, heading, la_dist, last_speed, dt, std, cfg.guidance
+        )
+        if not heading_known:
+            limits["start"] = cfg.limits.start_speed_mps
+        if waypoint is not None and waypoint.speed_limit_mps is not None:
+            limits["route"] = waypoint.speed_limit_mps
+        speed_cmd = min(speed_cmd, *limits.values())
+    reason = decide(health, inputs.vcu if health["vehicle"].health == OK else None, pose,
+                    waypoint, len(path) > 0)
+    started = state.started or all(
+        h.health != ABSENT for k, h in health.items() if k != "roads"
+    )
+    if not started and reason is not None and reason.startswith("STALE"):
+        reason = "STARTUP"
+    heading = max(-180.0, min(180.0, heading))
+    if reason is None:
+        command = Command(DRIVE, heading, round(speed_cmd, 2))
+    else:
+        command = stop_command(reason, heading)
+    lap("guidance")
+
+    new = FrameState(
+        fusion=fusion,
+        estimator=estimator,
+        tracker=state.tracker,
+        work=work,
+        time_s=now,
+        command=command,
+        last_fix_key=key if key is not None else state.last_fix_key,
+        last_valid_fix_s=last_valid,
+        last_vcu_rx_s=inputs.vcu_rx_s if vcu is not None else state.last_vcu_rx_s,
+        seq=state.seq + 1,
+        started=started,
+        goal_odom=(
+            fusion.pose.to_odometry(np.array([grid.cell_centre(*goal)])) if goal is not None
+            else None
+        ),
+        path_odom=(
+            fusion.pose.to_odometry(grid.cells_to_metres(path)) if len(path) > 1 else None
+        ),
+    )
+    timings = {
+        stage: t - marks[i - 1][1] for i, (stage, t) in enumerate(marks) if i > 0
+    }
+    if marks:
+        timings["total"] = marks[-1][1] - marks[0][1]
+    record = FrameRecord(
+        seq=new.seq, time_s=now, command=command, inputs=health, classes=classes,
+        costmap=costmap, start=start, goal=goal, path=path, lookahead=lookahead,
+        target_xy=target, pose=pose, waypoint=waypoint, speed_limits=limits, fusion=freport,
+        roads=rreport, fix_outcome=fix_outcome, timings=timings,
+    )
+    return command, new, record
