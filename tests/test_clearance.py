@@ -7,11 +7,12 @@ import dataclasses
 
 import numpy as np
 from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from scipy.ndimage import distance_transform_edt
 
 from augv.core.config import ClearanceConfig, NavConfig
-from augv.core.costmap import CostMapParams, build_cost_map, distance_m
+from augv.core.costmap import CostMapParams, build_cost_map, distance_m, near_distance_m
 from augv.core.grid import Grid
 from augv.core.planner import plan
 
@@ -75,3 +76,18 @@ def test_paths_keep_their_distance_where_there_is_room_and_squeeze_where_not() -
     cm = build_cost_map(_params(1.5), GRID, obstacles=obstacles)
     assert (~cm.cspace[37]).sum() >= 1
     assert plan(cm.cost, goal=(74, 37), start=(0, 37)).reachable
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    hnp.arrays(np.bool_, hnp.array_shapes(min_dims=2, max_dims=2, max_side=50)),
+    st.floats(0.2, 3.0),
+)
+def test_near_distances_equal_the_full_transform_within_their_reach(
+    mask: np.ndarray, reach: float
+) -> None:
+    full = distance_transform_edt(~mask) * 0.2 if mask.any() else np.full(mask.shape, np.inf)
+    near = near_distance_m(mask, 0.2, reach)
+    inside = full <= reach + 1e-9
+    assert np.allclose(near[inside], full[inside])
+    assert np.isinf(near[~inside]).all()

@@ -22,7 +22,6 @@ from augv.core.planner import Planner
 CFG = NavConfig()
 GRID = Grid.from_config(CFG.grid)
 PARAMS = CostMapParams.from_config(CFG)
-CENTRES = GRID.cell_centres()
 
 
 def _reach() -> Planner:
@@ -36,15 +35,15 @@ def test_start_cell_is_straight_ahead_at_the_near_edge() -> None:
 def test_goal_is_the_target_cell_when_it_is_reachable() -> None:
     cm = build_cost_map(PARAMS, GRID)
     # 10 m ahead, 2 m left: x 10 -> row (10 - 3) / 0.2 = 35; y 2 -> column (7.5 - 2) / 0.2 = 27.5
-    goal = select_goal(_reach(), cm.cost, (0, 37), (10.05, 2.05), GRID, CENTRES)
+    goal = select_goal(_reach(), cm.cost, (0, 37), (10.05, 2.05), GRID)
     assert goal == (35, 27)
 
 
 def test_a_target_beyond_the_view_gives_the_nearest_edge_cell() -> None:
     cm = build_cost_map(PARAMS, GRID)
-    goal = select_goal(_reach(), cm.cost, (0, 37), (100.0, 0.0), GRID, CENTRES)
+    goal = select_goal(_reach(), cm.cost, (0, 37), (100.0, 0.0), GRID)
     assert goal == (74, 37)
-    behind_left = select_goal(_reach(), cm.cost, (0, 37), (-20.0, 30.0), GRID, CENTRES)
+    behind_left = select_goal(_reach(), cm.cost, (0, 37), (-20.0, 30.0), GRID)
     assert behind_left == (0, 0)
 
 
@@ -52,13 +51,13 @@ def test_a_target_behind_a_wall_gives_a_reachable_goal_on_the_near_side() -> Non
     obstacles = np.zeros(GRID.shape, np.bool_)
     obstacles[40:45, :] = True  # a wall across the whole view
     cm = build_cost_map(PARAMS, GRID, obstacles=obstacles)
-    goal = select_goal(_reach(), cm.cost, (0, 37), (16.0, 0.0), GRID, CENTRES)
+    goal = select_goal(_reach(), cm.cost, (0, 37), (16.0, 0.0), GRID)
     assert goal is not None
     # the wall grows 2 cells ahead and behind: row 37 is the last free row before it
     assert goal == (37, 37) and not cm.cspace[goal]
     blocked = cm.cost.copy()
     blocked[0, 37] = 9999
-    assert select_goal(_reach(), blocked, (0, 37), (16.0, 0.0), GRID, CENTRES) is None
+    assert select_goal(_reach(), blocked, (0, 37), (16.0, 0.0), GRID) is None
 
 
 def test_pursuit_heading_is_the_bearing_of_the_lookahead_cell() -> None:

@@ -45,7 +45,6 @@ at 0.2 m cells), which the lateral margin (0.3 m by default) is there to cover.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -68,6 +67,11 @@ class Terrain(IntEnum):
     ROAD = 1
     TRENCH = 2
     OBSTACLE = 3
+
+
+# the classes as plain ints: an enum member's attribute lookup costs more than the compare
+_ROAD, _TRENCH, _OBSTACLE = int(Terrain.ROAD), int(Terrain.TRENCH), int(Terrain.OBSTACLE)
+_LAST_CLASS = int(max(Terrain))
 
 
 @dataclass(frozen=True)
@@ -116,20 +120,10 @@ class CostMap:
     trench: np.ndarray  # bool: crossable trench cells (trench cost)
     obstacle: np.ndarray  # bool: obstacle cells before growth (lasers + too-wide trench)
     cspace: np.ndarray  # bool: the grown, impassable region (obstacle included)
-    clearance_m: np.ndarray | None = None  # distance to cspace, when the clearance band made it
-
-    def rows_from(self, first: int) -> CostMap:
-        """The same map without its first ``first`` rows (views, no copies)."""
-        if first == 0:
-            return self
-        return CostMap(
-            cost=self.cost[first:],
-            road=self.road[first:],
-            trench=self.trench[first:],
-            obstacle=self.obstacle[first:],
-            cspace=self.cspace[first:],
-            clearance_m=None if self.clearance_m is None else self.clearance_m[first:],
-        )
+    # distance to cspace where it is at most clearance_reach_m (the band's width; infinite
+    # beyond), when the clearance band is on
+    clearance_m: np.ndarray | None = None
+    clearance_reach_m: float = 0.0
 
 
 def cells_within(distance_m: float, resolution_m: float) -> int:
@@ -265,6 +259,53 @@ def distance_m(mask: np.ndarray, resolution_m: float) -> np.ndarray:
     return out * resolution_m
 
 
+@njit(cache=True, boundscheck=False, nogil=True)
+def _near_distance_cells(mask: np.ndarray, radius: int, out: np.ndarray) -> None:
+    """Euclidean distance in cells from every cell centre to the nearest set cell's centre,
+    exact up to ``radius`` cells and infinite beyond: every set cell with an unset neighbour
+    (the nearest set cell to an unset one is always such a cell) stamps the disk around it."""
+    rows, cols = mask.shape
+    out[:] = np.inf
+    r2max = radius * radius
+    for r in range(rows):
+        for c in range(cols):
+            if not mask[r, c]:
+                continue
+            out[r, c] = 0.0
+            edge = False
+            for dr in range(-1, 2):
+                for dc in range(-1, 2):
+                    rr, cc = r + dr, c + dc
+                    if 0 <= rr < rows and 0 <= cc < cols and not mask[rr, cc]:
+                        edge = True
+            if not edge:
+                continue
+            for dr in range(-radius, radius + 1):
+                rr = r + dr
+                if rr < 0 or rr >= rows:
+                    continue
+                for dc in range(-radius, radius + 1):
+                    cc = c + dc
+                    if cc < 0 or cc >= cols:
+                        continue
+                    d2 = dr * dr + dc * dc
+                    if d2 <= r2max:
+                        d = math.sqrt(d2)
+                        if d < out[rr, cc]:
+                            out[rr, cc] = d
+
+
+def near_distance_m(mask: np.ndarray, resolution_m: float, reach_m: float) -> np.ndarray:
+    """:func:`distance_m` where it is at most ``reach_m`` (exactly the same values), infinite
+    farther: what the clearance band needs, at a fraction of the full transform's cost."""
+    out = np.empty(mask.shape, dtype=np.float64)
+    radius = math.ceil(reach_m / resolution_m + 1e-9)
+    _near_distance_cells(np.ascontiguousarray(mask, dtype=np.bool_), radius, out)
+    out *= resolution_m
+    out[out > reach_m + 1e-9] = np.inf
+    return out
+
+
 def clearance_cost(d: np.ndarray, band_m: float, max_cost: int) -> np.ndarray:
     """The soft clearance band's extra cost per cell from ``d``, the distance of every cell to
     the grown obstacles (0 beyond the band and inside them)."""
@@ -276,16 +317,74 @@ def clearance_cost(d: np.ndarray, band_m: float, max_cost: int) -> np.ndarray:
     return extra
 
 
+@njit(cache=True, boundscheck=False, nogil=True)
+def _trench_width(mask: np.ndarray, resolution_m: float, runs: np.ndarray, out: np.ndarray) -> None:
+    rows, cols = mask.shape
+    for r in range(rows):
+        for c in range(cols):
+            out[r, c] = np.inf if mask[r, c] else 0.0
+    diagonal = math.sqrt(2.0)
+    for k in range(4):
+        dr, dc, scale = (0, 1, 1.0) if k == 0 else (1, 0, 1.0) if k == 1 else (
+            (1, 1, diagonal) if k == 2 else (1, -1, diagonal)
+        )
+        _chord_lengths(mask, dr, dc, runs)
+        for r in range(rows):
+            for c in range(cols):
+                if mask[r, c]:
+                    w = runs[r, c] * resolution_m * scale
+                    if w < out[r, c]:
+                        out[r, c] = w
+
+
 def trench_width(trench: np.ndarray, resolution_m: float) -> np.ndarray:
     """Local width in metres of every trench cell (see the module docstring); 0 elsewhere."""
     mask = np.ascontiguousarray(trench, dtype=np.bool_)
     runs = np.empty(mask.shape, dtype=np.int32)
-    width = np.full(mask.shape, np.inf)
-    for dr, dc, scale in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2))):
-        _chord_lengths(mask, dr, dc, runs)
-        np.minimum(width, runs * (resolution_m * scale), out=width, where=mask)
-    width[~mask] = 0.0
+    width = np.empty(mask.shape, dtype=np.float64)
+    _trench_width(mask, resolution_m, runs, width)
     return width
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _mark_polyline(
+    pts: np.ndarray, x_min: float, y_max: float, res: float, half_width: float, out: np.ndarray
+) -> None:
+    """Mark in ``out`` the cells each segment of ``pts`` crosses (sampled every quarter cell)
+    and, with ``half_width`` > 0, every cell whose centre lies within it of the segment (over
+    the segment's bounding box only)."""
+    rows, cols = out.shape
+    n = pts.shape[0]
+    for k in range(max(1, n - 1)):
+        ax, ay = pts[k, 0], pts[k, 1]
+        bx, by = (pts[k + 1, 0], pts[k + 1, 1]) if n > 1 else (ax, ay)
+        dx, dy = bx - ax, by - ay
+        length = math.sqrt(dx * dx + dy * dy)
+        steps = max(1, math.ceil(length / (res / 4)))
+        for i in range(steps + 1):
+            t = i / steps
+            r = math.floor((ax + t * dx - x_min) / res)
+            c = math.floor((y_max - (ay + t * dy)) / res)
+            if 0 <= r < rows and 0 <= c < cols:
+                out[r, c] = True
+        if half_width <= 0:
+            continue
+        denom = dx * dx + dy * dy
+        r0 = max(0, math.floor((min(ax, bx) - half_width - x_min) / res))
+        r1 = min(rows - 1, math.floor((max(ax, bx) + half_width - x_min) / res))
+        c0 = max(0, math.floor((y_max - max(ay, by) - half_width) / res))
+        c1 = min(cols - 1, math.floor((y_max - min(ay, by) + half_width) / res))
+        for r in range(r0, r1 + 1):
+            x = x_min + (r + 0.5) * res
+            for c in range(c0, c1 + 1):
+                y = y_max - (c + 0.5) * res
+                t = 0.0
+                if denom > 0:
+                    t = ((x - ax) * dx + (y - ay) * dy) / denom
+                    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                ex, ey = x - (ax + t * dx), y - (ay + t * dy)
+                if math.sqrt(ex * ex + ey * ey) <= half_width + 1e-9:
+                    out[r, c] = True
 
 
 def rasterise_polyline(points_m: np.ndarray, grid: Grid, half_width_m: float = 0.0) -> np.ndarray:
@@ -294,37 +393,10 @@ def rasterise_polyline(points_m: np.ndarray, grid: Grid, half_width_m: float = 0
     inside the grid marks cells."""
     pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
     mask = np.zeros(grid.shape, dtype=np.bool_)
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    pts = np.ascontiguousarray(pts[np.all(np.isfinite(pts), axis=1)])
     if len(pts) == 0:
         return mask
-    res = grid.resolution_m
-    if len(pts) == 1:
-        samples = pts
-    else:
-        parts = []
-        for a, b in itertools.pairwise(pts):
-            n = max(2, math.ceil(float(np.hypot(*(b - a))) / (res / 4)) + 1)
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            parts.append(a + t * (b - a))
-        samples = np.concatenate(parts)
-    r = np.floor((samples[:, 0] - grid.x_min_m) / res).astype(np.int64)
-    c = np.floor((grid.y_max_m - samples[:, 1]) / res).astype(np.int64)
-    inside = (r >= 0) & (r < grid.rows) & (c >= 0) & (c < grid.cols)
-    mask[r[inside], c[inside]] = True
-    if half_width_m > 0 and len(pts) >= 1:
-        xs, ys = grid.cell_centres()
-        near = np.zeros(grid.shape, dtype=np.bool_)
-        segs = itertools.pairwise(pts) if len(pts) > 1 else [(pts[0], pts[0])]
-        for a, b in segs:
-            ab = b - a
-            denom = float(ab @ ab)
-            if denom > 0:
-                t = np.clip(((xs - a[0]) * ab[0] + (ys - a[1]) * ab[1]) / denom, 0.0, 1.0)
-            else:
-                t = np.zeros_like(xs)
-            d = np.hypot(xs - (a[0] + t * ab[0]), ys - (a[1] + t * ab[1]))
-            near |= d <= half_width_m + _EPS
-        mask |= near
+    _mark_polyline(pts, grid.x_min_m, grid.y_max_m, grid.resolution_m, half_width_m, mask)
     return mask
 
 
@@ -338,11 +410,14 @@ def build_cost_map(
     speed_mps: float = 0.0,
     base: np.ndarray | None = None,
     terrain: np.ndarray | None = None,
+    first_row: int = 0,
 ) -> CostMap:
     """Build T for one frame. ``obstacles`` and ``trench`` are (rows, cols) masks; ``roads`` are
     road-centroid polylines in vehicle-frame metres; ``base`` overrides the cross-country cost
     per cell; ``terrain`` is a per-cell :class:`Terrain` classification whose road cells get the
-    road cost and whose trench and obstacle cells join the two masks."""
+    road cost and whose trench and obstacle cells join the two masks. With ``first_row`` the
+    rows before it only lend their obstacles' growth: the map returned starts at that row (the
+    clearance band is computed from there, with as many rows before it as the band is wide)."""
     shape = grid.shape
     obst = np.zeros(shape, np.bool_) if obstacles is None else np.asarray(obstacles, np.bool_)
     tr = np.zeros(shape, np.bool_) if trench is None else np.asarray(trench, np.bool_)
@@ -365,11 +440,11 @@ def build_cost_map(
         classes = np.asarray(terrain)
         if classes.shape != shape:
             raise InputError(f"terrain has shape {classes.shape}, the grid is {shape}")
-        if classes.size and (classes.min() < 0 or classes.max() > max(Terrain)):
-            raise InputError(f"terrain classes must be 0..{max(Terrain)} ({list(Terrain)})")
-        road |= classes == Terrain.ROAD
-        tr = tr | (classes == Terrain.TRENCH)
-        obst = obst | (classes == Terrain.OBSTACLE)
+        if classes.size and (classes.min() < 0 or classes.max() > _LAST_CLASS):
+            raise InputError(f"terrain classes must be 0..{_LAST_CLASS} ({list(Terrain)})")
+        road |= classes == _ROAD
+        tr = tr | (classes == _TRENCH)
+        obst = obst | (classes == _OBSTACLE)
     for line in roads:
         road |= rasterise_polyline(line, grid, params.road_half_width_m)
     cost[road & (cost < params.obstacle)] = params.road
@@ -384,12 +459,26 @@ def build_cost_map(
     lon = cells_within(params.longitudinal_m(speed_mps), grid.resolution_m)
     behind = cells_within(params.behind_m, grid.resolution_m)
     grown = grow_obstacles(obst, lat, lon, behind) if obst.any() else obst.copy()
+    if first_row:
+        # the rows before the view lent their growth; what follows needs the view only (and the
+        # band's width before it: C-space there is what the band of the first rows measures to)
+        margin = math.ceil(params.clearance_band_m / grid.resolution_m) + 1
+        keep = max(0, first_row - margin) if params.clearance_band_m > 0 else first_row
+        cost, road, crossable, obst, grown = (
+            a[keep:] for a in (cost, road, crossable, obst, grown)
+        )
+        first_row -= keep
     clearance = None
     if params.clearance_band_m > 0:
-        clearance = distance_m(grown, grid.resolution_m)
+        clearance = near_distance_m(grown, grid.resolution_m, params.clearance_band_m)
         cost += clearance_cost(clearance, params.clearance_band_m, params.clearance_max_cost)
         np.minimum(cost, params.obstacle - 1, out=cost, where=~grown)
     cost[grown] = params.obstacle
+    if first_row:
+        cost, road, crossable, obst, grown = (
+            a[first_row:] for a in (cost, road, crossable, obst, grown)
+        )
+        clearance = None if clearance is None else clearance[first_row:]
     return CostMap(
         cost=cost,
         road=road,
@@ -397,4 +486,5 @@ def build_cost_map(
         obstacle=obst,
         cspace=grown,
         clearance_m=clearance,
+        clearance_reach_m=params.clearance_band_m if clearance is not None else 0.0,
     )

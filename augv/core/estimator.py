@@ -88,6 +88,29 @@ MAX_SUBSTEPS = 1000
 UNKNOWN_HEADING_VAR = math.pi**2
 
 
+_EYE = np.eye(NX)
+_EYE.setflags(write=False)
+
+
+def _small_inverse(S: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The inverse of a 1x1 or 2x2 innovation covariance in closed form (the filter's only
+    sizes; ``np.linalg.inv`` costs more than the rest of an update), None if singular."""
+    n = S.shape[0]
+    if n == 1:
+        a = float(S[0, 0])
+        return np.array([[1.0 / a]]) if a != 0.0 and math.isfinite(a) else None
+    if n == 2:
+        a, b, c, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
+        det = a * d - b * c
+        if det == 0.0 or not math.isfinite(det):
+            return None
+        return np.array([[d / det, -b / det], [-c / det, a / det]])
+    try:
+        return np.linalg.inv(S)
+    except np.linalg.LinAlgError:
+        return None
+
+
 def _mahalanobis2(nu: NDArray[np.float64], S: NDArray[np.float64]) -> float:
     try:
         d2 = float(nu @ np.linalg.solve(S, nu))
@@ -476,10 +499,10 @@ class PoseEstimator:
         """Joseph-form EKF update; refused (state untouched) when the squared Mahalanobis
         distance exceeds ``gate``. Returns (accepted, distance squared)."""
         P = self.P
-        S = H @ P @ H.T + R
-        try:
-            s_inv = np.linalg.inv(S)
-        except np.linalg.LinAlgError:
+        PHt = P @ H.T
+        S = H @ PHt + R
+        s_inv = _small_inverse(S)
+        if s_inv is None:
             self.stats["singular_update"] += 1
             return False, math.inf
         d2 = float(innovation @ s_inv @ innovation)
@@ -488,10 +511,10 @@ class PoseEstimator:
             return False, math.inf
         if gate is not None and d2 > gate:
             return False, d2
-        K = P @ H.T @ s_inv
+        K = PHt @ s_inv
         self.x += K @ innovation
         self.x[PSI] = wrap_angle(float(self.x[PSI]))
-        ikh = np.eye(NX) - K @ H
+        ikh = _EYE - K @ H
         self.P = ikh @ P @ ikh.T + K @ R @ K.T
         self.P = 0.5 * (self.P + self.P.T)
         if not self.heading_known:

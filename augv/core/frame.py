@@ -167,14 +167,13 @@ class InputHealth:
 
 @dataclass
 class Workspace:
-    """Buffers a frame reuses (planners, cell centres). Scratch: they hold no state between
+    """Buffers a frame reuses (planners, grids). Scratch: they hold no state between
     frames that changes a result."""
 
     grid: Grid
     params: CostMapParams
     planner: Planner
     reach: Planner
-    centres: tuple[np.ndarray, np.ndarray]
     start: tuple[int, int] | None
     metres_per_value: float
     # the grid the cost map is built on: the view, reaching ``back_rows`` further back when the
@@ -235,7 +234,6 @@ def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
         params=CostMapParams.from_config(cfg),
         planner=planner,
         reach=Planner(grid.shape, **planner_args),  # type: ignore[arg-type]
-        centres=grid.cell_centres(),
         start=start_cell(grid),
         metres_per_value=metres_per_value(
             cfg.costs.cross_country, planner.scale, grid.resolution_m
@@ -393,8 +391,8 @@ def step(
     roads, rreport = roads_in_vehicle_frame(fusion.poses, inputs.roads, cfg.roads)
     costmap = build_cost_map(
         work.params, work.costmap_grid, terrain=classes, roads=roads,
-        speed_mps=max(0.0, speed) if math.isfinite(speed) else 0.0,
-    ).rows_from(work.back_rows)
+        speed_mps=max(0.0, speed) if math.isfinite(speed) else 0.0, first_row=work.back_rows,
+    )
     classes = classes[work.back_rows :]
     lap("costmap")
 
@@ -419,7 +417,7 @@ def step(
         held = (float(x), float(y))
     if start is not None:
         goal = select_goal(
-            work.reach, costmap.cost, start, target, grid, work.centres,
+            work.reach, costmap.cost, start, target, grid,
             cost_weight=g.goal_cost_weight, metres_per_value=work.metres_per_value,
             held=held, hold_m=g.goal_hold_m, hold_radius_m=g.goal_hold_radius_m,
         )

@@ -45,7 +45,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
+from augv.core import mdt
 from augv.core.config import spec
 from augv.core.costmap import CostMap, distance_m, rasterise_polyline
 from augv.core.grid import Grid
@@ -142,7 +144,6 @@ def select_goal(
     start: tuple[int, int],
     target_xy: tuple[float, float],
     grid: Grid,
-    centres: tuple[np.ndarray, np.ndarray],
     *,
     cost_weight: float = 0.0,
     metres_per_value: float = 0.0,
@@ -152,27 +153,51 @@ def select_goal(
 ) -> tuple[int, int] | None:
     """The reachable cell of least ``distance to target_xy + cost_weight * V * metres_per_value``
     (vehicle frame, metres; see the module docstring); None if the start is blocked. ``reach``
-    is a planner kept for this pass (its field is rooted at the start); ``centres`` are the grid's
-    cell centres (:meth:`Grid.cell_centres`, computed once); ``metres_per_value`` turns V into
-    metres of cross-country driving (:func:`metres_per_value`); ``held`` is the last goal in this
-    frame's vehicle frame, whose neighbourhood scores ``hold_m`` less."""
+    is a planner kept for this pass (its field is rooted at the start); ``metres_per_value``
+    turns V into metres of cross-country driving (:func:`metres_per_value`); ``held`` is the
+    last goal in this frame's vehicle frame, whose neighbourhood scores ``hold_m`` less."""
     if cost[start] >= reach.impassable:
         return None
     reach.compute(cost, start)
-    values = reach.values()
-    reachable = values < reach.unreachable
-    xs, ys = centres
-    score = np.hypot(xs - target_xy[0], ys - target_xy[1])
-    if cost_weight > 0:
-        score = score + (cost_weight * metres_per_value) * values
+    padded = reach.padded_values()
     held_cell = grid.cell_of(*held) if held is not None else None
-    if held is not None and held_cell is not None and reachable[held_cell] and hold_m > 0:
-        # only while the last goal is still reachable: one that an obstacle now covers must move
-        near = np.hypot(xs - held[0], ys - held[1]) <= hold_radius_m
-        score = score - hold_m * near
-    score = np.where(reachable, score, np.inf)
-    r, c = np.unravel_index(int(np.argmin(score)), grid.shape)
-    return (int(r), int(c))
+    hold = (
+        held is not None and held_cell is not None and hold_m > 0
+        and padded[held_cell[0] + 1, held_cell[1] + 1] < mdt.INF
+    )  # only while the last goal is still reachable: one an obstacle now covers must move
+    hx, hy = held if held is not None else (0.0, 0.0)
+    rc = _best_goal(
+        padded, mdt.INF, grid.x_min_m, grid.y_max_m, grid.resolution_m,
+        float(target_xy[0]), float(target_xy[1]), cost_weight * metres_per_value,
+        hold, hx, hy, hold_m, hold_radius_m,
+    )
+    return None if rc[0] < 0 else (int(rc[0]), int(rc[1]))
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _best_goal(
+    padded: np.ndarray, inf: int, x_min: float, y_max: float, res: float, tx: float, ty: float,
+    per_value: float, hold: bool, hx: float, hy: float, hold_m: float, hold_radius: float,
+) -> tuple[int, int]:
+    """The reachable cell of least score (see :func:`select_goal`), in one pass over the
+    field; (-1, -1) if none is reachable. The first of equal scores in row-major order wins."""
+    rows, cols = padded.shape[0] - 2, padded.shape[1] - 2
+    best = np.inf
+    br, bc = -1, -1
+    for r in range(rows):
+        x = x_min + (r + 0.5) * res
+        for c in range(cols):
+            v = padded[r + 1, c + 1]
+            if v >= inf:
+                continue
+            y = y_max - (c + 0.5) * res
+            score = math.sqrt((x - tx) ** 2 + (y - ty) ** 2) + per_value * v
+            if hold and math.sqrt((x - hx) ** 2 + (y - hy) ** 2) <= hold_radius:
+                score -= hold_m
+            if score < best:
+                best = score
+                br, bc = r, c
+    return br, bc
 
 
 def hold_path(
@@ -314,8 +339,8 @@ def choose_speed(
     if curvature > 1e-6:
         limits["curvature"] = math.sqrt(cfg.max_lateral_accel_mps2 / curvature)
     if cfg.close_m > 0 and costmap.cspace.any():
-        to_cspace = costmap.clearance_m
-        if to_cspace is None:
+        to_cspace = costmap.clearance_m  # exact up to clearance_reach_m, infinite beyond
+        if to_cspace is None or costmap.clearance_reach_m < cfg.close_m:
             to_cspace = distance_m(costmap.cspace, grid.resolution_m)
         clearance = float(to_cspace[rr, cc].min())
         if clearance < cfg.close_m:

@@ -323,6 +323,12 @@ class Planner:
                 "raise costs.unreachable"
             )
 
+    def padded_values(self) -> np.ndarray:
+        """The last computed field as the kernels hold it, without a copy: (rows + 2, cols + 2)
+        int32 with a one-cell border; a value >= :data:`augv.core.mdt.INF` is unreachable."""
+        rows, cols = self.shape
+        return self._value.reshape(rows + 2, cols + 2)
+
     def values(self) -> np.ndarray:
         """The last computed field, (rows, cols) int64 with ``unreachable`` where no path."""
         rows, cols = self.shape
