@@ -88,10 +88,11 @@ class ServerThread:
     every ``period_s``; for clients that run as separate processes."""
 
     def __init__(self, path: Path, period_s: float = 0.05, with_map: bool = True,
-                 **server_kw: Any) -> None:
+                 with_frames: bool = True, **server_kw: Any) -> None:
         self.path = path
         self.period_s = period_s
         self.with_map = with_map
+        self.with_frames = with_frames
         self.server_kw = server_kw
         self.published = 0
         self.server: StatusServer | None = None
@@ -137,6 +138,9 @@ class ServerThread:
         self._ready.set()
         try:
             while not self._stop.is_set():
+                if not self.with_frames:
+                    await self._stop.wait()
+                    break
                 self.published += 1
                 if self.with_map:
                     self.server.set_map(small_map(self.published))
