@@ -106,7 +106,10 @@ def test_no_server_is_exit_1_with_one_line_naming_the_path(tmp_path: Path, kind:
         s.close()
     elif kind == "file":
         path.write_text("")
-    r = augv("status", "--socket", str(path))
+    try:
+        r = augv("status", "--socket", str(path))
+    finally:
+        path.unlink(missing_ok=True)
     assert r.returncode == 1
     assert r.stdout == ""
     (line,) = r.stderr.splitlines()
