@@ -4,14 +4,23 @@ are measured, one key name per meaning."""
 from __future__ import annotations
 
 import json
+import re
 import types
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import structlog
 
 from augv.app.cli import main
 from augv.app.commands import bench
+
+# the targets, read from the benchmark modules' source (not through the command's discovery)
+TARGETS = sorted({
+    m.group(1)
+    for f in (Path(__file__).resolve().parents[1] / "augv" / "app" / "benchmarks").glob("*.py")
+    if (m := re.search(r'^TARGET = "([a-z]+)"', f.read_text(), re.M))
+})
 
 
 @pytest.fixture(autouse=True)
@@ -51,12 +60,12 @@ def test_targets_are_listed_and_an_unknown_one_is_a_usage_error(
     with pytest.raises(SystemExit) as info:
         main(["bench", "--help"])
     assert info.value.code == 0
-    assert "what to measure: decode, frame, planner" in capsys.readouterr().out
+    assert "what to measure: " + ", ".join(TARGETS) in capsys.readouterr().out
     with pytest.raises(SystemExit) as info:
         main(["bench", "nope"])
     assert info.value.code == 2
     err = capsys.readouterr().err
-    assert "invalid choice: 'nope' (choose from 'decode', 'frame', 'planner')" in err
+    assert "invalid choice: 'nope' (choose from " + ", ".join(map(repr, TARGETS)) + ")" in err
 
 
 def test_decode_rows_share_their_key_names(capsys: pytest.CaptureFixture[str]) -> None:

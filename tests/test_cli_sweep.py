@@ -190,6 +190,11 @@ ROWS: list[Row] = [
     row("can-decode", "--config", "@random.toml", str(DATA / "can" / "nav_session.log"),
         needles=("random.toml",)),
     # check-config
+    # status and watch: a process that is not there is a failure of the environment (exit 1)
+    row("status", "--socket", "@missing.sock", code=1, needles=("missing.sock",)),
+    row("status", "--socket", "@random.toml", code=1, needles=("random.toml",)),
+    row("status", "--nope", needles=("--nope",)),
+    row("watch", "--nope", needles=("--nope",)),
     row("check-config", "@missing.toml", needles=("missing.toml", "no such file")),
     row("check-config", "@empty.toml", code=0),  # an empty file: every default, and valid
     row("check-config", "@random.toml", needles=("random.toml",)),
