@@ -190,6 +190,12 @@ ROWS: list[Row] = [
     row("can-decode", "--config", "@random.toml", str(DATA / "can" / "nav_session.log"),
         needles=("random.toml",)),
     # check-config
+    # run: a bad configuration or route is refused before anything starts
+    row("run", "--config", "@missing.toml", needles=("missing.toml", "no such file")),
+    row("run", "--config", "@random.toml", needles=("random.toml",)),
+    row("run", "--config", "@empty.toml", "--route", "@missing.gpx", needles=("missing.gpx",)),
+    row("run", "--config", "@empty.toml", "--route", "@random.toml", needles=("random.toml",)),
+    row("run", "--log-format", "xml", needles=("--log-format", "xml")),
     # status and watch: a process that is not there is a failure of the environment (exit 1)
     row("status", "--socket", "@missing.sock", code=1, needles=("missing.sock",)),
     row("status", "--socket", "@random.toml", code=1, needles=("random.toml",)),

@@ -80,25 +80,39 @@ def _inputs_with(loop: Loop, **change: object) -> FrameInputs:
     ],
 )
 def test_each_stop_reason_comes_from_its_input(change: dict[str, object], reason: str) -> None:
+    """The input goes bad and stays bad: by the first frame after its age passes its limit the
+    STOP says why (an input that is there but says stop, at once)."""
     loop = _moving()
     good = loop.frame()
     assert good.mode == "DRIVE"
-    inputs = loop.inputs()
-    resolved: dict[str, object] = {}
-    for key, value in change.items():
-        if value == "old":
-            resolved[key] = loop.t - 1.0 if key == "vcu_rx_s" else dataclasses.replace(
-                inputs.fix, host_time=loop.t - 1.0)  # type: ignore[arg-type]
-        elif value == "front old":
-            scan = inputs.scans["front"]
-            assert scan is not None
-            old = dataclasses.replace(scan, host_time=loop.t - 1.0)
-            resolved[key] = {**inputs.scans, "front": old}
-        elif value == "terrain missing":
-            resolved[key] = {**inputs.scans, "terrain": None}
-        else:
-            resolved[key] = value
-    command, _, record = step(dataclasses.replace(inputs, **resolved), loop.state, loop.cfg)
+    went_bad = loop.t
+    limits = loop.cfg.limits
+    limit = {"STALE_LASER": limits.laser_timeout_s, "STALE_GPS": limits.gps_timeout_s,
+             "STALE_VEHICLE_STATE": limits.vcu_timeout_s}.get(reason, 0.0)
+    commands = []
+    for _ in range(int(limit / 0.1) + 2):
+        inputs = loop.inputs()
+        resolved: dict[str, object] = {}
+        for key, value in change.items():
+            if value == "old":  # no new message since the input went bad
+                resolved[key] = went_bad - 0.05 if key == "vcu_rx_s" else dataclasses.replace(
+                    inputs.fix, host_time=went_bad - 0.05)  # type: ignore[arg-type]
+            elif value == "front old":
+                scan = inputs.scans["front"]
+                assert scan is not None
+                old = dataclasses.replace(scan, host_time=went_bad - 0.05)  # type: ignore[arg-type]
+                resolved[key] = {**inputs.scans, "front": old}
+            elif value == "terrain missing":
+                resolved[key] = {**inputs.scans, "terrain": []}  # no scan since the last frame
+            else:
+                resolved[key] = value
+        command, loop.state, record = step(
+            dataclasses.replace(inputs, **resolved), loop.state, loop.cfg
+        )
+        commands.append(command)
+        loop.plant(command, 0.1)
+        loop.t += 0.1
+    command = commands[-1]
     assert (command.mode, command.stop_reason, command.speed_mps) == ("STOP", reason, 0.0)
     assert record.command is command
 

@@ -12,7 +12,8 @@ defined beside the code it configures, and :class:`AugvConfig` composes them:
   and that driver's table (``[lasers.<name>.lms2xx]`` or ``[lasers.<name>.cola]``);
 - ``[gps]``: :class:`drivers.gps.GpsConfig`;
 - ``[can]``: :class:`drivers.can_bus.CanConfig`;
-- ``[process]``: :class:`ProcessConfig`, the frame loop and the route.
+- ``[process]``: :class:`ProcessConfig`, the frame loop and the route;
+- ``[status]``: :class:`augv.app.status.StatusConfig`, the status socket.
 
 Every key is optional except a laser's mount and driver table. A wrong key or value is a
 :class:`~augv.core.errors.ConfigError` that names the file, the table, the key, the value and what
@@ -25,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from augv.app.status import StatusConfig
 from augv.core.config import load_section, read_toml, spec
 from augv.core.errors import ConfigError
 from augv.core.frame import FrameConfig
@@ -130,6 +132,7 @@ class AugvConfig(FrameConfig):
     lasers: dict[str, LaserConfig] = field(default_factory=dict)
     can: CanConfig = field(default_factory=CanConfig)
     process: ProcessConfig = field(default_factory=ProcessConfig)
+    status: StatusConfig = field(default_factory=StatusConfig)
 
     def __post_init__(self) -> None:
         if self.lasers:

@@ -38,7 +38,7 @@ Order of work (paper Figure 3):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,7 +85,7 @@ class LimitsConfig:
     vehicle starts before its heading is known."""
 
     laser_timeout_s: float = field(
-        default=0.15, metadata=spec(min=0.01, max=10.0, doc="scan older: STALE_LASER")
+        default=0.1, metadata=spec(min=0.01, max=10.0, doc="scan older: STALE_LASER")
     )
     gps_timeout_s: float = field(
         default=0.18, metadata=spec(min=0.01, max=60.0, doc="no GPS message for this: STALE_GPS")
@@ -111,7 +111,9 @@ class FrameInputs:
     """The snapshot of one frame. Times are host monotonic seconds, the base of ``now_s``."""
 
     now_s: float
-    scans: Mapping[str, Scan | None]
+    # each scanner's newest scan, or all its scans since the last frame, oldest first (the
+    # fusion uses every one: a fast scanner's single line may hold what the newest missed)
+    scans: Mapping[str, Scan | Sequence[Scan] | None]
     fix: GpsFix | None = None
     vcu: VcuState | None = None
     vcu_rx_s: float | None = None
@@ -212,6 +214,7 @@ class FrameState:
     last_vcu_rx_s: float | None = None
     seq: int = 0
     started: bool = False  # a frame has seen every input: until then a STOP says STARTUP
+    last_scan_s: dict[str, float] = field(default_factory=dict)  # newest scan seen, by scanner
     goal_odom: np.ndarray | None = None  # the last goal in the odometry frame (goal hysteresis)
     path_odom: np.ndarray | None = None  # the last path, (N, 2) in the odometry frame (ditto)
 
@@ -288,6 +291,15 @@ def _health(age: float | None, limit: float, fault: str | None) -> InputHealth:
     return InputHealth(OK, age)
 
 
+def _newest_scan_s(given: Scan | Sequence[Scan] | None) -> float | None:
+    if given is None:
+        return None
+    if isinstance(given, Scan):
+        return float(given.host_time)
+    times = [float(s.host_time) for s in given if s is not None]
+    return max(times) if times else None
+
+
 def assess_inputs(
     inputs: FrameInputs, state: FrameState, cfg: FrameConfig
 ) -> dict[str, InputHealth]:
@@ -297,9 +309,10 @@ def assess_inputs(
     out: dict[str, InputHealth] = {}
     for name in sorted(cfg.scanners):
         key = f"lasers.{name}"
-        scan = inputs.scans.get(name)
-        out[key] = _health(_age(now, scan.host_time if scan else None), lim.laser_timeout_s,
-                           faults.get(key))
+        newest = _newest_scan_s(inputs.scans.get(name))
+        if newest is None or (name in state.last_scan_s and state.last_scan_s[name] > newest):
+            newest = state.last_scan_s.get(name)  # no new scan this frame: the last one's age
+        out[key] = _health(_age(now, newest), lim.laser_timeout_s, faults.get(key))
     fix = inputs.fix
     out["gps"] = _health(_age(now, fix.host_time if fix else None), lim.gps_timeout_s,
                          faults.get("gps"))
@@ -337,6 +350,17 @@ def decide(
     if not has_path:
         return "NO_PATH"
     return None
+
+
+def _newest_scans(
+    last: Mapping[str, float], scans: Mapping[str, Scan | Sequence[Scan] | None]
+) -> dict[str, float]:
+    out = dict(last)
+    for name, given in scans.items():
+        t = _newest_scan_s(given)
+        if t is not None and math.isfinite(t) and t > out.get(name, -math.inf):
+            out[name] = t
+    return out
 
 
 def step(
@@ -482,6 +506,7 @@ def step(
         last_vcu_rx_s=inputs.vcu_rx_s if vcu is not None else state.last_vcu_rx_s,
         seq=state.seq + 1,
         started=started,
+        last_scan_s=_newest_scans(state.last_scan_s, inputs.scans),
         goal_odom=(
             fusion.pose.to_odometry(np.array([grid.cell_centre(*goal)])) if goal is not None
             else None

@@ -1,0 +1,431 @@
+"""The vehicle process, ``augv run``: devices, the 100 ms frame loop, the bus, the status socket.
+
+One asyncio event loop runs everything:
+
+- the **supervisor** (:mod:`augv.app.supervisor`) runs one task per device — the GPS, each
+  laser scanner, the CAN bus — and one for the road-centroid datagram socket; a task that dies
+  is logged and restarted while the others go on;
+- the **frame loop** wakes on absolute deadlines (:mod:`augv.app.clock`), takes a snapshot of
+  the newest input of each kind, calls the pure frame step (:func:`augv.core.frame.step`), puts
+  the protected ``NAV_Command`` on the bus — there is no other sender of it, so its alive
+  counter advances only here and a stuck loop looks dead on the bus — then feeds the systemd
+  watchdog and publishes the frame on the status socket, which never makes it wait;
+- every second a ``NAV_Status`` with each input's health.
+
+Safety: a frame that raises sends STOP with ``INTERNAL_ERROR`` (and starts from a fresh state);
+a frame whose computation overran its budget sends STOP with ``OVERRUN`` instead of its late
+command; the step itself stops the vehicle on stale inputs. Until the first frame in which every
+input was seen, STOP frames say ``STARTUP``. SIGTERM or SIGINT: a STOP with ``SHUTDOWN`` is the
+first thing sent, then ``STOPPING=1``, the devices are closed, exit 0.
+
+Start-up: every Numba kernel is compiled or loaded from its cache and run once by frames on
+synthetic inputs; then ``gc.collect(); gc.freeze()`` (a full collection of a large heap inside a
+frame takes tens of milliseconds; frozen, the start-up objects are never scanned again); then
+``SCHED_FIFO`` and ``mlockall`` where the process is allowed them (a logged note where not);
+then ``READY=1``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import ctypes
+import datetime as dt
+import gc
+import math
+import os
+import signal
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from augv.app.clock import FrameClock, Window
+from augv.app.config import AugvConfig
+from augv.app.notify import Notifier
+from augv.app.status import StatusServer, classes_from_costmap, make_map
+from augv.app.supervisor import Supervisor
+from augv.core.errors import EncodeError
+from augv.core.frame import (
+    Command,
+    FrameConfig,
+    FrameInputs,
+    FrameRecord,
+    FrameState,
+    new_state,
+    step,
+    stop_command,
+)
+from augv.core.log import get_logger
+from augv.core.protocols.can import VcuState
+from augv.core.protocols.nmea import GpsFix
+from augv.core.protocols.scan import Scan
+from augv.core.roads import RoadCentroids, RoadRejection, parse_road_centroids
+from augv.core.route import LocalRoute
+from drivers.cola import ColaDriver
+from drivers.gps import GpsDriver
+from drivers.lifecycle import Device
+from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
+from drivers.vehicle_link import VehicleLink
+
+log = get_logger(__name__)
+
+SCANS_KEPT = 32  # per scanner between two frames: 75 Hz over a late frame, with room
+
+
+class RoadSocket:
+    """The road-detection module's datagrams (docs/road-centroids.md) on a UDP port of
+    127.0.0.1: the newest accepted one is the input; a refused one is counted by reason and
+    logged (rate-limited)."""
+
+    def __init__(self, host: str, port: int, clock: Callable[[], float] = time.monotonic) -> None:
+        self.host, self.port = host, port
+        self.clock = clock
+        self.latest: RoadCentroids | None = None
+        self.counts: Counter[str] = Counter()
+
+    async def run(self) -> None:
+        loop = asyncio.get_running_loop()
+        sock = self
+
+        class Protocol(asyncio.DatagramProtocol):
+            def datagram_received(self, data: bytes, addr: Any) -> None:
+                got = parse_road_centroids(data, sock.clock())
+                if isinstance(got, RoadRejection):
+                    sock.counts["rejected"] += 1
+                    log.warning("road_centroids_refused", input="roads", reason=got.reason)
+                    return
+                sock.counts["accepted"] += 1
+                sock.latest = got
+
+        transport, _ = await loop.create_datagram_endpoint(
+            Protocol, local_addr=(self.host, self.port)
+        )
+        self.port = transport.get_extra_info("sockname")[1]
+        log.info("road_socket_open", host=self.host, port=self.port)
+        try:
+            await asyncio.Future()  # until cancelled
+        finally:
+            transport.close()
+
+
+def _try_realtime(priority: int, lock_memory: bool) -> dict[str, object]:
+    """SCHED_FIFO at ``priority`` and mlockall, where the process is allowed them."""
+    out: dict[str, object] = {}
+    if priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            out["sched_fifo"] = priority
+            log.info("realtime_scheduling", policy="SCHED_FIFO", priority=priority)
+        except (PermissionError, OSError) as exc:
+            out["sched_fifo"] = None
+            log.info("realtime_unavailable", policy="SCHED_FIFO", priority=priority,
+                     why=exc.strerror or str(exc),
+                     note="runs with normal scheduling (LimitRTPRIO or CAP_SYS_NICE allows it)")
+    if lock_memory:
+        libc = ctypes.CDLL(None, use_errno=True)
+        mcl_current, mcl_future = 1, 2
+        if libc.mlockall(mcl_current | mcl_future) == 0:
+            out["mlockall"] = True
+            log.info("memory_locked")
+        else:
+            err = ctypes.get_errno()
+            out["mlockall"] = False
+            log.info("memory_lock_unavailable", why=os.strerror(err),
+                     note="pages may be swapped out (LimitMEMLOCK=infinity allows it)")
+    return out
+
+
+class Process:
+    """``augv run``: see the module docstring. :meth:`run` until SIGTERM/SIGINT or ``stop()``."""
+
+    def __init__(
+        self,
+        cfg: AugvConfig,
+        route: LocalRoute | None,
+        *,
+        notifier: Notifier | None = None,
+        status: StatusServer | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.cfg = cfg
+        self.route = route
+        self.frame_cfg: FrameConfig = cfg
+        self.clock = clock
+        self.notifier = notifier or Notifier()
+        self.status = status
+        self.supervisor = Supervisor()
+        self.gps = GpsDriver(cfg.gps)
+        self.lasers: dict[str, Device[Scan]] = {}
+        # every scan since the last frame, by scanner: the fusion takes them all
+        self._scans: dict[str, deque[Scan]] = {}
+        for name, laser in sorted(cfg.lasers.items()):
+            buf: deque[Scan] = deque(maxlen=SCANS_KEPT)
+            self._scans[name] = buf
+            dev = laser.device
+            if isinstance(dev, Lms2xxConfig):
+                self.lasers[name] = Lms2xxDriver(dev, on_message=buf.append)
+            else:
+                self.lasers[name] = ColaDriver(dev, on_message=buf.append)
+        self.link = VehicleLink(cfg.can)
+        proc = cfg.process
+        self.roads: RoadSocket | None = None
+        if proc.road_port > 0:
+            self.roads = RoadSocket(proc.road_host, proc.road_port, clock)
+        self.state: FrameState = new_state(self.frame_cfg, route)
+        self.compute = Window()
+        self.frames = 0
+        self.overruns = 0
+        self.internal_errors = 0
+        self.last_record: FrameRecord | None = None
+        self.last_command: Command | None = None
+        self.realtime: dict[str, object] = {}
+        self._stop = asyncio.Event()
+
+    # --- inputs ------------------------------------------------------------------------------
+
+    def snapshot(self, now: float) -> FrameInputs:
+        latest = self.link.latest_state(now)
+        faults = {f"lasers.{n}": str(d.health.detail["fault"])
+                  for n, d in self.lasers.items() if d.health.detail.get("fault")}
+        scans: dict[str, list[Scan]] = {}
+        for name, buf in self._scans.items():
+            scans[name] = list(buf)
+            buf.clear()
+        return FrameInputs(
+            now_s=now,
+            scans=scans,
+            fix=self.gps.latest,
+            vcu=latest.state,
+            vcu_rx_s=latest.rx_time,
+            roads=self.roads.latest if self.roads is not None else None,
+            faults=faults,
+        )
+
+    # --- the bus -----------------------------------------------------------------------------
+
+    def send(self, command: Command) -> bool:
+        """Put ``command`` on the bus now. A value the DBC does not allow is an internal error:
+        a STOP goes out instead (and that cannot fail to encode)."""
+        try:
+            ok = self.link.send_command(
+                command.heading_deg, command.speed_mps, command.mode, command.stop_reason
+            )
+        except EncodeError as exc:
+            self.internal_errors += 1
+            log.error("command_not_encodable", error=str(exc), command=repr(command))
+            command = stop_command("INTERNAL_ERROR")
+            ok = self.link.send_command(0.0, 0.0, command.mode, command.stop_reason)
+        self.last_command = command
+        return ok
+
+    def send_status(self, record: FrameRecord | None) -> None:
+        """``NAV_Status``: each input's health, the fix quality, overruns, rejected states."""
+        health = record.inputs if record is not None else {}
+
+        def h(key: str) -> str:
+            got = health.get(key)
+            return got.health if got is not None else "ABSENT"
+
+        lasers = sorted(k for k in health if k.startswith("lasers."))
+        fix = self.gps.latest
+        signals: dict[str, float | int | str] = {
+            "GpsFixQuality": int(fix.quality) if fix is not None and fix.quality is not None
+            and 0 <= fix.quality <= 8 else 0,
+            "GpsHealth": h("gps") if h("gps") != "OK" else h("gps_fix"),
+            "Laser1Health": h(lasers[0]) if lasers else "ABSENT",
+            "Laser2Health": h(lasers[1]) if len(lasers) > 1 else "ABSENT",
+            "VehicleStateHealth": h("vehicle"),
+            "RoadHealth": h("roads"),
+            "FrameOverruns": self.overruns,
+            "CanRejects": self.link.rejected_states(),
+        }
+        try:
+            self.link.send_status(signals)
+        except EncodeError as exc:
+            log.error("status_not_encodable", error=str(exc))
+
+    # --- start-up ----------------------------------------------------------------------------
+
+    def warm_up(self) -> None:
+        """Compile or load every Numba kernel and run it once: a few frames on synthetic inputs
+        with a throw-away state (a wall ahead, a fix, a vehicle at rest in AUTO)."""
+        cfg = self.frame_cfg
+        state = new_state(cfg, self.route)
+        origin = self.route.frame if self.route is not None else None
+        lat, lon = (origin.origin_lat_deg, origin.origin_lon_deg) if origin else (1.3, 103.8)
+        for k in range(3):
+            t = 1.0 + 0.1 * k
+            scans = {}
+            for name in cfg.scanners:
+                angles = np.linspace(-math.pi / 2, math.pi / 2, 361)
+                ranges = np.full(361, 8.0)
+                reasons = np.zeros(361, np.uint8)
+                scans[name] = Scan("warm-up", t, angles, ranges, reasons)
+            fix = GpsFix(host_time=t, time_us=int(t * 1e6), date=None, valid=True, mode=3,
+                         lat=lat, lon=lon, hdop=1.0, speed_mps=0.0, course_deg=0.0)
+            vcu = VcuState(0.0, 0.0, 0.0, "AUTO", False, "TRACKING", k)
+            inputs = FrameInputs(t, scans, fix, vcu, t)
+            _, state, _ = step(inputs, state, cfg, timer=time.perf_counter)
+        self.link.codec.encode("NAV_Command", {"Heading": 0.0, "Speed": 0.0, "Mode": "STOP",
+                               "StopReason": "STARTUP"}, counter=0, data_id=0)
+
+    # --- the frame loop ----------------------------------------------------------------------
+
+    async def _sleep(self, delay: float) -> None:
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(delay):
+                await self._stop.wait()
+
+    async def _frames(self) -> None:
+        period = self.cfg.process.frame_period_s
+        budget = self.cfg.process.frame_budget_s
+        clock = FrameClock(period, clock=self.clock, sleep=self._sleep)
+        self.frame_clock = clock
+        next_status = self.clock()
+        while True:
+            tick = await clock.tick()
+            if self._stop.is_set():
+                return
+            t0 = time.perf_counter()
+            record: FrameRecord | None = None
+            try:
+                command, self.state, record = step(
+                    self.snapshot(tick.woke), self.state, self.frame_cfg, timer=time.perf_counter
+                )
+            except Exception as exc:  # a bug in the frame: stop, say so, and go on afresh
+                self.internal_errors += 1
+                log.exception("frame_failed", error=repr(exc), seq=tick.seq)
+                command = stop_command("INTERNAL_ERROR")
+                self.state = new_state(self.frame_cfg, self.route)
+            spent = time.perf_counter() - t0
+            self.compute.add(spent)
+            if spent > budget:
+                self.overruns += 1
+                log.warning("frame_overrun", compute_s=round(spent, 4), budget_s=budget)
+                command = stop_command("OVERRUN", command.heading_deg)
+            self.send(command)
+            self.notifier.watchdog()
+            self.frames += 1
+            if record is not None:
+                self.last_record = record
+            self._publish(record, command, tick.lateness_s)
+            if tick.woke >= next_status:
+                self.send_status(record)
+                next_status += self.cfg.process.nav_status_period_s
+                self.notifier.status(self.summary())
+
+    def summary(self) -> str:
+        c = self.last_command
+        cmd = "no command" if c is None else (
+            f"{c.mode} {c.stop_reason}" if c.mode == "STOP" else
+            f"DRIVE {c.speed_mps:.1f} m/s {c.heading_deg:+.0f} deg"
+        )
+        return f"frame {self.frames}: {cmd}; overruns {self.overruns}"
+
+    def _publish(self, record: FrameRecord | None, command: Command, lateness_s: float) -> None:
+        if self.status is None:
+            return
+        self.status.publish(frame_object(self, record, command))
+        if record is not None:
+            grid = self.state.work.grid
+            self.status.set_map(make_map(
+                record.seq, classes_from_costmap(record.costmap), grid, path=record.path,
+                goal=record.goal, lookahead=record.lookahead,
+            ))
+
+    # --- the whole run -----------------------------------------------------------------------
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    async def run(self) -> int:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, self.stop)
+        t_start = time.perf_counter()
+        self.warm_up()
+        gc.collect()
+        gc.freeze()
+        self.realtime = _try_realtime(self.cfg.process.realtime_priority,
+                                      self.cfg.process.lock_memory)
+        if self.status is not None:
+            await self.status.start()
+        self.supervisor.add("gps", self.gps.run)
+        for name, dev in self.lasers.items():
+            self.supervisor.add(f"lasers.{name}", dev.run)
+        self.supervisor.add("can", self.link.session.run)
+        if self.roads is not None:
+            self.supervisor.add("roads", self.roads.run)
+        self.supervisor.start()
+        ready_s = time.perf_counter() - t_start
+        log.info("ready", after_s=round(ready_s, 3), **self.realtime)
+        self.notifier.ready(f"ready after {ready_s:.2f} s: warming up inputs")
+        try:
+            await self._frames()
+        finally:
+            # the first thing on the way out: the vehicle is told to stop, and why
+            self.send(stop_command("SHUTDOWN"))
+            self.notifier.stopping("shutting down: STOP sent")
+            log.info("shutdown", frames=self.frames, overruns=self.overruns)
+            await self.supervisor.stop()
+            await self.link.session.stop()
+            if self.status is not None:
+                await self.status.close()
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                loop.remove_signal_handler(sig)
+        return 0
+
+
+def _r(v: float | None, nd: int = 3) -> float | None:
+    return None if v is None or not math.isfinite(v) else round(v, nd)
+
+
+def frame_object(proc: Process, record: FrameRecord | None, command: Command) -> dict[str, Any]:
+    """The status socket's ``FRAME`` object (docs/status.md)."""
+    clock = getattr(proc, "frame_clock", None)
+    out: dict[str, Any] = {
+        "class": "FRAME",
+        "seq": proc.frames,
+        "time": _r(record.time_s if record is not None else proc.clock(), 4),
+        "utc": dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z"),
+        "mode": command.mode,
+        "stop_reason": command.stop_reason,
+        "command": {
+            "heading_deg": _r(command.heading_deg, 2), "speed_mps": _r(command.speed_mps, 2),
+            "mode": command.mode, "stop_reason": command.stop_reason,
+        },
+        "pose": None, "fix": None, "waypoint": None, "inputs": {},
+        "timings": {
+            "compute_ms": proc.compute.summary(1000.0),
+            "lateness_ms": clock.lateness.summary(1000.0) if clock else None,
+            "overruns": proc.overruns,
+            "skipped": clock.skipped if clock else 0,
+            "frames": proc.frames,
+        },
+    }
+    if record is None:
+        return out
+    p = record.pose
+    if p is not None and p.initialised:
+        out["pose"] = {
+            "east_m": _r(p.east_m, 2), "north_m": _r(p.north_m, 2),
+            "heading_deg": _r(math.degrees(p.heading_rad), 1) if p.heading_known else None,
+            "speed_mps": _r(p.speed_mps, 2), "std_m": _r(p.position_sigma_m, 2),
+        }
+    fix = proc.gps.latest
+    if fix is not None:
+        out["fix"] = {
+            "valid": fix.valid, "lat": fix.lat, "lon": fix.lon, "hdop": fix.hdop,
+            "age_s": _r(record.time_s - fix.host_time),
+        }
+    w = record.waypoint
+    if w is not None:
+        out["waypoint"] = {"index": w.index, "count": w.count, "name": w.name,
+                           "distance_m": _r(w.waypoint_distance_m, 1)}
+    out["inputs"] = {
+        k: {"health": h.health, "age_s": _r(h.age_s)} for k, h in record.inputs.items()
+    }
+    return out
