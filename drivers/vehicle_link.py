@@ -112,7 +112,7 @@ class VehicleLink:
         verdict = self.state_rx.on_frame(data, now)
         self._sync_counts()
         if verdict is not self._last_verdict:  # transitions only: a bad stream is 50 lines/s
-            if verdict.accepted or verdict is e2e.Verdict.INITIAL:
+            if verdict.accepted or verdict in (e2e.Verdict.INITIAL, e2e.Verdict.SYNCING):
                 log.info("vcu_state_stream", verdict=verdict.value)
             else:
                 log.warning("vcu_state_rejected", verdict=verdict.value)

@@ -40,8 +40,6 @@ from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from augv.app.clock import FrameClock, Window
 from augv.app.config import AugvConfig
 from augv.app.notify import Notifier
@@ -57,10 +55,9 @@ from augv.core.frame import (
     new_state,
     step,
     stop_command,
+    warm_up,
 )
 from augv.core.log import get_logger
-from augv.core.protocols.can import VcuState
-from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, RoadRejection, parse_road_centroids
 from augv.core.route import LocalRoute
@@ -250,27 +247,13 @@ class Process:
     # --- start-up ----------------------------------------------------------------------------
 
     def warm_up(self) -> None:
-        """Compile or load every Numba kernel and run it once: a few frames on synthetic inputs
-        with a throw-away state (a wall ahead, a fix, a vehicle at rest in AUTO)."""
-        cfg = self.frame_cfg
-        state = new_state(cfg, self.route)
-        origin = self.route.frame if self.route is not None else None
-        lat, lon = (origin.origin_lat_deg, origin.origin_lon_deg) if origin else (1.3, 103.8)
-        for k in range(3):
-            t = 1.0 + 0.1 * k
-            scans = {}
-            for name in cfg.scanners:
-                angles = np.linspace(-math.pi / 2, math.pi / 2, 361)
-                ranges = np.full(361, 8.0)
-                reasons = np.zeros(361, np.uint8)
-                scans[name] = Scan("warm-up", t, angles, ranges, reasons)
-            fix = GpsFix(host_time=t, time_us=int(t * 1e6), date=None, valid=True, mode=3,
-                         lat=lat, lon=lon, hdop=1.0, speed_mps=0.0, course_deg=0.0)
-            vcu = VcuState(0.0, 0.0, 0.0, "AUTO", False, "TRACKING", k)
-            inputs = FrameInputs(t, scans, fix, vcu, t)
-            _, state, _ = step(inputs, state, cfg, timer=time.perf_counter)
-        self.link.codec.encode("NAV_Command", {"Heading": 0.0, "Speed": 0.0, "Mode": "STOP",
-                               "StopReason": "STARTUP"}, counter=0, data_id=0)
+        """Every Numba kernel compiled or loaded from its cache and run once, the CAN codec
+        once (:func:`augv.core.frame.warm_up`)."""
+        warm_up(self.frame_cfg, self.route)
+        self.link.codec.encode(
+            "NAV_Command", {"Heading": 0.0, "Speed": 0.0, "Mode": "STOP", "StopReason": "STARTUP"},
+            counter=0, data_id=0,
+        )
 
     # --- the frame loop ----------------------------------------------------------------------
 

@@ -527,3 +527,48 @@ def step(
         roads=rreport, fix_outcome=fix_outcome, timings=timings,
     )
     return command, new, record
+
+
+# --- start-up ----------------------------------------------------------------------------------
+
+def warm_up(cfg: FrameConfig, route: LocalRoute | None = None) -> None:
+    """Compile, or load from Numba's cache, every kernel a frame can need, by running frames on
+    synthetic inputs with a throw-away state (a wall and a box ahead, a trench, a road, a fix, a
+    vehicle moving in AUTO) and the rarer paths once directly (the planner's reference kernels,
+    the full distance transform). A kernel first compiled inside a frame would cost a second
+    (tests/test_warmup.py holds that no frame compiles anything after this)."""
+    import dataclasses
+
+    from augv.core.costmap import distance_m, near_distance_m, rasterise_polyline, trench_width
+    from augv.core.protocols.scan import BeamReason
+
+    state = new_state(cfg, route)
+    origin = route.frame if route is not None else LocalFrame(1.3, 103.8)
+    for k in range(8):
+        t = 1.0 + 0.1 * k
+        scans: dict[str, Scan] = {}
+        for name in cfg.scanners:
+            angles = np.linspace(-math.pi / 2, math.pi / 2, 361)
+            ranges = np.where(np.abs(angles) < 0.2, 6.0, 12.0)  # a box ahead, a wall beyond
+            ranges[:40] = 30.0  # far returns: through the ground for a pitched scanner
+            reasons = np.zeros(361, np.uint8)
+            reasons[-20:] = BeamReason.NO_RETURN
+            scans[name] = Scan("warm-up", t - 0.01, angles, ranges, reasons)
+        lat, lon, _ = origin.to_geodetic(2.0 * k * 0.1, 0.0)
+        fix = GpsFix(host_time=t - 0.02, time_us=k * 100_000, date=None, valid=True, mode=3,
+                     lat=float(lat), lon=float(lon), hdop=1.0, speed_mps=3.0, course_deg=90.0)
+        vcu = VcuState(3.0, 1.0, 0.0, "AUTO", False, "TRACKING", k)
+        road = RoadCentroids(np.array([[4.0, 0.0], [10.0, 0.5], [18.0, 1.0]]), t - 0.05, k)
+        inputs = FrameInputs(t, scans, fix, vcu, t - 0.01, road)
+        _, state, _ = step(inputs, state, cfg, timer=lambda: 0.0)
+    grid = state.work.grid
+    mask = np.zeros(grid.shape, dtype=np.bool_)
+    mask[10:14, 20:40] = True
+    trench_width(mask, grid.resolution_m)
+    distance_m(mask, grid.resolution_m)
+    near_distance_m(mask, grid.resolution_m, 1.0)
+    rasterise_polyline(np.array([[3.0, 0.0], [10.0, 2.0]]), grid, 0.5)
+    reference = dataclasses.replace(cfg.planner, implementation="reference")
+    ref = Planner(grid.shape, diagonal=reference.diagonal, implementation="reference")
+    cost = np.full(grid.shape, 3, dtype=np.int32)
+    ref.solve(cost, (grid.rows - 1, grid.cols // 2), (0, grid.cols // 2))

@@ -1,0 +1,148 @@
+"""The simulated devices of a vehicle, as the unmodified ``augv run`` meets them.
+
+:class:`SimDevices` runs, on one asyncio loop, the GPS receiver on a pseudo-terminal, each
+LMS2xx scanner on a pseudo-terminal and each CoLa scanner on TCP at 127.0.0.1 — the simulators of
+:mod:`drivers.sim`, which speak the real protocols — each fed by a function of time: the GPS
+track, and per scanner what it sees (``ranges_fn(angles)``). Every device can be cut (the pty
+closed, the TCP server stopped: the driver sees its device vanish) and restored, for the tests
+and scenarios that do that to a running process. :meth:`config_tables` gives the ``[gps]``,
+``[lasers.<name>.lms2xx|cola]`` device tables that point ``augv run`` at them.
+
+The vehicle control unit is not here: it is on the CAN bus (``augv sim-vcu``, or the world's own
+simulated VCU).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from augv.core.log import get_logger
+from drivers.pty import PtyDevice
+from drivers.sim.cola import ColaSim
+from drivers.sim.gps import GpsSimConfig, GpsSimulator, Track, run_on_pty
+from drivers.sim.lms2xx import Lms2xxSim
+
+log = get_logger(__name__)
+
+RangesFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class SimLaser:
+    """One simulated scanner: ``kind`` is ``lms2xx`` (a pty at ``link``) or ``cola`` (TCP)."""
+
+    name: str
+    kind: str
+    ranges_fn: RangesFn
+    link: Path | None = None
+    sim: Lms2xxSim | ColaSim | None = None
+    port: int = 0
+
+
+@dataclass
+class SimDevices:
+    """The GPS and the scanners, started with :meth:`start`, stopped with :meth:`stop`."""
+
+    folder: Path
+    track: Track
+    lasers: list[SimLaser] = field(default_factory=list)
+    gps_cfg: GpsSimConfig = field(default_factory=GpsSimConfig)
+    seed: int = 1
+    _gps_task: asyncio.Task[int] | None = None
+    _gps_dev: PtyDevice | None = None
+    _gps: GpsSimulator | None = None
+    _t0: float = 0.0
+
+    @property
+    def gps_link(self) -> Path:
+        return self.folder / "gps"
+
+    async def start(self) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._gps = GpsSimulator(self.track, self.gps_cfg, seed=self.seed)
+        self._t0 = asyncio.get_running_loop().time()
+        await self.restore("gps")
+        for laser in self.lasers:
+            if laser.kind == "lms2xx":
+                laser.link = self.folder / f"lms2xx-{laser.name}"
+                laser.sim = Lms2xxSim(link=laser.link, ranges_fn=laser.ranges_fn)
+            else:
+                laser.sim = ColaSim("b", ranges_fn=laser.ranges_fn, port=laser.port)
+            await laser.sim.start()
+            if isinstance(laser.sim, ColaSim):
+                laser.port = laser.sim.port
+        log.info("sim_devices_started", folder=str(self.folder), lasers=len(self.lasers))
+
+    def config_tables(self) -> dict[str, object]:
+        """The device tables of a configuration that points ``augv run`` at these devices."""
+        lasers: dict[str, object] = {}
+        for laser in self.lasers:
+            if laser.kind == "lms2xx":
+                lasers[laser.name] = {"lms2xx": {"port": str(laser.link), "name": laser.name}}
+            else:
+                lasers[laser.name] = {"cola": {"host": "127.0.0.1", "port": laser.port,
+                                               "protocol": "b", "name": laser.name}}
+        return {
+            "gps": {"transport": {"kind": "serial", "port": str(self.gps_link)}},
+            "lasers": lasers,
+        }
+
+    # --- cutting and restoring devices -------------------------------------------------------
+
+    async def cut(self, device: str) -> None:
+        """Pull the plug of ``gps`` or ``lasers.<name>``."""
+        if device == "gps":
+            if self._gps_task is not None:
+                self._gps_task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await self._gps_task
+                self._gps_task = None
+            if self._gps_dev is not None:
+                self._gps_dev.close()
+                self._gps_dev = None
+        else:
+            laser = self._laser(device)
+            if isinstance(laser.sim, Lms2xxSim):
+                await laser.sim.unplug()
+            elif laser.sim is not None:
+                await laser.sim.stop()
+        log.info("sim_device_cut", device=device)
+
+    async def restore(self, device: str) -> None:
+        """Plug ``device`` back in (a GPS or an LMS2xx powers up afresh on a new pty behind the
+        same link; a CoLa scanner listens again on the same port)."""
+        if device == "gps":
+            assert self._gps is not None
+            self._gps_dev = PtyDevice(link=self.gps_link)
+            elapsed = asyncio.get_running_loop().time() - self._t0
+            self._gps_task = asyncio.create_task(
+                run_on_pty(self._gps, self._gps_dev, t0=elapsed), name="sim-gps"
+            )
+        else:
+            laser = self._laser(device)
+            if isinstance(laser.sim, Lms2xxSim):
+                await laser.sim.plug()
+            elif laser.sim is not None:
+                await laser.sim.start()
+        log.info("sim_device_restored", device=device)
+
+    def _laser(self, device: str) -> SimLaser:
+        name = device.removeprefix("lasers.")
+        for laser in self.lasers:
+            if laser.name == name:
+                return laser
+        raise KeyError(f"no simulated laser {device!r}")
+
+    async def stop(self) -> None:
+        await self.cut("gps")
+        for laser in self.lasers:
+            if laser.sim is not None:
+                with contextlib.suppress(Exception):
+                    await laser.sim.stop()
+        log.info("sim_devices_stopped")
