@@ -16,7 +16,6 @@ import asyncio
 import contextlib
 import itertools
 import json
-import math
 import os
 import shlex
 import signal
@@ -91,39 +90,17 @@ def test_the_process_against_simulated_devices(interface: str, tmp_path: Path) -
 # --- the helper, run inside the namespace ------------------------------------------------------
 
 
-def _ranges_front(angles: Any) -> Any:
-    import numpy as np
-
-    return np.full(angles.shape, 25.0)
-
-
-def _ranges_terrain(angles: Any) -> Any:
-    """The pitched scanner (20° down from 2 m) over flat ground: every beam meets it."""
-    import numpy as np
-
-    down = np.cos(angles) * math.sin(math.radians(20.0))
-    with np.errstate(divide="ignore"):
-        r = np.where(down > 1e-6, 2.0 / down, np.nan)
-    r[r > 20.0] = np.nan
-    return r
-
-
 def _write_config(devices: Any, interface: str, channel: str, folder: Path) -> Path:
     import tomli_w
 
+    from augv.app.sim_devices import process_config
+
+    route = folder / "route.csv"  # 220 m north of the start
+    route.write_text("lat,lon\n1.300000000,103.800000000\n1.302000000,103.8\n")
     base = tomllib.loads((ROOT / "config" / "augv.toml").read_text())
-    tables = devices.config_tables()
-    base["gps"] = tables["gps"]
-    for name, table in tables["lasers"].items():
-        keep = {k: v for k, v in base["lasers"][name].items() if k not in ("lms2xx", "cola")}
-        base["lasers"][name] = {**keep, **table}
-    base["lasers"]["front"]["lms2xx"]["baudrate"] = 500000
-    base["can"] = {"interface": interface, "channel": channel}
-    base["process"].update(realtime_priority=0, lock_memory=False, route_file=str(
-        folder / "route.csv"))
-    (folder / "route.csv").write_text("lat,lon\n1.300000000,103.800000000\n1.302000000,103.8\n")
+    cfg = process_config(base, devices, interface=interface, channel=channel, route_file=route)
     path = folder / "augv-test.toml"
-    path.write_bytes(tomli_w.dumps(base).encode())
+    path.write_bytes(tomli_w.dumps(cfg).encode())
     return path
 
 
@@ -165,13 +142,11 @@ class Tap:
 
 async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
     from augv.app.config import load_config
-    from augv.app.sim_devices import SimDevices, SimLaser
-    from drivers.sim.gps import straight_line
+    from augv.app.sim_devices import open_ground_devices
+    from drivers.sim.gps import stationary
 
     channel = GROUP if interface == "udp_multicast" else "vcan0"
-    devices = SimDevices(folder / "dev", straight_line(1.3, 103.8, 0.0, 0.0), lasers=[
-        SimLaser("front", "lms2xx", _ranges_front), SimLaser("terrain", "cola", _ranges_terrain),
-    ])
+    devices = open_ground_devices(folder / "dev", stationary(1.3, 103.8))
     await devices.start()
     config = _write_config(devices, interface, channel, folder)
     cfg = load_config(config)

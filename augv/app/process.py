@@ -123,8 +123,12 @@ def _try_realtime(priority: int, lock_memory: bool) -> dict[str, object]:
                      note="runs with normal scheduling (LimitRTPRIO or CAP_SYS_NICE allows it)")
     if lock_memory:
         libc = ctypes.CDLL(None, use_errno=True)
-        mcl_current, mcl_future = 1, 2
-        if libc.mlockall(mcl_current | mcl_future) == 0:
+        mcl_current, mcl_future, mcl_onfault = 1, 2, 4
+        # MCL_ONFAULT (Linux 4.4): lock each page once it is used rather than faulting in every
+        # mapping now (Numba's and LLVM's libraries map hundreds of MB that are never touched)
+        if libc.mlockall(mcl_current | mcl_future | mcl_onfault) == 0 or libc.mlockall(
+            mcl_current | mcl_future
+        ) == 0:
             out["mlockall"] = True
             log.info("memory_locked")
         else:

@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -146,3 +148,64 @@ class SimDevices:
                 with contextlib.suppress(Exception):
                     await laser.sim.stop()
         log.info("sim_devices_stopped")
+
+
+# --- a plain scene: what the process tests and benchmarks drive in ------------------------------
+
+
+def open_ground_front(angles: np.ndarray) -> np.ndarray:
+    """A near-horizontal scanner on open ground: a distant wall all round, 25 m."""
+    return np.full(angles.shape, 25.0)
+
+
+def open_ground_terrain(pitch_deg: float = 20.0, height_m: float = 2.0) -> RangesFn:
+    """A scanner pitched ``pitch_deg`` down from ``height_m`` over flat ground: every beam that
+    points down meets it (no return beyond 20 m)."""
+
+    def ranges(angles: np.ndarray) -> np.ndarray:
+        down = np.cos(angles) * math.sin(math.radians(pitch_deg))
+        with np.errstate(divide="ignore"):
+            r = np.where(down > 1e-6, height_m / down, np.nan)
+        r[r > 20.0] = np.nan
+        return r
+
+    return ranges
+
+
+def open_ground_devices(folder: Path, track: Track) -> SimDevices:
+    """The vehicle's two scanners (an LMS2xx ``front``, a CoLa B ``terrain``) and its GPS on
+    open ground."""
+    return SimDevices(folder, track, lasers=[
+        SimLaser("front", "lms2xx", open_ground_front),
+        SimLaser("terrain", "cola", open_ground_terrain()),
+    ])
+
+
+def process_config(
+    base: dict[str, Any],
+    devices: SimDevices,
+    *,
+    interface: str,
+    channel: str,
+    route_file: Path | None = None,
+    realtime_priority: int = 0,
+) -> dict[str, Any]:
+    """``base`` (a parsed configuration, e.g. the shipped one) with its devices pointed at the
+    simulated ones and its bus at ``interface``/``channel``: the file ``augv run`` gets."""
+    cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    tables = devices.config_tables()
+    cfg["gps"] = tables["gps"]
+    lasers = dict(cfg.get("lasers", {}))
+    for name, table in tables["lasers"].items():  # type: ignore[union-attr]
+        keep = {k: v for k, v in lasers.get(name, {}).items() if k not in ("lms2xx", "cola")}
+        lasers[name] = {**keep, **table}
+        if "lms2xx" in table:
+            lasers[name]["lms2xx"]["baudrate"] = 500000  # an RS-422 line
+    cfg["lasers"] = lasers
+    cfg["can"] = {"interface": interface, "channel": channel}
+    process = dict(cfg.get("process", {}))
+    process.update(realtime_priority=realtime_priority, lock_memory=realtime_priority > 0)
+    if route_file is not None:
+        process["route_file"] = str(route_file)
+    cfg["process"] = process
+    return cfg

@@ -1,0 +1,159 @@
+"""``augv bench run``: the vehicle process for a minute, every device simulated.
+
+The unmodified ``augv run`` process with the shipped vehicle configuration (SCHED_FIFO and
+mlockall where allowed), against the simulated GPS (pty), LMS2xx (pty) and CoLa scanner (TCP on
+127.0.0.1) and ``augv sim-vcu`` on ``udp_multicast``, all inside a private network namespace made
+with ``unshare -n`` (the multicast route must not leave the machine). Rows: start to ``READY=1``
+(the process's own sd_notify, received on a notify socket as systemd would), the frame loop's wake
+lateness and compute time over the last 600 frames (median, 99th percentile, maximum: the status
+socket's FRAME timings), overruns and skipped frames, and the resident memory a few seconds after
+READY and at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from collections.abc import Iterator
+from pathlib import Path
+
+from augv.app.benchmarks import Progress, silent
+from augv.core.errors import AugvError
+
+TARGET = "run"
+GROUP = "239.74.163.2"
+NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+async def _inner(duration_s: float, folder: Path) -> dict[str, object]:
+    import tomli_w
+
+    from augv.app.sim_devices import open_ground_devices, process_config
+    from augv.app.status import StatusClient
+    from augv.core.resources import shipped_path
+    from drivers.sim.gps import straight_line
+
+    devices = open_ground_devices(folder / "dev", straight_line(1.3, 103.8, 3.0, 0.0))
+    await devices.start()
+    route = folder / "route.csv"
+    route.write_text("lat,lon\n1.300000000,103.800000000\n1.310000000,103.8\n")
+    base = tomllib.loads(shipped_path("augv.toml").read_text())
+    cfg = process_config(base, devices, interface="udp_multicast", channel=GROUP,
+                         route_file=route, realtime_priority=20)
+    (folder / "augv.toml").write_bytes(tomli_w.dumps(cfg).encode())
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notify.bind(str(folder / "notify"))
+    notify.setblocking(False)
+    vcu = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "augv", "sim-vcu", "--interface", "udp_multicast", "--channel",
+        GROUP, "--duration", str(duration_s + 60), stdout=asyncio.subprocess.DEVNULL)
+    env = dict(os.environ, NOTIFY_SOCKET=str(folder / "notify"))
+    t_spawn = time.monotonic()
+    run = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "augv", "run", "--config", str(folder / "augv.toml"),
+        "--status-socket", str(folder / "status.sock"), env=env,
+        stdout=(folder / "run.log").open("w"), stderr=subprocess.STDOUT)
+    out: dict[str, object] = {}
+    try:
+        loop = asyncio.get_running_loop()
+        ready = None
+        while ready is None and time.monotonic() - t_spawn < 60:
+            try:
+                data = await loop.sock_recv(notify, 4096)
+            except BlockingIOError:
+                await asyncio.sleep(0.01)
+                continue
+            if b"READY=1" in data:
+                ready = time.monotonic()
+        if ready is None:
+            raise AugvError("augv run sent no READY=1 within 60 s")
+        out["ready_s"] = ready - t_spawn
+        await asyncio.sleep(5.0)  # devices found, frames running
+        out["rss_start_mb"] = _rss_mb(run.pid)
+        await asyncio.sleep(duration_s)
+        out["rss_end_mb"] = _rss_mb(run.pid)
+        client = StatusClient(folder / "status.sock")
+        client.connect()
+        poll = await asyncio.to_thread(client.request, "?POLL;", "POLL")
+        client.close()
+        out["frame"] = poll.get("frame")
+    finally:
+        for p in (run, vcu):
+            if p.returncode is None:
+                p.send_signal(signal.SIGTERM)
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(p.wait(), 20.0)
+                if p.returncode is None:
+                    p.kill()
+        await devices.stop()
+        notify.close()
+    out["run_exit"] = run.returncode
+    return out
+
+
+def measure(duration_s: float) -> dict[str, object]:
+    """Run the inner measurement inside a new network namespace; its results."""
+    if shutil.which("unshare") is None:
+        raise AugvError("augv bench run needs unshare (util-linux) for a private network")
+    with tempfile.TemporaryDirectory(prefix="augv-bench-run-") as tmp:
+        out = Path(tmp) / "result.json"
+        inner = [sys.executable, "-m", "augv.app.benchmarks.run", "--inner",
+                 "--duration", str(duration_s), "--dir", tmp, "--out", str(out)]
+        proc = subprocess.run(
+            ["unshare", "-n", "sh", "-c", f"{NETNS_SETUP} && exec " + " ".join(inner)],
+            capture_output=True, text=True, timeout=duration_s + 180, check=False)
+        if proc.returncode != 0 or not out.exists():
+            raise AugvError(f"augv bench run failed: {proc.stderr.strip()[-500:]}")
+        return json.loads(out.read_text())  # type: ignore[no-any-return]
+
+
+def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]:
+    duration = 10.0 if quick else 60.0
+    progress(f"augv run for {duration:.0f} s against simulated devices (in unshare -n)")
+    r = measure(duration)
+    yield {"name": "start to READY=1 (warm Numba cache)", "seconds": r["ready_s"]}
+    frame = r.get("frame") or {}
+    timings = frame.get("timings", {}) if isinstance(frame, dict) else {}
+    for key, label in (("lateness_ms", "wake lateness"), ("compute_ms", "frame compute")):
+        t = timings.get(key) or {}
+        yield {"name": f"{label} (last 600 frames)", "median_ms": t.get("median"),
+               "p99_ms": t.get("p99"), "max_ms": t.get("max")}
+    yield {"name": "frames", "frames": timings.get("frames"), "overruns": timings.get("overruns"),
+           "skipped": timings.get("skipped"), "seconds": duration}
+    start, end = float(r["rss_start_mb"]), float(r["rss_end_mb"])  # type: ignore[arg-type]
+    yield {"name": "resident memory", "start_mb": start, "end_mb": end,
+           "growth_mb": end - start}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description="inside the namespace: the measured run")
+    p.add_argument("--inner", action="store_true", required=True)
+    p.add_argument("--duration", type=float, required=True)
+    p.add_argument("--dir", required=True)
+    p.add_argument("--out", required=True)
+    args = p.parse_args()
+    result = asyncio.run(_inner(args.duration, Path(args.dir)))
+    Path(args.out).write_text(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
