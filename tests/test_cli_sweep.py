@@ -196,6 +196,11 @@ ROWS: list[Row] = [
     row("run", "--config", "@empty.toml", "--route", "@missing.gpx", needles=("missing.gpx",)),
     row("run", "--config", "@empty.toml", "--route", "@random.toml", needles=("random.toml",)),
     row("run", "--log-format", "xml", needles=("--log-format", "xml")),
+    # render-frame
+    row("render-frame", "@missing.jsonl", "--out", "@out.png", needles=("missing.jsonl",)),
+    row("render-frame", "@random.toml", "--out", "@out.png", needles=("random.toml",)),
+    row("render-frame", "@empty.toml", "--out", "@out.png", needles=("no MAP",)),
+    row("render-frame", "@empty.toml", "--out", "@dir/x.xyz", needles=("--out", ".xyz")),
     # status and watch: a process that is not there is a failure of the environment (exit 1)
     row("status", "--socket", "@missing.sock", code=1, needles=("missing.sock",)),
     row("status", "--socket", "@random.toml", code=1, needles=("random.toml",)),

@@ -30,9 +30,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import ctypes
-import datetime as dt
 import gc
-import math
 import os
 import signal
 import time
@@ -43,7 +41,7 @@ from typing import Any
 from augv.app.clock import FrameClock, Window
 from augv.app.config import AugvConfig
 from augv.app.notify import Notifier
-from augv.app.status import StatusServer, classes_from_costmap, make_map
+from augv.app.status import StatusServer, frame_message, map_message
 from augv.app.supervisor import Supervisor
 from augv.core.errors import EncodeError
 from augv.core.frame import (
@@ -315,13 +313,20 @@ class Process:
     def _publish(self, record: FrameRecord | None, command: Command, lateness_s: float) -> None:
         if self.status is None:
             return
-        self.status.publish(frame_object(self, record, command))
+        clock = getattr(self, "frame_clock", None)
+        timings = {
+            "compute_ms": self.compute.summary(1000.0),
+            "lateness_ms": clock.lateness.summary(1000.0) if clock else None,
+            "overruns": self.overruns,
+            "skipped": clock.skipped if clock else 0,
+            "frames": self.frames,
+        }
+        now = record.time_s if record is not None else self.clock()
+        self.status.publish(frame_message(
+            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings
+        ))
         if record is not None:
-            grid = self.state.work.grid
-            self.status.set_map(make_map(
-                record.seq, classes_from_costmap(record.costmap), grid, path=record.path,
-                goal=record.goal, lookahead=record.lookahead,
-            ))
+            self.status.set_map(map_message(record, self.state.work.grid))
 
     # --- the whole run -----------------------------------------------------------------------
 
@@ -364,55 +369,3 @@ class Process:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 loop.remove_signal_handler(sig)
         return 0
-
-
-def _r(v: float | None, nd: int = 3) -> float | None:
-    return None if v is None or not math.isfinite(v) else round(v, nd)
-
-
-def frame_object(proc: Process, record: FrameRecord | None, command: Command) -> dict[str, Any]:
-    """The status socket's ``FRAME`` object (docs/status.md)."""
-    clock = getattr(proc, "frame_clock", None)
-    out: dict[str, Any] = {
-        "class": "FRAME",
-        "seq": proc.frames,
-        "time": _r(record.time_s if record is not None else proc.clock(), 4),
-        "utc": dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z"),
-        "mode": command.mode,
-        "stop_reason": command.stop_reason,
-        "command": {
-            "heading_deg": _r(command.heading_deg, 2), "speed_mps": _r(command.speed_mps, 2),
-            "mode": command.mode, "stop_reason": command.stop_reason,
-        },
-        "pose": None, "fix": None, "waypoint": None, "inputs": {},
-        "timings": {
-            "compute_ms": proc.compute.summary(1000.0),
-            "lateness_ms": clock.lateness.summary(1000.0) if clock else None,
-            "overruns": proc.overruns,
-            "skipped": clock.skipped if clock else 0,
-            "frames": proc.frames,
-        },
-    }
-    if record is None:
-        return out
-    p = record.pose
-    if p is not None and p.initialised:
-        out["pose"] = {
-            "east_m": _r(p.east_m, 2), "north_m": _r(p.north_m, 2),
-            "heading_deg": _r(math.degrees(p.heading_rad), 1) if p.heading_known else None,
-            "speed_mps": _r(p.speed_mps, 2), "std_m": _r(p.position_sigma_m, 2),
-        }
-    fix = proc.gps.latest
-    if fix is not None:
-        out["fix"] = {
-            "valid": fix.valid, "lat": fix.lat, "lon": fix.lon, "hdop": fix.hdop,
-            "age_s": _r(record.time_s - fix.host_time),
-        }
-    w = record.waypoint
-    if w is not None:
-        out["waypoint"] = {"index": w.index, "count": w.count, "name": w.name,
-                           "distance_m": _r(w.waypoint_distance_m, 1)}
-    out["inputs"] = {
-        k: {"health": h.health, "age_s": _r(h.age_s)} for k, h in record.inputs.items()
-    }
-    return out

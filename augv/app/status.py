@@ -22,6 +22,7 @@ import asyncio
 import base64
 import binascii
 import contextlib
+import datetime as _dt
 import errno
 import json
 import math
@@ -43,8 +44,10 @@ from augv import __version__
 from augv.core.config import spec
 from augv.core.costmap import CostMap
 from augv.core.errors import AugvError, InputError
+from augv.core.frame import Command, FrameRecord
 from augv.core.grid import Grid
 from augv.core.log import get_logger
+from augv.core.protocols.nmea import GpsFix
 
 log = get_logger(__name__)
 
@@ -864,3 +867,66 @@ class StatusClient:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+# --- the FRAME object of a frame record ----------------------------------------------------------
+
+
+def _r(v: float | None, nd: int = 3) -> float | None:
+    return None if v is None or not math.isfinite(v) else round(v, nd)
+
+
+def frame_message(
+    record: FrameRecord | None,
+    command: Command,
+    *,
+    seq: int,
+    time_s: float,
+    fix: GpsFix | None,
+    timings: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The ``FRAME`` object (docs/status.md) of one frame: its command, pose, fix, waypoint and
+    inputs from its record (None: a frame that produced no record, such as one that failed)."""
+    out: dict[str, Any] = {
+        "class": "FRAME",
+        "seq": seq,
+        "time": _r(time_s, 4),
+        "utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds").replace(
+            "+00:00", "Z"),
+        "mode": command.mode,
+        "stop_reason": command.stop_reason,
+        "command": {
+            "heading_deg": _r(command.heading_deg, 2), "speed_mps": _r(command.speed_mps, 2),
+            "mode": command.mode, "stop_reason": command.stop_reason,
+        },
+        "pose": None, "fix": None, "waypoint": None, "inputs": {},
+        "timings": dict(timings) if timings is not None else None,
+    }
+    if fix is not None:
+        out["fix"] = {
+            "valid": fix.valid, "lat": fix.lat, "lon": fix.lon, "hdop": fix.hdop,
+            "age_s": _r(time_s - fix.host_time),
+        }
+    if record is None:
+        return out
+    p = record.pose
+    if p is not None and p.initialised:
+        out["pose"] = {
+            "east_m": _r(p.east_m, 2), "north_m": _r(p.north_m, 2),
+            "heading_deg": _r(math.degrees(p.heading_rad), 1) if p.heading_known else None,
+            "speed_mps": _r(p.speed_mps, 2), "std_m": _r(p.position_sigma_m, 2),
+        }
+    w = record.waypoint
+    if w is not None:
+        out["waypoint"] = {"index": w.index, "count": w.count, "name": w.name,
+                           "distance_m": _r(w.waypoint_distance_m, 1)}
+    out["inputs"] = {
+        k: {"health": h.health, "age_s": _r(h.age_s)} for k, h in record.inputs.items()
+    }
+    return out
+
+
+def map_message(record: FrameRecord, grid: Grid) -> dict[str, Any]:
+    """The ``MAP`` object of one frame record."""
+    return make_map(record.seq, classes_from_costmap(record.costmap), grid, path=record.path,
+                    goal=record.goal, lookahead=record.lookahead)
