@@ -13,9 +13,10 @@ import pytest
 from structlog.testing import capture_logs
 
 from augv.core.protocols import cola as C
+from augv.core.protocols.cola import ScanLayout, encode_scandata
 from augv.core.protocols.scan import Scan
 from drivers.cola import ColaConfig, ColaDriver
-from drivers.sim.cola import ColaSim, ScanLayout, encode_scandata
+from drivers.sim.cola import ColaSim
 from tests.driver_helpers import record_backoff, run_driver, wait_for
 
 TIMEOUT_S = 30.0

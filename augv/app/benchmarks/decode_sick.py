@@ -75,12 +75,10 @@ def _json(
 def _lms111_as_cola_a(frame: bytes) -> bytes:
     """The real LMS111 scan's values and header re-encoded as the CoLa A telegram an LMS111 on
     port 2111 would send (no real 541-point CoLa A capture is at hand)."""
-    from drivers.sim.cola import ScanLayout, encode_scandata
-
     (payload,) = C.FramerB().feed(frame)
     sd = C.decode_telegram(C.parse_b(payload))  # type: ignore[arg-type]
     d = sd.channels16[0]
-    layout = ScanLayout(
+    layout = C.ScanLayout(
         d.start_angle,
         d.step,
         int(d.values.shape[0]),
@@ -90,7 +88,7 @@ def _lms111_as_cola_a(frame: bytes) -> bytes:
     )
     t = sd.time
     tb = None if t is None else (t.year, t.month, t.day, t.hour, t.minute, t.second, t.microsecond)
-    return encode_scandata(
+    return C.encode_scandata(
         "a",
         layout,
         d.values / 1000.0,

@@ -1,4 +1,4 @@
-"""SICK CoLa A (ASCII) and CoLa B (binary) telegrams and the LMDscandata decoder.
+"""SICK CoLa A (ASCII) and CoLa B (binary) telegrams, the LMDscandata decoder and its encoder.
 
 Pure: bytes in, typed messages out; no I/O, no clock (the caller passes the host receive time).
 
@@ -740,6 +740,150 @@ def decode_telegram(tg: Telegram) -> ScanData:
     if isinstance(tg.args, bytes):
         return decode_scandata_b(tg.args)
     return decode_scandata_a(tg.args)
+
+
+# --- LMDscandata encoder (the simulated scanner, the benchmarks) ---------------------------
+
+
+@dataclass(frozen=True)
+class ScanLayout:
+    """Geometry of an encoded scan, in SICK's units (1/10000 deg, 90 deg forward); the defaults
+    are an LMS111's."""
+
+    start_angle: int = -450000  # LMS111: -45 deg
+    step: int = 5000  # 0.5 deg
+    count: int = 541
+    scan_frequency: int = 5000  # 1/100 Hz
+    measurement_frequency: int = 0x168
+    serial: int = 0x0114097A
+
+    def angles_rad(self) -> np.ndarray:
+        sick_deg = (self.start_angle + np.arange(self.count) * self.step) / 10000.0
+        return np.deg2rad(sick_deg - 90.0)
+
+
+def _hex_i32(v: int) -> str:
+    return format(v & 0xFFFFFFFF, "X")
+
+
+def encode_scandata(
+    protocol: str,
+    layout: ScanLayout,
+    ranges_m: np.ndarray,
+    telegram_counter: int,
+    scan_counter: int,
+    t_start_us: int,
+    t_tx_us: int,
+    rssi: np.ndarray | None = None,
+    time_block: tuple[int, int, int, int, int, int, int] | None = None,
+    name: str | None = None,
+    kind: str = "sSN",
+) -> bytes:
+    """One LMDscandata telegram (framed) with DIST1 in mm (0 = no return) and optional RSSI1
+    (8-bit), device name and time block."""
+    r = np.asarray(ranges_m, np.float64)
+    dist = np.where(
+        np.isfinite(r) & (r > 0), np.clip(np.round(np.nan_to_num(r) * 1000), 1, 65535), 0
+    )
+    dist = dist.astype(np.int64)
+    tc, sc = telegram_counter & 0xFFFF, scan_counter & 0xFFFF
+    ts, tt = t_start_us & 0xFFFFFFFF, t_tx_us & 0xFFFFFFFF
+    if protocol == "a":
+        toks = [
+            "1",
+            "1",
+            format(layout.serial, "X"),
+            "0",
+            "0",
+            format(tc, "X"),
+            format(sc, "X"),
+            format(ts, "X"),
+            format(tt, "X"),
+            "0",
+            "0",
+            "0",
+            "0",
+            "0",
+            format(layout.scan_frequency, "X"),
+            format(layout.measurement_frequency, "X"),
+            "0",
+            "1",
+            "DIST1",
+            "3F800000",
+            "00000000",
+            _hex_i32(layout.start_angle),
+            format(layout.step, "X"),
+            format(layout.count, "X"),
+        ]
+        toks += [format(int(v), "X") for v in dist]
+        if rssi is None:
+            toks.append("0")
+        else:
+            toks += [
+                "1",
+                "RSSI1",
+                "3F800000",
+                "00000000",
+                _hex_i32(layout.start_angle),
+                format(layout.step, "X"),
+                format(layout.count, "X"),
+            ]
+            toks += [format(int(v) & 0xFF, "X") for v in rssi]
+        toks.append("0")  # position
+        if name is None:
+            toks.append("0")
+        else:
+            toks += ["1", format(len(name), "X"), name]
+        toks.append("0")  # comment
+        if time_block is None:
+            toks.append("0")
+        else:
+            toks += ["1"] + [format(v, "X") for v in time_block]
+        toks.append("0")  # event
+        return b"\x02" + f"{kind} LMDscandata ".encode() + " ".join(toks).encode() + b"\x03"
+    body = struct.pack(
+        ">HHIBBHHIIBBBBHII",
+        1,
+        1,
+        layout.serial,
+        0,
+        0,
+        tc,
+        sc,
+        ts,
+        tt,
+        0,
+        0,
+        0,
+        0,
+        0,
+        layout.scan_frequency,
+        layout.measurement_frequency,
+    )
+    body += struct.pack(">HH", 0, 1)
+    body += b"DIST1" + struct.pack(
+        ">ffiHH", 1.0, 0.0, layout.start_angle, layout.step, layout.count
+    )
+    body += dist.astype(">u2").tobytes()
+    if rssi is None:
+        body += struct.pack(">H", 0)
+    else:
+        body += struct.pack(">H", 1) + b"RSSI1"
+        body += struct.pack(">ffiHH", 1.0, 0.0, layout.start_angle, layout.step, layout.count)
+        body += (np.asarray(rssi, np.int64) & 0xFF).astype(np.uint8).tobytes()
+    body += struct.pack(">H", 0)
+    if name is None:
+        body += struct.pack(">H", 0)
+    else:
+        raw = name.encode("latin-1")
+        body += struct.pack(">HH", 1, len(raw)) + raw
+    body += struct.pack(">H", 0)
+    if time_block is None:
+        body += struct.pack(">H", 0)
+    else:
+        body += struct.pack(">H", 1) + struct.pack(">HBBBBBI", *time_block)
+    body += struct.pack(">H", 0)
+    return encode_b(kind, "LMDscandata", body)
 
 
 # --- whole streams (augv decode cola-a | cola-b) -------------------------------------------
