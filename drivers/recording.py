@@ -34,6 +34,7 @@ from typing import BinaryIO
 
 from augv.core.errors import InputError
 from augv.core.log import get_logger
+from augv.core.protocols import nmea
 from drivers.pty import PtyDevice
 from drivers.transport import Backoff, DeviceGone, Transport
 
@@ -125,32 +126,25 @@ class RecordingWriter:
 Schedule = list[tuple[float, bytes]]
 """(seconds after the start, bytes to send then), in time order."""
 
-_TIME_FIELD = {b"GGA": 1, b"RMC": 1, b"GLL": 5, b"GST": 1, b"ZDA": 1}
-
 
 def _line_time(line: bytes) -> bytes | None:
-    """The raw UTC time field of an NMEA line, or None when it has none (or is not NMEA)."""
-    start = line.find(b"$")
-    if start < 0:
+    """The UTC time of an NMEA line as ``hhmmss[.f]`` (fraction without trailing zeros, so
+    ``030131.00`` and ``030131.000`` are one time), or None when it has none (or is not NMEA)."""
+    us = nmea.line_time_us(line)
+    if us is None:
         return None
-    fields = line[start:].split(b"*")[0].split(b",")
-    addr = fields[0]
-    if len(addr) != 6:
-        return None
-    idx = _TIME_FIELD.get(addr[3:6])
-    if idx is None or idx >= len(fields) or not fields[idx]:
-        return None
-    whole, _, frac = fields[idx].partition(b".")
-    frac = frac.rstrip(b"0")  # 030131.00 and 030131.000 are the same time
-    return whole + b"." + frac if frac else whole
+    s, frac = divmod(us, 1_000_000)
+    clock = f"{s // 3600:02d}{s // 60 % 60:02d}{s % 60:02d}"
+    return (clock + (f".{frac:06d}".rstrip("0") if frac else "")).encode("ascii")
 
 
 def _seconds(t: bytes) -> float | None:
+    """Seconds since midnight of a time as :func:`_line_time` gives it; None if it is none."""
     try:
-        s = t.decode("ascii")
-        return int(s[0:2]) * 3600 + int(s[2:4]) * 60 + float(s[4:] or 0)
+        us = nmea.parse_time(t.decode("ascii"))
     except (ValueError, UnicodeDecodeError):
         return None
+    return None if us is None else us / 1e6
 
 
 def split_epochs(data: bytes) -> tuple[list[bytes], list[float | None]]:

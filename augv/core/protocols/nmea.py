@@ -49,6 +49,9 @@ TALKERS = frozenset({"GP", "GN", "GL", "GA", "BD", "GB", "GQ", "GI"})
 
 USED_KINDS = frozenset({"GGA", "RMC", "GLL", "GSA", "VTG", "GST", "ZDA"})
 UNTIMED_KINDS = frozenset({"GSA", "VTG"})
+TIME_FIELD: dict[str, int] = {"GGA": 0, "RMC": 0, "GLL": 4, "GST": 0, "ZDA": 0}
+"""Where the UTC time is among a sentence's data fields (those after the address), by kind.
+The kinds of :data:`UNTIMED_KINDS` carry none."""
 
 KNOT_MPS = 1852.0 / 3600.0
 VALID_GGA_QUALITY = frozenset({1, 2, 3, 4, 5})  # 0 none, 6 estimated, 7 manual, 8 simulator
@@ -234,6 +237,42 @@ def parse_time(s: str) -> int | None:
     return ((h * 60 + m) * 60 + sec) * 1_000_000 + us
 
 
+def _utc(kind: str, d: list[str]) -> int | None:
+    """The time field of a sentence of ``kind`` with data fields ``d``."""
+    i = TIME_FIELD[kind]
+    if len(d) <= i:
+        if kind == "GLL":
+            return None  # a GLL of NMEA before 2.0 ends after the longitude
+        raise FieldError(f"{kind} without its time field")
+    return parse_time(d[i])
+
+
+_SENTENCE_TEXT = re.compile(r"[^$*]*")
+
+
+def line_time_us(line: bytes | str) -> int | None:
+    """The UTC time of a raw NMEA line, in microseconds since midnight, or None when it has
+    none: not a sentence, a kind without a time field (GSA, VTG, GSV...), an empty or malformed
+    time. The line need not be framed: it is read from its first ``$`` to the next ``$`` or
+    ``*``, and its checksum is not checked, because this reads a recorded log as it was sent,
+    to cut it into receiver cycles. ``030131.00`` and ``030131.000`` are one time."""
+    if isinstance(line, bytes):
+        line = line.decode("ascii", "replace")
+    start = line.find("$")
+    if start < 0:
+        return None
+    text = _SENTENCE_TEXT.match(line, start + 1)
+    _, kind = _kind_of("$" + text.group())
+    i = TIME_FIELD.get(kind)
+    fields = text.group().split(",")
+    if i is None or i + 1 >= len(fields):
+        return None
+    try:
+        return parse_time(fields[i + 1].strip())
+    except FieldError:
+        return None
+
+
 def _coord(value: str, hemi: str, pos: str, neg: str, max_deg: float) -> float | None:
     """ddmm.mmmm + hemisphere -> signed degrees; None if either is empty (no fix)."""
     if value == "" or hemi == "":
@@ -314,7 +353,7 @@ def _gga(talker: str, m: Any, d: list[str]) -> Sentence:
     return Sentence(
         talker,
         "GGA",
-        time_us=parse_time(d[0]),
+        time_us=_utc("GGA", d),
         lat=_coord(m.lat, m.lat_dir, "N", "S", 90.0),
         lon=_coord(m.lon, m.lon_dir, "E", "W", 180.0),
         quality=_int(m, "gps_qual"),
@@ -336,7 +375,7 @@ def _rmc(talker: str, m: Any, d: list[str]) -> Sentence:
     return Sentence(
         talker,
         "RMC",
-        time_us=parse_time(d[0]),
+        time_us=_utc("RMC", d),
         status=_str(m, "status"),
         lat=_coord(m.lat, m.lat_dir, "N", "S", 90.0),
         lon=_coord(m.lon, m.lon_dir, "E", "W", 180.0),
@@ -352,7 +391,7 @@ def _gll(talker: str, m: Any, d: list[str]) -> Sentence:
     return Sentence(
         talker,
         "GLL",
-        time_us=parse_time(d[4]) if len(d) > 4 else None,
+        time_us=_utc("GLL", d),
         lat=_coord(m.lat, m.lat_dir, "N", "S", 90.0),
         lon=_coord(m.lon, m.lon_dir, "E", "W", 180.0),
         status=_str(m, "status"),
@@ -388,7 +427,7 @@ def _gst(talker: str, m: Any, d: list[str]) -> Sentence:
     return Sentence(
         talker,
         "GST",
-        time_us=parse_time(d[0]),
+        time_us=_utc("GST", d),
         std_lat_m=_num(m, "std_dev_latitude"),
         std_lon_m=_num(m, "std_dev_longitude"),
         std_alt_m=_num(m, "std_dev_altitude"),
@@ -402,7 +441,7 @@ def _zda(talker: str, m: Any, d: list[str]) -> Sentence:
         if not (day.isdigit() and month.isdigit() and year.isdigit() and len(year) == 4):
             raise FieldError(f"bad ZDA date {day!r} {month!r} {year!r}")
         date = dt.date(int(year), int(month), int(day))
-    return Sentence(talker, "ZDA", time_us=parse_time(d[0]), date=date)
+    return Sentence(talker, "ZDA", time_us=_utc("ZDA", d), date=date)
 
 
 _EXTRACT = {
