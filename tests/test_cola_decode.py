@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from augv.core.protocols import cola as C
+from augv.core.protocols import records as R
 
 DATA = Path(__file__).parent / "data" / "sick"
 TIM_SRA = "colaa_tim55x_sRA_271pts_dist_rssi.raw"
@@ -113,7 +114,7 @@ def test_lms111_cola_b_worked_by_hand() -> None:
 
 
 def test_session_capture_of_both_directions() -> None:
-    records, rejects = C.decode_stream_b(read(SESSION))
+    records, rejects = R.decode_cola_b(read(SESSION))
     scans = [r for r in records if r["type"] == "scan"]
     tels = [r for r in records if r["type"] == "telegram"]
     # 120 frames: 102 dialogue telegrams, 18 scans of which one is a TCP duplicate
@@ -129,10 +130,10 @@ def test_session_capture_of_both_directions() -> None:
 
 def test_stream_decoders_on_the_real_files() -> None:
     for name in (TIM_SRA, TIM_SSN):
-        records, rejects = C.decode_stream_a(read(name))
+        records, rejects = R.decode_cola_a(read(name))
         assert [r["type"] for r in records] == ["scan"] and rejects == {}
         assert records[0]["n_beams"] == 271 and records[0]["name"] == "not defined"
-    records, rejects = C.decode_stream_b(read(LMS_B))
+    records, rejects = R.decode_cola_b(read(LMS_B))
     assert [r["type"] for r in records] == ["scan"] and rejects == {}
 
 
@@ -145,20 +146,20 @@ def test_sfa_errors_are_surfaced_by_code() -> None:
     )
     err = C.parse_b(p)
     assert isinstance(err, C.ColaError) and err.code == 1
-    records, _ = C.decode_stream_a(b"\x02sFA 1\x03")
+    records, _ = R.decode_cola_a(b"\x02sFA 1\x03")
     assert records == [{"type": "error", "code": 1, "meaning": C.SOPAS_ERRORS[1]}]
 
 
 def test_framer_b_takes_frames_by_length_not_by_magic() -> None:
     # the real sRA LIDinputstate reply carries 02020202 inside its payload
-    records, rejects = C.decode_stream_b(read(SESSION)[2574 : 2574 + 39])
+    records, rejects = R.decode_cola_b(read(SESSION)[2574 : 2574 + 39])
     assert rejects == {} and records[0]["name"] == "LIDinputstate"
 
 
 def test_framer_a_resyncs_on_a_cut_frame() -> None:
     raw = read(TIM_SSN)
     data = b"junk" + raw[:500] + raw + b"\x02sAN Run 1"
-    records, rejects = C.decode_stream_a(data)
+    records, rejects = R.decode_cola_a(data)
     assert [r["type"] for r in records] == ["scan"]
     assert rejects["truncated"] == 2 and rejects["garbage"] == 4
 
@@ -166,9 +167,9 @@ def test_framer_a_resyncs_on_a_cut_frame() -> None:
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=3000))
 def test_random_bytes_never_raise(data: bytes) -> None:
-    C.decode_stream_a(data)
-    C.decode_stream_b(data)
-    C.decode_stream_b(C.B_MAGIC + data)
+    R.decode_cola_a(data)
+    R.decode_cola_b(data)
+    R.decode_cola_b(C.B_MAGIC + data)
 
 
 @settings(max_examples=300, deadline=None)
@@ -178,7 +179,7 @@ def test_random_bytes_never_raise(data: bytes) -> None:
     )
 )
 def test_random_token_telegrams_never_raise(toks: list[bytes]) -> None:
-    C.decode_stream_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
+    R.decode_cola_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)
@@ -188,7 +189,7 @@ def test_mutated_cola_b_frames_give_no_scan_from_the_bad_frame(name: str, data) 
     first = 0 if name == LMS_B else 3111  # the first scan of the session
     pos = data.draw(st.integers(first, first + 1190))
     raw[pos] ^= data.draw(st.integers(1, 255))
-    records, rejects = C.decode_stream_b(bytes(raw))
+    records, rejects = R.decode_cola_b(bytes(raw))
     counters = [r["telegram_counter"] for r in records if r["type"] == "scan"]
     assert 0xF768 not in counters  # the mutated scan never comes out
     assert sum(rejects.values()) >= 1
@@ -204,7 +205,7 @@ def test_cola_a_with_a_token_lost_or_split_gives_no_scan(name: str, data) -> Non
         del toks[i]  # a field lost
     else:
         toks.insert(i, b"0")  # a field too many
-    records, rejects = C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+    records, rejects = R.decode_cola_a(b"\x02" + b" ".join(toks) + b"\x03")
     assert records == [] and sum(rejects.values()) == 1
 
 
@@ -214,7 +215,7 @@ def test_cola_a_random_byte_mutation_never_raises(name: str, data) -> None:
     raw = bytearray(read(name))
     pos = data.draw(st.integers(0, len(raw) - 1))
     raw[pos] = data.draw(st.integers(0, 255))
-    records, rejects = C.decode_stream_a(bytes(raw))
+    records, rejects = R.decode_cola_a(bytes(raw))
     for r in records:
         if r["type"] == "scan":
             assert r["n_beams"] == 271 and len(r["ranges"]) == 271
@@ -223,7 +224,7 @@ def test_cola_a_random_byte_mutation_never_raises(name: str, data) -> None:
 
 def test_scan_without_a_distance_channel_is_rejected() -> None:
     raw = read(TIM_SRA).replace(b" DIST1 ", b" XXXX1 ")
-    records, rejects = C.decode_stream_a(raw)
+    records, rejects = R.decode_cola_a(raw)
     assert records == [] and rejects == {"no_distance": 1}
 
 
@@ -232,7 +233,7 @@ def test_scan_without_a_distance_channel_is_rejected() -> None:
 def test_cola_b_scandata_with_a_valid_xor_and_random_contents_never_raises(args: bytes) -> None:
     real = read(LMS_B)[8 + 16 : -1]  # the real arguments after "sSN LMDscandata "
     for body in (args, real[: len(args)], real[:60] + args):
-        records, rejects = C.decode_stream_b(C.encode_b("sSN", "LMDscandata", body))
+        records, rejects = R.decode_cola_b(C.encode_b("sSN", "LMDscandata", body))
         assert len(records) + sum(rejects.values()) == 1
         json.dumps(records, allow_nan=False)
 
@@ -268,7 +269,7 @@ def test_cola_a_scandata_with_random_numbers_never_raises(data) -> None:
                 ]
             )
         )
-    records, rejects = C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+    records, rejects = R.decode_cola_a(b"\x02" + b" ".join(toks) + b"\x03")
     assert len(records) + sum(rejects.values()) == 1
     json.dumps(records, allow_nan=False)
 
@@ -278,7 +279,7 @@ def _tim_tokens() -> list[bytes]:
 
 
 def _decode_tokens(toks: list[bytes]) -> tuple[list[dict], dict[str, int]]:
-    return C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+    return R.decode_cola_a(b"\x02" + b" ".join(toks) + b"\x03")
 
 
 # token positions in the real TiM sRA telegram (split on spaces, "sRA" = 0): 20 "DIST1",
@@ -327,7 +328,7 @@ def test_implausible_cola_b_angles_are_rejected() -> None:
     assert raw[p : p + 2] == b"\x13\x88"  # 5000 = 0.5 deg, as in the worked example
     raw[p : p + 2] = b"\x00\x00"
     raw[-1] = C.xor(raw[8:-1])
-    records, rejects = C.decode_stream_b(bytes(raw))
+    records, rejects = R.decode_cola_b(bytes(raw))
     assert records == [] and rejects == {"angle": 1}
 
 
@@ -351,7 +352,7 @@ def test_a_decoder_bug_costs_one_telegram_not_the_stream(monkeypatch: pytest.Mon
         return real(tg)
 
     monkeypatch.setattr(C, "decode_telegram", flaky)
-    records, rejects = C.decode_stream_a(read(TIM_SRA) + read(TIM_SSN))
+    records, rejects = R.decode_cola_a(read(TIM_SRA) + read(TIM_SSN))
     assert [r["type"] for r in records] == ["scan"] and rejects == {"decoder_error": 1}
 
 
@@ -381,7 +382,7 @@ def test_a_decoder_bug_costs_one_telegram_not_the_stream(monkeypatch: pytest.Mon
     )
 )
 def test_random_token_telegrams_with_huge_numbers_never_raise(toks: list[bytes]) -> None:
-    records, _ = C.decode_stream_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
+    records, _ = R.decode_cola_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
     json.dumps(records, allow_nan=False)
 
 

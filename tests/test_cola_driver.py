@@ -13,6 +13,7 @@ import pytest
 from structlog.testing import capture_logs
 
 from augv.core.protocols import cola as C
+from augv.core.protocols import records as R
 from augv.core.protocols.cola import ScanLayout, encode_scandata
 from augv.core.protocols.scan import Scan
 from drivers.cola import ColaConfig, ColaDriver
@@ -161,7 +162,7 @@ def test_duplicate_telegram_is_dropped() -> None:
     layout = ScanLayout(count=11, step=10000, start_angle=400000)
     tel = encode_scandata("b", layout, np.full(11, 3.0), 7, 7, 100, 200)
     (payload,) = C.FramerB().feed(tel)
-    records, rejects = C.decode_stream_b(tel + tel)
+    records, rejects = R.decode_cola_b(tel + tel)
     assert len(records) == 1 and rejects == {"duplicate": 1}
     sd = C.decode_telegram(C.parse_b(payload))  # type: ignore[arg-type]
     assert sd.channels16[0].values.tolist() == [3000] * 11
@@ -183,7 +184,7 @@ def test_encoder_round_trip_with_name_time_and_rssi(protocol: str) -> None:
         time_block=(2024, 2, 29, 23, 59, 58, 999),
         name="front left",
     )
-    dec = C.decode_stream_a if protocol == "a" else C.decode_stream_b
+    dec = R.decode_cola_a if protocol == "a" else R.decode_cola_b
     (rec,), rejects = dec(tel)
     assert rejects == {}
     assert rec["ranges"] == [1.0, None, 2.5, None, 65.0]

@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from augv.core.protocols import lms2xx as L
+from augv.core.protocols import records as R
 from augv.core.protocols.scan import BeamReason, Scan
 
 DATA = Path(__file__).parent / "data" / "sick"
@@ -100,7 +101,7 @@ def test_single_scan_worked_by_hand() -> None:
 
 
 def test_stream_of_50_gives_50_scans_of_361() -> None:
-    records, rejects = L.decode_stream(read("lms2xx_atlas_b0_stream50.bin"))
+    records, rejects = R.decode_lms2xx(read("lms2xx_atlas_b0_stream50.bin"))
     assert [r["type"] for r in records] == ["scan"] * 50
     assert all(r["n_beams"] == 361 and len(r["ranges"]) == 361 for r in records)
     assert rejects == {}
@@ -119,7 +120,7 @@ def _raw_values(frame: bytes) -> np.ndarray:
 
 def test_real_stream_is_16_m_mode_no_phantom_obstacles_in_8_m_runs() -> None:
     data = read("lms2xx_atlas_b0_stream50.bin")
-    records, _ = L.decode_stream(data)
+    records, _ = R.decode_lms2xx(data)
     raw = np.stack([_raw_values(data[k * 732 : (k + 1) * 732]) for k in range(50)])
     ranges = np.array([[np.nan if v is None else v for v in r["ranges"]] for r in records])
     reasons = np.array([r["reasons"] for r in records])
@@ -193,31 +194,31 @@ def test_decode_stream_takes_the_mode_from_a_config_reply_in_the_stream() -> Non
     # frame 0 holds 8304 (0x2070) at beam 236 (worked out from the bytes)
     assert int(_raw_values(stream[:732])[236]) == 8304
     # the real F4 (mode 4) before the scans: 8.304 m
-    recs, _ = L.decode_stream(read("lms2xx_atlas_reply_f4.bin") + stream)
+    recs, _ = R.decode_lms2xx(read("lms2xx_atlas_reply_f4.bin") + stream)
     assert recs[0]["type"] == "config_reply" and recs[0]["measuring_mode"] == 4
     assert recs[1]["ranges"][236] == pytest.approx(8.304)
     # an F4 saying mode 0 (8 m): the same value is 0x70 = 0.112 m with flag bit 13 set
-    recs, _ = L.decode_stream(_config_reply(0) + stream)
+    recs, _ = R.decode_lms2xx(_config_reply(0) + stream)
     assert recs[1]["measuring_mode"] == 0 and recs[1]["ranges"][236] == pytest.approx(0.112)
     assert recs[1]["beam_flags"][236] == 1
     # an F7 after the first 10 scans applies from there; the first F4/F7 applies from the start
-    recs, _ = L.decode_stream(stream[: 10 * 732] + _config_reply(0, 0xF7) + stream[10 * 732 :])
+    recs, _ = R.decode_lms2xx(stream[: 10 * 732] + _config_reply(0, 0xF7) + stream[10 * 732 :])
     scans = [r for r in recs if r["type"] == "scan"]
     assert [s["measuring_mode"] for s in scans] == [0] * 50
-    recs, _ = L.decode_stream(
+    recs, _ = R.decode_lms2xx(
         _config_reply(4) + stream[: 10 * 732] + _config_reply(0, 0xF7) + stream[10 * 732 :]
     )
     scans = [r for r in recs if r["type"] == "scan"]
     assert [s["measuring_mode"] for s in scans] == [4] * 10 + [0] * 40
     # an explicit mode wins over the stream's
-    recs, _ = L.decode_stream(_config_reply(0) + stream, measuring_mode=4)
+    recs, _ = R.decode_lms2xx(_config_reply(0) + stream, measuring_mode=4)
     assert recs[1]["ranges"][236] == pytest.approx(8.304)
 
 
 def test_scans_in_a_mode_not_decoded_are_rejected() -> None:
     # 0x3F: reflectivity values instead of ranges; 0x0F: 32 m immediate
     for mode in (0x3F, 0x0F):
-        recs, rejects = L.decode_stream(_config_reply(mode) + read("lms2xx_atlas_b0_single.bin"))
+        recs, rejects = R.decode_lms2xx(_config_reply(mode) + read("lms2xx_atlas_b0_single.bin"))
         assert [r["type"] for r in recs] == ["config_reply", "rejected"]
         assert rejects == {"mode": 1}
 
@@ -243,13 +244,13 @@ def test_scan_angles_are_read_only() -> None:
 
 def test_config_block_of_a_wrong_length_is_not_a_framing_length_reject() -> None:
     bad = L.encode(0xF4, bytes(10), addr=L.REPLY_ADDR, status=0x10)
-    _, rejects = L.decode_stream(bad)
+    _, rejects = R.decode_lms2xx(bad)
     assert rejects == {"config_length": 1}
 
 
 @pytest.mark.parametrize("i", [0, 1, 2])
 def test_corrupt_buffers_give_no_scan_and_count_crc(i: int) -> None:
-    records, rejects = L.decode_stream(read(f"lms2xx_atlas_corrupt_{i}.bin"))
+    records, rejects = R.decode_lms2xx(read(f"lms2xx_atlas_corrupt_{i}.bin"))
     assert not [r for r in records if r["type"] == "scan"]
     assert rejects["crc"] >= 1
     # the type reply embedded in the cut-short scan is CRC-valid and is found by the resync,
@@ -261,7 +262,7 @@ def test_corrupt_buffers_give_no_scan_and_count_crc(i: int) -> None:
 def test_resync_after_a_cut_frame_in_a_stream() -> None:
     frames = read("lms2xx_atlas_b0_stream50.bin")
     cut = frames[: 732 + 300] + frames[2 * 732 :]  # frame 2 cut after 300 bytes
-    records, rejects = L.decode_stream(cut)
+    records, rejects = R.decode_lms2xx(cut)
     assert sum(r["type"] == "scan" for r in records) == 49
     assert rejects["crc"] == 1
 
@@ -333,7 +334,7 @@ def test_request_encoder_round_trip() -> None:
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.binary(max_size=3000))
 def test_random_bytes_never_raise(data: bytes) -> None:
-    records, rejects = L.decode_stream(data)
+    records, rejects = R.decode_lms2xx(data)
     assert all(isinstance(v, int) and v > 0 for v in rejects.values())
     # random bytes almost never hold a CRC-valid telegram: what comes out is ACK/NAK bytes,
     # or a record of a telegram whose CRC really matches
@@ -373,7 +374,7 @@ def test_mutated_real_frames_give_no_telegram(name: str, data: st.DataObject) ->
     pos = data.draw(st.integers(0, len(frame) - 1))
     new = data.draw(st.integers(0, 255).filter(lambda b: b != frame[pos]))
     frame[pos] = new
-    records, rejects = L.decode_stream(bytes(frame))
+    records, rejects = R.decode_lms2xx(bytes(frame))
     assert [r for r in records if r["type"] not in ("ack", "nak")] == []
     assert sum(rejects.values()) >= 1
 
@@ -382,7 +383,7 @@ def test_mutated_real_frames_give_no_telegram(name: str, data: st.DataObject) ->
 @given(st.binary(max_size=200), st.binary(max_size=200))
 def test_real_scan_found_between_random_bytes(pre: bytes, post: bytes) -> None:
     scan = read("lms2xx_atlas_b0_single.bin")
-    records, _ = L.decode_stream(pre + scan + post)
+    records, _ = R.decode_lms2xx(pre + scan + post)
     scans = [r for r in records if r["type"] == "scan"]
     assert len(scans) >= 1
     assert any(r["ranges"][0] == pytest.approx(0.989) for r in scans)
@@ -396,7 +397,7 @@ def test_real_scan_found_between_random_bytes(pre: bytes, post: bytes) -> None:
 )
 def test_crc_valid_telegrams_with_random_contents_never_raise(cmd: int, data: bytes, status: int):
     frame = L.encode(cmd, data[: L.MAX_LEN - 2], addr=L.REPLY_ADDR, status=status)
-    records, rejects = L.decode_stream(frame)
+    records, rejects = R.decode_lms2xx(frame)
     assert len(records) + sum(rejects.values()) >= 1
     json.dumps(records, allow_nan=False)
 

@@ -16,10 +16,10 @@ from augv.core.protocols.nmea import (
     EpochAssembler,
     NmeaDecoder,
     NmeaFramer,
-    decode_stream,
     parse_sentence,
     parse_time,
 )
+from augv.core.protocols.records import decode_nmea
 
 DATA = Path(__file__).parent / "data" / "gps"
 KNOT = 1852.0 / 3600.0
@@ -186,7 +186,7 @@ def test_south_west_and_coordinates() -> None:
 
 
 def decode(*bodies: str) -> list[dict[str, object]]:
-    return decode_stream(b"".join(line(b) for b in bodies))[0]
+    return decode_nmea(b"".join(line(b) for b in bodies))[0]
 
 
 def test_epoch_merges_gga_rmc_gsa_vtg() -> None:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from augv.core.protocols.nmea import decode_stream
+from augv.core.protocols.records import decode_nmea
 
 DATA = Path(__file__).parent / "data" / "gps"
 LOGS = sorted(p.name for p in DATA.glob("*.log"))
@@ -96,7 +96,7 @@ def _utc(iso: str) -> dt.datetime:
 
 @pytest.mark.parametrize("name", LOGS)
 def test_log_decodes_and_matches_gpsd(name: str) -> None:
-    records, rejects = decode_stream((DATA / name).read_bytes())
+    records, rejects = decode_nmea((DATA / name).read_bytes())
     assert records, f"{name}: no fix records at all"
     assert all(isinstance(v, int) and v > 0 for v in rejects.values())
     ours: dict[dt.datetime, dict[str, object]] = {}
@@ -156,7 +156,7 @@ EXPECTED_REJECTS = {
 
 @pytest.mark.parametrize("name", LOGS)
 def test_rejects_are_the_documented_traps(name: str) -> None:
-    _, rejects = decode_stream((DATA / name).read_bytes())
+    _, rejects = decode_nmea((DATA / name).read_bytes())
     expected = EXPECTED_REJECTS.get(name, set())
     assert expected <= set(rejects), (name, rejects)
     if not expected:
@@ -164,7 +164,7 @@ def test_rejects_are_the_documented_traps(name: str) -> None:
 
 
 def test_no_fix_periods_give_no_position() -> None:
-    records, _ = decode_stream((DATA / "garmin-10x.log").read_bytes())
+    records, _ = decode_nmea((DATA / "garmin-10x.log").read_bytes())
     reasons = {r.get("invalid_reason") for r in records if not r["valid"]}
     assert "gga_quality_6" in reasons  # estimated (dead reckoning) is not a fix
     assert "gga_quality_0" in reasons
@@ -173,7 +173,7 @@ def test_no_fix_periods_give_no_position() -> None:
 
 def test_nmea41_nav_status_v_is_not_invalid() -> None:
     """Quectel L76K sends RMC status A with navigational status V (= not provided)."""
-    records, _ = decode_stream((DATA / "quectel-l76k-nmea.log").read_bytes())
+    records, _ = decode_nmea((DATA / "quectel-l76k-nmea.log").read_bytes())
     assert sum(r["valid"] for r in records) >= 150
 
 
@@ -197,7 +197,7 @@ EXTRA_VALID = {
 
 @pytest.mark.parametrize("name", LOGS)
 def test_no_valid_fix_where_gpsd_has_none(name: str) -> None:
-    records, _ = decode_stream((DATA / name).read_bytes())
+    records, _ = decode_nmea((DATA / name).read_bytes())
     gpsd: set[dt.datetime] = set()
     for tpv in read_chk(DATA / f"{name}.chk"):
         if "time" in tpv.report and tpv.report["mode"] >= 2:

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from augv.core.errors import InputError
-from augv.core.protocols.nmea import decode_stream
+from augv.core.protocols.records import decode_nmea as decode_stream
 from drivers import recording
 from drivers.transport import Backoff, DeviceGone, SerialTransport, TcpTransport
 

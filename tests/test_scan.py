@@ -16,6 +16,7 @@ from augv.core.config import load_section
 from augv.core.errors import ConfigError
 from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
+from augv.core.protocols import records as R
 from augv.core.protocols.scan import BeamReason, CounterUnwrapper, Scan
 from drivers.cola import ColaConfig
 from drivers.lms2xx import Lms2xxConfig
@@ -50,7 +51,7 @@ def test_scan_record_is_json_with_null_for_invalid_beams() -> None:
         ranges=np.array([1.25, math.nan, 3.0]),
         reasons=np.array([0, BeamReason.DAZZLE, 0], np.uint8),
     )
-    rec = json.loads(json.dumps(scan.to_record()))
+    rec = json.loads(json.dumps(R.scan_record(scan)))
     assert rec["ranges"] == [1.25, None, 3.0]
     assert rec["reasons"] == [0, 2, 0]
     assert rec["angles"] == [-0.1, 0.0, 0.1] and rec["n_beams"] == 3

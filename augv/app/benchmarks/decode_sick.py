@@ -14,6 +14,7 @@ from collections.abc import Callable
 from augv.app.benchmarks import recorded_data
 from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
+from augv.core.protocols import records
 
 TARGET = "decode"
 
@@ -135,9 +136,9 @@ def run(quick: bool) -> list[dict[str, object]]:
         ("cola-a scans (TiM 271 pts + RSSI)", _cola_typed(tim, "a"), TIM_RATE_HZ),
         ("cola-a scans (LMS111 541 pts as CoLa A)", _cola_typed(lms111_a, "a"), LMS1XX_RATE_HZ),
         ("cola-b scans (LMS111 541 pts)", _cola_typed(lms111, "b"), LMS1XX_RATE_HZ),
-        ("json: augv decode lms2xx", _json(L.decode_stream, lms2xx), LMS2XX_RATE_HZ),
-        ("json: augv decode cola-a", _json(C.decode_stream_a, tim), TIM_RATE_HZ),
-        ("json: augv decode cola-b", _json(C.decode_stream_b, lms111), LMS1XX_RATE_HZ),
+        ("json: augv decode lms2xx", _json(records.decode_lms2xx, lms2xx), LMS2XX_RATE_HZ),
+        ("json: augv decode cola-a", _json(records.decode_cola_a, tim), TIM_RATE_HZ),
+        ("json: augv decode cola-b", _json(records.decode_cola_b, lms111), LMS1XX_RATE_HZ),
     ]
     rows: list[dict[str, object]] = []
     for name, fn, device_hz in cases:

@@ -5,7 +5,8 @@ Pure: bytes in, typed messages out; no I/O, no clock (the caller passes the host
 CoLa A: ``02 <ASCII tokens separated by single spaces> 03``, numbers in hex (or signed decimal
 with a leading + or -). It has no checksum: a scan telegram is checked by its field count.
 CoLa B: ``02 02 02 02 | u32 BE payload length | payload | XOR of the payload``; the payload
-starts with the ASCII command type and name, then binary big-endian arguments.
+starts with the ASCII command type and name, then binary big-endian arguments. The records of
+``augv decode cola-a|cola-b`` are made in :mod:`augv.core.protocols.records`.
 
 Angles: LMDscandata's start angle is in 1/10000 deg, signed, in SICK's convention where 90 deg
 is the scanner's forward direction and angles grow counter-clockwise (the LMS111 reports
@@ -19,7 +20,6 @@ import math
 import re
 import struct
 from collections import Counter
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -884,124 +884,3 @@ def encode_scandata(
         body += struct.pack(">H", 1) + struct.pack(">HBBBBBI", *time_block)
     body += struct.pack(">H", 0)
     return encode_b(kind, "LMDscandata", body)
-
-
-# --- whole streams (augv decode cola-a | cola-b) -------------------------------------------
-
-
-def _scan_record(sd: ScanData) -> dict[str, object]:
-    scan = sd.to_scan(0.0)
-    rec: dict[str, object] = {"type": "scan"} if scan is None else scan.to_record()
-    rec.pop("host_time", None)
-    rec.update(
-        {
-            "command": "LMDscandata",
-            "version": sd.version,
-            "device_number": sd.device_number,
-            "serial": sd.serial,
-            "status": list(sd.status),
-            "inputs": list(sd.inputs),
-            "outputs": list(sd.outputs),
-            "measurement_frequency": sd.measurement_frequency,
-            "encoders": [list(e) for e in sd.encoders],
-            "channels": [
-                {
-                    "name": c.name,
-                    "bits": 16 if c in sd.channels16 else 8,
-                    "scale": c.scale,
-                    "offset": c.offset,
-                    "start_angle_deg": c.start_angle / 10000.0,
-                    "step_deg": c.step / 10000.0,
-                    "count": int(c.values.shape[0]),
-                }
-                for c in sd.channels16 + sd.channels8
-            ],
-            "name": sd.name,
-            "comment": sd.comment,
-            "time": None
-            if sd.time is None
-            else {
-                "year": sd.time.year,
-                "month": sd.time.month,
-                "day": sd.time.day,
-                "hour": sd.time.hour,
-                "minute": sd.time.minute,
-                "second": sd.time.second,
-                "microsecond": sd.time.microsecond,
-                "clock_unset": sd.time.clock_unset,
-            },
-        }
-    )
-    return rec
-
-
-def _args_json(args: tuple[bytes, ...] | bytes) -> object:
-    if isinstance(args, bytes):
-        return args.hex()
-    return [a.decode("latin-1") for a in args]
-
-
-def _decode_payloads(
-    payloads: list[bytes],
-    parse: Callable[[bytes], Telegram | ColaError | None],
-    rejects: Counter[str],
-) -> list[dict[str, object]]:
-    records: list[dict[str, object]] = []
-    last_scan: bytes | None = None
-    for payload in payloads:
-        tg = parse(payload)
-        if tg is None:
-            rejects["syntax"] += 1
-            continue
-        if isinstance(tg, ColaError):
-            records.append({"type": "error", "code": tg.code, "meaning": tg.meaning})
-            continue
-        if is_scandata(tg):
-            if payload == last_scan:
-                # TCP captures carry retransmitted segments: the same scan twice
-                rejects["duplicate"] += 1
-                continue
-            try:
-                sd = decode_telegram(tg)
-            except BadScan as exc:
-                rejects[str(exc.args[0])] += 1
-                continue
-            except Exception as exc:  # a decoder bug must cost one telegram, not the stream
-                rejects["decoder_error"] += 1
-                log.exception("cola_decoder_error", error=repr(exc))
-                continue
-            last_scan = payload
-            if sd.channel("DIST") is None:
-                # well-formed but without distances (or a corrupted channel name): no scan
-                rejects["no_distance"] += 1
-                continue
-            records.append(_scan_record(sd))
-            continue
-        records.append(
-            {"type": "telegram", "kind": tg.kind, "name": tg.name, "args": _args_json(tg.args)}
-        )
-    return records
-
-
-def decode_stream_a(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """A recorded CoLa A byte stream -> JSON-ready records and reject counts."""
-    framer = FramerA()
-    payloads = framer.feed(data)
-    framer.flush()
-    rejects: Counter[str] = Counter(framer.rejects)
-    records = _decode_payloads(payloads, parse_a, rejects)
-    if rejects:
-        log.info("cola_a_rejects", **dict(rejects))
-    return records, dict(rejects)
-
-
-def decode_stream_b(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """A recorded CoLa B byte stream (one direction or a capture of both) -> records, rejects."""
-    framer = FramerB()
-    payloads = framer.feed(data)
-    framer.flush()
-    rejects: Counter[str] = Counter(framer.rejects)
-    records = _decode_payloads(payloads, parse_b, rejects)
-    if rejects:
-        log.info("cola_b_rejects", **dict(rejects))
-    return records, dict(rejects)

@@ -5,7 +5,8 @@ Pure: bytes in, typed messages out; no I/O, no clock (the caller passes the host
 Telegram: ``02 | addr | len lo | len hi | cmd | data | [status] | crc lo | crc hi``. The host
 sends to address 0x00, the scanner replies from 0x80; ``len`` counts cmd..status; the CRC is
 SICK's own (polynomial 0x8005 in a shifted byte-pair form) over STX..status, sent low byte first.
-A single ``06`` is an ACK, ``15`` a NAK.
+A single ``06`` is an ACK, ``15`` a NAK. The records of ``augv decode lms2xx`` are made in
+:mod:`augv.core.protocols.records`.
 """
 
 from __future__ import annotations
@@ -577,94 +578,3 @@ def decode_reply(tg: Telegram, host_time: float, measuring_mode: int | None = No
             return Rejected("config_length", cmd)
         return ConfigReply(d, d[CONFIG_UNIT_INDEX], d[CONFIG_MODE_INDEX], ok, status)
     return OtherReply(cmd, d, tg.status)
-
-
-# --- whole streams (augv decode lms2xx) ----------------------------------------------------
-
-
-def _record(msg: Reply) -> dict[str, object]:
-    if isinstance(msg, Scan):
-        return msg.to_record()
-    if isinstance(msg, ModeReply):
-        return {"type": "mode_reply", "ok": msg.ok, "result": msg.result, "status": msg.status}
-    if isinstance(msg, StatusReply):
-        return {
-            "type": "status_reply",
-            "version": msg.version,
-            "status": msg.status,
-            "length": len(msg.data),
-        }
-    if isinstance(msg, TypeReply):
-        return {"type": "type_reply", "text": msg.text, "status": msg.status}
-    if isinstance(msg, VariantReply):
-        return {
-            "type": "variant_reply",
-            "ok": msg.ok,
-            "angle_deg": msg.angle_deg,
-            "resolution_cdeg": msg.resolution_cdeg,
-            "status": msg.status,
-        }
-    if isinstance(msg, ConfigReply):
-        return {
-            "type": "config_reply",
-            "ok": msg.ok,
-            "unit": msg.unit,
-            "measuring_mode": msg.measuring_mode,
-            "block": msg.block.hex(),
-            "status": msg.status,
-        }
-    if isinstance(msg, OtherReply):
-        return {"type": "reply", "cmd": msg.cmd, "data": msg.data.hex(), "status": msg.status}
-    return {"type": "rejected", "reason": msg.reason, "cmd": msg.cmd}
-
-
-_CONFIG_REPLIES = (CMD_CONFIG_READ + 0x80, CMD_CONFIG_WRITE + 0x80)
-
-
-def decode_stream(
-    data: bytes, measuring_mode: int | None = None
-) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """Decode a recorded scanner -> host byte stream into JSON-ready records and reject counts.
-
-    Scans need the scanner's measuring mode (how many bits of a value are range). Given
-    ``measuring_mode`` is used throughout. Otherwise the mode comes from the 0xF4/0xF7
-    configuration replies in the stream itself: the first one applies from the start of the
-    file, each later one from where it appears; a file without any uses
-    :data:`DEFAULT_MEASURING_MODE` (the mode of the shared real recordings). Host time is not
-    known for a file and is left out."""
-    framer = Framer(REPLY_ADDR)
-    events: list[FramerEvent] = []
-    chunk = 4096
-    for start in range(0, len(data), chunk):
-        events += framer.feed(data[start : start + chunk])
-    events += framer.expire()
-    mode = measuring_mode
-    if mode is None:
-        mode = DEFAULT_MEASURING_MODE
-        for ev in events:
-            if isinstance(ev, Telegram) and ev.cmd in _CONFIG_REPLIES:
-                conf = decode_reply(ev, 0.0)
-                if isinstance(conf, ConfigReply):
-                    mode = conf.measuring_mode
-                    break
-    records: list[dict[str, object]] = []
-    rejects: Counter[str] = Counter()
-    for ev in events:
-        if isinstance(ev, Ack):
-            records.append({"type": "ack"})
-            continue
-        if isinstance(ev, Nak):
-            records.append({"type": "nak"})
-            continue
-        msg = decode_reply(ev, 0.0, mode)
-        if isinstance(msg, ConfigReply) and measuring_mode is None:
-            mode = msg.measuring_mode
-        if isinstance(msg, Rejected):
-            rejects[msg.reason] += 1
-        rec = _record(msg)
-        rec.pop("host_time", None)
-        records.append(rec)
-    rejects.update(framer.rejects)
-    if rejects:
-        log.info("lms2xx_rejects", **dict(rejects))
-    return records, dict(rejects)

@@ -20,8 +20,8 @@ Three stages, each usable alone:
   there means "no navigational status provided" (Quectel and u-blox always send it with a good
   fix), not an invalid fix: pynmea2's ``RMC.is_valid`` wrongly reads it as one.
 
-:class:`NmeaDecoder` chains the three; :func:`decode_stream` decodes a whole recorded file into
-the JSON records of ``augv decode nmea`` (docs/decoding.md).
+:class:`NmeaDecoder` chains the three. The records of ``augv decode nmea`` are made in
+:mod:`augv.core.protocols.records`.
 """
 
 from __future__ import annotations
@@ -838,47 +838,3 @@ class NmeaDecoder:
         the receiver (call :meth:`flush` first to keep the open epoch)."""
         self.framer.reset()
         self.assembler.forget()
-
-
-def _round(v: float | None, nd: int) -> float | None:
-    return None if v is None else round(v, nd)
-
-
-def fix_to_record(fix: GpsFix, with_host_time: bool = False) -> dict[str, object]:
-    """The JSON record of ``augv decode nmea`` (docs/decoding.md); absent values are left out."""
-    rec: dict[str, object] = {"type": "fix", "time": fix.time_iso(), "valid": fix.valid}
-    rec["mode"] = fix.mode
-    if fix.valid:
-        rec["lat"] = fix.lat
-        rec["lon"] = fix.lon
-    extra: dict[str, object | None] = {
-        "alt_m": fix.alt_m,
-        "quality": fix.quality,
-        "satellites": fix.satellites,
-        "hdop": fix.hdop,
-        "pdop": fix.pdop,
-        "vdop": fix.vdop,
-        "speed_mps": _round(fix.speed_mps, 6),
-        "course_deg": fix.course_deg,
-        "std_lat_m": fix.std_lat_m,
-        "std_lon_m": fix.std_lon_m,
-        "std_alt_m": fix.std_alt_m,
-        "invalid_reason": fix.invalid_reason,
-    }
-    rec.update((k, v) for k, v in extra.items() if v is not None)
-    rec["talker"] = fix.talker
-    rec["sentences"] = list(fix.sentences)
-    if fix.revision:
-        rec["revision"] = fix.revision
-    if with_host_time:
-        rec["host_time"] = fix.host_time
-    return rec
-
-
-def decode_stream(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """A whole recorded NMEA byte stream -> fix records and reject counts. Never raises on
-    device bytes."""
-    dec = NmeaDecoder(comments=True)
-    fixes = dec.feed(data, 0.0)
-    fixes.extend(dec.flush())
-    return [fix_to_record(f) for f in fixes], dict(dec.rejects)

@@ -2,13 +2,13 @@
 
 Angles are radians in the scanner frame as REP-103: 0 = the scanner's forward axis (x),
 positive counter-clockwise (to the left) seen from above. Ranges are metres; a beam without a
-valid return has NaN in ``ranges`` and its reason in ``reasons`` (never a fake distance).
+valid return has NaN in ``ranges`` and its reason in ``reasons`` (never a fake distance). Its
+record in ``augv decode`` is :func:`augv.core.protocols.records.scan_record`.
 """
 
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,37 +49,6 @@ class Scan:
     @property
     def n_beams(self) -> int:
         return int(self.angles.shape[0])
-
-    def to_record(self) -> dict[str, object]:
-        """JSON-ready dict: ``ranges`` carries ``null`` for every beam without a valid return."""
-        # r != r is the NaN test, kept inline because this runs once per beam
-        ranges = [None if r != r else r for r in np.round(self.ranges, 6).tolist()]
-        rec: dict[str, object] = {
-            "type": "scan",
-            "source": self.source,
-            "host_time": self.host_time,
-            "n_beams": self.n_beams,
-            "angle_min_rad": float(self.angles[0]) if self.n_beams else None,
-            "angle_max_rad": float(self.angles[-1]) if self.n_beams else None,
-            "angles": np.round(self.angles, 9).tolist(),
-            "ranges": ranges,
-            "reasons": self.reasons.tolist(),
-            "status": self.status,
-            "scan_counter": self.scan_counter,
-            "telegram_counter": self.telegram_counter,
-            "device_time_us": self.device_time_us,
-            "transmit_time_us": self.transmit_time_us,
-            "scan_frequency_hz": self.scan_frequency_hz,
-        }
-        if self.intensities is not None:
-            # a device scale can overflow a float: such an intensity is unknown (null)
-            rec["intensities"] = [
-                None if not math.isfinite(v) else v for v in self.intensities.tolist()
-            ]
-        if self.beam_flags is not None:
-            rec["beam_flags"] = self.beam_flags.tolist()
-        rec.update(self.extra)
-        return rec
 
 
 class CounterUnwrapper:
