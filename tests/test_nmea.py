@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import datetime as dt
 import functools
+import json
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -579,3 +583,133 @@ def test_a_refined_fix_keeps_the_host_time_of_its_first_publication() -> None:
     revised = [f for f in dec.feed(line(_t(GGA, "123531")), 12.0) if f.time_us == first.time_us]
     assert [(f.revision, f.host_time) for f in revised] == [(1, 10.0)]
     assert revised[0].sentences == ("GGA", "RMC", "GLL")
+
+
+# --- hostile fields (found by the mutation campaign, tools/fuzz.py) -----------------------------
+
+
+def test_zda_with_a_ten_digit_month_is_a_counted_reject_not_an_overflow() -> None:
+    # the campaign's reproducer: dt.date(2022, 9999999999, 1) raised OverflowError, which the
+    # decoder did not catch, so it left the driver's and the CLI's decoder
+    reproducer = b"$GPZDA,,1,9999999999,2022*7B\r\n"
+    assert checksum_ok(reproducer.decode().strip())
+    dec = NmeaDecoder()
+    assert dec.feed(reproducer, 0.0) == [] and dec.flush() == []
+    assert dec.rejects == {"bad_field": 1}
+    assert decode_nmea(reproducer) == ([], {"bad_field": 1})
+
+
+def test_augv_decode_nmea_survives_the_zda_reproducer() -> None:
+    root = Path(__file__).resolve().parent.parent
+    r = subprocess.run(
+        [sys.executable, "-m", "augv", "decode", "nmea", "-"],
+        input=b"$GPZDA,,1,9999999999,2022*7B\r\n",
+        capture_output=True,
+        timeout=60,
+        cwd=root,
+        env=dict(os.environ, PYTHONPATH=str(root)),
+    )
+    assert r.returncode == 0, r.stderr
+    (summary,) = [json.loads(s) for s in r.stdout.splitlines()]
+    assert summary["messages"] == 0 and summary["rejects"] == {"bad_field": 1}
+
+
+HUGE = "9" * 5000  # beyond float range, and beyond int()'s default digit limit
+
+
+def _used_sentences(path: Path) -> list[str]:
+    """The checksum-good sentences of the kinds a fix is made of, without their checksum."""
+    out = []
+    for raw in path.read_bytes().replace(b"\x00", b"").split(b"\n"):
+        text = raw.decode("ascii", "replace").strip()
+        if text[3:6] in nmea_module.USED_KINDS and _good(text):
+            out.append(text.rpartition("*")[0])
+    return out
+
+
+def test_the_longest_real_field_is_well_within_the_bound() -> None:
+    longest = max(
+        (f for p in DATA.glob("*.log") for s in _used_sentences(p) for f in s.split(",")),
+        key=len,
+    )
+    assert len(longest) == 14 < nmea_module.MAX_FIELD, longest
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        (GGA, 6),  # quality
+        (GGA, 7),  # satellites
+        (GGA, 8),  # HDOP
+        (GGA, 9),  # altitude
+        (GGA, 11),  # geoid separation
+        (GGA, 2),  # latitude degrees and minutes
+        (RMC, 7),  # speed
+        (RMC, 8),  # course
+        (GSA, 2),  # fix type
+        (GSA, 15),  # PDOP
+        (VTG, 1),  # track
+        (VTG, 5),  # knots
+        ("GPGST,123519.00,1.0,1.0,1.0,45.0,1.0,1.0,2.0", 6),
+        ("GPZDA,123519.00,23,03,1994,00,00", 1),  # day
+        ("GPZDA,123519.00,23,03,1994,00,00", 2),  # month
+        ("GPZDA,123519.00,23,03,1994,00,00", 3),  # year
+    ],
+)
+def test_absurdly_long_numbers_are_counted_rejects(body: str, field: int) -> None:
+    fields = body.split(",")
+    fields[field] = HUGE[: 100 - len(body)]  # the framer bounds a sentence at 120 characters
+    dec = NmeaDecoder(max_len=20_000)
+    for digits in (fields[field], HUGE):  # within the bound, and 5000 digits past it
+        fields[field] = digits
+        fixes = dec.feed(line(",".join(fields)), 0.0) + dec.flush()
+        assert fixes == [] or all(f.valid is False or f.lat is not None for f in fixes)
+    assert dec.rejects == {"bad_field": 2}
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        "GPZDA,123519.00,01,01,2100,00,00",  # after DATE_MAX
+        "GPZDA,123519.00,31,12,1979,00,00",  # before GPS time began
+        "GPZDA,123519.00,05,01,1980,00,00",  # the day before GPS time began
+        "GPZDA,123519.00,0,1,2020,00,00",  # day 0
+        "GPZDA,123519.00,1,13,2020,00,00",  # month 13
+        "GPZDA,123519.00,1,1,20201,00,00",  # five-digit year
+        RMC.replace("230394", "010170"),  # two-digit year 70: 1970
+        RMC.replace("230394", "320394"),  # day 32
+    ],
+)
+def test_dates_that_are_not_sane_are_counted_rejects(body: str) -> None:
+    dec = NmeaDecoder()
+    dec.feed(line(body), 0.0)
+    assert dec.rejects == {"bad_field": 1}
+
+
+def test_sane_dates_at_the_bounds_are_kept() -> None:
+    for body, date in (
+        ("GPZDA,123519.00,06,01,1980,00,00", dt.date(1980, 1, 6)),
+        ("GPZDA,123519.00,31,12,2099,00,00", dt.date(2099, 12, 31)),
+        ("GPZDA,123519.00,1,2,2024,00,00", dt.date(2024, 2, 1)),  # one-digit day and month
+        (RMC.replace("230394", "060180"), dt.date(1980, 1, 6)),
+        (RMC.replace("230394", "311268"), dt.date(2068, 12, 31)),
+    ):
+        s = parse_sentence(nmea(body))
+        assert s is not None and s.date == date, body
+
+
+def test_a_leap_second_is_printed_as_second_60() -> None:
+    (r,) = decode(GGA.replace("123519.00", "235960.50"), RMC.replace("123519.00", "235960.50"))
+    assert r["time"] == "1994-03-23T23:59:60.500Z"
+
+
+def test_a_parser_bug_costs_one_sentence(monkeypatch: pytest.MonkeyPatch) -> None:
+    def broken(talker: str, m: object, d: list[str]) -> object:
+        raise KeyError("a bug")
+
+    monkeypatch.setitem(nmea_module._EXTRACT, "GST", broken)
+    dec = NmeaDecoder()
+    fixes = dec.feed(line(GGA) + line("GPGST,123519.00,1.0,1.0,1.0,45.0,1.0,1.0,2.0"), 0.0)
+    fixes += dec.flush()
+    assert dec.rejects == {"decoder_error": 1}
+    assert [f.sentences for f in fixes] == [("GGA",)]

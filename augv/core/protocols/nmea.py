@@ -53,7 +53,17 @@ TIME_FIELD: dict[str, int] = {"GGA": 0, "RMC": 0, "GLL": 4, "GST": 0, "ZDA": 0}
 """Where the UTC time is among a sentence's data fields (those after the address), by kind.
 The kinds of :data:`UNTIMED_KINDS` carry none."""
 
+MAX_FIELD = 20
+"""Longest field a sentence a fix is made of may have. The longest in the real logs is a
+14-character coordinate (``4134.50180419``); a number of 21 or more digits is corruption, and
+its sentence a ``bad_field`` reject (it would otherwise overflow a float, or a date)."""
+
 KNOT_MPS = 1852.0 / 3600.0
+DATE_MIN = dt.date(1980, 1, 6)
+DATE_MAX = dt.date(2099, 12, 31)
+"""Dates a fix may carry: from the start of GPS time to the end of the century that RMC's
+two-digit years can name. Anything else (a ZDA year 9999, an RMC date of 1970) is a field that
+does not make sense, and its sentence a ``bad_field`` reject."""
 VALID_GGA_QUALITY = frozenset({1, 2, 3, 4, 5})  # 0 none, 6 estimated, 7 manual, 8 simulator
 INVALID_FAA_MODES = frozenset({"N", "E", "M", "S"})  # none, estimated, manual, simulator
 
@@ -338,12 +348,14 @@ def parse_sentence(line: str) -> Sentence | None:
         raise FieldError(f"unknown talker {talker!r}")
     try:
         msg = pynmea2.parse(line, check=False)
-    except (pynmea2.ParseError, ValueError, TypeError, AttributeError) as exc:
+    except (pynmea2.ParseError, ValueError, TypeError, AttributeError, OverflowError) as exc:
         raise FieldError(str(exc)) from exc
     data: list[str] = msg.data
+    if max(map(len, data), default=0) > MAX_FIELD:
+        raise FieldError(f"{kind}: a field of more than {MAX_FIELD} characters")
     try:
         return _EXTRACT[kind](talker, msg, data)
-    except (ValueError, TypeError, AttributeError, IndexError) as exc:
+    except (ValueError, TypeError, AttributeError, IndexError, OverflowError) as exc:
         if isinstance(exc, FieldError):
             raise
         raise FieldError(f"{kind}: {exc}") from exc
@@ -371,7 +383,7 @@ def _rmc(talker: str, m: Any, d: list[str]) -> Sentence:
     if ds:
         if len(ds) != 6 or not ds.isdigit():
             raise FieldError(f"bad date {ds!r}")
-        date = pynmea2.nmea_utils.datestamp(ds)  # two-digit year: 69-99 -> 19xx, as gpsd
+        date = _sane_date(pynmea2.nmea_utils.datestamp(ds))  # 69-99 -> 19xx, as gpsd
     return Sentence(
         talker,
         "RMC",
@@ -438,10 +450,23 @@ def _zda(talker: str, m: Any, d: list[str]) -> Sentence:
     day, month, year = (d[i] if len(d) > i else "" for i in (1, 2, 3))
     date = None
     if day and month and year:
-        if not (day.isdigit() and month.isdigit() and year.isdigit() and len(year) == 4):
+        # bounded lengths first: dt.date raises OverflowError, not ValueError, for a month of
+        # ten digits
+        if not (
+            1 <= len(day) <= 2
+            and 1 <= len(month) <= 2
+            and len(year) == 4
+            and (day + month + year).isdigit()
+        ):
             raise FieldError(f"bad ZDA date {day!r} {month!r} {year!r}")
-        date = dt.date(int(year), int(month), int(day))
+        date = _sane_date(dt.date(int(year), int(month), int(day)))
     return Sentence(talker, "ZDA", time_us=_utc("ZDA", d), date=date)
+
+
+def _sane_date(date: dt.date) -> dt.date:
+    if not DATE_MIN <= date <= DATE_MAX:
+        raise FieldError(f"date {date.isoformat()} outside {DATE_MIN}..{DATE_MAX}")
+    return date
 
 
 _EXTRACT = {
@@ -499,8 +524,9 @@ class GpsFix:
         if self.time_us is None:
             return None
         s, us = divmod(self.time_us, 1_000_000)
-        h, rem = divmod(s, 3600)
-        clock = f"{h:02d}:{rem // 60:02d}:{rem % 60:02d}.{us // 1000:03d}"
+        h, rem = divmod(min(s, 86_399), 3600)
+        sec = rem % 60 + (s - 86_399 if s > 86_399 else 0)  # 23:59:60, a leap second
+        clock = f"{h:02d}:{rem // 60:02d}:{sec:02d}.{us // 1000:03d}"
         if self.date is None:
             return clock
         return f"{self.date.isoformat()}T{clock}Z"
@@ -806,7 +832,9 @@ def _invalid_reason(
 
 class NmeaDecoder:
     """Bytes in, fixes out. ``rejects`` counts dropped input by reason (framer reasons plus
-    ``bad_field``); ``stats`` counts sentences by kind, ignored kinds and assembler events."""
+    ``bad_field``, and ``decoder_error`` for a sentence that made the field parser fail in a way
+    it does not expect: a bug, logged with its traceback, that costs one sentence, not the
+    stream); ``stats`` counts sentences by kind, ignored kinds and assembler events."""
 
     def __init__(self, max_len: int = MAX_SENTENCE, comments: bool = False) -> None:
         self.framer = NmeaFramer(max_len, comments)
@@ -822,6 +850,10 @@ class NmeaDecoder:
             except ValueError as exc:
                 self.rejects["bad_field"] += 1
                 log.debug("nmea_bad_field", sentence=line, error=str(exc))
+                continue
+            except Exception as exc:  # a parser bug must cost one sentence, not the driver
+                self.rejects["decoder_error"] += 1
+                log.exception("nmea_decoder_error", sentence=line, error=repr(exc))
                 continue
             if s is None:
                 self.stats["ignored"] += 1
