@@ -713,3 +713,69 @@ def test_a_parser_bug_costs_one_sentence(monkeypatch: pytest.MonkeyPatch) -> Non
     fixes += dec.flush()
     assert dec.rejects == {"decoder_error": 1}
     assert [f.sentences for f in fixes] == [("GGA",)]
+
+
+# --- untimed sentences after a cycle's learnt end ----------------------------------------------
+
+
+def _rx210_like(i: int, gga_hdop: str, gsa_hdop: str | None, fix_type: int = 3) -> bytes:
+    """A u-blox GN cycle RMC, GGA (the learnt end), then maybe two GSAs with ``gsa_hdop``."""
+    t = f"1235{19 + i}"
+    gga = "GN" + _t(GGA, t)[2:].replace(",0.9,", f",{gga_hdop},")
+    out = line("GN" + _t(RMC, t)[2:]) + line(gga)
+    if gsa_hdop is not None:
+        for system in ("31,21", "75,86"):
+            out += line(f"GNGSA,A,{fix_type},{system},,,,,,,,,,,2.5,{gsa_hdop},2.1")
+    return out
+
+
+def test_gsa_after_the_learnt_end_with_its_cycles_hdop_refines_that_cycle() -> None:
+    dec = NmeaDecoder()
+    out = []
+    for i in range(4):
+        out += dec.feed(_rx210_like(i, "1.0", None), float(i))
+    assert dec.assembler._ender == "GGA" and dec.assembler._starter == "RMC"
+    # cycle 4 has no fix yet (GSA fix type 1, HDOP 28.64 as its GGA), cycle 5 has one
+    out += dec.feed(_rx210_like(4, "28.64", "28.64", fix_type=1), 4.0)
+    out += dec.feed(_rx210_like(5, "3.62", None), 5.0)
+    out += dec.flush()
+    by_time: dict[int, list[object]] = {}
+    for f in out:
+        by_time.setdefault(f.time_us // 1_000_000 - 45319, []).append(f)  # type: ignore
+    first, refined = by_time[4]
+    assert first.sentences == ("RMC", "GGA") and first.valid  # type: ignore[attr-defined]
+    assert refined.sentences == ("RMC", "GGA", "GSA", "GSA")  # type: ignore[attr-defined]
+    assert refined.revision == 1 and not refined.valid  # type: ignore[attr-defined]
+    assert refined.invalid_reason == "gsa_fix_type_1"  # type: ignore[attr-defined]
+    (fifth,) = by_time[5]
+    assert fifth.valid and fifth.sentences == ("RMC", "GGA")  # type: ignore[attr-defined]
+
+
+def test_gsa_after_the_learnt_end_with_another_hdop_waits_for_the_next_cycle() -> None:
+    dec = NmeaDecoder()
+    out = []
+    for i in range(4):
+        out += dec.feed(_rx210_like(i, "1.0", None), float(i))
+    out += dec.feed(_rx210_like(4, "1.0", "3.62", fix_type=1), 4.0)
+    out += dec.feed(_rx210_like(5, "3.62", None), 5.0) + dec.flush()
+    assert [f.revision for f in out] == [0] * 6
+    assert out[4].sentences == ("RMC", "GGA") and out[4].valid
+    assert out[5].sentences == ("GSA", "GSA", "RMC", "GGA")
+    assert out[5].invalid_reason == "gsa_fix_type_1"
+
+
+def test_gsa_learnt_to_start_the_cycle_is_never_given_back() -> None:
+    """A receiver whose cycle is GSA, GGA, RMC with a steady HDOP: every GSA is its own
+    cycle's, even though its HDOP equals the emitted cycle's GGA."""
+    dec = NmeaDecoder()
+    out = []
+    for i in range(8):
+        t = f"1235{19 + i}"
+        gsa = f"GPGSA,A,3,04,05,,09,12,,,24,,,,,{i}.5,0.9,2.1"
+        out += dec.feed(line(gsa) + line(_t(GGA, t)) + line(_t(RMC, t)), float(i))
+    out += dec.flush()
+    assert dec.assembler._starter == "GSA"
+    assert all(f.revision == 0 for f in out)
+    for f in out[2:]:
+        k = f.time_us // 1_000_000 - (12 * 3600 + 35 * 60 + 19)
+        assert f.sentences == ("GSA", "GGA", "RMC") and f.pdop == k + 0.5

@@ -35,7 +35,7 @@ ROLLOVER = dt.timedelta(weeks=1024)
 
 
 def test_test_data_is_the_recorded_data() -> None:
-    assert len(LOGS) == 10, "expected the ten gpsd logs of /work/shared/data/gps"
+    assert len(LOGS) == 11, "expected the eleven gpsd logs of the project's recorded data"
     for line in (DATA / "SHA256SUMS").read_text().splitlines():
         digest, name = line.split()
         assert hashlib.sha256((DATA / name).read_bytes()).hexdigest() == digest, name
@@ -213,3 +213,27 @@ def test_no_valid_fix_where_gpsd_has_none(name: str) -> None:
         elif _utc(t) not in gpsd:
             extra.add(t)
     assert extra == EXTRA_VALID.get(name, set()), name
+
+
+def test_rx210_untimed_gsas_close_their_own_cycle() -> None:
+    """rx210: GNRMC,184101.00,V / GNGGA,184101.00,...,0,04,28.64 then two GNGSA,A,1 with HDOP
+    28.64, then the valid GNRMC,184102.00,A / GNGGA,184102.00,...,1,05,3.62. The GSAs carry
+    cycle 184101's HDOP: given to 184102, their fix type 1 refused the fix gpsd reports."""
+    records, _ = decode_nmea((DATA / "rx210.log").read_bytes())
+    by_time: dict[str, list[dict[str, object]]] = {}
+    for r in records:
+        by_time.setdefault(str(r["time"]), []).append(r)
+    (fix,) = by_time["2016-04-03T18:41:02.000Z"]
+    gpsd = next(
+        t.report
+        for t in read_chk(DATA / "rx210.log.chk")
+        if t.report.get("time") == "2016-04-03T18:41:02.000Z"
+    )
+    assert gpsd["mode"] == 3 and fix["valid"] and fix["mode"] == 3
+    assert abs(fix["lat"] - gpsd["lat"]) <= 1e-6 and abs(fix["lon"] - gpsd["lon"]) <= 1e-6
+    assert fix["sentences"] == ["RMC", "GGA"] and fix["hdop"] == 3.62
+    # the GSAs refine the cycle they close, which stays without a fix
+    first, refined = by_time["2016-04-03T18:41:01.000Z"]
+    assert first["sentences"] == ["RMC", "GGA"] and "revision" not in first
+    assert refined["sentences"] == ["RMC", "GGA", "GSA", "GSA"] and refined["revision"] == 1
+    assert not refined["valid"] and refined["pdop"] == 53.32 and refined["hdop"] == 28.64

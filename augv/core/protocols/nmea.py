@@ -601,7 +601,9 @@ class EpochAssembler:
     (a GN receiver's three GSAs end a cycle: the first must not emit it). The cycle's first kind
     is learnt too: when it is untimed (a receiver that leads with VTG), its arrival closes the
     open cycle, so a VTG is never merged into the fix before it. Where an untimed sentence
-    between two cycles belongs is decided by the pause before it (:meth:`_Epoch.split_head`).
+    between two cycles belongs is decided by the pause before it (:meth:`_Epoch.split_head`),
+    and, after a cycle already emitted at its learnt end, by the DOPs a GSA shares with that
+    cycle's GGA (:meth:`_still_of`).
 
     A sentence of an already emitted cycle reopens it, and the refined fix is emitted again
     with the same time, a higher ``revision`` and the ``host_time`` of its first emission (it
@@ -638,6 +640,12 @@ class EpochAssembler:
                 cur.add(s, host_time)
                 if s.kind == self._ender:
                     out.append(self._emit(cur))
+            elif cur is not None and self._still_of(cur, s):
+                if len(cur.parts) >= MAX_EPOCH_PARTS:
+                    self.stats["epoch_overflow"] += 1
+                    return out
+                self.stats["refined"] += 1
+                cur.add(s, host_time)  # reopened: emitted again, refined, when the next begins
             else:
                 self._hold(s, host_time)
             return out
@@ -672,6 +680,19 @@ class EpochAssembler:
         if s.kind == self._ender:
             out.append(self._emit(cur))
         return out
+
+    def _still_of(self, cur: _Epoch, s: Sentence) -> bool:
+        """Whether an untimed sentence that arrives after ``cur`` was emitted at its learnt end
+        is still ``cur``'s, by the evidence the sentences carry. A u-blox GN receiver sends RMC,
+        GGA and, every few cycles, its GSAs after the GGA; the GSAs carry that cycle's DOPs (a
+        HDOP of 28.64 after a GGA of 28.64, the next GGA saying 3.62). Given to the next cycle,
+        their fix type 1 would refuse its valid fix. So a GSA is the emitted cycle's when its
+        HDOP is that of the cycle's GGA, the learnt order does not start the next cycle with a
+        GSA, and nothing is already held for the next cycle (sentences arrive in order)."""
+        if s.kind != "GSA" or s.hdop is None or s.kind == self._starter or self._pending:
+            return False
+        gga = next((p for p in cur.parts if p.kind == "GGA"), None)
+        return gga is not None and gga.hdop == s.hdop
 
     def _hold(self, s: Sentence, host_time: float) -> None:
         """Keep an untimed sentence for the cycle that has not started yet."""
