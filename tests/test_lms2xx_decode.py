@@ -172,12 +172,50 @@ def test_range_width_follows_the_measuring_mode() -> None:
     # 32 m modes 5-6: 15 bits, codes 32759..32767
     codes = np.array([32767, 32766, 32765, 32763, 32762, 32759, 32760, 16383, 0x8000 | 7])
     for mode in (5, 6):
-        ranges, reasons, flags = L.decode_values(codes.astype(np.uint16), L.Unit.CM, mode)
+        ranges, reasons, flags = L.decode_values(codes.astype(np.uint16), L.Unit.MM, mode)
         assert reasons.tolist() == [1, 2, 3, 4, 5, 6, 7, 0, 0]
-        assert ranges[7] == pytest.approx(163.83) and ranges[8] == pytest.approx(0.07)
+        assert ranges[7] == pytest.approx(16.383) and ranges[8] == pytest.approx(0.007)
         assert flags[-1] == 1
     with pytest.raises(ValueError):
         L.decode_values(codes.astype(np.uint16), L.Unit.MM, 0x3F)
+
+
+def _scan_of(values: list[int], unit: int) -> bytes:
+    """A CRC-valid 0xB0 reply carrying ``values`` in ``unit`` (0 cm, 1 mm)."""
+    data = bytes([len(values) & 0xFF, (len(values) >> 8) | (unit << 6)])
+    data += np.array(values, "<u2").tobytes()
+    return L.encode(0xB0, data, addr=L.REPLY_ADDR, status=0x10)
+
+
+def test_centimetre_values_beyond_80_m_are_implausible_not_ranges() -> None:
+    # the campaign's reproducer: 101 beams of 16000 in centimetres, read in the 16 m mode 4,
+    # came out as 160 m; no LMS2xx measures beyond 80 m
+    (scan,) = R.decode_lms2xx(_scan_of([16000] * 101, unit=0), measuring_mode=4)[0]
+    assert scan["unit"] == "cm" and scan["ranges"] == [None] * 101
+    assert scan["reasons"] == [BeamReason.IMPLAUSIBLE] * 101
+    # 32 m mode 6 in centimetres: 32000 would be 320 m; 8000 cm is 80 m, the family's longest
+    values = [32000, 8001, 8000, 1234, 32767]  # 32767: no return
+    ranges, reasons, _ = L.decode_values(np.array(values, np.uint16), L.Unit.CM, 6)
+    assert reasons.tolist() == [8, 8, 0, 0, BeamReason.NO_RETURN]
+    assert ranges[2] == pytest.approx(80.0) and ranges[3] == pytest.approx(12.34)
+    # in millimetres the range field's own width bounds the range: 16.374 m in the 16 m modes
+    ranges, reasons, _ = L.decode_values(np.array([16374, 16375], np.uint16), L.Unit.MM, 4)
+    assert ranges[0] == pytest.approx(16.374) and reasons.tolist() == [0, 6]
+
+
+@pytest.mark.parametrize(
+    ("unit", "mode", "largest"),
+    [
+        (1, 0, 8.182),  # mm, 8 m: 8182 is the last value below the codes 8183..8191
+        (1, 4, 16.374),
+        (1, 6, 32.758),
+        (0, 0, 80.0),  # cm: 8182 cm would be 81.82 m, beyond the family
+        (0, 4, 80.0),
+        (0, 6, 80.0),
+    ],
+)
+def test_largest_real_range_of_each_unit_and_mode(unit: int, mode: int, largest: float) -> None:
+    assert L.max_range_m(unit, mode) == pytest.approx(largest)
 
 
 def _config_reply(mode: int, cmd: int = 0xF4) -> bytes:
@@ -419,6 +457,7 @@ def test_random_scan_values_decode_to_valid_or_reasoned_beams(
     bits = L.RANGE_BITS_OF_MODE[mode]
     scale = {0: 0.01, 1: 0.001, 2: 0.1}[unit]
     assert np.nanmax(scan.ranges, initial=0.0) < L.first_error_code(bits) * scale
+    assert np.nanmax(scan.ranges, initial=0.0) <= 80.0  # no LMS2xx measures further
 
 
 def test_augv_decode_lms2xx_cli_reads_the_real_stream_in_16_m_mode() -> None:

@@ -79,6 +79,11 @@ RANGE_BITS_OF_MODE: dict[int, int] = {0: 13, 1: 13, 2: 13, 3: 14, 4: 14, 5: 15, 
 # their scans are rejected ("mode") rather than guessed at.
 DEFAULT_MEASURING_MODE = MODE_16M_FA_FB  # what the shared real recordings were taken in
 
+MAX_RANGE_M = 80.0
+"""The longest range of the family (LMS200/211/221/291: 80 m, in centimetre units). The 16 m and
+32 m modes are 16 and 32 m in millimetres; in centimetres their wider values would reach
+"theoretically 160 m / 320 m", as SICK's telegram listing puts it, which no LMS2xx measures."""
+
 # The error codes sit at the top of the range field: max - k for the k below (8 m: 8191 no
 # return ... 8183 above the maximum; 16 m: 16383 ... 16375; 32 m: 32767 ... 32759).
 N_ERROR_CODES = 9
@@ -108,6 +113,17 @@ def range_bits(measuring_mode: int) -> int | None:
 def first_error_code(bits: int) -> int:
     """The lowest value that is an error code rather than a range (8183 for 13 bits)."""
     return (1 << bits) - N_ERROR_CODES
+
+
+def max_range_m(unit: int, measuring_mode: int) -> float | None:
+    """The largest real range of a value in ``unit`` read in ``measuring_mode``: the largest
+    value below the error codes, and no more than the family's :data:`MAX_RANGE_M` (None for a
+    mode or unit not decoded). 8.182 m, 16.374 m, 32.758 m in millimetres; 80 m in centimetres
+    whatever the mode."""
+    bits = range_bits(measuring_mode)
+    if bits is None or unit not in _SCALE_OF_CODE:
+        return None
+    return min((first_error_code(bits) - 1) * _SCALE_OF_CODE[unit], MAX_RANGE_M)
 
 
 # --- CRC -----------------------------------------------------------------------------------
@@ -483,14 +499,16 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 _ANGLES = {n: _frozen(a) for n in VARIANT_BY_COUNT if (a := beam_angles(n)) is not None}
 _SCALE = {Unit.CM: 0.01, Unit.MM: 0.001, Unit.DM: 0.1}
+_SCALE_OF_CODE = {int(u): v for u, v in _SCALE.items()}
 
 
 def decode_values(
     raw: np.ndarray, unit: Unit, measuring_mode: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw u16 values -> (ranges m with NaN, reasons u8, flags u8). The measuring mode says
-    how many low bits are range (13, 14 or 15); the bits above are returned as ``flags``.
-    Raises ValueError for a mode that is not decoded (callers check :func:`range_bits`)."""
+    how many low bits are range (13, 14 or 15); the bits above are returned as ``flags``. A
+    value beyond :func:`max_range_m` is no range (``IMPLAUSIBLE``). Raises ValueError for a
+    mode that is not decoded (callers check :func:`range_bits`)."""
     bits = range_bits(measuring_mode)
     if bits is None:
         raise ValueError(f"LMS2xx measuring mode {measuring_mode:#x} is not decoded")
@@ -503,6 +521,10 @@ def decode_values(
     if bad.any():
         ranges[bad] = math.nan
         reasons[bad] = _REASON_TABLE[rng[bad] - first_error]
+    beyond = ranges > max_range_m(unit, measuring_mode)  # type: ignore[operator]
+    if beyond.any():  # NaN compares False: the error codes keep their own reason
+        ranges[beyond] = math.nan
+        reasons[beyond] = BeamReason.IMPLAUSIBLE
     return ranges, reasons, flags
 
 

@@ -25,6 +25,9 @@ class BeamReason(enum.IntEnum):
     READ_ERROR = 5  # LMS2xx 8186: error reading channel
     MAX_EXCEEDED = 6  # LMS2xx 8183: measured value above the maximum
     OTHER_CODE = 7  # any other LMS2xx code >= 8183 (8184, 8185, 8188)
+    # a decoded range beyond what the device family can measure: a corrupt value, unit or
+    # scale, not a distance (and not "nothing there" either)
+    IMPLAUSIBLE = 8
 
 
 @dataclass(frozen=True, slots=True, eq=False)
