@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from augv.core.protocols import cola as C
 from augv.core.protocols import records as R
+from augv.core.protocols.scan import BeamReason
 
 DATA = Path(__file__).parent / "data" / "sick"
 TIM_SRA = "colaa_tim55x_sRA_271pts_dist_rssi.raw"
@@ -397,3 +398,77 @@ def test_hex_runs_parse_exactly_the_strict_hex_tokens(toks: list[bytes]) -> None
         assert got is not None and got.tolist() == [int(t, 16) for t in toks]
     else:
         assert got is None
+
+
+def _lms_b_with_dist1(scale: bytes | None = None, offset: bytes | None = None) -> bytes:
+    """The real LMS111 frame with DIST1's scale and/or offset (float32 bytes) replaced and its
+    XOR recomputed, as a corruption that passes the one-byte XOR would leave it."""
+    raw = bytearray(read(LMS_B))
+    p = 8 + raw[8:].index(b"DIST1") + 5  # scale (4 bytes), then offset (4 bytes)
+    assert raw[p : p + 8] == bytes.fromhex("3f80000000000000")  # 1.0, 0.0 as sent
+    if scale is not None:
+        raw[p : p + 4] = scale
+    if offset is not None:
+        raw[p + 4 : p + 8] = offset
+    raw[-1] = C.xor(raw[8:-1])
+    return bytes(raw)
+
+
+def test_cola_b_absurd_dist_offset_is_rejected() -> None:
+    # the campaign's reproducer: offset bytes 69 01 00 00 (9.7e24) gave ranges of 9.7e21 m
+    records, rejects = R.decode_cola_b(_lms_b_with_dist1(offset=bytes.fromhex("69010000")))
+    assert records == [] and rejects == {"scale": 1}
+
+
+@pytest.mark.parametrize(
+    ("scale", "offset"),
+    [
+        ("3f000000", None),  # scale 0.5
+        ("40400000", None),  # scale 3
+        ("bf800000", None),  # scale -1
+        ("00000000", None),  # scale 0: every beam at 0 m
+        (None, "3f800000"),  # offset 1 mm
+        (None, "80000001"),  # offset -1.4e-45 (a denormal)
+        ("7f800000", None),  # infinity
+        ("7fc00000", None),  # NaN
+    ],
+)
+def test_cola_b_dist_scaling_other_than_sicks_is_rejected(scale: str | None, offset: str | None):
+    data = _lms_b_with_dist1(
+        None if scale is None else bytes.fromhex(scale),
+        None if offset is None else bytes.fromhex(offset),
+    )
+    assert R.decode_cola_b(data) == ([], {"scale": 1})
+
+
+def test_cola_b_dist_scale_2_doubles_the_ranges() -> None:
+    (rec,) = R.decode_cola_b(_lms_b_with_dist1(scale=bytes.fromhex("40000000")))[0]
+    assert rec["ranges"][0] == pytest.approx(0.186)  # 0x5D = 93 x 2 mm, worked out by hand
+
+
+def test_cola_a_dist_scaling_other_than_sicks_is_rejected() -> None:
+    for pos, tok in ((21, b"3F000000"), (22, b"69010000"), (21, b"C0000000")):
+        toks = _tim_tokens()
+        assert toks[20] == b"DIST1"
+        toks[pos] = tok
+        assert _decode_tokens(toks) == ([], {"scale": 1}), (pos, tok)
+    # the RSSI channel's scaling is the device's own business: 0.5 is kept
+    toks = _tim_tokens()
+    i = toks.index(b"RSSI1")
+    toks[i + 1] = b"3F000000"
+    records, rejects = _decode_tokens(toks)
+    assert rejects == {} and records[0]["intensities"][0] == 0x9A * 0.5
+
+
+def test_cola_ranges_beyond_the_familys_80_m_are_implausible_beams() -> None:
+    layout = C.ScanLayout(count=4, step=10000, start_angle=400000)
+    # encode_scandata writes scale 1: 65.535 m at most; patch scale 2 to reach beyond 80 m
+    tel = bytearray(
+        C.encode_scandata("b", layout, np.array([1.0, 39.999, 40.001, 65.0]), 1, 1, 0, 0)
+    )
+    p = 8 + tel[8:].index(b"DIST1") + 5
+    tel[p : p + 4] = bytes.fromhex("40000000")
+    tel[-1] = C.xor(tel[8:-1])
+    (rec,) = R.decode_cola_b(bytes(tel))[0]
+    assert rec["ranges"][:2] == [2.0, 79.998] and rec["ranges"][2:] == [None, None]
+    assert rec["reasons"] == [0, 0, BeamReason.IMPLAUSIBLE, BeamReason.IMPLAUSIBLE]

@@ -36,6 +36,13 @@ B_MAGIC = b"\x02\x02\x02\x02"
 # a value) and 23 KB in CoLa B: a frame beyond 64 KiB is garbage, not a scan.
 MAX_PAYLOAD = 64 * 1024
 FULL_CIRCLE = 3_600_000  # 360 deg in LMDscandata's 1/10000 deg
+DIST_SCALES = (1.0, 2.0)
+"""The scale factors SICK sends for a distance channel (2 where a u16 of mm would not reach the
+scanner's range); its offset is 0. Anything else is a corrupt telegram (the one-byte XOR of
+CoLa B lets a random corruption through once in 256): rejected ("scale")."""
+MAX_RANGE_M = 80.0
+"""The longest range of the scanners that send LMDscandata here (LMS5xx: 80 m; LMS1xx 20-50 m,
+TiM 4-25 m). A range beyond it is no distance: an IMPLAUSIBLE beam."""
 
 # SOPAS error codes carried by sFA.
 SOPAS_ERRORS: dict[int, str] = {
@@ -421,6 +428,10 @@ class ScanData:
         if bad.any():
             ranges[bad] = math.nan
             reasons[bad] = BeamReason.NO_RETURN
+        beyond = ranges > MAX_RANGE_M  # NaN compares False
+        if beyond.any():
+            ranges[beyond] = math.nan
+            reasons[beyond] = BeamReason.IMPLAUSIBLE
         rssi = self.channel("RSSI")
         intens = None
         if rssi is not None and rssi.values.shape == raw.shape:
@@ -528,7 +539,11 @@ def _check_angles(start: int, step: int, count: int) -> None:
 
 
 def _sane(ch: Channel, width: int) -> None:
+    """A channel's scaling and values make sense: finite scale and offset, those SICK sends for
+    a distance channel (:data:`DIST_SCALES`, offset 0), values within its width."""
     if not math.isfinite(ch.scale) or not math.isfinite(ch.offset):
+        raise BadScan("scale")
+    if ch.name.startswith("DIST") and (ch.scale not in DIST_SCALES or ch.offset != 0.0):
         raise BadScan("scale")
     if ch.values.size and (ch.values.min() < 0 or ch.values.max() >= (1 << width)):
         raise BadScan("syntax")
@@ -670,8 +685,7 @@ def decode_scandata_b(args: bytes) -> ScanData:
             vals = np.frombuffer(args, dtype, count=count, offset=p)
             p += size
             ch = Channel(name, scale, offset, start, step, vals)
-            if not math.isfinite(scale) or not math.isfinite(offset):
-                raise BadScan("scale")
+            _sane(ch, width)
             cs.append(ch)
         chans.append(tuple(cs))
     position = None
