@@ -472,3 +472,16 @@ def test_cola_ranges_beyond_the_familys_80_m_are_implausible_beams() -> None:
     (rec,) = R.decode_cola_b(bytes(tel))[0]
     assert rec["ranges"][:2] == [2.0, 79.998] and rec["ranges"][2:] == [None, None]
     assert rec["reasons"] == [0, 0, BeamReason.IMPLAUSIBLE, BeamReason.IMPLAUSIBLE]
+
+
+def test_two_channels_alike_but_for_their_values_do_not_break_the_record() -> None:
+    # found by the campaign (tests/data/fuzz/cola-a/found-f0f6720d2693.raw, minimised): a 16-bit
+    # and an 8-bit channel both "DIST1 3F800000 00000000 FFF92230 2710 1F"; the record asked
+    # "c in channels16", which compared the value arrays and raised out of augv decode
+    zeros = [b"0"] * 31
+    head = [b"sRA", b"LMDscandata"] + [b"0"] * 17  # 16 header fields, no encoder
+    chan = [b"DIST1", b"3F800000", b"00000000", b"FFF92230", b"2710", b"1F"]
+    toks = [*head, b"1", *chan, *zeros, b"1", *chan, *zeros, b"0", b"0", b"0", b"0", b"0"]
+    ((rec,), rejects) = R.decode_cola_a(b"\x02" + b" ".join(toks) + b"\x03")
+    assert rejects == {} and [c["bits"] for c in rec["channels"]] == [16, 8]
+    assert rec["ranges"] == [None] * 31 and rec["reasons"] == [BeamReason.NO_RETURN] * 31

@@ -344,9 +344,11 @@ def parse_number(tok: bytes) -> int | None:
 # --- LMDscandata ---------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class Channel:
-    """One output channel: DIST1..5 (16-bit) or RSSI1..5 (8- or 16-bit)."""
+    """One output channel: DIST1..5 (16-bit) or RSSI1..5 (8- or 16-bit). Compared by identity:
+    field-wise equality would compare the value arrays, whose truth is ambiguous (a 16-bit and
+    an 8-bit channel alike but for their values made ``c in channels16`` raise)."""
 
     name: str
     scale: float

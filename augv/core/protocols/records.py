@@ -239,14 +239,15 @@ def scandata_record(sd: C.ScanData) -> dict[str, object]:
             "channels": [
                 {
                     "name": c.name,
-                    "bits": 16 if c in sd.channels16 else 8,
+                    "bits": bits,
                     "scale": c.scale,
                     "offset": c.offset,
                     "start_angle_deg": c.start_angle / 10000.0,
                     "step_deg": c.step / 10000.0,
                     "count": int(c.values.shape[0]),
                 }
-                for c in sd.channels16 + sd.channels8
+                for bits, chans in ((16, sd.channels16), (8, sd.channels8))
+                for c in chans
             ],
             "name": sd.name,
             "comment": sd.comment,
@@ -307,7 +308,11 @@ def _decode_payloads(
                 # well-formed but without distances (or a corrupted channel name): no scan
                 rejects["no_distance"] += 1
                 continue
-            records.append(scandata_record(sd))
+            try:
+                records.append(scandata_record(sd))
+            except Exception as exc:  # as above: a record bug costs one telegram
+                rejects["decoder_error"] += 1
+                log.exception("cola_record_error", error=repr(exc))
             continue
         records.append(
             {"type": "telegram", "kind": tg.kind, "name": tg.name, "args": _args_json(tg.args)}
