@@ -80,9 +80,9 @@ RANGE_BITS_OF_MODE: dict[int, int] = {0: 13, 1: 13, 2: 13, 3: 14, 4: 14, 5: 15, 
 DEFAULT_MEASURING_MODE = MODE_16M_FA_FB  # what the shared real recordings were taken in
 
 MAX_RANGE_M = 80.0
-"""The longest range of the family (LMS200/211/221/291: 80 m, in centimetre units). The 16 m and
-32 m modes are 16 and 32 m in millimetres; in centimetres their wider values would reach
-"theoretically 160 m / 320 m", as SICK's telegram listing puts it, which no LMS2xx measures."""
+"""The longest range the family is specified for (LMS200/211/221/291: 80 m, in centimetre units).
+The 16 m and 32 m modes are 16 and 32 m in millimetres; in centimetres their wider values could
+name 160 m and 320 m, which no LMS2xx measures."""
 
 # The error codes sit at the top of the range field: max - k for the k below (8 m: 8191 no
 # return ... 8183 above the maximum; 16 m: 16383 ... 16375; 32 m: 32767 ... 32759).
