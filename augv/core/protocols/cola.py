@@ -424,16 +424,14 @@ class ScanData:
         raw = dist.values
         ranges = (raw.astype(np.float64) * dist.scale + dist.offset) * 0.001
         reasons = np.zeros(raw.shape[0], np.uint8)
-        # 0 is SICK's "no return"; a scale or offset that makes a range non-positive is no
-        # measurement either
-        bad = (raw == 0) | ~(ranges > 0) | ~np.isfinite(ranges)
+        # 0 is SICK's "no return" (a range of 0, as is anything a scaling makes non-positive
+        # or NaN); beyond the family's reach is no distance either
+        bad = ~((ranges > 0.0) & (ranges <= MAX_RANGE_M))
         if bad.any():
+            reasons[bad] = np.where(
+                ranges[bad] > MAX_RANGE_M, BeamReason.IMPLAUSIBLE, BeamReason.NO_RETURN
+            )
             ranges[bad] = math.nan
-            reasons[bad] = BeamReason.NO_RETURN
-        beyond = ranges > MAX_RANGE_M  # NaN compares False
-        if beyond.any():
-            ranges[beyond] = math.nan
-            reasons[beyond] = BeamReason.IMPLAUSIBLE
         rssi = self.channel("RSSI")
         intens = None
         if rssi is not None and rssi.values.shape == raw.shape:
@@ -540,14 +538,16 @@ def _check_angles(start: int, step: int, count: int) -> None:
         raise BadScan("angle")
 
 
-def _sane(ch: Channel, width: int) -> None:
+def _sane(ch: Channel, width: int | None) -> None:
     """A channel's scaling and values make sense: finite scale and offset, those SICK sends for
-    a distance channel (:data:`DIST_SCALES`, offset 0), values within its width."""
+    a distance channel (:data:`DIST_SCALES`, offset 0), values within its ``width`` (None: the
+    values were read at their width, as CoLa B's are)."""
     if not math.isfinite(ch.scale) or not math.isfinite(ch.offset):
         raise BadScan("scale")
     if ch.name.startswith("DIST") and (ch.scale not in DIST_SCALES or ch.offset != 0.0):
         raise BadScan("scale")
-    if ch.values.size and (ch.values.min() < 0 or ch.values.max() >= (1 << width)):
+    values = ch.values
+    if width is not None and values.size and (values.min() < 0 or values.max() >= 1 << width):
         raise BadScan("syntax")
 
 
@@ -687,7 +687,7 @@ def decode_scandata_b(args: bytes) -> ScanData:
             vals = np.frombuffer(args, dtype, count=count, offset=p)
             p += size
             ch = Channel(name, scale, offset, start, step, vals)
-            _sane(ch, width)
+            _sane(ch, None)
             cs.append(ch)
         chans.append(tuple(cs))
     position = None

@@ -115,6 +115,12 @@ def first_error_code(bits: int) -> int:
     return (1 << bits) - N_ERROR_CODES
 
 
+def _largest_value(unit: int, bits: int) -> int:
+    """The largest raw value that is a real range: below the error codes, and no further than
+    :data:`MAX_RANGE_M` in ``unit``."""
+    return min(first_error_code(bits) - 1, round(MAX_RANGE_M / _SCALE_OF_CODE[unit]))
+
+
 def max_range_m(unit: int, measuring_mode: int) -> float | None:
     """The largest real range of a value in ``unit`` read in ``measuring_mode``: the largest
     value below the error codes, and no more than the family's :data:`MAX_RANGE_M` (None for a
@@ -123,7 +129,7 @@ def max_range_m(unit: int, measuring_mode: int) -> float | None:
     bits = range_bits(measuring_mode)
     if bits is None or unit not in _SCALE_OF_CODE:
         return None
-    return min((first_error_code(bits) - 1) * _SCALE_OF_CODE[unit], MAX_RANGE_M)
+    return _largest_value(unit, bits) * _SCALE_OF_CODE[unit]
 
 
 # --- CRC -----------------------------------------------------------------------------------
@@ -500,6 +506,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 _ANGLES = {n: _frozen(a) for n in VARIANT_BY_COUNT if (a := beam_angles(n)) is not None}
 _SCALE = {Unit.CM: 0.01, Unit.MM: 0.001, Unit.DM: 0.1}
 _SCALE_OF_CODE = {int(u): v for u, v in _SCALE.items()}
+_LARGEST = {(u, b): _largest_value(u, b) for u in _SCALE_OF_CODE for b in (13, 14, 15)}
 
 
 def decode_values(
@@ -521,10 +528,12 @@ def decode_values(
     if bad.any():
         ranges[bad] = math.nan
         reasons[bad] = _REASON_TABLE[rng[bad] - first_error]
-    beyond = ranges > max_range_m(unit, measuring_mode)  # type: ignore[operator]
-    if beyond.any():  # NaN compares False: the error codes keep their own reason
-        ranges[beyond] = math.nan
-        reasons[beyond] = BeamReason.IMPLAUSIBLE
+    largest = _LARGEST[unit, bits]
+    if largest < first_error - 1:  # only where the unit reaches beyond the family (cm, dm)
+        beyond = (rng > largest) & ~bad
+        if beyond.any():
+            ranges[beyond] = math.nan
+            reasons[beyond] = BeamReason.IMPLAUSIBLE
     return ranges, reasons, flags
 
 
