@@ -428,9 +428,10 @@ class ScanData:
         # or NaN); beyond the family's reach is no distance either
         bad = ~((ranges > 0.0) & (ranges <= MAX_RANGE_M))
         if bad.any():
-            reasons[bad] = np.where(
-                ranges[bad] > MAX_RANGE_M, BeamReason.IMPLAUSIBLE, BeamReason.NO_RETURN
-            )
+            reasons[bad] = BeamReason.NO_RETURN
+            beyond = ranges > MAX_RANGE_M
+            if beyond.any():
+                reasons[beyond] = BeamReason.IMPLAUSIBLE
             ranges[bad] = math.nan
         rssi = self.channel("RSSI")
         intens = None
