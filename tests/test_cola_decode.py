@@ -12,6 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from augv.core.protocols import cola as C
+from augv.core.protocols import records as R
+from augv.core.protocols.scan import BeamReason
 
 DATA = Path(__file__).parent / "data" / "sick"
 TIM_SRA = "colaa_tim55x_sRA_271pts_dist_rssi.raw"
@@ -113,7 +115,7 @@ def test_lms111_cola_b_worked_by_hand() -> None:
 
 
 def test_session_capture_of_both_directions() -> None:
-    records, rejects = C.decode_stream_b(read(SESSION))
+    records, rejects = R.decode_cola_b(read(SESSION))
     scans = [r for r in records if r["type"] == "scan"]
     tels = [r for r in records if r["type"] == "telegram"]
     # 120 frames: 102 dialogue telegrams, 18 scans of which one is a TCP duplicate
@@ -129,10 +131,10 @@ def test_session_capture_of_both_directions() -> None:
 
 def test_stream_decoders_on_the_real_files() -> None:
     for name in (TIM_SRA, TIM_SSN):
-        records, rejects = C.decode_stream_a(read(name))
+        records, rejects = R.decode_cola_a(read(name))
         assert [r["type"] for r in records] == ["scan"] and rejects == {}
         assert records[0]["n_beams"] == 271 and records[0]["name"] == "not defined"
-    records, rejects = C.decode_stream_b(read(LMS_B))
+    records, rejects = R.decode_cola_b(read(LMS_B))
     assert [r["type"] for r in records] == ["scan"] and rejects == {}
 
 
@@ -145,20 +147,20 @@ def test_sfa_errors_are_surfaced_by_code() -> None:
     )
     err = C.parse_b(p)
     assert isinstance(err, C.ColaError) and err.code == 1
-    records, _ = C.decode_stream_a(b"\x02sFA 1\x03")
+    records, _ = R.decode_cola_a(b"\x02sFA 1\x03")
     assert records == [{"type": "error", "code": 1, "meaning": C.SOPAS_ERRORS[1]}]
 
 
 def test_framer_b_takes_frames_by_length_not_by_magic() -> None:
     # the real sRA LIDinputstate reply carries 02020202 inside its payload
-    records, rejects = C.decode_stream_b(read(SESSION)[2574 : 2574 + 39])
+    records, rejects = R.decode_cola_b(read(SESSION)[2574 : 2574 + 39])
     assert rejects == {} and records[0]["name"] == "LIDinputstate"
 
 
 def test_framer_a_resyncs_on_a_cut_frame() -> None:
     raw = read(TIM_SSN)
     data = b"junk" + raw[:500] + raw + b"\x02sAN Run 1"
-    records, rejects = C.decode_stream_a(data)
+    records, rejects = R.decode_cola_a(data)
     assert [r["type"] for r in records] == ["scan"]
     assert rejects["truncated"] == 2 and rejects["garbage"] == 4
 
@@ -166,9 +168,9 @@ def test_framer_a_resyncs_on_a_cut_frame() -> None:
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=3000))
 def test_random_bytes_never_raise(data: bytes) -> None:
-    C.decode_stream_a(data)
-    C.decode_stream_b(data)
-    C.decode_stream_b(C.B_MAGIC + data)
+    R.decode_cola_a(data)
+    R.decode_cola_b(data)
+    R.decode_cola_b(C.B_MAGIC + data)
 
 
 @settings(max_examples=300, deadline=None)
@@ -178,7 +180,7 @@ def test_random_bytes_never_raise(data: bytes) -> None:
     )
 )
 def test_random_token_telegrams_never_raise(toks: list[bytes]) -> None:
-    C.decode_stream_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
+    R.decode_cola_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
 
 
 @pytest.mark.slow
@@ -189,7 +191,7 @@ def test_mutated_cola_b_frames_give_no_scan_from_the_bad_frame(name: str, data) 
     first = 0 if name == LMS_B else 3111  # the first scan of the session
     pos = data.draw(st.integers(first, first + 1190))
     raw[pos] ^= data.draw(st.integers(1, 255))
-    records, rejects = C.decode_stream_b(bytes(raw))
+    records, rejects = R.decode_cola_b(bytes(raw))
     counters = [r["telegram_counter"] for r in records if r["type"] == "scan"]
     assert 0xF768 not in counters  # the mutated scan never comes out
     assert sum(rejects.values()) >= 1
@@ -205,7 +207,7 @@ def test_cola_a_with_a_token_lost_or_split_gives_no_scan(name: str, data) -> Non
         del toks[i]  # a field lost
     else:
         toks.insert(i, b"0")  # a field too many
-    records, rejects = C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+    records, rejects = R.decode_cola_a(b"\x02" + b" ".join(toks) + b"\x03")
     assert records == [] and sum(rejects.values()) == 1
 
 
@@ -215,7 +217,7 @@ def test_cola_a_random_byte_mutation_never_raises(name: str, data) -> None:
     raw = bytearray(read(name))
     pos = data.draw(st.integers(0, len(raw) - 1))
     raw[pos] = data.draw(st.integers(0, 255))
-    records, rejects = C.decode_stream_a(bytes(raw))
+    records, rejects = R.decode_cola_a(bytes(raw))
     for r in records:
         if r["type"] == "scan":
             assert r["n_beams"] == 271 and len(r["ranges"]) == 271
@@ -224,7 +226,7 @@ def test_cola_a_random_byte_mutation_never_raises(name: str, data) -> None:
 
 def test_scan_without_a_distance_channel_is_rejected() -> None:
     raw = read(TIM_SRA).replace(b" DIST1 ", b" XXXX1 ")
-    records, rejects = C.decode_stream_a(raw)
+    records, rejects = R.decode_cola_a(raw)
     assert records == [] and rejects == {"no_distance": 1}
 
 
@@ -233,7 +235,7 @@ def test_scan_without_a_distance_channel_is_rejected() -> None:
 def test_cola_b_scandata_with_a_valid_xor_and_random_contents_never_raises(args: bytes) -> None:
     real = read(LMS_B)[8 + 16 : -1]  # the real arguments after "sSN LMDscandata "
     for body in (args, real[: len(args)], real[:60] + args):
-        records, rejects = C.decode_stream_b(C.encode_b("sSN", "LMDscandata", body))
+        records, rejects = R.decode_cola_b(C.encode_b("sSN", "LMDscandata", body))
         assert len(records) + sum(rejects.values()) == 1
         json.dumps(records, allow_nan=False)
 
@@ -269,7 +271,7 @@ def test_cola_a_scandata_with_random_numbers_never_raises(data) -> None:
                 ]
             )
         )
-    records, rejects = C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+    records, rejects = R.decode_cola_a(b"\x02" + b" ".join(toks) + b"\x03")
     assert len(records) + sum(rejects.values()) == 1
     json.dumps(records, allow_nan=False)
 
@@ -279,7 +281,7 @@ def _tim_tokens() -> list[bytes]:
 
 
 def _decode_tokens(toks: list[bytes]) -> tuple[list[dict], dict[str, int]]:
-    return C.decode_stream_a(b"\x02" + b" ".join(toks) + b"\x03")
+    return R.decode_cola_a(b"\x02" + b" ".join(toks) + b"\x03")
 
 
 # token positions in the real TiM sRA telegram (split on spaces, "sRA" = 0): 20 "DIST1",
@@ -328,7 +330,7 @@ def test_implausible_cola_b_angles_are_rejected() -> None:
     assert raw[p : p + 2] == b"\x13\x88"  # 5000 = 0.5 deg, as in the worked example
     raw[p : p + 2] = b"\x00\x00"
     raw[-1] = C.xor(raw[8:-1])
-    records, rejects = C.decode_stream_b(bytes(raw))
+    records, rejects = R.decode_cola_b(bytes(raw))
     assert records == [] and rejects == {"angle": 1}
 
 
@@ -352,7 +354,7 @@ def test_a_decoder_bug_costs_one_telegram_not_the_stream(monkeypatch: pytest.Mon
         return real(tg)
 
     monkeypatch.setattr(C, "decode_telegram", flaky)
-    records, rejects = C.decode_stream_a(read(TIM_SRA) + read(TIM_SSN))
+    records, rejects = R.decode_cola_a(read(TIM_SRA) + read(TIM_SSN))
     assert [r["type"] for r in records] == ["scan"] and rejects == {"decoder_error": 1}
 
 
@@ -382,7 +384,7 @@ def test_a_decoder_bug_costs_one_telegram_not_the_stream(monkeypatch: pytest.Mon
     )
 )
 def test_random_token_telegrams_with_huge_numbers_never_raise(toks: list[bytes]) -> None:
-    records, _ = C.decode_stream_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
+    records, _ = R.decode_cola_a(b"\x02sSN LMDscandata " + b" ".join(toks) + b"\x03")
     json.dumps(records, allow_nan=False)
 
 
@@ -397,3 +399,90 @@ def test_hex_runs_parse_exactly_the_strict_hex_tokens(toks: list[bytes]) -> None
         assert got is not None and got.tolist() == [int(t, 16) for t in toks]
     else:
         assert got is None
+
+
+def _lms_b_with_dist1(scale: bytes | None = None, offset: bytes | None = None) -> bytes:
+    """The real LMS111 frame with DIST1's scale and/or offset (float32 bytes) replaced and its
+    XOR recomputed, as a corruption that passes the one-byte XOR would leave it."""
+    raw = bytearray(read(LMS_B))
+    p = 8 + raw[8:].index(b"DIST1") + 5  # scale (4 bytes), then offset (4 bytes)
+    assert raw[p : p + 8] == bytes.fromhex("3f80000000000000")  # 1.0, 0.0 as sent
+    if scale is not None:
+        raw[p : p + 4] = scale
+    if offset is not None:
+        raw[p + 4 : p + 8] = offset
+    raw[-1] = C.xor(raw[8:-1])
+    return bytes(raw)
+
+
+def test_cola_b_absurd_dist_offset_is_rejected() -> None:
+    # the campaign's reproducer: offset bytes 69 01 00 00 (9.7e24) gave ranges of 9.7e21 m
+    records, rejects = R.decode_cola_b(_lms_b_with_dist1(offset=bytes.fromhex("69010000")))
+    assert records == [] and rejects == {"scale": 1}
+
+
+@pytest.mark.parametrize(
+    ("scale", "offset"),
+    [
+        ("3f000000", None),  # scale 0.5
+        ("40400000", None),  # scale 3
+        ("bf800000", None),  # scale -1
+        ("00000000", None),  # scale 0: every beam at 0 m
+        (None, "3f800000"),  # offset 1 mm
+        (None, "80000001"),  # offset -1.4e-45 (a denormal)
+        ("7f800000", None),  # infinity
+        ("7fc00000", None),  # NaN
+    ],
+)
+def test_cola_b_dist_scaling_other_than_sicks_is_rejected(scale: str | None, offset: str | None):
+    data = _lms_b_with_dist1(
+        None if scale is None else bytes.fromhex(scale),
+        None if offset is None else bytes.fromhex(offset),
+    )
+    assert R.decode_cola_b(data) == ([], {"scale": 1})
+
+
+def test_cola_b_dist_scale_2_doubles_the_ranges() -> None:
+    (rec,) = R.decode_cola_b(_lms_b_with_dist1(scale=bytes.fromhex("40000000")))[0]
+    assert rec["ranges"][0] == pytest.approx(0.186)  # 0x5D = 93 x 2 mm, worked out by hand
+
+
+def test_cola_a_dist_scaling_other_than_sicks_is_rejected() -> None:
+    for pos, tok in ((21, b"3F000000"), (22, b"69010000"), (21, b"C0000000")):
+        toks = _tim_tokens()
+        assert toks[20] == b"DIST1"
+        toks[pos] = tok
+        assert _decode_tokens(toks) == ([], {"scale": 1}), (pos, tok)
+    # the RSSI channel's scaling is the device's own business: 0.5 is kept
+    toks = _tim_tokens()
+    i = toks.index(b"RSSI1")
+    toks[i + 1] = b"3F000000"
+    records, rejects = _decode_tokens(toks)
+    assert rejects == {} and records[0]["intensities"][0] == 0x9A * 0.5
+
+
+def test_cola_ranges_beyond_the_familys_80_m_are_implausible_beams() -> None:
+    layout = C.ScanLayout(count=4, step=10000, start_angle=400000)
+    # encode_scandata writes scale 1: 65.535 m at most; patch scale 2 to reach beyond 80 m
+    tel = bytearray(
+        C.encode_scandata("b", layout, np.array([1.0, 39.999, 40.001, 65.0]), 1, 1, 0, 0)
+    )
+    p = 8 + tel[8:].index(b"DIST1") + 5
+    tel[p : p + 4] = bytes.fromhex("40000000")
+    tel[-1] = C.xor(tel[8:-1])
+    (rec,) = R.decode_cola_b(bytes(tel))[0]
+    assert rec["ranges"][:2] == [2.0, 79.998] and rec["ranges"][2:] == [None, None]
+    assert rec["reasons"] == [0, 0, BeamReason.IMPLAUSIBLE, BeamReason.IMPLAUSIBLE]
+
+
+def test_two_channels_alike_but_for_their_values_do_not_break_the_record() -> None:
+    # found by the campaign (tests/data/fuzz/cola-a/found-f0f6720d2693.raw, minimised): a 16-bit
+    # and an 8-bit channel both "DIST1 3F800000 00000000 FFF92230 2710 1F"; the record asked
+    # "c in channels16", which compared the value arrays and raised out of augv decode
+    zeros = [b"0"] * 31
+    head = [b"sRA", b"LMDscandata"] + [b"0"] * 17  # 16 header fields, no encoder
+    chan = [b"DIST1", b"3F800000", b"00000000", b"FFF92230", b"2710", b"1F"]
+    toks = [*head, b"1", *chan, *zeros, b"1", *chan, *zeros, b"0", b"0", b"0", b"0", b"0"]
+    ((rec,), rejects) = R.decode_cola_a(b"\x02" + b" ".join(toks) + b"\x03")
+    assert rejects == {} and [c["bits"] for c in rec["channels"]] == [16, 8]
+    assert rec["ranges"] == [None] * 31 and rec["reasons"] == [BeamReason.NO_RETURN] * 31

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from augv.core.protocols.nmea import decode_stream
+from augv.core.protocols.records import decode_nmea
 
 DATA = Path(__file__).parent / "data" / "gps"
 LOGS = sorted(p.name for p in DATA.glob("*.log"))
@@ -35,7 +35,7 @@ ROLLOVER = dt.timedelta(weeks=1024)
 
 
 def test_test_data_is_the_recorded_data() -> None:
-    assert len(LOGS) == 10, "expected the ten gpsd logs of /work/shared/data/gps"
+    assert len(LOGS) == 11, "expected the eleven gpsd logs of the project's recorded data"
     for line in (DATA / "SHA256SUMS").read_text().splitlines():
         digest, name = line.split()
         assert hashlib.sha256((DATA / name).read_bytes()).hexdigest() == digest, name
@@ -96,7 +96,7 @@ def _utc(iso: str) -> dt.datetime:
 
 @pytest.mark.parametrize("name", LOGS)
 def test_log_decodes_and_matches_gpsd(name: str) -> None:
-    records, rejects = decode_stream((DATA / name).read_bytes())
+    records, rejects = decode_nmea((DATA / name).read_bytes())
     assert records, f"{name}: no fix records at all"
     assert all(isinstance(v, int) and v > 0 for v in rejects.values())
     ours: dict[dt.datetime, dict[str, object]] = {}
@@ -156,7 +156,7 @@ EXPECTED_REJECTS = {
 
 @pytest.mark.parametrize("name", LOGS)
 def test_rejects_are_the_documented_traps(name: str) -> None:
-    _, rejects = decode_stream((DATA / name).read_bytes())
+    _, rejects = decode_nmea((DATA / name).read_bytes())
     expected = EXPECTED_REJECTS.get(name, set())
     assert expected <= set(rejects), (name, rejects)
     if not expected:
@@ -164,7 +164,7 @@ def test_rejects_are_the_documented_traps(name: str) -> None:
 
 
 def test_no_fix_periods_give_no_position() -> None:
-    records, _ = decode_stream((DATA / "garmin-10x.log").read_bytes())
+    records, _ = decode_nmea((DATA / "garmin-10x.log").read_bytes())
     reasons = {r.get("invalid_reason") for r in records if not r["valid"]}
     assert "gga_quality_6" in reasons  # estimated (dead reckoning) is not a fix
     assert "gga_quality_0" in reasons
@@ -173,7 +173,7 @@ def test_no_fix_periods_give_no_position() -> None:
 
 def test_nmea41_nav_status_v_is_not_invalid() -> None:
     """Quectel L76K sends RMC status A with navigational status V (= not provided)."""
-    records, _ = decode_stream((DATA / "quectel-l76k-nmea.log").read_bytes())
+    records, _ = decode_nmea((DATA / "quectel-l76k-nmea.log").read_bytes())
     assert sum(r["valid"] for r in records) >= 150
 
 
@@ -197,7 +197,7 @@ EXTRA_VALID = {
 
 @pytest.mark.parametrize("name", LOGS)
 def test_no_valid_fix_where_gpsd_has_none(name: str) -> None:
-    records, _ = decode_stream((DATA / name).read_bytes())
+    records, _ = decode_nmea((DATA / name).read_bytes())
     gpsd: set[dt.datetime] = set()
     for tpv in read_chk(DATA / f"{name}.chk"):
         if "time" in tpv.report and tpv.report["mode"] >= 2:
@@ -213,3 +213,27 @@ def test_no_valid_fix_where_gpsd_has_none(name: str) -> None:
         elif _utc(t) not in gpsd:
             extra.add(t)
     assert extra == EXTRA_VALID.get(name, set()), name
+
+
+def test_rx210_untimed_gsas_close_their_own_cycle() -> None:
+    """rx210: GNRMC,184101.00,V / GNGGA,184101.00,...,0,04,28.64 then two GNGSA,A,1 with HDOP
+    28.64, then the valid GNRMC,184102.00,A / GNGGA,184102.00,...,1,05,3.62. The GSAs carry
+    cycle 184101's HDOP: given to 184102, their fix type 1 refused the fix gpsd reports."""
+    records, _ = decode_nmea((DATA / "rx210.log").read_bytes())
+    by_time: dict[str, list[dict[str, object]]] = {}
+    for r in records:
+        by_time.setdefault(str(r["time"]), []).append(r)
+    (fix,) = by_time["2016-04-03T18:41:02.000Z"]
+    gpsd = next(
+        t.report
+        for t in read_chk(DATA / "rx210.log.chk")
+        if t.report.get("time") == "2016-04-03T18:41:02.000Z"
+    )
+    assert gpsd["mode"] == 3 and fix["valid"] and fix["mode"] == 3
+    assert abs(fix["lat"] - gpsd["lat"]) <= 1e-6 and abs(fix["lon"] - gpsd["lon"]) <= 1e-6
+    assert fix["sentences"] == ["RMC", "GGA"] and fix["hdop"] == 3.62
+    # the GSAs refine the cycle they close, which stays without a fix
+    first, refined = by_time["2016-04-03T18:41:01.000Z"]
+    assert first["sentences"] == ["RMC", "GGA"] and "revision" not in first
+    assert refined["sentences"] == ["RMC", "GGA", "GSA", "GSA"] and refined["revision"] == 1
+    assert not refined["valid"] and refined["pdop"] == 53.32 and refined["hdop"] == 28.64

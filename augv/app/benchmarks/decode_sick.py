@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterator
 from augv.app.benchmarks import Progress, recorded_data, silent
 from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
+from augv.core.protocols import records
 
 TARGET = "decode"
 
@@ -75,12 +76,10 @@ def _json(
 def _lms111_as_cola_a(frame: bytes) -> bytes:
     """The real LMS111 scan's values and header re-encoded as the CoLa A telegram an LMS111 on
     port 2111 would send (no real 541-point CoLa A capture is at hand)."""
-    from drivers.sim.cola import ScanLayout, encode_scandata
-
     (payload,) = C.FramerB().feed(frame)
     sd = C.decode_telegram(C.parse_b(payload))  # type: ignore[arg-type]
     d = sd.channels16[0]
-    layout = ScanLayout(
+    layout = C.ScanLayout(
         d.start_angle,
         d.step,
         int(d.values.shape[0]),
@@ -90,7 +89,7 @@ def _lms111_as_cola_a(frame: bytes) -> bytes:
     )
     t = sd.time
     tb = None if t is None else (t.year, t.month, t.day, t.hour, t.minute, t.second, t.microsecond)
-    return encode_scandata(
+    return C.encode_scandata(
         "a",
         layout,
         d.values / 1000.0,
@@ -137,9 +136,9 @@ def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]
         ("cola-a scans (TiM 271 pts + RSSI)", _cola_typed(tim, "a"), TIM_RATE_HZ),
         ("cola-a scans (LMS111 541 pts as CoLa A)", _cola_typed(lms111_a, "a"), LMS1XX_RATE_HZ),
         ("cola-b scans (LMS111 541 pts)", _cola_typed(lms111, "b"), LMS1XX_RATE_HZ),
-        ("json: augv decode lms2xx", _json(L.decode_stream, lms2xx), LMS2XX_RATE_HZ),
-        ("json: augv decode cola-a", _json(C.decode_stream_a, tim), TIM_RATE_HZ),
-        ("json: augv decode cola-b", _json(C.decode_stream_b, lms111), LMS1XX_RATE_HZ),
+        ("json: augv decode lms2xx", _json(records.decode_lms2xx, lms2xx), LMS2XX_RATE_HZ),
+        ("json: augv decode cola-a", _json(records.decode_cola_a, tim), TIM_RATE_HZ),
+        ("json: augv decode cola-b", _json(records.decode_cola_b, lms111), LMS1XX_RATE_HZ),
     ]
     for name, fn, device_hz in cases:
         if name.startswith("json") and quick:

@@ -1,11 +1,12 @@
-"""SICK CoLa A (ASCII) and CoLa B (binary) telegrams and the LMDscandata decoder.
+"""SICK CoLa A (ASCII) and CoLa B (binary) telegrams, the LMDscandata decoder and its encoder.
 
 Pure: bytes in, typed messages out; no I/O, no clock (the caller passes the host receive time).
 
 CoLa A: ``02 <ASCII tokens separated by single spaces> 03``, numbers in hex (or signed decimal
 with a leading + or -). It has no checksum: a scan telegram is checked by its field count.
 CoLa B: ``02 02 02 02 | u32 BE payload length | payload | XOR of the payload``; the payload
-starts with the ASCII command type and name, then binary big-endian arguments.
+starts with the ASCII command type and name, then binary big-endian arguments. The records of
+``augv decode cola-a|cola-b`` are made in :mod:`augv.core.protocols.records`.
 
 Angles: LMDscandata's start angle is in 1/10000 deg, signed, in SICK's convention where 90 deg
 is the scanner's forward direction and angles grow counter-clockwise (the LMS111 reports
@@ -19,7 +20,6 @@ import math
 import re
 import struct
 from collections import Counter
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +36,13 @@ B_MAGIC = b"\x02\x02\x02\x02"
 # a value) and 23 KB in CoLa B: a frame beyond 64 KiB is garbage, not a scan.
 MAX_PAYLOAD = 64 * 1024
 FULL_CIRCLE = 3_600_000  # 360 deg in LMDscandata's 1/10000 deg
+DIST_SCALES = (1.0, 2.0)
+"""The scale factors SICK sends for a distance channel (2 where a u16 of mm would not reach the
+scanner's range); its offset is 0. Anything else is a corrupt telegram (the one-byte XOR of
+CoLa B lets a random corruption through once in 256): rejected ("scale")."""
+MAX_RANGE_M = 80.0
+"""The longest range of the scanners that send LMDscandata here (LMS5xx: 80 m; LMS1xx 20-50 m,
+TiM 4-25 m). A range beyond it is no distance: an IMPLAUSIBLE beam."""
 
 # SOPAS error codes carried by sFA.
 SOPAS_ERRORS: dict[int, str] = {
@@ -337,9 +344,11 @@ def parse_number(tok: bytes) -> int | None:
 # --- LMDscandata ---------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class Channel:
-    """One output channel: DIST1..5 (16-bit) or RSSI1..5 (8- or 16-bit)."""
+    """One output channel: DIST1..5 (16-bit) or RSSI1..5 (8- or 16-bit). Compared by identity:
+    field-wise equality would compare the value arrays, whose truth is ambiguous (a 16-bit and
+    an 8-bit channel alike but for their values made ``c in channels16`` raise)."""
 
     name: str
     scale: float
@@ -415,12 +424,15 @@ class ScanData:
         raw = dist.values
         ranges = (raw.astype(np.float64) * dist.scale + dist.offset) * 0.001
         reasons = np.zeros(raw.shape[0], np.uint8)
-        # 0 is SICK's "no return"; a scale or offset that makes a range non-positive is no
-        # measurement either
-        bad = (raw == 0) | ~(ranges > 0) | ~np.isfinite(ranges)
+        # 0 is SICK's "no return" (a range of 0, as is anything a scaling makes non-positive
+        # or NaN); beyond the family's reach is no distance either
+        bad = ~((ranges > 0.0) & (ranges <= MAX_RANGE_M))
         if bad.any():
-            ranges[bad] = math.nan
             reasons[bad] = BeamReason.NO_RETURN
+            beyond = ranges > MAX_RANGE_M
+            if beyond.any():
+                reasons[beyond] = BeamReason.IMPLAUSIBLE
+            ranges[bad] = math.nan
         rssi = self.channel("RSSI")
         intens = None
         if rssi is not None and rssi.values.shape == raw.shape:
@@ -527,10 +539,16 @@ def _check_angles(start: int, step: int, count: int) -> None:
         raise BadScan("angle")
 
 
-def _sane(ch: Channel, width: int) -> None:
+def _sane(ch: Channel, width: int | None) -> None:
+    """A channel's scaling and values make sense: finite scale and offset, those SICK sends for
+    a distance channel (:data:`DIST_SCALES`, offset 0), values within its ``width`` (None: the
+    values were read at their width, as CoLa B's are)."""
     if not math.isfinite(ch.scale) or not math.isfinite(ch.offset):
         raise BadScan("scale")
-    if ch.values.size and (ch.values.min() < 0 or ch.values.max() >= (1 << width)):
+    if ch.name.startswith("DIST") and (ch.scale not in DIST_SCALES or ch.offset != 0.0):
+        raise BadScan("scale")
+    values = ch.values
+    if width is not None and values.size and (values.min() < 0 or values.max() >= 1 << width):
         raise BadScan("syntax")
 
 
@@ -670,8 +688,7 @@ def decode_scandata_b(args: bytes) -> ScanData:
             vals = np.frombuffer(args, dtype, count=count, offset=p)
             p += size
             ch = Channel(name, scale, offset, start, step, vals)
-            if not math.isfinite(scale) or not math.isfinite(offset):
-                raise BadScan("scale")
+            _sane(ch, None)
             cs.append(ch)
         chans.append(tuple(cs))
     position = None
@@ -742,122 +759,145 @@ def decode_telegram(tg: Telegram) -> ScanData:
     return decode_scandata_a(tg.args)
 
 
-# --- whole streams (augv decode cola-a | cola-b) -------------------------------------------
+# --- LMDscandata encoder (the simulated scanner, the benchmarks) ---------------------------
 
 
-def _scan_record(sd: ScanData) -> dict[str, object]:
-    scan = sd.to_scan(0.0)
-    rec: dict[str, object] = {"type": "scan"} if scan is None else scan.to_record()
-    rec.pop("host_time", None)
-    rec.update(
-        {
-            "command": "LMDscandata",
-            "version": sd.version,
-            "device_number": sd.device_number,
-            "serial": sd.serial,
-            "status": list(sd.status),
-            "inputs": list(sd.inputs),
-            "outputs": list(sd.outputs),
-            "measurement_frequency": sd.measurement_frequency,
-            "encoders": [list(e) for e in sd.encoders],
-            "channels": [
-                {
-                    "name": c.name,
-                    "bits": 16 if c in sd.channels16 else 8,
-                    "scale": c.scale,
-                    "offset": c.offset,
-                    "start_angle_deg": c.start_angle / 10000.0,
-                    "step_deg": c.step / 10000.0,
-                    "count": int(c.values.shape[0]),
-                }
-                for c in sd.channels16 + sd.channels8
-            ],
-            "name": sd.name,
-            "comment": sd.comment,
-            "time": None
-            if sd.time is None
-            else {
-                "year": sd.time.year,
-                "month": sd.time.month,
-                "day": sd.time.day,
-                "hour": sd.time.hour,
-                "minute": sd.time.minute,
-                "second": sd.time.second,
-                "microsecond": sd.time.microsecond,
-                "clock_unset": sd.time.clock_unset,
-            },
-        }
+@dataclass(frozen=True)
+class ScanLayout:
+    """Geometry of an encoded scan, in SICK's units (1/10000 deg, 90 deg forward); the defaults
+    are an LMS111's."""
+
+    start_angle: int = -450000  # LMS111: -45 deg
+    step: int = 5000  # 0.5 deg
+    count: int = 541
+    scan_frequency: int = 5000  # 1/100 Hz
+    measurement_frequency: int = 0x168
+    serial: int = 0x0114097A
+
+    def angles_rad(self) -> np.ndarray:
+        sick_deg = (self.start_angle + np.arange(self.count) * self.step) / 10000.0
+        return np.deg2rad(sick_deg - 90.0)
+
+
+def _hex_i32(v: int) -> str:
+    return format(v & 0xFFFFFFFF, "X")
+
+
+def encode_scandata(
+    protocol: str,
+    layout: ScanLayout,
+    ranges_m: np.ndarray,
+    telegram_counter: int,
+    scan_counter: int,
+    t_start_us: int,
+    t_tx_us: int,
+    rssi: np.ndarray | None = None,
+    time_block: tuple[int, int, int, int, int, int, int] | None = None,
+    name: str | None = None,
+    kind: str = "sSN",
+) -> bytes:
+    """One LMDscandata telegram (framed) with DIST1 in mm (0 = no return) and optional RSSI1
+    (8-bit), device name and time block."""
+    r = np.asarray(ranges_m, np.float64)
+    dist = np.where(
+        np.isfinite(r) & (r > 0), np.clip(np.round(np.nan_to_num(r) * 1000), 1, 65535), 0
     )
-    return rec
-
-
-def _args_json(args: tuple[bytes, ...] | bytes) -> object:
-    if isinstance(args, bytes):
-        return args.hex()
-    return [a.decode("latin-1") for a in args]
-
-
-def _decode_payloads(
-    payloads: list[bytes],
-    parse: Callable[[bytes], Telegram | ColaError | None],
-    rejects: Counter[str],
-) -> list[dict[str, object]]:
-    records: list[dict[str, object]] = []
-    last_scan: bytes | None = None
-    for payload in payloads:
-        tg = parse(payload)
-        if tg is None:
-            rejects["syntax"] += 1
-            continue
-        if isinstance(tg, ColaError):
-            records.append({"type": "error", "code": tg.code, "meaning": tg.meaning})
-            continue
-        if is_scandata(tg):
-            if payload == last_scan:
-                # TCP captures carry retransmitted segments: the same scan twice
-                rejects["duplicate"] += 1
-                continue
-            try:
-                sd = decode_telegram(tg)
-            except BadScan as exc:
-                rejects[str(exc.args[0])] += 1
-                continue
-            except Exception as exc:  # a decoder bug must cost one telegram, not the stream
-                rejects["decoder_error"] += 1
-                log.exception("cola_decoder_error", error=repr(exc))
-                continue
-            last_scan = payload
-            if sd.channel("DIST") is None:
-                # well-formed but without distances (or a corrupted channel name): no scan
-                rejects["no_distance"] += 1
-                continue
-            records.append(_scan_record(sd))
-            continue
-        records.append(
-            {"type": "telegram", "kind": tg.kind, "name": tg.name, "args": _args_json(tg.args)}
-        )
-    return records
-
-
-def decode_stream_a(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """A recorded CoLa A byte stream -> JSON-ready records and reject counts."""
-    framer = FramerA()
-    payloads = framer.feed(data)
-    framer.flush()
-    rejects: Counter[str] = Counter(framer.rejects)
-    records = _decode_payloads(payloads, parse_a, rejects)
-    if rejects:
-        log.info("cola_a_rejects", **dict(rejects))
-    return records, dict(rejects)
-
-
-def decode_stream_b(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """A recorded CoLa B byte stream (one direction or a capture of both) -> records, rejects."""
-    framer = FramerB()
-    payloads = framer.feed(data)
-    framer.flush()
-    rejects: Counter[str] = Counter(framer.rejects)
-    records = _decode_payloads(payloads, parse_b, rejects)
-    if rejects:
-        log.info("cola_b_rejects", **dict(rejects))
-    return records, dict(rejects)
+    dist = dist.astype(np.int64)
+    tc, sc = telegram_counter & 0xFFFF, scan_counter & 0xFFFF
+    ts, tt = t_start_us & 0xFFFFFFFF, t_tx_us & 0xFFFFFFFF
+    if protocol == "a":
+        toks = [
+            "1",
+            "1",
+            format(layout.serial, "X"),
+            "0",
+            "0",
+            format(tc, "X"),
+            format(sc, "X"),
+            format(ts, "X"),
+            format(tt, "X"),
+            "0",
+            "0",
+            "0",
+            "0",
+            "0",
+            format(layout.scan_frequency, "X"),
+            format(layout.measurement_frequency, "X"),
+            "0",
+            "1",
+            "DIST1",
+            "3F800000",
+            "00000000",
+            _hex_i32(layout.start_angle),
+            format(layout.step, "X"),
+            format(layout.count, "X"),
+        ]
+        toks += [format(int(v), "X") for v in dist]
+        if rssi is None:
+            toks.append("0")
+        else:
+            toks += [
+                "1",
+                "RSSI1",
+                "3F800000",
+                "00000000",
+                _hex_i32(layout.start_angle),
+                format(layout.step, "X"),
+                format(layout.count, "X"),
+            ]
+            toks += [format(int(v) & 0xFF, "X") for v in rssi]
+        toks.append("0")  # position
+        if name is None:
+            toks.append("0")
+        else:
+            toks += ["1", format(len(name), "X"), name]
+        toks.append("0")  # comment
+        if time_block is None:
+            toks.append("0")
+        else:
+            toks += ["1"] + [format(v, "X") for v in time_block]
+        toks.append("0")  # event
+        return b"\x02" + f"{kind} LMDscandata ".encode() + " ".join(toks).encode() + b"\x03"
+    body = struct.pack(
+        ">HHIBBHHIIBBBBHII",
+        1,
+        1,
+        layout.serial,
+        0,
+        0,
+        tc,
+        sc,
+        ts,
+        tt,
+        0,
+        0,
+        0,
+        0,
+        0,
+        layout.scan_frequency,
+        layout.measurement_frequency,
+    )
+    body += struct.pack(">HH", 0, 1)
+    body += b"DIST1" + struct.pack(
+        ">ffiHH", 1.0, 0.0, layout.start_angle, layout.step, layout.count
+    )
+    body += dist.astype(">u2").tobytes()
+    if rssi is None:
+        body += struct.pack(">H", 0)
+    else:
+        body += struct.pack(">H", 1) + b"RSSI1"
+        body += struct.pack(">ffiHH", 1.0, 0.0, layout.start_angle, layout.step, layout.count)
+        body += (np.asarray(rssi, np.int64) & 0xFF).astype(np.uint8).tobytes()
+    body += struct.pack(">H", 0)
+    if name is None:
+        body += struct.pack(">H", 0)
+    else:
+        raw = name.encode("latin-1")
+        body += struct.pack(">HH", 1, len(raw)) + raw
+    body += struct.pack(">H", 0)
+    if time_block is None:
+        body += struct.pack(">H", 0)
+    else:
+        body += struct.pack(">H", 1) + struct.pack(">HBBBBBI", *time_block)
+    body += struct.pack(">H", 0)
+    return encode_b(kind, "LMDscandata", body)

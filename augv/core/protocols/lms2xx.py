@@ -5,7 +5,8 @@ Pure: bytes in, typed messages out; no I/O, no clock (the caller passes the host
 Telegram: ``02 | addr | len lo | len hi | cmd | data | [status] | crc lo | crc hi``. The host
 sends to address 0x00, the scanner replies from 0x80; ``len`` counts cmd..status; the CRC is
 SICK's own (polynomial 0x8005 in a shifted byte-pair form) over STX..status, sent low byte first.
-A single ``06`` is an ACK, ``15`` a NAK.
+A single ``06`` is an ACK, ``15`` a NAK. The records of ``augv decode lms2xx`` are made in
+:mod:`augv.core.protocols.records`.
 """
 
 from __future__ import annotations
@@ -78,6 +79,11 @@ RANGE_BITS_OF_MODE: dict[int, int] = {0: 13, 1: 13, 2: 13, 3: 14, 4: 14, 5: 15, 
 # their scans are rejected ("mode") rather than guessed at.
 DEFAULT_MEASURING_MODE = MODE_16M_FA_FB  # what the shared real recordings were taken in
 
+MAX_RANGE_M = 80.0
+"""The longest range the family is specified for (LMS200/211/221/291: 80 m, in centimetre units).
+The 16 m and 32 m modes are 16 and 32 m in millimetres; in centimetres their wider values could
+name 160 m and 320 m, which no LMS2xx measures."""
+
 # The error codes sit at the top of the range field: max - k for the k below (8 m: 8191 no
 # return ... 8183 above the maximum; 16 m: 16383 ... 16375; 32 m: 32767 ... 32759).
 N_ERROR_CODES = 9
@@ -107,6 +113,23 @@ def range_bits(measuring_mode: int) -> int | None:
 def first_error_code(bits: int) -> int:
     """The lowest value that is an error code rather than a range (8183 for 13 bits)."""
     return (1 << bits) - N_ERROR_CODES
+
+
+def _largest_value(unit: int, bits: int) -> int:
+    """The largest raw value that is a real range: below the error codes, and no further than
+    :data:`MAX_RANGE_M` in ``unit``."""
+    return min(first_error_code(bits) - 1, round(MAX_RANGE_M / _SCALE_OF_CODE[unit]))
+
+
+def max_range_m(unit: int, measuring_mode: int) -> float | None:
+    """The largest real range of a value in ``unit`` read in ``measuring_mode``: the largest
+    value below the error codes, and no more than the family's :data:`MAX_RANGE_M` (None for a
+    mode or unit not decoded). 8.182 m, 16.374 m, 32.758 m in millimetres; 80 m in centimetres
+    whatever the mode."""
+    bits = range_bits(measuring_mode)
+    if bits is None or unit not in _SCALE_OF_CODE:
+        return None
+    return _largest_value(unit, bits) * _SCALE_OF_CODE[unit]
 
 
 # --- CRC -----------------------------------------------------------------------------------
@@ -482,14 +505,17 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 _ANGLES = {n: _frozen(a) for n in VARIANT_BY_COUNT if (a := beam_angles(n)) is not None}
 _SCALE = {Unit.CM: 0.01, Unit.MM: 0.001, Unit.DM: 0.1}
+_SCALE_OF_CODE = {int(u): v for u, v in _SCALE.items()}
+_LARGEST = {(u, b): _largest_value(u, b) for u in _SCALE_OF_CODE for b in (13, 14, 15)}
 
 
 def decode_values(
     raw: np.ndarray, unit: Unit, measuring_mode: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw u16 values -> (ranges m with NaN, reasons u8, flags u8). The measuring mode says
-    how many low bits are range (13, 14 or 15); the bits above are returned as ``flags``.
-    Raises ValueError for a mode that is not decoded (callers check :func:`range_bits`)."""
+    how many low bits are range (13, 14 or 15); the bits above are returned as ``flags``. A
+    value beyond :func:`max_range_m` is no range (``IMPLAUSIBLE``). Raises ValueError for a
+    mode that is not decoded (callers check :func:`range_bits`)."""
     bits = range_bits(measuring_mode)
     if bits is None:
         raise ValueError(f"LMS2xx measuring mode {measuring_mode:#x} is not decoded")
@@ -502,6 +528,12 @@ def decode_values(
     if bad.any():
         ranges[bad] = math.nan
         reasons[bad] = _REASON_TABLE[rng[bad] - first_error]
+    largest = _LARGEST[unit, bits]
+    if largest < first_error - 1:  # only where the unit reaches beyond the family (cm, dm)
+        beyond = (rng > largest) & ~bad
+        if beyond.any():
+            ranges[beyond] = math.nan
+            reasons[beyond] = BeamReason.IMPLAUSIBLE
     return ranges, reasons, flags
 
 
@@ -577,94 +609,3 @@ def decode_reply(tg: Telegram, host_time: float, measuring_mode: int | None = No
             return Rejected("config_length", cmd)
         return ConfigReply(d, d[CONFIG_UNIT_INDEX], d[CONFIG_MODE_INDEX], ok, status)
     return OtherReply(cmd, d, tg.status)
-
-
-# --- whole streams (augv decode lms2xx) ----------------------------------------------------
-
-
-def _record(msg: Reply) -> dict[str, object]:
-    if isinstance(msg, Scan):
-        return msg.to_record()
-    if isinstance(msg, ModeReply):
-        return {"type": "mode_reply", "ok": msg.ok, "result": msg.result, "status": msg.status}
-    if isinstance(msg, StatusReply):
-        return {
-            "type": "status_reply",
-            "version": msg.version,
-            "status": msg.status,
-            "length": len(msg.data),
-        }
-    if isinstance(msg, TypeReply):
-        return {"type": "type_reply", "text": msg.text, "status": msg.status}
-    if isinstance(msg, VariantReply):
-        return {
-            "type": "variant_reply",
-            "ok": msg.ok,
-            "angle_deg": msg.angle_deg,
-            "resolution_cdeg": msg.resolution_cdeg,
-            "status": msg.status,
-        }
-    if isinstance(msg, ConfigReply):
-        return {
-            "type": "config_reply",
-            "ok": msg.ok,
-            "unit": msg.unit,
-            "measuring_mode": msg.measuring_mode,
-            "block": msg.block.hex(),
-            "status": msg.status,
-        }
-    if isinstance(msg, OtherReply):
-        return {"type": "reply", "cmd": msg.cmd, "data": msg.data.hex(), "status": msg.status}
-    return {"type": "rejected", "reason": msg.reason, "cmd": msg.cmd}
-
-
-_CONFIG_REPLIES = (CMD_CONFIG_READ + 0x80, CMD_CONFIG_WRITE + 0x80)
-
-
-def decode_stream(
-    data: bytes, measuring_mode: int | None = None
-) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """Decode a recorded scanner -> host byte stream into JSON-ready records and reject counts.
-
-    Scans need the scanner's measuring mode (how many bits of a value are range). Given
-    ``measuring_mode`` is used throughout. Otherwise the mode comes from the 0xF4/0xF7
-    configuration replies in the stream itself: the first one applies from the start of the
-    file, each later one from where it appears; a file without any uses
-    :data:`DEFAULT_MEASURING_MODE` (the mode of the shared real recordings). Host time is not
-    known for a file and is left out."""
-    framer = Framer(REPLY_ADDR)
-    events: list[FramerEvent] = []
-    chunk = 4096
-    for start in range(0, len(data), chunk):
-        events += framer.feed(data[start : start + chunk])
-    events += framer.expire()
-    mode = measuring_mode
-    if mode is None:
-        mode = DEFAULT_MEASURING_MODE
-        for ev in events:
-            if isinstance(ev, Telegram) and ev.cmd in _CONFIG_REPLIES:
-                conf = decode_reply(ev, 0.0)
-                if isinstance(conf, ConfigReply):
-                    mode = conf.measuring_mode
-                    break
-    records: list[dict[str, object]] = []
-    rejects: Counter[str] = Counter()
-    for ev in events:
-        if isinstance(ev, Ack):
-            records.append({"type": "ack"})
-            continue
-        if isinstance(ev, Nak):
-            records.append({"type": "nak"})
-            continue
-        msg = decode_reply(ev, 0.0, mode)
-        if isinstance(msg, ConfigReply) and measuring_mode is None:
-            mode = msg.measuring_mode
-        if isinstance(msg, Rejected):
-            rejects[msg.reason] += 1
-        rec = _record(msg)
-        rec.pop("host_time", None)
-        records.append(rec)
-    rejects.update(framer.rejects)
-    if rejects:
-        log.info("lms2xx_rejects", **dict(rejects))
-    return records, dict(rejects)

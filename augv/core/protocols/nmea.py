@@ -20,8 +20,8 @@ Three stages, each usable alone:
   there means "no navigational status provided" (Quectel and u-blox always send it with a good
   fix), not an invalid fix: pynmea2's ``RMC.is_valid`` wrongly reads it as one.
 
-:class:`NmeaDecoder` chains the three; :func:`decode_stream` decodes a whole recorded file into
-the JSON records of ``augv decode nmea`` (docs/decoding.md).
+:class:`NmeaDecoder` chains the three. The records of ``augv decode nmea`` are made in
+:mod:`augv.core.protocols.records`.
 """
 
 from __future__ import annotations
@@ -49,8 +49,21 @@ TALKERS = frozenset({"GP", "GN", "GL", "GA", "BD", "GB", "GQ", "GI"})
 
 USED_KINDS = frozenset({"GGA", "RMC", "GLL", "GSA", "VTG", "GST", "ZDA"})
 UNTIMED_KINDS = frozenset({"GSA", "VTG"})
+TIME_FIELD: dict[str, int] = {"GGA": 0, "RMC": 0, "GLL": 4, "GST": 0, "ZDA": 0}
+"""Where the UTC time is among a sentence's data fields (those after the address), by kind.
+The kinds of :data:`UNTIMED_KINDS` carry none."""
+
+MAX_FIELD = 20
+"""Longest field a sentence a fix is made of may have. The longest in the real logs is a
+14-character coordinate (``4134.50180419``); a number of 21 or more digits is corruption, and
+its sentence a ``bad_field`` reject (it would otherwise overflow a float, or a date)."""
 
 KNOT_MPS = 1852.0 / 3600.0
+DATE_MIN = dt.date(1980, 1, 6)
+DATE_MAX = dt.date(2099, 12, 31)
+"""Dates a fix may carry: from the start of GPS time to the end of the century that RMC's
+two-digit years can name. Anything else (a ZDA year 9999, an RMC date of 1970) is a field that
+does not make sense, and its sentence a ``bad_field`` reject."""
 VALID_GGA_QUALITY = frozenset({1, 2, 3, 4, 5})  # 0 none, 6 estimated, 7 manual, 8 simulator
 INVALID_FAA_MODES = frozenset({"N", "E", "M", "S"})  # none, estimated, manual, simulator
 
@@ -234,6 +247,42 @@ def parse_time(s: str) -> int | None:
     return ((h * 60 + m) * 60 + sec) * 1_000_000 + us
 
 
+def _utc(kind: str, d: list[str]) -> int | None:
+    """The time field of a sentence of ``kind`` with data fields ``d``."""
+    i = TIME_FIELD[kind]
+    if len(d) <= i:
+        if kind == "GLL":
+            return None  # a GLL of NMEA before 2.0 ends after the longitude
+        raise FieldError(f"{kind} without its time field")
+    return parse_time(d[i])
+
+
+_SENTENCE_TEXT = re.compile(r"[^$*]*")
+
+
+def line_time_us(line: bytes | str) -> int | None:
+    """The UTC time of a raw NMEA line, in microseconds since midnight, or None when it has
+    none: not a sentence, a kind without a time field (GSA, VTG, GSV...), an empty or malformed
+    time. The line need not be framed: it is read from its first ``$`` to the next ``$`` or
+    ``*``, and its checksum is not checked, because this reads a recorded log as it was sent,
+    to cut it into receiver cycles. ``030131.00`` and ``030131.000`` are one time."""
+    if isinstance(line, bytes):
+        line = line.decode("ascii", "replace")
+    start = line.find("$")
+    if start < 0:
+        return None
+    text = _SENTENCE_TEXT.match(line, start + 1)
+    _, kind = _kind_of("$" + text.group())
+    i = TIME_FIELD.get(kind)
+    fields = text.group().split(",")
+    if i is None or i + 1 >= len(fields):
+        return None
+    try:
+        return parse_time(fields[i + 1].strip())
+    except FieldError:
+        return None
+
+
 def _coord(value: str, hemi: str, pos: str, neg: str, max_deg: float) -> float | None:
     """ddmm.mmmm + hemisphere -> signed degrees; None if either is empty (no fix)."""
     if value == "" or hemi == "":
@@ -299,12 +348,14 @@ def parse_sentence(line: str) -> Sentence | None:
         raise FieldError(f"unknown talker {talker!r}")
     try:
         msg = pynmea2.parse(line, check=False)
-    except (pynmea2.ParseError, ValueError, TypeError, AttributeError) as exc:
+    except (pynmea2.ParseError, ValueError, TypeError, AttributeError, OverflowError) as exc:
         raise FieldError(str(exc)) from exc
     data: list[str] = msg.data
+    if max(map(len, data), default=0) > MAX_FIELD:
+        raise FieldError(f"{kind}: a field of more than {MAX_FIELD} characters")
     try:
         return _EXTRACT[kind](talker, msg, data)
-    except (ValueError, TypeError, AttributeError, IndexError) as exc:
+    except (ValueError, TypeError, AttributeError, IndexError, OverflowError) as exc:
         if isinstance(exc, FieldError):
             raise
         raise FieldError(f"{kind}: {exc}") from exc
@@ -314,7 +365,7 @@ def _gga(talker: str, m: Any, d: list[str]) -> Sentence:
     return Sentence(
         talker,
         "GGA",
-        time_us=parse_time(d[0]),
+        time_us=_utc("GGA", d),
         lat=_coord(m.lat, m.lat_dir, "N", "S", 90.0),
         lon=_coord(m.lon, m.lon_dir, "E", "W", 180.0),
         quality=_int(m, "gps_qual"),
@@ -332,11 +383,11 @@ def _rmc(talker: str, m: Any, d: list[str]) -> Sentence:
     if ds:
         if len(ds) != 6 or not ds.isdigit():
             raise FieldError(f"bad date {ds!r}")
-        date = pynmea2.nmea_utils.datestamp(ds)  # two-digit year: 69-99 -> 19xx, as gpsd
+        date = _sane_date(pynmea2.nmea_utils.datestamp(ds))  # 69-99 -> 19xx, as gpsd
     return Sentence(
         talker,
         "RMC",
-        time_us=parse_time(d[0]),
+        time_us=_utc("RMC", d),
         status=_str(m, "status"),
         lat=_coord(m.lat, m.lat_dir, "N", "S", 90.0),
         lon=_coord(m.lon, m.lon_dir, "E", "W", 180.0),
@@ -352,7 +403,7 @@ def _gll(talker: str, m: Any, d: list[str]) -> Sentence:
     return Sentence(
         talker,
         "GLL",
-        time_us=parse_time(d[4]) if len(d) > 4 else None,
+        time_us=_utc("GLL", d),
         lat=_coord(m.lat, m.lat_dir, "N", "S", 90.0),
         lon=_coord(m.lon, m.lon_dir, "E", "W", 180.0),
         status=_str(m, "status"),
@@ -388,7 +439,7 @@ def _gst(talker: str, m: Any, d: list[str]) -> Sentence:
     return Sentence(
         talker,
         "GST",
-        time_us=parse_time(d[0]),
+        time_us=_utc("GST", d),
         std_lat_m=_num(m, "std_dev_latitude"),
         std_lon_m=_num(m, "std_dev_longitude"),
         std_alt_m=_num(m, "std_dev_altitude"),
@@ -399,10 +450,23 @@ def _zda(talker: str, m: Any, d: list[str]) -> Sentence:
     day, month, year = (d[i] if len(d) > i else "" for i in (1, 2, 3))
     date = None
     if day and month and year:
-        if not (day.isdigit() and month.isdigit() and year.isdigit() and len(year) == 4):
+        # bounded lengths first: dt.date raises OverflowError, not ValueError, for a month of
+        # ten digits
+        if not (
+            1 <= len(day) <= 2
+            and 1 <= len(month) <= 2
+            and len(year) == 4
+            and (day + month + year).isdigit()
+        ):
             raise FieldError(f"bad ZDA date {day!r} {month!r} {year!r}")
-        date = dt.date(int(year), int(month), int(day))
-    return Sentence(talker, "ZDA", time_us=parse_time(d[0]), date=date)
+        date = _sane_date(dt.date(int(year), int(month), int(day)))
+    return Sentence(talker, "ZDA", time_us=_utc("ZDA", d), date=date)
+
+
+def _sane_date(date: dt.date) -> dt.date:
+    if not DATE_MIN <= date <= DATE_MAX:
+        raise FieldError(f"date {date.isoformat()} outside {DATE_MIN}..{DATE_MAX}")
+    return date
 
 
 _EXTRACT = {
@@ -460,8 +524,9 @@ class GpsFix:
         if self.time_us is None:
             return None
         s, us = divmod(self.time_us, 1_000_000)
-        h, rem = divmod(s, 3600)
-        clock = f"{h:02d}:{rem // 60:02d}:{rem % 60:02d}.{us // 1000:03d}"
+        h, rem = divmod(min(s, 86_399), 3600)
+        sec = rem % 60 + (s - 86_399 if s > 86_399 else 0)  # 23:59:60, a leap second
+        clock = f"{h:02d}:{rem // 60:02d}:{sec:02d}.{us // 1000:03d}"
         if self.date is None:
             return clock
         return f"{self.date.isoformat()}T{clock}Z"
@@ -536,7 +601,9 @@ class EpochAssembler:
     (a GN receiver's three GSAs end a cycle: the first must not emit it). The cycle's first kind
     is learnt too: when it is untimed (a receiver that leads with VTG), its arrival closes the
     open cycle, so a VTG is never merged into the fix before it. Where an untimed sentence
-    between two cycles belongs is decided by the pause before it (:meth:`_Epoch.split_head`).
+    between two cycles belongs is decided by the pause before it (:meth:`_Epoch.split_head`),
+    and, after a cycle already emitted at its learnt end, by the DOPs a GSA shares with that
+    cycle's GGA (:meth:`_still_of`).
 
     A sentence of an already emitted cycle reopens it, and the refined fix is emitted again
     with the same time, a higher ``revision`` and the ``host_time`` of its first emission (it
@@ -573,6 +640,12 @@ class EpochAssembler:
                 cur.add(s, host_time)
                 if s.kind == self._ender:
                     out.append(self._emit(cur))
+            elif cur is not None and self._still_of(cur, s):
+                if len(cur.parts) >= MAX_EPOCH_PARTS:
+                    self.stats["epoch_overflow"] += 1
+                    return out
+                self.stats["refined"] += 1
+                cur.add(s, host_time)  # reopened: emitted again, refined, when the next begins
             else:
                 self._hold(s, host_time)
             return out
@@ -607,6 +680,19 @@ class EpochAssembler:
         if s.kind == self._ender:
             out.append(self._emit(cur))
         return out
+
+    def _still_of(self, cur: _Epoch, s: Sentence) -> bool:
+        """Whether an untimed sentence that arrives after ``cur`` was emitted at its learnt end
+        is still ``cur``'s, by the evidence the sentences carry. A u-blox GN receiver sends RMC,
+        GGA and, every few cycles, its GSAs after the GGA; the GSAs carry that cycle's DOPs (a
+        HDOP of 28.64 after a GGA of 28.64, the next GGA saying 3.62). Given to the next cycle,
+        their fix type 1 would refuse its valid fix. So a GSA is the emitted cycle's when its
+        HDOP is that of the cycle's GGA, the learnt order does not start the next cycle with a
+        GSA, and nothing is already held for the next cycle (sentences arrive in order)."""
+        if s.kind != "GSA" or s.hdop is None or s.kind == self._starter or self._pending:
+            return False
+        gga = next((p for p in cur.parts if p.kind == "GGA"), None)
+        return gga is not None and gga.hdop == s.hdop
 
     def _hold(self, s: Sentence, host_time: float) -> None:
         """Keep an untimed sentence for the cycle that has not started yet."""
@@ -767,7 +853,9 @@ def _invalid_reason(
 
 class NmeaDecoder:
     """Bytes in, fixes out. ``rejects`` counts dropped input by reason (framer reasons plus
-    ``bad_field``); ``stats`` counts sentences by kind, ignored kinds and assembler events."""
+    ``bad_field``, and ``decoder_error`` for a sentence that made the field parser fail in a way
+    it does not expect: a bug, logged with its traceback, that costs one sentence, not the
+    stream); ``stats`` counts sentences by kind, ignored kinds and assembler events."""
 
     def __init__(self, max_len: int = MAX_SENTENCE, comments: bool = False) -> None:
         self.framer = NmeaFramer(max_len, comments)
@@ -784,6 +872,10 @@ class NmeaDecoder:
                 self.rejects["bad_field"] += 1
                 log.debug("nmea_bad_field", sentence=line, error=str(exc))
                 continue
+            except Exception as exc:  # a parser bug must cost one sentence, not the driver
+                self.rejects["decoder_error"] += 1
+                log.exception("nmea_decoder_error", sentence=line, error=repr(exc))
+                continue
             if s is None:
                 self.stats["ignored"] += 1
                 continue
@@ -799,47 +891,3 @@ class NmeaDecoder:
         the receiver (call :meth:`flush` first to keep the open epoch)."""
         self.framer.reset()
         self.assembler.forget()
-
-
-def _round(v: float | None, nd: int) -> float | None:
-    return None if v is None else round(v, nd)
-
-
-def fix_to_record(fix: GpsFix, with_host_time: bool = False) -> dict[str, object]:
-    """The JSON record of ``augv decode nmea`` (docs/decoding.md); absent values are left out."""
-    rec: dict[str, object] = {"type": "fix", "time": fix.time_iso(), "valid": fix.valid}
-    rec["mode"] = fix.mode
-    if fix.valid:
-        rec["lat"] = fix.lat
-        rec["lon"] = fix.lon
-    extra: dict[str, object | None] = {
-        "alt_m": fix.alt_m,
-        "quality": fix.quality,
-        "satellites": fix.satellites,
-        "hdop": fix.hdop,
-        "pdop": fix.pdop,
-        "vdop": fix.vdop,
-        "speed_mps": _round(fix.speed_mps, 6),
-        "course_deg": fix.course_deg,
-        "std_lat_m": fix.std_lat_m,
-        "std_lon_m": fix.std_lon_m,
-        "std_alt_m": fix.std_alt_m,
-        "invalid_reason": fix.invalid_reason,
-    }
-    rec.update((k, v) for k, v in extra.items() if v is not None)
-    rec["talker"] = fix.talker
-    rec["sentences"] = list(fix.sentences)
-    if fix.revision:
-        rec["revision"] = fix.revision
-    if with_host_time:
-        rec["host_time"] = fix.host_time
-    return rec
-
-
-def decode_stream(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """A whole recorded NMEA byte stream -> fix records and reject counts. Never raises on
-    device bytes."""
-    dec = NmeaDecoder(comments=True)
-    fixes = dec.feed(data, 0.0)
-    fixes.extend(dec.flush())
-    return [fix_to_record(f) for f in fixes], dict(dec.rejects)
