@@ -119,3 +119,55 @@ def test_cli_exits_2_without_traceback(tmp_path: Path) -> None:
         check=False,
     )
     assert ok.returncode == 0, ok.stderr
+
+
+# --- a file laid over another (``base``) --------------------------------------------------------
+
+
+def test_the_simulation_config_is_the_shipped_one_with_the_devices_moved() -> None:
+    ship = load_config()
+    sim = load_config(DEFAULT_CONFIG_PATH.parent / "augv-sim.toml")
+    assert sim.gps.transport.port == "sim/gps" and ship.gps.transport.port == "/dev/ttyUSB0"
+    assert sim.lasers["front"].device.port == "sim/lms2xx-front"
+    terrain = sim.lasers["terrain"].device
+    assert (terrain.host, terrain.port) == ("127.0.0.1", 2112)
+    assert (sim.can.interface, sim.can.channel) == ("udp_multicast", "239.74.163.2")
+    # a key the overlay does not name stays as the base has it, inside an overlaid table too
+    assert sim.lasers["front"].device.name == ship.lasers["front"].device.name == "front"
+    assert sim.lasers["terrain"].device.protocol == ship.lasers["terrain"].device.protocol
+    assert sim.scanners == ship.scanners and sim.grid == ship.grid and sim.costs == ship.costs
+    assert sim.process.frame_period_s == ship.process.frame_period_s
+    assert sim.process.lock_memory is False and ship.process.lock_memory is True
+
+
+def test_an_overlay_of_an_overlay(tmp_path: Path) -> None:
+    sim = DEFAULT_CONFIG_PATH.parent / "augv-sim.toml"
+    (tmp_path / "mine.toml").write_text(f'base = "{sim}"\n[can]\nchannel = "239.1.2.3"\n')
+    cfg = load_config(tmp_path / "mine.toml")
+    assert (cfg.can.interface, cfg.can.channel) == ("udp_multicast", "239.1.2.3")
+    assert cfg.gps.transport.port == "sim/gps"
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        ("base = 3\n", "key 'base' = 3: allowed is the path of the configuration file"),
+        ('base = ""\n', "key 'base' = '': allowed is the path"),
+        ('base = "nope.toml"\n', "key 'base' = 'nope.toml': no such file"),
+        ('base = "a.toml"\n', "the files form a loop"),
+    ],
+)
+def test_a_bad_base_is_named(tmp_path: Path, text: str, says: str) -> None:
+    (tmp_path / "a.toml").write_text(text)
+    with pytest.raises(ConfigError, match=r"a\.toml") as err:
+        load_config(tmp_path / "a.toml")
+    assert says in str(err.value)
+
+
+def test_an_overlay_key_is_checked_like_any_other(tmp_path: Path) -> None:
+    sim = DEFAULT_CONFIG_PATH.parent / "augv-sim.toml"
+    (tmp_path / "bad.toml").write_text(f'base = "{sim}"\n[can]\ninterface = "serial"\n')
+    with pytest.raises(ConfigError) as err:
+        load_config(tmp_path / "bad.toml")
+    assert "interface" in str(err.value) and "'serial'" in str(err.value)
+    assert "udp_multicast" in str(err.value)  # what is allowed

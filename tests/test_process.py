@@ -1,5 +1,6 @@
-"""``augv run`` as the vehicle runs it: a separate process against the simulated GPS (pty),
-LMS2xx (pty) and CoLa scanner (TCP on 127.0.0.1), with the simulated VCU (``augv sim-vcu``, its
+"""``augv run --config config/augv-sim.toml`` as the vehicle runs it: a separate process
+against the simulated GPS (pty), LMS2xx (pty) and CoLa scanner (TCP on 127.0.0.1), with
+the simulated VCU (``augv sim-vcu``, its
 own process) on CAN: ``udp_multicast`` inside one private network namespace (``unshare -n``:
 the multicast route never leaves this machine), or ``socketcan`` on a ``vcan0`` made in that
 namespace where the kernel has CAN.
@@ -22,7 +23,6 @@ import signal
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tests.test_can_netns import (  # noqa: E402
-    GROUP,
     NETNS_SETUP,
     VCAN_FAILED_EXIT,
     VCAN_SETUP,
@@ -90,17 +89,16 @@ def test_the_process_against_simulated_devices(interface: str, tmp_path: Path) -
 # --- the helper, run inside the namespace ------------------------------------------------------
 
 
-def _write_config(devices: Any, interface: str, channel: str, folder: Path) -> Path:
-    import tomli_w
+SIM_CONFIG = ROOT / "config" / "augv-sim.toml"
 
-    from augv.app.sim_devices import process_config
 
-    route = folder / "route.csv"  # 220 m north of the start
-    route.write_text("lat,lon\n1.300000000,103.800000000\n1.302000000,103.8\n")
-    base = tomllib.loads((ROOT / "config" / "augv.toml").read_text())
-    cfg = process_config(base, devices, interface=interface, channel=channel, route_file=route)
-    path = folder / "augv-test.toml"
-    path.write_bytes(tomli_w.dumps(cfg).encode())
+def _write_config(interface: str, folder: Path) -> Path:
+    """The shipped simulation configuration as it is (udp_multicast), or laid under an overlay
+    that puts the bus on vcan0."""
+    if interface == "udp_multicast":
+        return SIM_CONFIG
+    path = folder / "augv-vcan.toml"
+    path.write_text(f'base = "{SIM_CONFIG}"\n[can]\ninterface = "socketcan"\nchannel = "vcan0"\n')
     return path
 
 
@@ -142,14 +140,15 @@ class Tap:
 
 async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
     from augv.app.config import load_config
-    from augv.app.sim_devices import open_ground_devices
+    from augv.app.sim_devices import SIM_COLA_PORT, open_ground_devices
     from drivers.sim.gps import stationary
 
-    channel = GROUP if interface == "udp_multicast" else "vcan0"
-    devices = open_ground_devices(folder / "dev", stationary(1.3, 103.8))
-    await devices.start()
-    config = _write_config(devices, interface, channel, folder)
+    config = _write_config(interface, folder)
     cfg = load_config(config)
+    channel = cfg.can.channel
+    # where the simulation configuration looks for them, relative to the process's folder
+    devices = open_ground_devices(folder / "sim", stationary(1.3, 103.8), SIM_COLA_PORT)
+    await devices.start()
     limits = {"gps": cfg.limits.gps_timeout_s, "lasers.front": cfg.limits.laser_timeout_s,
               "lasers.terrain": cfg.limits.laser_timeout_s, "vehicle": cfg.limits.vcu_timeout_s}
     tap = Tap(interface, channel)
@@ -161,7 +160,7 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
     run = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "augv", "run", "--config", str(config),
         "--status-socket", str(folder / "status.sock"), stdout=log, stderr=subprocess.STDOUT,
-        cwd=ROOT)
+        cwd=folder, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     verdict: dict[str, Any] = {"limits": limits, "cuts": []}
     try:
         t0 = time.monotonic()

@@ -15,6 +15,10 @@ defined beside the code it configures, and :class:`AugvConfig` composes them:
 - ``[process]``: :class:`ProcessConfig`, the frame loop and the route;
 - ``[status]``: :class:`augv.app.status.StatusConfig`, the status socket.
 
+A file may start from another: a top-level ``base = "augv.toml"`` (a path relative to the file's
+own folder) reads that file first and lays this one over it, table by table and key by key, so
+an overlay such as ``config/augv-sim.toml`` holds only what differs.
+
 Every key is optional except a laser's mount and driver table. A wrong key or value is a
 :class:`~augv.core.errors.ConfigError` that names the file, the table, the key, the value and what
 is allowed; ``augv check-config FILE`` reports it with exit status 2. The navigation core never
@@ -157,10 +161,50 @@ class AugvConfig(FrameConfig):
             ports[port] = owner
 
 
-def load_config(path: str | Path | None = None) -> AugvConfig:
-    """Load a configuration file; ``None`` means the shipped ``config/augv.toml``."""
-    p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
+BASE_KEY = "base"
+
+
+def overlay(under: dict[str, object], over: dict[str, object]) -> dict[str, object]:
+    """``over`` laid on ``under``: tables merge key by key, any other value replaces."""
+    out = dict(under)
+    for key, value in over.items():
+        below = out.get(key)
+        if isinstance(value, dict) and isinstance(below, dict):
+            out[key] = overlay(below, value)
+        else:
+            out[key] = value
+    return out
+
+
+def read_config_table(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, object]:
+    """The file's tables, laid over those of its ``base`` file (and that file's base...)."""
+    p = Path(path)
     table = read_toml(p)
+    base = table.pop(BASE_KEY, None)
+    if base is None:
+        return table
+    if not isinstance(base, str) or not base.strip():
+        raise ConfigError(
+            f"{p}: key {BASE_KEY!r} = {base!r}: allowed is the path of the configuration file "
+            "this one is laid over, relative to this file's folder"
+        )
+    chain = (*_chain, p.resolve())
+    below = (p.parent / base).resolve()
+    if below in chain:
+        raise ConfigError(
+            f"{p}: key {BASE_KEY!r} = {base!r}: the files form a loop "
+            f"({' -> '.join(str(c) for c in (*chain, below))})"
+        )
+    if not below.is_file():
+        raise ConfigError(f"{p}: key {BASE_KEY!r} = {base!r}: no such file {below}")
+    return overlay(read_config_table(below, chain), table)
+
+
+def load_config(path: str | Path | None = None) -> AugvConfig:
+    """Load a configuration file (laid over its ``base``, if it names one); ``None`` means the
+    shipped ``config/augv.toml``."""
+    p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
+    table = read_config_table(p)
     if "scanners" in table:
         raise ConfigError(
             f"{p}: table 'scanners' is not read here: a scanner's mount and range window go in "

@@ -172,12 +172,17 @@ def open_ground_terrain(pitch_deg: float = 20.0, height_m: float = 2.0) -> Range
     return ranges
 
 
-def open_ground_devices(folder: Path, track: Track) -> SimDevices:
-    """The vehicle's two scanners (an LMS2xx ``front``, a CoLa B ``terrain``) and its GPS on
-    open ground."""
+SIM_COLA_PORT = 2112
+"""The CoLa scanner's port in ``config/augv-sim.toml`` (SICK's CoLa B port)."""
+
+
+def open_ground_devices(folder: Path, track: Track, cola_port: int = 0) -> SimDevices:
+    """The vehicle's two scanners (an LMS2xx ``front``, a CoLa B ``terrain``, on ``cola_port``
+    or any free port) and its GPS on open ground. With ``folder`` = ``./sim`` and
+    ``cola_port`` = :data:`SIM_COLA_PORT` they are where ``config/augv-sim.toml`` looks."""
     return SimDevices(folder, track, lasers=[
         SimLaser("front", "lms2xx", open_ground_front),
-        SimLaser("terrain", "cola", open_ground_terrain()),
+        SimLaser("terrain", "cola", open_ground_terrain(), port=cola_port),
     ])
 
 
