@@ -57,3 +57,24 @@ def test_arrays_keep_their_shape() -> None:
     assert lat.shape == (3, 2)
     _, n, _ = f.to_enu(lat, lon)
     assert np.allclose(n, 1.0, atol=1e-6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(-80, 80),
+    st.floats(-180, 180),
+    st.floats(-5000, 5000),
+    st.floats(-5000, 5000),
+    st.floats(-100, 100),
+)
+def test_one_point_in_floats_is_the_same_as_in_arrays(
+    lat0: float, lon0: float, e: float, n: float, u: float
+) -> None:
+    # a GPS fix comes as two floats and takes the scalar path; arrays take NumPy's
+    f = LocalFrame(lat0, lon0, 10.0)
+    lat, lon, h = (float(v) for v in f.to_geodetic(e, n, u))
+    scalar = f.to_enu(lat, lon, h)
+    array = f.to_enu(np.array([lat]), np.array([lon]), np.array([h]))
+    assert all(isinstance(v, float) for v in scalar)
+    for s, a, want in zip(scalar, array, (e, n, u), strict=True):
+        assert abs(s - a[0]) < 1e-6 and abs(s - want) < 1e-6

@@ -72,6 +72,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from augv.core.config import spec
@@ -88,30 +89,126 @@ MAX_SUBSTEPS = 1000
 UNKNOWN_HEADING_VAR = math.pi**2
 
 
-_EYE = np.eye(NX)
-_EYE.setflags(write=False)
+# The covariance algebra in two small kernels: with 8 states and 1 or 2 measurements NumPy's
+# per-call overhead (a dozen 8x8 products per update) costs far more than the arithmetic. Plain
+# loops, because Numba's matrix product needs a BLAS the process does not otherwise depend on.
 
 
-def _small_inverse(S: NDArray[np.float64]) -> NDArray[np.float64] | None:
-    """The inverse of a 1x1 or 2x2 innovation covariance in closed form (the filter's only
-    sizes; ``np.linalg.inv`` costs more than the rest of an update), None if singular."""
-    n = S.shape[0]
-    if n == 1:
-        a = float(S[0, 0])
-        return np.array([[1.0 / a]]) if a != 0.0 and math.isfinite(a) else None
-    if n == 2:
-        a, b, c, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
-        det = a * d - b * c
-        if det == 0.0 or not math.isfinite(det):
-            return None
-        return np.array([[d / det, -b / det], [-c / det, a / det]])
-    try:
-        return np.linalg.inv(S)
-    except np.linalg.LinAlgError:
-        return None
+@njit(cache=True, boundscheck=False, nogil=True)
+def _propagate(P: NDArray[np.float64], F: NDArray[np.float64], q: NDArray[np.float64]) -> None:
+    """``P <- F P F^T + diag(q)`` in place."""
+    n = P.shape[0]
+    FP = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            f = F[i, k]
+            if f != 0.0:
+                for j in range(n):
+                    FP[i, j] += f * P[k, j]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += FP[i, k] * F[j, k]
+            P[i, j] = acc
+        P[i, i] += q[i]
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _joseph(
+    P: NDArray[np.float64],
+    x: NDArray[np.float64],
+    H: NDArray[np.float64],
+    R: NDArray[np.float64],
+    nu: NDArray[np.float64],
+    gate: float,
+) -> tuple[int, float]:
+    """The Joseph-form update of ``x`` and ``P`` in place, for 1 or 2 measurements. Returns
+    (0 applied | 1 outside ``gate`` (< 0: no gate) | 2 singular, squared Mahalanobis distance);
+    nothing is changed unless applied."""
+    n, m = P.shape[0], H.shape[0]
+    PHt = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += P[i, k] * H[j, k]
+            PHt[i, j] = acc
+    S = R.copy()
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += H[i, k] * PHt[k, j]
+            S[i, j] += acc
+    Si = np.empty((m, m))
+    if m == 1:
+        if S[0, 0] == 0.0 or not np.isfinite(S[0, 0]):
+            return 2, np.inf
+        Si[0, 0] = 1.0 / S[0, 0]
+    else:
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        if det == 0.0 or not np.isfinite(det):
+            return 2, np.inf
+        Si[0, 0], Si[0, 1] = S[1, 1] / det, -S[0, 1] / det
+        Si[1, 0], Si[1, 1] = -S[1, 0] / det, S[0, 0] / det
+    d2 = 0.0
+    for i in range(m):
+        for j in range(m):
+            d2 += nu[i] * Si[i, j] * nu[j]
+    if not (np.isfinite(d2) and np.all(np.isfinite(Si))):
+        return 2, np.inf
+    if gate >= 0.0 and d2 > gate:
+        return 1, d2
+    K = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            for k in range(m):
+                K[i, j] += PHt[i, k] * Si[k, j]
+    for i in range(n):
+        for j in range(m):
+            x[i] += K[i, j] * nu[j]
+    ikh = np.eye(n)
+    for i in range(n):
+        for j in range(n):
+            for k in range(m):
+                ikh[i, j] -= K[i, k] * H[k, j]
+    A = np.zeros((n, n))  # (I - KH) P
+    for i in range(n):
+        for k in range(n):
+            a = ikh[i, k]
+            if a != 0.0:
+                for j in range(n):
+                    A[i, j] += a * P[k, j]
+    KR = np.zeros((n, m))
+    for i in range(n):
+        for j in range(m):
+            for k in range(m):
+                KR[i, j] += K[i, k] * R[k, j]
+    new = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += A[i, k] * ikh[j, k]
+            for k in range(m):
+                acc += KR[i, k] * K[j, k]
+            new[i, j] = acc
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = 0.5 * (new[i, j] + new[j, i])
+    return 0, d2
 
 
 def _mahalanobis2(nu: NDArray[np.float64], S: NDArray[np.float64]) -> float:
+    if S.shape == (2, 2):  # a position fix: in closed form (np.linalg.solve costs 30 us)
+        a, b, c, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 0]), float(S[1, 1])
+        det = a * d - b * c
+        if det == 0.0 or not math.isfinite(det):
+            return math.inf
+        x, y = float(nu[0]), float(nu[1])
+        d2 = (x * (d * x - b * y) + y * (a * y - c * x)) / det
+        return d2 if math.isfinite(d2) else math.inf
     try:
         d2 = float(nu @ np.linalg.solve(S, nu))
     except np.linalg.LinAlgError:
@@ -482,8 +579,7 @@ class PoseEstimator:
         q[BR] = math.radians(c.yaw_rate_bias_walk_dps_per_sqrt_s) ** 2 * dt
         q[KS] = c.speed_scale_walk_per_sqrt_s**2 * dt
         q[BE] = q[BN] = c.gps_bias_sigma_m**2 * (1.0 - phi * phi)
-        P[:] = F @ P @ F.T
-        P[np.diag_indices(NX)] += q
+        _propagate(P, F, q)
         if not self.heading_known:
             self._decouple_heading()
 
@@ -498,25 +594,13 @@ class PoseEstimator:
     ) -> tuple[bool, float]:
         """Joseph-form EKF update; refused (state untouched) when the squared Mahalanobis
         distance exceeds ``gate``. Returns (accepted, distance squared)."""
-        P = self.P
-        PHt = P @ H.T
-        S = H @ PHt + R
-        s_inv = _small_inverse(S)
-        if s_inv is None:
+        code, d2 = _joseph(self.P, self.x, H, R, innovation, -1.0 if gate is None else gate)
+        if code == 2:
             self.stats["singular_update"] += 1
             return False, math.inf
-        d2 = float(innovation @ s_inv @ innovation)
-        if not (math.isfinite(d2) and np.all(np.isfinite(s_inv))):
-            self.stats["singular_update"] += 1
-            return False, math.inf
-        if gate is not None and d2 > gate:
+        if code == 1:
             return False, d2
-        K = PHt @ s_inv
-        self.x += K @ innovation
         self.x[PSI] = wrap_angle(float(self.x[PSI]))
-        ikh = _EYE - K @ H
-        self.P = ikh @ P @ ikh.T + K @ R @ K.T
-        self.P = 0.5 * (self.P + self.P.T)
         if not self.heading_known:
             self._decouple_heading()
         return True, d2

@@ -9,6 +9,8 @@ at a zone edge), which is why this module exists rather than a UTM projection.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,11 +85,35 @@ class LocalFrame:
     def _origin(self) -> F64:
         return geodetic_to_ecef(self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m)
 
+    @functools.cached_property
+    def _scalar_terms(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        o = self._origin()
+        return (float(o[0]), float(o[1]), float(o[2])), tuple(float(v) for v in
+                                                             self._rotation().ravel())
+
+    def _enu_scalar(self, lat_deg: float, lon_deg: float, h: float) -> tuple[F64, F64, F64]:
+        # One point, as every GPS fix is: the same formulas in scalar math, a tenth of the cost
+        # of NumPy's per-call overhead on 0-d arrays.
+        (ox, oy, oz), r = self._scalar_terms
+        lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+        sl, cl = math.sin(lat), math.cos(lat)
+        n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * sl * sl)
+        dx = (n + h) * cl * math.cos(lon) - ox
+        dy = (n + h) * cl * math.sin(lon) - oy
+        dz = (n * (1.0 - WGS84_E2) + h) * sl - oz
+        return (np.float64(r[0] * dx + r[1] * dy + r[2] * dz),
+                np.float64(r[3] * dx + r[4] * dy + r[5] * dz),
+                np.float64(r[6] * dx + r[7] * dy + r[8] * dz))
+
     def to_enu(
         self, lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike | None = None
     ) -> tuple[F64, F64, F64]:
         """East, north, up metres of geodetic points (``alt_m`` None: on the origin's height)."""
         h = self.origin_alt_m if alt_m is None else alt_m
+        if isinstance(lat_deg, float | int) and isinstance(lon_deg, float | int) and isinstance(
+            h, float | int
+        ):
+            return self._enu_scalar(float(lat_deg), float(lon_deg), float(h))
         d = geodetic_to_ecef(lat_deg, lon_deg, h) - self._origin()
         enu = d @ self._rotation().T
         return enu[..., 0], enu[..., 1], enu[..., 2]
