@@ -1,0 +1,41 @@
+"""The documentation stands on its own: every link inside the repository resolves, every file a
+document names in backquotes exists, and nothing points outside the repository."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = sorted([ROOT / "README.md", *(ROOT / "docs").glob("*.md")])
+LINK = re.compile(r"\]\(([^)#\s]+)(#[^)]*)?\)")
+# a repository path in backquotes: a top-level folder of the project, then a file name
+NAMED = re.compile(r"`((?:augv|drivers|config|docs|tests|tools|systemd)/[\w./-]+\.\w+)`")
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_links_resolve_inside_the_repository(doc: Path) -> None:
+    text = doc.read_text()
+    for target, _ in LINK.findall(text):
+        if re.match(r"[a-z]+://", target):
+            continue
+        path = (doc.parent / target).resolve()
+        assert path.is_relative_to(ROOT), f"{doc.name}: {target} leaves the repository"
+        assert path.exists(), f"{doc.name}: link to {target}, which does not exist"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_named_files_exist(doc: Path) -> None:
+    for name in NAMED.findall(doc.read_text()):
+        if any(c in name for c in "*<>{}"):
+            continue
+        assert (ROOT / name).exists(), f"{doc.name} names {name}, which does not exist"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_nothing_outside_the_repository_is_cited(doc: Path) -> None:
+    text = doc.read_text()
+    for outside in ("DESIGN.md", "../shared", "/work/"):
+        assert outside not in text, f"{doc.name} cites {outside}"
