@@ -380,3 +380,29 @@ def test_a_failing_frame_handler_is_counted_and_reception_continues(run,
             await until(lambda: link.latest_state().valid)
 
     run(scenario())
+
+
+def test_a_silent_vcu_steps_on_and_sends_nothing(run, cfg: CanConfig, tap: Tap) -> None:
+    from augv.world.plant import VehicleState
+
+    ticks: list[tuple[float, float]] = []
+
+    async def scenario() -> None:
+        start = VehicleState(x_m=10.0, y_m=-4.0, yaw_rad=0.5)
+        vcu = SimVcu(VcuConfig(), cfg, vehicle=start,
+                     on_tick=lambda s, t: ticks.append((t, s.vehicle.x_m)))
+        async with vcu:
+            await until(lambda: len(tap.of(STATE)) >= 5)
+            vcu.silent = True
+            await asyncio.sleep(0.05)
+            heard = len(tap.of(STATE))
+            n_ticks = len(ticks)
+            await asyncio.sleep(0.3)
+            assert len(tap.of(STATE)) == heard  # nothing more on the bus
+            assert len(ticks) > n_ticks + 20  # while the plant is stepped on
+            vcu.silent = False
+            await until(lambda: len(tap.of(STATE)) > heard)
+
+    run(scenario())
+    times = [t for t, _ in ticks]
+    assert times == sorted(times) and all(x == 10.0 for _, x in ticks)  # at rest where it began

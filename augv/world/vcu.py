@@ -23,7 +23,7 @@ import contextlib
 import math
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import can
@@ -255,11 +255,19 @@ class SimVcu:
         codec: CanCodec | None = None,
         *,
         log_path: str | None = None,
+        vehicle: VehicleState | None = None,
+        on_tick: Callable[[VcuSimState, float], None] | None = None,
     ) -> None:
+        """``vehicle``: the plant's state at the start (default: at rest at the origin);
+        ``on_tick(state, t)`` after every step, with the step's monotonic time (a simulated
+        world follows the plant through it). While :attr:`silent` is set the VCU steps on but
+        sends nothing (a VCU whose transmitter has failed)."""
         self.cfg = cfg
         self.can_cfg = can_cfg
         self.codec = codec or CanCodec(can_cfg.dbc or None)
-        self.state = VcuSimState(drive_mode=cfg.drive_mode)
+        self.state = VcuSimState(vehicle=vehicle or VehicleState(), drive_mode=cfg.drive_mode)
+        self.on_tick = on_tick
+        self.silent = False
         self._inbox: list[Frame] = []
         self._estop_requests: list[bool] = []  # in order: a press and a release in one tick
         self.failure: BaseException | None = None
@@ -316,12 +324,13 @@ class SimVcu:
                 log.warning("vcu_estop", active=active)
             frames, self._inbox = self._inbox, []
             before = self.state.supervision
-            self.state, out = vcu_step(
-                self.cfg, self.can_cfg, self.codec, self.state, time.monotonic(), frames
-            )
+            now = time.monotonic()
+            self.state, out = vcu_step(self.cfg, self.can_cfg, self.codec, self.state, now, frames)
             if self.state.supervision != before:
                 log.info("vcu_supervision", was=before, now=self.state.supervision)
-            for frame_id, data in out:
+            if self.on_tick is not None:
+                self.on_tick(self.state, now)
+            for frame_id, data in out if not self.silent else ():
                 self.session.send(
                     can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
                 )
