@@ -1,0 +1,64 @@
+"""The summary table of simulated runs (``augv sim``), one row per run, drawn with rich."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from rich.console import Console
+from rich.table import Table
+
+COLUMNS = (
+    ("seed", "seed"),
+    ("waypoints", "waypoints"),
+    ("arrived", "arrived"),
+    ("collisions", "collisions"),
+    ("min clear m", "min_clearance_m"),
+    ("distance m", "distance_m"),
+    ("route m", "route_length_m"),
+    ("dist/route", None),
+    ("time s", "time_s"),
+    ("mean m/s", "mean_speed_mps"),
+    ("on road", "share_on_road"),
+    ("stops (frames)", "stops"),
+    ("final", "final_stop_reason"),
+    ("step ms med/p99", "frame_ms"),
+)
+
+
+def cells(s: Mapping[str, object]) -> list[str]:
+    out = []
+    for _, key in COLUMNS:
+        if key is None:
+            d, r = s["distance_m"], s["route_length_m"]
+            out.append(f"{float(d) / float(r):.3f}" if r else "-")  # type: ignore[arg-type]
+        elif key == "waypoints":
+            out.append(f"{s['waypoints_reached']}/{s['waypoints_total']}")
+        elif key == "stops":
+            stops = s["stops"]
+            assert isinstance(stops, Mapping)
+            out.append(" ".join(f"{k}:{v}" for k, v in stops.items()) or "-")
+        elif key == "frame_ms":
+            ms = s["frame_ms"]
+            assert isinstance(ms, Mapping)
+            out.append(f"{ms['median']}/{ms['p99']}")
+        elif key == "arrived":
+            out.append("yes" if s["arrived"] else "no")
+        else:
+            v = s[key]
+            out.append("-" if v is None else str(v))
+    return out
+
+
+def print_table(summaries: Sequence[Mapping[str, object]], console: Console | None = None) -> None:
+    title = ", ".join(sorted({str(s["scenario"]) for s in summaries}))
+    table = Table(title=f"augv sim --fast: {title}")
+    for head, _ in COLUMNS:
+        table.add_column(head, justify="right" if head not in ("stops (frames)", "final")
+                         else "left")
+    for s in summaries:
+        table.add_row(*cells(s))
+    if console is None:
+        console = Console()
+        if not console.is_terminal:  # a pipe or a file: the whole table, not 80 columns
+            console = Console(width=200)
+    console.print(table)

@@ -1,0 +1,470 @@
+"""Fast mode: the navigation frame in a closed loop with the world on simulated time.
+
+No processes, no sockets, no clock: one loop steps simulated time in the VCU's own tick
+(``[sim_vcu] tick_ms``, 5 ms) and every device speaks its real bytes to the real decoders, as
+``augv run`` would receive them:
+
+- **front** and any LMS2xx scanner: 75 Hz, each scan ray-cast in the world at its measurement
+  time, encoded as the 0xB0 telegram of the simulated device (:class:`drivers.sim.lms2xx.Lms2xxSim`
+  in the 32 m mode, the driver's unit), framed by :class:`augv.core.protocols.lms2xx.Framer` and
+  decoded, received after the telegram's time on the line at the driver's baud rate;
+- **terrain** and any CoLa scanner: 50 Hz, ``LMDscandata`` from the simulated device's encoder
+  (:func:`drivers.sim.cola.encode_scandata`) in the configured protocol, framed and decoded,
+  received 1 ms later;
+- **GPS**: :class:`drivers.sim.gps.GpsSimulator` on the world's truth track at 10 Hz (its noise:
+  CEP, wander, jumps, outages), NMEA bytes into :class:`augv.core.protocols.nmea.NmeaDecoder`,
+  received 40 ms after the epoch;
+- **road detection**: the world's datagram at the camera's rate, parsed by
+  :func:`augv.core.roads.parse_road_centroids`;
+- **VCU**: :func:`augv.world.vcu.vcu_step` every tick with the ``NAV_Command`` frames the
+  navigation sent (encoded by :class:`augv.core.protocols.can.CanCodec` with the frame step's
+  own alive counter and CRC), its ``VCU_State`` checked by
+  :class:`augv.core.protocols.can.ProtectedReceiver` and decoded as
+  :class:`drivers.vehicle_link.VehicleLink` does; the plant state goes to the world;
+- **frames** at 10 Hz: every scan received since the last frame, the newest fix, the newest
+  accepted VCU_State and its receive time, the newest road centroids; the command goes on the
+  bus and reaches the VCU at its next tick.
+
+The scenario's timeline acts on the devices (a cut laser sends nothing, a silent VCU sends no
+VCU_State, an outage makes the receiver report no fix, a jump moves the reported fix, the e-stop
+latches in the VCU; a laser fault is reported to the frame as the driver would). Everything is
+drawn from the seed: a scenario and a seed give the same commands on every run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from augv.core.errors import EncodeError
+from augv.core.frame import (
+    Command,
+    FrameConfig,
+    FrameInputs,
+    FrameRecord,
+    new_state,
+    step,
+    stop_command,
+)
+from augv.core.geodesy import LocalFrame
+from augv.core.protocols import cola as C
+from augv.core.protocols import e2e
+from augv.core.protocols import lms2xx as L
+from augv.core.protocols.can import COMMAND, STATE, CanCodec, ProtectedReceiver, VcuState
+from augv.core.protocols.nmea import GpsFix, NmeaDecoder
+from augv.core.protocols.scan import Scan
+from augv.core.roads import RoadCentroids, parse_road_centroids
+from augv.world.runlog import FrameEntry, RunLog
+from augv.world.scenario import Scenario
+from augv.world.vcu import VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
+from augv.world.world import LaserModel, World
+from drivers.can_bus import CanConfig
+from drivers.cola import ColaConfig
+from drivers.lms2xx import Lms2xxConfig
+from drivers.sim.cola import ScanLayout, encode_scandata
+from drivers.sim.gps import GpsSimConfig, GpsSimulator, SimEpoch
+from drivers.sim.lms2xx import Lms2xxSim
+
+FRAME_PERIOD_S = 0.1
+# the LMS2xx turns at 75 Hz, but a 0.5 deg scan is two interlaced turns of 1 deg: 361 beams
+# come at 37.5 Hz
+LMS2XX_HZ = 37.5
+COLA_HZ = 50.0
+LMS2XX_MODE = L.MODE_32M_FA  # range_max_m 30 of the front scanner needs the 32 m mode
+LMS2XX_RANGE_M = 80.0  # what the device can see at all
+COLA_RANGE_M = 20.0  # an LMS111
+COLA_LATENCY_S = 0.001
+GPS_LATENCY_S = 0.04
+PATH_EVERY = 10  # frames between recorded paths (one a second)
+# first measurement times: the devices are not in step with each other or with the frames
+PHASE_S = {"lms2xx": 0.003, "cola": 0.007}
+
+
+class FrameMap:
+    """Local points of one tangent plane in another nearby one: the affine map through three
+    points taken exactly (through latitude and longitude), good to millimetres over kilometres
+    and a hundred times faster than the exact path for every point."""
+
+    def __init__(self, src: LocalFrame, dst: LocalFrame, span_m: float = 1000.0) -> None:
+        e = np.array([0.0, span_m, 0.0])
+        n = np.array([0.0, 0.0, span_m])
+        lat, lon, _ = src.to_geodetic(e, n)
+        x, y, _ = dst.to_enu(lat, lon)
+        self.offset = np.array([x[0], y[0]])
+        self.matrix = np.array([[x[1] - x[0], x[2] - x[0]], [y[1] - y[0], y[2] - y[0]]]) / span_m
+
+    def __call__(self, east_m: float, north_m: float) -> tuple[float, float]:
+        m, o = self.matrix, self.offset
+        return (float(o[0] + m[0, 0] * east_m + m[0, 1] * north_m),
+                float(o[1] + m[1, 0] * east_m + m[1, 1] * north_m))
+
+
+@dataclass(frozen=True)
+class Devices:
+    """The device side of the vehicle's configuration the fast mode needs: each scanner's
+    driver table (its protocol, baud rate, unit), the bus, the simulated VCU and GPS."""
+
+    lasers: Mapping[str, Lms2xxConfig | ColaConfig]
+    can: CanConfig = field(default_factory=CanConfig)
+    vcu: VcuConfig = field(default_factory=VcuConfig)
+    gps: GpsSimConfig = field(default_factory=GpsSimConfig)
+
+
+def laser_models(cfg: FrameConfig, devices: Devices) -> dict[str, LaserModel]:
+    """Each scanner of ``cfg`` with its device's range."""
+    out = {}
+    for name, scanner in cfg.scanners.items():
+        dev = devices.lasers[name]
+        rng = LMS2XX_RANGE_M if isinstance(dev, Lms2xxConfig) else COLA_RANGE_M
+        out[name] = LaserModel(scanner.mount, rng)
+    return out
+
+
+@dataclass
+class _Laser:
+    """One simulated scanner and the host's framer/decoder for it."""
+
+    name: str
+    kind: str  # lms2xx / cola
+    period_s: float
+    latency_s: float
+    next_s: float
+    encode: Callable[[float], bytes]
+    decode: Callable[[bytes, float], list[Scan]]
+
+
+class FastRun:
+    """One run of a scenario with a seed; :meth:`run` steps it to the end and returns the log.
+    ``on_frame(record, entry)`` is called after every frame (pictures, tests)."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        cfg: FrameConfig,
+        devices: Devices,
+        seed: int | None = None,
+        *,
+        on_frame: Callable[[FrameRecord, FrameEntry], None] | None = None,
+        timer: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.scenario = scenario
+        self.cfg = cfg
+        self.devices = devices
+        self.seed = scenario.spec.seed if seed is None else seed
+        self.on_frame = on_frame
+        self.timer = timer
+        vcu_cfg = devices.vcu
+        self.world = World(scenario, laser_models(cfg, devices), cfg.vehicle, vcu_cfg.wheelbase_m)
+        self.route = scenario.local_route(cfg)
+        self.nav_to_world = FrameMap(self.route.frame, self.world.frame)
+        self.state = new_state(cfg, self.route)
+        self.codec = CanCodec(devices.can.dbc or None)
+        self.vcu = VcuSimState(vehicle=self.world.initial_vehicle(), drive_mode=vcu_cfg.drive_mode)
+        can = devices.can
+        self.receiver = ProtectedReceiver(
+            STATE, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0
+        )
+        self.inbox: list[tuple[int, bytes]] = []
+        self.counter = e2e.COUNTER_MODULO - 1
+        self.gps = GpsSimulator(self.world.gps_track, devices.gps, self.seed)
+        self.nmea = NmeaDecoder()
+        self.lasers = [self._laser(name, dev) for name, dev in sorted(devices.lasers.items())
+                       if name in cfg.scanners]
+        self.pending: dict[str, list[Scan]] = {las.name: [] for las in self.lasers}
+        self.fixes: list[GpsFix] = []
+        self.fix: GpsFix | None = None
+        self.vcu_state: VcuState | None = None
+        self.vcu_rx_s: float | None = None
+        self.roads: RoadCentroids | None = None
+        self.log = RunLog(scenario.name, self.seed, scenario.route_xy(), self.route.length_m(),
+                          self.route.count)
+        self.odometer = 0.0
+        self._last_xy: tuple[float, float] | None = None
+        self._clear = math.inf
+        self._contacts: set[str] = set()
+
+    # --- the devices -------------------------------------------------------------------------
+
+    def _laser(self, name: str, dev: Lms2xxConfig | ColaConfig) -> _Laser:
+        world = self.world
+        when = [0.0]  # the measurement time of the scan being encoded
+
+        def ranges(angles: np.ndarray) -> np.ndarray:
+            return world.ranges(name, angles, when[0])
+
+        if isinstance(dev, Lms2xxConfig):
+            unit = L.Unit.MM if dev.unit == "mm" else L.Unit.CM
+            sim = Lms2xxSim(ranges_fn=ranges, unit=unit, measuring_mode=LMS2XX_MODE,
+                            variant=(dev.angle_deg, dev.resolution_cdeg))
+            framer = L.Framer(L.REPLY_ADDR)
+
+            def encode_l(t: float) -> bytes:
+                when[0] = t
+                return sim.scan_telegram()
+
+            def decode_l(data: bytes, host: float) -> list[Scan]:
+                out = []
+                for ev in framer.feed(data):
+                    if isinstance(ev, L.Telegram):
+                        msg = L.decode_reply(ev, host, LMS2XX_MODE)
+                        if isinstance(msg, Scan):
+                            out.append(msg)
+                return out
+
+            n = dev.angle_deg * 100 // dev.resolution_cdeg + 1
+            line_s = (2 * n + 10) * 10 / dev.baudrate  # the telegram's time on the line
+            return _Laser(name, "lms2xx", 1 / LMS2XX_HZ, line_s, PHASE_S["lms2xx"], encode_l,
+                          decode_l)
+
+        layout = ScanLayout()
+        counters = {"telegram": 0, "scan": 0, "us": 1_000_000}
+        protocol = dev.protocol
+        framer_c: C.FramerA | C.FramerB = C.FramerA() if protocol == "a" else C.FramerB()
+        parse = C.parse_a if protocol == "a" else C.parse_b
+
+        angles = layout.angles_rad()
+        time_block = (1970, 1, 1, 0, 0, 0, 0) if dev.time_block else None  # a clock never set
+
+        def encode_c(t: float) -> bytes:
+            when[0] = t
+            r = ranges(angles)
+            # remission as the simulated device gives it: weaker with range, 0 for no return
+            rssi = np.where(np.isfinite(r), 200.0 - np.clip(r, 0.0, 100.0), 0.0) \
+                if dev.remission else None
+            counters["us"] = 1_000_000 + round(t * 1e6)
+            data = encode_scandata(protocol, layout, r, counters["telegram"], counters["scan"],
+                                   counters["us"], counters["us"] + 1200, rssi, time_block,
+                                   dev.name)
+            counters["telegram"] += 1
+            counters["scan"] += 1
+            return data
+
+        def decode_c(data: bytes, host: float) -> list[Scan]:
+            out = []
+            for payload in framer_c.feed(data):
+                tg = parse(payload)
+                if isinstance(tg, C.Telegram) and C.is_scandata(tg):
+                    try:
+                        scan = C.decode_telegram(tg).to_scan(host)
+                    except C.BadScan:
+                        continue
+                    if scan is not None:
+                        out.append(scan)
+            return out
+
+        return _Laser(name, "cola", 1 / COLA_HZ, COLA_LATENCY_S, PHASE_S["cola"], encode_c,
+                      decode_c)
+
+    def _gps_epoch(self, t: float) -> None:
+        e = self.gps.step(t)
+        cond = self.world.events_at(t)
+        if cond.gps_outage:
+            e = dataclasses.replace(e, has_fix=False)
+        elif cond.gps_offset_m != (0.0, 0.0):
+            e = self._offset(e, cond.gps_offset_m)
+        host = t + GPS_LATENCY_S
+        for fix in self.nmea.feed(self.gps.nmea(e), host):
+            self.fixes.append(fix)
+            if fix.valid and fix.lat is not None and fix.lon is not None:
+                x, y, _ = self.world.frame.to_enu(fix.lat, fix.lon)
+                truth = self.world.pose_at(t)
+                err = math.hypot(float(x) - truth.x_m, float(y) - truth.y_m)
+                self.log.fixes.append((t, float(x), float(y), err))
+
+    def _offset(self, e: SimEpoch, offset: tuple[float, float]) -> SimEpoch:
+        f = self.world.frame
+        x, y, _ = f.to_enu(e.lat, e.lon)
+        lat, lon, _ = f.to_geodetic(float(x) + offset[0], float(y) + offset[1])
+        return dataclasses.replace(e, lat=float(lat), lon=float(lon),
+                                   error_east_m=e.error_east_m + offset[0],
+                                   error_north_m=e.error_north_m + offset[1])
+
+    def _vcu_due(self, t: float, estop: bool) -> bool:
+        """Would the VCU's tick at ``t`` do more than integrate the plant? A received frame, a
+        report due, an e-stop change or a command timeout. Between such ticks a step only
+        integrates, in the same 5 ms sub-steps whether it is called every tick or once."""
+        v = self.vcu
+        if self.inbox or estop != v.estop or v.time_s is None:
+            return True
+        if v.next_report_s is not None and t >= v.next_report_s - 1e-6:
+            return True
+        timeout = self.devices.vcu.command_timeout_ms / 1000.0
+        return v.supervision in ("TRACKING", "RESUMING") and (
+            v.last_valid_s is None or t - v.last_valid_s > timeout
+        )
+
+    def _vcu_tick(self, t: float) -> bool:
+        cond = self.world.events_at(t)
+        if not self._vcu_due(t, cond.estop):
+            return False
+        if cond.estop and not self.vcu.estop:
+            self.vcu = press_estop(self.vcu)
+        elif not cond.estop and self.vcu.estop:
+            self.vcu = release_estop(self.vcu)
+        inbox, self.inbox = self.inbox, []
+        self.vcu, out = vcu_step(self.devices.vcu, self.devices.can, self.codec, self.vcu, t,
+                                 inbox)
+        self.world.apply_vehicle(self.vcu.vehicle, t)
+        if cond.vcu_silent:
+            return True
+        for frame_id, data in out:
+            if not self.receiver.on_frame(data, t).accepted:
+                continue
+            decoded = self.codec.decode(frame_id, data)
+            if decoded is None or decoded.out_of_range:
+                continue
+            self.vcu_state = VcuState.from_signals(decoded.signals)
+            self.vcu_rx_s = t
+        return True
+
+    def _send(self, command: Command) -> Command:
+        """NAV_Command on the bus as ``augv run`` sends it (a value the DBC refuses: STOP)."""
+        counter = e2e.next_counter(self.counter)
+        can = self.devices.can
+        try:
+            data = self.codec.encode(COMMAND, command.signals(), counter=counter,
+                                     data_id=can.command_data_id)
+        except EncodeError:
+            command = stop_command("INTERNAL_ERROR")
+            data = self.codec.encode(COMMAND, command.signals(), counter=counter,
+                                     data_id=can.command_data_id)
+        self.counter = counter
+        self.inbox.append((self.codec.frame_id(COMMAND), data))
+        return command
+
+    # --- the loop ----------------------------------------------------------------------------
+
+    def _track_truth(self, t: float, check: bool) -> None:
+        p = self.world.pose_at(t)
+        if self._last_xy is not None:
+            self.odometer += math.hypot(p.x_m - self._last_xy[0], p.y_m - self._last_xy[1])
+        self._last_xy = (p.x_m, p.y_m)
+        if check:
+            self._clear = min(self._clear, self.world.clearance_m(t))
+            if self._clear <= 0.0:
+                self._contacts.update(self.world.collision(t))
+
+    def _frame(self, t: float, index: int) -> FrameRecord:
+        cond = self.world.events_at(t)
+        scans: dict[str, list[Scan]] = {}
+        for name, buf in self.pending.items():
+            ready = [s for s in buf if s.host_time <= t]
+            self.pending[name] = [s for s in buf if s.host_time > t]
+            scans[name] = ready
+        while self.fixes and self.fixes[0].host_time <= t:
+            self.fix = self.fixes.pop(0)
+        faults = {f"lasers.{n}": "driver reports a fault (scenario event)"
+                  for n in sorted(cond.lasers_faulted)}
+        inputs = FrameInputs(now_s=t, scans=scans, fix=self.fix, vcu=self.vcu_state,
+                             vcu_rx_s=self.vcu_rx_s, roads=self.roads, faults=faults)
+        t0 = self.timer()
+        command, self.state, record = step(inputs, self.state, self.cfg)
+        step_s = self.timer() - t0
+        command = self._send(command)
+        self._record(t, index, command, record, step_s)
+        return record
+
+    def _record(self, t: float, index: int, command: Command, record: FrameRecord,
+                step_s: float) -> None:
+        p = self.world.pose_at(t)
+        c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)
+
+        def to_world(xy: np.ndarray) -> np.ndarray:
+            return np.stack([p.x_m + c * xy[:, 0] - s * xy[:, 1],
+                             p.y_m + s * xy[:, 0] + c * xy[:, 1]], axis=1)
+
+        grid = self.state.work.grid
+        goal = None
+        if record.goal is not None:
+            g = to_world(np.array([grid.cell_centre(*record.goal)]))[0]
+            goal = (float(g[0]), float(g[1]))
+        path = None
+        if index % PATH_EVERY == 0 and len(record.path):
+            path = to_world(grid.cells_to_metres(record.path))
+        est = (math.nan, math.nan, math.nan)
+        pose = record.pose
+        if pose is not None and pose.initialised:
+            x, y = self.nav_to_world(pose.east_m, pose.north_m)
+            est = (x, y, float(pose.position_sigma_m))
+        wp = record.waypoint
+        entry = FrameEntry(
+            t_s=t, x_m=p.x_m, y_m=p.y_m, yaw_rad=p.yaw_rad, speed_mps=p.speed_mps,
+            odometer_m=self.odometer, on_road=self.world.on_road(t), clearance_m=self._clear,
+            contacts=tuple(sorted(self._contacts)), mode=command.mode,
+            heading_deg=command.heading_deg, speed_cmd_mps=command.speed_mps,
+            stop_reason=command.stop_reason, step_s=step_s, est_x_m=est[0], est_y_m=est[1],
+            est_sigma_m=est[2], waypoint_index=wp.index if wp is not None else None,
+            arrived=bool(wp is not None and wp.arrived), goal_xy=goal, path_xy=path,
+            supervision=self.vcu.supervision,
+        )
+        self.log.add(entry)
+        self._clear = math.inf
+        self._contacts = set()
+        if self.on_frame is not None:
+            self.on_frame(record, entry)
+
+    def run(self) -> RunLog:
+        """Step to the end: the route's end reached and the vehicle at rest, or the scenario's
+        time limit."""
+        tick_s = self.devices.vcu.tick_ms / 1000.0
+        per_frame = round(FRAME_PERIOD_S / tick_s)
+        if abs(per_frame * tick_s - FRAME_PERIOD_S) > 1e-9:
+            raise ValueError(f"[sim_vcu] tick_ms {self.devices.vcu.tick_ms} does not divide the "
+                             f"frame period {FRAME_PERIOD_S} s")
+        cam = self.scenario.spec.camera
+        cam_period = 1.0 / cam.rate_hz
+        next_cam = cam.latency_s  # the first image is exposed at t = 0
+        gps_period = 1.0 / self.devices.gps.rate_hz
+        next_gps = 0.0
+        limit = self.scenario.spec.time_limit_s
+        k = 0
+        index = 0
+        arrived_at: float | None = None
+        while True:
+            k += 1
+            t = k * tick_s
+            if self._vcu_tick(t):
+                self._track_truth(t, True)
+            cond = self.world.events_at(t)
+            for las in self.lasers:
+                while las.next_s <= t + 1e-12:
+                    tm = las.next_s
+                    las.next_s = tm + las.period_s
+                    if las.name in cond.lasers_cut:
+                        continue
+                    data = las.encode(tm)
+                    self.pending[las.name].extend(las.decode(data, tm + las.latency_s))
+            while next_gps <= t + 1e-12:
+                self._gps_epoch(next_gps)
+                next_gps += gps_period
+            while next_cam <= t + 1e-12:
+                data = self.world.road_datagram(next_cam)
+                if data is not None:
+                    got = parse_road_centroids(data, next_cam)
+                    if isinstance(got, RoadCentroids):
+                        self.roads = got
+                next_cam += cam_period
+            if k % per_frame:
+                continue
+            index += 1
+            record = self._frame(t, index)
+            if record.waypoint is not None and record.waypoint.arrived and arrived_at is None:
+                arrived_at = t
+            if arrived_at is not None and self.world.pose_at(t).speed_mps == 0.0:
+                self.log.ended = "arrived"
+                return self.log
+            if t >= limit - 1e-9:
+                self.log.ended = "time_limit"
+                return self.log
+
+
+def run_fast(
+    scenario: Scenario, cfg: FrameConfig, devices: Devices, seed: int | None = None
+) -> RunLog:
+    """Run ``scenario`` to its end with ``seed`` (default: the scenario's)."""
+    return FastRun(scenario, cfg, devices, seed).run()
