@@ -97,7 +97,7 @@ def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float =
         ax.scatter([track[0, 0]], [track[0, 1]], marker="^", s=80, color="#1f77b4", zorder=9)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.set_title(f"{scenario.name}, seed {log.seed}: {log.ended or 'running'}")
