@@ -1,0 +1,139 @@
+"""The scenario suite in fast mode, asserted on the simulated truth: the footprint never meets
+an obstacle or a trench too wide to cross, every reachable waypoint is reached, each failure
+stops the vehicle with its reason and the vehicle drives on after it; loop-1km over 20 seeds of
+GPS noise."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from augv.app.commands.sim import configure
+from augv.world.fast import FastRun
+from augv.world.runlog import FrameEntry, RunLog, summarise
+from augv.world.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+MARGIN_M = 0.3  # [cspace] lateral_margin_m of the shipped configuration
+
+
+@functools.cache
+def drive(name: str, seed: int | None = None) -> RunLog:
+    sc = load_scenario(name)
+    cfg, devices = configure(sc)
+    assert cfg.cspace.lateral_margin_m == MARGIN_M
+    return FastRun(sc, cfg, devices, seed).run()
+
+
+def during(log: RunLog, t0: float, t1: float) -> list[FrameEntry]:
+    return [f for f in log.frames if t0 <= f.t_s <= t1]
+
+
+def assert_safe(log: RunLog) -> None:
+    touched = [(f.t_s, f.contacts) for f in log.frames if f.contacts]
+    assert not touched, touched[:3]
+    assert min(f.clearance_m for f in log.frames) >= MARGIN_M
+
+
+def assert_completed(log: RunLog) -> None:
+    s = summarise(log)
+    assert s["arrived"] and s["waypoints_reached"] == s["waypoints_total"], s
+    assert log.frames[-1].stop_reason == "ARRIVED" and log.frames[-1].speed_mps == 0.0
+
+
+@pytest.mark.parametrize("name", ["paper-fig8", "paper-fig9", "narrow-road", "loop-1km",
+                                  "gps-outage", "laser-failure", "vcu-silence", "estop"])
+def test_every_reachable_waypoint_is_reached_without_touching_anything(name: str) -> None:
+    log = drive(name)
+    assert_safe(log)
+    assert_completed(log)
+
+
+def test_fig8_leaves_the_road_round_the_side_obstacle_and_comes_back() -> None:
+    log = drive("paper-fig8")
+    track = log.track()
+
+    def y_at(x: float) -> float:
+        return float(np.interp(x, track[:, 0], track[:, 1]))
+
+    assert abs(y_at(40.0)) < 1.0  # on the road's centre before it
+    # beside the obstacle (y up to 1.0) the body's right side keeps the margin and its left
+    # side is beyond the road's edge at 3.5 m: off the road
+    beside = track[(track[:, 0] >= 61.0) & (track[:, 0] <= 64.0)]
+    assert np.all(beside[:, 1] - 1.5 >= 1.0 + MARGIN_M - 1e-6)
+    assert np.max(beside[:, 1]) + 1.5 > 3.5
+    assert abs(y_at(140.0)) < 2.0  # and back on the road
+
+
+def test_fig9_crosses_the_narrow_trench_and_keeps_clear_of_the_wide_one() -> None:
+    log = drive("paper-fig9")
+    track = log.track()
+    crossing = track[(track[:, 0] > 79.0) & (track[:, 0] < 82.0)]
+    assert len(crossing) and np.all(np.abs(crossing[:, 1]) < 40.0)  # through it, not round it
+    assert track[-1, 0] > 140.0
+    speeds = [f.speed_mps for f in log.frames if 80.0 - 3.5 <= f.x_m <= 80.8 + 5.0]
+    assert min(speeds) < 4.0  # it slowed for the trench (the trench speed is 1.5 m/s)
+
+
+def test_dead_end_stops_with_no_path_before_the_end_wall() -> None:
+    log = drive("dead-end")
+    assert_safe(log)
+    s = summarise(log)
+    assert s["waypoints_reached"] == s["waypoints_total"] - 1  # the last lies beyond the wall
+    last = log.frames[-50:]
+    assert all(f.stop_reason == "NO_PATH" for f in last)
+    assert all(f.speed_mps == 0.0 for f in last) and last[-1].x_m < 69.5 - MARGIN_M
+
+
+@pytest.mark.parametrize(
+    ("name", "reason", "start", "end"),
+    [
+        ("gps-outage", "STALE_GPS", 20.0, 32.0),
+        ("laser-failure", "STALE_LASER", 15.0, 20.0),
+        ("laser-failure", "STALE_LASER", 32.0, 36.0),
+        ("vcu-silence", "STALE_VEHICLE_STATE", 15.0, 19.0),
+        ("estop", "OPERATOR", 15.0, 22.0),
+    ],
+)
+def test_a_failure_stops_with_its_reason_and_the_vehicle_drives_on(
+    name: str, reason: str, start: float, end: float
+) -> None:
+    log = drive(name)
+    assert_safe(log)
+    inside = during(log, start, end)
+    stopped = [f for f in inside if f.mode == "STOP" and f.stop_reason == reason]
+    assert stopped, {f.stop_reason for f in inside}
+    first = stopped[0].t_s - start
+    # the reason's own delay: a fix is missed after gps_fix_timeout_s (3 s); the rest at once
+    assert first <= (3.3 if reason == "STALE_GPS" else 0.35), first
+    # the stop holds to the end of the event, and the vehicle comes to rest or nearly
+    assert all(f.mode == "STOP" for f in during(log, stopped[0].t_s, end - 0.05))
+    assert min(f.speed_mps for f in during(log, stopped[0].t_s, end + 0.5)) < 1.0
+    after = during(log, end + 1.0, end + 6.0)
+    assert any(f.mode == "DRIVE" for f in after) and max(f.speed_mps for f in after) > 1.0
+    assert_completed(log)
+
+
+def test_estop_is_the_vcu_braking_hard_and_latching() -> None:
+    log = drive("estop")
+    inside = during(log, 15.0, 22.0)
+    assert all(f.supervision == "SAFE_STOP" for f in inside[1:])
+    at_rest = [f.t_s for f in inside if f.speed_mps == 0.0]
+    assert at_rest and at_rest[0] < 15.0 + 2.0  # 6 m/s^2 from under 6 m/s
+    assert any(f.supervision == "TRACKING" for f in during(log, 22.0, 24.0))
+
+
+def test_loop_1km_over_20_seeds() -> None:
+    rows = []
+    for seed in range(1, 21):
+        log = drive("loop-1km", seed)
+        s = summarise(log)
+        rows.append(s)
+        assert_safe(log)
+        assert_completed(log)
+        ratio = float(s["distance_m"]) / float(s["route_length_m"])  # type: ignore[arg-type]
+        assert 0.85 <= ratio <= 1.15, (seed, ratio)  # no circling near waypoints
+    assert len({r["distance_m"] for r in rows}) > 15  # twenty different drives
