@@ -192,3 +192,33 @@ def beam_dirs_world(
         out[i, 0] = c * vx - s * vy
         out[i, 1] = s * vx + c * vy
         out[i, 2] = vz
+
+
+@njit(cache=True, nogil=True)
+def scan(
+    pose: np.ndarray,
+    mount_origin: np.ndarray,
+    rotation: np.ndarray,
+    angles: np.ndarray,
+    max_range: float,
+    obs_edges: np.ndarray,
+    obs_start: np.ndarray,
+    obs_height: np.ndarray,
+    obs_bbox: np.ndarray,
+    tr_edges: np.ndarray,
+    tr_start: np.ndarray,
+    tr_depth: np.ndarray,
+    tr_bbox: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """One scan: the scanner on its mount on a level vehicle at ``pose`` (x, y, yaw of the
+    vehicle frame's origin in the world), the beams at ``angles`` (scanner frame), cast."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    origin = np.empty(3)
+    origin[0] = pose[0] + c * mount_origin[0] - s * mount_origin[1]
+    origin[1] = pose[1] + s * mount_origin[0] + c * mount_origin[1]
+    origin[2] = mount_origin[2]
+    dirs = np.empty((angles.shape[0], 3))
+    beam_dirs_world(rotation, pose[2], angles, dirs)
+    cast(origin, dirs, max_range, obs_edges, obs_start, obs_height, obs_bbox, tr_edges, tr_start,
+         tr_depth, tr_bbox, out)

@@ -44,11 +44,12 @@ from augv.core.config import VehicleConfig
 from augv.core.mounts import MountPose
 from augv.core.roads import MESSAGE_TYPE, VERSION
 from augv.world.plant import VehicleState
-from augv.world.raycast import Solids, beam_dirs_world, cast
+from augv.world.raycast import Solids, scan
 from augv.world.scenario import Scenario
 from augv.world.timeline import Conditions, Timeline
 
 HISTORY_S = 2.0  # truth kept for late questions (a scan measured before its telegram arrived)
+EXACT_CLEARANCE_M = 10.0  # clearance is exact below this; beyond it, a lower bound above it
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,7 @@ class World:
         self.wheelbase_m = wheelbase_m
         self.timeline = Timeline(s.events)
         self._rotations = {n: m.mount.rotation() for n, m in self.lasers.items()}
+        self._origins = {n: m.mount.origin for n, m in self.lasers.items()}
 
         obstacles = [np.asarray(o.outline(), np.float64) for o in s.obstacles]
         trenches = [np.asarray(t.outline(), np.float64) for t in s.trenches]
@@ -126,6 +128,8 @@ class World:
         ]
         self._blocking = np.array([p for _, p in self.blocking], dtype=object)
         self._tree = shapely.STRtree(self._blocking)
+        self._bbox = np.array([p.bounds for _, p in self.blocking]).reshape(-1, 4)
+        self._reach = math.hypot(vehicle.length_m, vehicle.width_m / 2)
         self.road_lines = [LineString(r.points_m) for r in s.roads]
         areas = [line.buffer(r.width_m / 2, cap_style="flat") for line, r in
                  zip(self.road_lines, s.roads, strict=True)]
@@ -207,16 +211,12 @@ class World:
         vehicle at its true pose at ``t``; NaN where a beam has no return."""
         laser = self.lasers[scanner]
         p = self.pose_at(t)
-        c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)
-        m = laser.mount
-        origin = np.array([p.x_m + c * m.x_m - s * m.y_m, p.y_m + s * m.x_m + c * m.y_m, m.z_m])
         a = np.ascontiguousarray(angles, dtype=np.float64)
-        dirs = np.empty((a.shape[0], 3))
-        beam_dirs_world(self._rotations[scanner], p.yaw_rad, a, dirs)
         out = np.empty(a.shape[0])
         ob, tr = self.obstacle_solids, self.trench_solids
-        cast(origin, dirs, laser.max_range_m, ob.edges, ob.start, ob.value, ob.bbox,
-             tr.edges, tr.start, tr.value, tr.bbox, out)
+        scan(np.array([p.x_m, p.y_m, p.yaw_rad]), self._origins[scanner],
+             self._rotations[scanner], a, laser.max_range_m, ob.edges, ob.start, ob.value,
+             ob.bbox, tr.edges, tr.start, tr.value, tr.bbox, out)
         return out
 
     def gps_track(self, t: float) -> tuple[float, float, float, float]:
@@ -296,9 +296,19 @@ class World:
 
     def clearance_m(self, t: float | None = None) -> float:
         """The distance from the footprint to the nearest obstacle or uncrossable trench (0 when
-        they meet; inf when there is none)."""
+        they meet; inf when there is none): exact up to :data:`EXACT_CLEARANCE_M`, beyond it a
+        lower bound that is itself beyond it."""
         if not len(self._blocking):
             return math.inf
+        p = self.pose_at(t)
+        # a lower bound first: the bounding boxes' distance from the front axle, less the
+        # footprint's reach from it; the exact distance only where it can be small
+        b = self._bbox
+        dx = np.maximum(0.0, np.maximum(b[:, 0] - p.x_m, p.x_m - b[:, 2]))
+        dy = np.maximum(0.0, np.maximum(b[:, 1] - p.y_m, p.y_m - b[:, 3]))
+        bound = float(np.sqrt(dx * dx + dy * dy).min()) - self._reach
+        if bound > EXACT_CLEARANCE_M:
+            return bound
         _, dist = self._tree.query_nearest(self.footprint(t), return_distance=True)
         return float(dist.min())
 
