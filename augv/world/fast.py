@@ -4,10 +4,11 @@ No processes, no sockets, no clock: one loop steps simulated time in the VCU's o
 (``[sim_vcu] tick_ms``, 5 ms) and every device speaks its real bytes to the real decoders, as
 ``augv run`` would receive them:
 
-- **front** and any LMS2xx scanner: 75 Hz, each scan ray-cast in the world at its measurement
-  time, encoded as the 0xB0 telegram of the simulated device (:class:`drivers.sim.lms2xx.Lms2xxSim`
-  in the 32 m mode, the driver's unit), framed by :class:`augv.core.protocols.lms2xx.Framer` and
-  decoded, received after the telegram's time on the line at the driver's baud rate;
+- **front** and any LMS2xx scanner: 37.5 Hz (a 0.5° scan is two interlaced 75 Hz turns), each
+  scan ray-cast in the world at its measurement time, encoded as the 0xB0 telegram of the
+  simulated device (:class:`drivers.sim.lms2xx.Lms2xxSim` in the 32 m mode, the driver's unit),
+  framed by :class:`augv.core.protocols.lms2xx.Framer` and decoded, received after the
+  telegram's time on the line at the driver's baud rate;
 - **terrain** and any CoLa scanner: 50 Hz, ``LMDscandata`` from the simulated device's encoder
   (:func:`drivers.sim.cola.encode_scandata`) in the configured protocol, framed and decoded,
   received 1 ms later;
