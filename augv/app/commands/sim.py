@@ -20,7 +20,7 @@ from pathlib import Path
 
 from augv.app import log as log_setup
 from augv.app.config import AugvConfig, load_config
-from augv.core.errors import InputError
+from augv.core.errors import AugvError, InputError
 from augv.world.fast import Devices, FastRun
 from augv.world.runlog import summarise
 from augv.world.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
@@ -75,8 +75,7 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if not args.fast:
-        print("augv sim: real-time mode is not built yet; use --fast", file=sys.stderr)
-        return 1
+        raise AugvError("real-time mode is not built yet; use --fast")
     _check_args(args)
     if not args.verbose:  # a run logs every waypoint and every estimator decision
         log_setup.configure(level=logging.WARNING)
