@@ -13,6 +13,7 @@ from augv.core.grid import Grid
 from augv.core.guidance import (
     GuidanceConfig,
     choose_speed,
+    leave_margin,
     pursue,
     select_goal,
     start_cell,
@@ -115,3 +116,42 @@ def test_speed_falls_near_the_grown_obstacles() -> None:
     d = 0.4  # column 37 to 35: two cells
     assert limits["clearance"] == pytest.approx(2.0 + d / 1.0 * 6.0)
     assert v == pytest.approx(min(limits["clearance"], cfg.cross_country_speed_mps))
+
+
+def _wall_left(last_col: int) -> np.ndarray:
+    obstacles = np.zeros(GRID.shape, np.bool_)
+    obstacles[:, : last_col + 1] = True  # a wall along the left of the whole view
+    return obstacles
+
+
+def test_a_start_one_cell_inside_the_margin_leaves_it_by_the_shortest_way() -> None:
+    # half the width 1.5 m + the 0.3 m margin = 9 cells of growth: a wall to column 28 grows
+    # to column 37, the start's; the body (1.5 m from the centre line) is still 1.6 m clear
+    cm = build_cost_map(PARAMS, GRID, obstacles=_wall_left(28))
+    assert cm.cspace[0, 37] and not cm.cspace[0, 38]
+    assert select_goal(_reach(), cm.cost, (0, 37), (16.0, 0.0), GRID) is None  # stuck
+    cost = leave_margin(cm.cost, cm.cspace, cm.obstacle, (0, 37), GRID, 0.3, 9999)
+    assert cost is not None and cost is not cm.cost
+    assert cost[0, 37] == 9998 and (cost[:, 38:] == cm.cost[:, 38:]).all()
+    assert (cost[:, :36] == 9999).all()  # nothing deeper than the margin is relieved
+    goal = select_goal(_reach(), cost, (0, 37), (16.0, 0.0), GRID)
+    assert goal is not None and not cm.cspace[goal]
+    planner = Planner(GRID.shape, diagonal="1.4")
+    assert planner.solve(cost, goal, (0, 37)) < planner.unreachable
+    path = planner.last_path()
+    # out of the C-space at the first step, and never back into it
+    assert tuple(path[0]) == (0, 37) and not cm.cspace[tuple(path[1])]
+    assert not any(cm.cspace[tuple(c)] for c in path[1:])
+
+
+def test_deeper_inside_or_on_an_obstacle_there_is_no_way_out() -> None:
+    cm = build_cost_map(PARAMS, GRID, obstacles=_wall_left(30))  # 3 cells deep: past 0.3 m
+    cost = leave_margin(cm.cost, cm.cspace, cm.obstacle, (0, 37), GRID, 0.3, 9999)
+    assert cost is not None  # the cells within 0.3 m are relieved, but lead nowhere free
+    goal = select_goal(_reach(), cost, (0, 37), (16.0, 0.0), GRID)
+    assert goal is None or cm.cspace[goal]  # the frame takes a goal in C-space as none
+    on_it = build_cost_map(PARAMS, GRID, obstacles=_wall_left(37))
+    assert leave_margin(on_it.cost, on_it.cspace, on_it.obstacle, (0, 37), GRID, 0.3,
+                        9999) is None
+    free = build_cost_map(PARAMS, GRID)
+    assert leave_margin(free.cost, free.cspace, free.obstacle, (0, 37), GRID, 0.3, 9999) is None

@@ -126,15 +126,7 @@ def test_estop_is_the_vcu_braking_hard_and_latching() -> None:
     assert any(f.supervision == "TRACKING" for f in during(log, 22.0, 24.0))
 
 
-STUCK = pytest.mark.xfail(
-    strict=True,
-    reason="frame: stuck in NO_PATH for good once a tree's C-space reaches the start cell beside "
-    "a clear path (the vehicle cannot reverse); augv sim --fast loop-1km --seed 18",
-)
-
-
-@pytest.mark.parametrize("seed", [pytest.param(s, marks=STUCK) if s == 18 else s
-                                  for s in range(1, 21)])
+@pytest.mark.parametrize("seed", range(1, 21))
 def test_loop_1km_over_20_seeds(seed: int) -> None:
     log = drive("loop-1km", seed)
     s = summarise(log)

@@ -60,6 +60,7 @@ from augv.core.guidance import (
     GuidanceConfig,
     choose_speed,
     hold_path,
+    leave_margin,
     metres_per_value,
     pursue,
     select_goal,
@@ -439,23 +440,30 @@ def step(
     if state.goal_odom is not None:
         x, y = fusion.pose.to_vehicle(state.goal_odom)[0]
         held = (float(x), float(y))
+    plan_cost = costmap.cost
     if start is not None:
+        relieved = leave_margin(costmap.cost, costmap.cspace, costmap.obstacle, start, grid,
+                                cfg.cspace.lateral_margin_m, cfg.costs.obstacle)
+        if relieved is not None:
+            plan_cost = relieved
         goal = select_goal(
-            work.reach, costmap.cost, start, target, grid,
+            work.reach, plan_cost, start, target, grid,
             cost_weight=g.goal_cost_weight, metres_per_value=work.metres_per_value,
             held=held, hold_m=g.goal_hold_m, hold_radius_m=g.goal_hold_radius_m,
         )
+        if goal is not None and costmap.cspace[goal]:
+            goal = None  # only a start leaving the margin may cross C-space, never end in it
     if goal is not None and held is not None and state.path_odom is not None:
         gx, gy = grid.cell_centre(*goal)
         if math.hypot(gx - held[0], gy - held[1]) <= g.goal_hold_radius_m:
             # the same goal as last frame: keep to the last path's side (a new goal is planned
             # for afresh, so a path that went to a stopgap goal is not kept to)
-            hold_path(costmap.cost, fusion.pose.to_vehicle(state.path_odom), grid,
+            hold_path(plan_cost, fusion.pose.to_vehicle(state.path_odom), grid,
                       cfg.costs.obstacle, g.path_hold_cost, g.path_hold_radius_m)
     if (
         goal is not None
         and start is not None
-        and work.planner.solve(costmap.cost, goal, start) < work.planner.unreachable
+        and work.planner.solve(plan_cost, goal, start) < work.planner.unreachable
     ):
         path = work.planner.last_path()
     lap("plan")

@@ -222,6 +222,43 @@ def hold_path(
     cost[off] = np.minimum(cost[off] + extra, impassable - 1)
 
 
+def leave_margin(
+    cost: np.ndarray,
+    cspace: np.ndarray,
+    obstacle: np.ndarray,
+    start: tuple[int, int],
+    grid: Grid,
+    radius_m: float,
+    impassable: int,
+) -> np.ndarray | None:
+    """A cost map in which a start inside the C-space may leave it, or None if the start is not
+    inside (or cannot leave this way).
+
+    The C-space is the obstacles grown by half the vehicle's width *plus a margin*. Driving
+    along its edge, the start cell can come to lie inside it by a cell (the growth follows the
+    speed, the memory gains a return) while the body is still clear of every obstacle by nearly
+    the margin; with the start impassable there is no path at all, and a vehicle that cannot
+    reverse would stay stopped for good. So the C-space cells (never an obstacle cell) within
+    ``radius_m`` of the start — the lateral margin: only as deep as the margin the vehicle may
+    have come into, never into the body's own reach — become passable at the highest cost, and
+    the planner leaves them by the shortest way out."""
+    if cost[start] < impassable or not cspace[start] or obstacle[start]:
+        return None
+    r = radius_m / grid.resolution_m + 1e-9
+    reach = math.floor(r)
+    r0, c0 = start
+    rows = slice(max(0, r0 - reach), min(grid.rows, r0 + reach + 1))
+    cols = slice(max(0, c0 - reach), min(grid.cols, c0 + reach + 1))
+    rr, cc = np.mgrid[rows, cols]
+    near = (rr - r0) ** 2 + (cc - c0) ** 2 <= r * r
+    window = cspace[rows, cols] & ~obstacle[rows, cols] & near
+    if not window.any():
+        return None
+    out = cost.copy()
+    out[rows, cols][window] = impassable - 1
+    return out
+
+
 def metres_per_value(cross_country_cost: int, planner_scale: int, resolution_m: float) -> float:
     """Metres of straight cross-country driving per unit of V (a straight step of one cell
     costs ``cross_country_cost * planner_scale``)."""
