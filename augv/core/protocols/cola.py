@@ -691,37 +691,13 @@ def decode_scandata_b(args: bytes) -> ScanData:
             _sane(ch, None)
             cs.append(ch)
         chans.append(tuple(cs))
-    position = None
-    if u16():
-        need(25)
-        position = (*struct.unpack_from(">ffffff", mv, p), float(args[p + 24]))
-        p += 25
-    name = None
-    if u16():
-        k = u16()
-        need(k)
-        name = bytes(mv[p : p + k]).decode("latin-1")
-        p += k
-    comment = None
-    if u16():
-        k = u16()
-        need(k)
-        comment = bytes(mv[p : p + k]).decode("latin-1")
-        p += k
-    dtime = None
-    if u16():
-        need(11)
-        dtime = DeviceTime(*struct.unpack_from(">HBBBBBI", mv, p))
-        p += 11
-    event = None
-    if u16():
-        need(16)
-        typ = bytes(mv[p : p + 4])
-        enc, t_ev, ang = struct.unpack_from(">IIi", mv, p + 4)
-        event = (typ, enc, t_ev, ang)
-        p += 16
-    if p != n:
-        raise BadScan("length")
+    try:
+        position, name, comment, dtime, event = _tail_b(mv, p, 1)
+    except BadScan:
+        # The telegram listing (and snark's reading) gives the name and comment blocks a u8
+        # length; Wireshark's dissector reads a u16. A tail that does not fit with u8 lengths
+        # is read once more with u16 ones, so either firmware decodes.
+        position, name, comment, dtime, event = _tail_b(mv, p, 2)
     return ScanData(
         version,
         device,
@@ -748,6 +724,62 @@ def decode_scandata_b(args: bytes) -> ScanData:
     )
 
 
+def _tail_b(
+    mv: memoryview, p: int, len_width: int
+) -> tuple[
+    tuple[float, ...] | None,
+    str | None,
+    str | None,
+    DeviceTime | None,
+    tuple[bytes, int, int, int] | None,
+]:
+    """The optional blocks after the channels (position, name, comment, time, event), read from
+    ``p`` to the telegram's end; the name and comment lengths are ``len_width`` bytes. Raises
+    BadScan unless they end exactly at the end."""
+    n = len(mv)
+
+    def need(k: int) -> None:
+        if p + k > n:
+            raise BadScan("length")
+
+    def uint(width: int) -> int:
+        nonlocal p
+        need(width)
+        v = int.from_bytes(mv[p : p + width], "big")
+        p += width
+        return v
+
+    position = None
+    if uint(2):
+        need(25)
+        position = (*struct.unpack_from(">ffffff", mv, p), float(mv[p + 24]))
+        p += 25
+    texts: list[str | None] = []
+    for _ in ("name", "comment"):
+        text = None
+        if uint(2):
+            k = uint(len_width)
+            need(k)
+            text = bytes(mv[p : p + k]).decode("latin-1")
+            p += k
+        texts.append(text)
+    dtime = None
+    if uint(2):
+        need(11)
+        dtime = DeviceTime(*struct.unpack_from(">HBBBBBI", mv, p))
+        p += 11
+    event = None
+    if uint(2):
+        need(16)
+        typ = bytes(mv[p : p + 4])
+        enc, t_ev, ang = struct.unpack_from(">IIi", mv, p + 4)
+        event = (typ, enc, t_ev, ang)
+        p += 16
+    if p != n:
+        raise BadScan("length")
+    return position, texts[0], texts[1], dtime, event
+
+
 def is_scandata(tg: Telegram) -> bool:
     return tg.name == "LMDscandata" and tg.kind in ("sSN", "sRA")
 
@@ -757,6 +789,80 @@ def decode_telegram(tg: Telegram) -> ScanData:
     if isinstance(tg.args, bytes):
         return decode_scandata_b(tg.args)
     return decode_scandata_a(tg.args)
+
+
+# --- device status, device state, identity ----------------------------------------------
+
+DEVICE_STATUS: dict[int, tuple[str, str]] = {
+    0: ("ok", "ok"),
+    1: ("fault", "device error"),
+    2: ("warning", "pollution warning"),
+    3: ("fault", "pollution error"),
+    4: ("fault", "pollution error"),
+    5: ("fault", "pollution error with device error"),
+}
+"""The second device-status byte of ``LMDscandata`` -> (level, meaning). 0-3 as the telegram
+listing and snark's packets.h give them; 4 and 5 are the LMS5xx pollution errors (Wireshark's
+dissector names 5). Any other value is a status nobody documents: a fault, not a guess."""
+
+
+def status_meaning(status: tuple[int, int]) -> tuple[str, str]:
+    """(level, meaning) of the two device-status bytes: level ``ok``, ``warning`` or
+    ``fault``. The first byte is not judged: the real LMS111 at hand sends 1 in it for its
+    first seven scans after LMCstartmeas with ordinary ranges, and no reference documents it
+    (snark calls it "always zero"); it is reported as it is."""
+    level, meaning = DEVICE_STATUS.get(status[1], ("fault", f"unknown device status {status[1]}"))
+    return level, meaning
+
+
+SC_DEVICE_STATES = {0: "busy", 1: "ready", 2: "error"}
+"""``sRA SCdevicestate``: 0 busy (warming up, or measuring not started), 1 ready, 2 error."""
+STLMS_STATES = {
+    0: "undefined",
+    1: "initialisation",
+    2: "configuration",
+    3: "idle",
+    4: "rotating",
+    5: "in preparation",
+    6: "ready",
+    7: "ready for measurement",
+}
+"""``sRA STlms`` state (its first value): 7 is ready for measurement (clearpath LMS1xx waits for
+7; snark's packets.h lists the same states)."""
+
+
+def first_uint(tg: Telegram, width: int = 1) -> int | None:
+    """The first argument of a telegram as an unsigned number: CoLa A's first token, CoLa B's
+    first ``width`` bytes (big-endian); None when there is none."""
+    if isinstance(tg.args, bytes):
+        if len(tg.args) < width:
+            return None
+        return int.from_bytes(tg.args[:width], "big")
+    return parse_number(tg.args[0]) if tg.args else None
+
+
+def parse_device_ident(tg: Telegram) -> tuple[str, str] | None:
+    """``sRA DeviceIdent`` -> (name, version), e.g. ("LMS1xx", "V1.80"): two length-prefixed
+    strings (CoLa B: u16 length; CoLa A: a hex length token, the text may hold spaces). None
+    when the answer does not have that shape."""
+    if isinstance(tg.args, bytes):
+        out: list[str] = []
+        p, a = 0, tg.args
+        for _ in range(2):
+            if p + 2 > len(a):
+                return None
+            k = int.from_bytes(a[p : p + 2], "big")
+            p += 2
+            if p + k > len(a):
+                return None
+            out.append(a[p : p + k].decode("latin-1"))
+            p += k
+        return out[0], out[1]
+    t = _Tokens(tg.args)
+    try:
+        return t.string(), t.string()
+    except BadScan:
+        return None
 
 
 # --- LMDscandata encoder (the simulated scanner, the benchmarks) ---------------------------
@@ -893,7 +999,7 @@ def encode_scandata(
         body += struct.pack(">H", 0)
     else:
         raw = name.encode("latin-1")
-        body += struct.pack(">HH", 1, len(raw)) + raw
+        body += struct.pack(">HB", 1, len(raw)) + raw  # u8 length, as the telegram listing
     body += struct.pack(">H", 0)
     if time_block is None:
         body += struct.pack(">H", 0)

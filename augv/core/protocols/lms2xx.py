@@ -49,8 +49,15 @@ MODE_BAUD = {38400: 0x40, 19200: 0x41, 9600: 0x42, 500000: 0x48}
 BAUD_OF_MODE = {v: k for k, v in MODE_BAUD.items()}
 INSTALLATION_PASSWORD = b"SICK_LMS"
 CONFIG_BLOCK_LEN = 34  # the 0x74/0x77 configuration block (0xF4 reply data)
-CONFIG_MODE_INDEX = 5  # measuring mode byte, after blanking u16 and 3 thresholds
+CONFIG_AVAILABILITY_INDEX = 4  # availability flags, after blanking u16 and two thresholds
+CONFIG_MODE_INDEX = 5  # measuring mode byte, after the availability
 CONFIG_UNIT_INDEX = 6  # unit byte, after the mode: 0 cm, 1 mm
+AVAILABILITY_REALTIME_INDICES = 0x02
+"""Availability flag: every measured-values telegram carries a real-time scan index (one byte
+after the values; sicktoolbox's SickLMS2xx reads it the same way)."""
+CMD_INCORRECT = 0x92
+"""The scanner's reply to a command it does not know or does not accept (gearbox:
+RESP_INCORRECT_COMMAND); its data is the refused command."""
 
 # (angular field deg, resolution in 1/100 deg) by the number of values of a full scan; the
 # count alone tells the variant apart because no two variants share one.
@@ -130,6 +137,50 @@ def max_range_m(unit: int, measuring_mode: int) -> float | None:
     if bits is None or unit not in _SCALE_OF_CODE:
         return None
     return _largest_value(unit, bits) * _SCALE_OF_CODE[unit]
+
+
+# --- the status byte ------------------------------------------------------------------------
+
+STATUS_GENERAL_MASK = 0x07
+STATUS_RESTART = 0x20
+STATUS_POLLUTION = 0x80
+_GENERAL = {0: "ok", 1: "info", 2: "warning", 3: "error", 4: "fatal error"}
+
+
+def status_meaning(status: int) -> tuple[str, str]:
+    """(level, meaning) of the status byte that ends every reply and scan: bits 0-2 the
+    general status (0 ok, 1 info, 2 warning, 3 error, 4 fatal error, as gearbox's
+    gbxsickacfr reads them), bit 7 pollution. Bits 3-4 are type-specific (the real LMS200
+    sets 0x10 on every reply) and bit 5 marks a restart: neither is judged. Level ``fault``
+    for an error or fatal error (or an undefined general status 5-7), ``warning`` for a
+    warning or pollution, else ``ok``."""
+    general = status & STATUS_GENERAL_MASK
+    words = [_GENERAL.get(general, f"undefined general status {general}")]
+    if status & STATUS_POLLUTION:
+        words.append("pollution")
+    if status & STATUS_RESTART:
+        words.append("restart")
+    meaning = ", ".join(words)
+    if general >= 3:
+        return "fault", meaning
+    if general == 2 or status & STATUS_POLLUTION:
+        return "warning", meaning
+    return "ok", meaning
+
+
+LMS_FAST_MODELS = ("LMS211;S14", "LMS221;S14", "LMS291;S14")
+"""The LMS-Fast units: they refuse the variant command 0x3B (sicktoolbox's SetSickVariant
+refuses them before asking)."""
+
+
+def model_of(type_text: str) -> str:
+    """The model of a 0xBA type string: ``LMS200;S18063;V02.19`` -> ``LMS200;S18063``."""
+    return ";".join(type_text.split(";")[:2]).strip()
+
+
+def supports_variant(type_text: str) -> bool:
+    """False for the models that refuse 0x3B (:data:`LMS_FAST_MODELS`)."""
+    return not any(m in type_text for m in LMS_FAST_MODELS)
 
 
 # --- CRC -----------------------------------------------------------------------------------
@@ -463,6 +514,16 @@ class ConfigReply:
     ok: bool | None  # None for 0xF4
     status: int
 
+    @property
+    def availability(self) -> int:
+        """The availability flags (:data:`AVAILABILITY_REALTIME_INDICES` among them)."""
+        return self.block[CONFIG_AVAILABILITY_INDEX]
+
+    @property
+    def realtime_indices(self) -> bool:
+        """Scans carry a real-time index byte after their values."""
+        return bool(self.availability & AVAILABILITY_REALTIME_INDICES)
+
 
 @dataclass(frozen=True, slots=True)
 class OtherReply:
@@ -537,9 +598,14 @@ def decode_values(
     return ranges, reasons, flags
 
 
-def decode_scan(tg: Telegram, host_time: float, measuring_mode: int) -> Scan | Rejected:
+def decode_scan(
+    tg: Telegram, host_time: float, measuring_mode: int, realtime_indices: bool | None = None
+) -> Scan | Rejected:
     """0xB0 measured values: count word (bits 0-9 count, 11-12 partial-scan index, 14-15
-    unit), n LE u16, status. ``measuring_mode`` is the scanner's (from its 0xF4 reply)."""
+    unit), n LE u16, [real-time index], status. ``measuring_mode`` is the scanner's (from its
+    0xF4 reply); so is ``realtime_indices`` (its availability flag). None: a bare recording
+    without the reply, the form is inferred from the length and the scan says so
+    (``extra["realtime_index_inferred"]``)."""
     d = tg.data
     if len(d) < 2:
         return Rejected("short", tg.cmd)
@@ -554,13 +620,26 @@ def decode_scan(tg: Telegram, host_time: float, measuring_mode: int) -> Scan | R
     if (word >> 11) & 0x3:
         # an interlaced part offset by 0.25/0.5/0.75 deg: the angles below would be wrong
         return Rejected("partial", tg.cmd)
-    if len(d) != 2 + 2 * n:
+    with_index = realtime_indices
+    if with_index is None:
+        with_index = len(d) == 3 + 2 * n
+    if len(d) != 2 + 2 * n + int(with_index):
         return Rejected("count", tg.cmd)
     angles = _ANGLES.get(n)
     if angles is None:
         return Rejected("count", tg.cmd)
     raw = np.frombuffer(d, "<u2", count=n, offset=2)
     ranges, reasons, flags = decode_values(raw, Unit(unit_code), measuring_mode)
+    extra: dict[str, object] = {
+        "unit": Unit(unit_code).name.lower(),
+        "measuring_mode": measuring_mode,
+        "range_bits": bits,
+        "partial_bits": (word >> 10) & 0xF,
+    }
+    if with_index:
+        extra["realtime_index"] = d[-1]
+        if realtime_indices is None:
+            extra["realtime_index_inferred"] = True
     return Scan(
         source="lms2xx",
         host_time=host_time,
@@ -569,23 +648,24 @@ def decode_scan(tg: Telegram, host_time: float, measuring_mode: int) -> Scan | R
         reasons=reasons,
         beam_flags=flags,
         status=tg.status or 0,
-        extra={
-            "unit": Unit(unit_code).name.lower(),
-            "measuring_mode": measuring_mode,
-            "range_bits": bits,
-            "partial_bits": (word >> 10) & 0xF,
-        },
+        extra=extra,
     )
 
 
-def decode_reply(tg: Telegram, host_time: float, measuring_mode: int | None = None) -> Reply:
+def decode_reply(
+    tg: Telegram,
+    host_time: float,
+    measuring_mode: int | None = None,
+    realtime_indices: bool | None = None,
+) -> Reply:
     """A CRC-valid reply telegram -> typed message. Never raises. A scan (0xB0) needs the
-    scanner's ``measuring_mode``: without it, it is rejected ("mode") rather than guessed."""
+    scanner's ``measuring_mode``: without it, it is rejected ("mode") rather than guessed;
+    ``realtime_indices`` as :func:`decode_scan`."""
     cmd, d, status = tg.cmd, tg.data, tg.status or 0
     if cmd == CMD_GET_SCAN + 0x80:
         if measuring_mode is None:
             return Rejected("mode", cmd)
-        return decode_scan(tg, host_time, measuring_mode)
+        return decode_scan(tg, host_time, measuring_mode, realtime_indices)
     if cmd == CMD_MODE + 0x80:
         if len(d) != 1:
             return Rejected("short", cmd)

@@ -40,9 +40,12 @@ from augv.core.log import get_logger
 
 log = get_logger(__name__)
 
-MAX_SENTENCE = 120
-"""Longest sentence accepted, ``$`` to checksum. NMEA says 82; NMEA 4.1 receivers and long GSA
-lists exceed it, so the bound only stops a run of garbage from growing the buffer."""
+MAX_SENTENCE = 130
+"""Longest sentence accepted, ``$`` to checksum: gpsd's ``NMEA_MAX`` (130). NMEA says 82;
+real receivers exceed it (gpsd's gpsd.h lists a 91-character Trimble GGA, 100- and
+103-character Skytraq PSTI, a 119-character Inertial Sense $INFO), so the bound only stops a
+run of garbage from growing the buffer. gpsd counts the CR LF in its 130, this bound does not:
+every sentence gpsd takes is taken here."""
 
 TALKERS = frozenset({"GP", "GN", "GL", "GA", "BD", "GB", "GQ", "GI"})
 """GPS, multi-constellation, GLONASS, Galileo, BeiDou (two spellings), QZSS, NavIC."""
@@ -862,10 +865,13 @@ class NmeaDecoder:
         self.assembler = EpochAssembler()
         self.rejects = self.framer.rejects
         self.stats: Counter[str] = Counter()
+        self.sentences = 0  # checksum-verified sentences framed: proof of the right line speed
 
     def feed(self, data: bytes, host_time: float) -> list[GpsFix]:
         out: list[GpsFix] = []
-        for line in self.framer.feed(data):
+        lines = self.framer.feed(data)
+        self.sentences += len(lines)
+        for line in lines:
             try:
                 s = parse_sentence(line)
             except ValueError as exc:
