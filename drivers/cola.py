@@ -1,16 +1,39 @@
 """The CoLa A/B TCP session for SICK LMS1xx/5xx/TiM scanners.
 
 Sequence, run again in full after every reconnect (a power-cycled or re-cabled device has
-forgotten the session): connect, log in (``sMN SetAccessMode``), write the scan configuration
-(``sWN LMDscandatacfg``), ``sMN LMCstartmeas``, ``sMN Run``, ``sEN LMDscandata 1``, then publish
-every ``sSN LMDscandata``. An ``sFA`` answer is logged with its code and meaning and ends the
-session. A dead socket or a stream silent for ``stream_timeout_s`` closes the connection and
-reconnects after a capped exponential back-off, so a device that takes a minute to boot is
-retried calmly rather than in a busy loop.
+forgotten the session):
+
+1. connect, log in (``sMN SetAccessMode``). No answer: the same port is asked ``sRN
+   DeviceIdent`` in the other dialect; an answer there means the device speaks the other CoLa
+   on this port (a port set to CoLa A when B is configured, a unit left in the other mode):
+   the session ends naming it (``cola_wrong_dialect``, ``health.detail["dialect"]``), or, with
+   ``switch_dialect``, the device is switched to the configured one with ``sWN EIHstCola``
+   in its own dialect, as sick_scan_xd does;
+2. ``sRN DeviceIdent``: the model and firmware, in the health and the log;
+3. optionally ``sWN LMDscandatacfg`` (RSSI channel, time block), ``sMN LMCstartmeas``;
+4. poll the measuring state until the device is ready (``sRN SCdevicestate`` until 1, or
+   ``sRN STlms`` until 7 where SCdevicestate is unknown), every ``ready_poll_s`` for up to
+   ``ready_timeout_s`` (an LMS1xx takes tens of seconds from power-on): the state is in the
+   health (``warming_up``, ``detail["device_state"]``), and the stream's liveness clock
+   starts only once the device is measuring;
+5. ``sMN Run``, ``sEN LMDscandata 1``, then every ``sSN LMDscandata``.
+
+A method is answered ``sAN`` (done, with its result) or ``sMA`` (accepted); both are taken.
+An ``sFA`` answer is logged with its code and meaning and ends the session; one to
+``LMCstartmeas`` names the model and the configuration that avoids it (``start_measurement =
+false``: the TiM240 measures without it). A dead socket or a stream silent for
+``stream_timeout_s`` closes the connection and reconnects after a capped exponential
+back-off. A clean stop (the task cancelled) sends ``sEN LMDscandata 0`` and ``sMN
+LMCstopmeas`` as the reference drivers do, bounded by ``stop_timeout_s``.
+
+Every scan's device status is read (:func:`augv.core.protocols.cola.status_meaning`): an
+error is a fault in the health and its scans are not handed on while it holds; a pollution
+warning is logged and shown (:mod:`drivers.laser_status`).
 
 The u16 telegram counter and the u32 µs clock wrap; the driver unwraps both (in the scan's
 ``extra``) per connection: a reconnect may be to a device that rebooted, so the unwrapped values
-start again from the raw ones. A telegram repeating the previous one's bytes is dropped.
+start again from the raw ones. A telegram repeating the previous one's bytes is dropped. A
+scan's ``host_time`` is the clock read right after the read that completed its telegram.
 """
 
 from __future__ import annotations
@@ -24,14 +47,19 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from augv.core.config import spec
-from augv.core.errors import DeviceRefused, DeviceTimeout
+from augv.core.errors import DeviceError, DeviceRefused, DeviceTimeout
 from augv.core.log import get_logger
 from augv.core.protocols import cola as C
 from augv.core.protocols.scan import CounterUnwrapper, Scan
+from drivers.laser_status import StatusLatch
 from drivers.lifecycle import Backoff, Device, check_backoff
 from drivers.transport import TcpTransport, Transport
 
 log = get_logger(__name__)
+
+EIHSTCOLA = {"a": 0, "b": 1}
+"""``sWN EIHstCola`` values: 0 CoLa A, 1 CoLa B (the real LMS111 session writes 1 while it
+speaks CoLa B)."""
 
 
 @dataclass(frozen=True)
@@ -47,11 +75,27 @@ class ColaConfig:
         default=C.PASSWORD_AUTHORIZED_CLIENT, metadata=spec(min=0, max=0xFFFFFFFF)
     )
     configure: bool = field(default=True, metadata=spec(doc="write LMDscandatacfg"))
+    start_measurement: bool = field(
+        default=True,
+        metadata=spec(doc="send LMCstartmeas; false for models that refuse it (TiM240)"),
+    )
+    switch_dialect: bool = field(
+        default=False,
+        metadata=spec(doc="switch a device speaking the other CoLa (sWN EIHstCola)"),
+    )
     remission: bool = field(default=True, metadata=spec(doc="ask for the RSSI channel"))
     time_block: bool = field(default=True, metadata=spec(doc="ask for the device time"))
     connect_timeout_s: float = field(default=5.0, metadata=spec(min=0.01, max=120.0))
     reply_timeout_s: float = field(default=5.0, metadata=spec(min=0.01, max=120.0))
+    ready_timeout_s: float = field(
+        default=60.0,
+        metadata=spec(min=0.0, max=600.0, doc="wait this long for the measuring state"),
+    )
+    ready_poll_s: float = field(default=0.5, metadata=spec(min=0.01, max=10.0))
     stream_timeout_s: float = field(default=1.0, metadata=spec(min=0.01, max=60.0))
+    stop_timeout_s: float = field(
+        default=1.0, metadata=spec(min=0.01, max=30.0, doc="a clean stop waits this long")
+    )
     backoff_initial_s: float = field(default=0.2, metadata=spec(min=0.001, max=10.0))
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=120.0))
 
@@ -62,7 +106,8 @@ class ColaConfig:
 class ColaDriver(Device[Scan]):
     """One CoLa scanner on one TCP (or other byte) transport; :meth:`run` until cancelled.
     ``latest`` is the newest scan, ``on_message`` (if given) is called with each; ``health``
-    says what happened; ``last_refusal`` is the newest ``sFA`` (or refused log-in)."""
+    says what happened (``detail``: ``model``, ``device_state``, ``device_status``, ``fault``,
+    ``dialect``); ``last_refusal`` is the newest ``sFA`` (or refused log-in)."""
 
     kind = "cola"
 
@@ -84,103 +129,264 @@ class ColaDriver(Device[Scan]):
         self.cfg = cfg
         self.transport: Transport
         self.last_refusal: DeviceRefused | None = None
+        self.dialect = cfg.protocol  # the one spoken now (another one only while switching)
+        self.model: str | None = None
+        self.status = StatusLatch(self.health, self.kind)
         self._framer: C.FramerA | C.FramerB = self._new_framer()
-        self._queue: list[bytes] = []
+        self._queue: list[tuple[bytes, float]] = []  # payloads, each with its chunk's time
         self._tcount = CounterUnwrapper(16)
         self._clock_us = CounterUnwrapper(32)
         self._last_payload: bytes | None = None
         self._old_rejects: Counter[str] = Counter()
 
     def _new_framer(self) -> C.FramerA | C.FramerB:
-        return C.FramerA() if self.cfg.protocol == "a" else C.FramerB()
+        return C.FramerA() if self.dialect == "a" else C.FramerB()
 
     def _opened(self) -> None:
         self._old_rejects.update(self._framer.rejects)
+        self.dialect = self.cfg.protocol
         self._framer = self._new_framer()
         self._queue.clear()
         # a reconnect may be to a rebooted device: a fresh counter is no wrap of the old one
         self._tcount = CounterUnwrapper(16)
         self._clock_us = CounterUnwrapper(32)
         self._last_payload = None
+        self.status.reset()
         log.info("cola_session", device=self.cfg.name, host=self.cfg.host, port=self.cfg.port)
 
     def _refused(self, step: str, code: int | None, meaning: str) -> DeviceRefused:
         exc = DeviceRefused(step, code, meaning)
         self.last_refusal = exc
-        log.error("cola_refused", device=self.cfg.name, step=step, code=code, meaning=meaning)
+        log.error(
+            "cola_refused",
+            device=self.cfg.name,
+            step=step,
+            code=code,
+            meaning=meaning,
+            model=self.model,
+        )
         return exc
 
     # --- telegrams ---------------------------------------------------------------------------
 
     def _encode(self, kind: str, name: str, a_args: list[str], b_args: bytes) -> bytes:
-        if self.cfg.protocol == "a":
+        if self.dialect == "a":
             return C.encode_a(kind, name, *a_args)
         return C.encode_b(kind, name, b_args)
 
     def _parse(self, payload: bytes) -> C.Telegram | C.ColaError | None:
-        return C.parse_a(payload) if self.cfg.protocol == "a" else C.parse_b(payload)
+        return C.parse_a(payload) if self.dialect == "a" else C.parse_b(payload)
 
-    async def _next_payload(self, timeout_s: float, step: str) -> bytes:
+    async def _next_payload(self, timeout_s: float, step: str) -> tuple[bytes, float]:
+        """The next framed payload and the host time of the read that completed it."""
         try:
             async with asyncio.timeout(timeout_s):
                 while not self._queue:
-                    self._queue.extend(self._framer.feed(await self.transport.read(65536)))
+                    data = await self.transport.read(65536)
+                    now = self.clock()  # one reading per chunk: the receive time it completed
+                    self._queue.extend((p, now) for p in self._framer.feed(data))
         except TimeoutError:
             raise DeviceTimeout(step) from None
         return self._queue.pop(0)
 
     async def _call(
-        self, kind: str, name: str, a_args: list[str], b_args: bytes, want: str
+        self,
+        kind: str,
+        name: str,
+        a_args: list[str],
+        b_args: bytes,
+        want: str,
+        *,
+        quiet: bool = False,
+        hint: str = "",
     ) -> C.Telegram:
-        """Send a request and wait for the answer ``want name``; sFA -> DeviceRefused."""
+        """Send a request and wait for the answer ``want name`` (for a method also ``sMA``,
+        its acknowledgement); sFA -> DeviceRefused (logged, unless ``quiet``; ``hint`` is
+        added to its meaning)."""
         await self.transport.write(self._encode(kind, name, a_args, b_args))
         step = f"{kind} {name}"
         loop = asyncio.get_running_loop()
         deadline = loop.time() + self.cfg.reply_timeout_s
         while True:
-            payload = await self._next_payload(max(0.0, deadline - loop.time()), step)
+            payload, _ = await self._next_payload(max(0.0, deadline - loop.time()), step)
             tg = self._parse(payload)
             if isinstance(tg, C.ColaError):
-                raise self._refused(step, tg.code, tg.meaning)
+                meaning = tg.meaning + (f"; {hint}" if hint else "")
+                if quiet:
+                    raise DeviceRefused(step, tg.code, meaning)
+                raise self._refused(step, tg.code, meaning)
             if tg is None:
                 self.counts["unparsable"] += 1
                 continue
-            if tg.kind == want and tg.name == name:
+            if tg.name == name and (tg.kind == want or (want == "sAN" and tg.kind == "sMA")):
+                if tg.kind == "sMA":
+                    self.counts["method_accepted"] += 1
                 return tg
             self.counts["stray_telegrams"] += 1
 
-    @staticmethod
-    def _first_int(tg: C.Telegram) -> int | None:
-        if isinstance(tg.args, bytes):
-            return tg.args[0] if tg.args else None
-        return C.parse_number(tg.args[0]) if tg.args else None
+    # --- the session -------------------------------------------------------------------------
 
     async def _session(self) -> None:
         cfg = self.cfg
         self._set_state("login")
-        tg = await self._call(
-            "sMN",
-            "SetAccessMode",
-            [f"{cfg.access_level:02X}", f"{cfg.password:08X}"],
-            struct.pack(">BI", cfg.access_level, cfg.password),
-            "sAN",
-        )
-        if self._first_int(tg) != 1:
-            raise self._refused("sMN SetAccessMode", None, "log-in refused (wrong password?)")
+        await self._login()
+        await self._identify()
         if cfg.configure:
             self._set_state("configuring")
             rem, tim = int(cfg.remission), int(cfg.time_block)
             a_args = ["01", "00", str(rem), "0", "0", "00", "00", "0", "0", "0", str(tim), "+1"]
             b_args = struct.pack(">BBBBBBBBBBBH", 1, 0, rem, 0, 0, 0, 0, 0, 0, 0, tim, 1)
             await self._call("sWN", "LMDscandatacfg", a_args, b_args, "sWA")
-            tg = await self._call("sMN", "LMCstartmeas", [], b"", "sAN")
-            if self._first_int(tg) != 0:  # 0 = measurement started
-                raise self._refused("sMN LMCstartmeas", None, "start of measurement refused")
-            tg = await self._call("sMN", "Run", [], b"", "sAN")
-            if self._first_int(tg) != 1:  # 1 = parameters taken over
-                raise self._refused("sMN Run", None, "Run refused")
-        self._set_state("starting")
-        await self._call("sEN", "LMDscandata", ["1"], b"\x01", "sEA")
+        measuring = streaming = False
+        try:
+            if cfg.start_measurement:
+                self._set_state("starting_measurement")
+                hint = (
+                    f"the {self.model or 'device'} refuses LMCstartmeas: set "
+                    "start_measurement = false (it measures without it)"
+                )
+                tg = await self._call("sMN", "LMCstartmeas", [], b"", "sAN", hint=hint)
+                if tg.kind == "sAN" and C.first_uint(tg) != 0:  # 0 = measurement started
+                    raise self._refused("sMN LMCstartmeas", None, "start of measurement refused")
+                measuring = True
+            await self._wait_ready()
+            if cfg.configure or cfg.start_measurement:
+                tg = await self._call("sMN", "Run", [], b"", "sAN")
+                if tg.kind == "sAN" and C.first_uint(tg) != 1:  # 1 = parameters taken over
+                    raise self._refused("sMN Run", None, "Run refused")
+            self._set_state("starting")
+            await self._call("sEN", "LMDscandata", ["1"], b"\x01", "sEA")
+            streaming = True
+            await self._stream()
+        except asyncio.CancelledError:
+            if measuring or streaming:
+                await self._clean_stop(streaming)
+            raise
+
+    async def _login(self) -> None:
+        cfg = self.cfg
+        try:
+            tg = await self._access()
+        except DeviceTimeout:
+            other = "a" if cfg.protocol == "b" else "b"
+            if not await self._speaks(other):
+                raise
+            self.health.detail["dialect"] = other
+            said = (
+                f"the device speaks CoLa {other.upper()} on this port, not the configured "
+                f"CoLa {cfg.protocol.upper()}"
+            )
+            if not cfg.switch_dialect:
+                log.error(
+                    "cola_wrong_dialect", device=cfg.name, speaks=other, configured=cfg.protocol
+                )
+                raise self._refused(
+                    "dialect",
+                    None,
+                    f'{said}: set protocol = "{other}", or switch_dialect = true to switch '
+                    "the device (sWN EIHstCola)",
+                ) from None
+            await self._switch_dialect(other)
+            tg = await self._access()
+        if tg.kind == "sAN" and C.first_uint(tg) != 1:
+            raise self._refused("sMN SetAccessMode", None, "log-in refused (wrong password?)")
+
+    async def _access(self) -> C.Telegram:
+        cfg = self.cfg
+        return await self._call(
+            "sMN",
+            "SetAccessMode",
+            [f"{cfg.access_level:02X}", f"{cfg.password:08X}"],
+            struct.pack(">BI", cfg.access_level, cfg.password),
+            "sAN",
+        )
+
+    async def _speaks(self, dialect: str) -> bool:
+        """Whether the device answers a request in ``dialect``: ``sRN DeviceIdent`` written
+        in it, any telegram (or sFA) framed and parsed in it within the reply timeout."""
+        framer: C.FramerA | C.FramerB = C.FramerA() if dialect == "a" else C.FramerB()
+        parse = C.parse_a if dialect == "a" else C.parse_b
+        probe = (
+            C.encode_a("sRN", "DeviceIdent") if dialect == "a" else C.encode_b("sRN", "DeviceIdent")
+        )
+        await self.transport.write(probe)
+        try:
+            async with asyncio.timeout(self.cfg.reply_timeout_s):
+                while True:
+                    for payload in framer.feed(await self.transport.read(65536)):
+                        if parse(payload) is not None:
+                            return True
+        except TimeoutError:
+            return False
+
+    async def _switch_dialect(self, other: str) -> None:
+        """Log in in the device's dialect and have it switch to the configured one."""
+        cfg = self.cfg
+        log.warning("cola_switching_dialect", device=cfg.name, speaks=other, to=cfg.protocol)
+        self.dialect, self._framer = other, (C.FramerA() if other == "a" else C.FramerB())
+        self._queue.clear()
+        try:
+            await self._access()
+            value = EIHSTCOLA[cfg.protocol]
+            await self._call("sWN", "EIHstCola", [str(value)], bytes([value]), "sWA")
+        finally:
+            self.dialect = cfg.protocol
+            self._framer = self._new_framer()
+            self._queue.clear()
+        self.health.detail["dialect"] = cfg.protocol
+        self.health.detail["dialect_switched_from"] = other
+        log.info("cola_dialect_switched", device=cfg.name, to=cfg.protocol)
+
+    async def _identify(self) -> None:
+        """``sRN DeviceIdent``: the model in the health and the log. A device that does not
+        answer it is not refused for that: the model stays unknown."""
+        try:
+            tg = await self._call("sRN", "DeviceIdent", [], b"", "sRA", quiet=True)
+        except (DeviceRefused, DeviceTimeout) as exc:
+            log.warning("cola_device_unidentified", device=self.cfg.name, error=str(exc))
+            return
+        ident = C.parse_device_ident(tg)
+        if ident is None:
+            log.warning("cola_device_unidentified", device=self.cfg.name, error="unreadable")
+            return
+        self.model, version = ident
+        self.health.detail["model"] = self.model
+        self.health.detail["firmware"] = version
+        log.info("cola_device", device=self.cfg.name, model=self.model, firmware=version)
+
+    async def _wait_ready(self) -> None:
+        """Poll the measuring state until the device is ready, for up to ``ready_timeout_s``
+        (SCdevicestate, or STlms where the device does not know SCdevicestate)."""
+        cfg = self.cfg
+        self._set_state("warming_up")
+        loop = asyncio.get_running_loop()
+        started = loop.time()
+        var, ready_value, states = "SCdevicestate", 1, C.SC_DEVICE_STATES
+        while True:
+            try:
+                tg = await self._call("sRN", var, [], b"", "sRA", quiet=True)
+            except DeviceRefused as exc:
+                if var == "SCdevicestate":
+                    var, ready_value, states = "STlms", 7, C.STLMS_STATES
+                    continue
+                log.warning("cola_state_unknown", device=cfg.name, error=str(exc))
+                return  # the device knows neither: nothing to wait for
+            value = C.first_uint(tg, 1 if var == "SCdevicestate" else 2)
+            words = states.get(value, "unknown") if value is not None else "unreadable"
+            self.health.detail["device_state"] = f"{var} {value} ({words})"
+            waited = loop.time() - started
+            if value == ready_value:
+                log.info("cola_ready", device=cfg.name, state=var, waited_s=round(waited, 3))
+                return
+            if var == "SCdevicestate" and value == 2:
+                raise self._refused(f"sRN {var}", None, "the device reports its error state")
+            if waited >= cfg.ready_timeout_s:
+                raise DeviceTimeout(f"{var} still {value} ({words}) after {cfg.ready_timeout_s} s")
+            self.counts["state_polls"] += 1
+            await asyncio.sleep(cfg.ready_poll_s)
+
+    async def _stream(self) -> None:
+        cfg = self.cfg
         self._set_state("streaming")
         log.info("cola_streaming", device=cfg.name, protocol=cfg.protocol)
         first = True
@@ -188,7 +394,9 @@ class ColaDriver(Device[Scan]):
         # liveness is per scan: other telegrams (or unusable scans) do not keep a stream alive
         deadline = loop.time() + cfg.stream_timeout_s
         while True:
-            payload = await self._next_payload(max(0.0, deadline - loop.time()), "stream silent")
+            payload, now = await self._next_payload(
+                max(0.0, deadline - loop.time()), "stream silent"
+            )
             tg = self._parse(payload)
             if isinstance(tg, C.ColaError):
                 raise self._refused("stream", tg.code, tg.meaning)
@@ -199,23 +407,44 @@ class ColaDriver(Device[Scan]):
                 self.counts["duplicates"] += 1
                 continue
             self._last_payload = payload
-            scan = self._decode(tg)
-            if scan is None:
+            decoded = self._decode(tg, now)
+            if decoded is None:
                 continue
+            scan, status = decoded
+            # a scan of a faulted device still proves the stream alive
             deadline = loop.time() + cfg.stream_timeout_s
+            self.health.rejects = self.rejects
+            level, meaning = C.status_meaning(status)
+            if not self.status.update(level, meaning, f"{status[0]} {status[1]}"):
+                self.counts["scans_withheld"] += 1
+                continue
             self.counts["scans"] += 1
             if first:
                 first = False
                 log.info("cola_first_scan", device=cfg.name, beams=scan.n_beams)
-            self.health.rejects = self.rejects
             self._publish(scan, scan.host_time)
 
-    def _decode(self, tg: C.Telegram) -> Scan | None:
-        """One LMDscandata -> Scan with the unwrapped counters, or None (counted, logged):
-        whatever goes wrong costs this telegram only, never the session."""
+    async def _clean_stop(self, streaming: bool) -> None:
+        """Stop the stream and the measurement, as the reference drivers do on shutdown;
+        bounded by ``stop_timeout_s``, and never in the way of the cancellation."""
+        cfg = self.cfg
+        self._set_state("stopping")
+        try:
+            async with asyncio.timeout(cfg.stop_timeout_s):
+                if streaming:
+                    await self._call("sEN", "LMDscandata", ["0"], b"\x00", "sEA", quiet=True)
+                await self._access()
+                await self._call("sMN", "LMCstopmeas", [], b"", "sAN", quiet=True)
+            log.info("cola_stopped", device=cfg.name)
+        except (TimeoutError, DeviceError, OSError) as exc:
+            log.warning("cola_stop_incomplete", device=cfg.name, error=str(exc) or repr(exc))
+
+    def _decode(self, tg: C.Telegram, now: float) -> tuple[Scan, tuple[int, int]] | None:
+        """One LMDscandata -> (Scan with the unwrapped counters, device status), or None
+        (counted, logged): whatever goes wrong costs this telegram only, never the session."""
         try:
             sd = C.decode_telegram(tg)
-            scan = sd.to_scan(self.clock())
+            scan = sd.to_scan(now)
         except C.BadScan as exc:
             self.counts[f"bad_scan_{exc.args[0]}"] += 1
             return None
@@ -229,7 +458,7 @@ class ColaDriver(Device[Scan]):
         extra = dict(scan.extra)
         extra["telegram_counter_unwrapped"] = self._tcount.update(sd.telegram_counter)
         extra["device_time_us_unwrapped"] = self._clock_us.update(sd.time_since_startup_us)
-        return dataclasses.replace(scan, extra=extra)
+        return dataclasses.replace(scan, extra=extra), sd.status
 
     @property
     def rejects(self) -> dict[str, int]:

@@ -1,10 +1,29 @@
 """A simulated SICK LMS1xx/5xx/TiM on 127.0.0.1, speaking CoLa A or CoLa B.
 
-It answers log-in (``sMN SetAccessMode``), the scan configuration (``sWN LMDscandatacfg``),
-``LMCstartmeas``, ``Run``, polls (``sRN LMDscandata``) and streams (``sEN LMDscandata 1``)
-with ``sFA`` error codes where a real device gives them. Its telegram counter and µs clock
-start close to their wrap so that a short test crosses both. :meth:`stop` is pulling the cable
-(server and every connection closed), :meth:`start` again brings it back on the same port.
+It answers log-in (``sMN SetAccessMode``), ``sRN DeviceIdent``, the scan configuration
+(``sWN LMDscandatacfg``), ``LMCstartmeas``, ``LMCstopmeas``, ``Run``, the state variables
+(``sRN SCdevicestate``, ``sRN STlms``), the dialect switch (``sWN EIHstCola``), polls (``sRN
+LMDscandata``) and streams (``sEN LMDscandata 1``) with ``sFA`` error codes where a real device
+gives them. Its telegram counter and µs clock start close to their wrap so that a short test
+crosses both. :meth:`stop` is pulling the cable (server and every connection closed),
+:meth:`start` again brings it back on the same port (powered up afresh).
+
+What real units do and the driver has to live with, each off by default where it would slow
+every test:
+
+- ``warmup_s``: after power-on (:meth:`start`) the device reports SCdevicestate 0 (busy) and
+  STlms 5 (in preparation), and streams nothing, until it is warm (then 1 and 7);
+- ``device_status``: the two status bytes of every scan (second byte 0 ok, 1 error,
+  2 pollution warning, 3 pollution error), settable while it streams;
+- the device name and comment blocks of a CoLa B scan carry a u8 length, as the telegram
+  listing gives them; the name is sent when the configuration asks for it (``name_output``
+  until a ``LMDscandatacfg`` says otherwise);
+- a device in the other dialect: a request framed in the other CoLa is not understood (no
+  answer, or at most an ``sFA`` in the device's own dialect to what its framer makes of the
+  bytes); ``sWN EIHstCola`` (after log-in) switches the device's dialect;
+- ``method_answer="sMA"``: methods are acknowledged with ``sMA`` instead of answered ``sAN``;
+- ``model``: a TiM240 refuses ``LMCstartmeas`` with ``sFA`` (code ``startmeas_refusal``, 2
+  unless given: the sim's choice, the code a real unit sends is not documented at hand).
 
 Ranges come from a pluggable ``ranges_fn(angles_rad) -> ranges_m``.
 """
@@ -27,6 +46,9 @@ log = get_logger(__name__)
 
 RangesFn = Callable[[np.ndarray], np.ndarray]
 
+WARM_SC, BUSY_SC = 1, 0  # SCdevicestate
+WARM_STLMS, BUSY_STLMS = 7, 5  # STlms: ready for measurement / in preparation
+
 
 class ColaSim:
     """The simulated scanner. ``await start()`` listens (``port`` 0 picks a free one, kept
@@ -42,11 +64,20 @@ class ColaSim:
         scan_hz: float = 50.0,
         first_telegram_counter: int = 0xFFF0,
         first_time_us: int = 0xFFFFFFFF - 200_000,
-        device_name: str | None = "sim scanner",
+        device_name: str = "sim scanner",
+        name_output: bool = False,
         boot_s: float = 0.0,
+        warmup_s: float = 0.0,
+        model: str = "LMS1xx",
+        firmware: str = "V1.80",
+        method_answer: str = "sAN",
+        startmeas_refusal: int | None = None,
+        knows_scdevicestate: bool = True,
     ) -> None:
         if protocol not in ("a", "b"):
             raise ValueError(f"protocol must be 'a' or 'b', not {protocol!r}")
+        if method_answer not in ("sAN", "sMA"):
+            raise ValueError(f"method_answer must be 'sAN' or 'sMA', not {method_answer!r}")
         self.protocol = protocol
         self.ranges_fn = ranges_fn or (lambda a: np.full(a.shape, 5.0))
         self.layout = layout or ScanLayout()
@@ -54,13 +85,23 @@ class ColaSim:
         self.password = password
         self.scan_hz = scan_hz
         self.device_name = device_name
+        self.name_output = name_output  # the saved configuration's "send the name"
         self.boot_s = boot_s  # after start, connections are accepted but requests ignored
+        self.warmup_s = warmup_s  # after start, busy: no measurement yet
+        self.model = model
+        self.firmware = firmware
+        self.method_answer = method_answer
+        self.knows_scdevicestate = knows_scdevicestate
+        self.device_status: tuple[int, int] = (0, 0)
         self._started_at = 0.0
         self.telegram_counter = first_telegram_counter
         self.scan_counter = 0
         self.time_us = first_time_us
         self.errors: dict[str, int] = {}  # test hook: command name -> sFA code to answer
+        if startmeas_refusal is not None or model.startswith("TiM240"):
+            self.errors["LMCstartmeas"] = 2 if startmeas_refusal is None else startmeas_refusal
         self.stats: Counter[str] = Counter()
+        self.dialect_log: list[tuple[str, str]] = []  # (dialect, "kind name") of each request
         self._server: asyncio.Server | None = None
         self._conns: set[asyncio.Task[None]] = set()
         self._writers: set[asyncio.StreamWriter] = set()
@@ -88,6 +129,10 @@ class ColaSim:
             self._server = None
         log.info("cola_sim_stopped", port=self.port)
 
+    @property
+    def warm(self) -> bool:
+        return asyncio.get_running_loop().time() - self._started_at >= self.warmup_s
+
     # --- one connection ----------------------------------------------------------------------
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
@@ -96,14 +141,14 @@ class ColaSim:
         self._conns.add(task)
         self._writers.add(writer)
         self.stats["connections"] += 1
-        session = {"level": 0, "stream": None}
-        framer: C.FramerA | C.FramerB = C.FramerA() if self.protocol == "a" else C.FramerB()
+        session: dict = {"level": 0, "stream": None, "name": self.name_output}
+        session["framer"] = self._framer()
         try:
             while True:
                 data = await reader.read(4096)
                 if not data:
                     break
-                for payload in framer.feed(data):
+                for payload in session["framer"].feed(data):
                     await self._request(payload, writer, session)
         except (ConnectionError, OSError):
             pass
@@ -117,6 +162,9 @@ class ColaSim:
             writer.close()
             self._conns.discard(task)
 
+    def _framer(self) -> C.FramerA | C.FramerB:
+        return C.FramerA() if self.protocol == "a" else C.FramerB()
+
     def _tel(self, kind: str, name: str, a_args: list[str], b_args: bytes) -> bytes:
         if self.protocol == "a":
             return C.encode_a(kind, name, *a_args)
@@ -129,6 +177,12 @@ class ColaSim:
         payload = b"sFA " + struct.pack(">H", code)
         return C.B_MAGIC + struct.pack(">I", len(payload)) + payload + bytes([C.xor(payload)])
 
+    def _answer(self, name: str, a_args: list[str], b_args: bytes) -> bytes:
+        """A method's answer: ``sAN`` with its result, or only ``sMA`` (accepted)."""
+        if self.method_answer == "sMA":
+            return self._tel("sMA", name, [], b"")
+        return self._tel("sAN", name, a_args, b_args)
+
     async def _request(self, payload: bytes, writer: asyncio.StreamWriter, session: dict) -> None:
         if asyncio.get_running_loop().time() - self._started_at < self.boot_s:
             self.stats["ignored_while_booting"] += 1
@@ -138,12 +192,14 @@ class ColaSim:
             writer.write(self._sfa(12))  # unknown CoLa command
             return
         self.stats[f"{tg.kind} {tg.name}"] += 1
+        self.dialect_log.append((self.protocol, f"{tg.kind} {tg.name}"))
         if tg.name in self.errors:
             writer.write(self._sfa(self.errors[tg.name]))
             return
         a = tg.args
         out: bytes
-        if (tg.kind, tg.name) == ("sMN", "SetAccessMode"):
+        key = (tg.kind, tg.name)
+        if key == ("sMN", "SetAccessMode"):
             if isinstance(a, bytes):
                 ok = len(a) == 5 and struct.unpack(">BI", a)[1] == self.password
                 level = a[0] if ok else 0
@@ -151,8 +207,16 @@ class ColaSim:
                 ok = len(a) == 2 and C.parse_number(a[1]) == self.password
                 level = (C.parse_number(a[0]) or 0) if ok else 0
             session["level"] = level
-            out = self._tel("sAN", "SetAccessMode", ["1" if ok else "0"], bytes([ok]))
-        elif (tg.kind, tg.name) == ("sWN", "LMDscandatacfg"):
+            out = self._answer("SetAccessMode", ["1" if ok else "0"], bytes([ok]))
+        elif key == ("sRN", "DeviceIdent"):
+            m, f = self.model.encode("latin-1"), self.firmware.encode("latin-1")
+            out = self._tel(
+                "sRA",
+                "DeviceIdent",
+                [format(len(m), "X"), self.model, format(len(f), "X"), self.firmware],
+                struct.pack(">H", len(m)) + m + struct.pack(">H", len(f)) + f,
+            )
+        elif key == ("sWN", "LMDscandatacfg"):
             if session["level"] < C.ACCESS_AUTHORIZED_CLIENT:
                 out = self._sfa(10)  # variable write access denied
             else:
@@ -160,19 +224,43 @@ class ColaSim:
                 if cfg is None:
                     out = self._sfa(5)  # invalid data
                 else:
-                    session["remission"], session["time"] = cfg
+                    session["remission"], session["name"], session["time"] = cfg
                     out = self._tel("sWA", "LMDscandatacfg", [], b"")
-        elif (tg.kind, tg.name) == ("sMN", "LMCstartmeas"):
+        elif key == ("sWN", "EIHstCola"):
+            value = (a[0] if a else None) if isinstance(a, bytes) else C.parse_number(a[0])
+            if session["level"] < C.ACCESS_AUTHORIZED_CLIENT:
+                out = self._sfa(10)
+            elif value not in (0, 1):
+                out = self._sfa(5)
+            else:
+                writer.write(self._tel("sWA", "EIHstCola", [], b""))
+                self.protocol = "b" if value == 1 else "a"
+                session["framer"] = self._framer()
+                self.stats["dialect_switches"] += 1
+                return
+        elif key == ("sMN", "LMCstartmeas"):
             if session["level"] < C.ACCESS_AUTHORIZED_CLIENT:
                 out = self._sfa(1)
             else:
-                out = self._tel("sAN", "LMCstartmeas", ["0"], b"\x00")
-        elif (tg.kind, tg.name) == ("sMN", "Run"):
+                out = self._answer("LMCstartmeas", ["0"], b"\x00")
+        elif key == ("sMN", "LMCstopmeas"):
+            if session["level"] < C.ACCESS_AUTHORIZED_CLIENT:
+                out = self._sfa(1)
+            else:
+                out = self._answer("LMCstopmeas", ["0"], b"\x00")
+        elif key == ("sMN", "Run"):
             session["level"] = 0  # Run ends the configuration session, as on the device
-            out = self._tel("sAN", "Run", ["1"], b"\x01")
-        elif (tg.kind, tg.name) == ("sRN", "LMDscandata"):
+            out = self._answer("Run", ["1"], b"\x01")
+        elif key == ("sRN", "SCdevicestate") and self.knows_scdevicestate:
+            state = WARM_SC if self.warm else BUSY_SC
+            out = self._tel("sRA", "SCdevicestate", [str(state)], bytes([state]))
+        elif key == ("sRN", "STlms"):
+            state = WARM_STLMS if self.warm else BUSY_STLMS
+            # state, temperature in range, then the device's time and date (not modelled)
+            out = self._tel("sRA", "STlms", [str(state), "0"], struct.pack(">HB", state, 0))
+        elif key == ("sRN", "LMDscandata"):
             out = self._scan(session, kind="sRA")
-        elif (tg.kind, tg.name) == ("sEN", "LMDscandata"):
+        elif key == ("sEN", "LMDscandata"):
             on = (a == b"\x01") if isinstance(a, bytes) else (a == (b"1",))
             old = session["stream"]
             if isinstance(old, asyncio.Task):
@@ -194,7 +282,10 @@ class ColaSim:
         if session.get("remission", True):
             rssi = np.where(np.isfinite(ranges), 200 - np.clip(np.nan_to_num(ranges), 0, 100), 0)
         tb = (1970, 1, 1, 0, 0, 0, 0) if session.get("time", True) else None
+        name = self.device_name if session.get("name") else None
         self.time_us += int(1e6 / self.scan_hz)
+        # the shared encoder writes the channels; status and the optional blocks are the
+        # device's own bytes here, so the simulator does not share the decoder's beliefs
         tel = encode_scandata(
             self.protocol,
             self.layout,
@@ -204,10 +295,11 @@ class ColaSim:
             self.time_us,
             self.time_us + 1200,
             rssi,
-            tb,
-            self.device_name,
+            None,
+            None,
             kind=kind,
         )
+        tel = _as_device_sends(tel, self.protocol, self.device_status, name, None, tb)
         self.telegram_counter = (self.telegram_counter + 1) & 0xFFFF
         self.scan_counter = (self.scan_counter + 1) & 0xFFFF
         self.stats["scans"] += 1
@@ -218,24 +310,74 @@ class ColaSim:
         nxt = loop.time()
         try:
             while not writer.is_closing():
-                writer.write(self._scan(session))
-                await writer.drain()
+                if self.warm:
+                    writer.write(self._scan(session))
+                    await writer.drain()
+                else:
+                    self.stats["scans_held_warming_up"] += 1
                 nxt = max(nxt + 1.0 / self.scan_hz, loop.time() - 1.0)
                 await asyncio.sleep(max(0.0, nxt - loop.time()))
         except (ConnectionError, OSError):
             pass
 
 
-def _parse_scancfg(a: tuple[bytes, ...] | bytes) -> tuple[bool, bool] | None:
+def _as_device_sends(
+    tel: bytes,
+    protocol: str,
+    status: tuple[int, int],
+    name: str | None,
+    comment: str | None,
+    time_block: tuple[int, ...] | None,
+) -> bytes:
+    """An LMDscandata telegram encoded without its optional blocks -> with the device's status
+    bytes and its own position/name/comment/time/event blocks (name and comment with a u8
+    length in CoLa B, as the telegram listing gives them)."""
+    if protocol == "a":
+        toks = tel[1:-1].split(b" ")
+        toks[5], toks[6] = (format(v, "X").encode() for v in status)
+        tail = [b"0"]  # no position
+        for text in (name, comment):
+            if text is None:
+                tail.append(b"0")
+            else:
+                raw = text.encode("latin-1")
+                tail += [b"1", format(len(raw), "X").encode(), raw]
+        if time_block is None:
+            tail.append(b"0")
+        else:
+            tail += [b"1"] + [format(v, "X").encode() for v in time_block]
+        tail.append(b"0")  # no event
+        return b"\x02" + b" ".join(toks[:-5] + tail) + b"\x03"
+    (payload,) = C.FramerB().feed(tel)
+    head = len(b"sSN LMDscandata ")
+    kind = payload[:3].decode()
+    body = bytearray(payload[head:-10])  # the 5 absent blocks are 5 u16 zeros
+    body[8], body[9] = status
+    out = bytes(body) + struct.pack(">H", 0)
+    for text in (name, comment):
+        if text is None:
+            out += struct.pack(">H", 0)
+        else:
+            raw = text.encode("latin-1")
+            out += struct.pack(">HB", 1, len(raw)) + raw
+    if time_block is None:
+        out += struct.pack(">H", 0)
+    else:
+        out += struct.pack(">H", 1) + struct.pack(">HBBBBBI", *time_block)
+    out += struct.pack(">H", 0)
+    return C.encode_b(kind, "LMDscandata", out)
+
+
+def _parse_scancfg(a: tuple[bytes, ...] | bytes) -> tuple[bool, bool, bool] | None:
     """LMDscandatacfg: channel (2 x u8), remission, resolution, unit, encoder (2 x u8),
-    position, name, comment, time, output interval (u16) -> (remission, time) or None."""
+    position, name, comment, time, output interval (u16) -> (remission, name, time) or None."""
     if isinstance(a, bytes):
         if len(a) != 13:
             return None
-        return bool(a[2]), bool(a[10])
+        return bool(a[2]), bool(a[8]), bool(a[10])
     if len(a) != 12:
         return None
     vals = [C.parse_number(t) for t in a]
     if any(v is None for v in vals):
         return None
-    return bool(vals[2]), bool(vals[10])
+    return bool(vals[2]), bool(vals[8]), bool(vals[10])
