@@ -6,15 +6,26 @@ Sequence, run again from the top after any timeout and after the device vanishes
    19200, 38400, 500 k) send "stop streaming" (a command sent while it streams cuts the current
    scan short, so stopping comes before anything else) and accept the rate on an ACK or a
    CRC-valid telegram;
-2. set the variant (field and resolution); read the configuration (0x74): its measuring mode
-   says how many bits of each value are range, and every scan is decoded with it; set the
-   millimetre unit in installation mode if needed;
-3. switch both ends to the configured baud rate and check the scanner answers there;
+2. read the type (0x3A): the model is in the health and the log, and what the model does not
+   support is not asked (the 211/221/291-S14 units refuse the variant command); set the variant
+   (field and resolution); read the configuration (0x74): its measuring mode says how many bits
+   of each value are range, its availability flags whether every scan carries a real-time
+   index byte, and every scan is decoded with both; set the millimetre unit in installation
+   mode if needed (a configuration write, 0x77, takes up to ``config_timeout_s`` = 15 s, as
+   sicktoolbox's CONFIG_MESSAGE_TIMEOUT and gearbox allow, and is not sent again while the
+   scanner writes its flash);
+3. switch both ends to the line's baud rate (38400 on RS-232, 500 k on RS-422: see
+   :class:`Lms2xxConfig`) and check the scanner answers there;
 4. start streaming and publish every scan; no complete scan for the stream timeout (at least
    ``stream_timeout_s``, and at least two scan telegrams' time at the line's baud rate)
    restarts the sequence.
 
-A NAK (bad CRC at the scanner) is answered by waiting >= 30 ms and sending again.
+A NAK (bad CRC at the scanner) is answered by waiting >= 30 ms and sending again; a 0x92
+(incorrect command) ends the session at once with an error naming the command. The status
+byte of every reply and scan is read (:func:`augv.core.protocols.lms2xx.status_meaning`): an
+error is a fault in the health and no scan is handed on while it holds; pollution is logged
+and shown (:mod:`drivers.laser_status`). A scan's ``host_time`` is the clock read right after
+the read that completed its telegram.
 """
 
 from __future__ import annotations
@@ -26,16 +37,21 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from augv.core.config import spec
-from augv.core.errors import ConfigError, DeviceTimeout
+from augv.core.errors import ConfigError, DeviceRefused, DeviceTimeout
 from augv.core.log import get_logger
 from augv.core.protocols import lms2xx as L
 from augv.core.protocols.scan import Scan
+from drivers.laser_status import StatusLatch
 from drivers.lifecycle import Backoff, Device, check_backoff
 from drivers.transport import SerialTransport
 
 log = get_logger(__name__)
 
 BAUD_SEARCH = (9600, 19200, 38400, 500000)
+LINE_BAUD = {"unknown": 38400, "rs232": 38400, "rs422": 500000}
+"""The line speed by the line: 500 kBd works only over RS-422 with a suitable adapter; over
+RS-232 the scanner acknowledges the switch and the line is dead until it is power-cycled. A
+line the configuration does not name is taken for RS-232."""
 # a read timeout firing this much after it was due means the loop was held up, not that the
 # line was watched and found quiet
 LATE_WAKEUP_S = 0.005
@@ -47,7 +63,20 @@ class Lms2xxConfig:
 
     port: str = field(default="/dev/ttyUSB0", metadata=spec(doc="serial device path"))
     name: str = field(default="lms2xx", metadata=spec(doc="name in log events"))
-    baudrate: int = field(default=500000, metadata=spec(choices=(9600, 19200, 38400, 500000)))
+    line: str = field(
+        default="unknown",
+        metadata=spec(
+            choices=("unknown", "rs232", "rs422"),
+            doc="500 kBd needs RS-422; unknown: 38400 unless baudrate says otherwise",
+        ),
+    )
+    baudrate: int | None = field(
+        default=None,
+        metadata=spec(
+            choices=(9600, 19200, 38400, 500000),
+            doc="default: 500000 on RS-422, else 38400; 500000 names an RS-422 line",
+        ),
+    )
     angle_deg: int = field(default=180, metadata=spec(choices=(100, 180)))
     resolution_cdeg: int = field(default=50, metadata=spec(choices=(25, 50, 100)))
     unit: str = field(default="mm", metadata=spec(choices=("mm", "cm")))
@@ -56,6 +85,10 @@ class Lms2xxConfig:
     )
     reply_timeout_s: float = field(
         default=3.5, metadata=spec(min=0.1, max=30.0, doc="a mode change can take 3 s")
+    )
+    config_timeout_s: float = field(
+        default=15.0,
+        metadata=spec(min=0.1, max=120.0, doc="a configuration write (0x77) can take 15 s"),
     )
     retries: int = field(default=3, metadata=spec(min=1, max=20))
     nak_wait_s: float = field(default=0.03, metadata=spec(min=0.03, max=1.0))
@@ -67,8 +100,21 @@ class Lms2xxConfig:
     backoff_initial_s: float = field(default=0.1, metadata=spec(min=0.001, max=10.0))
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=60.0))
 
+    @property
+    def line_baudrate(self) -> int:
+        """The speed the session runs at: ``baudrate``, or the line's default (an unknown
+        line is taken for RS-232: 38400)."""
+        return LINE_BAUD[self.line] if self.baudrate is None else self.baudrate
+
     def check(self, where: str) -> None:
         check_backoff(where, self.backoff_initial_s, self.backoff_cap_s)
+        if self.line_baudrate == 500000 and self.line == "rs232":
+            raise ConfigError(
+                f"{where}: key 'baudrate' = 500000 is invalid on line = {self.line!r}: 500 kBd "
+                "works only over RS-422 (over RS-232 the scanner's line goes dead until it is "
+                'power-cycled): set line = "rs422" for an RS-422 adapter, or a baudrate of '
+                "9600, 19200 or 38400"
+            )
         if (self.angle_deg, self.resolution_cdeg) not in L.VARIANTS:
             raise ConfigError(
                 f"{where}: angle_deg = {self.angle_deg} with resolution_cdeg = "
@@ -101,13 +147,19 @@ class Lms2xxDriver(Device[Scan]):
         self.cfg = cfg
         self.transport: SerialTransport
         self.framer = L.Framer()
-        self._events: list[L.FramerEvent] = []
+        # each event with the host time of the read that completed it
+        self._events: list[tuple[L.FramerEvent, float]] = []
+        self._chunk_t = 0.0  # host time of the newest read
         self._old_rejects: Counter[str] = Counter()
         self._last_good_baud: int | None = None
         self.measuring_mode: int | None = None  # from the scanner's 0xF4 reply
+        self.realtime_indices: bool | None = None  # from the 0xF4 reply's availability
+        self.model: str | None = None  # from the 0xBA reply
+        self.status = StatusLatch(self.health, self.kind)
 
     def _opened(self) -> None:
         self._flush_input()
+        self.status.reset()
         log.info("lms2xx_opened", device=self.cfg.name, port=self.cfg.port)
 
     async def _session(self) -> None:
@@ -118,8 +170,9 @@ class Lms2xxDriver(Device[Scan]):
 
     # --- reading -----------------------------------------------------------------------------
 
-    async def _next_event(self, deadline: float) -> L.FramerEvent | None:
-        """The next framer event before ``deadline`` (loop time), or None at the deadline."""
+    async def _next_event(self, deadline: float) -> tuple[L.FramerEvent, float] | None:
+        """The next framer event before ``deadline`` (loop time) with the host time of the
+        read that completed it, or None at the deadline."""
         loop = asyncio.get_running_loop()
         while not self._events:
             left = deadline - loop.time()
@@ -136,8 +189,13 @@ class Lms2xxDriver(Device[Scan]):
                 if self.framer.pending and wait >= self.cfg.quiet_gap_s:
                     await self._quiet_line(loop.time() - started - wait)
                 continue
-            self._events.extend(self.framer.feed(data))
+            self._feed(data)
         return self._events.pop(0)
+
+    def _feed(self, data: bytes) -> None:
+        """One chunk read: one clock reading, the receive time of every event it completes."""
+        now = self._chunk_t = self.clock()
+        self._events.extend((ev, now) for ev in self.framer.feed(data))
 
     async def _quiet_line(self, late_s: float) -> None:
         """The read timed out with a partial telegram pending. The line only counts as quiet
@@ -148,12 +206,13 @@ class Lms2xxDriver(Device[Scan]):
         data = await self._read_ready()
         if data:
             self.counts["late_reads"] += 1
-            self._events.extend(self.framer.feed(data))
+            self._feed(data)
             return
         if late_s > min(self.cfg.quiet_gap_s / 2, LATE_WAKEUP_S):
             self.counts["late_wakeups"] += 1
             return  # watch the line for another quiet gap before giving up on the telegram
-        self._events.extend(self.framer.expire())
+        # the quiet line completes nothing new: its events came with the newest read
+        self._events.extend((ev, self._chunk_t) for ev in self.framer.expire())
 
     async def _read_ready(self) -> bytes:
         """What is already waiting on the port, without waiting for more. The transport's read
@@ -172,12 +231,24 @@ class Lms2xxDriver(Device[Scan]):
 
     # --- commands ----------------------------------------------------------------------------
 
-    async def _command(self, request: bytes, step: str, probe: bool = False) -> L.Telegram:
-        """Send ``request`` until its reply (cmd + 0x80) arrives. NAK -> wait, resend; no ACK
-        in time -> resend; ``retries`` exhausted -> _Timeout. With ``probe`` (baud search) one
-        attempt, unless a NAK or a streamed telegram proves the rate right: then ``retries``."""
+    async def _command(
+        self,
+        request: bytes,
+        step: str,
+        probe: bool = False,
+        reply_timeout_s: float | None = None,
+        resend_after_ack: bool = True,
+    ) -> tuple[L.Telegram, float]:
+        """Send ``request`` until its reply (cmd + 0x80) arrives; the reply and its receive
+        time. NAK -> wait, resend; no ACK in time -> resend; ``retries`` exhausted ->
+        DeviceTimeout; 0x92 -> DeviceRefused naming the command. After the ACK the reply is
+        waited for ``reply_timeout_s`` (default the section's), and, without
+        ``resend_after_ack``, not asked for again (a flash write is not restarted). With
+        ``probe`` (baud search) one attempt, unless a NAK or a streamed telegram proves the
+        rate right: then ``retries``."""
         loop = asyncio.get_running_loop()
-        want = request[4] + 0x80
+        cmd = request[4]
+        want = cmd + 0x80
         attempts = 1 if probe else self.cfg.retries
         attempt = 0
         while attempt < attempts:
@@ -192,9 +263,10 @@ class Lms2xxDriver(Device[Scan]):
             acked = False
             deadline = loop.time() + self.cfg.ack_timeout_s
             while True:
-                ev = await self._next_event(deadline)
-                if ev is None:
+                got = await self._next_event(deadline)
+                if got is None:
                     break
+                ev, t = got
                 if isinstance(ev, L.Nak):
                     # the scanner heard us at this rate but our CRC was bad: send it again
                     self.counts["naks"] += 1
@@ -205,19 +277,49 @@ class Lms2xxDriver(Device[Scan]):
                 if isinstance(ev, L.Ack):
                     if not acked:
                         acked = True
-                        deadline = loop.time() + self.cfg.reply_timeout_s
+                        wait = (
+                            self.cfg.reply_timeout_s
+                            if reply_timeout_s is None
+                            else (reply_timeout_s)
+                        )
+                        deadline = loop.time() + wait
                     continue
+                self._note_status(ev)
                 if ev.cmd == want:
-                    return ev
+                    return ev, t
+                if ev.cmd == L.CMD_INCORRECT:
+                    self.counts["incorrect_command"] += 1
+                    log.error(
+                        "lms2xx_incorrect_command",
+                        device=self.cfg.name,
+                        step=step,
+                        command=f"0x{cmd:02X}",
+                        model=self.model,
+                    )
+                    raise DeviceRefused(
+                        step,
+                        cmd,
+                        f"the scanner answers 0x92: command 0x{cmd:02X} is incorrect "
+                        "for it (not supported by this model or in this mode)",
+                    )
                 if probe:
                     # a scan streamed at this rate proves the rate: worth sending again
                     attempts = max(attempts, self.cfg.retries)
                 self.counts["stray_telegrams"] += 1
+            if acked and not resend_after_ack:
+                break
         raise DeviceTimeout(step)
 
+    def _note_status(self, tg: L.Telegram) -> bool:
+        """Read a reply's or scan's status byte into the health; False if it is an error."""
+        if tg.status is None:
+            return True
+        level, meaning = L.status_meaning(tg.status)
+        return self.status.update(level, meaning, f"0x{tg.status:02X}")
+
     async def _mode(self, request: bytes, step: str, probe: bool = False) -> None:
-        tg = await self._command(request, step, probe)
-        reply = L.decode_reply(tg, self.clock())
+        tg, t = await self._command(request, step, probe)
+        reply = L.decode_reply(tg, t)
         if not isinstance(reply, L.ModeReply) or not reply.ok:
             log.warning("lms2xx_mode_refused", device=self.cfg.name, step=step, reply=repr(reply))
             raise DeviceTimeout(f"{step} refused")
@@ -225,7 +327,7 @@ class Lms2xxDriver(Device[Scan]):
     async def _find_baud(self) -> None:
         self._set_state("baud_search")
         order: list[int] = []
-        for b in (self._last_good_baud, self.cfg.baudrate, *BAUD_SEARCH):
+        for b in (self._last_good_baud, self.cfg.line_baudrate, *BAUD_SEARCH):
             if b is not None and b not in order:
                 order.append(b)
         for baud in order:
@@ -243,34 +345,74 @@ class Lms2xxDriver(Device[Scan]):
     async def _configure(self) -> None:
         self._set_state("configuring")
         cfg = self.cfg
-        tg = await self._command(L.request_variant(cfg.angle_deg, cfg.resolution_cdeg), "variant")
-        reply = L.decode_reply(tg, self.clock())
-        if not isinstance(reply, L.VariantReply) or not reply.ok:
-            raise DeviceTimeout("variant refused")
-        tg = await self._command(L.encode(L.CMD_CONFIG_READ), "config read")
-        conf = L.decode_reply(tg, self.clock())
+        await self._identify()
+        if self.model is not None and not L.supports_variant(self.model):
+            log.warning(
+                "lms2xx_variant_skipped",
+                device=cfg.name,
+                model=self.model,
+                reason="the model refuses the variant command 0x3B; its own field is used",
+                angle_deg=cfg.angle_deg,
+                resolution_cdeg=cfg.resolution_cdeg,
+            )
+        else:
+            tg, t = await self._command(
+                L.request_variant(cfg.angle_deg, cfg.resolution_cdeg), "variant"
+            )
+            reply = L.decode_reply(tg, t)
+            if not isinstance(reply, L.VariantReply) or not reply.ok:
+                raise DeviceTimeout("variant refused")
+        tg, t = await self._command(L.encode(L.CMD_CONFIG_READ), "config read")
+        conf = L.decode_reply(tg, t)
         if not isinstance(conf, L.ConfigReply):
             raise DeviceTimeout("config read unreadable")
-        self._take_measuring_mode(conf)
+        self._take_config(conf)
         unit = int(L.Unit.MM if cfg.unit == "mm" else L.Unit.CM)
         if conf.unit != unit:
             await self._mode(L.request_installation_mode(), "installation mode")
             block = bytearray(conf.block)
             block[L.CONFIG_UNIT_INDEX] = unit
-            tg = await self._command(L.encode(L.CMD_CONFIG_WRITE, bytes(block)), "config write")
-            written = L.decode_reply(tg, self.clock())
+            # the scanner writes its flash: up to 15 s, and a second request would not help
+            tg, t = await self._command(
+                L.encode(L.CMD_CONFIG_WRITE, bytes(block)),
+                "config write",
+                reply_timeout_s=cfg.config_timeout_s,
+                resend_after_ack=False,
+            )
+            written = L.decode_reply(tg, t)
             if not isinstance(written, L.ConfigReply) or not written.ok:
                 raise DeviceTimeout("config write refused")
-            self._take_measuring_mode(written)
+            self._take_config(written)
             await self._mode(L.request_stop_stream(), "back to polling")
         log.info(
             "lms2xx_configured",
             device=cfg.name,
+            model=self.model,
             angle_deg=cfg.angle_deg,
             resolution_cdeg=cfg.resolution_cdeg,
             unit=cfg.unit,
             measuring_mode=self.measuring_mode,
+            realtime_indices=self.realtime_indices,
         )
+
+    async def _identify(self) -> None:
+        """The type (0x3A) -> ``model`` (health and log). A scanner that refuses it (0x92)
+        stays of unknown model, and every command is tried."""
+        try:
+            tg, t = await self._command(L.request_type(), "type")
+        except DeviceRefused:
+            log.warning("lms2xx_model_unknown", device=self.cfg.name)
+            return
+        reply = L.decode_reply(tg, t)
+        if isinstance(reply, L.TypeReply):
+            self.model = reply.text
+            self.health.detail["model"] = reply.text
+            log.info("lms2xx_model", device=self.cfg.name, model=reply.text)
+
+    def _take_config(self, conf: L.ConfigReply) -> None:
+        self._take_measuring_mode(conf)
+        self.realtime_indices = conf.realtime_indices
+        self.health.detail["realtime_indices"] = conf.realtime_indices
 
     def _take_measuring_mode(self, conf: L.ConfigReply) -> None:
         """Scans are decoded in the scanner's own measuring mode (13, 14 or 15 range bits);
@@ -286,7 +428,7 @@ class Lms2xxDriver(Device[Scan]):
         self.health.detail["measuring_mode"] = conf.measuring_mode
 
     async def _switch_baud(self) -> None:
-        target = self.cfg.baudrate
+        target = self.cfg.line_baudrate
         if self.transport.baudrate == target:
             return
         self._set_state("baud_switch")
@@ -317,29 +459,35 @@ class Lms2xxDriver(Device[Scan]):
         # liveness is per scan: ACKs, stray telegrams or noise do not keep a stream alive
         deadline = loop.time() + timeout_s
         while True:
-            ev = await self._next_event(deadline)
-            if ev is None:
+            got = await self._next_event(deadline)
+            if got is None:
                 self.counts["stream_stalls"] += 1
                 raise DeviceTimeout("stream silent")
+            ev, t = got
             if not isinstance(ev, L.Telegram):
                 continue
             try:
-                msg = L.decode_reply(ev, self.clock(), self.measuring_mode)
+                msg = L.decode_reply(ev, t, self.measuring_mode, self.realtime_indices)
             except Exception as exc:  # a decoder bug must cost one telegram, not the driver
                 self.counts["decode_errors"] += 1
                 log.exception("lms2xx_decode_error", device=self.cfg.name, error=repr(exc))
                 continue
+            ok = self._note_status(ev)
             if not isinstance(msg, Scan):
                 self.counts["stray_telegrams"] += 1
                 if isinstance(msg, L.Rejected):
                     self.counts[f"rejected_{msg.reason}"] += 1
                 continue
+            # a scan of a faulted scanner still proves the stream alive
             deadline = loop.time() + timeout_s
+            self.health.rejects = self.rejects
+            if not ok:
+                self.counts["scans_withheld"] += 1
+                continue
             self.counts["scans"] += 1
             if first:
                 first = False
                 log.info("lms2xx_first_scan", device=self.cfg.name, beams=msg.n_beams)
-            self.health.rejects = self.rejects
             self._publish(msg, msg.host_time)
 
     @property

@@ -35,14 +35,15 @@ def run_with(
     sim_kwargs: dict[str, object] | None = None,
     cfg_kwargs: dict[str, object] | None = None,
 ) -> None:
-    """Start the simulator and the driver, run ``body``, stop both whatever happens."""
+    """Start the simulator and the driver, run ``body``, stop both whatever happens. The line
+    is RS-422 (500 kBd) unless ``cfg_kwargs`` says otherwise."""
 
     async def main() -> None:
         link = tmp_path / "lms"
         sim = Lms2xxSim(link=link, ranges_fn=ramp, **(sim_kwargs or {}))
         await sim.start()
         scans: list[Scan] = []
-        cfg = Lms2xxConfig(port=str(link), **(cfg_kwargs or {}))
+        cfg = Lms2xxConfig(port=str(link), **{"line": "rs422", **(cfg_kwargs or {})})
         drv = Lms2xxDriver(cfg, on_message=scans.append)
         await run_driver(sim, drv, scans, body, TIMEOUT_S)
 
@@ -250,7 +251,7 @@ def test_an_error_in_on_scan_does_not_stop_the_driver(tmp_path: Path) -> None:
             if len(got) % 2:
                 raise RuntimeError("consumer bug")
 
-        drv = Lms2xxDriver(Lms2xxConfig(port=str(link)), on_message=on_scan)
+        drv = Lms2xxDriver(Lms2xxConfig(port=str(link), line="rs422"), on_message=on_scan)
         task = asyncio.create_task(drv.run())
         try:
             async with asyncio.timeout(TIMEOUT_S):

@@ -104,7 +104,7 @@ def test_config_sections_load_and_name_the_bad_key() -> None:
         {"port": "/dev/ttyS1", "angle_deg": 100, "resolution_cdeg": 25},
         "augv.toml [lasers.front]",
     )
-    assert cfg.port == "/dev/ttyS1" and cfg.baudrate == 500000
+    assert cfg.port == "/dev/ttyS1" and cfg.line_baudrate == 38400  # RS-232 unless told
     with pytest.raises(ConfigError, match="angle_deg = 180 with resolution_cdeg = 25"):
         load_section(Lms2xxConfig, {"resolution_cdeg": 25}, "augv.toml [lasers.front]")
     with pytest.raises(ConfigError, match="'baudrate' = 115200"):

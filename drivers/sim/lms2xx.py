@@ -8,6 +8,20 @@ from its own, drops what it receives and sends noise instead of telegrams, as a 
 mismatched rate does. Output is paced at 10 bits per byte at the emulator's baud, written in
 small chunks, so a request arriving while it streams cuts the current scan short.
 
+What real units do and the driver has to live with, each off by default where it would slow
+every test:
+
+- ``status``: the status byte of every reply and scan (0x10 as the real LMS200 sends it;
+  low 3 bits 3 or 4 an error, bit 7 pollution), settable while it streams;
+- ``config_write_s``: a configuration write (0x77) is ACKed at once and answered when the
+  flash is written; requests arriving meanwhile are not heard;
+- ``availability``: the configuration's availability flags; with 0x02 every scan carries a
+  real-time index byte after its values;
+- ``model``: the type string (0x3A); a 211/221/291-S14 answers the variant command 0x3B with
+  0x92 (incorrect command), as any command in ``incorrect_commands``;
+- ``line="rs232"``: the scanner acknowledges a switch to 500 kBd and its line is dead from then
+  on, until it is power-cycled (:meth:`plug`).
+
 Ranges come from a pluggable ``ranges_fn(angles_rad) -> ranges_m``.
 """
 
@@ -17,7 +31,6 @@ import asyncio
 import contextlib
 import random
 import struct
-import termios
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -27,6 +40,7 @@ import numpy as np
 from augv.core.log import get_logger
 from augv.core.protocols import lms2xx as L
 from drivers.pty import PtyDevice
+from drivers.sim.line import garble, line_baud
 
 log = get_logger(__name__)
 
@@ -41,11 +55,12 @@ _REAL_CONFIG = bytes.fromhex(
     "000070000004010000020200000000000000000000000000000000000000000000000200"
 )[: L.CONFIG_BLOCK_LEN]
 
-_SPEED_OF: dict[int, int] = {}
-for _baud in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000):
-    _const = getattr(termios, f"B{_baud}", None)
-    if _const is not None:
-        _SPEED_OF[_const] = _baud
+
+# The device's own facts, written here rather than taken from the driver's protocol module, so
+# that the simulator does not share a belief with the code it tests.
+AVAILABILITY_INDEX = 4  # the availability flags in the configuration block
+REALTIME_INDICES = 0x02  # availability flag: a real-time index byte after every scan's values
+LMS_FAST = ("LMS211;S14", "LMS221;S14", "LMS291;S14")  # they refuse the variant command 0x3B
 
 
 def constant_ranges(r_m: float = 5.0) -> RangesFn:
@@ -69,7 +84,15 @@ class Lms2xxSim:
         mode_change_s: float = 0.01,
         ack_delay_s: float = 0.002,
         seed: int = 1,
+        status: int = 0x10,
+        config_write_s: float = 0.0,
+        availability: int = 0,
+        model: str = "LMS200;SIM;V02.19",
+        incorrect_commands: set[int] | None = None,
+        line: str = "rs422",
     ) -> None:
+        if line not in ("rs232", "rs422"):
+            raise ValueError(f"line must be 'rs232' or 'rs422', not {line!r}")
         self.link = link
         self.ranges_fn = ranges_fn or constant_ranges()
         self.baud = baud
@@ -80,6 +103,17 @@ class Lms2xxSim:
         if L.range_bits(measuring_mode) is None:
             raise ValueError(f"the simulator models measuring modes 0-6, not {measuring_mode}")
         self.config[L.CONFIG_MODE_INDEX] = measuring_mode
+        self.config[AVAILABILITY_INDEX] = availability
+        self.status = status
+        self.config_write_s = config_write_s
+        self.model = model
+        self.incorrect_commands = set(incorrect_commands or ())
+        if any(m in model for m in LMS_FAST):
+            self.incorrect_commands.add(L.CMD_VARIANT)
+        self.line = line
+        self._dead = False  # an RS-232 line after the switch to 500 kBd
+        self._writing_until = -1.0  # loop time the flash write ends
+        self._realtime_index = 0
         self.installation = False
         self.mode_change_s = mode_change_s
         self.ack_delay_s = ack_delay_s
@@ -128,6 +162,7 @@ class Lms2xxSim:
         self.baud = POWER_ON_BAUD
         self.streaming = False
         self.installation = False
+        self._dead = False
         await self.start()
         log.info("lms2xx_sim_plugged", path=self.path)
 
@@ -149,11 +184,7 @@ class Lms2xxSim:
         """The speed the driver set on its end, or None when it cannot be read."""
         if self._pty is None or self._pty.closed:
             return None
-        try:
-            speed = termios.tcgetattr(self._pty.master)[4]
-        except (termios.error, OSError):
-            return None
-        return _SPEED_OF.get(speed)
+        return line_baud(self._pty.master)
 
     def _matched(self) -> bool:
         line = self.line_baud()
@@ -162,9 +193,7 @@ class Lms2xxSim:
     def _garble(self, data: bytes) -> bytes:
         """What the driver's UART makes of bytes sent at another rate: noise of about the
         right length."""
-        line = self.line_baud() or self.baud
-        n = max(1, round(len(data) * line / self.baud))
-        return bytes(self._rng.randrange(256) for _ in range(n))
+        return garble(data, self.line_baud() or self.baud, self.baud, self._rng)
 
     async def _send(self, data: bytes, interruptible: bool = False) -> bool:
         """Write ``data`` at the emulator's baud; returns False if a reply cut it short."""
@@ -195,7 +224,7 @@ class Lms2xxSim:
             if not self._matched():
                 self.stats["bytes_garbled_rx"] += len(data)
                 continue
-            if self._stalled:
+            if self._stalled or self._dead:
                 continue
             if self._corrupt_next:
                 self._corrupt_next = False
@@ -208,24 +237,30 @@ class Lms2xxSim:
                 await self._replies.put(bytes([L.NAK]))
             for ev in events:
                 if isinstance(ev, L.Telegram):
+                    if asyncio.get_running_loop().time() < self._writing_until:
+                        self.stats["ignored_while_writing"] += 1  # busy with its flash
+                        continue
                     await self._handle(ev)
 
     def _reply(self, cmd: int, data: bytes) -> bytes:
-        return L.encode(cmd + 0x80, data, addr=L.REPLY_ADDR, status=0x10)
+        return L.encode(cmd + 0x80, data, addr=L.REPLY_ADDR, status=self.status)
 
     async def _handle(self, tg: L.Telegram) -> None:
         self.stats["requests"] += 1
         await asyncio.sleep(self.ack_delay_s)
         await self._replies.put(bytes([L.ACK]))
         cmd, d = tg.cmd, tg.data
-        if cmd == L.CMD_MODE and d:
+        if cmd in self.incorrect_commands:
+            self.stats[f"incorrect_0x{cmd:02X}"] += 1
+            await self._replies.put(self._reply(0x12, bytes([cmd])))  # 0x92: incorrect command
+        elif cmd == L.CMD_MODE and d:
             await self._mode(d[0], d[1:])
         elif cmd == L.CMD_GET_SCAN:
             await self._replies.put(self.scan_telegram())
         elif cmd == L.CMD_STATUS:
             await self._replies.put(self._reply(cmd, b"V02.19 " + bytes(145)))
         elif cmd == L.CMD_TYPE:
-            await self._replies.put(self._reply(cmd, b"LMS200;SIM;V02.19 "))
+            await self._replies.put(self._reply(cmd, self.model.encode("ascii") + b" "))
         elif cmd == L.CMD_VARIANT and len(d) == 4:
             angle, res = struct.unpack("<HH", d)
             ok = (angle, res) in L.VARIANTS
@@ -238,12 +273,25 @@ class Lms2xxSim:
             await self._replies.put(self._reply(cmd, bytes(self.config)))
         elif cmd == L.CMD_CONFIG_WRITE and len(d) == L.CONFIG_BLOCK_LEN:
             ok = self.installation
+            if ok and self.config_write_s > 0:
+                loop = asyncio.get_running_loop()
+                self._writing_until = loop.time() + self.config_write_s
+                self._tasks.append(asyncio.create_task(self._write_flash(bytes(d))))
+                return
             if ok:
                 self.config[:] = d
+                self.stats["config_writes"] += 1
             await self._replies.put(self._reply(cmd, bytes([ok]) + bytes(self.config)))
         else:
             self.stats["unknown_requests"] += 1
             await self._replies.put(self._reply(0x12, bytes([cmd])))  # 0x92: not acknowledged
+
+    async def _write_flash(self, block: bytes) -> None:
+        """The configuration written to flash: the reply once it is done."""
+        await asyncio.sleep(self.config_write_s)
+        self.config[:] = block
+        self.stats["config_writes"] += 1
+        await self._replies.put(self._reply(L.CMD_CONFIG_WRITE, b"\x01" + bytes(self.config)))
 
     async def _mode(self, mode: int, password: bytes) -> None:
         # the real scanner stops streaming as soon as a mode change arrives (the scan in
@@ -291,8 +339,12 @@ class Lms2xxSim:
         code = np.where(code >= first_error, first_error, code)
         raw = np.where(finite, code, no_return).astype("<u2")
         word = n | (int(unit) << 14)
+        data = struct.pack("<H", word) + raw.tobytes()
+        if self.config[AVAILABILITY_INDEX] & REALTIME_INDICES:
+            data += bytes([self._realtime_index])
+            self._realtime_index = (self._realtime_index + 1) & 0xFF
         self.stats["scans"] += 1
-        return self._reply(L.CMD_GET_SCAN, struct.pack("<H", word) + raw.tobytes())
+        return self._reply(L.CMD_GET_SCAN, data)
 
     async def _tx_loop(self) -> None:
         loop = asyncio.get_running_loop()
@@ -303,10 +355,18 @@ class Lms2xxSim:
                 if item == b"":
                     self.baud = self._pending_baud
                     log.info("lms2xx_sim_baud", baud=self.baud)
+                    if self.baud == 500000 and self.line == "rs232":
+                        # acknowledged, and the RS-232 driver cannot carry it: dead until
+                        # the scanner is power-cycled
+                        self._dead = True
+                        self.stats["line_dead"] += 1
+                        log.info("lms2xx_sim_line_dead", line=self.line)
+                elif self._dead:
+                    continue
                 else:
                     await self._send(item)
                 continue
-            if self.streaming and not self._stalled:
+            if self.streaming and not self._stalled and not self._dead:
                 now = loop.time()
                 if now < next_scan:
                     await self._wait_reply(next_scan - now)
