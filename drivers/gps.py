@@ -8,6 +8,13 @@ device that stays open but sends nothing for ``reopen_after_silent_s`` is treate
 TCP converter whose far side died without a FIN, a wedged USB adapter); TCP keepalive catches a
 dead peer on its own as well.
 
+Baud hunting, as gpsd does (its serial.c ``gpsd_next_hunt_setting``): on a serial port, when no
+checksum-valid sentence arrives within ``hunt_after_s`` (gpsd: 3 s) at the current rate, the
+next rate is tried: the configured one first, then 4800 (NMEA's standard rate), 9600, 19200,
+38400, 57600, 115200, round and round; the rate found is logged (``gps_baud_found``) and tried
+first after a reconnect. ``baud_hunt = false`` forces the configured rate. The sentence bound
+is gpsd's ``NMEA_MAX`` (:data:`~augv.core.protocols.nmea.MAX_SENTENCE`).
+
 The published stream: every fix the decoder emits, in order. A fix with ``revision > 0``
 refines one already published (same UTC ``time_us``; a sentence of that cycle came late) and
 keeps the ``host_time`` of the first publication, since its data is no fresher: consumers key
@@ -29,12 +36,14 @@ from augv.core.errors import ConfigError, DeviceGone
 from augv.core.log import get_logger
 from augv.core.protocols.nmea import MAX_SENTENCE, GpsFix, NmeaDecoder
 from drivers.lifecycle import Backoff, Device, check_backoff
-from drivers.transport import Transport, TransportConfig, open_transport
+from drivers.transport import SerialTransport, Transport, TransportConfig, open_transport
 
 log = get_logger(__name__)
 
 RECENT_FIXES = 64
 """Fixes kept for :meth:`GpsDriver.wait_fix` (6 s at 10 Hz)."""
+HUNT_RATES = (4800, 9600, 19200, 38400, 57600, 115200)
+"""The rates tried after the configured one: NMEA's 4800 first, then those receivers use."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +63,13 @@ class GpsConfig:
         metadata=spec(min=0.0, max=3600.0, doc="close and reopen after this much silence; 0 never"),
     )
     max_sentence: int = field(default=MAX_SENTENCE, metadata=spec(min=82, max=4096))
+    baud_hunt: bool = field(
+        default=True, metadata=spec(doc="try other rates when none is right; false: fixed rate")
+    )
+    hunt_after_s: float = field(
+        default=3.0,
+        metadata=spec(min=0.1, max=600.0, doc="no valid sentence this long: the next rate"),
+    )
     reject_log_s: float = field(
         default=10.0, metadata=spec(min=0.1, max=3600.0, doc="log new rejects at most this often")
     )
@@ -98,6 +114,7 @@ class GpsDriver(Device[GpsFix]):
         self._updated = asyncio.Event()
         self._rejects_logged: dict[str, int] = {}
         self._rejects_logged_at: float | None = None
+        self._good_baud: int | None = None  # the rate the last hunt found
 
     async def wait_fix(self, timeout_s: float) -> GpsFix:
         """The fix published after the one this method returned last (the first fix on the
@@ -129,25 +146,53 @@ class GpsDriver(Device[GpsFix]):
             self._fix(fix)
         self.decoder.reset()
 
+    def _hunt_rates(self) -> list[int]:
+        """The rates to try, in order (the one found last first); empty: no hunting (a fixed
+        rate, or a transport without a line speed)."""
+        if not self.cfg.baud_hunt or not isinstance(self.transport, SerialTransport):
+            return []
+        order: list[int] = []
+        for b in (self._good_baud, self.cfg.transport.baudrate, *HUNT_RATES):
+            if b is not None and b not in order:
+                order.append(b)
+        return order
+
     async def _session(self) -> None:
         name = self.name
         loop = asyncio.get_running_loop()
-        self._set_state("streaming")
+        rates = self._hunt_rates()
+        hunt_i = 0
+        hunting = bool(rates)
+        hunt_deadline = 0.0
+        if hunting:
+            self._set_state("baud_search")
+            await self.transport.set_baudrate(rates[0])  # type: ignore[attr-defined]
+            hunt_deadline = loop.time() + self.cfg.hunt_after_s
+        else:
+            self._set_state("streaming")
+        sentences = self.decoder.sentences
         silent = False
         last_data = loop.time()
         reopen_s = self.cfg.reopen_after_silent_s
         while True:
+            wait = self.cfg.silence_s
+            if hunting:
+                wait = max(0.0, min(wait, hunt_deadline - loop.time()))
             try:
                 # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
-                async with asyncio.timeout(self.cfg.silence_s):
+                async with asyncio.timeout(wait):
                     data = await self.transport.read()
             except TimeoutError:
+                if hunting and loop.time() >= hunt_deadline:
+                    hunt_i = (hunt_i + 1) % len(rates)
+                    hunt_deadline = await self._next_rate(rates[hunt_i])
+                    continue
                 quiet = loop.time() - last_data
                 if reopen_s > 0 and quiet >= reopen_s:
                     # Open but mute this long: a dead TCP peer keepalive has not caught yet, a
                     # wedged adapter. Reopening costs nothing if the receiver is merely off.
                     raise DeviceGone(f"{name}: silent for {quiet:.1f} s") from None
-                if not silent:
+                if not silent and quiet >= self.cfg.silence_s:
                     # Present but mute: a receiver powered down behind its USB adapter. The
                     # supervisor sees the fix age grow and acts on it.
                     log.warning("gps_silent", device=name, for_s=self.cfg.silence_s)
@@ -158,13 +203,31 @@ class GpsDriver(Device[GpsFix]):
             now = self.clock()
             if silent:
                 log.info("gps_talking_again", device=name)
-                self._set_state("streaming")
+                self._set_state("baud_search" if hunting else "streaming")
                 silent = False
             self.counts["bytes_in"] += len(data)
             for fix in self.decoder.feed(data, now):
                 self._fix(fix)
             self.health.rejects = dict(self.decoder.rejects)
             self._log_rejects(now)
+            if hunting and self.decoder.sentences > sentences:
+                hunting = False  # a checksum-valid sentence: this is the rate
+                self._good_baud = rates[hunt_i]
+                self.health.detail["baudrate"] = rates[hunt_i]
+                log.info("gps_baud_found", device=name, baudrate=rates[hunt_i])
+                self._set_state("streaming")
+            elif hunting and loop.time() >= hunt_deadline:
+                hunt_i = (hunt_i + 1) % len(rates)
+                hunt_deadline = await self._next_rate(rates[hunt_i])
+
+    async def _next_rate(self, baud: int) -> float:
+        """Switch the port to ``baud``; the loop time by which it must have proven itself.
+        A partial line at the old rate is noise: it is dropped."""
+        self.counts["baud_changes"] += 1
+        log.info("gps_baud_trying", device=self.name, baudrate=baud)
+        await self.transport.set_baudrate(baud)  # type: ignore[attr-defined]
+        self.decoder.framer.reset()
+        return asyncio.get_running_loop().time() + self.cfg.hunt_after_s
 
     def _log_rejects(self, now: float, force: bool = False) -> None:
         """Rejected input as one event with the new counts by reason, rate-limited: a noisy line

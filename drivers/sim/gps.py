@@ -13,7 +13,9 @@ paper's Figure 2 shows it:
 Everything draws from one seeded ``numpy.random.Generator``, so a seed gives the same bytes on
 every run. :class:`GpsSimulator` is a pure generator (:meth:`GpsSimulator.step` for times in
 increasing order, :meth:`GpsSimulator.nmea` for its bytes); :func:`run_on_pty` drives it in real
-time into a pty master for end-to-end tests.
+time into a pty master for end-to-end tests. Given a ``baud``, it is a receiver at that line
+speed: while the driver's end of the pty is set to another speed, what it sends arrives as
+noise (:mod:`drivers.sim.line`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import asyncio
 import datetime as dt
 import functools
 import math
+import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -30,6 +33,7 @@ import numpy as np
 from augv.core.config import spec
 from augv.core.geodesy import WGS84_A, WGS84_E2
 from drivers.pty import PtyDevice
+from drivers.sim.line import garble, line_baud
 
 Track = Callable[[float], tuple[float, float, float, float]]
 """Seconds since the start -> (latitude deg, longitude deg, speed m/s, course deg true)."""
@@ -232,10 +236,14 @@ async def run_on_pty(
     duration_s: float | None = None,
     t0: float = 0.0,
     on_epoch: Callable[[SimEpoch], None] | None = None,
+    baud: int | None = None,
 ) -> int:
     """Write epochs into ``device`` on absolute deadlines until ``duration_s`` (or cancelled);
-    returns the number of epochs sent. Simulated time ``t0 + k / rate`` follows the loop clock."""
+    returns the number of epochs sent. Simulated time ``t0 + k / rate`` follows the loop clock.
+    With ``baud``, an epoch is noise while the driver's end is set to another speed (a speed
+    that cannot be read counts as matched)."""
     loop = asyncio.get_running_loop()
+    rng = random.Random(0)
     period = 1.0 / sim.cfg.rate_hz
     start = loop.time()
     k = 0
@@ -247,7 +255,11 @@ async def run_on_pty(
         e = sim.step(t0 + k * period)
         if device.closed:
             break
-        device.write_nowait(sim.nmea(e))
+        data = sim.nmea(e)
+        line = line_baud(device.master) if baud is not None else None
+        if baud is not None and line is not None and line != baud:
+            data = garble(data, line, baud, rng)
+        device.write_nowait(data)
         if on_epoch is not None:
             on_epoch(e)
         k += 1
