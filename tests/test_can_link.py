@@ -91,6 +91,8 @@ def test_navigation_drives_the_simulated_vcu_and_silence_stops_it(run, cfg: CanC
             await link.wait_open(2.0)
             await vcu.session.opened.wait()
             await drive(link, 1.5, speed=3.0)
+            # a loaded machine may hold one VCU_State past its 100 ms validity: the next comes
+            await until(lambda: link.latest_state().valid, 1.0)
             s = link.latest_state()
             assert s.valid and s.state is not None
             assert s.state.supervision == "TRACKING" and s.state.speed_mps > 1.0
