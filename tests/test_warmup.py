@@ -4,13 +4,15 @@ READY means ready."""
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 
 from augv.core.frame import warm_up
 from tests.frame_world import VEHICLE, Loop
 from tests.fusion_world import Box, Trench, World
 
 EAST = [(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)]
-MODULES = ("costmap", "fusion", "guidance", "mdt", "mounts", "planner", "frame")
+ROOT = Path(__file__).resolve().parents[1]
+MODULES = ("costmap", "estimator", "fusion", "guidance", "mdt", "mounts", "planner", "frame")
 
 
 def _overloads() -> dict[str, int]:
@@ -43,3 +45,22 @@ def test_no_frame_compiles_after_the_warm_up() -> None:
     grew = {k: (before[k], v) for k, v in after.items() if v != before.get(k, 0)}
     assert grew == {}, f"kernels first run inside a frame: {grew}"
     assert loop.truth.x > 35.0  # past the obstacle
+
+
+def test_no_frame_compiles_on_decoded_device_bytes() -> None:
+    """The scans the drivers' decoders hand over (read-only arrays among them) and the fixes
+    of the NMEA decoder take the warmed-up signatures too: the simulated mission, whose inputs
+    are the devices' real bytes decoded, compiles nothing after the warm-up."""
+    from augv.app.commands.sim import configure
+    from augv.world.fast import FastRun
+    from augv.world.scenario import load_scenario
+
+    scenario = load_scenario("paper-fig8")
+    cfg, devices = configure(scenario, str(ROOT / "config" / "augv-sim.toml"))
+    run = FastRun(scenario, cfg, devices, 1)
+    warm_up(run.cfg, run.route)
+    before = _overloads()
+    log = run.run()
+    grew = {k: (before[k], v) for k, v in _overloads().items() if v != before.get(k, 0)}
+    assert grew == {}, f"kernels first run inside a frame: {grew}"
+    assert log.frames, "the mission ran frames"

@@ -742,10 +742,18 @@ def _scan_arrays(scan: object) -> tuple[float, np.ndarray, np.ndarray, np.ndarra
     # reasons beyond int64 wrap to negatives, which the kernel counts as bad beams
     return (
         host,
-        np.ascontiguousarray(angles, dtype=np.float64),
-        np.ascontiguousarray(ranges, dtype=np.float64),
-        np.ascontiguousarray(reasons).astype(np.int64, copy=False),
+        _kernel_array(angles, np.float64),
+        _kernel_array(ranges, np.float64),
+        _kernel_array(reasons, np.int64),
     )
+
+
+def _kernel_array(a: np.ndarray, dtype: type) -> np.ndarray:
+    """``a`` as the one array type the kernels are compiled for: C-contiguous, writable,
+    ``dtype``. A decoder may hand over a read-only array (a view of a cached table, a
+    ``frombuffer``), and Numba types that as another signature: compiled, or loaded from the
+    cache, inside the first real frame, long enough to overrun it."""
+    return np.require(a, dtype, ("C", "W"))
 
 
 def _rates_ok(speed: float, yaw_rate: float, cfg: FusionConfig) -> bool:
