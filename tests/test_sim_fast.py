@@ -125,11 +125,6 @@ def _augv(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str
                           timeout=timeout)
 
 
-def test_without_fast_it_says_the_real_time_mode_is_not_built() -> None:
-    got = _augv("sim")
-    assert got.returncode == 1 and "real-time mode is not built yet" in got.stderr
-
-
 def test_cli_json_one_object_per_seed(tmp_path: Path) -> None:
     p = tmp_path / "short.toml"
     p.write_text(SHORT.format(limit=4.0))
@@ -155,7 +150,7 @@ def test_cli_table_and_pictures(tmp_path: Path) -> None:
     ("args", "said"),
     [
         (["--seeds", "0"], "--seeds 0"),
-        (["--out", "/no/such/folder"], "--out /no/such/folder"),
+        (["--out", "/proc/augv-no-such"], "--out /proc/augv-no-such: cannot be made"),
         (["no-such-scenario"], "no scenario 'no-such-scenario'"),
     ],
 )

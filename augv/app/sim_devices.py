@@ -27,12 +27,30 @@ import numpy as np
 from augv.core.log import get_logger
 from drivers.pty import PtyDevice
 from drivers.sim.cola import ColaSim
-from drivers.sim.gps import GpsSimConfig, GpsSimulator, Track, run_on_pty
+from drivers.sim.gps import GpsSimConfig, GpsSimulator, SimEpoch, Track, run_on_pty
 from drivers.sim.lms2xx import Lms2xxSim
 
 log = get_logger(__name__)
 
 RangesFn = Callable[[np.ndarray], np.ndarray]
+EpochFilter = Callable[[SimEpoch], SimEpoch]
+
+# what a scanner's status bytes say when it reports an error (CoLa: the second status byte;
+# LMS2xx: the status byte's error bits), and when all is well
+COLA_FAULT, COLA_OK = (0, 1), (0, 0)
+LMS2XX_FAULT, LMS2XX_OK = 0x13, 0x10
+
+
+class ReportedGps(GpsSimulator):
+    """A receiver whose epochs pass through ``reported`` before they are sent (a simulated
+    world's outages and jumps)."""
+
+    def __init__(self, track: Track, cfg: GpsSimConfig, seed: int, reported: EpochFilter) -> None:
+        super().__init__(track, cfg, seed)
+        self._reported = reported
+
+    def step(self, t: float) -> SimEpoch:
+        return self._reported(super().step(t))
 
 
 @dataclass
@@ -56,6 +74,7 @@ class SimDevices:
     lasers: list[SimLaser] = field(default_factory=list)
     gps_cfg: GpsSimConfig = field(default_factory=GpsSimConfig)
     seed: int = 1
+    epoch_filter: EpochFilter | None = None  # what the receiver reports of each epoch
     _gps_task: asyncio.Task[int] | None = None
     _gps_dev: PtyDevice | None = None
     _gps: GpsSimulator | None = None
@@ -67,7 +86,10 @@ class SimDevices:
 
     async def start(self) -> None:
         self.folder.mkdir(parents=True, exist_ok=True)
-        self._gps = GpsSimulator(self.track, self.gps_cfg, seed=self.seed)
+        if self.epoch_filter is None:
+            self._gps = GpsSimulator(self.track, self.gps_cfg, seed=self.seed)
+        else:
+            self._gps = ReportedGps(self.track, self.gps_cfg, self.seed, self.epoch_filter)
         self._t0 = asyncio.get_running_loop().time()
         await self.restore("gps")
         for laser in self.lasers:
@@ -133,6 +155,20 @@ class SimDevices:
             elif laser.sim is not None:
                 await laser.sim.start()
         log.info("sim_device_restored", device=device)
+
+    @property
+    def t0(self) -> float:
+        """The loop time (monotonic seconds) the devices started at: their time 0."""
+        return self._t0
+
+    def fault(self, device: str, faulted: bool) -> None:
+        """Make scanner ``lasers.<name>`` report an error in its status (or all well again)."""
+        laser = self._laser(device)
+        if isinstance(laser.sim, Lms2xxSim):
+            laser.sim.status = LMS2XX_FAULT if faulted else LMS2XX_OK
+        elif isinstance(laser.sim, ColaSim):
+            laser.sim.device_status = COLA_FAULT if faulted else COLA_OK
+        log.info("sim_device_status", device=device, faulted=faulted)
 
     def _laser(self, device: str) -> SimLaser:
         name = device.removeprefix("lasers.")

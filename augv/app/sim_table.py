@@ -49,9 +49,13 @@ def cells(s: Mapping[str, object]) -> list[str]:
     return out
 
 
-def print_table(summaries: Sequence[Mapping[str, object]], console: Console | None = None) -> None:
+def print_table(
+    summaries: Sequence[Mapping[str, object]],
+    console: Console | None = None,
+    mode: str = "--fast",
+) -> None:
     title = ", ".join(sorted({str(s["scenario"]) for s in summaries}))
-    table = Table(title=f"augv sim --fast: {title}")
+    table = Table(title=f"augv sim{' ' + mode if mode else ''}: {title}")
     for head, _ in COLUMNS:
         table.add_column(head, justify="right" if head not in ("stops (frames)", "final")
                          else "left")

@@ -34,7 +34,6 @@ drawn from the seed: a scenario and a seed give the same commands on every run.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -68,7 +67,7 @@ from drivers.can_bus import CanConfig
 from drivers.cola import ColaConfig
 from drivers.lms2xx import Lms2xxConfig
 from drivers.sim.cola import ScanLayout, encode_scandata
-from drivers.sim.gps import GpsSimConfig, GpsSimulator, SimEpoch
+from drivers.sim.gps import GpsSimConfig, GpsSimulator
 from drivers.sim.lms2xx import Lms2xxSim
 
 FRAME_PERIOD_S = 0.1
@@ -262,12 +261,7 @@ class FastRun:
                       decode_c)
 
     def _gps_epoch(self, t: float) -> None:
-        e = self.gps.step(t)
-        cond = self.world.events_at(t)
-        if cond.gps_outage:
-            e = dataclasses.replace(e, has_fix=False)
-        elif cond.gps_offset_m != (0.0, 0.0):
-            e = self._offset(e, cond.gps_offset_m)
+        e = self.world.reported_epoch(self.gps.step(t))
         host = t + GPS_LATENCY_S
         for fix in self.nmea.feed(self.gps.nmea(e), host):
             self.fixes.append(fix)
@@ -276,14 +270,6 @@ class FastRun:
                 truth = self.world.pose_at(t)
                 err = math.hypot(float(x) - truth.x_m, float(y) - truth.y_m)
                 self.log.fixes.append((t, float(x), float(y), err))
-
-    def _offset(self, e: SimEpoch, offset: tuple[float, float]) -> SimEpoch:
-        f = self.world.frame
-        x, y, _ = f.to_enu(e.lat, e.lon)
-        lat, lon, _ = f.to_geodetic(float(x) + offset[0], float(y) + offset[1])
-        return dataclasses.replace(e, lat=float(lat), lon=float(lon),
-                                   error_east_m=e.error_east_m + offset[0],
-                                   error_north_m=e.error_north_m + offset[1])
 
     def _vcu_due(self, t: float, estop: bool) -> bool:
         """Would the VCU's tick at ``t`` do more than integrate the plant? A received frame, a

@@ -257,16 +257,19 @@ class SimVcu:
         log_path: str | None = None,
         vehicle: VehicleState | None = None,
         on_tick: Callable[[VcuSimState, float], None] | None = None,
+        on_frame: Callable[[int, bytes, float], None] | None = None,
     ) -> None:
         """``vehicle``: the plant's state at the start (default: at rest at the origin);
         ``on_tick(state, t)`` after every step, with the step's monotonic time (a simulated
         world follows the plant through it). While :attr:`silent` is set the VCU steps on but
-        sends nothing (a VCU whose transmitter has failed)."""
+        sends nothing (a VCU whose transmitter has failed). ``on_frame(id, data, t)`` sees every
+        frame the VCU receives, as it receives it (a simulation's record of the commands)."""
         self.cfg = cfg
         self.can_cfg = can_cfg
         self.codec = codec or CanCodec(can_cfg.dbc or None)
         self.state = VcuSimState(vehicle=vehicle or VehicleState(), drive_mode=cfg.drive_mode)
         self.on_tick = on_tick
+        self.on_frame = on_frame
         self.silent = False
         self._inbox: list[Frame] = []
         self._estop_requests: list[bool] = []  # in order: a press and a release in one tick
@@ -285,6 +288,8 @@ class SimVcu:
     def _on_message(self, msg: can.Message, now: float) -> None:
         if not msg.is_extended_id:
             self._inbox.append((msg.arbitration_id, bytes(msg.data)))
+            if self.on_frame is not None:
+                self.on_frame(msg.arbitration_id, bytes(msg.data), now)
 
     def trigger_estop(self) -> None:
         self._estop_requests.append(True)

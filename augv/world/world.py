@@ -30,6 +30,7 @@ from east. Vehicle frame: x forward, y left, origin at the front axle centre.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import json
 import math
 from collections import deque
@@ -47,6 +48,7 @@ from augv.world.plant import VehicleState
 from augv.world.raycast import Solids, scan
 from augv.world.scenario import Scenario
 from augv.world.timeline import Conditions, Timeline
+from drivers.sim.gps import SimEpoch
 
 HISTORY_S = 2.0  # truth kept for late questions (a scan measured before its telegram arrived)
 EXACT_CLEARANCE_M = 10.0  # clearance is exact below this; beyond it, a lower bound above it
@@ -319,6 +321,21 @@ class World:
 
     def events_at(self, t: float) -> Conditions:
         return self.timeline.at(t)
+
+    def reported_epoch(self, e: SimEpoch) -> SimEpoch:
+        """What the receiver reports of epoch ``e`` under the timeline's conditions at its time:
+        no fix during an outage, the fix moved by a GPS jump's offset."""
+        cond = self.events_at(e.t)
+        if cond.gps_outage:
+            return dataclasses.replace(e, has_fix=False)
+        if cond.gps_offset_m == (0.0, 0.0):
+            return e
+        east, north = cond.gps_offset_m
+        x, y, _ = self.frame.to_enu(e.lat, e.lon)
+        lat, lon, _ = self.frame.to_geodetic(float(x) + east, float(y) + north)
+        return dataclasses.replace(e, lat=float(lat), lon=float(lon),
+                                   error_east_m=e.error_east_m + east,
+                                   error_north_m=e.error_north_m + north)
 
 
 def _carry(s: VehicleState, dt: float) -> VehicleState:

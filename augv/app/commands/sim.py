@@ -1,13 +1,23 @@
-"""``augv sim --fast [SCENARIO] [--seeds N] [--seed FIRST] [--json] [--out DIR]``: drive a
+"""``augv sim [--fast] [SCENARIO] [--seeds N] [--seed FIRST] [--json] [--out DIR]``: drive a
 scenario in the simulated world.
+
+Without ``--fast`` the run is in real time: the unmodified vehicle process ``augv run`` drives
+the simulated vehicle through the simulated devices — pseudo-terminals, TCP on 127.0.0.1 and a CAN
+bus on loopback multicast, inside a private network namespace the command enters itself
+(:mod:`augv.app.sim_realtime`) — with a progress bar, a summary table, and a run directory
+(``--out DIR``, default ``out/sim/SCENARIO-seedN``) holding the process's configuration and log,
+the summary and the pictures. One seed per real-time run. Exit status 0 when the vehicle met
+nothing and the process ended cleanly (exit 0 after a SHUTDOWN stop on the bus), 1 otherwise.
 
 ``--fast`` runs the navigation frame in a closed loop with the world on simulated time, every
 device speaking its real bytes to the real decoders (``docs/simulation.md``), as fast as the
-machine goes. SCENARIO is a shipped scenario's name (default ``loop-1km``) or a path to a
-scenario file. One run per seed, from FIRST (default: the scenario's seed); a summary table
-(``rich``), or with ``--json`` one JSON object per run. ``--out DIR`` draws each run: the world
-and the tracks, and a timeline. Exit status 0 when no run's vehicle met an obstacle or a trench
-it cannot cross, 1 when one did, 2 for a bad scenario, configuration or option.
+machine goes. One run per seed, from FIRST (default: the scenario's seed); ``--out DIR`` draws
+each run into DIR. Exit status 0 when no run's vehicle met an obstacle or a trench it cannot
+cross, 1 when one did.
+
+SCENARIO is a shipped scenario's name (default ``loop-1km``) or a path to a scenario file. A
+summary table (``rich``), or with ``--json`` one JSON object per run. The pictures: the world and
+the tracks, and a timeline. Exit status 2 for a bad scenario, configuration or option.
 """
 
 from __future__ import annotations
@@ -20,7 +30,7 @@ from pathlib import Path
 
 from augv.app import log as log_setup
 from augv.app.config import AugvConfig, load_config
-from augv.core.errors import AugvError, InputError
+from augv.core.errors import InputError
 from augv.world.fast import Devices, FastRun
 from augv.world.runlog import summarise
 from augv.world.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
@@ -35,14 +45,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, metavar="SCENARIO",
                    help=f"a shipped scenario or a scenario file (default {DEFAULT_SCENARIO})")
     p.add_argument("--fast", action="store_true",
-                   help="on simulated time, every device in-process (the only mode built yet)")
+                   help="on simulated time, every device in-process, as fast as it goes "
+                   "(default: real time, the vehicle process against simulated devices)")
     p.add_argument("--seeds", type=int, default=1, metavar="N", help="runs, one per seed")
     p.add_argument("--seed", type=int, default=None, metavar="FIRST",
                    help="the first seed (default: the scenario's)")
     p.add_argument("--json", action="store_true", help="one JSON object per run")
-    p.add_argument("--out", metavar="DIR", help="write pictures of each run into DIR")
+    p.add_argument("--out", metavar="DIR",
+                   help="the run directory (real time; default out/sim/SCENARIO-seedN), or "
+                   "where the pictures go (--fast); made if missing")
     p.add_argument("--config", metavar="FILE",
-                   help="the vehicle's configuration (default: the shipped augv.toml)")
+                   help="the vehicle's configuration (default: the shipped augv.toml; in real "
+                   "time augv-sim.toml, and the simulated devices are laid over any file)")
     p.add_argument("--verbose", action="store_true",
                    help="log the navigation's events (JSON lines on stderr)")
     p.set_defaults(func=run)
@@ -65,18 +79,25 @@ def configure(scenario: Scenario, config: str | None = None) -> tuple[AugvConfig
 def _check_args(args: argparse.Namespace) -> None:
     if args.seeds < 1:
         raise InputError(f"--seeds {args.seeds}: allowed is an integer >= 1")
+    if args.seeds > 1 and not args.fast:
+        raise InputError(f"--seeds {args.seeds}: a real-time run drives one seed; "
+                         "allowed with --fast")
     if args.seed is not None and not 0 <= args.seed < 2**32:
         raise InputError(f"--seed {args.seed}: allowed is an integer from 0 to 2**32-1")
     if args.out is not None:
         out = Path(args.out)
-        if not out.is_dir():
-            raise InputError(f"--out {args.out}: no such folder (it must exist)")
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--out {args.out}: is a file; allowed is a folder")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"--out {args.out}: cannot be made: {exc.strerror}") from None
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.fast:
-        raise AugvError("real-time mode is not built yet; use --fast")
     _check_args(args)
+    if not args.fast:
+        return _run_realtime(args)
     if not args.verbose:  # a run logs every waypoint and every estimator decision
         log_setup.configure(level=logging.WARNING)
     scenario = load_scenario(args.scenario)
@@ -103,3 +124,23 @@ def run(args: argparse.Namespace) -> int:
 
         print_table(summaries)
     return 1 if any(int(s["collisions"]) > 0 for s in summaries) else 0  # type: ignore[call-overload]
+
+
+def _run_realtime(args: argparse.Namespace) -> int:
+    from augv.app import sim_realtime as rt
+
+    # everything a bad option or file can be is found before the namespace is entered
+    scenario = load_scenario(args.scenario)
+    base = Path(args.config) if args.config else rt.SIM_CONFIG
+    cfg, devices = configure(scenario, str(base))
+    seed = scenario.spec.seed if args.seed is None else args.seed
+    folder = Path(args.out) if args.out else Path("out") / "sim" / f"{scenario.name}-seed{seed}"
+    if not rt.inside_namespace():
+        argv = ["sim", str(scenario.path), "--seed", str(seed), "--out", str(folder.resolve()),
+                "--config", str(base.resolve())]
+        argv += ["--json"] * args.json + ["--verbose"] * args.verbose
+        return rt.run_in_namespace(argv)
+    if not args.verbose:
+        log_setup.configure(level=logging.WARNING)
+    folder.mkdir(parents=True, exist_ok=True)
+    return rt.drive(scenario, cfg, devices, seed, folder, base, as_json=args.json)

@@ -1,0 +1,606 @@
+"""``augv sim`` in real time: the unmodified ``augv run`` drives a vehicle in the simulated world.
+
+Nothing of the vehicle process is simulated: ``augv run`` is started as its own process with a
+configuration that points it at simulated devices, and meets them as it meets real ones —
+
+- the **GPS** receiver on a pseudo-terminal, NMEA from :class:`drivers.sim.gps.GpsSimulator` on
+  the world's truth track, with the scenario's outages and jumps
+  (:meth:`augv.world.world.World.reported_epoch`);
+- each **LMS2xx** scanner on a pseudo-terminal and each **CoLa** scanner on TCP at 127.0.0.1
+  (:mod:`drivers.sim`), every scan ray-cast in the world when the device makes it; a
+  ``laser_cut`` event pulls the device's plug, a ``laser_fault`` sets its status bytes to an
+  error;
+- the **VCU** (:class:`augv.world.vcu.SimVcu`) on the CAN bus — python-can ``udp_multicast``,
+  so the whole run happens inside a private network namespace (``unshare -n``, entered by the
+  command itself: outside one the multicast frames would leave the machine) — whose plant moves
+  the world's vehicle; ``vcu_silence`` silences its transmitter, ``estop_press`` presses its
+  emergency stop;
+- the **road camera**'s datagrams on UDP to the process's ``[process] road_port``.
+
+The run watches the process through its status socket (``?WATCH``: a ``FRAME`` per frame, and a
+``MAP`` every second for the planned path) and the world's truth every VCU tick (the footprint's
+clearance and contacts), and fills the same :class:`augv.world.runlog.RunLog` as the fast mode,
+so the summary, the table and the pictures are the same. It ends when the vehicle has arrived
+and stands still, at the scenario's time limit, when the process exits, or on SIGINT/SIGTERM;
+then ``augv run`` gets SIGTERM and must end with exit status 0.
+
+The run directory holds ``augv.toml`` (the process's configuration: the base configuration with
+the simulated devices, the route and the scenario's overrides laid over it), ``route.csv``,
+``augv-run.log`` (the process's JSON log lines), ``summary.json`` and the pictures.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import ctypes
+import dataclasses
+import functools
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomli_w
+
+from augv.app.config import AugvConfig
+from augv.app.sim_devices import SimDevices, SimLaser
+from augv.core.errors import AugvError
+from augv.core.grid import Grid
+from augv.core.log import get_logger
+from augv.core.protocols.can import COMMAND
+from augv.core.resources import shipped_path
+from augv.world.fast import Devices, FrameMap, laser_models
+from augv.world.runlog import FrameEntry, RunLog
+from augv.world.scenario import Scenario
+from augv.world.vcu import SimVcu, VcuSimState
+from augv.world.world import World
+from drivers.can_bus import CanConfig
+from drivers.sim.gps import SimEpoch
+
+log = get_logger(__name__)
+
+SIM_CONFIG = shipped_path("augv-sim.toml")
+GROUP = "239.74.163.2"  # the administratively scoped IPv4 group of config/augv-sim.toml
+CAN_PORT = 43113
+COLA_PORT = 2112  # the first CoLa scanner's; the next ones count up
+ROAD_PORT = 5600
+NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
+INSIDE_ENV = "AUGV_SIM_NAMESPACE"
+MAP_EVERY = 10  # frames between MAP requests (one planned path a second, as the fast mode)
+READY_TIMEOUT_S = 120.0  # the process's warm-up compiles every kernel on a cold cache
+STOP_TIMEOUT_S = 15.0
+EVENT_PERIOD_S = 0.02
+
+
+# --- the namespace ------------------------------------------------------------------------------
+
+
+def inside_namespace() -> bool:
+    return os.environ.get(INSIDE_ENV) == "1"
+
+
+def _namespace_prefix() -> list[str]:
+    """``unshare -n`` (root), else ``unshare -rn`` (a user namespace, mapped to root in it)."""
+    problems = []
+    for prefix in (["unshare", "-n"], ["unshare", "-rn"]):
+        try:
+            probe = subprocess.run([*prefix, "sh", "-c", NETNS_SETUP], capture_output=True,
+                                   text=True, timeout=10)
+        except FileNotFoundError:
+            raise AugvError("augv sim: the real-time mode runs in a private network namespace "
+                            "and needs unshare (util-linux); augv sim --fast needs none") from None
+        except subprocess.TimeoutExpired:
+            problems.append(f"{' '.join(prefix)}: timed out")
+            continue
+        if probe.returncode == 0:
+            return prefix
+        problems.append(f"{' '.join(prefix)}: {probe.stderr.strip() or probe.returncode}")
+    raise AugvError(
+        "augv sim: the real-time mode runs in a private network namespace (the simulated CAN "
+        f"bus is IP multicast on loopback), and none can be made here: {'; '.join(problems)}. "
+        "augv sim --fast needs none"
+    )
+
+
+PR_SET_PDEATHSIG = 1  # prctl(2)
+
+
+def _die_with_parent(parent: int) -> None:
+    """In a child, before its exec: SIGTERM when the parent ends, however it ends. A killed
+    ``augv sim`` (Ctrl-\\, a test's timeout, an OOM kill) leaves no simulated world and no
+    navigation process running; SIGTERM lets ``augv run`` send its SHUTDOWN STOP first."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent:  # the parent ended before the request was made
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def run_in_namespace(argv: list[str]) -> int:
+    """Run ``augv <argv>`` again inside a new network namespace with loopback multicast; the
+    exit status of that run. Ctrl-C reaches the run inside (same process group), which ends
+    cleanly; this process only waits for it."""
+    prefix = _namespace_prefix()
+    env = dict(os.environ, **{INSIDE_ENV: "1"})
+    cmd = [*prefix, "sh", "-c", f'{NETNS_SETUP} && exec "$@"', "augv-sim", sys.executable,
+           "-m", "augv", *argv]
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        orphan_guard = functools.partial(_die_with_parent, os.getpid())
+        return subprocess.run(cmd, env=env, preexec_fn=orphan_guard).returncode
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+# --- one run -------------------------------------------------------------------------------------
+
+
+@dataclass
+class Outcome:
+    """What a real-time run adds to the summary: how the process ended, and its frame timing
+    as it reported it."""
+
+    process_exit: int | None = None
+    last_command: tuple[str, str] = ("", "")  # mode, reason of the last NAV_Command on the bus
+    frames: int = 0
+    lateness_ms: dict[str, float] = field(default_factory=dict)
+    compute_ms: dict[str, float] = field(default_factory=dict)
+    overruns: int = 0
+
+    def as_dict(self) -> dict[str, object]:
+        return {"process_exit": self.process_exit, "last_command": list(self.last_command),
+                "frames": self.frames, "lateness_ms": self.lateness_ms,
+                "compute_ms": self.compute_ms, "overruns": self.overruns}
+
+
+Progress = Callable[[FrameEntry, RunLog], None]
+
+
+class RealTimeRun:
+    """One real-time run of ``scenario``: :meth:`run` to its end; :attr:`log` and
+    :attr:`outcome` hold what it did."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        cfg: AugvConfig,
+        devices: Devices,
+        seed: int,
+        folder: Path,
+        *,
+        base_config: Path = SIM_CONFIG,
+        progress: Progress | None = None,
+        process_args: tuple[str, ...] = (),
+    ) -> None:
+        self.scenario = scenario
+        self.cfg = cfg
+        self.devices = devices
+        self.seed = seed
+        self.folder = folder
+        self.base_config = base_config
+        self.progress = progress
+        self.process_args = process_args
+        self.world = World(scenario, laser_models(cfg, devices), cfg.vehicle,
+                           devices.vcu.wheelbase_m)
+        route = scenario.local_route(cfg)
+        self.nav_to_world = FrameMap(route.frame, self.world.frame)
+        self.log = RunLog(scenario.name, seed, scenario.route_xy(), route.length_m(),
+                          route.count)
+        self.outcome = Outcome()
+        self.grid = Grid.from_config(cfg.grid)
+        self.sim = SimDevices(
+            folder / "sim", self.world.gps_track, self._lasers(), gps_cfg=devices.gps,
+            seed=seed, epoch_filter=self._reported,
+        )
+        self._t0 = 0.0
+        self._odometer = 0.0
+        self._last_xy: tuple[float, float] | None = None
+        self._clear = math.inf
+        self._contacts: set[str] = set()
+        self._last_frame: tuple[Any, Any] = (None, None)
+        self._stop = asyncio.Event()
+        self._ended = ""
+        self._supervision = ""
+        self._codec: Any = None
+        self._command_id = -1
+
+    # --- the world's devices -------------------------------------------------------------------
+
+    def now(self) -> float:
+        """World time: seconds since the devices started (monotonic, as every process's)."""
+        return time.monotonic() - self._t0
+
+    def _lasers(self) -> list[SimLaser]:
+        out = []
+        cola = 0
+        for name, laser in sorted(self.cfg.lasers.items()):
+            kind = laser.driver
+            port = 0
+            if kind == "cola":
+                port, cola = COLA_PORT + cola, cola + 1
+
+            def ranges(angles: np.ndarray, scanner: str = name) -> np.ndarray:
+                return self.world.ranges(scanner, angles, self.now())
+
+            out.append(SimLaser(name, kind, ranges, port=port))
+        return out
+
+    def _reported(self, e: SimEpoch) -> SimEpoch:
+        """The receiver's epoch under the timeline, and the fix it reports into the log."""
+        e = self.world.reported_epoch(e)
+        if e.has_fix:
+            x, y, _ = self.world.frame.to_enu(e.lat, e.lon)
+            truth = self.world.pose_at(min(e.t, self.world.time_s))
+            self.log.fixes.append((e.t, float(x), float(y),
+                                   math.hypot(float(x) - truth.x_m, float(y) - truth.y_m)))
+        return e
+
+    def _on_tick(self, state: VcuSimState, mono: float) -> None:
+        """After every VCU step: the world follows the plant; the truth is checked."""
+        t = mono - self._t0
+        if t < self.world.time_s:
+            return
+        self.world.apply_vehicle(state.vehicle, t)
+        p = self.world.pose_at(t)
+        if self._last_xy is not None:
+            self._odometer += math.hypot(p.x_m - self._last_xy[0], p.y_m - self._last_xy[1])
+        self._last_xy = (p.x_m, p.y_m)
+        self._clear = min(self._clear, self.world.clearance_m(t))
+        if self._clear <= 0.0:
+            self._contacts.update(self.world.collision(t))
+        self._supervision = state.supervision
+
+    async def _events(self, vcu: SimVcu) -> None:
+        """The scenario's timeline acted out on the devices."""
+        cut: frozenset[str] = frozenset()
+        faulted: frozenset[str] = frozenset()
+        estop = False
+        while True:
+            cond = self.world.events_at(self.now())
+            for name in sorted(cond.lasers_cut - cut):
+                await self.sim.cut(f"lasers.{name}")
+            for name in sorted(cut - cond.lasers_cut):
+                await self.sim.restore(f"lasers.{name}")
+            for name in sorted(cond.lasers_faulted ^ faulted):
+                self.sim.fault(f"lasers.{name}", name in cond.lasers_faulted)
+            cut, faulted = cond.lasers_cut, cond.lasers_faulted
+            vcu.silent = cond.vcu_silent
+            if cond.estop != estop:
+                (vcu.trigger_estop if cond.estop else vcu.release_estop)()
+                estop = cond.estop
+            await asyncio.sleep(EVENT_PERIOD_S)
+
+    async def _camera(self) -> None:
+        """The road camera: the world's datagram at the camera's rate, on UDP."""
+        cam = self.scenario.spec.camera
+        period = 1.0 / cam.rate_hz
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setblocking(False)
+        try:
+            k = 0
+            while True:
+                deadline = self._t0 + cam.latency_s + k * period
+                await asyncio.sleep(max(0.0, deadline - time.monotonic()))
+                data = self.world.road_datagram(self.now())
+                if data is not None:
+                    with contextlib.suppress(OSError):  # nobody listening yet
+                        sock.sendto(data, ("127.0.0.1", ROAD_PORT))
+                k += 1
+        finally:
+            sock.close()
+
+    # --- the process ---------------------------------------------------------------------------
+
+    def write_config(self) -> Path:
+        """The process's configuration: the base file with the simulated devices, the bus, the
+        route and the scenario's overrides laid over it."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        (self.folder / "route.csv").write_text(self.scenario.route_csv())
+        tables = self.sim.config_tables()
+        lasers: dict[str, Any] = {name: dict(t) for name, t in tables["lasers"].items()}  # type: ignore[union-attr]
+        for name, table in lasers.items():
+            if "lms2xx" in table:
+                table["lms2xx"] = {**table["lms2xx"], "port": f"sim/lms2xx-{name}"}
+        overlay: dict[str, Any] = {
+            "base": str(self.base_config.resolve()),
+            **{k: dict(v) for k, v in self.scenario.overrides.items()},
+        }
+        overlay["gps"] = {"transport": {"kind": "serial", "port": "sim/gps", "baudrate": 9600}}
+        overlay["lasers"] = lasers
+        overlay["can"] = {"interface": "udp_multicast", "channel": GROUP, "port": CAN_PORT}
+        process = dict(overlay.get("process", {}))
+        process.update(route_file="route.csv", realtime_priority=0, lock_memory=False)
+        if self.world.road_lines:
+            process["road_port"] = ROAD_PORT
+        overlay["process"] = process
+        path = self.folder / "augv.toml"
+        path.write_bytes(tomli_w.dumps(overlay).encode())
+        return path
+
+    def _entry(self, frame: dict[str, Any]) -> FrameEntry:
+        t = float(frame["time"]) - self._t0
+        p = self.world.pose_at(min(t, self.world.time_s))
+        command = frame.get("command") or {}
+        pose = frame.get("pose")
+        est = (math.nan, math.nan, math.nan)
+        if pose is not None:
+            x, y = self.nav_to_world(float(pose["east_m"]), float(pose["north_m"]))
+            est = (x, y, float(pose.get("std_m") or math.nan))
+        wp = frame.get("waypoint")
+        compute = (frame.get("timings") or {}).get("compute_ms") or {}
+        entry = FrameEntry(
+            t_s=t, x_m=p.x_m, y_m=p.y_m, yaw_rad=p.yaw_rad, speed_mps=p.speed_mps,
+            odometer_m=self._odometer, on_road=self.world.on_road(p.t_s),
+            clearance_m=self._clear, contacts=tuple(sorted(self._contacts)),
+            mode=str(frame.get("mode", "STOP")),
+            heading_deg=float(command.get("heading_deg", 0.0)),
+            speed_cmd_mps=float(command.get("speed_mps", 0.0)),
+            stop_reason=str(frame.get("stop_reason", "NONE")),
+            step_s=float(compute.get("last", math.nan)) / 1000.0,
+            est_x_m=est[0], est_y_m=est[1], est_sigma_m=est[2],
+            waypoint_index=int(wp["index"]) if wp else None,
+            arrived=frame.get("stop_reason") == "ARRIVED",
+            supervision=self._supervision,
+        )
+        self._last_frame = (frame.get("seq"), p)
+        self._clear = math.inf
+        self._contacts = set()
+        return entry
+
+    def _add_map(self, m: dict[str, Any]) -> None:
+        """A MAP answers for the newest frame: its goal and path, in the world, join that
+        frame's entry (the vehicle frame of that frame is the truth pose then)."""
+        seq, p = self._last_frame
+        if seq is None or m.get("seq") != seq or not self.log.frames:
+            return
+        c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)
+
+        def to_world(cells: list[list[int]]) -> np.ndarray:
+            xy = self.grid.cells_to_metres(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+            return np.stack([p.x_m + c * xy[:, 0] - s * xy[:, 1],
+                             p.y_m + s * xy[:, 0] + c * xy[:, 1]], axis=1)
+
+        goal = None
+        if m.get("goal") is not None:
+            g = to_world([m["goal"]])[0]
+            goal = (float(g[0]), float(g[1]))
+        path = to_world(m["path"]) if m.get("path") else None
+        self.log.frames[-1] = dataclasses.replace(self.log.frames[-1], goal_xy=goal,
+                                                  path_xy=path)
+
+    async def _watch(self, socket_path: Path, run: asyncio.subprocess.Process) -> None:
+        """Every FRAME of the process into the log; the end of the run decided here."""
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while True:
+            if run.returncode is not None:
+                self._end("process_exit")
+                return
+            try:
+                reader, writer = await asyncio.open_unix_connection(str(socket_path))
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    self._end("no_status_socket")
+                    return
+                await asyncio.sleep(0.2)
+        writer.write(b'?WATCH={"enable":true}\n')
+        await writer.drain()
+        arrived_at: float | None = None
+        limit = self.scenario.spec.time_limit_s
+        try:
+            while True:
+                line = await reader.readline()
+                if not line:
+                    self._end("process_exit")
+                    return
+                obj = json.loads(line)
+                kind = obj.get("class")
+                if kind == "MAP":
+                    self._add_map(obj)
+                if kind != "FRAME":
+                    continue
+                self._note_timings(obj)
+                entry = self._entry(obj)
+                self.log.add(entry)
+                if self.progress is not None:
+                    self.progress(entry, self.log)
+                if len(self.log.frames) % MAP_EVERY == 0:
+                    writer.write(b"?MAP;\n")  # answered before the next FRAME, mostly
+                if entry.arrived and arrived_at is None:
+                    arrived_at = entry.t_s
+                if arrived_at is not None and entry.speed_mps == 0.0:
+                    self._end("arrived")
+                    return
+                if entry.t_s >= limit:
+                    self._end("time_limit")
+                    return
+        finally:
+            writer.close()
+            with contextlib.suppress(OSError):
+                await writer.wait_closed()
+
+    def _note_timings(self, frame: dict[str, Any]) -> None:
+        timings = frame.get("timings") or {}
+        self.outcome.frames = int(timings.get("frames", self.outcome.frames))
+        self.outcome.overruns = int(timings.get("overruns", 0))
+        self.outcome.lateness_ms = dict(timings.get("lateness_ms") or {})
+        self.outcome.compute_ms = dict(timings.get("compute_ms") or {})
+
+    def _end(self, why: str) -> None:
+        if not self._ended:
+            self._ended = why
+            log.info("sim_run_ending", why=why)
+        self._stop.set()
+
+    def request_stop(self) -> None:
+        """SIGINT/SIGTERM: end the run as at its time limit."""
+        self._end("interrupted")
+
+    async def run(self) -> RunLog:
+        config = self.write_config()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, self.request_stop)
+        await self.sim.start()
+        self._t0 = self.sim.t0
+        can_cfg = CanConfig(interface="udp_multicast", channel=GROUP, port=CAN_PORT)
+        vcu = SimVcu(self.devices.vcu, can_cfg, vehicle=self.world.initial_vehicle(),
+                     on_tick=self._on_tick, on_frame=self._on_frame)
+        self._codec = vcu.codec
+        self._command_id = vcu.codec.frame_id(COMMAND)
+        tasks: list[asyncio.Task[None]] = []
+        out = (self.folder / "augv-run.log").open("wb")
+        run: asyncio.subprocess.Process | None = None
+        try:
+            async with vcu:
+                tasks.append(asyncio.create_task(self._events(vcu), name="sim-events"))
+                if self.world.road_lines:
+                    tasks.append(asyncio.create_task(self._camera(), name="sim-camera"))
+                socket_path = self.folder / "status.sock"
+                run = await asyncio.create_subprocess_exec(
+                    sys.executable, "-m", "augv", "run", "--config", str(config),
+                    "--status-socket", str(socket_path), *self.process_args,
+                    stdout=out, stderr=subprocess.STDOUT, cwd=self.folder,
+                    preexec_fn=functools.partial(_die_with_parent, os.getpid()),
+                )
+                watcher = asyncio.create_task(self._watch(socket_path, run), name="sim-watch")
+                tasks.append(watcher)
+                await self._stop.wait()
+                await self._stop_process(run)
+        finally:
+            if run is not None and run.returncode is None:
+                run.kill()
+                await run.wait()
+            for task in tasks:
+                task.cancel()
+            for task in tasks:
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await task
+            await self.sim.stop()
+            out.close()
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.remove_signal_handler(sig)
+        self.log.ended = self._ended
+        return self.log
+
+    def _on_frame(self, frame_id: int, data: bytes, now: float) -> None:
+        """Every NAV_Command the VCU hears: the last one's mode and reason, from the bus."""
+        if frame_id != self._command_id:
+            return
+        decoded = self._codec.decode(frame_id, data)
+        if decoded is not None and not decoded.out_of_range:
+            self.outcome.last_command = (str(decoded.signals["Mode"]),
+                                         str(decoded.signals["StopReason"]))
+
+    async def _stop_process(self, run: asyncio.subprocess.Process) -> None:
+        if run.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                run.send_signal(signal.SIGTERM)
+            try:
+                await asyncio.wait_for(run.wait(), STOP_TIMEOUT_S)
+            except TimeoutError:
+                log.error("sim_process_did_not_stop", after_s=STOP_TIMEOUT_S)
+                run.kill()
+                await run.wait()
+        self.outcome.process_exit = run.returncode
+        await asyncio.sleep(0.2)  # the SHUTDOWN frame's way through the bus
+
+
+# --- the command's side --------------------------------------------------------------------------
+
+
+class _Bar:
+    """A progress bar on a terminal (rich), a line every ten seconds elsewhere."""
+
+    def __init__(self, scenario: Scenario, total: int) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.console = Console(stderr=True)
+        self.scenario = scenario
+        self.total = max(1, total)
+        self.next_line_s = 0.0
+        self.progress: Progress | None = None
+        if self.console.is_terminal:
+            self.progress = Progress(
+                TextColumn("[bold]{task.description}"), BarColumn(),
+                TextColumn("{task.fields[state]}"), TimeElapsedColumn(),
+                console=self.console, transient=False,
+            )
+            self.task = self.progress.add_task(scenario.name, total=self.total, state="starting")
+
+    def __enter__(self) -> _Bar:
+        if self.progress is not None:
+            self.progress.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+
+    def __call__(self, entry: FrameEntry, log: RunLog) -> None:
+        done = log.waypoints_total if entry.arrived else (entry.waypoint_index or 0)
+        state = (f"t {entry.t_s:6.1f} s  {entry.speed_mps:4.1f} m/s  "
+                 f"{entry.mode if entry.mode == 'DRIVE' else entry.stop_reason:<20} "
+                 f"waypoint {done}/{log.waypoints_total}  {entry.odometer_m:7.1f} m")
+        if self.progress is not None:
+            self.progress.update(self.task, completed=done, state=state)
+        elif entry.t_s >= self.next_line_s:
+            print(f"augv sim: {self.scenario.name}: {state}", file=sys.stderr, flush=True)
+            self.next_line_s = entry.t_s + 10.0
+
+
+def drive(
+    scenario: Scenario,
+    cfg: AugvConfig,
+    devices: Devices,
+    seed: int,
+    folder: Path,
+    base_config: Path,
+    *,
+    as_json: bool = False,
+) -> int:
+    """One real-time run inside the namespace: progress, then the summary (a table, or JSON),
+    ``summary.json`` and the pictures in ``folder``. Exit status 0 when the vehicle met nothing
+    and the process ended cleanly (exit 0, a SHUTDOWN stop the last command on the bus)."""
+    from augv.app.sim_pictures import draw_run
+    from augv.app.sim_table import print_table
+    from augv.world.runlog import summarise
+
+    runner = RealTimeRun(scenario, cfg, devices, seed, folder, base_config=base_config)
+    with _Bar(scenario, runner.log.waypoints_total) as bar:
+        runner.progress = bar
+        log_ = asyncio.run(runner.run())
+    summary = summarise(log_) if log_.frames else {"scenario": scenario.name, "seed": seed,
+                                                   "frames": 0, "ended": log_.ended}
+    summary["realtime"] = runner.outcome.as_dict()
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    pictures = []
+    if log_.frames:
+        pictures = draw_run(scenario, log_, folder, cfg.vehicle.crossable_trench_width_m,
+                            cfg.cspace.lateral_margin_m)
+    if as_json:
+        print(json.dumps(summary), flush=True)
+    else:
+        if log_.frames:
+            print_table([summary], mode="")
+        o = runner.outcome
+        print(f"augv run: exit {o.process_exit}, last command on the bus "
+              f"{' '.join(o.last_command) or 'none'}; {o.frames} frames, {o.overruns} overruns, "
+              f"wake lateness p99 {o.lateness_ms.get('p99', '-')} ms, "
+              f"step p99 {o.compute_ms.get('p99', '-')} ms")
+        print(f"augv sim: run directory {folder} (augv.toml, augv-run.log, summary.json"
+              + "".join(f", {p.name}" for p in pictures) + ")")
+    clean = runner.outcome.process_exit == 0 and runner.outcome.last_command == ("STOP",
+                                                                                 "SHUTDOWN")
+    collided = bool(log_.frames) and int(summary["collisions"]) > 0  # type: ignore[call-overload]
+    return 0 if clean and not collided and log_.frames else 1

@@ -1,0 +1,131 @@
+"""``augv sim`` in real time: the unmodified ``augv run`` drives the simulated vehicle through the
+simulated devices (ptys, TCP on 127.0.0.1, CAN on loopback multicast in a private network
+namespace the command enters itself). The verdicts come from the world's truth, the bus and the
+process's own exit."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.test_can_netns import _unshare_problem
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _augv(*args: str, env: dict[str, str] | None = None, timeout: float = 300.0,
+          cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "augv", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=cwd,
+                          env=env or dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
+def _left_behind(marker: str) -> list[str]:
+    """Command lines of live processes that mention ``marker`` (the run directory)."""
+    return list(_processes(marker).values())
+
+
+def _processes(marker: str) -> dict[int, str]:
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and int(entry.name) != os.getpid():
+            try:
+                cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if marker in cmd:
+                out[int(entry.name)] = cmd
+    return out
+
+
+@pytest.mark.slow
+def test_a_laser_cut_and_a_laser_fault_in_real_time(tmp_path: Path) -> None:
+    problem = _unshare_problem()
+    if problem:
+        pytest.skip(problem)
+    run_dir = tmp_path / "run"
+    p = _augv("sim", "laser-failure", "--out", str(run_dir), "--json")
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "Traceback" not in p.stderr
+    summary = json.loads(p.stdout.splitlines()[-1])
+    assert json.loads((run_dir / "summary.json").read_text()) == summary
+    # the truth: every waypoint reached, nothing touched, the body clear by the margin
+    assert summary["arrived"] and summary["waypoints_reached"] == summary["waypoints_total"]
+    assert summary["collisions"] == 0
+    assert summary["min_clearance_m"] is None or summary["min_clearance_m"] >= 0.3
+    # the front scanner's plug pulled for 5 s, the terrain scanner's status an error for 4 s:
+    # the vehicle stood for both (50 + 40 frames, less the two frames a stale laser may take,
+    # more the driver's reconnection after the plug is back)
+    stale = summary["stops"].get("STALE_LASER", 0)
+    assert 80 <= stale <= 160, summary["stops"]
+    assert set(summary["stops"]) <= {"STALE_LASER", "ARRIVED", "STARTUP"}, summary["stops"]
+    # the process ended as on SIGTERM on a vehicle: exit 0, its last command a SHUTDOWN stop
+    rt = summary["realtime"]
+    assert rt["process_exit"] == 0 and rt["last_command"] == ["STOP", "SHUTDOWN"]
+    assert rt["overruns"] == 0 and rt["frames"] >= 10 * summary["time_s"] - 30
+    # the run directory: the process's configuration and log, the pictures
+    log = (run_dir / "augv-run.log").read_text().splitlines()
+    events = [json.loads(line).get("event") for line in log if line.startswith("{")]
+    assert "ready" in events and "shutdown" in events
+    assert any("device_fault" in str(e) for e in events), sorted(set(map(str, events)))
+    config = (run_dir / "augv.toml").read_text()
+    assert 'port = "sim/gps"' in config and "udp_multicast" in config
+    assert (run_dir / "laser-failure-seed6-world.png").stat().st_size > 10_000
+    assert (run_dir / "laser-failure-seed6-timeline.png").stat().st_size > 10_000
+    assert _left_behind(str(run_dir)) == []
+
+
+def test_without_a_namespace_tool_it_says_so_and_points_to_the_fast_mode(tmp_path: Path) -> None:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PATH=str(tmp_path))  # no unshare on the PATH
+    p = _augv("sim", "paper-fig8", "--out", str(tmp_path / "run"), env=env, timeout=60)
+    assert p.returncode == 1, p.stderr
+    assert "Traceback" not in p.stderr
+    assert "private network namespace" in p.stderr and "--fast" in p.stderr
+
+
+@pytest.mark.slow
+def test_a_killed_sim_leaves_nothing_running_and_the_process_stops_cleanly(
+    tmp_path: Path,
+) -> None:
+    """SIGKILL (no handler can run) on ``augv sim`` while the process drives: the world inside
+    the namespace and ``augv run`` end with it, the process through its SHUTDOWN path."""
+    problem = _unshare_problem()
+    if problem:
+        pytest.skip(problem)
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "augv", "sim", "paper-fig8", "--out",
+                             str(run_dir)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    log = run_dir / "augv-run.log"
+    try:
+        deadline = time.monotonic() + 180.0
+        while time.monotonic() < deadline and b'"event": "ready"' not in (
+            log.read_bytes() if log.exists() else b""
+        ):
+            assert proc.poll() is None, "augv sim ended before the process was ready"
+            time.sleep(0.2)
+        assert log.exists(), "the process never became ready"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        deadline = time.monotonic() + 20.0
+        while _left_behind(str(run_dir)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _left_behind(str(run_dir)) == []
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in _processes(str(run_dir)):  # a failed run leaves nothing behind either
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+    events = [json.loads(line).get("event") for line in log.read_text().splitlines()
+              if line.startswith("{")]
+    assert "shutdown" in events
