@@ -267,6 +267,13 @@ def _near_distance_cells(mask: np.ndarray, radius: int, out: np.ndarray) -> None
     rows, cols = mask.shape
     out[:] = np.inf
     r2max = radius * radius
+    # the disk's distances once (inf outside it), not a square root for every stamped cell
+    disk = np.full((2 * radius + 1, 2 * radius + 1), np.inf)
+    for dr in range(-radius, radius + 1):
+        for dc in range(-radius, radius + 1):
+            d2 = dr * dr + dc * dc
+            if d2 <= r2max:
+                disk[dr + radius, dc + radius] = math.sqrt(d2)
     for r in range(rows):
         for c in range(cols):
             if not mask[r, c]:
@@ -288,11 +295,9 @@ def _near_distance_cells(mask: np.ndarray, radius: int, out: np.ndarray) -> None
                     cc = c + dc
                     if cc < 0 or cc >= cols:
                         continue
-                    d2 = dr * dr + dc * dc
-                    if d2 <= r2max:
-                        d = math.sqrt(d2)
-                        if d < out[rr, cc]:
-                            out[rr, cc] = d
+                    d = disk[dr + radius, dc + radius]
+                    if d < out[rr, cc]:
+                        out[rr, cc] = d
 
 
 def near_distance_m(mask: np.ndarray, resolution_m: float, reach_m: float) -> np.ndarray:
@@ -318,6 +323,26 @@ def clearance_cost(d: np.ndarray, band_m: float, max_cost: int) -> np.ndarray:
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
+def _add_clearance(
+    cost: np.ndarray, d: np.ndarray, grown: np.ndarray, band_m: float, max_cost: int,
+    obstacle: int,
+) -> None:
+    """In place, in one pass: :func:`clearance_cost` added to every cell outside C-space (held
+    below ``obstacle``) and ``obstacle`` on C-space (four array passes before)."""
+    rows, cols = cost.shape
+    for r in range(rows):
+        for c in range(cols):
+            if grown[r, c]:
+                cost[r, c] = obstacle
+                continue
+            v = cost[r, c]
+            dv = d[r, c]
+            if max_cost > 0 and 0.0 < dv < band_m:
+                v += np.int32(np.rint(max_cost * (1.0 - dv / band_m)))
+            cost[r, c] = min(v, obstacle - 1)
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
 def _trench_width(mask: np.ndarray, resolution_m: float, runs: np.ndarray, out: np.ndarray) -> None:
     rows, cols = mask.shape
     for r in range(rows):
@@ -337,12 +362,30 @@ def _trench_width(mask: np.ndarray, resolution_m: float, runs: np.ndarray, out: 
                         out[r, c] = w
 
 
+def _window(mask: np.ndarray, pad: int) -> tuple[slice, slice] | None:
+    """The set cells' bounding box grown by ``pad`` cells (clipped to the grid), or None when
+    no cell is set. A kernel whose result is fixed outside that box runs on the box alone: a
+    trench or an obstacle covers a fraction of the grid, and the kernels' time goes with area."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    return (slice(max(0, int(rows[0]) - pad), int(rows[-1]) + pad + 1),
+            slice(max(0, int(cols[0]) - pad), int(cols[-1]) + pad + 1))
+
+
 def trench_width(trench: np.ndarray, resolution_m: float) -> np.ndarray:
     """Local width in metres of every trench cell (see the module docstring); 0 elsewhere."""
-    mask = np.ascontiguousarray(trench, dtype=np.bool_)
-    runs = np.empty(mask.shape, dtype=np.int32)
-    width = np.empty(mask.shape, dtype=np.float64)
-    _trench_width(mask, resolution_m, runs, width)
+    mask = np.asarray(trench, dtype=np.bool_)
+    width = np.zeros(mask.shape, dtype=np.float64)
+    box = _window(mask, 0)
+    if box is None:
+        return width
+    # a run of trench cells never leaves the box: the widths inside it are the whole grid's
+    sub = np.ascontiguousarray(mask[box])
+    out = np.empty(sub.shape, dtype=np.float64)
+    _trench_width(sub, resolution_m, np.empty(sub.shape, dtype=np.int32), out)
+    width[box] = out
     return width
 
 
@@ -471,9 +514,10 @@ def build_cost_map(
     clearance = None
     if params.clearance_band_m > 0:
         clearance = near_distance_m(grown, grid.resolution_m, params.clearance_band_m)
-        cost += clearance_cost(clearance, params.clearance_band_m, params.clearance_max_cost)
-        np.minimum(cost, params.obstacle - 1, out=cost, where=~grown)
-    cost[grown] = params.obstacle
+        _add_clearance(cost, clearance, grown, params.clearance_band_m,
+                       params.clearance_max_cost, params.obstacle)
+    else:
+        cost[grown] = params.obstacle
     if first_row:
         cost, road, crossable, obst, grown = (
             a[first_row:] for a in (cost, road, crossable, obst, grown)

@@ -696,13 +696,17 @@ def _sample(
     n = obst_t.shape[0]
     mask = n - 1
     c, s = math.cos(yaw), math.sin(yaw)
+    inv = 1.0 / res  # multiplications: two divisions a cell were a third of the kernel's time
+    sx, sy = s * inv, c * inv
     rows, cols = out.shape
     for r in range(rows):
         xv = x_min + (r + 0.5) * g_res
+        bx = (px + c * xv) * inv
+        by = (py + s * xv) * inv
         for col in range(cols):
             yv = y_max - (col + 0.5) * g_res
-            cx = math.floor((px + c * xv - s * yv) / res)
-            cy = math.floor((py + s * xv + c * yv) / res)
+            cx = math.floor(bx - sx * yv)
+            cy = math.floor(by + sy * yv)
             cls = 0  # CROSS_COUNTRY
             if wx0 <= cx < wx0 + n and wy0 <= cy < wy0 + n:
                 i, j = cx & mask, cy & mask
@@ -753,7 +757,9 @@ def _kernel_array(a: np.ndarray, dtype: type) -> np.ndarray:
     ``dtype``. A decoder may hand over a read-only array (a view of a cached table, a
     ``frombuffer``), and Numba types that as another signature: compiled, or loaded from the
     cache, inside the first real frame, long enough to overrun it."""
-    return np.require(a, dtype, ("C", "W"))
+    if a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return a.astype(dtype, order="C")  # a copy: writable (reasons beyond int64 wrap)
 
 
 def _rates_ok(speed: float, yaw_rate: float, cfg: FusionConfig) -> bool:
@@ -944,7 +950,7 @@ def fusion_update(
     for name, scans_used in used.items():
         # the report of a scanner that had scans used: the newest one's age, the beams and
         # counts of all of them
-        summed = BeamCounts(*(
+        summed = scans_used[0][2] if len(scans_used) == 1 else BeamCounts(*(
             sum(getattr(c, f.name) for _, _, c in scans_used)
             for f in dataclasses.fields(BeamCounts)
         ))

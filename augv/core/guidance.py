@@ -216,10 +216,29 @@ def hold_path(
     if (cost[on_path] >= impassable).any():
         return  # an obstacle on the last path: no reason left to keep to it
     corridor = rasterise_polyline(last_path_xy, grid, radius_m)
-    if not corridor.any():
+    _raise_outside(cost, corridor, impassable, extra)
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _raise_outside(cost: np.ndarray, corridor: np.ndarray, impassable: int, extra: int) -> None:
+    """``extra`` on every passable cell outside ``corridor`` (held below ``impassable``); no
+    change at all when the corridor has no cell on the grid."""
+    rows, cols = cost.shape
+    inside = False
+    for r in range(rows):
+        for c in range(cols):
+            if corridor[r, c]:
+                inside = True
+                break
+        if inside:
+            break
+    if not inside:
         return
-    off = ~corridor & (cost < impassable)
-    cost[off] = np.minimum(cost[off] + extra, impassable - 1)
+    for r in range(rows):
+        for c in range(cols):
+            v = cost[r, c]
+            if not corridor[r, c] and v < impassable:
+                cost[r, c] = min(v + extra, impassable - 1)
 
 
 def leave_margin(
@@ -273,15 +292,30 @@ def _visible(pts: np.ndarray, blocked: np.ndarray, grid: Grid) -> np.ndarray:
     res = grid.resolution_m
     length = np.hypot(pts[:, 0], pts[:, 1])
     n = math.ceil(float(length.max()) / (res / 2)) + 1
-    t = np.linspace(0.0, 1.0, n)[None, :]
-    xs = pts[:, 0:1] * t
-    ys = pts[:, 1:2] * t
-    r = np.floor((xs - grid.x_min_m) / res).astype(np.int64)
-    c = np.floor((grid.y_max_m - ys) / res).astype(np.int64)
-    inside = (r >= 0) & (r < grid.rows) & (c >= 0) & (c < grid.cols)
-    hit = np.zeros(r.shape, dtype=np.bool_)
-    hit[inside] = blocked[r[inside], c[inside]]
-    return ~hit.any(axis=1)
+    out = np.empty(len(pts), dtype=np.bool_)
+    _sight_lines(np.ascontiguousarray(pts, dtype=np.float64), np.linspace(0.0, 1.0, n),
+                 np.ascontiguousarray(blocked, dtype=np.bool_), grid.x_min_m, grid.y_max_m,
+                 res, out)
+    return out
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _sight_lines(
+    pts: np.ndarray, t: np.ndarray, blocked: np.ndarray, x_min: float, y_max: float,
+    res: float, out: np.ndarray,
+) -> None:
+    """out[i]: no sample ``pts[i] * t[k]`` of the line to point i falls on a blocked cell (off
+    the grid is not blocked); each line stops at its first blocked sample."""
+    rows, cols = blocked.shape
+    for i in range(pts.shape[0]):
+        seen = True
+        for k in range(t.shape[0]):
+            r = math.floor((pts[i, 0] * t[k] - x_min) / res)
+            c = math.floor((y_max - pts[i, 1] * t[k]) / res)
+            if 0 <= r < rows and 0 <= c < cols and blocked[r, c]:
+                seen = False
+                break
+        out[i] = seen
 
 
 def pursue(

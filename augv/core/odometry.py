@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 def _sinc(u: float) -> float:
@@ -40,22 +41,38 @@ class Pose2D:
 
     def to_odometry(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) points in this pose's vehicle frame -> the same points in the odometry frame."""
-        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        pts = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
         out = np.empty_like(pts)
-        out[:, 0] = self.x_m + c * pts[:, 0] - s * pts[:, 1]
-        out[:, 1] = self.y_m + s * pts[:, 0] + c * pts[:, 1]
+        _to_odometry(pts, self.x_m, self.y_m, math.cos(self.yaw_rad), math.sin(self.yaw_rad),
+                     out)
         return out
 
     def to_vehicle(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) points in the odometry frame -> the same points in this pose's vehicle frame."""
-        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        dx, dy = pts[:, 0] - self.x_m, pts[:, 1] - self.y_m
+        pts = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
         out = np.empty_like(pts)
-        out[:, 0] = c * dx + s * dy
-        out[:, 1] = -s * dx + c * dy
+        _to_vehicle(pts, self.x_m, self.y_m, math.cos(self.yaw_rad), math.sin(self.yaw_rad),
+                    out)
         return out
+
+
+# The frame transforms a handful of points a few times a frame: one kernel call each instead of
+# ten small array operations (the same arithmetic, in the same order).
+@njit(cache=True, boundscheck=False, nogil=True)
+def _to_odometry(pts: np.ndarray, x: float, y: float, c: float, s: float,
+                 out: np.ndarray) -> None:
+    for i in range(pts.shape[0]):
+        out[i, 0] = x + c * pts[i, 0] - s * pts[i, 1]
+        out[i, 1] = y + s * pts[i, 0] + c * pts[i, 1]
+
+
+@njit(cache=True, boundscheck=False, nogil=True)
+def _to_vehicle(pts: np.ndarray, x: float, y: float, c: float, s: float,
+                out: np.ndarray) -> None:
+    for i in range(pts.shape[0]):
+        dx, dy = pts[i, 0] - x, pts[i, 1] - y
+        out[i, 0] = c * dx + s * dy
+        out[i, 1] = -s * dx + c * dy
 
 
 def wrap_angle(a: float) -> float:
