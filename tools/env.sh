@@ -1,23 +1,31 @@
 #!/usr/bin/env bash
 # Creates .venv and installs the project with its test extras when pyproject.toml changed
-# since the last install. Sourced by run.sh and test.sh so both commands work on a fresh clone.
-set -euo pipefail
-AUGV_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-VENV="${AUGV_VENV:-$AUGV_ROOT/.venv}"
-PY="${PYTHON:-python3}"
-if [ ! -x "$VENV/bin/python" ]; then
-  if ! "$PY" -m venv "$VENV"; then
-    echo "error: '$PY -m venv' failed; on Debian install it with: apt-get install python3-venv" >&2
-    exit 1
+# since the last install; puts .venv/bin on the PATH and keeps Numba's cache in the checkout.
+# Sourced by run.sh and test.sh so both commands work on a fresh clone, and by a person's own
+# shell (`source tools/env.sh`): so it sets no shell options, and a failure returns non-zero
+# instead of ending that shell.
+_augv_env() {
+  local root venv py stamp want
+  root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)" || return 1
+  venv="${AUGV_VENV:-$root/.venv}"
+  py="${PYTHON:-python3}"
+  if [ ! -x "$venv/bin/python" ]; then
+    if ! "$py" -m venv "$venv"; then
+      echo "error: '$py -m venv' failed; on Debian install it with: apt-get install python3-venv" >&2
+      return 1
+    fi
   fi
-fi
-stamp="$VENV/.augv-installed"
-want="$(cat "$AUGV_ROOT/pyproject.toml" | sha256sum | cut -d' ' -f1)"
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-  "$VENV/bin/python" -m pip install --quiet --upgrade pip
-  "$VENV/bin/python" -m pip install --quiet -e "$AUGV_ROOT[test]"
-  echo "$want" > "$stamp"
-fi
-export PATH="$VENV/bin:$PATH"
-# Numba's on-disk cache of compiled kernels, kept inside the checkout.
-export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$AUGV_ROOT/.numba_cache}"
+  stamp="$venv/.augv-installed"
+  want="$(sha256sum < "$root/pyproject.toml" | cut -d' ' -f1)" || return 1
+  if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+    "$venv/bin/python" -m pip install --quiet --upgrade pip || return 1
+    "$venv/bin/python" -m pip install --quiet -e "$root[test]" || return 1
+    echo "$want" > "$stamp"
+  fi
+  AUGV_ROOT="$root"
+  export AUGV_ROOT
+  export PATH="$venv/bin:$PATH"
+  # Numba's on-disk cache of compiled kernels, kept inside the checkout.
+  export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$root/.numba_cache}"
+}
+_augv_env
