@@ -9,7 +9,9 @@ rhythm, so a dead sender looks dead on the bus.
 
 Receive times are the message timestamps python-can takes when it reads the frame (the kernel's
 for socketcan), converted to the monotonic clock, not the moment the event loop gets round to it:
-a stalled loop must not make a queued ``VCU_State`` look fresher than it is.
+a stalled loop must not make a queued ``VCU_State`` look fresher than it is. They are whole
+nanoseconds (:mod:`augv.core.timestamps`), and a :class:`FrameTap` attached to the session (a
+recorder) hears every frame received and sent with the time the receiver was given.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import can
 
@@ -29,6 +31,7 @@ from augv.core.errors import ConfigError, DeviceGone
 from augv.core.log import get_logger
 from augv.core.protocols import e2e
 from augv.core.protocols.can import COMMAND, STATE, STATUS
+from augv.core.timestamps import whole_ns
 from drivers.lifecycle import Backoff, Device, check_backoff
 
 log = get_logger(__name__)
@@ -172,6 +175,14 @@ class BusError(DeviceGone):
     event = "bus_error"
 
 
+class FrameTap(Protocol):
+    """Hears a bus session's frames in order: ``direction`` is ``rx`` (a frame handed to the
+    receiver, or an error frame), ``tx`` (sent) or ``tx_refused`` (the bus refused it, or was not open). Called
+    on the event loop: cheap, and never raising."""
+
+    def frame(self, t: float, msg: can.Message, direction: str) -> None: ...
+
+
 _REOPEN = object()  # queued behind the received frames when the bus must be reopened
 
 
@@ -286,6 +297,7 @@ class BusSession(Device[can.Message]):
         self._echo = cfg.interface == "udp_multicast"
         self._sent: dict[tuple[int, bytes], int] = {}
         self.opened = asyncio.Event()
+        self.frame_tap: FrameTap | None = None  # a recorder, attached before start()
 
     @property
     def bus_open(self) -> bool:
@@ -319,11 +331,15 @@ class BusSession(Device[can.Message]):
         if the bus refused it."""
         bus = self.port.bus
         if bus is None:
+            if self.frame_tap is not None:
+                self.frame_tap.frame(whole_ns(self.clock()), msg, "tx_refused")
             self.counts["tx_bus_closed"] += 1
             return False
         try:
             bus.send(msg, timeout=0.0)
         except (can.CanError, OSError) as exc:
+            if self.frame_tap is not None:
+                self.frame_tap.frame(whole_ns(self.clock()), msg, "tx_refused")
             self.counts["tx_errors"] += 1
             self._tx_fail_run += 1
             log.warning("can_send_failed", bus=self.name, error=str(exc), run=self._tx_fail_run)
@@ -333,6 +349,8 @@ class BusSession(Device[can.Message]):
             return False
         self._tx_fail_run = 0
         self.counts["tx_frames"] += 1
+        if self.frame_tap is not None:
+            self.frame_tap.frame(whole_ns(self.clock()), msg, "tx")
         if self._echo:
             key = (msg.arbitration_id, bytes(msg.data))
             self._sent[key] = self._sent.get(key, 0) + 1
@@ -378,6 +396,8 @@ class BusSession(Device[can.Message]):
                 msg.channel = self.cfg.channel
                 self._logger.on_message_received(msg)
             if msg.is_error_frame:
+                if self.frame_tap is not None:
+                    self.frame_tap.frame(whole_ns(self.clock()), msg, "rx")
                 self.counts["error_frames"] += 1
                 if msg.arbitration_id & CAN_ERR_RESTARTED:
                     self.counts["controller_restarts"] += 1
@@ -387,7 +407,9 @@ class BusSession(Device[can.Message]):
                 continue
             self.counts["rx_frames"] += 1
             now = self.clock()
-            rx_time = self._rx_time(msg, now)
+            rx_time = whole_ns(self._rx_time(msg, now))
+            if self.frame_tap is not None:
+                self.frame_tap.frame(rx_time, msg, "rx")
             self._publish(msg, rx_time)
             try:
                 self._on_frame(msg, rx_time)

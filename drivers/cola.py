@@ -124,7 +124,7 @@ class ColaDriver(Device[Scan]):
         try:
             async with asyncio.timeout(timeout_s):
                 while not self._queue:
-                    self._queue.extend(self._framer.feed(await self.transport.read(65536)))
+                    self._queue.extend(self._framer.feed(await self._receive(65536)))
         except TimeoutError:
             raise DeviceTimeout(step) from None
         return self._queue.pop(0)
@@ -215,7 +215,7 @@ class ColaDriver(Device[Scan]):
         whatever goes wrong costs this telegram only, never the session."""
         try:
             sd = C.decode_telegram(tg)
-            scan = sd.to_scan(self.clock())
+            scan = sd.to_scan(self.rx_s)
         except C.BadScan as exc:
             self.counts[f"bad_scan_{exc.args[0]}"] += 1
             return None

@@ -140,7 +140,7 @@ class GpsDriver(Device[GpsFix]):
             try:
                 # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
                 async with asyncio.timeout(self.cfg.silence_s):
-                    data = await self.transport.read()
+                    data = await self._receive()
             except TimeoutError:
                 quiet = loop.time() - last_data
                 if reopen_s > 0 and quiet >= reopen_s:
@@ -155,7 +155,7 @@ class GpsDriver(Device[GpsFix]):
                     silent = True
                 continue
             last_data = loop.time()
-            now = self.clock()
+            now = self.rx_s
             if silent:
                 log.info("gps_talking_again", device=name)
                 self._set_state("streaming")

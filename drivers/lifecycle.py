@@ -24,6 +24,13 @@ last message, and counters by reason. The supervisor reads it to tell OK from ST
 The transport is injected the same way everywhere: ``Driver(cfg, transport=...)``, built from the
 driver's configuration when not given.
 
+Receiving is written once too: a byte driver reads through :meth:`Device._receive`, which stamps
+the chunk with the device clock in whole nanoseconds (``rx_s``, :mod:`augv.core.timestamps`) and
+hands chunk and time to the device's :class:`Tap` when one is attached (a recorder). The driver
+stamps what the chunk completes with that same ``rx_s``, so a recording holds the very bytes and
+times the decoders saw. The tap also hears the session: each open of the transport and each
+change of state (``closed``, ``streaming``, ...), in the order they happened.
+
 Cancellation ends ``run`` (the transport is closed in a ``finally``). Python 3.11's
 ``asyncio.wait_for`` can swallow a cancellation inside a transport; :func:`honour_cancellation`
 re-raises it, so a driver whose loop catches device errors cannot reconnect for ever.
@@ -33,6 +40,7 @@ from __future__ import annotations
 
 import abc
 import asyncio
+import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -41,6 +49,7 @@ from typing import Generic, Protocol, TypeVar
 
 from augv.core.errors import ConfigError, DeviceError, DeviceGone
 from augv.core.log import get_logger
+from augv.core.timestamps import whole_ns
 
 log = get_logger(__name__)
 
@@ -59,6 +68,17 @@ class Port(Protocol):
 
     @property
     def is_open(self) -> bool: ...
+
+
+class Tap(Protocol):
+    """Hears a device: every chunk it reads and every session event, in order, each with its
+    host time. Called on the device's own task: it must be cheap and must not raise."""
+
+    def chunk(self, t: float, data: bytes) -> None: ...
+
+    def event(self, t: float, kind: str, value: str) -> None:
+        """``kind`` is ``open`` (the transport opened; ``value`` the connect count) or
+        ``state`` (``value`` the new state)."""
 
 
 class Backoff:
@@ -168,6 +188,8 @@ class Device(abc.ABC, Generic[M]):
         self.health = Health(name)
         self.latest: M | None = None
         self._flowing = False  # a message was published in this session
+        self.tap: Tap | None = None  # a recorder, attached before run()
+        self.rx_s: float = math.nan  # receive time of the newest chunk (:meth:`_receive`)
 
     @property
     def counts(self) -> Counter[str]:
@@ -190,7 +212,18 @@ class Device(abc.ABC, Generic[M]):
     # --- for the session ---------------------------------------------------------------------
 
     def _set_state(self, state: str) -> None:
+        if self.tap is not None and state != self.health.state:
+            self.tap.event(whole_ns(self.clock()), "state", state)
         self.health.state = state
+
+    async def _receive(self, max_bytes: int = 4096) -> bytes:
+        """One chunk from the byte transport; its receive time is ``rx_s`` from now on (the
+        device clock in whole nanoseconds), and the tap, if any, records both."""
+        data: bytes = await self.transport.read(max_bytes)  # type: ignore[attr-defined]
+        now = self.rx_s = whole_ns(self.clock())
+        if self.tap is not None:
+            self.tap.chunk(now, data)
+        return data
 
     def _publish(self, msg: M, now: float) -> None:
         """Hand out one message: ``latest``, health, back-off reset on the session's first one,
@@ -232,6 +265,8 @@ class Device(abc.ABC, Generic[M]):
                     continue
                 self.health.connects += 1
                 self._flowing = False
+                if self.tap is not None:
+                    self.tap.event(whole_ns(self.clock()), "open", str(self.health.connects))
                 log.info(f"{kind}_connected", device=name, connects=self.health.connects)
                 try:
                     self._opened()

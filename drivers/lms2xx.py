@@ -131,7 +131,7 @@ class Lms2xxDriver(Device[Scan]):
                 # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
                 # that arrives as the read completes, and the driver would never stop
                 async with asyncio.timeout(wait):
-                    data = await self.transport.read(4096)
+                    data = await self._receive(4096)
             except TimeoutError:
                 if self.framer.pending and wait >= self.cfg.quiet_gap_s:
                     await self._quiet_line(loop.time() - started - wait)
@@ -161,7 +161,7 @@ class Lms2xxDriver(Device[Scan]):
         times out otherwise."""
         try:
             async with asyncio.timeout(0):
-                return await self.transport.read(4096)
+                return await self._receive(4096)
         except TimeoutError:
             return b""
 
@@ -324,7 +324,7 @@ class Lms2xxDriver(Device[Scan]):
             if not isinstance(ev, L.Telegram):
                 continue
             try:
-                msg = L.decode_reply(ev, self.clock(), self.measuring_mode)
+                msg = L.decode_reply(ev, self.rx_s, self.measuring_mode)
             except Exception as exc:  # a decoder bug must cost one telegram, not the driver
                 self.counts["decode_errors"] += 1
                 log.exception("lms2xx_decode_error", device=self.cfg.name, error=repr(exc))

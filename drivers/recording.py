@@ -276,8 +276,8 @@ class Recorder(Device[bytes]):
     async def _session(self) -> None:
         self._set_state("recording")
         while True:
-            data = await self.transport.read()
-            now = self.clock()
+            data = await self._receive()
+            now = self.rx_s
             self.writer.write(now - self.t0, data)
             self._publish(data, now)
 

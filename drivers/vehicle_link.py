@@ -14,11 +14,11 @@ import asyncio
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import can
 
+from augv.core.inputs import LatestState, VcuStateInput
 from augv.core.log import get_logger
 from augv.core.protocols import e2e
 from augv.core.protocols.can import (
@@ -27,22 +27,13 @@ from augv.core.protocols.can import (
     STATUS,
     CanCodec,
     ProtectedReceiver,
-    VcuState,
 )
 from drivers.can_bus import BusSession, CanConfig, open_bus
 from drivers.lifecycle import Health
 
 log = get_logger(__name__)
 
-
-@dataclass(frozen=True)
-class LatestState:
-    """What the frame loop knows about the vehicle: the newest accepted VCU_State."""
-
-    state: VcuState | None
-    rx_time: float | None  # host time.monotonic() of its reception
-    valid: bool  # received, accepted and younger than the state timeout
-    age_s: float | None
+__all__ = ["LatestState", "VehicleLink"]
 
 
 class VehicleLink:
@@ -68,12 +59,11 @@ class VehicleLink:
         self._ids = cfg.data_ids()
         # the first frame of each message carries counter 0
         self._counters = {COMMAND: e2e.COUNTER_MODULO - 1, STATUS: e2e.COUNTER_MODULO - 1}
-        self.state_rx = ProtectedReceiver(
-            STATE, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
+        # the acceptance of VCU_State is the pure piece a replay runs too
+        self.vcu = VcuStateInput(
+            self.codec, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
         )
-        self._latest: VcuState | None = None
         self._last_verdict: e2e.Verdict | None = None
-        self._latest_rx: float | None = None
         self._state_frame_id = self.codec.frame_id(STATE)
         self.session = BusSession(
             cfg,
@@ -84,6 +74,10 @@ class VehicleLink:
             name="nav",
             receive_ids=(self._state_frame_id,),
         )
+
+    @property
+    def state_rx(self) -> ProtectedReceiver:
+        return self.vcu.receiver
 
     @property
     def health(self) -> Health:
@@ -105,11 +99,11 @@ class VehicleLink:
             await self.session.opened.wait()
 
     def _on_message(self, msg: can.Message, now: float) -> None:
-        if msg.arbitration_id != self._state_frame_id or msg.is_extended_id:
+        got = self.vcu.on_frame(msg.arbitration_id, msg.is_extended_id, bytes(msg.data), now)
+        verdict = got.verdict
+        if verdict is None:
             self.counts["rx_other"] += 1
             return
-        data = bytes(msg.data)
-        verdict = self.state_rx.on_frame(data, now)
         self._sync_counts()
         if verdict is not self._last_verdict:  # transitions only: a bad stream is 50 lines/s
             if verdict.accepted or verdict in (e2e.Verdict.INITIAL, e2e.Verdict.SYNCING):
@@ -117,15 +111,9 @@ class VehicleLink:
             else:
                 log.warning("vcu_state_rejected", verdict=verdict.value)
             self._last_verdict = verdict
-        if not verdict.accepted:
-            return
-        decoded = self.codec.decode(msg.arbitration_id, data)
-        if decoded is None or decoded.out_of_range:
+        if got.undecodable:
             self.counts["state_undecodable"] += 1
-            log.warning("vcu_state_undecodable", out_of_range=decoded and decoded.out_of_range)
-            return
-        self._latest = VcuState.from_signals(decoded.signals)
-        self._latest_rx = now
+            log.warning("vcu_state_undecodable", out_of_range=list(got.out_of_range) or None)
 
     def _sync_counts(self) -> None:
         """The VCU_State verdicts into the one health record, as ``vcu_state_<verdict>``."""
@@ -163,13 +151,9 @@ class VehicleLink:
         return self._send_protected(STATUS, values)
 
     def latest_state(self, now: float | None = None) -> LatestState:
-        t = self._clock() if now is None else now
-        self.state_rx.observe(t)
+        latest = self.vcu.latest_state(self._clock() if now is None else now)
         self._sync_counts()
-        if self._latest is None or self._latest_rx is None:
-            return LatestState(None, None, False, None)
-        age = t - self._latest_rx
-        return LatestState(self._latest, self._latest_rx, age <= self.state_rx.timeout_s, age)
+        return latest
 
     def rejected_states(self) -> int:
         c = self.state_rx.counts

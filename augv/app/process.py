@@ -12,6 +12,11 @@ One asyncio event loop runs everything:
   watchdog and publishes the frame on the status socket, which never makes it wait;
 - every second a ``NAV_Status`` with each input's health.
 
+The snapshot is the pure :class:`augv.core.inputs.InputAssembler`, fed by the drivers' callbacks:
+the piece a replay runs too. With a recorder (``augv run --record``, ``--foxglove``:
+:mod:`augv.app.run_recorder`) every device's bytes, the bus frames, the decoded scans and fixes
+and every frame go to it; it never makes the loop wait.
+
 Safety: a frame that raises sends STOP with ``INTERNAL_ERROR`` (and starts from a fresh state);
 a frame whose computation overran its budget sends STOP with ``OVERRUN`` instead of its late
 command; the step itself stops the vehicle on stale inputs. Until the first frame in which every
@@ -34,13 +39,14 @@ import gc
 import os
 import signal
 import time
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
 from augv.app.clock import FrameClock, Window
 from augv.app.config import AugvConfig
 from augv.app.notify import Notifier
+from augv.app.run_recorder import RunRecorder
 from augv.app.status import StatusServer, frame_message, map_message
 from augv.app.supervisor import Supervisor
 from augv.core.errors import EncodeError
@@ -55,10 +61,13 @@ from augv.core.frame import (
     stop_command,
     warm_up,
 )
+from augv.core.inputs import InputAssembler
 from augv.core.log import get_logger
+from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, RoadRejection, parse_road_centroids
 from augv.core.route import LocalRoute
+from augv.core.timestamps import whole_ns
 from drivers.cola import ColaDriver
 from drivers.gps import GpsDriver
 from drivers.lifecycle import Device
@@ -67,17 +76,24 @@ from drivers.vehicle_link import VehicleLink
 
 log = get_logger(__name__)
 
-SCANS_KEPT = 32  # per scanner between two frames: 75 Hz over a late frame, with room
-
 
 class RoadSocket:
     """The road-detection module's datagrams (docs/road-centroids.md) on a UDP port of
     127.0.0.1: the newest accepted one is the input; a refused one is counted by reason and
     logged (rate-limited)."""
 
-    def __init__(self, host: str, port: int, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        clock: Callable[[], float] = time.monotonic,
+        on_message: Callable[[RoadCentroids], None] | None = None,
+        tap: Callable[[float, bytes], None] | None = None,
+    ) -> None:
         self.host, self.port = host, port
         self.clock = clock
+        self.on_message = on_message
+        self.tap = tap  # every datagram with its receive time (a recorder)
         self.latest: RoadCentroids | None = None
         self.counts: Counter[str] = Counter()
 
@@ -87,13 +103,18 @@ class RoadSocket:
 
         class Protocol(asyncio.DatagramProtocol):
             def datagram_received(self, data: bytes, addr: Any) -> None:
-                got = parse_road_centroids(data, sock.clock())
+                now = whole_ns(sock.clock())
+                if sock.tap is not None:
+                    sock.tap(now, data)
+                got = parse_road_centroids(data, now)
                 if isinstance(got, RoadRejection):
                     sock.counts["rejected"] += 1
                     log.warning("road_centroids_refused", input="roads", reason=got.reason)
                     return
                 sock.counts["accepted"] += 1
                 sock.latest = got
+                if sock.on_message is not None:
+                    sock.on_message(got)
 
         transport, _ = await loop.create_datagram_endpoint(
             Protocol, local_addr=(self.host, self.port)
@@ -148,6 +169,7 @@ class Process:
         notifier: Notifier | None = None,
         status: StatusServer | None = None,
         clock: Callable[[], float] = time.monotonic,
+        recorder: RunRecorder | None = None,
     ) -> None:
         self.cfg = cfg
         self.route = route
@@ -155,24 +177,34 @@ class Process:
         self.clock = clock
         self.notifier = notifier or Notifier()
         self.status = status
+        self.recorder = recorder
         self.supervisor = Supervisor()
-        self.gps = GpsDriver(cfg.gps)
-        self.lasers: dict[str, Device[Scan]] = {}
-        # every scan since the last frame, by scanner: the fusion takes them all
-        self._scans: dict[str, deque[Scan]] = {}
-        for name, laser in sorted(cfg.lasers.items()):
-            buf: deque[Scan] = deque(maxlen=SCANS_KEPT)
-            self._scans[name] = buf
-            dev = laser.device
-            if isinstance(dev, Lms2xxConfig):
-                self.lasers[name] = Lms2xxDriver(dev, on_message=buf.append)
-            else:
-                self.lasers[name] = ColaDriver(dev, on_message=buf.append)
         self.link = VehicleLink(cfg.can)
+        # every scan since the last frame by scanner (the fusion takes them all), the newest
+        # fix, the newest accepted VCU_State: the pure assembly a replay runs too
+        self.inputs = InputAssembler(cfg.lasers, self.link.vcu)
+        self.gps = GpsDriver(cfg.gps, on_message=self._on_fix)
+        self.lasers: dict[str, Device[Scan]] = {}
+        for name, laser in sorted(cfg.lasers.items()):
+            dev = laser.device
+            on_scan = self._scan_handler(name)
+            if isinstance(dev, Lms2xxConfig):
+                self.lasers[name] = Lms2xxDriver(dev, on_message=on_scan)
+            else:
+                self.lasers[name] = ColaDriver(dev, on_message=on_scan)
         proc = cfg.process
         self.roads: RoadSocket | None = None
         if proc.road_port > 0:
-            self.roads = RoadSocket(proc.road_host, proc.road_port, clock)
+            self.roads = RoadSocket(proc.road_host, proc.road_port, clock,
+                                    on_message=self.inputs.on_roads)
+        if recorder is not None:
+            self.gps.tap = recorder.device_tap("gps")
+            for name, laser_dev in self.lasers.items():
+                laser_dev.tap = recorder.device_tap(f"lasers.{name}")
+            self.link.session.frame_tap = recorder.can_tap(cfg.can.channel)
+            if self.roads is not None:
+                rec = recorder
+                self.roads.tap = lambda t, data: rec.datagram("roads", t, data)
         self.state: FrameState = new_state(self.frame_cfg, route)
         self.compute = Window()
         self.frames = 0
@@ -185,23 +217,28 @@ class Process:
 
     # --- inputs ------------------------------------------------------------------------------
 
+    def _scan_handler(self, name: str) -> Callable[[Scan], None]:
+        inputs, rec = self.inputs, self.recorder
+        if rec is None:
+            return lambda scan: inputs.on_scan(name, scan)
+
+        def on_scan(scan: Scan) -> None:
+            inputs.on_scan(name, scan)
+            rec.scan(name, scan)
+
+        return on_scan
+
+    def _on_fix(self, fix: GpsFix) -> None:
+        self.inputs.on_fix(fix)
+        if self.recorder is not None:
+            self.recorder.fix(fix)
+
     def snapshot(self, now: float) -> FrameInputs:
-        latest = self.link.latest_state(now)
         faults = {f"lasers.{n}": str(d.health.detail["fault"])
                   for n, d in self.lasers.items() if d.health.detail.get("fault")}
-        scans: dict[str, list[Scan]] = {}
-        for name, buf in self._scans.items():
-            scans[name] = list(buf)
-            buf.clear()
-        return FrameInputs(
-            now_s=now,
-            scans=scans,
-            fix=self.gps.latest,
-            vcu=latest.state,
-            vcu_rx_s=latest.rx_time,
-            roads=self.roads.latest if self.roads is not None else None,
-            faults=faults,
-        )
+        snap = self.inputs.snapshot(now, faults)
+        self.link.latest_state(now)  # the verdict counts into the link's health record
+        return snap
 
     # --- the bus -----------------------------------------------------------------------------
 
@@ -276,10 +313,14 @@ class Process:
                 return
             t0 = time.perf_counter()
             record: FrameRecord | None = None
+            inputs: FrameInputs | None = None
+            stepped: Command | None = None
             try:
-                command, self.state, record = step(
-                    self.snapshot(tick.woke), self.state, self.frame_cfg, timer=time.perf_counter
+                inputs = self.snapshot(tick.woke)
+                stepped, self.state, record = step(
+                    inputs, self.state, self.frame_cfg, timer=time.perf_counter
                 )
+                command = stepped
             except Exception as exc:  # a bug in the frame: stop, say so, and go on afresh
                 self.internal_errors += 1
                 log.exception("frame_failed", error=repr(exc), seq=tick.seq)
@@ -287,11 +328,16 @@ class Process:
                 self.state = new_state(self.frame_cfg, self.route)
             spent = time.perf_counter() - t0
             self.compute.add(spent)
-            if spent > budget:
+            overrun = spent > budget
+            if overrun:
                 self.overruns += 1
                 log.warning("frame_overrun", compute_s=round(spent, 4), budget_s=budget)
                 command = stop_command("OVERRUN", command.heading_deg)
             self.send(command)
+            if self.recorder is not None:
+                self.recorder.frame(self.frames + 1, inputs, record, stepped,
+                                    self.last_command or command, tick_s=tick.woke,
+                                    overrun=overrun, compute_s=spent)
             self.notifier.watchdog()
             self.frames += 1
             if record is not None:
@@ -345,6 +391,8 @@ class Process:
                                       self.cfg.process.lock_memory)
         if self.status is not None:
             await self.status.start()
+        if self.recorder is not None:
+            self.recorder.start()
         self.supervisor.add("gps", self.gps.run)
         for name, dev in self.lasers.items():
             self.supervisor.add(f"lasers.{name}", dev.run)
@@ -366,6 +414,9 @@ class Process:
             await self.link.session.stop()
             if self.status is not None:
                 await self.status.close()
+            if self.recorder is not None:
+                # what is still queued is written, and the file finished (off the loop)
+                await asyncio.to_thread(self.recorder.close)
             for sig in (signal.SIGTERM, signal.SIGINT):
                 loop.remove_signal_handler(sig)
         return 0

@@ -5,19 +5,38 @@ exit 0). Log events are JSON lines on standard output (the journal under systemd
 ``--log-format console``, lines for a person. A bad configuration or route file is exit 2 with
 the key or line named; a device that is missing is not: the process runs, keeps the vehicle
 stopped and retries the device.
+
+``--record FILE.mcap`` records the run (every device's bytes, the bus, the decoded inputs, every
+frame: docs/recording.md), for ``augv replay`` and the Foxglove app. ``--foxglove [HOST:PORT]``
+serves the same channels live to the Foxglove app (127.0.0.1:8765 unless given; read-only). Both
+are off unless asked for, and neither ever makes the frame loop wait.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import shlex
 import sys
+from pathlib import Path
 
 from augv.app import log
-from augv.app.config import DEFAULT_CONFIG_PATH, load_config
+from augv.app.args import add_field_option
+from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
+from augv.app.live import LiveSink, parse_address
 from augv.app.notify import Notifier
 from augv.app.process import Process
+from augv.app.run_recorder import (
+    McapSink,
+    RecorderOptions,
+    RunRecorder,
+    Sink,
+    device_families,
+    run_metadata,
+)
 from augv.app.status import StatusServer
+from augv.core.errors import InputError
+from augv.core.protocols.can import DEFAULT_DBC_PATH
 from augv.core.route import load_route, to_local
 
 
@@ -30,7 +49,40 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="json: lines for the journal (default); console: for a person")
     p.add_argument("--status-socket", help="status socket path; default: [status] socket_path")
     p.add_argument("--no-status", action="store_true", help="no status socket")
+    p.add_argument("--record", metavar="FILE.mcap",
+                   help="record the run to an MCAP file (docs/recording.md)")
+    p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
+                   help="serve the run live to the Foxglove app (default 127.0.0.1:8765)")
+    add_field_option(p, "--record-queue", RecorderOptions, "queue_items",
+                     default=RecorderOptions.queue_items)
     p.set_defaults(func=run)
+
+
+def recorder_for(
+    args: argparse.Namespace, cfg: AugvConfig, config_path: str | Path, route_file: str | None,
+    *, scenario: str = "", seed: str = "",
+) -> RunRecorder | None:
+    """The run recorder ``--record`` and ``--foxglove`` ask for, or None."""
+    sinks: list[Sink] = []
+    opts = RecorderOptions(queue_items=getattr(args, "queue_items", None)
+                           or RecorderOptions.queue_items)
+    if getattr(args, "record", None):
+        out = Path(args.record)
+        if out.is_dir():
+            raise InputError(f"--record {out}: is a directory (give the file to write)")
+        meta, files = run_metadata(
+            command=shlex.join(sys.argv), config_path=config_path, route_path=route_file,
+            dbc_path=cfg.can.dbc or DEFAULT_DBC_PATH, scenario=scenario, seed=seed,
+        )
+        try:
+            sinks.append(McapSink(out, metadata=meta, attachments=files, options=opts))
+        except OSError as exc:
+            raise InputError(f"--record {out}: cannot be written: {exc.strerror}") from None
+    if getattr(args, "foxglove", None):
+        sinks.append(LiveSink(*parse_address(args.foxglove)))
+    if not sinks:
+        return None
+    return RunRecorder(cfg, device_families(cfg), sinks, opts)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
                 queue_lines=cfg.status.queue_lines,
                 max_request_bytes=cfg.status.max_request_bytes,
             )
-    process = Process(cfg, route, notifier=Notifier(), status=status)
+    recorder = recorder_for(args, cfg, args.config or DEFAULT_CONFIG_PATH, route_file or None)
+    process = Process(cfg, route, notifier=Notifier(), status=status, recorder=recorder)
     code = asyncio.run(process.run())
     sys.stdout.flush()
     return code

@@ -1,0 +1,397 @@
+"""The run recorder: what the process hears and decides, off the frame path, into its sinks.
+
+The process attaches one :class:`RunRecorder`'s taps to its devices (each byte driver's
+:class:`~drivers.lifecycle.Tap`, the bus session's :class:`~drivers.can_bus.FrameTap`, the road
+datagrams) and hands it every decoded scan and fix and every frame. Each of those calls only
+appends a tuple to a bounded queue, tagged with the next number of one run-wide sequence: the
+event loop runs one thing at a time, so that number is the exact order in which the process
+heard and did things, and a replay (:mod:`augv.app.replay`) follows it rather than the clocks.
+A full queue drops the item and counts it by kind (``drops``): the frame loop never waits for
+the recorder.
+
+A writer thread builds the messages (:mod:`augv.app.run_channels`: protobuf for the Foxglove
+schemas, JSON for the rest) and writes them to every sink: the MCAP file
+(:class:`McapSink`, zstd-compressed chunks with their index, the run's metadata and the
+configuration, route and DBC as attachments) and the live Foxglove server
+(:class:`augv.app.live.LiveSink`). The thread gives the interpreter back after every item, so the
+loop thread waits at most one message's encoding for it (never a chunk's compression, which
+zstd does without holding it).
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import can
+from mcap.writer import CompressionType, Writer
+
+from augv import __version__
+from augv.app import run_channels as rc
+from augv.core.config import spec
+from augv.core.frame import Command, FrameConfig, FrameInputs, FrameRecord
+from augv.core.grid import Grid
+from augv.core.inputs import digest
+from augv.core.log import get_logger
+from augv.core.protocols.nmea import GpsFix
+from augv.core.protocols.scan import Scan
+from augv.core.timestamps import to_ns
+
+log = get_logger(__name__)
+
+PROFILE = ""  # no ROS profile: the channels name their own encodings
+LIBRARY = f"augv {__version__}"
+
+
+@dataclass(frozen=True)
+class RecorderOptions:
+    """How a run is recorded (``augv run --record``)."""
+
+    queue_items: int = field(
+        default=4096,
+        metadata=spec(min=16, max=1_000_000, doc="items held for the writer thread; more drop"),
+    )
+    chunk_bytes: int = field(
+        default=1 << 20, metadata=spec(min=4096, max=1 << 28, doc="MCAP chunk size before zstd")
+    )
+    compression: str = field(default="zstd", metadata=spec(choices=("zstd", "lz4", "none")))
+    mounts_period_s: float = field(
+        default=1.0,
+        metadata=spec(min=0.1, max=3600.0, doc="scanner mounts are published this often"),
+    )
+
+
+class Sink(Protocol):
+    """Where the writer thread puts messages: the MCAP file, the live server."""
+
+    def open(self, channels: Mapping[str, rc.ChannelSpec]) -> None: ...
+
+    def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None: ...
+
+    def close(self, summary: Mapping[str, str]) -> None: ...
+
+
+@dataclass(frozen=True)
+class Attachment:
+    name: str
+    media_type: str
+    data: bytes
+
+
+class McapSink:
+    """An MCAP file written with the ``mcap`` package: chunked, compressed, indexed, with the
+    run's metadata records and attachments; at close a ``recorder`` metadata record with the
+    counts of messages written and items dropped."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        metadata: Mapping[str, Mapping[str, str]] | None = None,
+        attachments: Sequence[Attachment] = (),
+        options: RecorderOptions | None = None,
+        clock_ns: Callable[[], int] = time.time_ns,
+    ) -> None:
+        opts = options or RecorderOptions()
+        self.path = Path(path)
+        self._fh = self.path.open("wb")
+        kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                 "none": CompressionType.NONE}
+        self.writer = Writer(self._fh, chunk_size=opts.chunk_bytes,
+                             compression=kinds[opts.compression])
+        self._metadata = {k: dict(v) for k, v in (metadata or {}).items()}
+        self._attachments = list(attachments)
+        self._clock_ns = clock_ns
+        self._ids: dict[str, int] = {}
+        self.messages = 0
+
+    def open(self, channels: Mapping[str, rc.ChannelSpec]) -> None:
+        w = self.writer
+        w.start(profile=PROFILE, library=LIBRARY)
+        for name, data in self._metadata.items():
+            w.add_metadata(name, data)
+        now = self._clock_ns()
+        for a in self._attachments:
+            w.add_attachment(create_time=now, log_time=now, name=a.name, media_type=a.media_type,
+                             data=a.data)
+        schemas: dict[tuple[str, str, bytes], int] = {}
+        for topic, s in channels.items():
+            schema_id = 0
+            if s.schema_name:
+                key = (s.schema_name, s.schema_encoding, s.schema_data)
+                if key not in schemas:
+                    schemas[key] = w.register_schema(s.schema_name, s.schema_encoding,
+                                                     s.schema_data)
+                schema_id = schemas[key]
+            self._ids[topic] = w.register_channel(topic, s.message_encoding, schema_id,
+                                                  dict(s.metadata))
+
+    def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None:
+        self.writer.add_message(self._ids[topic], log_time=log_ns, data=data,
+                                publish_time=log_ns, sequence=seq & 0xFFFFFFFF)
+        self.messages += 1
+
+    def close(self, summary: Mapping[str, str]) -> None:
+        self.writer.add_metadata("recorder", dict(summary))
+        self.writer.finish()
+        self._fh.close()
+
+
+class _DeviceTap:
+    """A byte device's :class:`~drivers.lifecycle.Tap` into the recorder."""
+
+    __slots__ = ("device", "rec")
+
+    def __init__(self, rec: RunRecorder, device: str) -> None:
+        self.rec, self.device = rec, device
+
+    def chunk(self, t: float, data: bytes) -> None:
+        self.rec._put(("chunk", self.device, t, data))
+
+    def event(self, t: float, kind: str, value: str) -> None:
+        self.rec._put(("event", self.device, t, kind, value))
+
+
+class _CanTap:
+    __slots__ = ("channel", "rec")
+
+    def __init__(self, rec: RunRecorder, channel: str) -> None:
+        self.rec, self.channel = rec, channel
+
+    def frame(self, t: float, msg: can.Message, direction: str) -> None:
+        self.rec._put(("can", t, msg.arbitration_id, msg.is_extended_id, msg.is_error_frame,
+                       bytes(msg.data), direction, self.channel))
+
+
+class RunRecorder:
+    """See the module docstring. ``devices`` maps each device (``gps``, ``lasers.<name>``,
+    ``roads``) to the protocol family of its bytes. :meth:`start` before the devices run,
+    :meth:`close` after they stopped."""
+
+    def __init__(
+        self,
+        cfg: FrameConfig,
+        devices: Mapping[str, str],
+        sinks: Sequence[Sink],
+        options: RecorderOptions | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.options = options or RecorderOptions()
+        self.grid = Grid.from_config(cfg.grid)
+        self.channels = rc.run_channels(devices)
+        self.sinks = list(sinks)
+        self._queue: deque[tuple[Any, ...]] = deque()
+        self._limit = self.options.queue_items
+        self._seq = itertools.count()
+        self.drops: Counter[str] = Counter()
+        self.items = 0
+        self.max_depth = 0
+        self.write_errors = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._next_mounts_s: float | None = None
+
+    # --- the producer side (the event loop) --------------------------------------------------
+
+    def _put(self, item: tuple[Any, ...]) -> None:
+        if len(self._queue) >= self._limit:
+            self.drops[item[0]] += 1
+            return
+        self._queue.append((next(self._seq), *item))
+
+    def device_tap(self, device: str) -> _DeviceTap:
+        return _DeviceTap(self, device)
+
+    def can_tap(self, channel: str) -> _CanTap:
+        return _CanTap(self, channel)
+
+    def datagram(self, device: str, t: float, data: bytes) -> None:
+        self._put(("chunk", device, t, data))
+
+    def scan(self, laser: str, scan: Scan) -> None:
+        self._put(("scan", laser, scan))
+
+    def fix(self, fix: GpsFix) -> None:
+        self._put(("fix", fix))
+
+    def frame(
+        self,
+        seq: int,
+        inputs: FrameInputs | None,
+        record: FrameRecord | None,
+        step_command: Command | None,
+        sent: Command,
+        *,
+        tick_s: float,
+        overrun: bool,
+        compute_s: float,
+    ) -> None:
+        """One frame: what it was given, what the step returned (None: it raised), what was
+        sent. ``inputs`` is None only if the snapshot itself failed."""
+        self._put(("frame", seq, tick_s, inputs, record, step_command, sent, overrun, compute_s))
+
+    # --- the writer thread -------------------------------------------------------------------
+
+    def start(self) -> None:
+        for sink in self.sinks:
+            sink.open(self.channels)
+        self._thread = threading.Thread(target=self._drain, name="augv-recorder", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Write what is queued, then close every sink with the counts."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        summary = {
+            "items": str(self.items), "max_queue": str(self.max_depth),
+            "write_errors": str(self.write_errors),
+            "drops": ",".join(f"{k}={v}" for k, v in sorted(self.drops.items())),
+            "dropped": str(sum(self.drops.values())),
+        }
+        for sink in self.sinks:
+            try:
+                sink.close(summary)
+            except Exception as exc:  # a sink that cannot finish must not stop the others
+                log.error("recorder_sink_close_failed", sink=type(sink).__name__, error=str(exc))
+        if self.drops:
+            log.warning("recorder_dropped", **{k: v for k, v in self.drops.items()})
+
+    def _drain(self) -> None:
+        q = self._queue
+        while True:
+            try:
+                item = q.popleft()
+            except IndexError:
+                if self._stop.is_set():
+                    return
+                time.sleep(0.02)  # nothing to do: look again soon (the loop never signals)
+                continue
+            self.max_depth = max(self.max_depth, len(q) + 1)
+            self.items += 1
+            try:
+                for topic, log_ns, seq, data in self._messages(item):
+                    for sink in self.sinks:
+                        sink.write(topic, log_ns, seq, data)
+            except Exception as exc:  # a bad item costs that item, not the recording
+                self.write_errors += 1
+                log.exception("recorder_write_failed", kind=item[1], error=repr(exc))
+            time.sleep(0)  # give the interpreter back: the frame loop may be waiting for it
+
+    def _messages(self, item: tuple[Any, ...]) -> list[tuple[str, int, int, bytes]]:
+        seq, kind = item[0], item[1]
+        if kind == "chunk":
+            _, _, device, t, data = item
+            return [(rc.raw_topic(device), to_ns(t), seq, data)]
+        if kind == "event":
+            _, _, device, t, ekind, value = item
+            return [(rc.session_topic(device), to_ns(t), seq, rc.session_json(ekind, value))]
+        if kind == "can":
+            _, _, t, arb, ext, err, data, direction, channel = item
+            return [(rc.CAN, to_ns(t), seq, rc.can_json(arb, ext, err, data, direction, channel))]
+        if kind == "scan":
+            _, _, laser, scan = item
+            return [(rc.scan_topic(laser), to_ns(scan.host_time), seq, rc.laser_scan(laser, scan))]
+        if kind == "fix":
+            _, _, fix = item
+            data = rc.location_fix(fix)
+            return [] if data is None else [(rc.GPS_FIX, to_ns(fix.host_time), seq, data)]
+        if kind == "frame":
+            return self._frame_messages(seq, *item[2:])
+        raise ValueError(f"unknown recorder item {kind!r}")
+
+    def _frame_messages(
+        self,
+        seq: int,
+        frame_seq: int,
+        tick_s: float,
+        inputs: FrameInputs | None,
+        record: FrameRecord | None,
+        step_command: Command | None,
+        sent: Command,
+        overrun: bool,
+        compute_s: float,
+    ) -> list[tuple[str, int, int, bytes]]:
+        t = to_ns(tick_s)
+        frame: dict[str, Any] = {
+            "seq": frame_seq, "tick_s": tick_s,
+            "inputs": digest(inputs) if inputs is not None else None,
+            "step": rc.command_fields(step_command) if step_command is not None else None,
+            "sent": rc.command_fields(sent), "overrun": overrun, "compute_s": compute_s,
+        }
+        out = [(rc.COMMAND, t, seq, rc.command_json(frame_seq, sent))]
+        if record is not None:
+            vcu = inputs.vcu if inputs is not None else None
+            frame.update(
+                clearance_m=rc.path_clearance_m(record),
+                vehicle_speed_mps=vcu.speed_mps if vcu is not None else None,
+                speed_limits=dict(record.speed_limits),
+            )
+            out.append((rc.INPUTS, t, seq, rc.inputs_json(frame_seq, record)))
+            out.append((rc.GRID_CLASSES, t, seq,
+                        rc.grid_message(record.classes, self.grid, "class", tick_s)))
+            out.append((rc.GRID_COST, t, seq,
+                        rc.grid_message(record.costmap.cost, self.grid, "cost", tick_s)))
+            out.append((rc.PLAN, t, seq, rc.scene(record, self.grid, self.cfg.vehicle)))
+            pose = rc.pose_transform(record)
+            if pose is not None:
+                out.append((rc.TF, t, seq, pose))
+        if self._next_mounts_s is None or tick_s >= self._next_mounts_s:
+            # a viewer that joins late, or a panel opened mid-file, finds them within a period
+            self._next_mounts_s = tick_s + self.options.mounts_period_s
+            for name, scanner in sorted(self.cfg.scanners.items()):
+                out.append((rc.TF, t, seq, rc.mount_transform(name, scanner.mount, tick_s)))
+        out.append((rc.FRAME, t, seq, rc.dumps(frame)))
+        return out
+
+
+def device_families(cfg: Any) -> dict[str, str]:
+    """The devices of a process configuration (:class:`augv.app.config.AugvConfig`) and the
+    protocol family of each one's bytes."""
+    out = {"gps": "nmea"}
+    for name, laser in cfg.lasers.items():
+        out[f"lasers.{name}"] = laser.driver if laser.driver == "lms2xx" else (
+            f"cola-{laser.device.protocol}")
+    if cfg.process.road_port > 0:
+        out["roads"] = "roads"
+    return out
+
+
+def run_metadata(
+    *,
+    command: str,
+    config_path: str | Path,
+    route_path: str | Path | None = None,
+    dbc_path: str | Path | None = None,
+    scenario: str = "",
+    seed: str = "",
+) -> tuple[dict[str, dict[str, str]], list[Attachment]]:
+    """The ``augv`` metadata record of a run (version, command, start time, the offset from
+    the host monotonic clock of every log time to UTC, scenario and seed) and its attachments:
+    the configuration file, the route file and the DBC, byte for byte, which a replay runs
+    with."""
+    mono_ns, wall_ns = time.monotonic_ns(), time.time_ns()
+    meta = {
+        "version": __version__, "command": command,
+        "start_utc_ns": str(wall_ns), "start_monotonic_ns": str(mono_ns),
+        "utc_minus_monotonic_ns": str(wall_ns - mono_ns),
+        "clock": "log times are host CLOCK_MONOTONIC nanoseconds",
+        "scenario": scenario, "seed": seed,
+        "config": "config/augv.toml", "route": "", "dbc": "",
+    }
+    files = [Attachment("config/augv.toml", "application/toml", Path(config_path).read_bytes())]
+    if route_path:
+        name = f"route/{Path(route_path).name}"
+        meta["route"] = name
+        files.append(Attachment(name, "text/plain", Path(route_path).read_bytes()))
+    if dbc_path:
+        meta["dbc"] = "config/augv.dbc"
+        files.append(Attachment("config/augv.dbc", "text/plain", Path(dbc_path).read_bytes()))
+    return {"augv": meta}, files

@@ -1,0 +1,187 @@
+"""The drivers' decoding, as pure stream decoders a replay runs over recorded bytes.
+
+Each device's driver (:mod:`drivers.gps`, :mod:`drivers.lms2xx`, :mod:`drivers.cola`) feeds the
+chunks it reads to a pure decoder and publishes what comes out, stamped with the receive time of
+the chunk that completed it. A recording keeps those chunks with those times and the session's
+events (the transport opened, the state changed); the decoders here take the same three calls
+and publish what the driver published:
+
+- :meth:`StreamDecoder.open`: a new session (each driver starts its framer, counters and
+  duplicate check afresh);
+- :meth:`StreamDecoder.state`: the driver's state changed (``closed`` after a session ends:
+  the GPS decoder's partial cycle is flushed, as the driver's ``_closed`` does);
+- :meth:`StreamDecoder.feed`: a chunk and its receive time.
+
+What makes a message *published* follows the driver: an LMS2xx scan only once the reply to
+"start streaming" has come after the session reached ``starting`` (until then a scan is a stray
+telegram of the set-up), a CoLa scan only after the ``sEA LMDscandata`` answer of the session
+(every earlier telegram is an answer to the set-up), and never the same CoLa telegram twice.
+Two things a driver does on its own clock cannot be read from the bytes: an LMS2xx driver gives
+up on a telegram cut short when the line has gone quiet (a replay keeps waiting for the rest,
+and the framer resynchronises on the next good telegram instead), and the framer it starts
+afresh after each change of baud rate during the search. Both happen only while a device is
+being set up or has failed; a replay's per-frame digest comparison shows any frame they reach.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+from augv.core.protocols import cola as C
+from augv.core.protocols import lms2xx as L
+from augv.core.protocols.nmea import NmeaDecoder
+from augv.core.protocols.scan import CounterUnwrapper, Scan
+from augv.core.roads import RoadCentroids, RoadRejection, parse_road_centroids
+
+
+class StreamDecoder(abc.ABC):
+    """One device's decoding; ``publish`` is called with each message the driver published."""
+
+    def __init__(self, publish: Callable[[Any], None]) -> None:
+        self.publish = publish
+        self.sessions = 0
+        self.in_session = False
+
+    def open(self) -> None:
+        self.sessions += 1
+        self.in_session = True
+        self._open()
+
+    def state(self, state: str) -> None:
+        if state == "closed" and self.in_session:
+            self.in_session = False
+            self._closed()
+        self._state(state)
+
+    @abc.abstractmethod
+    def feed(self, data: bytes, t: float) -> None: ...
+
+    def _open(self) -> None:  # noqa: B027 - a hook: most decoders start nothing afresh
+        pass
+
+    def _closed(self) -> None:  # noqa: B027 - a hook
+        pass
+
+    def _state(self, state: str) -> None:  # noqa: B027 - a hook
+        pass
+
+
+class NmeaStream(StreamDecoder):
+    """The GPS driver: every fix the NMEA decoder emits; at a session's end the partial cycle
+    flushed, then the decoder reset."""
+
+    def __init__(self, publish: Callable[[Any], None], max_sentence: int) -> None:
+        super().__init__(publish)
+        self.decoder = NmeaDecoder(max_sentence)
+
+    def feed(self, data: bytes, t: float) -> None:
+        for fix in self.decoder.feed(data, t):
+            self.publish(fix)
+
+    def _closed(self) -> None:
+        for fix in self.decoder.flush():
+            self.publish(fix)
+        self.decoder.reset()
+
+
+class Lms2xxStream(StreamDecoder):
+    """The LMS2xx driver's streaming: scans decoded in the measuring mode the scanner's last
+    configuration reply gave, once the session is streaming."""
+
+    def __init__(self, publish: Callable[[Any], None]) -> None:
+        super().__init__(publish)
+        self.framer = L.Framer()
+        self.measuring_mode: int | None = None
+        self.streaming = False
+        self._starting = False
+
+    def _open(self) -> None:
+        self.framer = L.Framer()
+        self.streaming = self._starting = False
+
+    def _state(self, state: str) -> None:
+        if state == "starting":
+            # the driver sends "start streaming" now: the next 06/15 is its answer
+            self.framer.expect_answer()
+            self._starting = True
+        elif state != "streaming":
+            self.streaming = self._starting = False
+
+    def feed(self, data: bytes, t: float) -> None:
+        for ev in self.framer.feed(data):
+            if not isinstance(ev, L.Telegram):
+                continue
+            if not self.streaming:
+                self._setup(ev, t)
+                continue
+            msg = L.decode_reply(ev, t, self.measuring_mode)
+            if isinstance(msg, Scan):
+                self.publish(msg)
+
+    def _setup(self, ev: L.Telegram, t: float) -> None:
+        reply = L.decode_reply(ev, t, self.measuring_mode)
+        if isinstance(reply, L.ConfigReply) and L.range_bits(reply.measuring_mode) is not None:
+            self.measuring_mode = reply.measuring_mode
+        elif self._starting and isinstance(reply, L.ModeReply) and reply.ok:
+            self.streaming = True
+            self._starting = False
+
+
+class ColaStream(StreamDecoder):
+    """The CoLa driver's streaming: after the session's ``sEA LMDscandata``, every scan
+    telegram not a repeat of the one before, with the u16 telegram counter and the u32 µs clock
+    unwrapped per session."""
+
+    def __init__(self, publish: Callable[[Any], None], protocol: str) -> None:
+        super().__init__(publish)
+        self.protocol = protocol
+        self._open()
+
+    def _open(self) -> None:
+        self.framer: C.FramerA | C.FramerB = C.FramerA() if self.protocol == "a" else C.FramerB()
+        self.tcount = CounterUnwrapper(16)
+        self.clock_us = CounterUnwrapper(32)
+        self.last_payload: bytes | None = None
+        self.streaming = False
+
+    def _parse(self, payload: bytes) -> C.Telegram | C.ColaError | None:
+        return C.parse_a(payload) if self.protocol == "a" else C.parse_b(payload)
+
+    def feed(self, data: bytes, t: float) -> None:
+        for payload in self.framer.feed(data):
+            tg = self._parse(payload)
+            if not self.streaming:
+                if isinstance(tg, C.Telegram) and tg.kind == "sEA" and tg.name == "LMDscandata":
+                    self.streaming = True
+                continue
+            if isinstance(tg, C.ColaError):
+                self.streaming = False  # the driver ends the session on it
+                continue
+            if tg is None or not C.is_scandata(tg) or payload == self.last_payload:
+                continue
+            self.last_payload = payload
+            try:
+                sd = C.decode_telegram(tg)
+                scan = sd.to_scan(t)
+            except C.BadScan:
+                continue
+            if scan is None:
+                continue
+            extra = dict(scan.extra)
+            extra["telegram_counter_unwrapped"] = self.tcount.update(sd.telegram_counter)
+            extra["device_time_us_unwrapped"] = self.clock_us.update(sd.time_since_startup_us)
+            self.publish(dataclasses.replace(scan, extra=extra))
+
+
+class RoadStream(StreamDecoder):
+    """The road-centroid socket: each accepted datagram."""
+
+    def feed(self, data: bytes, t: float) -> None:
+        got = parse_road_centroids(data, t)
+        if isinstance(got, RoadCentroids):
+            self.publish(got)
+        else:
+            assert isinstance(got, RoadRejection)
