@@ -177,8 +177,8 @@ class BusError(DeviceGone):
 
 class FrameTap(Protocol):
     """Hears a bus session's frames in order: ``direction`` is ``rx`` (a frame handed to the
-    receiver, or an error frame), ``tx`` (sent) or ``tx_refused`` (the bus refused it, or was not open). Called
-    on the event loop: cheap, and never raising."""
+    receiver, or an error frame), ``tx`` (sent) or ``tx_refused`` (the bus refused it, or was
+    not open). Called on the event loop: cheap, and never raising."""
 
     def frame(self, t: float, msg: can.Message, direction: str) -> None: ...
 

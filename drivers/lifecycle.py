@@ -29,7 +29,7 @@ the chunk with the device clock in whole nanoseconds (``rx_s``, :mod:`augv.core.
 hands chunk and time to the device's :class:`Tap` when one is attached (a recorder). The driver
 stamps what the chunk completes with that same ``rx_s``, so a recording holds the very bytes and
 times the decoders saw. The tap also hears the session: each open of the transport and each
-change of state (``closed``, ``streaming``, ...), in the order they happened.
+change of state (``closed``, ``streaming``, ...) and each failure, in the order they happened.
 
 Cancellation ends ``run`` (the transport is closed in a ``finally``). Python 3.11's
 ``asyncio.wait_for`` can swallow a cancellation inside a transport; :func:`honour_cancellation`
@@ -77,8 +77,8 @@ class Tap(Protocol):
     def chunk(self, t: float, data: bytes) -> None: ...
 
     def event(self, t: float, kind: str, value: str) -> None:
-        """``kind`` is ``open`` (the transport opened; ``value`` the connect count) or
-        ``state`` (``value`` the new state)."""
+        """``kind`` is ``open`` (the transport opened; ``value`` the connect count), ``state``
+        (``value`` the new state) or ``error`` (``value`` what failed: an open, a session)."""
 
 
 class Backoff:
@@ -245,6 +245,8 @@ class Device(abc.ABC, Generic[M]):
     def _failed(self, exc: BaseException, counter: str) -> None:
         self.health.counts[counter] += 1
         self.health.last_error = str(exc) or type(exc).__name__
+        if self.tap is not None:
+            self.tap.event(whole_ns(self.clock()), "error", f"{counter}: {self.health.last_error}")
 
     # --- the lifecycle, written once ---------------------------------------------------------
 

@@ -1,5 +1,11 @@
 """Recordings of raw device bytes with their arrival times, and replaying them into a pty.
 
+Recordings are MCAP files now (docs/recording.md): ``augv record`` and ``augv run --record``
+write one raw channel per device (``/raw/<device>``, ``application/octet-stream``, the log time
+the host receive time) beside its session events (``/session/<device>``, JSON). The earlier
+home-made format stays readable, so nothing recorded with it is lost, and ``augv convert`` turns
+such a file into MCAP.
+
 Format (``augv-raw v1``, docs/drivers.md):
 
 - one ASCII header line: ``#augv-raw v1`` then space-separated ``key=value`` pairs (values
@@ -14,7 +20,9 @@ and a cycle is sent every 1/epoch_hz seconds, epoch_hz being inferred from the t
 given). ``#`` comment lines are not sent: a receiver never sends them. Other bytes, garbage
 included, go out as they are.
 
-The planning functions are pure; :func:`replay` and :func:`record` are the asyncio shell.
+:func:`read_device_recording` reads either kind as the same records (seconds since the
+recording started, bytes or a note); :func:`payload` and :func:`plan` take any of them. The
+planning functions are pure; :func:`replay` and :func:`record` are the asyncio shell.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ import asyncio
 import errno
 import io
 import itertools
+import json
 import os
 import statistics
 import struct
@@ -31,6 +40,9 @@ import urllib.parse
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import BinaryIO
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
 
 from augv.core.errors import InputError
 from augv.core.log import get_logger
@@ -45,6 +57,19 @@ MAGIC = b"#augv-raw v1"
 RECORD = struct.Struct("<dBI")
 DATA, NOTE = 0, 1
 MAX_RECORD = 1 << 24  # a length beyond this is corruption, not a read
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+RAW_ENCODING = "application/octet-stream"  # a raw channel's messages: the bytes as read
+
+
+def raw_topic(device: str) -> str:
+    """The channel of a device's bytes in an MCAP recording."""
+    return f"/raw/{device}"
+
+
+def session_topic(device: str) -> str:
+    """The channel of a device's session events (JSON ``{kind, value}``)."""
+    return f"/session/{device}"
 
 
 @dataclass(frozen=True)
@@ -93,11 +118,66 @@ def parse_recording(data: bytes) -> tuple[dict[str, str], list[Record]]:
     return header, records
 
 
+def is_mcap(data: bytes) -> bool:
+    return data.startswith(MCAP_MAGIC)
+
+
+def parse_mcap_device(
+    data: bytes, device: str | None = None
+) -> tuple[dict[str, str], list[Record]]:
+    """One device of an MCAP recording as :func:`parse_recording` gives an augv-raw one: the
+    raw channel's metadata and the file's ``device`` metadata as the header (``device`` names
+    the device), its chunks as DATA records and its session events as NOTE records (``open 1``,
+    ``state closed``, ``error ...``), times in seconds since the device's first message.
+    ``device`` may be left out when the file holds one device; InputError otherwise."""
+    try:
+        reader = make_reader(io.BytesIO(data))
+        summary = reader.get_summary()
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    except (McapError, ValueError, EOFError, AssertionError) as exc:
+        raise InputError(f"unreadable MCAP recording ({exc})") from None
+    channels = list(summary.channels.values()) if summary is not None else []
+    raws = {c.topic.removeprefix("/raw/"): c for c in channels
+            if c.topic.startswith("/raw/") and c.message_encoding == RAW_ENCODING}
+    if not raws:
+        raise InputError("MCAP recording without device bytes (no /raw/<device> channel)")
+    if device is None:
+        if len(raws) > 1:
+            raise InputError(f"MCAP recording of {len(raws)} devices ({', '.join(sorted(raws))}): "
+                             "name the one to read")
+        device = next(iter(raws))
+    if device not in raws:
+        raise InputError(f"MCAP recording has no device {device!r} "
+                         f"(it has {', '.join(sorted(raws))})")
+    header = {**meta.get("device", {}), **dict(raws[device].metadata), "device": device}
+    records: list[Record] = []
+    t0: int | None = None
+    try:
+        for _, channel, msg in reader.iter_messages(
+            topics=[raw_topic(device), session_topic(device)], log_time_order=False
+        ):
+            t0 = msg.log_time if t0 is None else t0
+            t = max(0.0, (msg.log_time - t0) / 1e9)
+            if channel.topic == raw_topic(device):
+                records.append(Record(t, DATA, bytes(msg.data)))
+            else:
+                ev = json.loads(msg.data)
+                records.append(Record(t, NOTE, f"{ev['kind']} {ev['value']}".encode()))
+    except (McapError, ValueError, EOFError, KeyError) as exc:
+        raise InputError(f"unreadable MCAP recording ({exc})") from None
+    return header, records
+
+
+def read_device_recording(data: bytes) -> tuple[dict[str, str], list[Record]]:
+    """Header and records of an augv-raw or a one-device MCAP recording."""
+    return parse_mcap_device(data) if is_mcap(data) else parse_recording(data)
+
+
 def payload(data: bytes) -> bytes:
     """The device bytes of a recording, in order; a plain log is its own payload."""
-    if not is_recording(data):
+    if not (is_recording(data) or is_mcap(data)):
         return data
-    return b"".join(r.data for r in parse_recording(data)[1] if r.kind == DATA)
+    return b"".join(r.data for r in read_device_recording(data)[1] if r.kind == DATA)
 
 
 class RecordingWriter:
@@ -192,13 +272,13 @@ def plan_plain_log(data: bytes, epoch_hz: float | None = None) -> tuple[Schedule
 
 
 def plan_recording(data: bytes) -> Schedule:
-    _, records = parse_recording(data)
+    _, records = read_device_recording(data)
     return [(r.t, r.data) for r in records if r.kind == DATA]
 
 
 def plan(data: bytes, epoch_hz: float | None = None) -> tuple[Schedule, str]:
     """The schedule for any replayable file, and a one-line description of how it is paced."""
-    if is_recording(data):
+    if is_recording(data) or is_mcap(data):
         return plan_recording(data), "recorded arrival times"
     schedule, hz = plan_plain_log(data, epoch_hz)
     how = "given" if epoch_hz is not None else "inferred"
@@ -249,36 +329,42 @@ async def wait_listener(
 
 
 class Recorder(Device[bytes]):
-    """Writes everything a transport delivers to a :class:`RecordingWriter`, with notes for
-    every open and every loss; the lifecycle reopens it with back-off like any device."""
+    """Reads everything a transport delivers: into an MCAP recorder attached as its tap, or
+    into a :class:`RecordingWriter` (augv-raw) with notes for every open and every loss; the
+    lifecycle reopens it with back-off like any device."""
 
     kind = "record"
 
     def __init__(
         self,
         transport: Transport,
-        writer: RecordingWriter,
+        writer: RecordingWriter | None = None,
         *,
         backoff: Backoff | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         super().__init__(transport.name, transport, backoff=backoff or Backoff(), clock=clock)
         self.transport: Transport
-        self.writer = writer
+        self.writer = writer  # augv-raw; an MCAP recorder listens through the tap instead
         self.t0 = clock()
+        self.bytes = 0
 
     def _opened(self) -> None:
-        self.writer.note(self.clock() - self.t0, "open")
+        if self.writer is not None:
+            self.writer.note(self.clock() - self.t0, "open")
 
     def _closed(self) -> None:
-        self.writer.note(self.clock() - self.t0, f"gone: {self.health.last_error}")
+        if self.writer is not None:
+            self.writer.note(self.clock() - self.t0, f"gone: {self.health.last_error}")
 
     async def _session(self) -> None:
         self._set_state("recording")
         while True:
             data = await self._receive()
             now = self.rx_s
-            self.writer.write(now - self.t0, data)
+            self.bytes += len(data)
+            if self.writer is not None:
+                self.writer.write(now - self.t0, data)
             self._publish(data, now)
 
 

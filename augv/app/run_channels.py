@@ -64,8 +64,9 @@ from augv.core.mounts import MountPose
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.timestamps import to_ns
+from drivers.recording import RAW_ENCODING, raw_topic, session_topic
 
-RAW_ENCODING = "application/octet-stream"
+__all__ = ["RAW_ENCODING", "raw_topic", "session_topic"]  # the raw channels' names, re-exported
 LOCAL, VEHICLE = "local", "vehicle"
 
 # topics
@@ -79,14 +80,6 @@ INPUTS = "/inputs"
 FRAME = "/frame"
 CAN = "/can"
 RAW_ROADS = "/raw/roads"
-
-
-def raw_topic(device: str) -> str:
-    return f"/raw/{device}"
-
-
-def session_topic(device: str) -> str:
-    return f"/session/{device}"
 
 
 def scan_topic(laser: str) -> str:
@@ -125,9 +118,9 @@ _INT = {"type": "integer"}
 
 SESSION_SCHEMA: dict[str, Any] = {
     "title": "augv.DeviceEvent", "type": "object",
-    "description": "A device's session: its transport opened (value: the connect count) or "
-                   "its state changed (value: the new state)",
-    "properties": {"kind": {"enum": ["open", "state"]}, "value": _STR},
+    "description": "A device's session: its transport opened (value: the connect count), "
+                   "its state changed (value: the new state) or something failed (value: what)",
+    "properties": {"kind": {"enum": ["open", "state", "error"]}, "value": _STR},
     "required": ["kind", "value"], "additionalProperties": False,
 }
 CAN_SCHEMA: dict[str, Any] = {
@@ -196,24 +189,39 @@ FRAME_SCHEMA: dict[str, Any] = {
 }
 
 
-def run_channels(devices: Mapping[str, str]) -> dict[str, ChannelSpec]:
+def run_channels(
+    devices: Mapping[str, str],
+    *,
+    frames: bool = True,
+    metadata: Mapping[str, Mapping[str, str]] | None = None,
+) -> dict[str, ChannelSpec]:
     """Every channel of a run whose devices are ``devices`` (``gps``, ``lasers.<name>``,
     ``roads`` -> the protocol family of its bytes: ``nmea``, ``lms2xx``, ``cola-a``,
-    ``cola-b``, ``roads``), keyed by topic."""
+    ``cola-b``, ``roads``; ``""`` unknown), keyed by topic. Without ``frames`` (one device's
+    recording) only the raw and session channels; ``metadata`` adds to a raw channel's."""
     specs = [
         _protobuf(GPS_FIX, LocationFix), _protobuf(GRID_CLASSES, Grid), _protobuf(GRID_COST, Grid),
         _protobuf(TF, FrameTransform), _protobuf(PLAN, SceneUpdate),
         _json(COMMAND, COMMAND_SCHEMA), _json(INPUTS, INPUTS_SCHEMA), _json(FRAME, FRAME_SCHEMA),
         _json(CAN, CAN_SCHEMA),
-    ]
+    ] if frames else []
+    extra = metadata or {}
     for device, family in sorted(devices.items()):
-        specs.append(ChannelSpec(raw_topic(device), RAW_ENCODING,
-                                 metadata={"device": device, "family": family}))
+        specs.append(ChannelSpec(raw_topic(device), RAW_ENCODING, metadata={
+            **dict(extra.get(device, {})), "device": device, "family": family}))
         if family != "roads":
             specs.append(_json(session_topic(device), SESSION_SCHEMA))
-        if device.startswith("lasers."):
+        if frames and device.startswith("lasers."):
             specs.append(_protobuf(scan_topic(device.removeprefix("lasers.")), LaserScan))
     return {s.topic: s for s in specs}
+
+
+def fix_channel() -> ChannelSpec:
+    return _protobuf(GPS_FIX, LocationFix)
+
+
+def scan_channel(laser: str) -> ChannelSpec:
+    return _protobuf(scan_topic(laser), LaserScan)
 
 
 # --- messages --------------------------------------------------------------------------------

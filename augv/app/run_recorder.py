@@ -27,7 +27,7 @@ from collections import Counter, deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, BinaryIO, Protocol
 
 import can
 from mcap.writer import CompressionType, Writer
@@ -91,7 +91,7 @@ class McapSink:
 
     def __init__(
         self,
-        path: str | Path,
+        path: str | Path | BinaryIO,
         *,
         metadata: Mapping[str, Mapping[str, str]] | None = None,
         attachments: Sequence[Attachment] = (),
@@ -99,8 +99,12 @@ class McapSink:
         clock_ns: Callable[[], int] = time.time_ns,
     ) -> None:
         opts = options or RecorderOptions()
-        self.path = Path(path)
-        self._fh = self.path.open("wb")
+        if isinstance(path, str | Path):
+            self.path: Path | None = Path(path)
+            self._fh: BinaryIO = self.path.open("wb")
+            self._owns = True
+        else:
+            self.path, self._fh, self._owns = None, path, False
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                  "none": CompressionType.NONE}
         self.writer = Writer(self._fh, chunk_size=opts.chunk_bytes,
@@ -140,7 +144,10 @@ class McapSink:
     def close(self, summary: Mapping[str, str]) -> None:
         self.writer.add_metadata("recorder", dict(summary))
         self.writer.finish()
-        self._fh.close()
+        if self._owns:
+            self._fh.close()
+        else:
+            self._fh.flush()
 
 
 class _DeviceTap:
@@ -172,19 +179,22 @@ class _CanTap:
 class RunRecorder:
     """See the module docstring. ``devices`` maps each device (``gps``, ``lasers.<name>``,
     ``roads``) to the protocol family of its bytes. :meth:`start` before the devices run,
-    :meth:`close` after they stopped."""
+    :meth:`close` after they stopped. Without a configuration ``cfg`` (``augv record``: one
+    device, no frames) only the devices' raw and session channels are recorded."""
 
     def __init__(
         self,
-        cfg: FrameConfig,
+        cfg: FrameConfig | None,
         devices: Mapping[str, str],
         sinks: Sequence[Sink],
         options: RecorderOptions | None = None,
+        channel_metadata: Mapping[str, Mapping[str, str]] | None = None,
     ) -> None:
         self.cfg = cfg
         self.options = options or RecorderOptions()
-        self.grid = Grid.from_config(cfg.grid)
-        self.channels = rc.run_channels(devices)
+        self.grid = Grid.from_config(cfg.grid) if cfg is not None else None
+        self.channels = rc.run_channels(devices, frames=cfg is not None,
+                                        metadata=channel_metadata)
         self.sinks = list(sinks)
         self._queue: deque[tuple[Any, ...]] = deque()
         self._limit = self.options.queue_items
@@ -319,6 +329,8 @@ class RunRecorder:
         overrun: bool,
         compute_s: float,
     ) -> list[tuple[str, int, int, bytes]]:
+        cfg, grid = self.cfg, self.grid
+        assert cfg is not None and grid is not None, "frames need the run's configuration"
         t = to_ns(tick_s)
         frame: dict[str, Any] = {
             "seq": frame_seq, "tick_s": tick_s,
@@ -336,17 +348,17 @@ class RunRecorder:
             )
             out.append((rc.INPUTS, t, seq, rc.inputs_json(frame_seq, record)))
             out.append((rc.GRID_CLASSES, t, seq,
-                        rc.grid_message(record.classes, self.grid, "class", tick_s)))
+                        rc.grid_message(record.classes, grid, "class", tick_s)))
             out.append((rc.GRID_COST, t, seq,
-                        rc.grid_message(record.costmap.cost, self.grid, "cost", tick_s)))
-            out.append((rc.PLAN, t, seq, rc.scene(record, self.grid, self.cfg.vehicle)))
+                        rc.grid_message(record.costmap.cost, grid, "cost", tick_s)))
+            out.append((rc.PLAN, t, seq, rc.scene(record, grid, cfg.vehicle)))
             pose = rc.pose_transform(record)
             if pose is not None:
                 out.append((rc.TF, t, seq, pose))
         if self._next_mounts_s is None or tick_s >= self._next_mounts_s:
             # a viewer that joins late, or a panel opened mid-file, finds them within a period
             self._next_mounts_s = tick_s + self.options.mounts_period_s
-            for name, scanner in sorted(self.cfg.scanners.items()):
+            for name, scanner in sorted(cfg.scanners.items()):
                 out.append((rc.TF, t, seq, rc.mount_transform(name, scanner.mount, tick_s)))
         out.append((rc.FRAME, t, seq, rc.dumps(frame)))
         return out

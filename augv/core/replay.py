@@ -51,7 +51,7 @@ class SessionEvent:
     seq: int
     device: str
     t: float
-    kind: str  # open / state
+    kind: str  # open / state / error
     value: str
 
 
@@ -182,7 +182,7 @@ class Replay:
             if dec is not None:
                 if record.kind == "open":
                     dec.open()
-                else:
+                elif record.kind == "state":
                     dec.state(record.value)
         elif isinstance(record, CanFrame):
             if record.direction == "rx" and not record.error:

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from augv.core.protocols import cola as C
@@ -185,3 +185,66 @@ class RoadStream(StreamDecoder):
             self.publish(got)
         else:
             assert isinstance(got, RoadRejection)
+
+
+# --- a device's file, as ``augv decode`` reads one --------------------------------------------
+
+_CONFIG_REPLIES = (L.CMD_CONFIG_READ + 0x80, L.CMD_CONFIG_WRITE + 0x80)
+
+
+def decode_chunks(
+    family: str, chunks: Iterable[tuple[float, bytes | None]]
+) -> Iterator[Any]:
+    """The messages of one device's recorded chunks ``(t, data)``, stamped with the time of the
+    chunk that completed each; ``data`` None marks the end of a session (the device went away:
+    a GPS cycle still open is flushed). No driver states are known here, so the decisions are
+    ``augv decode``'s (:mod:`augv.core.protocols.records`): every fix; every LMS2xx scan, in the
+    measuring mode of the stream's first configuration reply (the shared recordings' mode if it
+    has none) and of each later one from where it comes; every CoLa scan telegram but a repeat
+    of the one before. Yields :class:`~augv.core.protocols.nmea.GpsFix` or
+    :class:`~augv.core.protocols.scan.Scan`."""
+    items = list(chunks)
+    if family == "nmea":
+        nmea = NmeaDecoder()
+        for t, data in items:
+            if data is None:
+                yield from nmea.flush()
+                nmea.reset()
+            else:
+                yield from nmea.feed(data, t)
+        yield from nmea.flush()
+    elif family == "lms2xx":
+        yield from _lms2xx_chunks(items)
+    elif family in ("cola-a", "cola-b"):
+        stream = ColaStream(lambda msg: None, family[-1])
+        stream.streaming = True  # a file of scans: no set-up to wait for
+        out: list[Scan] = []
+        stream.publish = out.append
+        for t, data in items:
+            if data is not None:
+                stream.feed(data, t)
+                yield from out
+                out.clear()
+    else:
+        raise ValueError(f"no decoder for family {family!r}")
+
+
+def _lms2xx_chunks(items: list[tuple[float, bytes | None]]) -> Iterator[Any]:
+    framer = L.Framer()
+    timed: list[tuple[float, L.Telegram]] = []
+    for t, data in items:
+        if data is not None:
+            timed += [(t, ev) for ev in framer.feed(data) if isinstance(ev, L.Telegram)]
+    mode = L.DEFAULT_MEASURING_MODE
+    for _, ev in timed:
+        if ev.cmd in _CONFIG_REPLIES:
+            conf = L.decode_reply(ev, 0.0)
+            if isinstance(conf, L.ConfigReply):
+                mode = conf.measuring_mode
+                break
+    for t, ev in timed:
+        msg = L.decode_reply(ev, t, mode)
+        if isinstance(msg, L.ConfigReply):
+            mode = msg.measuring_mode
+        elif isinstance(msg, Scan):
+            yield msg

@@ -1,10 +1,12 @@
 """``augv record --serial DEV --baud N | --tcp HOST:PORT --out FILE``: record raw device bytes.
 
-Every read is written with its host arrival time in the augv-raw v1 format (docs/drivers.md),
-which ``augv replay-serial`` and ``augv decode`` read. The device is reopened with backoff when
-it goes away; opens and losses are recorded as notes. Stops after ``--duration`` or on Ctrl-C.
-Exits 1 with the reason when the device never opened or delivered no byte at all: the file then
-holds only the notes of the attempts.
+Every read is written with its host arrival time: an MCAP file (docs/recording.md) with the
+device's bytes on ``/raw/<device>`` (the log time the receive time) and its session events on
+``/session/<device>``, which ``augv decode``, ``augv replay-serial`` and any MCAP tool read;
+``--format augv-raw`` writes the earlier augv-raw v1 format (docs/drivers.md) instead. The
+device is reopened with backoff when it goes away; opens and losses are recorded. Stops after
+``--duration`` or on Ctrl-C. Exits 1 with the reason when the device never opened or delivered
+no byte at all: the file then holds only the record of the attempts.
 """
 
 from __future__ import annotations
@@ -14,11 +16,18 @@ import asyncio
 import contextlib
 import datetime as dt
 import math
+import re
+import shlex
+import sys
 from pathlib import Path
 
+from augv import __version__
+from augv.app.run_recorder import McapSink, RecorderOptions, RunRecorder
 from augv.core.errors import AugvError, InputError
 from drivers import recording
 from drivers.transport import TransportConfig, open_transport
+
+FAMILIES = ("", "nmea", "lms2xx", "cola-a", "cola-b")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,6 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--baud", type=int, default=9600, help="serial line speed (default 9600)")
     p.add_argument("--out", required=True, help="recording file to write")
     p.add_argument("--duration", type=float, default=None, help="seconds to record")
+    p.add_argument("--format", choices=("mcap", "augv-raw"), default="mcap",
+                   help="mcap (default) or the earlier augv-raw v1")
+    p.add_argument("--device", default="device",
+                   help="the device's name in the MCAP file (/raw/NAME; default 'device')")
+    p.add_argument("--family", choices=FAMILIES, default="", metavar="{nmea,lms2xx,cola-a,cola-b}",
+                   help="the protocol of its bytes, noted in the MCAP file for readers")
     p.set_defaults(func=run)
 
 
@@ -51,27 +66,52 @@ def run(args: argparse.Namespace) -> int:
     cfg = _config(args)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"--duration {args.duration}: allowed is a number of seconds > 0")
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", args.device):
+        raise InputError(f"--device {args.device!r}: letters, digits, '_', '.' and '-' only")
     source = cfg.port if cfg.kind == "serial" else f"{cfg.host}:{cfg.tcp_port}"
+    header = {
+        "kind": cfg.kind, "source": source,
+        "baud": str(cfg.baudrate) if cfg.kind == "serial" else "",
+        "start_utc": dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds"),
+    }
     try:
         fh = Path(args.out).open("wb")  # noqa: SIM115 - closed by the with below
     except OSError as exc:
         raise InputError(f"{args.out}: cannot be written: {exc.strerror}") from None
     with fh:
-        writer = recording.RecordingWriter(
-            fh,
-            kind=cfg.kind,
-            source=source,
-            baud=str(cfg.baudrate) if cfg.kind == "serial" else "",
-            start_utc=dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds"),
-        )
-        recorder = recording.Recorder(open_transport(cfg), writer)
-        with contextlib.suppress(KeyboardInterrupt):
-            asyncio.run(recording.record_for(recorder, args.duration))
-    print(f"{args.out}: {writer.records} records, {writer.bytes} bytes from {source}")
+        if args.format == "augv-raw":
+            writer = recording.RecordingWriter(fh, **header)
+            recorder = recording.Recorder(open_transport(cfg), writer)
+            with contextlib.suppress(KeyboardInterrupt):
+                asyncio.run(recording.record_for(recorder, args.duration))
+            records, nbytes = writer.records, writer.bytes
+        else:
+            recorder, records, nbytes = _record_mcap(args, cfg, header, fh)
+    print(f"{args.out}: {records} records, {nbytes} bytes from {source}")
     health = recorder.health
     if health.connects == 0:
         raise AugvError(f"{source} never opened: {health.last_error}")
-    if writer.bytes == 0:
+    if nbytes == 0:
         raise AugvError(f"{source} opened but sent no byte (last error: {health.last_error})")
     return 0
 
+
+def _record_mcap(
+    args: argparse.Namespace, cfg: TransportConfig, header: dict[str, str], fh: object
+) -> tuple[recording.Recorder, int, int]:
+    meta = {"device": header, "augv": {"version": __version__, "command": shlex.join(sys.argv),
+                                       "clock": "log times are host CLOCK_MONOTONIC nanoseconds"}}
+    # small chunks: a recorder killed mid-run loses at most one chunk of bytes
+    opts = RecorderOptions(chunk_bytes=64 * 1024)
+    sink = McapSink(fh, metadata=meta, options=opts)  # type: ignore[arg-type]
+    rec = RunRecorder(None, {args.device: args.family}, [sink], opts,
+                      channel_metadata={args.device: header})
+    recorder = recording.Recorder(open_transport(cfg))
+    recorder.tap = rec.device_tap(args.device)
+    rec.start()
+    try:
+        with contextlib.suppress(KeyboardInterrupt):
+            asyncio.run(recording.record_for(recorder, args.duration))
+    finally:
+        rec.close()
+    return recorder, recorder.health.messages, recorder.bytes

@@ -1,0 +1,120 @@
+"""``augv convert IN.raw --out OUT.mcap --family F``: an augv-raw recording as an MCAP file.
+
+Recordings made before MCAP (``augv record`` wrote the augv-raw v1 format, docs/drivers.md)
+become MCAP files like the ones ``augv record`` writes now: the device's bytes on
+``/raw/<device>`` read for read, its opens and losses on ``/session/<device>``, and the decoded
+messages in Foxglove's schemas (each fix as ``foxglove.LocationFix`` on ``/gps/fix``, each scan
+as ``foxglove.LaserScan`` on ``/lasers/<device>/scan``) so the file opens in Foxglove as it is.
+Log times are UTC: the recording's start time plus each record's seconds since the start (the
+monotonic clock of the recording host is not known). The decoding is ``augv decode``'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import re
+from pathlib import Path
+
+from augv import __version__
+from augv.app import run_channels as rc
+from augv.app.files import read_input
+from augv.app.run_recorder import McapSink
+from augv.core.errors import InputError
+from augv.core.protocols.nmea import GpsFix
+from augv.core.protocols.scan import Scan
+from augv.core.streams import decode_chunks
+from augv.core.timestamps import from_ns, to_ns
+from drivers import recording
+
+FAMILIES = ("nmea", "lms2xx", "cola-a", "cola-b")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("convert", help="convert an augv-raw recording into an MCAP file",
+                       description=__doc__.splitlines()[0])
+    p.add_argument("input", help="an augv-raw v1 recording (augv record before MCAP)")
+    p.add_argument("--out", required=True, help="the MCAP file to write")
+    p.add_argument("--family", required=True, choices=FAMILIES,
+                   help="the protocol of the recorded bytes")
+    p.add_argument("--device", help="the device's name in the file (default: gps for nmea, "
+                   "laser for the scanners)")
+    p.set_defaults(func=run)
+
+
+def _start_ns(header: dict[str, str]) -> int:
+    text = header.get("start_utc", "")
+    try:
+        return int(dt.datetime.fromisoformat(text).timestamp() * 1e9) if text else 0
+    except ValueError:
+        return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    data = read_input(args.input, "recording")
+    if not recording.is_recording(data):
+        raise InputError(f"{args.input}: not an augv-raw v1 recording (no '#augv-raw v1' "
+                         "header): nothing to convert")
+    header, records = recording.parse_recording(data)
+    device = args.device or ("gps" if args.family == "nmea" else "laser")
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", device):
+        raise InputError(f"--device {device!r}: letters, digits, '_', '.' and '-' only")
+    out = Path(args.out)
+    if out.resolve() == Path(args.input).resolve():
+        raise InputError(f"--out {out}: is the input itself")
+    start = _start_ns(header)
+
+    def log_ns(t: float) -> int:
+        return start + to_ns(t)
+
+    chunks: list[tuple[float, bytes | None]] = []
+    for r in records:
+        if r.kind == recording.DATA:
+            chunks.append((from_ns(log_ns(r.t)), r.data))
+        elif r.data.startswith(b"gone"):
+            chunks.append((from_ns(log_ns(r.t)), None))
+    specs = rc.run_channels({device: args.family}, frames=False,
+                            metadata={device: dict(header)})
+    decoded_spec = rc.fix_channel() if args.family == "nmea" else rc.scan_channel(device)
+    decoded = decoded_spec.topic
+    specs[decoded] = decoded_spec
+    meta = {"device": dict(header), "augv": {
+        "version": __version__, "converted_from": Path(args.input).name, "format": "augv-raw v1",
+        "clock": "log times are UTC nanoseconds: the recording's start plus its seconds",
+    }}
+    try:
+        sink = McapSink(out, metadata=meta)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot be written: {exc.strerror}") from None
+    sink.open(specs)
+    seq = n_raw = n_decoded = 0
+    for r in records:
+        seq += 1
+        if r.kind == recording.DATA:
+            sink.write(rc.raw_topic(device), log_ns(r.t), seq, r.data)
+            n_raw += 1
+        else:
+            text = r.data.decode("utf-8", "replace")
+            kind, value = ("open", "1") if text == "open" else ("error", text)
+            sink.write(rc.session_topic(device), log_ns(r.t), seq, rc.session_json(kind, value))
+            if text.startswith("gone"):
+                sink.write(rc.session_topic(device), log_ns(r.t), seq,
+                           rc.session_json("state", "closed"))
+    for msg in decode_chunks(args.family, chunks):
+        seq += 1
+        if isinstance(msg, GpsFix):
+            body = rc.location_fix(msg)
+            if body is None:
+                continue
+            sink.write(rc.GPS_FIX, to_ns(msg.host_time), seq, body)
+        elif isinstance(msg, Scan):
+            sink.write(decoded, to_ns(msg.host_time), seq, rc.laser_scan(device, msg))
+        n_decoded += 1
+    sink.close({"items": str(seq), "dropped": "0", "drops": ""})
+    print(json.dumps({"file": str(out), "device": device, "family": args.family,
+                      "chunks": n_raw, "bytes": sum(len(r.data) for r in records
+                                                    if r.kind == recording.DATA),
+                      "decoded": n_decoded, "topic": decoded}))
+    return 0
+

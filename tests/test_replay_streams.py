@@ -1,0 +1,198 @@
+"""The replay's stream decoders publish what the drivers published, from what the tap heard.
+
+Each unmodified driver runs against its simulated device (the LMS2xx on a pty, CoLa A and B on
+TCP) or against real recorded bytes on a pty (the RX210 GPS log), with a tap that keeps every
+chunk and session event in order, as a recorder's tap does. The tap's records are then fed to
+the replay's decoder for that device (:mod:`augv.core.streams`), and what it publishes must be
+what the driver published: the same messages, bit for bit, with the same receive times."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from augv.core.protocols.nmea import GpsFix
+from augv.core.protocols.scan import Scan
+from augv.core.replay import stream_decoder
+from drivers.cola import ColaConfig, ColaDriver
+from drivers.gps import GpsConfig, GpsDriver
+from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
+from drivers.sim.cola import ColaSim
+from drivers.sim.lms2xx import Lms2xxSim
+from drivers.transport import TransportConfig
+from tests.driver_helpers import run_driver, wait_for
+from tests.test_cola_driver import wall
+from tests.test_lms2xx_driver import ramp
+
+DATA = Path(__file__).parent / "data"
+
+
+class ListTap:
+    """What a recorder's device tap hears, kept in order."""
+
+    def __init__(self) -> None:
+        self.records: list[tuple[Any, ...]] = []
+
+    def chunk(self, t: float, data: bytes) -> None:
+        self.records.append(("chunk", t, data))
+
+    def event(self, t: float, kind: str, value: str) -> None:
+        self.records.append(("event", kind, value))
+
+
+def replayed(family: str, tap: ListTap) -> list[Any]:
+    out: list[Any] = []
+    dec = stream_decoder(family, out.append)
+    for rec in tap.records:
+        if rec[0] == "chunk":
+            dec.feed(rec[2], rec[1])
+        elif rec[1] == "open":
+            dec.open()
+        elif rec[1] == "state":
+            dec.state(rec[2])
+    return out
+
+
+def same_scan(a: Scan, b: Scan) -> bool:
+    return (a.host_time == b.host_time and a.source == b.source
+            and np.array_equal(a.angles, b.angles)
+            and np.array_equal(a.ranges, b.ranges, equal_nan=True)
+            and np.array_equal(a.reasons, b.reasons) and a.scan_counter == b.scan_counter
+            and a.telegram_counter == b.telegram_counter and a.extra == b.extra)
+
+
+def assert_same_scans(published: list[Scan], got: list[Scan]) -> None:
+    assert len(got) == len(published)
+    assert all(same_scan(a, b) for a, b in zip(published, got, strict=True))
+
+
+def lms2xx_run(tmp_path: Path, body: Any, **sim_kwargs: Any) -> tuple[list[Scan], ListTap]:
+    tap = ListTap()
+    scans: list[Scan] = []
+
+    async def main() -> None:
+        link = tmp_path / "lms"
+        sim = Lms2xxSim(link=link, ranges_fn=ramp, **sim_kwargs)
+        await sim.start()
+        drv = Lms2xxDriver(Lms2xxConfig(port=str(link)), on_message=scans.append)
+        drv.tap = tap
+        await run_driver(sim, drv, scans, body, 30.0)
+
+    asyncio.run(main())
+    return scans, tap
+
+
+@pytest.mark.slow
+def test_lms2xx_found_streaming_at_another_baud_rate(tmp_path: Path) -> None:
+    """The hardest start: the scanner streams at 38400, the driver hunts from 500 k through
+    garbled bytes, stops the stream, configures and switches to 500 k."""
+
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 30, 15, "30 scans")
+        assert sim.stats["bytes_garbled_rx"] > 0
+
+    published, tap = lms2xx_run(tmp_path, body, baud=38400, streaming=True)
+    assert_same_scans(published, replayed("lms2xx", tap))
+
+
+@pytest.mark.slow
+def test_lms2xx_unplugged_and_plugged_back(tmp_path: Path) -> None:
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 10, 15, "streaming")
+        await sim.unplug()
+        await asyncio.sleep(0.5)
+        n = len(scans)
+        await sim.plug()
+        await wait_for(lambda: len(scans) >= n + 10, 15, "scans after plugging back")
+
+    published, tap = lms2xx_run(tmp_path, body, baud=500000)
+    assert sum(1 for r in tap.records if r[:2] == ("event", "open")) == 2
+    assert_same_scans(published, replayed("lms2xx", tap))
+
+
+def test_lms2xx_stream_cut_mid_telegram(tmp_path: Path) -> None:
+    async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        await wait_for(lambda: len(scans) >= 5, 15, "streaming")
+        n = len(scans)
+        sim.cut_next_frame()
+        await wait_for(lambda: len(scans) >= n + 10, 5, "scans after the cut")
+
+    published, tap = lms2xx_run(tmp_path, body, baud=500000)
+    assert_same_scans(published, replayed("lms2xx", tap))
+
+
+@pytest.mark.parametrize("protocol", ["a", "b"])
+def test_cola_sessions_with_a_reconnect(protocol: str) -> None:
+    tap = ListTap()
+    scans: list[Scan] = []
+
+    async def main() -> None:
+        sim = ColaSim(protocol, ranges_fn=wall)
+        await sim.start()
+        cfg = ColaConfig(host="127.0.0.1", port=sim.port, protocol=protocol,
+                         stream_timeout_s=0.3, backoff_initial_s=0.05, backoff_cap_s=0.4)
+        drv = ColaDriver(cfg, on_message=scans.append)
+        drv.tap = tap
+
+        async def body(sim: ColaSim, drv: ColaDriver, scans: list[Scan]) -> None:
+            await wait_for(lambda: len(scans) >= 10, 10, "10 scans")
+            await sim.stop()
+            await asyncio.sleep(0.2)
+            await sim.start()
+            n = len(scans)
+            await wait_for(lambda: len(scans) >= n + 10, 10, "scans after the reconnect")
+
+        await run_driver(sim, drv, scans, body, 30.0)
+
+    asyncio.run(main())
+    assert sum(1 for r in tap.records if r[:2] == ("event", "open")) >= 2
+    got = replayed(f"cola-{protocol}", tap)
+    assert_same_scans(scans, got)
+    # the counters are unwrapped per session, as the driver does
+    assert [s.extra["telegram_counter_unwrapped"] for s in got] == [
+        s.extra["telegram_counter_unwrapped"] for s in scans]
+
+
+def test_gps_real_bytes_on_a_pty_with_the_device_going_away(tmp_path: Path) -> None:
+    """The RX210 log's bytes through a pty in uneven pieces; the pty closes at the end (the
+    driver flushes the cycle it holds) and the driver keeps trying to reopen it."""
+    from drivers.pty import PtyDevice
+    from drivers.recording import wait_listener
+
+    raw = b"".join(line for line in (DATA / "gps" / "rx210.log").read_bytes().splitlines(True)
+                   if not line.startswith(b"#"))
+    tap = ListTap()
+    fixes: list[GpsFix] = []
+
+    async def main() -> None:
+        dev = PtyDevice(link=tmp_path / "gps")
+        drv = GpsDriver(GpsConfig(transport=TransportConfig(port=str(tmp_path / "gps")),
+                                  backoff_initial_s=0.05), on_message=fixes.append)
+        drv.tap = tap
+        task = asyncio.create_task(drv.run())
+        try:
+            assert await wait_listener(dev, timeout_s=10.0)
+            for k in range(0, len(raw), 333):
+                await dev.write(raw[k:k + 333], timeout_s=5.0)
+                await asyncio.sleep(0.01)
+            await asyncio.sleep(0.3)
+            dev.close()
+            await wait_for(lambda: drv.health.state in ("closed", "opening")
+                           and drv.health.connects == 1 and drv.counts["device_gone"] == 1,
+                           10, "the device gone")
+            await asyncio.sleep(0.2)
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+            dev.close()
+
+    asyncio.run(main())
+    got = replayed("nmea", tap)
+    assert len(fixes) > 40 and sum(f.valid for f in fixes) == 48
+    assert got == fixes  # dataclass equality: every field, the receive time included
