@@ -80,7 +80,22 @@ CONTENTS: dict[str, Callable[[], bytes]] = {
     "candump.asc": lambda: (DATA / "can" / "nav_session.log").read_bytes(),
     "corrupt.raw": lambda: b"#augv-raw v1 kind=serial source=x\n" + b"\xff" * 40,
     "picture.png": lambda: b"\x89PNG\r\n\x1a\n" + bytes(range(256)),
+    "rec.raw": lambda: (DATA / "raw" / "rx210.augv-raw").read_bytes(),
+    "device.mcap": lambda: _device_mcap(),
 }
+
+
+def _device_mcap() -> bytes:
+    """A one-device MCAP recording (augv record's kind): no run to replay in it."""
+    from mcap.writer import Writer
+
+    buf = io.BytesIO()
+    w = Writer(buf)
+    w.start()
+    ch = w.register_channel("/raw/gps", "application/octet-stream", 0, {"device": "gps"})
+    w.add_message(ch, log_time=1, data=b"$GPGGA\r\n", publish_time=1)
+    w.finish()
+    return buf.getvalue()
 
 
 def _make(token: str, tmp: Path) -> str:
@@ -196,6 +211,33 @@ ROWS: list[Row] = [
     row("run", "--config", "@empty.toml", "--route", "@missing.gpx", needles=("missing.gpx",)),
     row("run", "--config", "@empty.toml", "--route", "@random.toml", needles=("random.toml",)),
     row("run", "--log-format", "xml", needles=("--log-format", "xml")),
+    row("run", "--config", "@empty.toml", "--record", "@dir", needles=("--record", "directory")),
+    row("run", "--config", "@empty.toml", "--record", "@nodir/run.mcap",
+        needles=("--record", "no_such_dir")),
+    row("run", "--config", "@empty.toml", "--foxglove", "host:99999",
+        needles=("--foxglove", "99999")),
+    row("run", "--record-queue", "0", needles=("--record-queue", "0")),
+    # replay
+    row("replay", "@missing.mcap", needles=("missing.mcap", "cannot be read")),
+    row("replay", "@empty.mcap", needles=("empty.mcap", "not an MCAP")),
+    row("replay", "@random.mcap", needles=("random.mcap", "not an MCAP")),
+    row("replay", "@dir", needles=("adir",)),
+    row("replay", "@gps", needles=("bt451.log", "not an MCAP")),
+    row("replay", "@device.mcap", needles=("device.mcap", "not a run recording")),
+    # convert
+    row("convert", "@missing.raw", "--out", "@out.mcap", "--family", "nmea",
+        needles=("missing.raw",)),
+    row("convert", "@gps", "--out", "@out.mcap", "--family", "nmea",
+        needles=("bt451.log", "augv-raw")),
+    row("convert", "@corrupt.raw", "--out", "@out.mcap", "--family", "nmea",
+        needles=("corrupt",)),
+    row("convert", "@rec.raw", "--out", "@nodir/x.mcap", "--family", "nmea",
+        needles=("--out", "no_such_dir")),
+    row("convert", "@rec.raw", "--out", "@dir", "--family", "nmea", needles=("--out", "adir")),
+    row("convert", "@rec.raw", "--out", "@out.mcap", "--family", "bogus",
+        needles=("--family", "bogus")),
+    row("convert", "@rec.raw", "--out", "@out.mcap", "--family", "nmea", "--device", "a b",
+        needles=("--device", "a b")),
     # render-frame
     row("render-frame", "@missing.jsonl", "--out", "@out.png", needles=("missing.jsonl",)),
     row("render-frame", "@random.toml", "--out", "@out.png", needles=("random.toml",)),

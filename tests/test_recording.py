@@ -227,7 +227,8 @@ def test_record_tcp_then_decode_and_replay_the_recording(run, tmp_path: Path) ->
 
     got = run(body())
     data = out_file.read_bytes()
-    header, _ = recording.parse_recording(data)
+    assert recording.is_mcap(data)  # augv record writes MCAP
+    header, _ = recording.read_device_recording(data)
     assert header["kind"] == "tcp" and header["source"].startswith("127.0.0.1:")
     assert recording.payload(data) == nmea == got
 
@@ -274,7 +275,7 @@ def test_record_serial_from_a_pty(run, tmp_path: Path) -> None:
         assert rc == 0, err
 
     run(body())
-    header, records = recording.parse_recording(out_file.read_bytes())
+    header, records = recording.read_device_recording(out_file.read_bytes())
     assert header["kind"] == "serial" and header["baud"] == "4800"
     assert recording.payload(out_file.read_bytes()) == b"".join(chunks)
     times = [r.t for r in records if r.kind == recording.DATA]
@@ -328,5 +329,18 @@ def test_record_of_a_device_that_never_opens_fails_with_its_reason(tmp_path: Pat
     )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert "never opened" in proc.stderr and "no-such-tty" in proc.stderr
-    notes = [r.data for r in recording.parse_recording(out.read_bytes())[1]]
-    assert notes == []  # nothing opened: not even an open note
+    notes = [r.data for r in recording.read_device_recording(out.read_bytes())[1]]
+    assert not [n for n in notes if n.startswith(b"open")]  # nothing opened
+    assert any(n.startswith(b"error open_failures") and b"no-such-tty" in n for n in notes)
+
+
+def test_record_in_the_augv_raw_format_still(tmp_path: Path) -> None:
+    out = tmp_path / "x.raw"
+    proc = subprocess.run(
+        [sys.executable, "-m", "augv", "record", "--serial", str(tmp_path / "no-such-tty"),
+         "--out", str(out), "--duration", "0.3", "--format", "augv-raw"],
+        capture_output=True, text=True, timeout=60, check=False,
+    )
+    assert proc.returncode == 1 and "never opened" in proc.stderr
+    header, records = recording.parse_recording(out.read_bytes())
+    assert header["kind"] == "serial" and records == []  # nothing opened: not even a note

@@ -13,6 +13,7 @@ deliberate choice (``--foxglove 0.0.0.0:8765``).
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping
 
 import foxglove
@@ -24,6 +25,7 @@ from augv.core.log import get_logger
 log = get_logger(__name__)
 
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
+STOP_WAIT_S = 1.0  # the server's stop waits on every client's close handshake: not for long
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -85,6 +87,14 @@ class LiveSink:
     def close(self, summary: Mapping[str, str]) -> None:
         for ch in self._channels.values():
             ch.close()
-        if self.server is not None:
-            self.server.stop()
-            self.server = None
+        server, self.server = self.server, None
+        if server is None:
+            return
+        # the SDK's stop() waits for each client to answer its close, which a client that has
+        # stopped reading never does (measured: 49 s); the process does not wait for that
+        stopper = threading.Thread(target=server.stop, name="foxglove-stop", daemon=True)
+        stopper.start()
+        stopper.join(STOP_WAIT_S)
+        if stopper.is_alive():
+            log.warning("foxglove_server_stop_pending", waited_s=STOP_WAIT_S,
+                        note="a client does not answer the close; the process goes on")

@@ -5,14 +5,13 @@ become MCAP files like the ones ``augv record`` writes now: the device's bytes o
 ``/raw/<device>`` read for read, its opens and losses on ``/session/<device>``, and the decoded
 messages in Foxglove's schemas (each fix as ``foxglove.LocationFix`` on ``/gps/fix``, each scan
 as ``foxglove.LaserScan`` on ``/lasers/<device>/scan``) so the file opens in Foxglove as it is.
-Log times are UTC: the recording's start time plus each record's seconds since the start (the
-monotonic clock of the recording host is not known). The decoding is ``augv decode``'s.
+Log times are the recording's own: nanoseconds since it started (its ``start_utc`` is in the
+``device`` metadata), as the augv-raw file counts them; the decoding is ``augv decode``'s.
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import re
 from pathlib import Path
@@ -43,14 +42,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _start_ns(header: dict[str, str]) -> int:
-    text = header.get("start_utc", "")
-    try:
-        return int(dt.datetime.fromisoformat(text).timestamp() * 1e9) if text else 0
-    except ValueError:
-        return 0
-
-
 def run(args: argparse.Namespace) -> int:
     data = read_input(args.input, "recording")
     if not recording.is_recording(data):
@@ -63,10 +54,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.resolve() == Path(args.input).resolve():
         raise InputError(f"--out {out}: is the input itself")
-    start = _start_ns(header)
 
     def log_ns(t: float) -> int:
-        return start + to_ns(t)
+        # seconds since the start on the recording host's monotonic clock: small enough that
+        # whole nanoseconds survive the float seconds the decoders take (augv.core.timestamps)
+        return to_ns(t)
 
     chunks: list[tuple[float, bytes | None]] = []
     for r in records:
@@ -81,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     specs[decoded] = decoded_spec
     meta = {"device": dict(header), "augv": {
         "version": __version__, "converted_from": Path(args.input).name, "format": "augv-raw v1",
-        "clock": "log times are UTC nanoseconds: the recording's start plus its seconds",
+        "clock": "log times are nanoseconds since the recording started (device start_utc)",
     }}
     try:
         sink = McapSink(out, metadata=meta)

@@ -1,0 +1,258 @@
+"""A run recording read back with the ``mcap`` reader, independently of the code that wrote it.
+
+Frames run in a closed loop (tests/frame_world.py: a vehicle, a box on its route, ray-cast
+scans, fixes and VCU states from the truth) and the recorder writes what the process would hand
+it. The file is then read with the ``mcap`` reader: protobuf messages are decoded by
+``mcap-protobuf-support`` from the schemas stored in the file (not by foxglove-sdk, which
+encoded them), JSON messages validated against the JSON schemas in the file with ``jsonschema``,
+and the geometry checked against the frame record with scipy's rotations."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+from scipy.spatial.transform import Rotation
+
+from augv.app import run_channels as rc
+from augv.app.run_recorder import McapSink, RecorderOptions, RunRecorder, run_metadata
+from augv.core.frame import FrameRecord
+from augv.core.grid import Grid
+from augv.core.protocols.nmea import GpsFix
+from augv.core.protocols.scan import Scan
+from augv.core.resources import shipped_path
+from tests.frame_world import VEHICLE, Loop
+from tests.fusion_world import Box, World
+
+FRAMES = 40
+DEVICES = {"gps": "nmea", "lasers.front": "lms2xx", "lasers.terrain": "cola-b"}
+
+
+class Run:
+    def __init__(self) -> None:
+        self.records: list[FrameRecord] = []
+        self.scans: dict[str, list[Scan]] = {"front": [], "terrain": []}
+        self.fixes: list[GpsFix] = []
+
+
+def _record(path: Path, frames: int = FRAMES) -> Run:
+    loop = Loop(World(boxes=[Box(25.0, 26.0, -1.0, 3.0, 1.5)]),
+                route=[(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)])
+    meta, files = run_metadata(command="test", config_path=shipped_path("augv.toml"))
+    rec = RunRecorder(VEHICLE, DEVICES, [McapSink(path, metadata=meta, attachments=files)])
+    rec.start()
+    run = Run()
+    for k in range(frames):
+        inputs = loop.inputs()
+        for name, scan in inputs.scans.items():
+            assert isinstance(scan, Scan)
+            rec.scan(name, scan)
+            run.scans[name].append(scan)
+        assert inputs.fix is not None
+        rec.fix(inputs.fix)
+        run.fixes.append(inputs.fix)
+        command = loop.frame()
+        record = loop.records[-1]
+        run.records.append(record)
+        rec.frame(k + 1, inputs, record, command, command, tick_s=inputs.now_s, overrun=False,
+                  compute_s=0.01)
+    rec.close()
+    return run
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Run]:
+    path = tmp_path_factory.mktemp("mcap") / "run.mcap"
+    return path, _record(path)
+
+
+def _all(path: Path) -> tuple[Any, list[Any]]:
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        return reader.get_summary(), list(reader.iter_messages(log_time_order=False))
+
+
+def test_every_channel_with_its_schema_and_the_counts_of_the_run(recorded: Any) -> None:
+    path, run = recorded
+    summary, messages = _all(path)
+    topics = {c.topic: c for c in summary.channels.values()}
+    want = {
+        "/gps/fix": "foxglove.LocationFix", "/grid/classes": "foxglove.Grid",
+        "/grid/cost": "foxglove.Grid", "/tf": "foxglove.FrameTransform",
+        "/plan": "foxglove.SceneUpdate", "/lasers/front/scan": "foxglove.LaserScan",
+        "/lasers/terrain/scan": "foxglove.LaserScan", "/command": "augv.Command",
+        "/inputs": "augv.InputHealth", "/frame": "augv.Frame", "/can": "augv.CanFrame",
+        "/session/gps": "augv.DeviceEvent",
+    }
+    for topic, schema in want.items():
+        assert summary.schemas[topics[topic].schema_id].name == schema, topic
+    for raw in ("/raw/gps", "/raw/lasers.front", "/raw/lasers.terrain"):
+        assert topics[raw].schema_id == 0 and topics[raw].message_encoding == \
+            "application/octet-stream"
+        assert topics[raw].metadata["family"] == DEVICES[raw.removeprefix("/raw/")]
+    n = Counter(summary.channels[m.channel_id].topic for _, _, m in messages)
+    assert n["/frame"] == n["/command"] == n["/inputs"] == n["/plan"] == FRAMES
+    assert n["/grid/classes"] == n["/grid/cost"] == FRAMES
+    assert n["/lasers/front/scan"] == len(run.scans["front"]) == FRAMES
+    assert n["/lasers/terrain/scan"] == FRAMES
+    assert n["/gps/fix"] == FRAMES
+    # the pose once the estimate has a position, and both mounts at the first frame and then
+    # every second (10 frames)
+    with_pose = sum(1 for r in run.records if r.pose is not None and r.pose.initialised)
+    assert n["/tf"] == with_pose + 2 * math.ceil(FRAMES / 10)
+    # the summary's statistics agree with what is in the file, and chunks are compressed
+    assert summary.statistics.message_count == len(messages)
+    assert all(ci.compression == "zstd" for ci in summary.chunk_indexes)
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        files = {a.name for a in reader.iter_attachments()}
+    assert meta["augv"]["config"] == "config/augv.toml" and "config/augv.toml" in files
+    assert meta["recorder"]["dropped"] == "0"
+
+
+def test_protobuf_messages_decode_with_the_schemas_in_the_file(recorded: Any) -> None:
+    path, run = recorded
+    with path.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        protobuf = [c.topic for c in reader.get_summary().channels.values()
+                    if c.message_encoding == "protobuf"]
+        decoded = list(reader.iter_decoded_messages(topics=protobuf, log_time_order=False))
+    assert {ch.topic for _, ch, _, _ in decoded} == set(protobuf)
+    by: dict[str, list[Any]] = {}
+    for _, ch, msg, obj in decoded:
+        by.setdefault(ch.topic, []).append((msg, obj))
+    # scans: every range as decoded (NaN where no return), the first and last angle, the frame
+    for (msg, obj), scan in zip(by["/lasers/front/scan"], run.scans["front"], strict=True):
+        assert obj.frame_id == "lasers.front"
+        assert np.array_equal(np.array(obj.ranges), scan.ranges, equal_nan=True)
+        assert obj.start_angle == scan.angles[0] and obj.end_angle == scan.angles[-1]
+        assert msg.log_time == round(scan.host_time * 1e9)
+        assert obj.timestamp.seconds * 10**9 + obj.timestamp.nanos == msg.log_time
+    for (_, obj), fix in zip(by["/gps/fix"], run.fixes, strict=True):
+        assert (obj.latitude, obj.longitude) == (fix.lat, fix.lon)
+    # the cost map: its cells, and where they are (the Grid's pose turns grid (col, row)
+    # offsets into the vehicle frame)
+    grid = Grid.from_config(VEHICLE.grid)
+    for (_, obj), record in zip(by["/grid/cost"], run.records, strict=True):
+        assert obj.frame_id == "vehicle" and obj.column_count == grid.cols
+        assert obj.fields[0].name == "cost" and obj.cell_stride == 4
+        cells = np.frombuffer(obj.data, dtype="<i4").reshape(-1, obj.column_count)
+        assert np.array_equal(cells, record.costmap.cost)
+    _, g = by["/grid/cost"][0]
+    q = g.pose.orientation
+    turn = Rotation.from_quat([q.x, q.y, q.z, q.w])
+    origin = np.array([g.pose.position.x, g.pose.position.y, g.pose.position.z])
+    for r, c in ((0, 0), (10, 60), (74, 3)):
+        local = np.array([(c + 0.5) * g.cell_size.x, (r + 0.5) * g.cell_size.y, 0.0])
+        x, y, _ = origin + turn.apply(local)
+        # row r is x_min + (r + 0.5) res ahead, column c y_max - (c + 0.5) res to the left
+        assert x == pytest.approx(3.0 + (r + 0.5) * 0.2) and y == pytest.approx(
+            7.5 - (c + 0.5) * 0.2)
+    for (_, obj), record in zip(by["/grid/classes"], run.records, strict=True):
+        assert np.array_equal(np.frombuffer(obj.data, np.uint8).reshape(grid.shape),
+                              record.classes)
+    # the mounts: the transform's rotation is the mount's Rz(yaw) Ry(pitch) Rx(roll)
+    mounts = {o.child_frame_id: o for _, o in by["/tf"] if o.parent_frame_id == "vehicle"}
+    for name in ("front", "terrain"):
+        t = mounts[f"lasers.{name}"]
+        mount = VEHICLE.scanners[name].mount
+        r = t.rotation
+        assert np.allclose(Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix(),
+                           mount.rotation(), atol=1e-12)
+        assert (t.translation.x, t.translation.y, t.translation.z) == (mount.x_m, mount.y_m,
+                                                                      mount.z_m)
+    # the pose: local -> vehicle at the estimate, turned by its heading
+    poses = [o for _, o in by["/tf"] if o.parent_frame_id == "local"]
+    est = [r.pose for r in run.records if r.pose is not None and r.pose.initialised]
+    for o, p in zip(poses, est, strict=True):
+        assert (o.translation.x, o.translation.y) == (p.east_m, p.north_m)
+        yaw = Rotation.from_quat([o.rotation.x, o.rotation.y, o.rotation.z, o.rotation.w])
+        assert yaw.as_euler("zyx")[0] == pytest.approx(p.heading_rad, abs=1e-12)
+    # the plan: the path's points are the path cells' centres; the goal is a sphere there
+    for (_, obj), record in zip(by["/plan"], run.records, strict=True):
+        ents = {e.id: e for e in obj.entities}
+        pts = [(p.x, p.y) for p in ents["path"].lines[0].points]
+        want = [(3.0 + (r + 0.5) * 0.2, 7.5 - (c + 0.5) * 0.2) for r, c in record.path]
+        assert np.allclose(pts, want, atol=1e-9) if want else pts == []
+        if record.goal is not None:
+            s = ents["goal"].spheres[0].pose.position
+            assert (s.x, s.y) == pytest.approx(grid.cell_centre(*record.goal))
+        assert ents["vehicle"].cubes[0].size.x == VEHICLE.vehicle.length_m
+
+
+def test_json_messages_are_valid_against_their_schemas(recorded: Any) -> None:
+    path, run = recorded
+    summary, messages = _all(path)
+    checked: Counter[str] = Counter()
+    for _, _, m in messages:
+        ch = summary.channels[m.channel_id]
+        if ch.message_encoding != "json":
+            continue
+        schema = json.loads(summary.schemas[ch.schema_id].data)
+        jsonschema.Draft202012Validator.check_schema(schema)
+        jsonschema.validate(json.loads(m.data), schema)
+        checked[ch.topic] += 1
+    assert checked["/frame"] == checked["/command"] == checked["/inputs"] == FRAMES
+    frames = [json.loads(m.data) for _, _, m in messages
+              if summary.channels[m.channel_id].topic == "/frame"]
+    for f, record in zip(frames, run.records, strict=True):
+        assert f["step"]["mode"] == record.command.mode
+        assert f["step"]["heading_deg"] == record.command.heading_deg  # exactly: shortest repr
+        assert f["tick_s"] == record.time_s
+    assert any(f["step"]["mode"] == "DRIVE" for f in frames)
+
+
+class BlockedSink:
+    """A sink whose writes wait until released: a writer thread stuck behind a slow disk."""
+
+    def __init__(self) -> None:
+        self.release = threading.Event()
+        self.written = 0
+        self.summary: dict[str, str] = {}
+
+    def open(self, channels: Any) -> None:
+        pass
+
+    def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None:
+        self.release.wait()
+        self.written += 1
+
+    def close(self, summary: Any) -> None:
+        self.summary = dict(summary)
+
+
+def test_a_stuck_writer_makes_the_recorder_drop_never_wait() -> None:
+    sink = BlockedSink()
+    rec = RunRecorder(None, {"gps": "nmea"}, [sink], RecorderOptions(queue_items=16))
+    rec.start()
+    tap = rec.device_tap("gps")
+    for k in range(1000):  # with the writer stuck, every call still returns
+        tap.chunk(float(k), b"$GPGGA\r\n")
+    assert rec.drops["chunk"] >= 1000 - 16 - 1
+    sink.release.set()
+    rec.close()
+    assert sink.written == 1000 - rec.drops["chunk"]
+    assert sink.summary["dropped"] == str(rec.drops["chunk"])
+
+
+angles = st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False)
+
+
+@given(angles, angles, angles)
+def test_the_quaternion_of_a_mount_is_its_rotation(roll: float, pitch: float, yaw: float) -> None:
+    q = rc.quaternion_zyx(roll, pitch, yaw)
+    want = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()  # intrinsic z, y', x''
+    assert np.allclose(Rotation.from_quat(q).as_matrix(), want, atol=1e-12)
+    assert math.isclose(sum(v * v for v in q), 1.0, rel_tol=1e-12)
