@@ -9,6 +9,7 @@ and the geometry checked against the frame record with scipy's rotations."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import threading
@@ -180,16 +181,34 @@ def test_protobuf_messages_decode_with_the_schemas_in_the_file(recorded: Any) ->
         assert (o.translation.x, o.translation.y) == (p.east_m, p.north_m)
         yaw = Rotation.from_quat([o.rotation.x, o.rotation.y, o.rotation.z, o.rotation.w])
         assert yaw.as_euler("zyx")[0] == pytest.approx(p.heading_rad, abs=1e-12)
-    # the plan: the path's points are the path cells' centres; the goal is a sphere there
+    # the plan: the line strip runs from the first path cell's centre to the last's through
+    # every one between (its points are where the path turns); the goal is a sphere there
     for (_, obj), record in zip(by["/plan"], run.records, strict=True):
         ents = {e.id: e for e in obj.entities}
-        pts = [(p.x, p.y) for p in ents["path"].lines[0].points]
-        want = [(3.0 + (r + 0.5) * 0.2, 7.5 - (c + 0.5) * 0.2) for r, c in record.path]
-        assert np.allclose(pts, want, atol=1e-9) if want else pts == []
+        pts = np.array([(p.x, p.y) for p in ents["path"].lines[0].points])
+        want = np.array([(3.0 + (r + 0.5) * 0.2, 7.5 - (c + 0.5) * 0.2) for r, c in record.path])
+        if len(want) == 0:
+            assert len(pts) == 0
+            continue
+        assert np.allclose(pts[0], want[0]) and np.allclose(pts[-1], want[-1])
+        assert len(pts) <= len(want)
+        for q in want:
+            assert _distance_to_polyline(q, pts) < 1e-9
         if record.goal is not None:
             s = ents["goal"].spheres[0].pose.position
             assert (s.x, s.y) == pytest.approx(grid.cell_centre(*record.goal))
         assert ents["vehicle"].cubes[0].size.x == VEHICLE.vehicle.length_m
+
+
+def _distance_to_polyline(q: np.ndarray, pts: np.ndarray) -> float:
+    if len(pts) == 1:
+        return float(np.hypot(*(q - pts[0])))
+    best = math.inf
+    for a, b in itertools.pairwise(pts):
+        ab = b - a
+        u = 0.0 if not ab.any() else float(np.clip(np.dot(q - a, ab) / np.dot(ab, ab), 0, 1))
+        best = min(best, float(np.hypot(*(q - (a + u * ab)))))
+    return best
 
 
 def test_json_messages_are_valid_against_their_schemas(recorded: Any) -> None:

@@ -387,12 +387,14 @@ class Process:
         self.warm_up()
         gc.collect()
         gc.freeze()
+        if self.recorder is not None:
+            # its threads (the writer, the live server's) start before SCHED_FIFO, so they
+            # keep the normal policy: recording never competes with the frame loop
+            self.recorder.start()
         self.realtime = _try_realtime(self.cfg.process.realtime_priority,
                                       self.cfg.process.lock_memory)
         if self.status is not None:
             await self.status.start()
-        if self.recorder is not None:
-            self.recorder.start()
         self.supervisor.add("gps", self.gps.run)
         for name, dev in self.lasers.items():
             self.supervisor.add(f"lasers.{name}", dev.run)

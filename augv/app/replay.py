@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from mcap.exceptions import McapError
-from mcap.reader import McapReader, make_reader
+from mcap.reader import McapReader, NonSeekingReader, make_reader
 
 from augv.app import run_channels as rc
 from augv.app.config import AugvConfig
@@ -117,11 +117,10 @@ def iter_records(path: str | Path) -> Iterator[Record]:
     """The replay's records in the recording's order."""
     p = Path(path)
     with p.open("rb") as fh:
-        reader = _reader(fh, p)
-        summary = reader.get_summary()
-        topics = [ch.topic for ch in (summary.channels.values() if summary else [])
-                  if ch.topic.startswith(("/raw/", "/session/")) or ch.topic in (rc.CAN, rc.FRAME)]
-        for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
+        # the non-seeking reader streams the file in its order, a chunk at a time (the seeking
+        # one, out of log-time order, expands every chunk before it yields the first message)
+        reader = NonSeekingReader(fh)
+        for _, channel, message in reader.iter_messages(log_time_order=False):
             got = _record(channel.topic, message.sequence, message.log_time, message.data)
             if got is not None:
                 yield got

@@ -235,7 +235,10 @@ def timestamp(t_s: float) -> Timestamp:
 def dumps(obj: Any) -> bytes:
     """JSON with the shortest float repr (it reads back as the same float); NaN and infinities
     become null."""
-    return json.dumps(_finite(obj), allow_nan=False, separators=(",", ":")).encode()
+    try:
+        return json.dumps(obj, allow_nan=False, separators=(",", ":")).encode()
+    except ValueError:  # a NaN or an infinity somewhere: the rare case pays the walk
+        return json.dumps(_finite(obj), allow_nan=False, separators=(",", ":")).encode()
 
 
 def _finite(obj: Any) -> Any:
@@ -361,7 +364,7 @@ def scene(record: FrameRecord, grid: LocalGrid, vehicle: VehicleConfig) -> bytes
         pose=_at(-vehicle.length_m / 2, 0.0, 0.75),
         size=Vector3(x=vehicle.length_m, y=vehicle.width_m, z=1.5),
         color=_colour(0.6, 0.6, 0.65, 0.5))])]
-    pts = grid.cells_to_metres(record.path) if len(record.path) else np.empty((0, 2))
+    pts = grid.cells_to_metres(path_vertices(record.path)) if len(record.path) else []
     entities.append(entity("path", lines=[LinePrimitive(
         type=LinePrimitiveLineType.LineStrip, thickness=0.12,
         points=[Point3(x=float(x), y=float(y), z=0.05) for x, y in pts],
@@ -386,6 +389,17 @@ def scene(record: FrameRecord, grid: LocalGrid, vehicle: VehicleConfig) -> bytes
         head_diameter=0.4,
         color=_colour(0.1, 0.9, 0.1) if c.mode == "DRIVE" else _colour(0.9, 0.1, 0.1))]))
     return SceneUpdate(entities=entities).encode()
+
+
+def path_vertices(path: np.ndarray) -> np.ndarray:
+    """The cells of an (N, 2) path where it turns, and its ends: the same line strip with a
+    point per straight run instead of per cell."""
+    if len(path) <= 2:
+        return path
+    step = np.diff(path, axis=0)
+    turns = np.any(step[1:] != step[:-1], axis=1)
+    keep = np.concatenate(([True], turns, [True]))
+    return path[keep]
 
 
 def command_fields(c: Command) -> dict[str, Any]:
@@ -420,5 +434,9 @@ def session_json(kind: str, value: str) -> bytes:
 
 def can_json(arbitration_id: int, extended: bool, error: bool, data: bytes, direction: str,
              channel: str) -> bytes:
-    return dumps({"id": arbitration_id, "extended": extended, "error": error, "dlc": len(data),
-                  "data": data.hex(), "direction": direction, "channel": channel})
+    # formatted by hand: 50 to 100 of these a second, and every field is a plain value
+    return (
+        f'{{"id":{arbitration_id},"extended":{"true" if extended else "false"},'
+        f'"error":{"true" if error else "false"},"dlc":{len(data)},"data":"{data.hex()}",'
+        f'"direction":{json.dumps(direction)},"channel":{json.dumps(channel)}}}'
+    ).encode()

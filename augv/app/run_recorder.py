@@ -20,7 +20,9 @@ zstd does without holding it).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import os
 import threading
 import time
 from collections import Counter, deque
@@ -275,6 +277,9 @@ class RunRecorder:
             log.warning("recorder_dropped", **{k: v for k, v in self.drops.items()})
 
     def _drain(self) -> None:
+        with contextlib.suppress(AttributeError, OSError):
+            # the normal policy for this thread, whatever the one that started it had
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         q = self._queue
         while True:
             try:

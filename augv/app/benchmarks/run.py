@@ -7,7 +7,10 @@ with ``unshare -n`` (the multicast route must not leave the machine). Rows: star
 (the process's own sd_notify, received on a notify socket as systemd would), the frame loop's wake
 lateness and compute time over the last 600 frames (median, 99th percentile, maximum: the status
 socket's FRAME timings), overruns and skipped frames, and the resident memory a few seconds after
-READY and at the end.
+READY and at the end. :func:`measure` also runs the process with ``--record`` (and
+``--foxglove`` with a viewer that never reads) for ``augv bench recording``
+(:mod:`augv.app.benchmarks.recording`), and reports the CPU time the process used over the
+measured window (``/proc/<pid>/stat``: user + system) and the size of the recording.
 """
 
 from __future__ import annotations
@@ -36,6 +39,31 @@ GROUP = "239.74.163.2"
 NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (``/proc/<pid>/stat`` fields 14 and 15,
+    in clock ticks)."""
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) "
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+async def _stuck_viewer(port: int) -> object:
+    """A Foxglove WebSocket client that subscribes to every channel and never reads."""
+    import websockets
+
+    ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                                  max_queue=1, max_size=None)
+    advertised: list[dict[str, object]] = []
+    async with asyncio.timeout(30.0):
+        while not advertised:
+            msg = await ws.recv()
+            if isinstance(msg, str) and json.loads(msg).get("op") == "advertise":
+                advertised = json.loads(msg)["channels"]
+    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+        {"id": i, "channelId": c["id"]} for i, c in enumerate(advertised)]}))
+    return ws
+
+
 def _rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -43,7 +71,7 @@ def _rss_mb(pid: int) -> float:
     return float("nan")
 
 
-async def _inner(duration_s: float, folder: Path) -> dict[str, object]:
+async def _inner(duration_s: float, folder: Path, mode: str = "none") -> dict[str, object]:
     import tomli_w
 
     from augv.app.sim_devices import open_ground_devices, process_config
@@ -66,12 +94,18 @@ async def _inner(duration_s: float, folder: Path) -> dict[str, object]:
         sys.executable, "-m", "augv", "sim-vcu", "--interface", "udp_multicast", "--channel",
         GROUP, "--duration", str(duration_s + 60), stdout=asyncio.subprocess.DEVNULL)
     env = dict(os.environ, NOTIFY_SOCKET=str(folder / "notify"))
+    extra: list[str] = []
+    if mode in ("record", "record+foxglove"):
+        extra += ["--record", str(folder / "run.mcap")]
+    if mode == "record+foxglove":
+        extra += ["--foxglove", "127.0.0.1:8765"]
     t_spawn = time.monotonic()
     run = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "augv", "run", "--config", str(folder / "augv.toml"),
-        "--status-socket", str(folder / "status.sock"), env=env,
+        "--status-socket", str(folder / "status.sock"), *extra, env=env,
         stdout=(folder / "run.log").open("w"), stderr=subprocess.STDOUT)
-    out: dict[str, object] = {}
+    out: dict[str, object] = {"mode": mode}
+    viewer: object = None
     try:
         loop = asyncio.get_running_loop()
         ready = None
@@ -86,9 +120,13 @@ async def _inner(duration_s: float, folder: Path) -> dict[str, object]:
         if ready is None:
             raise AugvError("augv run sent no READY=1 within 60 s")
         out["ready_s"] = ready - t_spawn
+        if mode == "record+foxglove":
+            viewer = await _stuck_viewer(8765)
         await asyncio.sleep(5.0)  # devices found, frames running
         out["rss_start_mb"] = _rss_mb(run.pid)
+        cpu0 = _cpu_s(run.pid)
         await asyncio.sleep(duration_s)
+        out["cpu_s"] = _cpu_s(run.pid) - cpu0
         out["rss_end_mb"] = _rss_mb(run.pid)
         client = StatusClient(folder / "status.sock")
         client.connect()
@@ -103,20 +141,37 @@ async def _inner(duration_s: float, folder: Path) -> dict[str, object]:
                     await asyncio.wait_for(p.wait(), 20.0)
                 if p.returncode is None:
                     p.kill()
+        if viewer is not None:
+            viewer.transport.abort()  # type: ignore[attr-defined]
         await devices.stop()
         notify.close()
     out["run_exit"] = run.returncode
+    mcap = folder / "run.mcap"
+    if mcap.exists():
+        out["file_bytes"] = mcap.stat().st_size
+        out["recorded_s"] = _recorded_s(mcap)
     return out
 
 
-def measure(duration_s: float) -> dict[str, object]:
-    """Run the inner measurement inside a new network namespace; its results."""
+def _recorded_s(path: Path) -> float:
+    """The span of the recording's messages, seconds."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as fh:
+        stats = make_reader(fh).get_summary().statistics  # type: ignore[union-attr]
+    return (stats.message_end_time - stats.message_start_time) / 1e9
+
+
+def measure(duration_s: float, mode: str = "none") -> dict[str, object]:
+    """Run the inner measurement inside a new network namespace; its results. ``mode``:
+    ``none``, ``record`` or ``record+foxglove``."""
     if shutil.which("unshare") is None:
         raise AugvError("augv bench run needs unshare (util-linux) for a private network")
     with tempfile.TemporaryDirectory(prefix="augv-bench-run-") as tmp:
         out = Path(tmp) / "result.json"
         inner = [sys.executable, "-m", "augv.app.benchmarks.run", "--inner",
-                 "--duration", str(duration_s), "--dir", tmp, "--out", str(out)]
+                 "--duration", str(duration_s), "--dir", tmp, "--out", str(out),
+                 "--mode", mode]
         proc = subprocess.run(
             ["unshare", "-n", "sh", "-c", f"{NETNS_SETUP} && exec " + " ".join(inner)],
             capture_output=True, text=True, timeout=duration_s + 180, check=False)
@@ -149,8 +204,9 @@ def main() -> int:
     p.add_argument("--duration", type=float, required=True)
     p.add_argument("--dir", required=True)
     p.add_argument("--out", required=True)
+    p.add_argument("--mode", default="none", choices=("none", "record", "record+foxglove"))
     args = p.parse_args()
-    result = asyncio.run(_inner(args.duration, Path(args.dir)))
+    result = asyncio.run(_inner(args.duration, Path(args.dir), args.mode))
     Path(args.out).write_text(json.dumps(result))
     return 0
 
