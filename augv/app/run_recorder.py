@@ -13,14 +13,16 @@ A writer thread builds the messages (:mod:`augv.app.run_channels`: protobuf for 
 schemas, JSON for the rest) and writes them to every sink: the MCAP file
 (:class:`McapSink`, zstd-compressed chunks with their index, the run's metadata and the
 configuration, route and DBC as attachments) and the live Foxglove server
-(:class:`augv.app.live.LiveSink`). The thread gives the interpreter back after every item, so the
-loop thread waits at most one message's encoding for it (never a chunk's compression, which
-zstd does without holding it).
+(:class:`augv.app.live.LiveSink`). The thread gives the interpreter back at least every 0.3 ms
+(``YIELD_S``), so the loop thread waits at most that and one item's encoding for it (never a
+chunk's compression, which zstd does without holding it); it counts its own CPU time by kind of
+item, written with the drops into the ``recorder`` metadata record at the end.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import itertools
 import os
 import threading
@@ -48,6 +50,7 @@ from augv.core.timestamps import to_ns
 log = get_logger(__name__)
 
 PROFILE = ""  # no ROS profile: the channels name their own encodings
+YIELD_S = 0.0003  # the writer thread holds the interpreter at most this long before yielding
 LIBRARY = f"augv {__version__}"
 
 
@@ -67,6 +70,13 @@ class RecorderOptions:
         default=1.0,
         metadata=spec(min=0.1, max=3600.0, doc="scanner mounts are published this often"),
     )
+
+
+def _name_thread(name: bytes) -> None:
+    """The OS name of the calling thread (``top -H``, ``/proc/<pid>/task/<tid>/comm``)."""
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(15, ctypes.c_char_p(name[:15]), 0, 0, 0)  # PR_SET_NAME
 
 
 class Sink(Protocol):
@@ -206,6 +216,10 @@ class RunRecorder:
         self.max_depth = 0
         self.write_errors = 0
         self._stop = threading.Event()
+        self.cpu_build: Counter[str] = Counter()
+        self.cpu_write: Counter[str] = Counter()
+        self.cpu_yield = 0.0
+        self.cpu_total = 0.0
         self._thread: threading.Thread | None = None
         self._next_mounts_s: float | None = None
 
@@ -267,6 +281,10 @@ class RunRecorder:
             "write_errors": str(self.write_errors),
             "drops": ",".join(f"{k}={v}" for k, v in sorted(self.drops.items())),
             "dropped": str(sum(self.drops.values())),
+            "cpu_s": f"{self.cpu_total:.3f}",
+            "cpu_build_s": ",".join(f"{k}={v:.3f}" for k, v in sorted(self.cpu_build.items())),
+            "cpu_write_s": ",".join(f"{k}={v:.3f}" for k, v in sorted(self.cpu_write.items())),
+            "cpu_yield_s": f"{self.cpu_yield:.3f}",
         }
         for sink in self.sinks:
             try:
@@ -280,25 +298,42 @@ class RunRecorder:
         with contextlib.suppress(AttributeError, OSError):
             # the normal policy for this thread, whatever the one that started it had
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        _name_thread(b"augv-recorder")
         q = self._queue
+        held_since = time.perf_counter()
         while True:
             try:
                 item = q.popleft()
             except IndexError:
                 if self._stop.is_set():
+                    self.cpu_total = time.thread_time()
                     return
                 time.sleep(0.02)  # nothing to do: look again soon (the loop never signals)
+                held_since = time.perf_counter()
                 continue
             self.max_depth = max(self.max_depth, len(q) + 1)
             self.items += 1
+            c0 = time.thread_time()
             try:
-                for topic, log_ns, seq, data in self._messages(item):
+                msgs = self._messages(item)
+                c1 = time.thread_time()
+                for topic, log_ns, seq, data in msgs:
                     for sink in self.sinks:
                         sink.write(topic, log_ns, seq, data)
             except Exception as exc:  # a bad item costs that item, not the recording
                 self.write_errors += 1
                 log.exception("recorder_write_failed", kind=item[1], error=repr(exc))
-            time.sleep(0)  # give the interpreter back: the frame loop may be waiting for it
+                c1 = c0
+            c2 = time.thread_time()
+            self.cpu_build[item[1]] += c1 - c0
+            self.cpu_write[item[1]] += c2 - c1
+            now = time.perf_counter()
+            if now - held_since >= YIELD_S:
+                # give the interpreter back: the loop may be waiting for it (a device's bytes,
+                # the frame tick); at most YIELD_S and one item after it asked
+                time.sleep(0)
+                held_since = time.perf_counter()
+                self.cpu_yield += time.thread_time() - c2
 
     def _messages(self, item: tuple[Any, ...]) -> list[tuple[str, int, int, bytes]]:
         seq, kind = item[0], item[1]

@@ -58,6 +58,9 @@ def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]
             "lateness_p99_ms": _median([_timing(r, "lateness_ms", "p99") for r in rs]),
             "compute_median_ms": _median([_timing(r, "compute_ms", "median") for r in rs]),
             "overruns": [(r.get("frame") or {}).get("timings", {}).get("overruns") for r in rs],
+            "recorder_thread_share": _median([
+                r.get("thread_cpu_s", {}).get("augv-recorder", 0.0) / duration for r in rs]),
+            "threads": rs[-1].get("thread_cpu_s"),
         }
         if mode != "none":
             per_min = [float(r["file_bytes"]) / float(r["recorded_s"]) * 60.0 / 1e6 for r in rs

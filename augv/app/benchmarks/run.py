@@ -47,6 +47,21 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds so far of each thread of a process, summed by thread name."""
+    out: dict[str, float] = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            stat = (task / "stat").read_text()
+            name = (task / "comm").read_text().strip()
+        except OSError:
+            continue  # a thread that ended meanwhile
+        fields = stat[stat.rindex(")") + 2:].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
 async def _stuck_viewer(port: int) -> object:
     """A Foxglove WebSocket client that subscribes to every channel and never reads."""
     import websockets
@@ -124,9 +139,11 @@ async def _inner(duration_s: float, folder: Path, mode: str = "none") -> dict[st
             viewer = await _stuck_viewer(8765)
         await asyncio.sleep(5.0)  # devices found, frames running
         out["rss_start_mb"] = _rss_mb(run.pid)
-        cpu0 = _cpu_s(run.pid)
+        cpu0, threads0 = _cpu_s(run.pid), _thread_cpu_s(run.pid)
         await asyncio.sleep(duration_s)
         out["cpu_s"] = _cpu_s(run.pid) - cpu0
+        threads1 = _thread_cpu_s(run.pid)
+        out["thread_cpu_s"] = {k: round(v - threads0.get(k, 0.0), 3) for k, v in threads1.items()}
         out["rss_end_mb"] = _rss_mb(run.pid)
         client = StatusClient(folder / "status.sock")
         client.connect()
