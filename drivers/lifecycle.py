@@ -29,7 +29,8 @@ the chunk with the device clock in whole nanoseconds (``rx_s``, :mod:`augv.core.
 hands chunk and time to the device's :class:`Tap` when one is attached (a recorder). The driver
 stamps what the chunk completes with that same ``rx_s``, so a recording holds the very bytes and
 times the decoders saw. The tap also hears the session: each open of the transport and each
-change of state (``closed``, ``streaming``, ...) and each failure, in the order they happened.
+change of state (``closed``, ``streaming``, ...), each change of a serial line's speed and each
+failure, in the order they happened.
 
 Cancellation ends ``run`` (the transport is closed in a ``finally``). Python 3.11's
 ``asyncio.wait_for`` can swallow a cancellation inside a transport; :func:`honour_cancellation`
@@ -78,7 +79,8 @@ class Tap(Protocol):
 
     def event(self, t: float, kind: str, value: str) -> None:
         """``kind`` is ``open`` (the transport opened; ``value`` the connect count), ``state``
-        (``value`` the new state) or ``error`` (``value`` what failed: an open, a session)."""
+        (``value`` the new state), ``baud`` (the line's new speed: a serial driver starts its
+        framer afresh) or ``error`` (``value`` what failed: an open, a session)."""
 
 
 class Backoff:
@@ -242,6 +244,10 @@ class Device(abc.ABC, Generic[M]):
             self.health.counts["on_message_errors"] += 1
             log.exception(f"{self.kind}_on_message_failed", device=self.name, error=repr(exc))
 
+    def _baud_changed(self, baudrate: int) -> None:
+        if self.tap is not None:
+            self.tap.event(whole_ns(self.clock()), "baud", str(baudrate))
+
     def _failed(self, exc: BaseException, counter: str) -> None:
         self.health.counts[counter] += 1
         self.health.last_error = str(exc) or type(exc).__name__
@@ -253,6 +259,8 @@ class Device(abc.ABC, Generic[M]):
     async def run(self) -> None:
         """Open, run the session, recover; until cancelled."""
         kind, name = self.kind, self.name
+        if self.tap is not None and hasattr(self.transport, "on_baudrate"):
+            self.transport.on_baudrate = self._baud_changed
         try:
             while True:
                 self._set_state("opening")

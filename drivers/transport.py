@@ -18,6 +18,7 @@ import asyncio
 import contextlib
 import os
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import serial
@@ -77,6 +78,8 @@ class SerialTransport(Transport):
         self._generation = 0
         self._waiters: set[asyncio.Future[None]] = set()
         self._last_write_t = -1e9
+        # told of every change of speed (a recorder: a driver starts its framer afresh then)
+        self.on_baudrate: Callable[[int], None] | None = None
 
     @property
     def is_open(self) -> bool:
@@ -196,6 +199,8 @@ class SerialTransport(Transport):
         kernel's queue, then the UART's FIFO (:data:`UART_FIFO_BYTES` at the old speed)."""
         if self._serial is None:
             self.baudrate = baudrate
+            if self.on_baudrate is not None:
+                self.on_baudrate(baudrate)
             return
         await self.drain()
         loop = asyncio.get_running_loop()
@@ -211,6 +216,8 @@ class SerialTransport(Transport):
             raise DeviceGone(f"{self.name}: cannot set {baudrate} baud: {exc}") from exc
         self.baudrate = baudrate
         log.info("serial_baudrate_set", device=self.name, baudrate=baudrate)
+        if self.on_baudrate is not None:
+            self.on_baudrate(baudrate)
 
     async def close(self) -> None:
         ser, fd, self._serial, self._fd = self._serial, self._fd, None, -1

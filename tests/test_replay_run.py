@@ -29,7 +29,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from tests.test_can_netns import GROUP, NETNS_SETUP, _unshare_problem  # noqa: E402
-from tests.test_process import _write_config  # noqa: E402
 
 RUN_S = 6.0
 
@@ -146,13 +145,32 @@ class BusTap:
         return False
 
 
+def _write_config(devices: Any, folder: Path) -> Path:
+    """The shipped configuration with its devices pointed at the simulated ones, the bus on
+    ``udp_multicast`` and a route 220 m north of the start."""
+    import tomllib
+
+    import tomli_w
+
+    from augv.app.sim_devices import process_config
+
+    route = folder / "route.csv"
+    route.write_text("lat,lon\n1.300000000,103.800000000\n1.302000000,103.8\n")
+    base = tomllib.loads((ROOT / "config" / "augv.toml").read_text())
+    cfg = process_config(base, devices, interface="udp_multicast", channel=GROUP,
+                         route_file=route)
+    path = folder / "augv-test.toml"
+    path.write_bytes(tomli_w.dumps(cfg).encode())
+    return path
+
+
 async def _scenario(folder: Path) -> dict[str, Any]:
     from augv.app.sim_devices import open_ground_devices
     from drivers.sim.gps import straight_line
 
     devices = open_ground_devices(folder / "dev", straight_line(1.3, 103.8, 3.0, 0.0))
     await devices.start()
-    config = _write_config(devices, "udp_multicast", GROUP, folder)
+    config = _write_config(devices, folder)
     tap = BusTap()
     listening = asyncio.create_task(tap.listen())
     vcu = await asyncio.create_subprocess_exec(

@@ -55,6 +55,8 @@ def replayed(family: str, tap: ListTap) -> list[Any]:
             dec.open()
         elif rec[1] == "state":
             dec.state(rec[2])
+        elif rec[1] == "baud":
+            dec.baud(int(rec[2]))
     return out
 
 
@@ -72,6 +74,8 @@ def assert_same_scans(published: list[Scan], got: list[Scan]) -> None:
 
 
 def lms2xx_run(tmp_path: Path, body: Any, **sim_kwargs: Any) -> tuple[list[Scan], ListTap]:
+    """The driver on an RS-422 line (500 kBd) against the simulator started with
+    ``sim_kwargs``."""
     tap = ListTap()
     scans: list[Scan] = []
 
@@ -79,7 +83,7 @@ def lms2xx_run(tmp_path: Path, body: Any, **sim_kwargs: Any) -> tuple[list[Scan]
         link = tmp_path / "lms"
         sim = Lms2xxSim(link=link, ranges_fn=ramp, **sim_kwargs)
         await sim.start()
-        drv = Lms2xxDriver(Lms2xxConfig(port=str(link)), on_message=scans.append)
+        drv = Lms2xxDriver(Lms2xxConfig(port=str(link), line="rs422"), on_message=scans.append)
         drv.tap = tap
         await run_driver(sim, drv, scans, body, 30.0)
 
@@ -97,6 +101,9 @@ def test_lms2xx_found_streaming_at_another_baud_rate(tmp_path: Path) -> None:
         assert sim.stats["bytes_garbled_rx"] > 0
 
     published, tap = lms2xx_run(tmp_path, body, baud=38400, streaming=True)
+    # the tap heard the line change speed: the hunt, then the switch to the RS-422 rate
+    bauds = [r[2] for r in tap.records if r[:2] == ("event", "baud")]
+    assert "38400" in bauds and bauds[-1] == "500000"
     assert_same_scans(published, replayed("lms2xx", tap))
 
 
@@ -196,3 +203,41 @@ def test_gps_real_bytes_on_a_pty_with_the_device_going_away(tmp_path: Path) -> N
     got = replayed("nmea", tap)
     assert len(fixes) > 40 and sum(f.valid for f in fixes) == 48
     assert got == fixes  # dataclass equality: every field, the receive time included
+
+
+def _telegrams(n: int, status: int = 0x10) -> list[bytes]:
+    """``n`` scan telegrams as the simulated LMS2xx streams them, in the 32 m mode."""
+    from augv.core.protocols import lms2xx as L
+
+    sim = Lms2xxSim(ranges_fn=ramp, measuring_mode=L.MODE_32M_FA, status=status)
+    return [sim.scan_telegram() for _ in range(n)]
+
+
+def test_lms2xx_stream_set_to_a_mode_follows_baud_changes_and_withholds_faults() -> None:
+    """A scanner set to its measuring mode (no configuration reply in the bytes) streams once
+    its session says ``streaming``; a change of line speed drops the telegram half read at the
+    old one (the driver flushes its input); a scan whose status byte is an error is withheld."""
+    from augv.core.protocols import lms2xx as L
+
+    out: list[Scan] = []
+    dec = stream_decoder("lms2xx", out.append, options={"measuring_mode": str(L.MODE_32M_FA)})
+    a, b, c = _telegrams(3)
+    dec.feed(a, 1.0)
+    assert out == []  # not streaming yet
+    dec.state("streaming")
+    dec.feed(a, 2.0)
+    assert [s.host_time for s in out] == [2.0]
+    dec.feed(b[: len(b) // 2], 3.0)
+    dec.baud(38400)
+    dec.feed(b[len(b) // 2:] + c, 4.0)
+    assert [s.host_time for s in out] == [2.0, 4.0]  # b's halves are not joined across it
+    assert np.array_equal(out[1].ranges, out[0].ranges, equal_nan=True)
+    (faulty,) = _telegrams(1, status=0x13)  # general status 3: an error
+    dec.feed(faulty + a, 5.0)
+    assert [s.host_time for s in out] == [2.0, 4.0, 5.0]
+    # without a mode, from the bytes or the channel, nothing is decoded
+    bare: list[Scan] = []
+    dec = stream_decoder("lms2xx", bare.append)
+    dec.state("streaming")
+    dec.feed(a + b, 1.0)
+    assert bare == []

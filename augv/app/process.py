@@ -204,7 +204,7 @@ class Process:
             self.link.session.frame_tap = recorder.can_tap(cfg.can.channel)
             if self.roads is not None:
                 rec = recorder
-                self.roads.tap = lambda t, data: rec.datagram("roads", t, data)
+                self.roads.tap = lambda t, data: rec.chunk("roads", t, data)
         self.state: FrameState = new_state(self.frame_cfg, route)
         self.compute = Window()
         self.frames = 0

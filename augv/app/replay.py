@@ -41,6 +41,7 @@ class Recording:
     route: LocalRoute | None
     devices: dict[str, str]  # device -> family
     metadata: dict[str, dict[str, str]]
+    device_options: dict[str, dict[str, str]] = field(default_factory=dict)  # raw channels
     dbc: bytes | None = None
     attachments: dict[str, bytes] = field(default_factory=dict)
 
@@ -85,14 +86,13 @@ def open_recording(path: str | Path) -> Recording:
         suffix = Path(route_name).suffix.lower().lstrip(".")
         fmt = suffix if suffix in ("gpx", "csv") else None
         route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.route)
-    devices = {
-        ch.metadata["device"]: ch.metadata["family"]
-        for ch in summary.channels.values()
-        if ch.message_encoding == rc.RAW_ENCODING and "device" in ch.metadata
-    }
+    raws = [ch for ch in summary.channels.values()
+            if ch.message_encoding == rc.RAW_ENCODING and "device" in ch.metadata]
+    devices = {ch.metadata["device"]: ch.metadata["family"] for ch in raws}
     dbc_name = meta.get("dbc", "")
-    return Recording(p, cfg, route, devices, metadata, files.get(dbc_name) if dbc_name else None,
-                     files)
+    return Recording(p, cfg, route, devices, metadata,
+                     device_options={ch.metadata["device"]: dict(ch.metadata) for ch in raws},
+                     dbc=files.get(dbc_name) if dbc_name else None, attachments=files)
 
 
 def _record(topic: str, seq: int, log_time: int, data: bytes) -> Record | None:
@@ -137,7 +137,8 @@ def make_replay(rec: Recording) -> Replay:
     else:
         codec = CanCodec(can.dbc or None)
     vcu = VcuStateInput(codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0)
-    return Replay(rec.cfg, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence)
+    return Replay(rec.cfg, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence,
+                  rec.device_options)
 
 
 def _cmd(c: Command | None) -> dict[str, Any] | None:

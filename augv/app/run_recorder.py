@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import dataclasses
 import itertools
 import os
 import threading
@@ -34,6 +35,7 @@ from pathlib import Path
 from typing import Any, BinaryIO, Protocol
 
 import can
+import tomli_w
 from mcap.writer import CompressionType, Writer
 
 from augv import __version__
@@ -171,10 +173,10 @@ class _DeviceTap:
         self.rec, self.device = rec, device
 
     def chunk(self, t: float, data: bytes) -> None:
-        self.rec._put(("chunk", self.device, t, data))
+        self.rec.chunk(self.device, t, data)
 
     def event(self, t: float, kind: str, value: str) -> None:
-        self.rec._put(("event", self.device, t, kind, value))
+        self.rec.event(self.device, t, kind, value)
 
 
 class _CanTap:
@@ -184,8 +186,8 @@ class _CanTap:
         self.rec, self.channel = rec, channel
 
     def frame(self, t: float, msg: can.Message, direction: str) -> None:
-        self.rec._put(("can", t, msg.arbitration_id, msg.is_extended_id, msg.is_error_frame,
-                       bytes(msg.data), direction, self.channel))
+        self.rec.can_frame(t, msg.arbitration_id, bytes(msg.data), direction, self.channel,
+                           msg.is_extended_id, msg.is_error_frame)
 
 
 class RunRecorder:
@@ -234,11 +236,21 @@ class RunRecorder:
     def device_tap(self, device: str) -> _DeviceTap:
         return _DeviceTap(self, device)
 
+    def chunk(self, device: str, t: float, data: bytes) -> None:
+        """Bytes ``device`` read at ``t`` (a chunk of a stream, a road datagram)."""
+        self._put(("chunk", device, t, data))
+
+    def event(self, device: str, t: float, kind: str, value: str) -> None:
+        """A session event of ``device`` (:class:`drivers.lifecycle.Tap`)."""
+        self._put(("event", device, t, kind, value))
+
+    def can_frame(self, t: float, arbitration_id: int, data: bytes, direction: str,
+                  channel: str = "", extended: bool = False, error: bool = False) -> None:
+        """A CAN frame received (``rx``) or sent (``tx``, ``tx_refused``) at ``t``."""
+        self._put(("can", t, arbitration_id, extended, error, data, direction, channel))
+
     def can_tap(self, channel: str) -> _CanTap:
         return _CanTap(self, channel)
-
-    def datagram(self, device: str, t: float, data: bytes) -> None:
-        self._put(("chunk", device, t, data))
 
     def scan(self, laser: str, scan: Scan) -> None:
         self._put(("scan", laser, scan))
@@ -402,6 +414,23 @@ class RunRecorder:
                 out.append((rc.TF, t, seq, rc.mount_transform(name, scanner.mount, tick_s)))
         out.append((rc.FRAME, t, seq, rc.dumps(frame)))
         return out
+
+
+def config_text(cfg: Any) -> bytes:
+    """A process configuration (:class:`augv.app.config.AugvConfig`) as a TOML file that loads
+    back into an equal one: every section and key, the scanners (which follow from the
+    ``[lasers.<name>]`` tables) and unset optional keys left out."""
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items() if x is not None}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        return v
+
+    table = clean(dataclasses.asdict(cfg))
+    table.pop("scanners", None)
+    return tomli_w.dumps(table).encode()
 
 
 def device_families(cfg: Any) -> dict[str, str]:

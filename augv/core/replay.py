@@ -51,7 +51,7 @@ class SessionEvent:
     seq: int
     device: str
     t: float
-    kind: str  # open / state / error
+    kind: str  # open / state / baud / error
     value: str
 
 
@@ -114,14 +114,21 @@ def _same(recorded: Mapping[str, Any] | None, replayed: Command | None) -> bool:
 
 
 def stream_decoder(
-    family: str, publish: Callable[[Any], None], *, max_sentence: int = MAX_SENTENCE
+    family: str,
+    publish: Callable[[Any], None],
+    *,
+    max_sentence: int = MAX_SENTENCE,
+    options: Mapping[str, str] | None = None,
 ) -> StreamDecoder:
     """The decoder of a device whose bytes are of ``family`` (``nmea``, ``lms2xx``,
-    ``cola-a``, ``cola-b``, ``roads``)."""
+    ``cola-a``, ``cola-b``, ``roads``). ``options`` are its raw channel's metadata: an LMS2xx
+    set to a ``measuring_mode`` rather than configured through its bytes says so there."""
+    opts = options or {}
     if family == "nmea":
         return NmeaStream(publish, max_sentence)
     if family == "lms2xx":
-        return Lms2xxStream(publish)
+        mode = opts.get("measuring_mode")
+        return Lms2xxStream(publish, int(mode) if mode else None)
     if family in ("cola-a", "cola-b"):
         return ColaStream(publish, family[-1])
     if family == "roads":
@@ -138,6 +145,7 @@ class Replay:
     vcu: VcuStateInput
     devices: Mapping[str, str]
     max_sentence: int = MAX_SENTENCE
+    options: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
     assembler: InputAssembler = field(init=False)
     decoders: dict[str, StreamDecoder] = field(init=False)
     state: FrameState = field(init=False)
@@ -151,7 +159,8 @@ class Replay:
         self.decoders = {}
         for device, family in self.devices.items():
             self.decoders[device] = stream_decoder(
-                family, self._publisher(device), max_sentence=self.max_sentence)
+                family, self._publisher(device), max_sentence=self.max_sentence,
+                options=self.options.get(device))
 
     def _publisher(self, device: str) -> Callable[[Any], None]:
         a = self.assembler
@@ -184,6 +193,8 @@ class Replay:
                     dec.open()
                 elif record.kind == "state":
                     dec.state(record.value)
+                elif record.kind == "baud":
+                    dec.baud(int(record.value))
         elif isinstance(record, CanFrame):
             if record.direction == "rx" and not record.error:
                 self.vcu.on_frame(record.arbitration_id, record.extended, record.data, record.t)

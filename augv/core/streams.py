@@ -16,11 +16,12 @@ What makes a message *published* follows the driver: an LMS2xx scan only once th
 "start streaming" has come after the session reached ``starting`` (until then a scan is a stray
 telegram of the set-up), a CoLa scan only after the ``sEA LMDscandata`` answer of the session
 (every earlier telegram is an answer to the set-up), and never the same CoLa telegram twice.
-Two things a driver does on its own clock cannot be read from the bytes: an LMS2xx driver gives
-up on a telegram cut short when the line has gone quiet (a replay keeps waiting for the rest,
-and the framer resynchronises on the next good telegram instead), and the framer it starts
-afresh after each change of baud rate during the search. Both happen only while a device is
-being set up or has failed; a replay's per-frame digest comparison shows any frame they reach.
+A scan whose device status is a fault is withheld, as the drivers withhold it. A serial line's
+change of speed (a recorded ``baud`` event) starts the framer afresh, as the drivers do. One
+thing a driver does on its own clock cannot be read from the bytes: an LMS2xx driver gives up on
+a telegram cut short when the line has gone quiet (a replay keeps waiting for the rest, and the
+framer resynchronises on the next good telegram instead); it happens only while a device is set
+up or failing, and a replay's per-frame digest comparison shows any frame it reaches.
 """
 
 from __future__ import annotations
@@ -56,6 +57,10 @@ class StreamDecoder(abc.ABC):
             self._closed()
         self._state(state)
 
+    def baud(self, baudrate: int) -> None:
+        """The serial line changed speed: what was pending at the old one is dropped."""
+        self._baud(baudrate)
+
     @abc.abstractmethod
     def feed(self, data: bytes, t: float) -> None: ...
 
@@ -66,6 +71,9 @@ class StreamDecoder(abc.ABC):
         pass
 
     def _state(self, state: str) -> None:  # noqa: B027 - a hook
+        pass
+
+    def _baud(self, baudrate: int) -> None:  # noqa: B027 - a hook
         pass
 
 
@@ -86,15 +94,24 @@ class NmeaStream(StreamDecoder):
             self.publish(fix)
         self.decoder.reset()
 
+    def _baud(self, baudrate: int) -> None:
+        self.decoder.framer.reset()  # a partial line at the old rate is noise (the driver's rule)
+
 
 class Lms2xxStream(StreamDecoder):
-    """The LMS2xx driver's streaming: scans decoded in the measuring mode the scanner's last
-    configuration reply gave, once the session is streaming."""
+    """The LMS2xx driver's streaming: scans decoded in the measuring mode (and with the
+    real-time indices) the scanner's last configuration reply gave, once the session is
+    streaming; a scan whose status byte says the scanner is at fault is withheld, as the driver
+    withholds it. ``measuring_mode`` may be given where no configuration reply is in the bytes
+    (a simulated device that is set, not configured)."""
 
-    def __init__(self, publish: Callable[[Any], None]) -> None:
+    def __init__(
+        self, publish: Callable[[Any], None], measuring_mode: int | None = None
+    ) -> None:
         super().__init__(publish)
         self.framer = L.Framer()
-        self.measuring_mode: int | None = None
+        self.measuring_mode = measuring_mode
+        self.realtime_indices: bool | None = None
         self.streaming = False
         self._starting = False
 
@@ -102,12 +119,19 @@ class Lms2xxStream(StreamDecoder):
         self.framer = L.Framer()
         self.streaming = self._starting = False
 
+    def _baud(self, baudrate: int) -> None:
+        self.framer = L.Framer()  # the driver flushes its input at every change of speed
+
     def _state(self, state: str) -> None:
         if state == "starting":
             # the driver sends "start streaming" now: the next 06/15 is its answer
             self.framer.expect_answer()
             self._starting = True
-        elif state != "streaming":
+        elif state == "streaming":
+            # the driver streams from now on (the answer to "start streaming" has normally
+            # been seen already; a device that is set, not started, says so only this way)
+            self.streaming, self._starting = True, False
+        else:
             self.streaming = self._starting = False
 
     def feed(self, data: bytes, t: float) -> None:
@@ -117,23 +141,30 @@ class Lms2xxStream(StreamDecoder):
             if not self.streaming:
                 self._setup(ev, t)
                 continue
-            msg = L.decode_reply(ev, t, self.measuring_mode)
-            if isinstance(msg, Scan):
-                self.publish(msg)
+            if self.measuring_mode is None:
+                continue  # the driver cannot stream without one
+            msg = L.decode_reply(ev, t, self.measuring_mode, self.realtime_indices)
+            if not isinstance(msg, Scan):
+                continue
+            if ev.status is not None and L.status_meaning(ev.status)[0] == "fault":
+                continue
+            self.publish(msg)
 
     def _setup(self, ev: L.Telegram, t: float) -> None:
-        reply = L.decode_reply(ev, t, self.measuring_mode)
+        reply = L.decode_reply(ev, t)
         if isinstance(reply, L.ConfigReply) and L.range_bits(reply.measuring_mode) is not None:
             self.measuring_mode = reply.measuring_mode
+            self.realtime_indices = reply.realtime_indices
         elif self._starting and isinstance(reply, L.ModeReply) and reply.ok:
             self.streaming = True
             self._starting = False
 
 
 class ColaStream(StreamDecoder):
-    """The CoLa driver's streaming: after the session's ``sEA LMDscandata``, every scan
-    telegram not a repeat of the one before, with the u16 telegram counter and the u32 µs clock
-    unwrapped per session."""
+    """The CoLa driver's streaming: after the session's ``sEA LMDscandata`` (or its
+    ``streaming`` state), every scan telegram not a repeat of the one before and whose device
+    status is not a fault, with the u16 telegram counter and the u32 µs clock unwrapped per
+    session."""
 
     def __init__(self, publish: Callable[[Any], None], protocol: str) -> None:
         super().__init__(publish)
@@ -149,6 +180,10 @@ class ColaStream(StreamDecoder):
 
     def _parse(self, payload: bytes) -> C.Telegram | C.ColaError | None:
         return C.parse_a(payload) if self.protocol == "a" else C.parse_b(payload)
+
+    def _state(self, state: str) -> None:
+        # only the stream loop publishes: any other state (``stopping`` included) ends it
+        self.streaming = state == "streaming"
 
     def feed(self, data: bytes, t: float) -> None:
         for payload in self.framer.feed(data):
@@ -173,6 +208,8 @@ class ColaStream(StreamDecoder):
             extra = dict(scan.extra)
             extra["telegram_counter_unwrapped"] = self.tcount.update(sd.telegram_counter)
             extra["device_time_us_unwrapped"] = self.clock_us.update(sd.time_since_startup_us)
+            if C.status_meaning(sd.status)[0] == "fault":
+                continue  # withheld by the driver (after its counters moved on)
             self.publish(dataclasses.replace(scan, extra=extra))
 
 

@@ -30,6 +30,13 @@ The scenario's timeline acts on the devices (a cut laser sends nothing, a silent
 VCU_State, an outage makes the receiver report no fix, a jump moves the reported fix, the e-stop
 latches in the VCU; a laser fault is reported to the frame as the driver would). Everything is
 drawn from the seed: a scenario and a seed give the same commands on every run.
+
+A laser's or the GPS's bytes reach their decoder when they are received, as in ``augv run``:
+each frame first decodes, in order, every chunk received by its tick. Receive times are whole
+nanoseconds (:mod:`augv.core.timestamps`). With a ``recording`` (:class:`Recording`: ``augv sim
+--fast --out DIR`` writes ``run.mcap``) every chunk goes to it as it is decoded, every CAN frame
+as it is received or sent, and every frame with what it was given, so that ``augv replay`` runs
+the same bytes through the same decoders in the same order.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -60,6 +68,7 @@ from augv.core.protocols.can import COMMAND, STATE, CanCodec, ProtectedReceiver,
 from augv.core.protocols.nmea import GpsFix, NmeaDecoder
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, parse_road_centroids
+from augv.core.timestamps import whole_ns
 from augv.world.runlog import FrameEntry, RunLog
 from augv.world.scenario import Scenario
 from augv.world.vcu import VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
@@ -103,6 +112,24 @@ class FrameMap:
         m, o = self.matrix, self.offset
         return (float(o[0] + m[0, 0] * east_m + m[0, 1] * north_m),
                 float(o[1] + m[1, 0] * east_m + m[1, 1] * north_m))
+
+
+class Recording(Protocol):
+    """Where a fast run's bytes, bus frames and frames go (``augv.app.run_recorder``)."""
+
+    def chunk(self, device: str, t: float, data: bytes) -> None: ...
+
+    def event(self, device: str, t: float, kind: str, value: str) -> None: ...
+
+    def can_frame(self, t: float, arbitration_id: int, data: bytes, direction: str) -> None: ...
+
+    def scan(self, laser: str, scan: Scan) -> None: ...
+
+    def fix(self, fix: GpsFix) -> None: ...
+
+    def frame(self, seq: int, inputs: FrameInputs | None, record: FrameRecord | None,
+              step_command: Command | None, sent: Command, *, tick_s: float, overrun: bool,
+              compute_s: float) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -152,6 +179,7 @@ class FastRun:
         *,
         on_frame: Callable[[FrameRecord, FrameEntry], None] | None = None,
         timer: Callable[[], float] = time.perf_counter,
+        recording: Recording | None = None,
     ) -> None:
         self.scenario = scenario
         self.cfg = cfg
@@ -159,6 +187,7 @@ class FastRun:
         self.seed = scenario.spec.seed if seed is None else seed
         self.on_frame = on_frame
         self.timer = timer
+        self.recording = recording
         vcu_cfg = devices.vcu
         self.world = World(scenario, laser_models(cfg, devices), cfg.vehicle, vcu_cfg.wheelbase_m)
         self.route = scenario.local_route(cfg)
@@ -177,6 +206,11 @@ class FastRun:
         self.lasers = [self._laser(name, dev) for name, dev in sorted(devices.lasers.items())
                        if name in cfg.scanners]
         self.pending: dict[str, list[Scan]] = {las.name: [] for las in self.lasers}
+        # bytes on their way: (receive time, bytes) per laser; (receive time, bytes, epoch) GPS
+        self.pending_bytes: dict[str, list[tuple[float, bytes]]] = {
+            las.name: [] for las in self.lasers}
+        self.pending_gps: list[tuple[float, bytes, float, Any]] = []
+        self._now = 0.0  # the tick being run
         self.fixes: list[GpsFix] = []
         self.fix: GpsFix | None = None
         self.vcu_state: VcuState | None = None
@@ -268,12 +302,26 @@ class FastRun:
             e = dataclasses.replace(e, has_fix=False)
         elif cond.gps_offset_m != (0.0, 0.0):
             e = self._offset(e, cond.gps_offset_m)
-        host = t + GPS_LATENCY_S
-        for fix in self.nmea.feed(self.gps.nmea(e), host):
+        # the truth as the epoch is taken, for the fixes its bytes will give
+        self.pending_gps.append((whole_ns(t + GPS_LATENCY_S), self.gps.nmea(e), t,
+                                 self.world.pose_at(t)))
+
+    def _receive_gps(self, now: float) -> None:
+        """Decode the GPS bytes received by ``now`` (each fix is compared with the truth at
+        the epoch its bytes belong to)."""
+        while self.pending_gps and self.pending_gps[0][0] <= now:
+            host, data, t, truth = self.pending_gps.pop(0)
+            if self.recording is not None:
+                self.recording.chunk("gps", host, data)
+            self._gps_fixes(data, host, t, truth)
+
+    def _gps_fixes(self, data: bytes, host: float, t: float, truth: Any) -> None:
+        for fix in self.nmea.feed(data, host):
             self.fixes.append(fix)
+            if self.recording is not None:
+                self.recording.fix(fix)
             if fix.valid and fix.lat is not None and fix.lon is not None:
                 x, y, _ = self.world.frame.to_enu(fix.lat, fix.lon)
-                truth = self.world.pose_at(t)
                 err = math.hypot(float(x) - truth.x_m, float(y) - truth.y_m)
                 self.log.fixes.append((t, float(x), float(y), err))
 
@@ -313,14 +361,17 @@ class FastRun:
         self.world.apply_vehicle(self.vcu.vehicle, t)
         if cond.vcu_silent:
             return True
+        rx = whole_ns(t)
         for frame_id, data in out:
-            if not self.receiver.on_frame(data, t).accepted:
+            if self.recording is not None:
+                self.recording.can_frame(rx, frame_id, data, "rx")
+            if not self.receiver.on_frame(data, rx).accepted:
                 continue
             decoded = self.codec.decode(frame_id, data)
             if decoded is None or decoded.out_of_range:
                 continue
             self.vcu_state = VcuState.from_signals(decoded.signals)
-            self.vcu_rx_s = t
+            self.vcu_rx_s = rx
         return True
 
     def _send(self, command: Command) -> Command:
@@ -336,6 +387,9 @@ class FastRun:
                                      data_id=can.command_data_id)
         self.counter = counter
         self.inbox.append((self.codec.frame_id(COMMAND), data))
+        if self.recording is not None:
+            self.recording.can_frame(whole_ns(self._now), self.codec.frame_id(COMMAND), data,
+                                     "tx")
         return command
 
     # --- the loop ----------------------------------------------------------------------------
@@ -352,6 +406,19 @@ class FastRun:
 
     def _frame(self, t: float, index: int) -> FrameRecord:
         cond = self.world.events_at(t)
+        self._now = t
+        for las in self.lasers:  # the bytes received by now reach the decoder
+            chunks = self.pending_bytes[las.name]
+            while chunks and chunks[0][0] <= t:
+                host, data = chunks.pop(0)
+                if self.recording is not None:
+                    self.recording.chunk(f"lasers.{las.name}", host, data)
+                got = las.decode(data, host)
+                self.pending[las.name].extend(got)
+                if self.recording is not None:
+                    for scan in got:
+                        self.recording.scan(las.name, scan)
+        self._receive_gps(t)
         scans: dict[str, list[Scan]] = {}
         for name, buf in self.pending.items():
             ready = [s for s in buf if s.host_time <= t]
@@ -364,9 +431,12 @@ class FastRun:
         inputs = FrameInputs(now_s=t, scans=scans, fix=self.fix, vcu=self.vcu_state,
                              vcu_rx_s=self.vcu_rx_s, roads=self.roads, faults=faults)
         t0 = self.timer()
-        command, self.state, record = step(inputs, self.state, self.cfg)
+        stepped, self.state, record = step(inputs, self.state, self.cfg)
         step_s = self.timer() - t0
-        command = self._send(command)
+        command = self._send(stepped)
+        if self.recording is not None:
+            self.recording.frame(index, inputs, record, stepped, command, tick_s=t,
+                                 overrun=False, compute_s=step_s)
         self._record(t, index, command, record, step_s)
         return record
 
@@ -409,6 +479,17 @@ class FastRun:
         if self.on_frame is not None:
             self.on_frame(record, entry)
 
+    def recorded_devices(self) -> dict[str, str]:
+        """The devices whose bytes a recording gets, each with its protocol family."""
+        out = {"gps": "nmea"}
+        for las in self.lasers:
+            dev = self.devices.lasers[las.name]
+            out[f"lasers.{las.name}"] = (
+                "lms2xx" if isinstance(dev, Lms2xxConfig) else f"cola-{dev.protocol}")
+        if self.scenario.spec.roads:
+            out["roads"] = "roads"
+        return out
+
     def run(self) -> RunLog:
         """Step to the end: the route's end reached and the vehicle at rest, or the scenario's
         time limit."""
@@ -423,6 +504,14 @@ class FastRun:
         gps_period = 1.0 / self.devices.gps.rate_hz
         next_gps = 0.0
         limit = self.scenario.spec.time_limit_s
+        if self.recording is not None:
+            # every device streams from the start: no set-up in the fast mode (the camera's
+            # datagrams have no session)
+            for device, family in self.recorded_devices().items():
+                if family == "roads":
+                    continue
+                self.recording.event(device, 0.0, "open", "1")
+                self.recording.event(device, 0.0, "state", "streaming")
         k = 0
         index = 0
         arrived_at: float | None = None
@@ -439,14 +528,17 @@ class FastRun:
                     if las.name in cond.lasers_cut:
                         continue
                     data = las.encode(tm)
-                    self.pending[las.name].extend(las.decode(data, tm + las.latency_s))
+                    self.pending_bytes[las.name].append((whole_ns(tm + las.latency_s), data))
             while next_gps <= t + 1e-12:
                 self._gps_epoch(next_gps)
                 next_gps += gps_period
             while next_cam <= t + 1e-12:
                 data = self.world.road_datagram(next_cam)
                 if data is not None:
-                    got = parse_road_centroids(data, next_cam)
+                    rx = whole_ns(next_cam)
+                    if self.recording is not None:
+                        self.recording.chunk("roads", rx, data)
+                    got = parse_road_centroids(data, rx)
                     if isinstance(got, RoadCentroids):
                         self.roads = got
                 next_cam += cam_period
