@@ -41,12 +41,11 @@ the same bytes through the same decoders in the same order.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -72,12 +71,12 @@ from augv.core.timestamps import whole_ns
 from augv.world.runlog import FrameEntry, RunLog
 from augv.world.scenario import Scenario
 from augv.world.vcu import VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
-from augv.world.world import LaserModel, World
+from augv.world.world import LaserModel, Pose, World
 from drivers.can_bus import CanConfig
 from drivers.cola import ColaConfig
 from drivers.lms2xx import Lms2xxConfig
 from drivers.sim.cola import ScanLayout, encode_scandata
-from drivers.sim.gps import GpsSimConfig, GpsSimulator, SimEpoch
+from drivers.sim.gps import GpsSimConfig, GpsSimulator
 from drivers.sim.lms2xx import Lms2xxSim
 
 FRAME_PERIOD_S = 0.1
@@ -209,7 +208,7 @@ class FastRun:
         # bytes on their way: (receive time, bytes) per laser; (receive time, bytes, epoch) GPS
         self.pending_bytes: dict[str, list[tuple[float, bytes]]] = {
             las.name: [] for las in self.lasers}
-        self.pending_gps: list[tuple[float, bytes, float, Any]] = []
+        self.pending_gps: list[tuple[float, bytes, float, Pose]] = []
         self._now = 0.0  # the tick being run
         self.fixes: list[GpsFix] = []
         self.fix: GpsFix | None = None
@@ -296,12 +295,7 @@ class FastRun:
                       decode_c)
 
     def _gps_epoch(self, t: float) -> None:
-        e = self.gps.step(t)
-        cond = self.world.events_at(t)
-        if cond.gps_outage:
-            e = dataclasses.replace(e, has_fix=False)
-        elif cond.gps_offset_m != (0.0, 0.0):
-            e = self._offset(e, cond.gps_offset_m)
+        e = self.world.reported_epoch(self.gps.step(t))
         # the truth as the epoch is taken, for the fixes its bytes will give
         self.pending_gps.append((whole_ns(t + GPS_LATENCY_S), self.gps.nmea(e), t,
                                  self.world.pose_at(t)))
@@ -315,7 +309,7 @@ class FastRun:
                 self.recording.chunk("gps", host, data)
             self._gps_fixes(data, host, t, truth)
 
-    def _gps_fixes(self, data: bytes, host: float, t: float, truth: Any) -> None:
+    def _gps_fixes(self, data: bytes, host: float, t: float, truth: Pose) -> None:
         for fix in self.nmea.feed(data, host):
             self.fixes.append(fix)
             if self.recording is not None:
@@ -324,14 +318,6 @@ class FastRun:
                 x, y, _ = self.world.frame.to_enu(fix.lat, fix.lon)
                 err = math.hypot(float(x) - truth.x_m, float(y) - truth.y_m)
                 self.log.fixes.append((t, float(x), float(y), err))
-
-    def _offset(self, e: SimEpoch, offset: tuple[float, float]) -> SimEpoch:
-        f = self.world.frame
-        x, y, _ = f.to_enu(e.lat, e.lon)
-        lat, lon, _ = f.to_geodetic(float(x) + offset[0], float(y) + offset[1])
-        return dataclasses.replace(e, lat=float(lat), lon=float(lon),
-                                   error_east_m=e.error_east_m + offset[0],
-                                   error_north_m=e.error_north_m + offset[1])
 
     def _vcu_due(self, t: float, estop: bool) -> bool:
         """Would the VCU's tick at ``t`` do more than integrate the plant? A received frame, a
