@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import signal
 from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Any
 
@@ -65,3 +66,18 @@ async def running(coro: Awaitable[Any]) -> AsyncIterator[asyncio.Future[Any]]:
         task.cancel()
         with contextlib.suppress(asyncio.CancelledError):
             await task
+
+
+async def end_processes(*procs: asyncio.subprocess.Process, grace_s: float = 20.0) -> None:
+    """Each process still running: SIGCONT (one a test stopped) and SIGTERM, ``grace_s`` to
+    end, then SIGKILL; it is waited for either way."""
+    for p in procs:
+        if p.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                p.send_signal(signal.SIGCONT)
+                p.send_signal(signal.SIGTERM)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(p.wait(), grace_s)
+            if p.returncode is None:
+                p.kill()
+                await p.wait()

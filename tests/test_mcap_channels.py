@@ -50,7 +50,7 @@ class Run:
 def _record(path: Path, frames: int = FRAMES) -> Run:
     loop = Loop(World(boxes=[Box(25.0, 26.0, -1.0, 3.0, 1.5)]),
                 route=[(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)])
-    meta, files = run_metadata(command="test", config_path=shipped_path("augv.toml"))
+    meta, files = run_metadata(command="test", cfg=VEHICLE, config_path=shipped_path("augv.toml"))
     rec = RunRecorder(VEHICLE, DEVICES, [McapSink(path, metadata=meta, attachments=files)])
     rec.start()
     run = Run()
@@ -118,8 +118,10 @@ def test_every_channel_with_its_schema_and_the_counts_of_the_run(recorded: Any) 
     with path.open("rb") as fh:
         reader = make_reader(fh)
         meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-        files = {a.name for a in reader.iter_attachments()}
+        files = {a.name: a.data for a in reader.iter_attachments()}
     assert meta["augv"]["config"] == "config/augv.toml" and "config/augv.toml" in files
+    assert meta["augv"]["config_file"] == "config/file/augv.toml"
+    assert files["config/file/augv.toml"] == shipped_path("augv.toml").read_bytes()
     assert meta["recorder"]["dropped"] == "0"
 
 
@@ -275,3 +277,20 @@ def test_the_quaternion_of_a_mount_is_its_rotation(roll: float, pitch: float, ya
     want = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()  # intrinsic z, y', x''
     assert np.allclose(Rotation.from_quat(q).as_matrix(), want, atol=1e-12)
     assert math.isclose(sum(v * v for v in q), 1.0, rel_tol=1e-12)
+
+
+def test_the_attached_configuration_stands_alone_and_loads_back_equal() -> None:
+    """A configuration laid over a ``base`` file (the shipped simulation one) is attached as one
+    file that needs no other: loaded back, it is the configuration the run had."""
+    import tomllib
+
+    from augv.app.config import AugvConfig, load_config
+    from augv.app.run_recorder import config_text
+    from augv.core.config import load_section
+
+    cfg = load_config(shipped_path("augv-sim.toml"))
+    table = tomllib.loads(config_text(cfg).decode())
+    assert "base" not in table
+    again = load_section(AugvConfig, table, "attachment")
+    assert again == cfg
+    assert again.can.interface == "udp_multicast"  # the overlay's, not the base's

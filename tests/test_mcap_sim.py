@@ -23,20 +23,10 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
+from tests.test_sim_fast import SHORT
+
 ROOT = Path(__file__).resolve().parent.parent
-SCENARIO = """
-name = "recorded"
-seed = 5
-time_limit_s = 9.0
-[route]
-points_m = [[0.0, 0.0], [60.0, 0.0], [120.0, 0.0]]
-[[roads]]
-points_m = [[-10.0, 0.0], [150.0, 0.0]]
-[[obstacles]]
-rect_m = [30.0, -1.0, 31.0, 2.0]
-height_m = 1.0
-[[trenches]]
-rect_m = [18.0, -20.0, 18.8, 20.0]
+SCENARIO = SHORT.format(limit=9.0) + """
 [[events]]
 kind = "laser_cut"
 scanner = "front"
@@ -63,7 +53,7 @@ def _augv(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     folder = tmp_path_factory.mktemp("sim")
-    scenario = folder / "recorded.toml"
+    scenario = folder / "short.toml"
     scenario.write_text(SCENARIO)
     got = _augv("sim", "--fast", str(scenario), "--out", str(folder), "--json")
     assert got.returncode == 0, got.stderr
@@ -122,7 +112,7 @@ def test_every_channel_with_its_schema_and_the_counts_of_the_run(run_dir: dict[s
     can = [json.loads(m.data) for t, m in messages if t == "/can"]
     assert sum(c["direction"] == "tx" for c in can) == len(frames)
     assert sum(c["direction"] == "rx" for c in can) > 4 * len(frames)
-    assert meta["augv"]["scenario"] == "recorded" and meta["augv"]["seed"] == "5"
+    assert meta["augv"]["scenario"] == "short" and meta["augv"]["seed"] == "11"
     assert meta["recorder"]["dropped"] == "0"
 
 

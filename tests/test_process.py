@@ -31,6 +31,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from tests.driver_helpers import end_processes  # noqa: E402
 from tests.test_can_netns import (  # noqa: E402
     NETNS_SETUP,
     VCAN_FAILED_EXIT,
@@ -200,16 +201,7 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
             (b - a) % 16 == 1 for a, b in itertools.pairwise(counters)
         )
     finally:
-        for p in (run, vcu):
-            if p.returncode is None:
-                with contextlib.suppress(ProcessLookupError):
-                    p.send_signal(signal.SIGCONT)
-                    p.send_signal(signal.SIGTERM)
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(p.wait(), 20.0)
-                if p.returncode is None:
-                    p.kill()
-                    await p.wait()
+        await end_processes(run, vcu)
         log.close()
         listening.cancel()
         with contextlib.suppress(asyncio.CancelledError):

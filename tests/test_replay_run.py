@@ -28,6 +28,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from tests.driver_helpers import end_processes  # noqa: E402
 from tests.test_can_netns import GROUP, NETNS_SETUP, _unshare_problem  # noqa: E402
 
 RUN_S = 6.0
@@ -193,15 +194,7 @@ async def _scenario(folder: Path) -> dict[str, Any]:
         await asyncio.sleep(0.3)
         verdict["bus"] = [data.hex() for _, data in tap.frames]
     finally:
-        for p in (run, vcu):
-            if p.returncode is None:
-                with contextlib.suppress(ProcessLookupError):
-                    p.send_signal(signal.SIGTERM)
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(p.wait(), 20.0)
-                if p.returncode is None:
-                    p.kill()
-                    await p.wait()
+        await end_processes(run, vcu)
         log.close()
         listening.cancel()
         with contextlib.suppress(asyncio.CancelledError):

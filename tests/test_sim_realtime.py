@@ -80,7 +80,40 @@ def test_a_laser_cut_and_a_laser_fault_in_real_time(tmp_path: Path) -> None:
     assert 'port = "sim/gps"' in config and "udp_multicast" in config
     assert (run_dir / "laser-failure-seed6-world.png").stat().st_size > 10_000
     assert (run_dir / "laser-failure-seed6-timeline.png").stat().st_size > 10_000
+    _check_recording(run_dir / "run.mcap", rt["frames"])
     assert _left_behind(str(run_dir)) == []
+
+
+def _check_recording(path: Path, frames_seen: int) -> None:
+    """The process's recording of the run, read back with the ``mcap`` reader, then replayed."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        info = reader.get_summary()
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        opens = [json.loads(m.data)["value"] for _, _, m in
+                 reader.iter_messages(topics=["/session/lasers.front"])
+                 if json.loads(m.data)["kind"] == "open"]
+    assert info is not None and info.statistics is not None
+    counts = {c.topic: info.statistics.channel_message_counts.get(i, 0)
+              for i, c in info.channels.items()}
+    devices = ("gps", "lasers.front", "lasers.terrain")
+    assert set(counts) == {
+        *(f"/raw/{d}" for d in (*devices, "roads")), *(f"/session/{d}" for d in devices),
+        "/can", "/gps/fix", "/lasers/front/scan", "/lasers/terrain/scan", "/grid/classes",
+        "/grid/cost", "/tf", "/plan", "/command", "/inputs", "/frame"}
+    # every frame the status socket showed was recorded (and the few after it, to SHUTDOWN)
+    assert frames_seen <= counts["/frame"] <= frames_seen + 20
+    assert all(counts[t] > 0 for t in counts), counts
+    assert meta["augv"]["scenario"] == "laser-failure" and meta["augv"]["seed"] == "6"
+    assert meta["recorder"]["dropped"] == "0"
+    assert opens[:2] == ["1", "2"]  # the front scanner's plug pulled and put back: two sessions
+    # the replay through the decoders gives the run's commands, frame by frame
+    p = _augv("replay", str(path), "--json")
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    report = json.loads(p.stdout.splitlines()[-1])
+    assert report["frames"] == report["identical_commands"] == counts["/frame"]
 
 
 def test_without_a_namespace_tool_it_says_so_and_points_to_the_fast_mode(tmp_path: Path) -> None:

@@ -96,10 +96,10 @@ def test_a_route_file_next_to_the_scenario_is_read(tmp_path: Path) -> None:
     p = write(tmp_path, 'name = "t"\n[route]\nfile = "r.csv"\n')
     sc = load_scenario(p)
     assert [pt.lat_deg for pt in sc.route.points] == [1.3, 1.3009]
-    # the route as a file for augv run: the same points
+    # the route as a file for augv run: the very same points
     again = parse_route(sc.route_csv(), "again.csv")
-    np.testing.assert_allclose([(q.lat_deg, q.lon_deg) for q in again.points],
-                               [(q.lat_deg, q.lon_deg) for q in sc.route.points], atol=1e-9)
+    assert [(q.lat_deg, q.lon_deg) for q in again.points] == [
+        (q.lat_deg, q.lon_deg) for q in sc.route.points]
 
 
 def test_local_route_points_are_where_the_file_says(tmp_path: Path) -> None:

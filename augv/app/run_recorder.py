@@ -445,34 +445,51 @@ def device_families(cfg: Any) -> dict[str, str]:
     return out
 
 
+MONOTONIC_CLOCK = "log times are host CLOCK_MONOTONIC nanoseconds"
+SIMULATED_CLOCK = "log times are the simulation's own seconds, in nanoseconds"
+
+
 def run_metadata(
     *,
     command: str,
-    config_path: str | Path,
-    route_path: str | Path | None = None,
+    cfg: Any,
+    config_path: str | Path | None = None,
+    route: Attachment | None = None,
     dbc_path: str | Path | None = None,
     scenario: str = "",
     seed: str = "",
+    clock: str = MONOTONIC_CLOCK,
 ) -> tuple[dict[str, dict[str, str]], list[Attachment]]:
     """The ``augv`` metadata record of a run (version, command, start time, the offset from
-    the host monotonic clock of every log time to UTC, scenario and seed) and its attachments:
-    the configuration file, the route file and the DBC, byte for byte, which a replay runs
-    with."""
+    the host monotonic clock of every log time to UTC, scenario and seed) and its attachments,
+    which a replay runs with: the configuration ``cfg`` the run ran with as one TOML file that
+    stands alone (:func:`config_text`: a file laid over a ``base`` one needs that one too), the
+    file it was loaded from byte for byte, the route file and the DBC. With ``clock`` =
+    :data:`SIMULATED_CLOCK` the log times are a simulation's, and no offset to UTC is given."""
     mono_ns, wall_ns = time.monotonic_ns(), time.time_ns()
     meta = {
-        "version": __version__, "command": command,
-        "start_utc_ns": str(wall_ns), "start_monotonic_ns": str(mono_ns),
-        "utc_minus_monotonic_ns": str(wall_ns - mono_ns),
-        "clock": "log times are host CLOCK_MONOTONIC nanoseconds",
-        "scenario": scenario, "seed": seed,
-        "config": "config/augv.toml", "route": "", "dbc": "",
+        "version": __version__, "command": command, "start_utc_ns": str(wall_ns),
+        "clock": clock, "scenario": scenario, "seed": seed,
+        "config": "config/augv.toml", "config_file": "", "route": "", "dbc": "",
     }
-    files = [Attachment("config/augv.toml", "application/toml", Path(config_path).read_bytes())]
-    if route_path:
-        name = f"route/{Path(route_path).name}"
-        meta["route"] = name
-        files.append(Attachment(name, "text/plain", Path(route_path).read_bytes()))
+    if clock == MONOTONIC_CLOCK:
+        meta.update(start_monotonic_ns=str(mono_ns),
+                    utc_minus_monotonic_ns=str(wall_ns - mono_ns))
+    files = [Attachment("config/augv.toml", "application/toml", config_text(cfg))]
+    if config_path:
+        meta["config_file"] = f"config/file/{Path(config_path).name}"
+        files.append(Attachment(meta["config_file"], "application/toml",
+                                Path(config_path).read_bytes()))
+    if route is not None:
+        meta["route"] = route.name
+        files.append(route)
     if dbc_path:
         meta["dbc"] = "config/augv.dbc"
         files.append(Attachment("config/augv.dbc", "text/plain", Path(dbc_path).read_bytes()))
     return {"augv": meta}, files
+
+
+def route_attachment(path: str | Path) -> Attachment:
+    """A route file, byte for byte, as ``route/<its name>``."""
+    p = Path(path)
+    return Attachment(f"route/{p.name}", "text/plain", p.read_bytes())

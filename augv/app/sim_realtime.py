@@ -26,7 +26,9 @@ then ``augv run`` gets SIGTERM and must end with exit status 0.
 
 The run directory holds ``augv.toml`` (the process's configuration: the base configuration with
 the simulated devices, the route and the scenario's overrides laid over it), ``route.csv``,
-``augv-run.log`` (the process's JSON log lines), ``summary.json`` and the pictures.
+``augv-run.log`` (the process's JSON log lines), ``run.mcap`` (the process's own recording,
+``augv run --record``, with the scenario and seed in its metadata: ``augv replay`` replays it),
+``summary.json`` and the pictures.
 """
 
 from __future__ import annotations
@@ -189,6 +191,7 @@ class RealTimeRun:
         self.base_config = base_config
         self.progress = progress
         self.process_args = process_args
+        self.recording = folder / "run.mcap"
         self.world = World(scenario, laser_models(cfg, devices), cfg.vehicle,
                            devices.vcu.wheelbase_m)
         route = scenario.local_route(cfg)
@@ -466,9 +469,12 @@ class RealTimeRun:
                 if self.world.road_lines:
                     tasks.append(asyncio.create_task(self._camera(), name="sim-camera"))
                 socket_path = self.folder / "status.sock"
+                record = ["--record", str(self.recording.resolve()),
+                          "--record-meta", f"scenario={self.scenario.name}",
+                          "--record-meta", f"seed={self.seed}"]
                 run = await asyncio.create_subprocess_exec(
                     sys.executable, "-m", "augv", "run", "--config", str(config),
-                    "--status-socket", str(socket_path), *self.process_args,
+                    "--status-socket", str(socket_path), *record, *self.process_args,
                     stdout=out, stderr=subprocess.STDOUT, cwd=self.folder,
                     preexec_fn=functools.partial(_die_with_parent, os.getpid()),
                 )
@@ -598,8 +604,11 @@ def drive(
               f"{' '.join(o.last_command) or 'none'}; {o.frames} frames, {o.overruns} overruns, "
               f"wake lateness p99 {o.lateness_ms.get('p99', '-')} ms, "
               f"step p99 {o.compute_ms.get('p99', '-')} ms")
-        print(f"augv sim: run directory {folder} (augv.toml, augv-run.log, summary.json"
-              + "".join(f", {p.name}" for p in pictures) + ")")
+        written = ["augv.toml", "augv-run.log"]
+        if runner.recording.exists():
+            written.append(runner.recording.name)
+        written += ["summary.json", *(p.name for p in pictures)]
+        print(f"augv sim: run directory {folder} ({', '.join(written)})")
     clean = runner.outcome.process_exit == 0 and runner.outcome.last_command == ("STOP",
                                                                                  "SHUTDOWN")
     collided = bool(log_.frames) and int(summary["collisions"]) > 0  # type: ignore[call-overload]

@@ -19,7 +19,9 @@ the key, the value and what is allowed. Shipped scenarios are found by name in t
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import io
 import math
 import typing
 from collections.abc import Mapping
@@ -294,12 +296,16 @@ class Scenario:
         return np.stack([e, n], axis=1)
 
     def route_csv(self) -> str:
-        """The route as a CSV route file (``augv run`` reads it as ``[process] route_file``)."""
-        rows = ["lat,lon,name,speed_limit_mps"]
+        """The route as a CSV route file (``augv run`` reads it as ``[process] route_file``)
+        whose numbers read back as the very floats (the shortest repr of each), so the
+        process, or a replay of a recording, drives exactly this route."""
+        out = io.StringIO()
+        rows = csv.writer(out, lineterminator="\n")
+        rows.writerow(["lat", "lon", "name", "speed_limit_mps"])
         for p in self.route.points:
-            limit = "" if p.speed_limit_mps is None else f"{p.speed_limit_mps}"
-            rows.append(f"{p.lat_deg:.9f},{p.lon_deg:.9f},{p.name or ''},{limit}")
-        return "\n".join(rows) + "\n"
+            limit = "" if p.speed_limit_mps is None else repr(float(p.speed_limit_mps))
+            rows.writerow([repr(float(p.lat_deg)), repr(float(p.lon_deg)), p.name or "", limit])
+        return out.getvalue()
 
     def local_route(self, cfg: FrameConfig) -> LocalRoute:
         """The route in the navigation's local frame (``[route]`` of ``cfg``)."""

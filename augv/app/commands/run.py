@@ -9,7 +9,8 @@ stopped and retries the device.
 ``--record FILE.mcap`` records the run (every device's bytes, the bus, the decoded inputs, every
 frame: docs/recording.md), for ``augv replay`` and the Foxglove app. ``--foxglove [HOST:PORT]``
 serves the same channels live to the Foxglove app (127.0.0.1:8765 unless given; read-only). Both
-are off unless asked for, and neither ever makes the frame loop wait.
+are off unless asked for, and neither ever makes the frame loop wait. ``--record-meta
+scenario=NAME`` and ``--record-meta seed=N`` name a simulated run in the recording's metadata.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from augv.app.run_recorder import (
     RunRecorder,
     Sink,
     device_families,
+    route_attachment,
     run_metadata,
 )
 from augv.app.status import StatusServer
@@ -55,14 +57,34 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="serve the run live to the Foxglove app (default 127.0.0.1:8765)")
     add_field_option(p, "--record-queue", RecorderOptions, "queue_items",
                      default=RecorderOptions.queue_items)
+    p.add_argument("--record-meta", action="append", default=[], metavar="KEY=VALUE",
+                   help="the recording's scenario=NAME or seed=N (augv sim names its run)")
     p.set_defaults(func=run)
+
+
+RECORD_META_KEYS = ("scenario", "seed")
+
+
+def record_meta(pairs: list[str], recording: bool) -> dict[str, str]:
+    """``--record-meta KEY=VALUE`` options as a mapping (a key named twice: the last value)."""
+    out: dict[str, str] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not recording:
+            raise InputError(f"--record-meta {pair}: allowed only with --record")
+        if not sep or key not in RECORD_META_KEYS:
+            raise InputError(f"--record-meta {pair}: allowed is KEY=VALUE with KEY one of "
+                             f"{', '.join(RECORD_META_KEYS)}")
+        out[key] = value
+    return out
 
 
 def recorder_for(
     args: argparse.Namespace, cfg: AugvConfig, config_path: str | Path, route_file: str | None,
-    *, scenario: str = "", seed: str = "",
 ) -> RunRecorder | None:
     """The run recorder ``--record`` and ``--foxglove`` ask for, or None."""
+    meta_args = record_meta(getattr(args, "record_meta", None) or [],
+                            bool(getattr(args, "record", None)))
     sinks: list[Sink] = []
     opts = RecorderOptions(queue_items=getattr(args, "queue_items", None)
                            or RecorderOptions.queue_items)
@@ -71,8 +93,9 @@ def recorder_for(
         if out.is_dir():
             raise InputError(f"--record {out}: is a directory (give the file to write)")
         meta, files = run_metadata(
-            command=shlex.join(sys.argv), config_path=config_path, route_path=route_file,
-            dbc_path=cfg.can.dbc or DEFAULT_DBC_PATH, scenario=scenario, seed=seed,
+            command=shlex.join(sys.argv), cfg=cfg, config_path=config_path,
+            route=route_attachment(route_file) if route_file else None,
+            dbc_path=cfg.can.dbc or DEFAULT_DBC_PATH, **meta_args,
         )
         try:
             sinks.append(McapSink(out, metadata=meta, attachments=files, options=opts))

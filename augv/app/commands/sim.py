@@ -31,10 +31,16 @@ import shlex
 import sys
 from pathlib import Path
 
-from augv import __version__
 from augv.app import log as log_setup
 from augv.app.config import AugvConfig, load_config
-from augv.app.run_recorder import Attachment, McapSink, RecorderOptions, RunRecorder, config_text
+from augv.app.run_recorder import (
+    SIMULATED_CLOCK,
+    Attachment,
+    McapSink,
+    RecorderOptions,
+    RunRecorder,
+    run_metadata,
+)
 from augv.core.errors import InputError
 from augv.core.protocols.can import DEFAULT_DBC_PATH
 from augv.world.fast import LMS2XX_MODE, Devices, FastRun
@@ -82,35 +88,18 @@ def configure(scenario: Scenario, config: str | None = None) -> tuple[AugvConfig
     return cfg, devices_for(scenario, cfg)
 
 
-def route_text(scenario: Scenario) -> bytes:
-    """The scenario's route as a CSV route file whose numbers read back exactly (the shortest
-    repr of each float), so a replay drives the very route the run drove."""
-    rows = ["lat,lon,name,speed_limit_mps"]
-    for p in scenario.route.points:
-        limit = "" if p.speed_limit_mps is None else repr(p.speed_limit_mps)
-        name = (p.name or "").replace(",", " ")
-        rows.append(f"{p.lat_deg!r},{p.lon_deg!r},{name},{limit}")
-    return ("\n".join(rows) + "\n").encode()
-
-
 def recorder_for_run(
     fr: FastRun, scenario: Scenario, cfg: AugvConfig, seed: int, path: Path
 ) -> RunRecorder:
     """A run recorder writing ``path`` for the fast run ``fr``: its configuration and route
     attached, the scenario and seed in the metadata."""
     devices = fr.recorded_devices()
-    meta = {"augv": {
-        "version": __version__, "command": shlex.join(sys.argv), "scenario": scenario.name,
-        "seed": str(seed), "clock": "log times are the simulation's own seconds, in ns",
-        "config": "config/augv.toml", "route": "route/route.csv", "dbc": "config/augv.dbc",
-        "mode": "sim --fast",
-    }}
-    files = [
-        Attachment("config/augv.toml", "application/toml", config_text(cfg)),
-        Attachment("route/route.csv", "text/csv", route_text(scenario)),
-        Attachment("config/augv.dbc", "text/plain",
-                   Path(cfg.can.dbc or DEFAULT_DBC_PATH).read_bytes()),
-    ]
+    meta, files = run_metadata(
+        command=shlex.join(sys.argv), cfg=cfg,
+        route=Attachment("route/route.csv", "text/csv", scenario.route_csv().encode()),
+        dbc_path=cfg.can.dbc or DEFAULT_DBC_PATH, scenario=scenario.name, seed=str(seed),
+        clock=SIMULATED_CLOCK,
+    )
     # the fast mode's LMS2xx is set to its measuring mode, not configured through its bytes;
     # simulated time never waits for the writer, so nothing may be dropped
     options = {d: {"measuring_mode": str(LMS2XX_MODE)} for d, f in devices.items()
