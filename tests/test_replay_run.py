@@ -118,6 +118,19 @@ def test_the_replay_gives_the_recorded_commands_frame_by_frame(recorded: dict[st
 # --- the helper, run inside the namespace ------------------------------------------------------
 
 
+def test_record_meta_names_the_scenario_and_seed_and_nothing_else() -> None:
+    from augv.app.commands.run import record_meta
+    from augv.core.errors import InputError
+
+    assert record_meta(["scenario=loop-1km", "seed=3", "seed=4"], True) == {
+        "scenario": "loop-1km", "seed": "4"}
+    for bad in ("version=9", "scenario", "=3"):
+        with pytest.raises(InputError, match="--record-meta"):
+            record_meta([bad], True)
+    with pytest.raises(InputError, match="only with --record"):
+        record_meta(["seed=1"], False)
+
+
 class BusTap:
     """Every NAV_Command's bytes on the bus, and when each arrived."""
 
