@@ -60,7 +60,8 @@ def test_targets_are_listed_and_an_unknown_one_is_a_usage_error(
     with pytest.raises(SystemExit) as info:
         main(["bench", "--help"])
     assert info.value.code == 0
-    assert "what to measure: " + ", ".join(TARGETS) in capsys.readouterr().out
+    help_words = " ".join(capsys.readouterr().out.split())  # argparse wraps to the terminal
+    assert "what to measure: " + ", ".join(TARGETS) in help_words
     with pytest.raises(SystemExit) as info:
         main(["bench", "nope"])
     assert info.value.code == 2
