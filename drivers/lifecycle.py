@@ -29,8 +29,9 @@ the chunk with the device clock in whole nanoseconds (``rx_s``, :mod:`augv.core.
 hands chunk and time to the device's :class:`Tap` when one is attached (a recorder). The driver
 stamps what the chunk completes with that same ``rx_s``, so a recording holds the very bytes and
 times the decoders saw. The tap also hears the session: each open of the transport and each
-change of state (``closed``, ``streaming``, ...), each change of a serial line's speed and each
-failure, in the order they happened.
+change of state (``closed``, ``streaming``, ...), each change of a serial line's speed, each
+partial telegram a driver gave up on because the line went quiet, and each failure, in the
+order they happened.
 
 Cancellation ends ``run`` (the transport is closed in a ``finally``). Python 3.11's
 ``asyncio.wait_for`` can swallow a cancellation inside a transport; :func:`honour_cancellation`
@@ -80,7 +81,8 @@ class Tap(Protocol):
     def event(self, t: float, kind: str, value: str) -> None:
         """``kind`` is ``open`` (the transport opened; ``value`` the connect count), ``state``
         (``value`` the new state), ``baud`` (the line's new speed: a serial driver starts its
-        framer afresh) or ``error`` (``value`` what failed: an open, a session)."""
+        framer afresh), ``expire`` (the driver gave up on a partial telegram: the line went
+        quiet) or ``error`` (``value`` what failed: an open, a session)."""
 
 
 class Backoff:
@@ -214,8 +216,8 @@ class Device(abc.ABC, Generic[M]):
     # --- for the session ---------------------------------------------------------------------
 
     def _set_state(self, state: str) -> None:
-        if self.tap is not None and state != self.health.state:
-            self.tap.event(whole_ns(self.clock()), "state", state)
+        if state != self.health.state:
+            self._tap_event("state", state)
         self.health.state = state
 
     async def _receive(self, max_bytes: int = 4096) -> bytes:
@@ -244,15 +246,24 @@ class Device(abc.ABC, Generic[M]):
             self.health.counts["on_message_errors"] += 1
             log.exception(f"{self.kind}_on_message_failed", device=self.name, error=repr(exc))
 
-    def _baud_changed(self, baudrate: int) -> None:
+    def _tap_event(self, kind: str, value: str) -> None:
+        """A session event for the tap, if any (:meth:`Tap.event`), at the device clock."""
         if self.tap is not None:
-            self.tap.event(whole_ns(self.clock()), "baud", str(baudrate))
+            self.tap.event(whole_ns(self.clock()), kind, value)
+
+    def _baud_changed(self, baudrate: int) -> None:
+        self._tap_event("baud", str(baudrate))
+
+    def _input_expired(self) -> None:
+        """The driver gave up on the partial telegram its framer held (the line went quiet, a
+        judgement on the driver's own clock): the tap hears it, so a replay gives up on it at
+        the same point of the stream."""
+        self._tap_event("expire", "quiet line")
 
     def _failed(self, exc: BaseException, counter: str) -> None:
         self.health.counts[counter] += 1
         self.health.last_error = str(exc) or type(exc).__name__
-        if self.tap is not None:
-            self.tap.event(whole_ns(self.clock()), "error", f"{counter}: {self.health.last_error}")
+        self._tap_event("error", f"{counter}: {self.health.last_error}")
 
     # --- the lifecycle, written once ---------------------------------------------------------
 
@@ -275,8 +286,7 @@ class Device(abc.ABC, Generic[M]):
                     continue
                 self.health.connects += 1
                 self._flowing = False
-                if self.tap is not None:
-                    self.tap.event(whole_ns(self.clock()), "open", str(self.health.connects))
+                self._tap_event("open", str(self.health.connects))
                 log.info(f"{kind}_connected", device=name, connects=self.health.connects)
                 try:
                     self._opened()

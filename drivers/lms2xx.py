@@ -212,6 +212,7 @@ class Lms2xxDriver(Device[Scan]):
             self.counts["late_wakeups"] += 1
             return  # watch the line for another quiet gap before giving up on the telegram
         # the quiet line completes nothing new: its events came with the newest read
+        self._input_expired()
         self._events.extend((ev, self._chunk_t) for ev in self.framer.expire())
 
     async def _read_ready(self) -> bytes:

@@ -57,6 +57,8 @@ def replayed(family: str, tap: ListTap) -> list[Any]:
             dec.state(rec[2])
         elif rec[1] == "baud":
             dec.baud(int(rec[2]))
+        elif rec[1] == "expire":
+            dec.expire()
     return out
 
 
@@ -241,3 +243,28 @@ def test_lms2xx_stream_set_to_a_mode_follows_baud_changes_and_withholds_faults()
     dec.state("streaming")
     dec.feed(a + b, 1.0)
     assert bare == []
+
+
+def test_lms2xx_stream_gives_up_on_a_cut_telegram_where_the_driver_did() -> None:
+    """A scan telegram cut short (the scanner stopped streaming mid-telegram during the baud
+    search), then the real configuration reply: the driver gave up on the cut telegram when the
+    line went quiet, which its tap records as an ``expire`` event, and so does the decoder,
+    which then reads the reply. Without the event the cut telegram's declared length swallows
+    the reply, and the stream never learns its measuring mode."""
+    from augv.core.streams import Lms2xxStream
+    from tests.test_lms2xx_decode import _config_reply
+
+    cut = _telegrams(1)[0][:19]
+    reply = _config_reply(4)
+    for expired in (True, False):
+        out: list[Scan] = []
+        dec = stream_decoder("lms2xx", out.append)
+        assert isinstance(dec, Lms2xxStream)
+        dec.feed(cut, 1.0)
+        if expired:
+            dec.expire()
+        dec.feed(reply, 1.1)
+        assert dec.measuring_mode == (4 if expired else None)
+        dec.state("streaming")
+        dec.feed(b"".join(_telegrams(2)), 2.0)
+        assert len(out) == (2 if expired else 0)

@@ -120,8 +120,10 @@ SESSION_SCHEMA: dict[str, Any] = {
     "title": "augv.DeviceEvent", "type": "object",
     "description": "A device's session: its transport opened (value: the connect count), "
                    "its state changed (value: the new state), its serial line changed speed "
-                   "(value: the rate) or something failed (value: what)",
-    "properties": {"kind": {"enum": ["open", "state", "baud", "error"]}, "value": _STR},
+                   "(value: the rate), its driver gave up on a partial telegram (the line went "
+                   "quiet) or something failed (value: what)",
+    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "error"]},
+                   "value": _STR},
     "required": ["kind", "value"], "additionalProperties": False,
 }
 CAN_SCHEMA: dict[str, Any] = {

@@ -51,7 +51,7 @@ class SessionEvent:
     seq: int
     device: str
     t: float
-    kind: str  # open / state / baud / error
+    kind: str  # open / state / baud / expire / error
     value: str
 
 
@@ -195,6 +195,8 @@ class Replay:
                     dec.state(record.value)
                 elif record.kind == "baud":
                     dec.baud(int(record.value))
+                elif record.kind == "expire":
+                    dec.expire()
         elif isinstance(record, CanFrame):
             if record.direction == "rx" and not record.error:
                 self.vcu.on_frame(record.arbitration_id, record.extended, record.data, record.t)

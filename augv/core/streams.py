@@ -17,11 +17,10 @@ What makes a message *published* follows the driver: an LMS2xx scan only once th
 telegram of the set-up), a CoLa scan only after the ``sEA LMDscandata`` answer of the session
 (every earlier telegram is an answer to the set-up), and never the same CoLa telegram twice.
 A scan whose device status is a fault is withheld, as the drivers withhold it. A serial line's
-change of speed (a recorded ``baud`` event) starts the framer afresh, as the drivers do. One
-thing a driver does on its own clock cannot be read from the bytes: an LMS2xx driver gives up on
-a telegram cut short when the line has gone quiet (a replay keeps waiting for the rest, and the
-framer resynchronises on the next good telegram instead); it happens only while a device is set
-up or failing, and a replay's per-frame digest comparison shows any frame it reaches.
+change of speed (a recorded ``baud`` event) starts the framer afresh, as the drivers do. What an
+LMS2xx driver does on its own clock, giving up on a telegram cut short when the line has gone
+quiet, cannot be read from the bytes: the driver's tap records it (an ``expire`` event) and the
+decoder gives up on the telegram at that point of the stream.
 """
 
 from __future__ import annotations
@@ -61,6 +60,10 @@ class StreamDecoder(abc.ABC):
         """The serial line changed speed: what was pending at the old one is dropped."""
         self._baud(baudrate)
 
+    def expire(self) -> None:
+        """The driver gave up on the partial telegram it held (the line went quiet)."""
+        self._expire()
+
     @abc.abstractmethod
     def feed(self, data: bytes, t: float) -> None: ...
 
@@ -74,6 +77,9 @@ class StreamDecoder(abc.ABC):
         pass
 
     def _baud(self, baudrate: int) -> None:  # noqa: B027 - a hook
+        pass
+
+    def _expire(self) -> None:  # noqa: B027 - a hook
         pass
 
 
@@ -114,6 +120,7 @@ class Lms2xxStream(StreamDecoder):
         self.realtime_indices: bool | None = None
         self.streaming = False
         self._starting = False
+        self._last_t = 0.0  # the receive time of the newest chunk
 
     def _open(self) -> None:
         self.framer = L.Framer()
@@ -134,8 +141,16 @@ class Lms2xxStream(StreamDecoder):
         else:
             self.streaming = self._starting = False
 
+    def _expire(self) -> None:
+        # what the cut telegram's bytes still hold came with the newest read, as in the driver
+        self._handle(self.framer.expire(), self._last_t)
+
     def feed(self, data: bytes, t: float) -> None:
-        for ev in self.framer.feed(data):
+        self._last_t = t
+        self._handle(self.framer.feed(data), t)
+
+    def _handle(self, events: list[L.FramerEvent], t: float) -> None:
+        for ev in events:
             if not isinstance(ev, L.Telegram):
                 continue
             if not self.streaming:
