@@ -182,8 +182,8 @@ class ColaDriver(Device[Scan]):
         try:
             async with asyncio.timeout(timeout_s):
                 while not self._queue:
-                    data = await self.transport.read(65536)
-                    now = self.clock()  # one reading per chunk: the receive time it completed
+                    data = await self._receive(65536)
+                    now = self.rx_s  # one reading per chunk: the receive time it completed
                     self._queue.extend((p, now) for p in self._framer.feed(data))
         except TimeoutError:
             raise DeviceTimeout(step) from None
@@ -313,7 +313,7 @@ class ColaDriver(Device[Scan]):
         try:
             async with asyncio.timeout(self.cfg.reply_timeout_s):
                 while True:
-                    for payload in framer.feed(await self.transport.read(65536)):
+                    for payload in framer.feed(await self._receive(65536)):
                         if parse(payload) is not None:
                             return True
         except TimeoutError:

@@ -181,7 +181,7 @@ class GpsDriver(Device[GpsFix]):
             try:
                 # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
                 async with asyncio.timeout(wait):
-                    data = await self.transport.read()
+                    data = await self._receive()
             except TimeoutError:
                 if hunting and loop.time() >= hunt_deadline:
                     hunt_i = (hunt_i + 1) % len(rates)
@@ -200,7 +200,7 @@ class GpsDriver(Device[GpsFix]):
                     silent = True
                 continue
             last_data = loop.time()
-            now = self.clock()
+            now = self.rx_s
             if silent:
                 log.info("gps_talking_again", device=name)
                 self._set_state("baud_search" if hunting else "streaming")

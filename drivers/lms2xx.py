@@ -184,7 +184,7 @@ class Lms2xxDriver(Device[Scan]):
                 # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
                 # that arrives as the read completes, and the driver would never stop
                 async with asyncio.timeout(wait):
-                    data = await self.transport.read(4096)
+                    data = await self._receive(4096)
             except TimeoutError:
                 if self.framer.pending and wait >= self.cfg.quiet_gap_s:
                     await self._quiet_line(loop.time() - started - wait)
@@ -194,7 +194,7 @@ class Lms2xxDriver(Device[Scan]):
 
     def _feed(self, data: bytes) -> None:
         """One chunk read: one clock reading, the receive time of every event it completes."""
-        now = self._chunk_t = self.clock()
+        now = self._chunk_t = self.rx_s
         self._events.extend((ev, now) for ev in self.framer.feed(data))
 
     async def _quiet_line(self, late_s: float) -> None:
@@ -212,6 +212,7 @@ class Lms2xxDriver(Device[Scan]):
             self.counts["late_wakeups"] += 1
             return  # watch the line for another quiet gap before giving up on the telegram
         # the quiet line completes nothing new: its events came with the newest read
+        self._input_expired()
         self._events.extend((ev, self._chunk_t) for ev in self.framer.expire())
 
     async def _read_ready(self) -> bytes:
@@ -220,7 +221,7 @@ class Lms2xxDriver(Device[Scan]):
         times out otherwise."""
         try:
             async with asyncio.timeout(0):
-                return await self.transport.read(4096)
+                return await self._receive(4096)
         except TimeoutError:
             return b""
 

@@ -12,8 +12,10 @@ nothing and the process ended cleanly (exit 0 after a SHUTDOWN stop on the bus),
 ``--fast`` runs the navigation frame in a closed loop with the world on simulated time, every
 device speaking its real bytes to the real decoders (``docs/simulation.md``), as fast as the
 machine goes. One run per seed, from FIRST (default: the scenario's seed); ``--out DIR`` draws
-each run into DIR. Exit status 0 when no run's vehicle met an obstacle or a trench it cannot
-cross, 1 when one did.
+each run into DIR and records it as ``DIR/run.mcap`` (``DIR/<scenario>-seed<N>.mcap`` for each
+of several seeds: every device's bytes as the decoders got them, the bus, every frame;
+``docs/recording.md``), which ``augv replay`` replays. Exit status 0 when no run's vehicle met an
+obstacle or a trench it cannot cross, 1 when one did.
 
 SCENARIO is a shipped scenario's name (default ``loop-1km``) or a path to a scenario file. A
 summary table (``rich``), or with ``--json`` one JSON object per run. The pictures: the world and
@@ -25,13 +27,23 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shlex
 import sys
 from pathlib import Path
 
 from augv.app import log as log_setup
 from augv.app.config import AugvConfig, load_config
+from augv.app.run_recorder import (
+    SIMULATED_CLOCK,
+    Attachment,
+    McapSink,
+    RecorderOptions,
+    RunRecorder,
+    run_metadata,
+)
 from augv.core.errors import InputError
-from augv.world.fast import Devices, FastRun
+from augv.core.protocols.can import DEFAULT_DBC_PATH
+from augv.world.fast import LMS2XX_MODE, Devices, FastRun
 from augv.world.runlog import summarise
 from augv.world.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 
@@ -76,6 +88,31 @@ def configure(scenario: Scenario, config: str | None = None) -> tuple[AugvConfig
     return cfg, devices_for(scenario, cfg)
 
 
+def recorder_for_run(
+    fr: FastRun, scenario: Scenario, cfg: AugvConfig, seed: int, path: Path
+) -> RunRecorder:
+    """A run recorder writing ``path`` for the fast run ``fr``: its configuration and route
+    attached, the scenario and seed in the metadata."""
+    devices = fr.recorded_devices()
+    meta, files = run_metadata(
+        command=shlex.join(sys.argv), cfg=cfg,
+        route=Attachment("route/route.csv", "text/csv", scenario.route_csv().encode()),
+        dbc_path=cfg.can.dbc or DEFAULT_DBC_PATH, scenario=scenario.name, seed=str(seed),
+        clock=SIMULATED_CLOCK,
+    )
+    # the fast mode's LMS2xx is set to its measuring mode, not configured through its bytes;
+    # simulated time never waits for the writer, so nothing may be dropped
+    options = {d: {"measuring_mode": str(LMS2XX_MODE)} for d, f in devices.items()
+               if f == "lms2xx"}
+    try:
+        sink = McapSink(path, metadata=meta, attachments=files)
+    except OSError as exc:
+        raise InputError(f"--out {path.parent}: cannot write {path.name}: {exc.strerror}") \
+            from None
+    return RunRecorder(cfg, devices, [sink], RecorderOptions(queue_items=1_000_000),
+                       channel_metadata=options)
+
+
 def _check_args(args: argparse.Namespace) -> None:
     if args.seeds < 1:
         raise InputError(f"--seeds {args.seeds}: allowed is an integer >= 1")
@@ -107,7 +144,19 @@ def run(args: argparse.Namespace) -> int:
     for seed in range(first, first + args.seeds):
         if not args.json:
             print(f"augv sim: {scenario.name} seed {seed} ...", file=sys.stderr, flush=True)
-        log = FastRun(scenario, cfg, devices, seed).run()
+        fr = FastRun(scenario, cfg, devices, seed)
+        rec = None
+        if args.out is not None:
+            name = "run.mcap" if args.seeds == 1 else f"{scenario.name}-seed{seed}.mcap"
+            rec = recorder_for_run(fr, scenario, cfg, seed, Path(args.out) / name)
+            fr.recording = rec
+            rec.start()
+        try:
+            log = fr.run()
+        finally:
+            if rec is not None:
+                rec.close()
+                print(f"augv sim: wrote {Path(args.out) / name}", file=sys.stderr)
         summary = summarise(log)
         summaries.append(summary)
         if args.json:
