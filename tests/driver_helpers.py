@@ -81,3 +81,18 @@ async def end_processes(*procs: asyncio.subprocess.Process, grace_s: float = 20.
             if p.returncode is None:
                 p.kill()
                 await p.wait()
+
+
+async def end_run(
+    run: asyncio.subprocess.Process, vcu: asyncio.subprocess.Process, log: Any,
+    listening: asyncio.Task[Any], tap: Any, devices: Any,
+) -> None:
+    """The end of a test's ``augv run`` against simulated devices, whatever happened: both
+    processes ended, the log closed, the bus tap stopped, the devices stopped."""
+    await end_processes(run, vcu)
+    log.close()
+    listening.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await listening
+    tap.bus.shutdown()
+    await devices.stop()

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import itertools
 import json
 import os
@@ -31,7 +30,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tests.driver_helpers import end_processes  # noqa: E402
+from tests.driver_helpers import end_run  # noqa: E402
 from tests.test_can_netns import (  # noqa: E402
     NETNS_SETUP,
     VCAN_FAILED_EXIT,
@@ -201,13 +200,7 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
             (b - a) % 16 == 1 for a, b in itertools.pairwise(counters)
         )
     finally:
-        await end_processes(run, vcu)
-        log.close()
-        listening.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await listening
-        tap.bus.shutdown()
-        await devices.stop()
+        await end_run(run, vcu, log, listening, tap, devices)
     from tests.test_can_netns import _children
 
     verdict["leftover_children"] = _children()

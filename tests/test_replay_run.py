@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import json
 import os
 import shlex
@@ -28,7 +27,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tests.driver_helpers import end_processes  # noqa: E402
+from tests.driver_helpers import end_run  # noqa: E402
 from tests.test_can_netns import GROUP, NETNS_SETUP, _unshare_problem  # noqa: E402
 
 RUN_S = 6.0
@@ -207,13 +206,7 @@ async def _scenario(folder: Path) -> dict[str, Any]:
         await asyncio.sleep(0.3)
         verdict["bus"] = [data.hex() for _, data in tap.frames]
     finally:
-        await end_processes(run, vcu)
-        log.close()
-        listening.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await listening
-        tap.bus.shutdown()
-        await devices.stop()
+        await end_run(run, vcu, log, listening, tap, devices)
     return verdict
 
 
