@@ -311,24 +311,15 @@ def near_distance_m(mask: np.ndarray, resolution_m: float, reach_m: float) -> np
     return out
 
 
-def clearance_cost(d: np.ndarray, band_m: float, max_cost: int) -> np.ndarray:
-    """The soft clearance band's extra cost per cell from ``d``, the distance of every cell to
-    the grown obstacles (0 beyond the band and inside them)."""
-    extra = np.zeros(d.shape, dtype=np.int32)
-    if band_m <= 0 or max_cost <= 0:
-        return extra
-    near = (d > 0) & (d < band_m)
-    extra[near] = np.rint(max_cost * (1.0 - d[near] / band_m)).astype(np.int32)
-    return extra
-
-
 @njit(cache=True, boundscheck=False, nogil=True)
 def _add_clearance(
     cost: np.ndarray, d: np.ndarray, grown: np.ndarray, band_m: float, max_cost: int,
     obstacle: int,
 ) -> None:
-    """In place, in one pass: :func:`clearance_cost` added to every cell outside C-space (held
-    below ``obstacle``) and ``obstacle`` on C-space (four array passes before)."""
+    """In place, in one pass: the soft clearance band's extra cost,
+    ``rint(max_cost * (1 - d / band_m))`` where ``0 < d < band_m`` (``d`` the distance to the
+    grown obstacles), added to every cell outside C-space and held below ``obstacle``; C-space
+    cells become ``obstacle``."""
     rows, cols = cost.shape
     for r in range(rows):
         for c in range(cols):
@@ -362,23 +353,21 @@ def _trench_width(mask: np.ndarray, resolution_m: float, runs: np.ndarray, out: 
                         out[r, c] = w
 
 
-def _window(mask: np.ndarray, pad: int) -> tuple[slice, slice] | None:
-    """The set cells' bounding box grown by ``pad`` cells (clipped to the grid), or None when
-    no cell is set. A kernel whose result is fixed outside that box runs on the box alone: a
-    trench or an obstacle covers a fraction of the grid, and the kernels' time goes with area."""
+def _bounding_box(mask: np.ndarray) -> tuple[slice, slice] | None:
+    """The set cells' bounding box, or None when no cell is set: a trench covers a fraction of
+    the grid, and the width kernel's time goes with the area it is given."""
     rows = np.flatnonzero(mask.any(axis=1))
     if rows.size == 0:
         return None
     cols = np.flatnonzero(mask.any(axis=0))
-    return (slice(max(0, int(rows[0]) - pad), int(rows[-1]) + pad + 1),
-            slice(max(0, int(cols[0]) - pad), int(cols[-1]) + pad + 1))
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
 
 
 def trench_width(trench: np.ndarray, resolution_m: float) -> np.ndarray:
     """Local width in metres of every trench cell (see the module docstring); 0 elsewhere."""
     mask = np.asarray(trench, dtype=np.bool_)
     width = np.zeros(mask.shape, dtype=np.float64)
-    box = _window(mask, 0)
+    box = _bounding_box(mask)
     if box is None:
         return width
     # a run of trench cells never leaves the box: the widths inside it are the whole grid's
