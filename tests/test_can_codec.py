@@ -138,7 +138,7 @@ def _command(**over: float | str) -> dict[str, float | str]:
         ({"Mode": "REVERSE"}, "'STOP', 'DRIVE'"),
         ({"Mode": 2}, "one of [0, 1]"),
         ({"StopReason": "TIRED"}, "allowed is one of"),
-        ({"StopReason": 11}, "allowed is one of"),
+        ({"StopReason": 17}, "allowed is one of"),
         ({"Speed": "fast"}, "not a number"),
         ({"Speed": True}, "not a number"),
     ],
