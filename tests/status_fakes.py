@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from augv.app.status import MapClass, StatusServer, make_map
+from augv.app.vehicle.status.codec import MapClass, make_map
+from augv.app.vehicle.status.server import StatusServer
 from augv.core.grid import Grid
 
 FRAME: dict[str, Any] = {

@@ -6,7 +6,7 @@ import asyncio
 
 import pytest
 
-from augv.app.clock import FrameClock, Window
+from augv.app.vehicle.clock import FrameClock, Window
 
 
 class FakeTime:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from augv.app.cli import main
-from augv.app.status import frame_message, map_message
+from augv.app.vehicle.status.codec import frame_message, map_message
 from tests.frame_world import Loop
 from tests.fusion_world import Box, World
 

@@ -1,7 +1,7 @@
 """The live Foxglove server of ``augv run --foxglove``, read by a WebSocket client on 127.0.0.1.
 
-The recorder runs with a :class:`~augv.app.live.LiveSink` and is handed frames from the closed
-loop of tests/frame_world.py, as the process hands them. A client speaking the Foxglove
+The recorder runs with a :class:`~augv.app.recording.live.LiveSink` and is handed frames from the
+closed loop of tests/frame_world.py, as the process hands them. A client speaking the Foxglove
 WebSocket protocol (``websockets``, the subprotocol ``foxglove.sdk.v1``) must be told the
 server is read-only, see every channel of the recording advertised with its schema, and receive
 the frames it subscribes to. A client that connects and never reads must not hold anything up:
@@ -19,9 +19,9 @@ from typing import Any
 import pytest
 import websockets
 
-from augv.app import run_channels as rc
-from augv.app.live import LiveSink, parse_address
-from augv.app.run_recorder import RunRecorder
+from augv.app.recording import channels as rc
+from augv.app.recording.live import LiveSink, parse_address
+from augv.app.recording.recorder import RunRecorder
 from augv.core.errors import InputError
 from augv.core.protocols.scan import Scan
 from tests.frame_world import VEHICLE, Loop

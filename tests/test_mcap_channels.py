@@ -26,8 +26,8 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from scipy.spatial.transform import Rotation
 
-from augv.app import run_channels as rc
-from augv.app.run_recorder import McapSink, RecorderOptions, RunRecorder, run_metadata
+from augv.app.recording import channels as rc
+from augv.app.recording.recorder import McapSink, RecorderOptions, RunRecorder, run_metadata
 from augv.core.frame import FrameRecord
 from augv.core.grid import Grid
 from augv.core.protocols.nmea import GpsFix
@@ -285,7 +285,7 @@ def test_the_attached_configuration_stands_alone_and_loads_back_equal() -> None:
     import tomllib
 
     from augv.app.config import AugvConfig, load_config
-    from augv.app.run_recorder import config_text
+    from augv.app.recording.recorder import config_text
     from augv.core.config import load_section
 
     cfg = load_config(shipped_path("augv-sim.toml"))

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from augv.app import process as process_module
 from augv.app.config import AugvConfig
-from augv.app.notify import Notifier, watchdog_period_s
-from augv.app.process import Process
+from augv.app.vehicle import process as process_module
+from augv.app.vehicle.notify import Notifier, watchdog_period_s
+from augv.app.vehicle.process import Process
 from augv.core.config import load_section
 
 

@@ -140,7 +140,7 @@ class Tap:
 
 async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
     from augv.app.config import load_config
-    from augv.app.sim_devices import SIM_COLA_PORT, open_ground_devices
+    from augv.app.sim.devices import SIM_COLA_PORT, open_ground_devices
     from drivers.sim.gps import stationary
 
     config = _write_config(interface, folder)

@@ -17,7 +17,7 @@ import pytest
 from structlog.testing import capture_logs
 
 from augv.app.config import load_config
-from augv.app.process import Process
+from augv.app.vehicle.process import Process
 from augv.core.frame import InputHealth, assess_inputs, decide
 from augv.core.protocols import cola as C
 from augv.core.protocols.can import VcuState

@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.image import AxesImage
 
-from augv.app.render import ascii_map, comparison_fields, figure, summary
+from augv.app.views.render import ascii_map, comparison_fields, figure, summary
 from augv.core.scene import ScenarioRun, list_scenarios, load_scenario, run_scenario
 
 WALLED_IN = """

@@ -165,7 +165,7 @@ def _write_config(devices: Any, folder: Path) -> Path:
 
     import tomli_w
 
-    from augv.app.sim_devices import process_config
+    from augv.app.sim.devices import process_config
 
     route = folder / "route.csv"
     route.write_text("lat,lon\n1.300000000,103.800000000\n1.302000000,103.8\n")
@@ -178,7 +178,7 @@ def _write_config(devices: Any, folder: Path) -> Path:
 
 
 async def _scenario(folder: Path) -> dict[str, Any]:
-    from augv.app.sim_devices import open_ground_devices
+    from augv.app.sim.devices import open_ground_devices
     from drivers.sim.gps import straight_line
 
     devices = open_ground_devices(folder / "dev", straight_line(1.3, 103.8, 3.0, 0.0))

@@ -10,7 +10,7 @@ import functools
 import numpy as np
 import pytest
 
-from augv.app.commands.sim import configure
+from augv.app.sim.setup import configure
 from augv.world.fast import FastRun
 from augv.world.runlog import FrameEntry, RunLog, summarise
 from augv.world.scenario import load_scenario

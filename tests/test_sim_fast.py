@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from augv.app.commands.sim import configure
+from augv.app.sim.setup import configure
 from augv.core.frame import FrameRecord
 from augv.core.protocols.can import STATE
 from augv.world.fast import FastRun

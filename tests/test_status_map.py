@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from augv.app.status import (
+from augv.app.vehicle.status.codec import (
     MAP_LEGEND,
     MapClass,
     classes_from_costmap,

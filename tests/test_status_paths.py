@@ -6,7 +6,7 @@ import socket
 import tempfile
 from pathlib import Path
 
-from augv.app.status import default_socket_path, find_socket_path, socket_candidates
+from augv.app.vehicle.status.paths import default_socket_path, find_socket_path, socket_candidates
 
 
 def test_systemd_runtime_directory_comes_first() -> None:

@@ -22,8 +22,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import augv
-from augv.app import status as status_mod
-from augv.app.status import StatusConfig, StatusServer
+from augv.app.config import StatusConfig
+from augv.app.vehicle.status import server as status_server
+from augv.app.vehicle.status.server import StatusServer
 from augv.core.config import load_section
 from augv.core.errors import AugvError, ConfigError
 from tests.status_fakes import frame, small_map
@@ -513,7 +514,7 @@ def test_a_client_that_never_reads_is_dropped_and_the_others_get_every_frame(
 def test_a_client_that_never_reads_its_answers_is_dropped(
     tmp_path: Path, run: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(status_mod, "REPLY_WAIT_S", 0.2)
+    monkeypatch.setattr(status_server, "REPLY_WAIT_S", 0.2)
 
     async def body() -> None:
         async with StatusServer(sock_path(tmp_path), queue_lines=4) as server:

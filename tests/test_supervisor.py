@@ -6,7 +6,7 @@ import asyncio
 
 import structlog
 
-from augv.app.supervisor import Supervisor
+from augv.app.vehicle.supervisor import Supervisor
 
 
 def test_a_dying_task_is_restarted_and_the_others_go_on(run) -> None:

@@ -52,7 +52,7 @@ def test_no_frame_compiles_on_decoded_device_bytes() -> None:
     """The scans the drivers' decoders hand over (read-only arrays among them) and the fixes
     of the NMEA decoder take the warmed-up signatures too: the simulated mission, whose inputs
     are the devices' real bytes decoded, compiles nothing after the warm-up."""
-    from augv.app.commands.sim import configure
+    from augv.app.sim.setup import configure
     from augv.world.fast import FastRun
     from augv.world.scenario import load_scenario
 

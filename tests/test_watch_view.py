@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from augv.app import view
 from augv.app.commands.watch import _CtrlC
-from augv.app.status import MapClass, decode_map, make_map
+from augv.app.vehicle.status.codec import MapClass, decode_map, make_map
+from augv.app.views import watch as view
 from augv.core.grid import Grid
 from tests.status_fakes import frame
 

@@ -13,7 +13,7 @@ defined beside the code it configures, and :class:`AugvConfig` composes them:
 - ``[gps]``: :class:`drivers.gps.GpsConfig`;
 - ``[can]``: :class:`drivers.can_bus.CanConfig`;
 - ``[process]``: :class:`ProcessConfig`, the frame loop and the route;
-- ``[status]``: :class:`augv.app.status.StatusConfig`, the status socket.
+- ``[status]``: :class:`StatusConfig`, the status socket.
 
 A file may start from another: a top-level ``base = "augv.toml"`` (a path relative to the file's
 own folder) reads that file first and lays this one over it, table by table and key by key, so
@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from augv.app.status import StatusConfig
 from augv.core.config import load_section, read_toml, spec
 from augv.core.errors import ConfigError
 from augv.core.frame import FrameConfig
@@ -44,6 +43,27 @@ from drivers.lms2xx import Lms2xxConfig
 DEFAULT_CONFIG_PATH = shipped_path("augv.toml")
 
 LASER_DRIVERS = ("lms2xx", "cola")
+
+
+
+@dataclass(frozen=True)
+class StatusConfig:
+    """``[status]``: the status socket of the running process."""
+
+    socket_path: str = field(
+        default="",
+        metadata=spec(doc="the socket's path; empty: default_socket_path() (see docs/status.md)"),
+    )
+    max_clients: int = field(
+        default=16, metadata=spec(min=1, max=1024, doc="clients at once; more are refused")
+    )
+    queue_lines: int = field(
+        default=32,
+        metadata=spec(min=2, max=4096, doc="lines waiting for one client before it is dropped"),
+    )
+    max_request_bytes: int = field(
+        default=4096, metadata=spec(min=64, max=65536, doc="longest request a client may send")
+    )
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """A recorded run, replayed: decoders, the input assembly and the frame step, time from the file.
 
-A recording (:mod:`augv.app.run_recorder`) holds, in the order the process heard and did them,
+A recording (:mod:`augv.app.recording.recorder`) holds, in the order the process heard and did them,
 every chunk each device read with its receive time, each device's session events, every CAN
 frame received, and per frame the tick time, a digest of what the frame was given and the
 command the step returned. :class:`Replay` takes those records in that order and does what the

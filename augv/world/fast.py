@@ -114,7 +114,7 @@ class FrameMap:
 
 
 class Recording(Protocol):
-    """Where a fast run's bytes, bus frames and frames go (``augv.app.run_recorder``)."""
+    """Where a fast run's bytes, bus frames and frames go (``augv.app.recording.recorder``)."""
 
     def chunk(self, device: str, t: float, data: bytes) -> None: ...
 

@@ -89,8 +89,8 @@ def _rss_mb(pid: int) -> float:
 async def _inner(duration_s: float, folder: Path, mode: str = "none") -> dict[str, object]:
     import tomli_w
 
-    from augv.app.sim_devices import open_ground_devices, process_config
-    from augv.app.status import StatusClient
+    from augv.app.sim.devices import open_ground_devices, process_config
+    from augv.app.vehicle.status.client import StatusClient
     from augv.core.resources import shipped_path
     from drivers.sim.gps import straight_line
 

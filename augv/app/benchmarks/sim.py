@@ -22,7 +22,7 @@ import numpy as np
 
 from augv.app import log as log_setup
 from augv.app.benchmarks import Progress, silent
-from augv.app.commands.sim import configure
+from augv.app.sim.setup import configure
 from augv.world.fast import FastRun, laser_models
 from augv.world.plant import VehicleState
 from augv.world.scenario import load_scenario

@@ -32,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from augv.app.status import MapClass, StatusServer, encode, make_map
+from augv.app.vehicle.status.codec import MapClass, encode, make_map
+from augv.app.vehicle.status.server import StatusServer
 from augv.core import log
 from augv.core.grid import Grid
 

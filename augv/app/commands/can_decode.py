@@ -10,7 +10,7 @@ from pathlib import Path
 
 import can
 
-from augv.app.can_logs import frames
+from augv.app.recording.can_logs import frames
 from augv.core.config import load_section, read_toml
 from augv.core.errors import InputError
 from augv.core.protocols.can import PROTECTED, CanCodec, ProtectedReceiver

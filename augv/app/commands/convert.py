@@ -17,9 +17,9 @@ import re
 from pathlib import Path
 
 from augv import __version__
-from augv.app import run_channels as rc
 from augv.app.files import read_input
-from augv.app.run_recorder import McapSink
+from augv.app.recording import channels as rc
+from augv.app.recording.recorder import McapSink
 from augv.core.errors import InputError
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from augv.app.files import output_dir
-from augv.app.render import cost_units, draw, picture_formats
+from augv.app.views.render import cost_units, draw, picture_formats
 from augv.core import scene
 from augv.core.errors import AugvError
 from augv.core.scene import list_scenarios, load_scenario, run_scenario

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from augv import __version__
-from augv.app.run_recorder import McapSink, RecorderOptions, RunRecorder
+from augv.app.recording.recorder import McapSink, RecorderOptions, RunRecorder
 from augv.core.errors import AugvError, InputError
 from drivers import recording
 from drivers.transport import TransportConfig, open_transport

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from augv.app.args import add_field_option
-from augv.app.render import check_picture_path, draw
+from augv.app.views.render import check_picture_path, draw
 from augv.core.config import PlannerConfig
 from augv.core.scene import load_scenario, run_scenario
 

@@ -3,7 +3,7 @@
 ``FILE`` holds a frame as the status socket gives it, the JSON lines of
 ``augv status --json --map`` (a ``POLL`` object with the frame, then the ``MAP``), or a
 ``FRAME`` and a ``MAP`` object: the grid classes, the path, the goal, the look-ahead point and
-the commanded heading are drawn in vehicle-frame metres (:mod:`augv.app.frame_picture`).
+the commanded heading are drawn in vehicle-frame metres (:mod:`augv.app.views.frame_picture`).
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import argparse
 import json
 
 from augv.app.files import read_input
-from augv.app.frame_picture import draw_frame
-from augv.app.render import check_picture_path
-from augv.app.status import decode_map
+from augv.app.vehicle.status.codec import decode_map
+from augv.app.views.frame_picture import draw_frame
+from augv.app.views.render import check_picture_path
 from augv.core.errors import InputError
 
 

@@ -18,7 +18,7 @@ import sys
 from typing import Any
 
 from augv.app import log
-from augv.app.replay import ReplayReport, replay_file
+from augv.app.recording.replay import ReplayReport, replay_file
 from augv.core.errors import InputError
 from augv.core.replay import FrameCheck
 

@@ -1,4 +1,4 @@
-"""``augv run [--config FILE]``: the vehicle process (see :mod:`augv.app.process`).
+"""``augv run [--config FILE]``: the vehicle process (see :mod:`augv.app.vehicle.process`).
 
 Runs until SIGTERM or SIGINT (then: one STOP with reason SHUTDOWN on the bus, the devices closed,
 exit 0). Log events are JSON lines on standard output (the journal under systemd) or, with
@@ -24,10 +24,8 @@ from pathlib import Path
 from augv.app import log
 from augv.app.args import add_field_option
 from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
-from augv.app.live import LiveSink, parse_address
-from augv.app.notify import Notifier
-from augv.app.process import Process
-from augv.app.run_recorder import (
+from augv.app.recording.live import LiveSink, parse_address
+from augv.app.recording.recorder import (
     McapSink,
     RecorderOptions,
     RunRecorder,
@@ -36,7 +34,9 @@ from augv.app.run_recorder import (
     route_attachment,
     run_metadata,
 )
-from augv.app.status import StatusServer
+from augv.app.vehicle.notify import Notifier
+from augv.app.vehicle.process import Process
+from augv.app.vehicle.status.server import StatusServer
 from augv.core.errors import InputError
 from augv.core.protocols.can import DEFAULT_DBC_PATH
 from augv.core.route import load_route, to_local

@@ -4,7 +4,7 @@ scenario in the simulated world.
 Without ``--fast`` the run is in real time: the unmodified vehicle process ``augv run`` drives
 the simulated vehicle through the simulated devices — pseudo-terminals, TCP on 127.0.0.1 and a CAN
 bus on loopback multicast, inside a private network namespace the command enters itself
-(:mod:`augv.app.sim_realtime`) — with a progress bar, a summary table, and a run directory
+(:mod:`augv.app.sim.realtime`) — with a progress bar, a summary table, and a run directory
 (``--out DIR``, default ``out/sim/SCENARIO-seedN``) holding the process's configuration and log,
 the summary and the pictures. One seed per real-time run. Exit status 0 when the vehicle met
 nothing and the process ended cleanly (exit 0 after a SHUTDOWN stop on the bus), 1 otherwise.
@@ -27,25 +27,15 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import shlex
 import sys
 from pathlib import Path
 
 from augv.app import log as log_setup
-from augv.app.config import AugvConfig, load_config
-from augv.app.run_recorder import (
-    SIMULATED_CLOCK,
-    Attachment,
-    McapSink,
-    RecorderOptions,
-    RunRecorder,
-    run_metadata,
-)
+from augv.app.sim.setup import configure, recorder_for_run
 from augv.core.errors import InputError
-from augv.core.protocols.can import DEFAULT_DBC_PATH
-from augv.world.fast import LMS2XX_MODE, Devices, FastRun
+from augv.world.fast import FastRun
 from augv.world.runlog import summarise
-from augv.world.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
+from augv.world.scenario import DEFAULT_SCENARIO, load_scenario
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -72,45 +62,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--verbose", action="store_true",
                    help="log the navigation's events (JSON lines on stderr)")
     p.set_defaults(func=run)
-
-
-def devices_for(scenario: Scenario, cfg: AugvConfig) -> Devices:
-    """The device side of ``cfg`` with the scenario's simulated GPS and VCU."""
-    lasers = {name: laser.device for name, laser in cfg.lasers.items()}
-    return Devices(lasers=lasers, can=cfg.can, vcu=scenario.spec.sim_vcu, gps=scenario.spec.gps)
-
-
-def configure(scenario: Scenario, config: str | None = None) -> tuple[AugvConfig, Devices]:
-    """The vehicle's configuration with the scenario's overrides, and its devices."""
-    base = load_config(config)
-    cfg = scenario.frame_config(base)
-    assert isinstance(cfg, AugvConfig)
-    return cfg, devices_for(scenario, cfg)
-
-
-def recorder_for_run(
-    fr: FastRun, scenario: Scenario, cfg: AugvConfig, seed: int, path: Path
-) -> RunRecorder:
-    """A run recorder writing ``path`` for the fast run ``fr``: its configuration and route
-    attached, the scenario and seed in the metadata."""
-    devices = fr.recorded_devices()
-    meta, files = run_metadata(
-        command=shlex.join(sys.argv), cfg=cfg,
-        route=Attachment("route/route.csv", "text/csv", scenario.route_csv().encode()),
-        dbc_path=cfg.can.dbc or DEFAULT_DBC_PATH, scenario=scenario.name, seed=str(seed),
-        clock=SIMULATED_CLOCK,
-    )
-    # the fast mode's LMS2xx is set to its measuring mode, not configured through its bytes;
-    # simulated time never waits for the writer, so nothing may be dropped
-    options = {d: {"measuring_mode": str(LMS2XX_MODE)} for d, f in devices.items()
-               if f == "lms2xx"}
-    try:
-        sink = McapSink(path, metadata=meta, attachments=files)
-    except OSError as exc:
-        raise InputError(f"--out {path.parent}: cannot write {path.name}: {exc.strerror}") \
-            from None
-    return RunRecorder(cfg, devices, [sink], RecorderOptions(queue_items=1_000_000),
-                       channel_metadata=options)
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -162,21 +113,21 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(summary), flush=True)
         if args.out is not None:
-            from augv.app.sim_pictures import draw_run
+            from augv.app.sim.pictures import draw_run
 
             for path in draw_run(scenario, log, Path(args.out),
                                  cfg.vehicle.crossable_trench_width_m,
                                  cfg.cspace.lateral_margin_m):
                 print(f"augv sim: wrote {path}", file=sys.stderr)
     if not args.json:
-        from augv.app.sim_table import print_table
+        from augv.app.sim.table import print_table
 
         print_table(summaries)
     return 1 if any(int(s["collisions"]) > 0 for s in summaries) else 0  # type: ignore[call-overload]
 
 
 def _run_realtime(args: argparse.Namespace) -> int:
-    from augv.app import sim_realtime as rt
+    from augv.app.sim import realtime as rt
 
     # everything a bad option or file can be is found before the namespace is entered
     scenario = load_scenario(args.scenario)

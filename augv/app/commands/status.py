@@ -6,8 +6,10 @@ import argparse
 import json
 from pathlib import Path
 
-from augv.app import view
-from augv.app.status import StatusClient, decode_map, find_socket_path
+from augv.app.vehicle.status.client import StatusClient
+from augv.app.vehicle.status.codec import decode_map
+from augv.app.vehicle.status.paths import find_socket_path
+from augv.app.views import watch as view
 from augv.core.errors import AugvError, InputError
 
 TIMEOUT_S = 2.0

@@ -20,8 +20,10 @@ from types import FrameType
 from rich.console import Console
 from rich.live import Live
 
-from augv.app import view
-from augv.app.status import StatusClient, decode_map, find_socket_path
+from augv.app.vehicle.status.client import StatusClient
+from augv.app.vehicle.status.codec import decode_map
+from augv.app.vehicle.status.paths import find_socket_path
+from augv.app.views import watch as view
 from augv.core.errors import AugvError, InputError
 
 CONNECT_TIMEOUT_S = 2.0

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from augv.app.files import os_error
-from augv.app.render import _pyplot
+from augv.app.views.render import _pyplot
 from augv.world.runlog import RunLog
 from augv.world.scenario import Scenario
 from augv.world.world import min_width

@@ -5,16 +5,16 @@ The process attaches one :class:`RunRecorder`'s taps to its devices (each byte d
 datagrams) and hands it every decoded scan and fix and every frame. Each of those calls only
 appends a tuple to a bounded queue, tagged with the next number of one run-wide sequence: the
 event loop runs one thing at a time, so that number is the exact order in which the process
-heard and did things, and a replay (:mod:`augv.app.replay`) follows it rather than the clocks.
-A full queue drops the item and counts it by kind (``drops``): the frame loop never waits for
-the recorder.
+heard and did things, and a replay (:mod:`augv.app.recording.replay`) follows it rather than
+the clocks. A full queue drops the item and counts it by kind (``drops``): the frame loop never
+waits for the recorder.
 
-A writer thread builds the messages (:mod:`augv.app.run_channels`: protobuf for the Foxglove
+A writer thread builds the messages (:mod:`augv.app.recording.channels`: protobuf for the Foxglove
 schemas, JSON for the rest) and writes them to every sink: the MCAP file
 (:class:`McapSink`, zstd-compressed chunks with their index, the run's metadata and the
 configuration, route and DBC as attachments) and the live Foxglove server
-(:class:`augv.app.live.LiveSink`). The thread gives the interpreter back at least every 0.3 ms
-(``YIELD_S``), so the loop thread waits at most that and one item's encoding for it (never a
+(:class:`augv.app.recording.live.LiveSink`). The thread gives the interpreter back at least every
+0.3 ms (``YIELD_S``), so the loop thread waits at most that and one item's encoding for it (never a
 chunk's compression, which zstd does without holding it); it counts its own CPU time by kind of
 item, written with the drops into the ``recorder`` metadata record at the end.
 """
@@ -39,7 +39,7 @@ import tomli_w
 from mcap.writer import CompressionType, Writer
 
 from augv import __version__
-from augv.app import run_channels as rc
+from augv.app.recording import channels as rc
 from augv.core.config import spec
 from augv.core.frame import Command, FrameConfig, FrameInputs, FrameRecord
 from augv.core.grid import Grid
@@ -417,8 +417,8 @@ class RunRecorder:
 
 
 def config_text(cfg: Any) -> bytes:
-    """A process configuration (:class:`augv.app.config.AugvConfig`) as a TOML file that loads
-    back into an equal one: every section and key, the scanners (which follow from the
+    """A process configuration (:class:`augv.app.config.AugvConfig`) as a TOML file that
+    loads back into an equal one: every section and key, the scanners (which follow from the
     ``[lasers.<name>]`` tables) and unset optional keys left out."""
 
     def clean(v: Any) -> Any:

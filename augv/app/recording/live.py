@@ -1,9 +1,9 @@
 """``augv run --foxglove``: a live view of the run in the Foxglove app, through foxglove-sdk.
 
-:class:`LiveSink` is a :class:`~augv.app.run_recorder.Sink` of the run recorder: it starts the
+:class:`LiveSink` is a :class:`~augv.app.recording.recorder.Sink` of the run recorder: it starts the
 SDK's WebSocket server (the Foxglove WebSocket protocol) on its own context and advertises the
-recording's channels (:mod:`augv.app.run_channels`), the same topics, schemas and encodings, and
-logs every message the recorder's writer thread builds. It is read-only: no capability is
+recording's channels (:mod:`augv.app.recording.channels`), the same topics, schemas and encodings,
+and logs every message the recorder's writer thread builds. It is read-only: no capability is
 advertised (no client publishing, parameters or services). The SDK keeps a bounded backlog per
 client and drops the oldest message when a client does not read (``backlog``), so a slow
 viewer loses messages; the frame loop never waits for it, since only the writer thread logs.
@@ -18,7 +18,7 @@ from collections.abc import Mapping
 
 import foxglove
 
-from augv.app import run_channels as rc
+from augv.app.recording import channels as rc
 from augv.core.errors import InputError
 from augv.core.log import get_logger
 

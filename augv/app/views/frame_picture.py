@@ -4,7 +4,8 @@ The grid's classes in vehicle-frame metres (x forward up the page, y left to the
 vehicle's front axle at the origin below the grid's near edge), the planned path, the local
 goal, the pure-pursuit look-ahead point and the commanded heading as an arrow from the vehicle,
 with the command and each input's health written beside it. It is drawn from the status
-socket's ``FRAME`` and ``MAP`` objects (:mod:`augv.app.status`), so a live frame captured with
+socket's ``FRAME`` and ``MAP`` objects (:mod:`augv.app.vehicle.status.codec`), so a live frame
+captured with
 ``augv status --json --map`` and a frame of a recorded or simulated run draw the same way.
 """
 
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from augv.app.files import os_error
-from augv.app.status import MapClass, MapView
+from augv.app.vehicle.status.codec import MapClass, MapView
 
 COLOURS = {
     MapClass.CROSS_COUNTRY: "#d8c9a3",

@@ -20,8 +20,8 @@ from typing import Any, BinaryIO
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, NonSeekingReader, make_reader
 
-from augv.app import run_channels as rc
 from augv.app.config import AugvConfig
+from augv.app.recording import channels as rc
 from augv.core.config import load_section
 from augv.core.errors import InputError
 from augv.core.frame import Command

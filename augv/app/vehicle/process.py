@@ -2,11 +2,11 @@
 
 One asyncio event loop runs everything:
 
-- the **supervisor** (:mod:`augv.app.supervisor`) runs one task per device — the GPS, each
+- the **supervisor** (:mod:`augv.app.vehicle.supervisor`) runs one task per device — the GPS, each
   laser scanner, the CAN bus — and one for the road-centroid datagram socket; a task that dies
   is logged and restarted while the others go on;
-- the **frame loop** wakes on absolute deadlines (:mod:`augv.app.clock`), takes a snapshot of
-  the newest input of each kind, calls the pure frame step (:func:`augv.core.frame.step`), puts
+- the **frame loop** wakes on absolute deadlines (:mod:`augv.app.vehicle.clock`), takes a snapshot
+  of the newest input of each kind, calls the pure frame step (:func:`augv.core.frame.step`), puts
   the protected ``NAV_Command`` on the bus — there is no other sender of it, so its alive
   counter advances only here and a stuck loop looks dead on the bus — then feeds the systemd
   watchdog and publishes the frame on the status socket, which never makes it wait;
@@ -14,8 +14,8 @@ One asyncio event loop runs everything:
 
 The snapshot is the pure :class:`augv.core.inputs.InputAssembler`, fed by the drivers' callbacks:
 the piece a replay runs too. With a recorder (``augv run --record``, ``--foxglove``:
-:mod:`augv.app.run_recorder`) every device's bytes, the bus frames, the decoded scans and fixes
-and every frame go to it; it never makes the loop wait.
+:mod:`augv.app.recording.recorder`) every device's bytes, the bus frames, the decoded scans and
+fixes and every frame go to it; it never makes the loop wait.
 
 Safety: a frame that raises sends STOP with ``INTERNAL_ERROR`` (and starts from a fresh state);
 a frame whose computation overran its budget sends STOP with ``OVERRUN`` instead of its late
@@ -43,12 +43,13 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from augv.app.clock import FrameClock, Window
 from augv.app.config import AugvConfig
-from augv.app.notify import Notifier
-from augv.app.run_recorder import RunRecorder
-from augv.app.status import StatusServer, frame_message, map_message
-from augv.app.supervisor import Supervisor
+from augv.app.recording.recorder import RunRecorder
+from augv.app.vehicle.clock import FrameClock, Window
+from augv.app.vehicle.notify import Notifier
+from augv.app.vehicle.status.codec import frame_message, map_message
+from augv.app.vehicle.status.server import StatusServer
+from augv.app.vehicle.supervisor import Supervisor
 from augv.core.errors import EncodeError
 from augv.core.frame import (
     Command,

@@ -21,7 +21,7 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
-from augv.app.status import MAP_LEGEND, MapClass, MapView
+from augv.app.vehicle.status.codec import MAP_LEGEND, MapClass, MapView
 
 CHARS: dict[int, str] = {
     MapClass.CROSS_COUNTRY: ".",

@@ -55,7 +55,7 @@ import numpy as np
 import tomli_w
 
 from augv.app.config import AugvConfig
-from augv.app.sim_devices import SimDevices, SimLaser
+from augv.app.sim.devices import SimDevices, SimLaser
 from augv.core.errors import AugvError
 from augv.core.grid import Grid
 from augv.core.log import get_logger
@@ -578,8 +578,8 @@ def drive(
     """One real-time run inside the namespace: progress, then the summary (a table, or JSON),
     ``summary.json`` and the pictures in ``folder``. Exit status 0 when the vehicle met nothing
     and the process ended cleanly (exit 0, a SHUTDOWN stop the last command on the bus)."""
-    from augv.app.sim_pictures import draw_run
-    from augv.app.sim_table import print_table
+    from augv.app.sim.pictures import draw_run
+    from augv.app.sim.table import print_table
     from augv.world.runlog import summarise
 
     runner = RealTimeRun(scenario, cfg, devices, seed, folder, base_config=base_config)
