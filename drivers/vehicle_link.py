@@ -18,6 +18,7 @@ from pathlib import Path
 
 import can
 
+from augv.core.frame import Command, command_frame
 from augv.core.inputs import LatestState, VcuStateInput
 from augv.core.log import get_logger
 from augv.core.protocols import e2e
@@ -132,15 +133,17 @@ class VehicleLink:
         msg = can.Message(arbitration_id=self.codec.frame_id(name), data=data, is_extended_id=False)
         return self.session.send(msg)
 
-    def send_command(
-        self, heading_deg: float, speed_mps: float, mode: str, stop_reason: str = "NONE"
-    ) -> bool:
-        """Advance the counter, encode strictly, send. Raises CanEncodeError for a value the DBC
-        does not allow (nothing is sent then); returns False if the bus refused the frame."""
-        return self._send_protected(
-            COMMAND,
-            {"Heading": heading_deg, "Speed": speed_mps, "Mode": mode, "StopReason": stop_reason},
-        )
+    def send_command(self, command: Command) -> tuple[Command, bool]:
+        """Advance the counter and send ``command`` (:func:`augv.core.frame.command_frame`: a
+        value the DBC does not allow sends ``STOP INTERNAL_ERROR`` instead). Returns the command
+        that went out and whether the bus took the frame."""
+        counter = e2e.next_counter(self._counters[COMMAND])
+        sent, data = command_frame(self.codec, command, counter=counter,
+                                   data_id=self._ids[COMMAND])
+        self._counters[COMMAND] = counter
+        msg = can.Message(arbitration_id=self.codec.frame_id(COMMAND), data=data,
+                          is_extended_id=False)
+        return sent, self.session.send(msg)
 
     def send_status(self, signals: Mapping[str, float | int | str]) -> bool:
         """Send NAV_Status; the caller passes the health signals (counters saturate at 65535)."""

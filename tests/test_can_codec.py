@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from augv.core.frame import StopReason
 from augv.core.protocols import e2e
 from augv.core.protocols.can import COMMAND, PROTECTED, STATE, STATUS, CanCodec, CanEncodeError
 from drivers.can_bus import CanConfig
@@ -37,6 +38,8 @@ def test_dbc_describes_the_contract() -> None:
         "SHUTDOWN",
         "OPERATOR",
     } <= reasons
+    # the frame's reasons are exactly the DBC's value table: none the codec would refuse
+    assert {r.value for r in StopReason} == reasons
     assert cmd.get_signal_by_name("Heading").unit == "deg"
     assert cmd.get_signal_by_name("Speed").unit == "m/s"
     for name in PROTECTED:

@@ -13,8 +13,9 @@ import can
 import pytest
 from can.interfaces.virtual import VirtualBus
 
+from augv.core.frame import Command, Mode, StopReason, stop_command
 from augv.core.protocols import e2e
-from augv.core.protocols.can import COMMAND, STATE, STATUS, CanCodec, CanEncodeError
+from augv.core.protocols.can import COMMAND, STATE, STATUS, CanCodec
 from augv.world.vcu import SimVcu, VcuConfig
 from drivers.can_bus import CAN_ERR_BUSOFF, CanConfig, open_bus, replay_log
 from drivers.vehicle_link import VehicleLink
@@ -78,7 +79,7 @@ async def drive(
     deadline = loop.time()
     end = deadline + seconds
     while loop.time() < end:
-        link.send_command(0.0, speed, "DRIVE", "NONE")
+        link.send_command(Command(Mode.DRIVE, 0.0, speed))[1]
         deadline += 0.1
         await asyncio.sleep(max(0.0, deadline - loop.time()))
 
@@ -114,27 +115,26 @@ def test_counter_advances_only_when_a_command_is_sent(run, cfg: CanConfig, tap: 
         async with VehicleLink(cfg) as link:
             await link.wait_open(2.0)
             for _ in range(20):
-                assert link.send_command(1.5, 2.0, "DRIVE", "NONE")
+                assert link.send_command(Command(Mode.DRIVE, 1.5, 2.0))[1]
             await until(lambda: len(tap.of(COMMAND)) == 20)
             await asyncio.sleep(0.5)  # nobody calls send_command: nothing may appear
             assert len(tap.of(COMMAND)) == 20
-            with pytest.raises(CanEncodeError):
-                link.send_command(0.0, 31.0, "DRIVE", "NONE")
-            with pytest.raises(CanEncodeError):
-                link.send_command(float("nan"), 1.0, "DRIVE", "NONE")
-            link.send_command(0.0, 0.0, "STOP", "SHUTDOWN")
-            await until(lambda: len(tap.of(COMMAND)) == 21)
+            # a value the DBC refuses is an internal error: STOP INTERNAL_ERROR goes out
+            for bad in (Command(Mode.DRIVE, 0.0, 31.0), Command(Mode.DRIVE, float("nan"), 1.0)):
+                sent, ok = link.send_command(bad)
+                assert ok and sent == stop_command(StopReason.INTERNAL_ERROR)
+            link.send_command(stop_command(StopReason.SHUTDOWN))
+            await until(lambda: len(tap.of(COMMAND)) == 23)
 
     run(scenario())
     frames = tap.of(COMMAND)
-    assert [e2e.counter_of(f) for f in frames] == [i % 16 for i in range(21)], (
-        "refused commands must not consume a counter value"
-    )
+    assert [e2e.counter_of(f) for f in frames] == [i % 16 for i in range(23)]
     for f in frames:
         assert f[0] == e2e.frame_crc(CanConfig().command_data_id, f)
-    last = CODEC.decode(CODEC.frame_id(COMMAND), frames[-1])
-    assert last is not None
-    assert (last.signals["Mode"], last.signals["StopReason"]) == ("STOP", "SHUTDOWN")
+    decoded = [CODEC.decode(CODEC.frame_id(COMMAND), f) for f in frames]
+    assert all(d is not None for d in decoded)
+    assert [(d.signals["Mode"], d.signals["StopReason"]) for d in decoded[-3:]] == [  # type: ignore[union-attr]
+        ("STOP", "INTERNAL_ERROR"), ("STOP", "INTERNAL_ERROR"), ("STOP", "SHUTDOWN")]
 
 
 def _state_frame(counter: int, data_id: int, speed: float = 1.0) -> can.Message:
@@ -231,7 +231,7 @@ def test_bus_off_is_reported_and_the_bus_reopened(run, cfg: CanConfig, tap: Tap)
             assert h["bus_off"] == 1 and h["error_frames"] == 1
             tap.bus.send(_state_frame(0, cfg.state_data_id))
             await until(lambda: link.counts["vcu_state_initial"] == 1)
-            assert link.send_command(0.0, 0.0, "STOP", "OPERATOR")
+            assert link.send_command(stop_command(StopReason.OPERATOR))[1]
             await until(lambda: len(tap.of(COMMAND)) == 1)
 
     run(scenario())
@@ -284,7 +284,7 @@ def test_traffic_logs_to_candump_and_replays(run, cfg: CanConfig, tmp_path: Path
             await link.wait_open(2.0)
             await vcu.session.opened.wait()
             for _ in range(5):  # five frames of the navigation loop
-                link.send_command(0.0, 3.0, "DRIVE", "NONE")
+                link.send_command(Command(Mode.DRIVE, 0.0, 3.0))[1]
                 await asyncio.sleep(0.1)
             await until(lambda: link.counts["rx_frames"] >= 15)  # VCU_State at 50 Hz
 
@@ -338,16 +338,16 @@ def test_a_run_of_refused_sends_reopens_the_bus(run, cfg: CanConfig, tap: Tap) -
             await link.wait_open(2.0)
             DeadTxBus.dead.set()
             try:
-                results = [link.send_command(0.0, 1.0, "DRIVE", "NONE") for _ in range(4)]
+                results = [link.send_command(Command(Mode.DRIVE, 0.0, 1.0))[1] for _ in range(4)]
                 assert results == [False] * 4
                 await asyncio.sleep(0.1)
                 assert link.counts["reopens"] == 0, "a few refused frames: no reopen"
-                assert not link.send_command(0.0, 1.0, "DRIVE", "NONE")
+                assert not link.send_command(Command(Mode.DRIVE, 0.0, 1.0))[1]
                 await until(lambda: link.counts["reopens"] == 1)
             finally:
                 DeadTxBus.dead.clear()
             await link.wait_open(2.0)
-            assert link.send_command(0.0, 1.0, "DRIVE", "NONE")
+            assert link.send_command(Command(Mode.DRIVE, 0.0, 1.0))[1]
             await until(lambda: len(tap.of(COMMAND)) == 1)
             assert link.counts["tx_errors"] == 5
 

@@ -148,6 +148,7 @@ async def _wait_line(stream: asyncio.StreamReader, event: str, timeout_s: float)
 
 
 async def _helper(interface: str, channel: str, vcu_log: str) -> dict[str, Any]:
+    from augv.core.frame import Command, Mode
     from drivers.can_bus import CanConfig
     from drivers.vehicle_link import VehicleLink
 
@@ -196,7 +197,7 @@ async def _helper(interface: str, channel: str, vcu_log: str) -> dict[str, Any]:
                 deadline = time.monotonic()
                 end = deadline + seconds
                 while time.monotonic() < end:
-                    link.send_command(0.0, 2.0, "DRIVE", "NONE")
+                    link.send_command(Command(Mode.DRIVE, 0.0, 2.0))[1]
                     st = link.latest_state().state
                     top = max(top, 0.0 if st is None else st.speed_mps)
                     deadline += 0.1

@@ -40,11 +40,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
 from augv.core.config import NavConfig, spec
 from augv.core.costmap import CostMap, CostMapParams, Terrain, build_cost_map
+from augv.core.errors import EncodeError
 from augv.core.estimator import EstimatorConfig, Pose, PoseEstimator
 from augv.core.fusion import (
     FusionConfig,
@@ -69,15 +71,55 @@ from augv.core.guidance import (
 )
 from augv.core.mounts import ScannerConfig, default_scanners
 from augv.core.planner import Planner
-from augv.core.protocols.can import VcuState
+from augv.core.protocols.can import COMMAND, CanCodec, VcuState
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, RoadConfig, RoadReport, roads_in_vehicle_frame
 from augv.core.route import LocalRoute, RouteConfig
 from augv.core.waypoints import Guidance, WaypointConfig, WaypointTracker
 
-OK, STALE, FAULT, ABSENT = "OK", "STALE", "FAULT", "ABSENT"
-DRIVE, STOP = "DRIVE", "STOP"
+
+class Health(StrEnum):
+    """An input's health this frame (``NAV_Status`` carries it as the DBC's value table)."""
+
+    OK = "OK"  # within its limit
+    STALE = "STALE"  # older than its limit
+    FAULT = "FAULT"  # its driver says it is faulted
+    ABSENT = "ABSENT"  # never received
+
+
+class Mode(StrEnum):
+    """``NAV_Command.Mode``."""
+
+    DRIVE = "DRIVE"
+    STOP = "STOP"
+
+
+class StopReason(StrEnum):
+    """``NAV_Command.StopReason``: the names of the DBC's value table (``docs/can.md`` says what
+    each means); the codec sends the name, so a reason missing from the DBC is refused there."""
+
+    NONE = "NONE"
+    STALE_GPS = "STALE_GPS"
+    STALE_LASER = "STALE_LASER"
+    STALE_VEHICLE_STATE = "STALE_VEHICLE_STATE"
+    NO_PATH = "NO_PATH"
+    ARRIVED = "ARRIVED"
+    OVERRUN = "OVERRUN"
+    SHUTDOWN = "SHUTDOWN"
+    OPERATOR = "OPERATOR"
+    STARTUP = "STARTUP"
+    INTERNAL_ERROR = "INTERNAL_ERROR"
+    GPS_FROZEN = "GPS_FROZEN"
+    GPS_JUMP = "GPS_JUMP"
+    LASER_BLIND = "LASER_BLIND"
+    BUS_CONFLICT = "BUS_CONFLICT"
+    UNSAFE_COMMAND = "UNSAFE_COMMAND"
+    BLOCKED = "BLOCKED"
+
+
+OK, STALE, FAULT, ABSENT = Health.OK, Health.STALE, Health.FAULT, Health.ABSENT
+DRIVE, STOP = Mode.DRIVE, Mode.STOP
 
 
 @dataclass(frozen=True)
@@ -124,10 +166,10 @@ class FrameInputs:
 
 @dataclass(frozen=True)
 class Command:
-    mode: str  # DRIVE or STOP
+    mode: Mode
     heading_deg: float  # relative, positive to the left
     speed_mps: float
-    stop_reason: str = "NONE"
+    stop_reason: StopReason = StopReason.NONE
 
     def signals(self) -> dict[str, float | str]:
         return {
@@ -138,9 +180,23 @@ class Command:
         }
 
 
-def stop_command(reason: str, heading_deg: float = 0.0) -> Command:
-    """A STOP that asks for speed 0 and says why."""
-    return Command(STOP, heading_deg, 0.0, reason)
+def stop_command(reason: StopReason | str, heading_deg: float = 0.0) -> Command:
+    """A STOP that asks for speed 0 and says why (a name of :class:`StopReason`)."""
+    return Command(STOP, heading_deg, 0.0, StopReason(reason))
+
+
+def command_frame(
+    codec: CanCodec, command: Command, *, counter: int, data_id: int
+) -> tuple[Command, bytes]:
+    """The protected ``NAV_Command`` payload of ``command``, and the command it carries: a value
+    the DBC does not allow is an internal error, and ``STOP INTERNAL_ERROR`` (which always
+    encodes) goes out instead. The one send rule of the process and the simulations."""
+    try:
+        return command, codec.encode(COMMAND, command.signals(), counter=counter,
+                                     data_id=data_id)
+    except EncodeError:
+        stop = stop_command(StopReason.INTERNAL_ERROR)
+        return stop, codec.encode(COMMAND, stop.signals(), counter=counter, data_id=data_id)
 
 
 @dataclass(frozen=True)
@@ -163,7 +219,7 @@ class FrameConfig(NavConfig):
 
 @dataclass(frozen=True)
 class InputHealth:
-    health: str  # OK / STALE / FAULT / ABSENT
+    health: Health
     age_s: float | None  # since the input's newest message; None: never
     why: str = ""
 
@@ -209,7 +265,7 @@ class FrameState:
     tracker: WaypointTracker | None
     work: Workspace
     time_s: float | None = None
-    command: Command = field(default_factory=lambda: stop_command("STARTUP"))
+    command: Command = field(default_factory=lambda: stop_command(StopReason.STARTUP))
     last_fix_key: tuple[object, ...] | None = None
     last_valid_fix_s: float | None = None
     last_vcu_rx_s: float | None = None
@@ -292,12 +348,17 @@ def _health(age: float | None, limit: float, fault: str | None) -> InputHealth:
     return InputHealth(OK, age)
 
 
-def _newest_scan_s(given: Scan | Sequence[Scan] | None) -> float | None:
+def scans_given(given: Scan | Sequence[Scan] | None) -> list[Scan]:
+    """One scanner's entry of :attr:`FrameInputs.scans` as a list, oldest first."""
     if given is None:
-        return None
+        return []
     if isinstance(given, Scan):
-        return float(given.host_time)
-    times = [float(s.host_time) for s in given if s is not None]
+        return [given]
+    return [s for s in given if s is not None]
+
+
+def _newest_scan_s(given: Scan | Sequence[Scan] | None) -> float | None:
+    times = [float(s.host_time) for s in scans_given(given)]
     return max(times) if times else None
 
 
@@ -332,24 +393,24 @@ def decide(
     pose: Pose | None,
     waypoint: Guidance | None,
     has_path: bool,
-) -> str | None:
+) -> StopReason | None:
     """The stop reason, or None to drive (the order of the module docstring)."""
     if health["vehicle"].health == OK and vcu is not None and (
         vcu.drive_mode != "AUTO" or vcu.emergency_stop
     ):
-        return "OPERATOR"
+        return StopReason.OPERATOR
     if health["vehicle"].health != OK:
-        return "STALE_VEHICLE_STATE"
+        return StopReason.STALE_VEHICLE_STATE
     if any(h.health != OK for k, h in health.items() if k.startswith("lasers.")):
-        return "STALE_LASER"
+        return StopReason.STALE_LASER
     if health["gps"].health != OK or health["gps_fix"].health != OK:
-        return "STALE_GPS"
+        return StopReason.STALE_GPS
     if pose is None or not pose.initialised:
-        return "STALE_GPS"
+        return StopReason.STALE_GPS
     if waypoint is not None and waypoint.arrived:
-        return "ARRIVED"
+        return StopReason.ARRIVED
     if not has_path:
-        return "NO_PATH"
+        return StopReason.NO_PATH
     return None
 
 
@@ -457,7 +518,10 @@ def step(
         gx, gy = grid.cell_centre(*goal)
         if math.hypot(gx - held[0], gy - held[1]) <= g.goal_hold_radius_m:
             # the same goal as last frame: keep to the last path's side (a new goal is planned
-            # for afresh, so a path that went to a stopgap goal is not kept to)
+            # for afresh, so a path that went to a stopgap goal is not kept to); on the
+            # planner's own copy: the record shows the cost map as it was built
+            if plan_cost is costmap.cost:
+                plan_cost = plan_cost.copy()
             hold_path(plan_cost, fusion.pose.to_vehicle(state.path_odom), grid,
                       cfg.costs.obstacle, g.path_hold_cost, g.path_hold_radius_m)
     if (
@@ -494,7 +558,7 @@ def step(
         h.health != ABSENT for k, h in health.items() if k != "roads"
     )
     if not started and reason is not None and reason.startswith("STALE"):
-        reason = "STARTUP"
+        reason = StopReason.STARTUP
     heading = max(-180.0, min(180.0, heading))
     if reason is None:
         command = Command(DRIVE, heading, round(speed_cmd, 2))

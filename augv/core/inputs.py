@@ -26,7 +26,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from augv.core.frame import FrameInputs
+from augv.core.frame import FrameInputs, scans_given
 from augv.core.protocols import e2e
 from augv.core.protocols.can import STATE, CanCodec, ProtectedReceiver, VcuState
 from augv.core.protocols.nmea import GpsFix
@@ -141,14 +141,6 @@ class InputAssembler:
         )
 
 
-def _scan_times(given: Scan | Iterable[Scan] | None) -> list[float]:
-    if given is None:
-        return []
-    if isinstance(given, Scan):
-        return [float(given.host_time)]
-    return [float(s.host_time) for s in given]
-
-
 def digest(inputs: FrameInputs) -> dict[str, Any]:
     """The compact account of one snapshot: the tick time, each scanner's scans by receive
     time, the fix (receive time, UTC time, revision), the VCU state's receive time and alive
@@ -160,7 +152,8 @@ def digest(inputs: FrameInputs) -> dict[str, Any]:
     roads = inputs.roads
     return {
         "now_s": inputs.now_s,
-        "scans": {name: _scan_times(given) for name, given in sorted(inputs.scans.items())},
+        "scans": {name: [float(s.host_time) for s in scans_given(given)]
+                  for name, given in sorted(inputs.scans.items())},
         "fix": None if fix is None else {
             "host_time": fix.host_time, "time_us": fix.time_us, "revision": fix.revision,
         },

@@ -49,15 +49,14 @@ from typing import Protocol
 
 import numpy as np
 
-from augv.core.errors import EncodeError
 from augv.core.frame import (
     Command,
     FrameConfig,
     FrameInputs,
     FrameRecord,
+    command_frame,
     new_state,
     step,
-    stop_command,
 )
 from augv.core.geodesy import LocalFrame
 from augv.core.protocols import cola as C
@@ -361,16 +360,10 @@ class FastRun:
         return True
 
     def _send(self, command: Command) -> Command:
-        """NAV_Command on the bus as ``augv run`` sends it (a value the DBC refuses: STOP)."""
+        """NAV_Command on the bus as ``augv run`` sends it (:func:`command_frame`)."""
         counter = e2e.next_counter(self.counter)
-        can = self.devices.can
-        try:
-            data = self.codec.encode(COMMAND, command.signals(), counter=counter,
-                                     data_id=can.command_data_id)
-        except EncodeError:
-            command = stop_command("INTERNAL_ERROR")
-            data = self.codec.encode(COMMAND, command.signals(), counter=counter,
-                                     data_id=can.command_data_id)
+        command, data = command_frame(self.codec, command, counter=counter,
+                                      data_id=self.devices.can.command_data_id)
         self.counter = counter
         self.inbox.append((self.codec.frame_id(COMMAND), data))
         if self.recording is not None:

@@ -57,6 +57,8 @@ from augv.core.frame import (
     FrameInputs,
     FrameRecord,
     FrameState,
+    StopReason,
+    command_frame,
     new_state,
     step,
     stop_command,
@@ -244,18 +246,13 @@ class Process:
     # --- the bus -----------------------------------------------------------------------------
 
     def send(self, command: Command) -> bool:
-        """Put ``command`` on the bus now. A value the DBC does not allow is an internal error:
-        a STOP goes out instead (and that cannot fail to encode)."""
-        try:
-            ok = self.link.send_command(
-                command.heading_deg, command.speed_mps, command.mode, command.stop_reason
-            )
-        except EncodeError as exc:
+        """Put ``command`` on the bus now (a value the DBC does not allow is an internal error:
+        ``STOP INTERNAL_ERROR`` goes out instead, see :func:`augv.core.frame.command_frame`)."""
+        sent, ok = self.link.send_command(command)
+        if sent is not command:
             self.internal_errors += 1
-            log.error("command_not_encodable", error=str(exc), command=repr(command))
-            command = stop_command("INTERNAL_ERROR")
-            ok = self.link.send_command(0.0, 0.0, command.mode, command.stop_reason)
-        self.last_command = command
+            log.error("command_not_encodable", command=repr(command))
+        self.last_command = sent
         return ok
 
     def send_status(self, record: FrameRecord | None) -> None:
@@ -290,10 +287,7 @@ class Process:
         """Every Numba kernel compiled or loaded from its cache and run once, the CAN codec
         once (:func:`augv.core.frame.warm_up`)."""
         warm_up(self.frame_cfg, self.route)
-        self.link.codec.encode(
-            "NAV_Command", {"Heading": 0.0, "Speed": 0.0, "Mode": "STOP", "StopReason": "STARTUP"},
-            counter=0, data_id=0,
-        )
+        command_frame(self.link.codec, stop_command(StopReason.STARTUP), counter=0, data_id=0)
 
     # --- the frame loop ----------------------------------------------------------------------
 
@@ -325,7 +319,7 @@ class Process:
             except Exception as exc:  # a bug in the frame: stop, say so, and go on afresh
                 self.internal_errors += 1
                 log.exception("frame_failed", error=repr(exc), seq=tick.seq)
-                command = stop_command("INTERNAL_ERROR")
+                command = stop_command(StopReason.INTERNAL_ERROR)
                 self.state = new_state(self.frame_cfg, self.route)
             spent = time.perf_counter() - t0
             self.compute.add(spent)
@@ -333,7 +327,7 @@ class Process:
             if overrun:
                 self.overruns += 1
                 log.warning("frame_overrun", compute_s=round(spent, 4), budget_s=budget)
-                command = stop_command("OVERRUN", command.heading_deg)
+                command = stop_command(StopReason.OVERRUN, command.heading_deg)
             self.send(command)
             if self.recorder is not None:
                 self.recorder.frame(self.frames + 1, inputs, record, stepped,
@@ -410,7 +404,7 @@ class Process:
             await self._frames()
         finally:
             # the first thing on the way out: the vehicle is told to stop, and why
-            self.send(stop_command("SHUTDOWN"))
+            self.send(stop_command(StopReason.SHUTDOWN))
             self.notifier.stopping("shutting down: STOP sent")
             log.info("shutdown", frames=self.frames, overruns=self.overruns)
             await self.supervisor.stop()
