@@ -327,14 +327,16 @@ def test_trench_width_rule_through_the_cost_map(width: float, y0: float, crossed
     if crossed:
         assert np.all(cm.cost[inside] == scene.costs.trench)
         start, goal = GRID.cell_of(3.1, 0.0), GRID.cell_of(17.9, 0.0)
-        result = planner.plan(cm.cost, goal, start)
+        planner.solve(cm.cost, goal, start)
+        result = planner.result()
         assert result.reachable
         on_trench = truth[result.cells[:, 0], result.cells[:, 1]]
         assert 3 <= on_trench.sum() <= 6, "straight across, about 0.8 m of trench cells"
     else:
         assert np.all(cm.cost[inside] == scene.costs.obstacle)
         start, goal = GRID.cell_of(3.1, 5.0), GRID.cell_of(17.9, -5.0)
-        result = planner.plan(cm.cost, goal, start)
+        planner.solve(cm.cost, goal, start)
+        result = planner.result()
         assert result.reachable
         assert not near(truth)[result.cells[:, 0], result.cells[:, 1]].any(), "goes round it"
 

@@ -117,14 +117,20 @@ def test_large_and_degenerate_grids(impl: str, diagonal: str, side: int) -> None
 def test_planner_buffers_are_reused_across_frames() -> None:
     rng = np.random.default_rng(7)
     planner = Planner((30, 30), diagonal="1.4")
+    field_buffer = planner.padded_values().ctypes.data
     for _ in range(20):
         cost = rng.choice(np.array([1, 3, 5, IMPASSABLE], dtype=np.int32), size=(30, 30))
         goal = tuple(int(x) for x in rng.integers(0, 30, size=2))
+        start = tuple(int(x) for x in rng.integers(0, 30, size=2))
         cost[goal] = 1
-        planner.compute(cost, goal)
+        planner.solve(cost, goal, start)
+        # the same memory holds every frame's field: nothing was allocated for it
+        assert planner.padded_values().ctypes.data == field_buffer
         np.testing.assert_array_equal(
             planner.values(), as_expected(csgraph_field(cost, goal, "1.4"))
         )
+        if len(planner.last_path()):
+            check_path(cost, planner.values(), planner.last_path(), goal, "1.4")
 
 
 def test_everything_blocked_but_goal() -> None:
@@ -236,9 +242,10 @@ def test_a_front_deeper_than_the_buckets_grows_them_and_stays_exact(diagonal: st
     cost, goal, start = np.full((60, 60), 3, dtype=np.int32), (31, 30), (0, 0)
     cost[10:50:4, 5:55] = IMPASSABLE
     planner = Planner(cost.shape, diagonal=diagonal)
-    planner._buckets(planner._top.shape[0], 2)
+    kernels = planner._kernels
+    kernels._buckets(kernels.top.shape[0], 2)
     planner.solve(cost, goal, start)
-    assert planner._bucket.shape[1] > 2
+    assert kernels.bucket.shape[1] > 2
     expected = as_expected(csgraph_field(cost, goal, diagonal))
     np.testing.assert_array_equal(planner.values(), expected)
     check_path(cost, planner.values(), planner.last_path(), goal, diagonal)
@@ -287,13 +294,15 @@ def test_walls_of_any_dtype_stay_walls(impl: str, dtype, wall) -> None:
 
 
 @pytest.mark.parametrize("impl", IMPLS)
-def test_compute_after_solve_leaves_no_stale_path(impl: str) -> None:
+def test_a_field_without_a_start_leaves_no_stale_path(impl: str) -> None:
     cost = np.full((4, 4), 1, dtype=np.int32)
     planner = Planner(cost.shape, diagonal="1", implementation=impl)
     planner.solve(cost, (3, 3), (0, 0))
-    planner.compute(cost, (0, 3))
+    assert planner.solve(cost, (0, 3)) == 0
     assert planner.last_path().shape == (0, 2)
-    assert planner.path((3, 0)).tolist() == [[3, 0], [2, 1], [1, 2], [0, 3]]
+    assert planner.value_at((3, 0)) == 3
+    planner.solve(cost, (0, 3), (3, 0))
+    assert planner.last_path().tolist() == [[3, 0], [2, 1], [1, 2], [0, 3]]
 
 
 @pytest.mark.parametrize("impl", IMPLS)
@@ -306,8 +315,7 @@ def test_a_refused_frame_leaves_no_field_behind(impl: str) -> None:
     with pytest.raises(InputError, match="below 1"):
         planner.solve(bad, (3, 3), (0, 0))
     assert (planner.values() == UNREACHABLE).all() and planner.last_path().shape == (0, 2)
-    with pytest.raises(InputError, match="needs a field"):
-        planner.path((0, 0))
+    assert planner.result().cells.shape == (0, 2) and not planner.result().reachable
     assert planner.solve(cost, (3, 3), (0, 0)) == 9  # the next good frame plans as before
 
 

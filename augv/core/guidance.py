@@ -158,7 +158,7 @@ def select_goal(
     last goal in this frame's vehicle frame, whose neighbourhood scores ``hold_m`` less."""
     if cost[start] >= reach.impassable:
         return None
-    reach.compute(cost, start)
+    reach.solve(cost, start)
     padded = reach.padded_values()
     held_cell = grid.cell_of(*held) if held is not None else None
     hold = (

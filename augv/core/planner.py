@@ -112,11 +112,140 @@ def _check_cell(name: str, cell: tuple[int, int], shape: tuple[int, int]) -> tup
     return r, c
 
 
+def _check_goal(cost: np.ndarray, goal: tuple[int, int], threshold: int,
+                shown: np.ndarray | None = None) -> tuple[int, int]:
+    """``goal`` as a cell of ``cost`` that is passable (below ``threshold``), or InputError; the
+    message quotes ``shown``'s value (the caller's own array, 255 in a uint8 map)."""
+    g = _check_cell("goal", goal, cost.shape)
+    if cost[g] >= threshold:
+        value = (cost if shown is None else shown)[g]
+        raise InputError(f"goal {g} is on an impassable cell (cost {value})")
+    return g
+
+
+class _Reference:
+    """The paper's FIFO wavefront and RECURSIVE_REDUCE_COST (with an explicit stack), on packed
+    cells: the readable reference, and the fast kernels' fallback for grids so costly that the
+    bucket queue's memory bound cannot hold them (the same results)."""
+
+    def __init__(self, p: Planner) -> None:
+        npad = p.value.shape[0]
+        self.p = p
+        self.cell = np.empty(npad, dtype=np.int64)
+        self.offsets = mdt.offsets_for(p.pc)
+        self.weights = mdt.weights_for(p.diagonal)
+        self.queue = np.empty(npad, dtype=np.int64)
+        self.flags = np.empty(npad, dtype=np.bool_)
+
+    def _pack(self, cost: np.ndarray, threshold: int) -> int:
+        tmax = mdt.pack_costs(cost, threshold, self.cell)
+        if tmax < 0:
+            raise InputError("cost contains passable values below 1; allowed: integers >= 1")
+        return tmax
+
+    def field(self, cost: np.ndarray, threshold: int, goal: int, *, reduce: bool = True) -> None:
+        p = self.p
+        tmax = self._pack(cost, threshold)
+        p.check_range(cost.size, max(1, tmax), 0)
+        mdt.wavefront_field(self.cell, self.offsets, self.weights, goal, self.queue, self.flags)
+        if reduce:
+            mdt.reduce_field(self.cell, self.offsets, self.weights, goal, self.queue,
+                             self.flags)
+        vmax = mdt.unpack_values(self.cell, p.tcost, p.value)
+        if reduce:
+            p.check_range(cost.size, tmax, vmax)
+        p.last_kernels = "reference"
+
+    def solve(self, cost: np.ndarray, threshold: int, goal: int, start: int) -> tuple[int, int]:
+        """The field towards ``goal`` and the path from ``start`` (padded flat indices):
+        (path length, V(start))."""
+        self.field(cost, threshold, goal)
+        p = self.p
+        n = mdt.descend(p.value, p.tcost, p.pc, p.ws, p.wd, start, goal, p.path_cells)
+        if n < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
+            raise RuntimeError("steepest descent found an inconsistent value field")
+        return n, int(p.value[start])
+
+
+class _Fast:
+    """Dial's bucket-queue kernel (:func:`augv.core.mdt.plan_fast`): field and path in one call,
+    with buckets grown as the grid's costs need, within the memory bound."""
+
+    def __init__(self, p: Planner) -> None:
+        self.p = p
+        npad = p.value.shape[0]
+        self.work = np.empty(mdt.workspace_size(npad), dtype=np.int32)
+        # the kernel keeps its costs and values in the workspace: the planner reads them there
+        p.tcost = self.work[:npad]
+        p.value = self.work[npad : 2 * npad]
+        # buckets for costs up to 15; a costlier grid gets more of them, a deeper front
+        # deeper ones (see mdt.bucket_depth)
+        self._buckets(mdt.bucket_count(15, p.ws, p.wd))
+        self.reference: _Reference | None = None
+        #: frames handed to the reference kernels because of the memory bound
+        self.fallbacks = 0
+
+    def _buckets(self, count: int, depth: int | None = None) -> None:
+        self.top = np.empty(count, dtype=np.int32)
+        depth = mdt.bucket_depth(count, *self.p.shape) if depth is None else depth
+        self.bucket = np.empty((count, depth), dtype=np.int32)
+
+    @property
+    def bucket_bytes(self) -> int:
+        return int(self.top.nbytes + self.bucket.nbytes)
+
+    def solve(self, cost: np.ndarray, threshold: int, goal: int, start: int) -> tuple[int, int]:
+        p = self.p
+        while True:
+            out = mdt.plan_fast(cost, threshold, p.unreachable, p.ws, p.wd, goal, start,
+                                self.work, self.top, self.bucket, p.path_cells)
+            if out[1] == mdt.FEW_BUCKETS:  # costlier than the buckets so far: more of them
+                count = mdt.bucket_count(out[0], p.ws, p.wd)
+                if count <= mdt.MAX_BUCKETS:
+                    self._buckets(count)
+                    continue
+            elif out[1] == mdt.BUCKET_FULL:
+                depth = self.bucket.shape[1]
+                deeper = mdt.bucket_depth(self.top.shape[0], *p.shape, deeper_than=depth)
+                if deeper > depth:  # a deeper front than so far: deeper buckets
+                    self._buckets(self.top.shape[0], deeper)
+                    continue
+            else:
+                p.last_kernels = "fast"
+                break
+            # So many buckets (huge costs) that the memory bound leaves too few or too shallow
+            # ones: the reference kernels are exact in bounded memory, only slower.
+            if self.reference is None:
+                self.reference = _Reference(p)
+            self.fallbacks += 1
+            return self.reference.solve(cost, threshold, goal, start)
+        code = out[1]
+        if code == mdt.COST_BELOW_ONE:
+            raise InputError("cost contains passable values below 1; allowed: integers >= 1")
+        if code == mdt.OUT_OF_RANGE:
+            p.check_range(cost.size, out[0], 0)
+        if code == mdt.GOAL_BLOCKED:  # pragma: no cover - the goal is checked first
+            raise InputError("goal is on an impassable cell")
+        p.check_range(cost.size, out[0], code)
+        if out[2] < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
+            raise RuntimeError("steepest descent found an inconsistent value field")
+        return int(out[2]), int(out[3])
+
+
+#: the implementations by their configuration name (``[planner] implementation``)
+IMPLEMENTATIONS: dict[str, type[_Fast] | type[_Reference]] = {
+    "fast": _Fast, "reference": _Reference,
+}
+
+
 class Planner:
     """MDT planner for one grid shape, with every buffer allocated once.
 
     ``implementation``: ``"fast"`` (bucket queue) or ``"reference"`` (the paper's FIFO wavefront
-    followed by the recursive reduce). Both give the same field.
+    followed by the recursive reduce), chosen here once. Both give the same field.
+
+    :meth:`solve` is the one thing that plans; :meth:`values`, :meth:`padded_values`,
+    :meth:`value_at`, :meth:`last_path` and :meth:`result` read what the last call found.
     """
 
     def __init__(
@@ -128,9 +257,11 @@ class Planner:
         impassable: int = IMPASSABLE,
         unreachable: int = UNREACHABLE,
     ) -> None:
-        if implementation not in ("fast", "reference"):
+        kernels = IMPLEMENTATIONS.get(implementation)
+        if kernels is None:
             raise InputError(
-                f"implementation must be 'fast' or 'reference', not {implementation!r}"
+                f"implementation must be one of {', '.join(map(repr, IMPLEMENTATIONS))}, "
+                f"not {implementation!r}"
             )
         if diagonal not in ("1", "1.4"):
             raise InputError(f"diagonal must be '1' or '1.4', not {diagonal!r}")
@@ -148,40 +279,34 @@ class Planner:
                 f"{mdt.INF}, not {unreachable!r}"
             )
         self.scale = 10 if diagonal == "1.4" else 1
-        self._ws, self._wd = (10, 14) if diagonal == "1.4" else (1, 1)
+        self.ws, self.wd = (10, 14) if diagonal == "1.4" else (1, 1)
         rows, cols = self.shape
-        self._pc = cols + 2
+        self.pc = cols + 2
         npad = (rows + 2) * (cols + 2)
-        self._path_cells = np.empty((npad + 1, 2), dtype=np.int64)
-        if implementation == "fast":
-            self._work = np.empty(mdt.workspace_size(npad), dtype=np.int32)
-            self._tcost = self._work[:npad]
-            self._value = self._work[npad : 2 * npad]
-            # buckets for costs up to 15; a costlier grid gets more of them, a deeper front
-            # deeper ones (see mdt.bucket_depth)
-            self._buckets(mdt.bucket_count(15, self._ws, self._wd))
-        else:
-            self._tcost = np.empty(npad, dtype=np.int32)
-            self._value = np.empty(npad, dtype=np.int32)
-            self._reference_buffers()
-        self._value[:] = mdt.INF
+        self.path_cells = np.empty((npad + 1, 2), dtype=np.int64)
+        self.tcost = np.empty(npad, dtype=np.int32)
+        self.value = np.empty(npad, dtype=np.int32)
+        self._kernels = kernels(self)  # the fast kernels put tcost and value in their workspace
+        self.value[:] = mdt.INF
         self._goal = -1
         self._n_path = 0
+        self._v_start = self.unreachable
         self._thresholds: dict[np.dtype, int] = {}
         #: which kernels computed the last field: "fast", or "reference" (the reference
         #: implementation, or a fast planner's frame whose costs need more buckets than the
         #: memory bound allows); "" before the first field
         self.last_kernels = ""
-        #: frames a fast planner handed to the reference kernels because of that bound
-        self.fallbacks = 0
+
+    @property
+    def fallbacks(self) -> int:
+        """Frames a fast planner handed to the reference kernels because of the memory bound."""
+        return self._kernels.fallbacks if isinstance(self._kernels, _Fast) else 0
 
     @property
     def bucket_bytes(self) -> int:
         """Memory held by the fast kernel's bucket queue (0 for the reference planner); at most
         4 * mdt.BUCKET_ENTRIES (16 MB) however costly the grid."""
-        if self.implementation != "fast":
-            return 0
-        return int(self._top.nbytes + self._bucket.nbytes)
+        return self._kernels.bucket_bytes if isinstance(self._kernels, _Fast) else 0
 
     def _threshold(self, cost: np.ndarray) -> int:
         """:func:`impassable_for` the dtype of ``cost``, looked up once per dtype."""
@@ -190,131 +315,59 @@ class Planner:
             t = self._thresholds[cost.dtype] = impassable_for(cost.dtype, self.impassable)
         return t
 
-    def _flat(self, r: int, c: int) -> int:
-        return (r + 1) * self._pc + (c + 1)
+    def flat(self, cell: tuple[int, int]) -> int:
+        """The padded flat index of a (row, col) cell, as the kernels address it."""
+        return (cell[0] + 1) * self.pc + (cell[1] + 1)
 
-    def _set_goal(self, cost: np.ndarray, goal: tuple[int, int]) -> None:
-        if cost.shape != self.shape:
-            raise InputError(f"cost shape {cost.shape} does not match the planner's {self.shape}")
-        gr, gc = _check_cell("goal", goal, self.shape)
-        if cost[gr, gc] >= self._threshold(cost):
-            raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {cost[gr, gc]})")
-        self._goal = self._flat(gr, gc)
-
-    def compute(self, cost: np.ndarray, goal: tuple[int, int]) -> None:
-        """Value field for ``cost`` (int32, shape ``self.shape``, values >= 1) towards ``goal``;
-        read it with :meth:`values`, :meth:`value_at` and :meth:`path`.
+    def solve(
+        self, cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int] | None = None
+    ) -> int:
+        """The value field of ``cost`` (int32 of ``self.shape``, values >= 1) towards ``goal``
+        and, with a ``start``, the path from it: returns V(start) (V(goal) = 0 without one), or
+        ``unreachable`` when the start has no path. Read the results with :meth:`values`,
+        :meth:`last_path`, :meth:`value_at` and :meth:`result`.
 
         Raises InputError for a goal off the grid or on an impassable cell, or costs the planner
         cannot serve; the planner then holds no field until the next successful call.
         """
         try:
-            self._compute(cost, goal)
+            if cost.shape != self.shape:
+                raise InputError(
+                    f"cost shape {cost.shape} does not match the planner's {self.shape}")
+            threshold = self._threshold(cost)
+            g = self.flat(_check_goal(cost, goal, threshold))
+            s = g if start is None else self.flat(_check_cell("start", start, self.shape))
+            self._goal = g
+            n, v = self._kernels.solve(cost, threshold, g, s)
         except InputError:
             self._invalidate()
             raise
-        self._n_path = 0  # the descent of the fast kernel ran from the goal: no path to show
-
-    def _compute(self, cost: np.ndarray, goal: tuple[int, int]) -> None:
-        self._set_goal(cost, goal)
-        if self.implementation == "fast":
-            self._plan_fast(cost, self._goal)
-        else:
-            self._reference_field(cost)
-
-    def _reference_buffers(self) -> None:
-        npad = self._tcost.shape[0]
-        self._cell = np.empty(npad, dtype=np.int64)
-        self._offsets = mdt.offsets_for(self._pc)
-        self._weights = mdt.weights_for(self.diagonal)
-        self._queue = np.empty(npad, dtype=np.int64)
-        self._flags = np.empty(npad, dtype=np.bool_)
-
-    def _reference_field(self, cost: np.ndarray) -> tuple[int, int]:
-        """The paper's wavefront and recursive reduce into the value grid; (tmax, largest V)."""
-        tmax = mdt.pack_costs(cost, self._threshold(cost), self._cell)
-        if tmax < 0:
-            raise InputError("cost contains passable values below 1; allowed: integers >= 1")
-        self._check_range(cost.size, max(1, tmax), 0)
-        mdt.wavefront_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
-                            self._flags)
-        mdt.reduce_field(self._cell, self._offsets, self._weights, self._goal, self._queue,
-                         self._flags)
-        vmax = mdt.unpack_values(self._cell, self._tcost, self._value)
-        self._check_range(cost.size, tmax, vmax)
-        self.last_kernels = "reference"
-        return tmax, vmax
+        # without a start the descent ran from the goal: there is no path to show
+        self._n_path = n if start is not None else 0
+        self._v_start = v if n > 0 and v < mdt.INF else self.unreachable
+        return self._v_start
 
     def _invalidate(self) -> None:
-        """After a refused frame: no goal, no path, every value unreachable, rather than a field
+        """After a refused call: no goal, no path, every value unreachable, rather than a field
         that no longer matches the costs half-packed into the buffers."""
         self._goal = -1
         self._n_path = 0
-        self._value[:] = mdt.INF
+        self._v_start = self.unreachable
+        self.value[:] = mdt.INF
         self.last_kernels = ""
 
-    def _buckets(self, count: int, depth: int | None = None) -> None:
-        self._top = np.empty(count, dtype=np.int32)
-        depth = mdt.bucket_depth(count, *self.shape) if depth is None else depth
-        self._bucket = np.empty((count, depth), dtype=np.int32)
-
-    def _plan_fast(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
-        threshold = self._threshold(cost)
-        while True:
-            out = mdt.plan_fast(cost, threshold, self.unreachable, self._ws, self._wd,
-                                self._goal, start, self._work, self._top, self._bucket,
-                                self._path_cells)
-            if out[1] == mdt.FEW_BUCKETS:  # costlier than the buckets so far: more of them
-                count = mdt.bucket_count(out[0], self._ws, self._wd)
-                if count <= mdt.MAX_BUCKETS:
-                    self._buckets(count)
-                    continue
-            elif out[1] == mdt.BUCKET_FULL:
-                depth = self._bucket.shape[1]
-                deeper = mdt.bucket_depth(self._top.shape[0], *self.shape, deeper_than=depth)
-                if deeper > depth:  # a deeper front than so far: deeper buckets
-                    self._buckets(self._top.shape[0], deeper)
-                    continue
-            else:
-                self.last_kernels = "fast"
-                break
-            # So many buckets (huge costs) that the memory bound leaves too few or too shallow
-            # ones: the reference kernels are exact in bounded memory, only slower.
-            out = self._plan_reference(cost, start)
-            self.fallbacks += 1
-            break
-        code = out[1]
-        if code == mdt.COST_BELOW_ONE:
-            raise InputError("cost contains passable values below 1; allowed: integers >= 1")
-        if code == mdt.OUT_OF_RANGE:
-            self._check_range(cost.size, out[0], 0)
-        if code == mdt.GOAL_BLOCKED:  # pragma: no cover - _set_goal refuses it first
-            raise InputError("goal is on an impassable cell")
-        self._check_range(cost.size, out[0], code)
-        if out[2] < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
-            raise RuntimeError("steepest descent found an inconsistent value field")
-        return out
-
-    def _plan_reference(self, cost: np.ndarray, start: int) -> tuple[int, int, int, int]:
-        """The reference kernels, for a grid the fast one's buckets cannot hold; same results."""
-        if not hasattr(self, "_cell"):
-            self._reference_buffers()
-        tmax, vmax = self._reference_field(cost)
-        n = mdt.descend(self._value, self._tcost, self._pc, self._ws, self._wd, start,
-                        self._goal, self._path_cells)
-        return tmax, vmax, n, int(self._value[start])
-
-    def _check_range(self, cells: int, tmax: int, last: int) -> None:
-        if cells * tmax * self._wd >= mdt.INF:
+    def check_range(self, cells: int, tmax: int, last: int) -> None:
+        """InputError where 32-bit values could overflow or reach the unreachable mark."""
+        if cells * tmax * self.wd >= mdt.INF:
             # a value could reach INF and be mistaken for "unreachable": refuse, never guess
             rows, cols = self.shape
-            fit = (mdt.INF - 1) // (cells * self._wd)
+            fit = (mdt.INF - 1) // (cells * self.wd)
             remedy = f"passable costs up to {fit} fit" if fit >= 1 else "no costs fit"
-            if self._wd > 1:
+            if self.wd > 1:
                 remedy += f", or up to {(mdt.INF - 1) // cells} with diagonal 1 (unit weights)"
             raise InputError(
                 f"grid {rows}x{cols} with passable costs up to {tmax} is too large for exact "
-                f"32-bit values: rows * cols * max cost * {self._wd} must be below 2**30; "
+                f"32-bit values: rows * cols * max cost * {self.wd} must be below 2**30; "
                 f"{remedy}"
             )
         if last >= self.unreachable:
@@ -327,72 +380,39 @@ class Planner:
         """The last computed field as the kernels hold it, without a copy: (rows + 2, cols + 2)
         int32 with a one-cell border; a value >= :data:`augv.core.mdt.INF` is unreachable."""
         rows, cols = self.shape
-        return self._value.reshape(rows + 2, cols + 2)
+        return self.value.reshape(rows + 2, cols + 2)
 
     def values(self) -> np.ndarray:
         """The last computed field, (rows, cols) int64 with ``unreachable`` where no path."""
-        rows, cols = self.shape
-        v = self._value.reshape(rows + 2, cols + 2)[1:-1, 1:-1].astype(np.int64)
+        v = self.padded_values()[1:-1, 1:-1].astype(np.int64)
         v[v >= mdt.INF] = self.unreachable
         return v
 
-    def _descend(self, start: int) -> None:
-        n = mdt.descend(self._value, self._tcost, self._pc, self._ws, self._wd, start,
-                        self._goal, self._path_cells)
-        if n < 0:  # pragma: no cover - would mean a kernel bug; never a silent wrong path
-            raise RuntimeError("steepest descent found an inconsistent value field")
-        self._n_path = n
-
-    def path(self, start: tuple[int, int]) -> np.ndarray:
-        """Cells (N, 2) from ``start`` to the goal of the last :meth:`compute`; empty if none."""
-        if self._goal < 0:
-            raise InputError("path() needs a field: no compute() or solve() has succeeded")
-        self._descend(self._flat(*_check_cell("start", start, self.shape)))
-        return self.last_path()
-
-    def solve(self, cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]) -> int:
-        """Field and path in one call, the frame loop's fast path: returns V(start), or
-        ``unreachable`` when there is no path; read the results with :meth:`values`,
-        :meth:`last_path` and :meth:`value_at`. ``cost`` must be int32 of ``self.shape``.
-        """
-        try:
-            s = self._flat(*_check_cell("start", start, self.shape))
-            if self.implementation == "fast":
-                self._set_goal(cost, goal)
-                _, _, n, v_start = self._plan_fast(cost, s)
-                self._n_path = n
-                return v_start if n > 0 else self.unreachable
-            self._compute(cost, goal)
-        except InputError:
-            self._invalidate()
-            raise
-        self._descend(s)
-        return self._value_flat(s) if self._n_path > 0 else self.unreachable
-
-    def _value_flat(self, s: int) -> int:
-        v = int(self._value[s])
-        return self.unreachable if v >= mdt.INF else v
-
     def last_path(self) -> np.ndarray:
-        """Cells (N, 2) of the path found by the last :meth:`solve`."""
-        return self._path_cells[: self._n_path].copy()
+        """Cells (N, 2) of the path found by the last :meth:`solve` (a copy); empty if none."""
+        return self.path_cells[: self._n_path].copy()
 
     def value_at(self, cell: tuple[int, int]) -> int:
-        return self._value_flat(self._flat(*_check_cell("cell", cell, self.shape)))
+        v = int(self.value[self.flat(_check_cell("cell", cell, self.shape))])
+        return self.unreachable if v >= mdt.INF else v
 
-    def plan(self, cost: np.ndarray, goal: tuple[int, int], start: tuple[int, int]) -> PlanResult:
-        """:meth:`solve`, with the field and path copied out into a :class:`PlanResult`."""
-        v_start = self.solve(cost, goal, start)
+    def result(self) -> PlanResult:
+        """The last :meth:`solve` with its field and path copied out."""
         cells = self.last_path()
-        reachable = len(cells) > 0
-        return PlanResult(
-            values=self.values(),
-            cells=cells,
-            cost=v_start,
-            reachable=reachable,
-            scale=self.scale,
-            unreachable=self.unreachable,
-        )
+        return PlanResult(values=self.values(), cells=cells, cost=self._v_start,
+                          reachable=len(cells) > 0, scale=self.scale,
+                          unreachable=self.unreachable)
+
+    def wavefront(self, cost: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
+        """The paper's single FIFO wavefront without the recursive reduce (its Figures 5 and 6),
+        with this planner's buffers: exact for constant T, inconsistent where fronts of
+        different cost meet otherwise. Returns the field as :meth:`values`."""
+        threshold = self._threshold(cost)
+        g = self.flat(_check_goal(cost, goal, threshold))
+        ref = self._kernels if isinstance(self._kernels, _Reference) else _Reference(self)
+        ref.field(cost, threshold, g, reduce=False)
+        self._goal, self._n_path = g, 0
+        return self.values()
 
 
 def wavefront_values(
@@ -403,19 +423,11 @@ def wavefront_values(
     impassable: int = IMPASSABLE,
     unreachable: int = UNREACHABLE,
 ) -> np.ndarray:
-    """The paper's single FIFO wavefront without the recursive reduce (its Figures 5 and 6):
-    exact for constant T, inconsistent where fronts of different cost meet otherwise."""
+    """:meth:`Planner.wavefront` of validated costs (the paper's Figures 5 and 6)."""
     t = validate_costs(cost, impassable)
     p = Planner(t.shape, diagonal=diagonal, implementation="reference", impassable=impassable,
                 unreachable=unreachable)
-    gr, gc = _check_cell("goal", goal, t.shape)
-    if t[gr, gc] >= impassable:
-        raise InputError(f"goal {(gr, gc)} is on an impassable cell (cost {t[gr, gc]})")
-    if mdt.pack_costs(t, impassable, p._cell) < 0:  # pragma: no cover - validated above
-        raise InputError("cost contains passable values below 1")
-    mdt.wavefront_field(p._cell, p._offsets, p._weights, p._flat(gr, gc), p._queue, p._flags)
-    mdt.unpack_values(p._cell, p._tcost, p._value)
-    return p.values()
+    return p.wavefront(t, goal)
 
 
 def plan(
@@ -434,9 +446,7 @@ def plan(
     off the grid or on an impassable cell, or an invalid cost array, raises InputError.
     """
     t = validate_costs(cost, impassable)
-    g = _check_cell("goal", goal, t.shape)
-    if t[g] >= impassable:  # said with the caller's own value (255 in a uint8 map)
-        raise InputError(f"goal {g} is on an impassable cell (cost {np.asarray(cost)[g]})")
+    _check_goal(t, goal, impassable, shown=np.asarray(cost))
     planner = Planner(
         t.shape,
         diagonal=diagonal,
@@ -444,4 +454,5 @@ def plan(
         impassable=impassable,
         unreachable=unreachable,
     )
-    return planner.plan(t, goal, start)
+    planner.solve(t, goal, start)
+    return planner.result()

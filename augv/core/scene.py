@@ -257,4 +257,5 @@ def run_scenario(sc: Scenario, implementation: str = "fast") -> ScenarioRun:
         impassable=sc.config.costs.obstacle,
         unreachable=sc.config.costs.unreachable,
     )
-    return ScenarioRun(sc, cm, planner.plan(cm.cost, sc.goal, sc.start))
+    planner.solve(cm.cost, sc.goal, sc.start)
+    return ScenarioRun(sc, cm, planner.result())

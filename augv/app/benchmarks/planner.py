@@ -140,7 +140,7 @@ from augv.core.planner import Planner
 t1 = time.perf_counter()
 cost = np.full((75, 75), 3, dtype=np.int32)
 p = Planner((75, 75), diagonal="1.4")
-p.plan(cost, (74, 37), (0, 37))
+p.solve(cost, (74, 37), (0, 37))
 t2 = time.perf_counter()
 print(json.dumps({"import_s": t1 - t0, "first_plan_s": t2 - t1, "total_s": t2 - t0}))
 """
@@ -190,7 +190,8 @@ def _bench_side(side: int, scale: float) -> list[dict[str, object]]:
     whole_planner = Planner(cost.shape, diagonal="1")
 
     def whole() -> object:
-        return whole_planner.plan(cost, goal, start)
+        whole_planner.solve(cost, goal, start)
+        return whole_planner.result()
 
     base_name = "fast MDT field+path (diag 1)"
     candidates: list[tuple[str, Callable[[], object] | None, int]] = [
