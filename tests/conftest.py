@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import asyncio
 import os
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable, Coroutine, Iterator
 from typing import Any, TypeVar
 
 import pytest
+import structlog
 from hypothesis import settings
 
 # In CI the property tests run the same examples every time (a red main must be reproducible);
@@ -39,3 +40,12 @@ def run_bounded(coro: Coroutine[Any, Any, T], timeout_s: float = RUN_BOUND_S) ->
 def run() -> Callable[..., Any]:
     """``run(coro, timeout_s=60)``: the coroutine's result, on a fresh loop, bounded."""
     return run_bounded
+
+
+@pytest.fixture
+def restore_logging() -> Iterator[None]:
+    """``augv.app.cli.main`` points structlog at the ``sys.stderr`` of the moment, which pytest's
+    capture closes after the test: later tests must not log into it. A test module that calls
+    ``main`` uses this (``pytestmark = pytest.mark.usefixtures("restore_logging")``)."""
+    yield
+    structlog.reset_defaults()

@@ -6,11 +6,9 @@ from __future__ import annotations
 import json
 import re
 import types
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import structlog
 
 from augv.app.cli import main
 from augv.app.commands import bench
@@ -23,10 +21,7 @@ TARGETS = sorted({
 })
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    yield
-    structlog.reset_defaults()
+pytestmark = pytest.mark.usefixtures("restore_logging")
 
 
 def test_rows_are_printed_as_they_are_measured(

@@ -25,13 +25,12 @@ import re
 import shutil
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
-import structlog
 
 from augv.app.cli import build_parser, main
 
@@ -378,11 +377,7 @@ def _id(r: Row) -> str:
     return "-".join(a.lstrip("-@") for a in r.argv)[:60]
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """main() points structlog at the stderr of the moment; later tests must not log into it."""
-    yield
-    structlog.reset_defaults()
+pytestmark = pytest.mark.usefixtures("restore_logging")
 
 
 def test_every_subcommand_has_rows() -> None:

@@ -5,11 +5,9 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import structlog
 
 from augv.app.cli import main
 from augv.core.protocols import records as families
@@ -18,12 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 GPS = ROOT / "tests" / "data" / "gps"
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """augv.app.cli.main points structlog at the sys.stderr of the moment, which pytest's capture
-    closes after the test; later tests must not log into it."""
-    yield
-    structlog.reset_defaults()
+pytestmark = pytest.mark.usefixtures("restore_logging")
 
 
 def augv(*args: str, stdin: bytes | None = None) -> subprocess.CompletedProcess[bytes]:

@@ -10,6 +10,8 @@ import time
 import uuid
 from pathlib import Path
 
+import can
+import cantools
 import pytest
 
 from augv.app.config import AugvConfig
@@ -17,6 +19,33 @@ from augv.app.vehicle import process as process_module
 from augv.app.vehicle.notify import Notifier, watchdog_period_s
 from augv.app.vehicle.process import Process
 from augv.core.config import load_section
+from augv.core.resources import shipped_path
+
+
+class BusListener:
+    """Every NAV_Command on a virtual CAN channel, stamped on arrival by a thread and decoded with
+    cantools from the DBC itself (not the process's codec)."""
+
+    def __init__(self, channel: str) -> None:
+        self.db = cantools.database.load_file(str(shipped_path("augv.dbc")))
+        self.bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        self.commands: list[tuple[float, str, str]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        cmd = self.db.get_message_by_name("NAV_Command")
+        while not self._stop.is_set():
+            msg = self.bus.recv(0.1)
+            if msg is not None and msg.arbitration_id == cmd.frame_id:
+                sig = cmd.decode(msg.data)
+                self.commands.append((time.monotonic(), str(sig["Mode"]), str(sig["StopReason"])))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self.bus.shutdown()
 
 
 class Receiver:
@@ -101,6 +130,7 @@ def test_ready_after_warm_up_watchdog_from_frames_none_when_stuck(
     }
     cfg = load_section(AugvConfig, table, "test")
     rx = Receiver(tmp_path / "notify")
+    bus = BusListener(cfg.can.channel)
     marks: dict[str, float] = {}
     real_warm_up = process_module.warm_up
     real_step = process_module.step
@@ -136,6 +166,13 @@ def test_ready_after_warm_up_watchdog_from_frames_none_when_stuck(
         asyncio.run(body())
     finally:
         rx.close()
+        bus.close()
+    # the stuck frame computed for 1.5 s: it went out as STOP OVERRUN, the first command after
+    # the gap, and it was the only overrun
+    after = [c for c in bus.commands if c[0] > marks["stuck"] + 0.05]
+    assert after and after[0][1:] == ("STOP", "OVERRUN"), after[:3]
+    assert [c[2] for c in bus.commands].count("OVERRUN") == 1
+    assert not [c for c in bus.commands if marks["stuck"] + 0.05 < c[0] < marks["unstuck"]]
     msgs = rx.messages
     ready = [t for t, m in msgs if m == "READY=1"]
     assert len(ready) == 1 and ready[0] >= marks["warm_up_done"]

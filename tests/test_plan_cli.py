@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
-import structlog
 
 from augv.app.cli import main
 from tests.oracles import csgraph_field
@@ -20,10 +18,7 @@ WALLS = {"uint8": 255, "int8": 127, "int16": 9999, "uint16": 65535, "int64": 2**
          "float32": 1e9}
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    yield
-    structlog.reset_defaults()
+pytestmark = pytest.mark.usefixtures("restore_logging")
 
 
 @pytest.mark.parametrize("diagonal", ["1", "1.4"])

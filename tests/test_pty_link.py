@@ -7,11 +7,10 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-import structlog
 
 from augv.app.cli import main
 from drivers import pty
@@ -22,10 +21,7 @@ GPS_LOG = ROOT / "tests" / "data" / "gps" / "bt451.log"
 QUICK = ("--no-wait", "--rate", "0", "--hold", "0")
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    yield
-    structlog.reset_defaults()
+pytestmark = pytest.mark.usefixtures("restore_logging")
 
 
 def snapshot(folder: Path) -> dict[str, tuple[str, str]]:

@@ -16,6 +16,7 @@ import stat
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import structlog
 from hypothesis import HealthCheck, given, settings
@@ -606,8 +607,6 @@ def test_the_client_limit_counts_clients_now(tmp_path: Path, run: Any) -> None:
 def test_a_frame_with_nan_or_numpy_values_is_sent_and_a_bad_one_is_skipped(
     tmp_path: Path, run: Any
 ) -> None:
-    np = pytest.importorskip("numpy")
-
     async def body() -> None:
         async with StatusServer(sock_path(tmp_path)) as server:
             peer = await Peer.connect(server.path)

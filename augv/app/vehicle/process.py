@@ -161,6 +161,20 @@ def _try_realtime(priority: int, lock_memory: bool) -> dict[str, object]:
     return out
 
 
+def frame_timings(
+    compute: Window, lateness: Window | None, *, overruns: int, skipped: int, frames: int
+) -> dict[str, object]:
+    """The ``timings`` of a published ``FRAME`` (docs/status.md): compute time and wake lateness
+    in milliseconds, overruns, skipped deadlines, frames."""
+    return {
+        "compute_ms": compute.summary(1000.0),
+        "lateness_ms": lateness.summary(1000.0) if lateness is not None else None,
+        "overruns": overruns,
+        "skipped": skipped,
+        "frames": frames,
+    }
+
+
 class Process:
     """``augv run``: see the module docstring. :meth:`run` until SIGTERM/SIGINT or ``stop()``."""
 
@@ -355,13 +369,9 @@ class Process:
         if self.status is None:
             return
         clock = getattr(self, "frame_clock", None)
-        timings = {
-            "compute_ms": self.compute.summary(1000.0),
-            "lateness_ms": clock.lateness.summary(1000.0) if clock else None,
-            "overruns": self.overruns,
-            "skipped": clock.skipped if clock else 0,
-            "frames": self.frames,
-        }
+        timings = frame_timings(self.compute, clock.lateness if clock else None,
+                                overruns=self.overruns, skipped=clock.skipped if clock else 0,
+                                frames=self.frames)
         now = record.time_s if record is not None else self.clock()
         self.status.publish(frame_message(
             record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings
