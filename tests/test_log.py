@@ -39,6 +39,28 @@ def test_repeated_warnings_pass_once_per_interval_with_the_suppressed_count() ->
     assert limit(None, "info", dict(info)) == info  # info is never limited
 
 
+def test_the_limiter_forgets_the_least_recently_seen_source_first() -> None:
+    clock = Clock()
+    limit = applog.RateLimiter(10.0, clock, max_keys=3)
+
+    def warn(device: str) -> bool:
+        with contextlib.suppress(structlog.DropEvent):
+            limit(None, "warning", {"event": "stale", "device": device})
+            return True
+        return False
+
+    assert warn("a") and warn("b") and warn("c")
+    clock.t = 1.0
+    assert not warn("a")  # a is seen again (dropped): now the most recent of the three
+    assert warn("d")  # a fourth source: b, the least recently seen, is forgotten
+    assert len(limit) == 3
+    assert not warn("a") and not warn("c") and not warn("d")  # still remembered
+    assert warn("b")  # forgotten, so it passes at once
+    for k in range(10_000):  # one-off events do not grow it
+        warn(f"once-{k}")
+    assert len(limit) == 3
+
+
 def test_json_lines_and_console_form() -> None:
     buf = io.StringIO()
     applog.configure(buf, fmt="json")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from collections import OrderedDict
 from collections.abc import Callable, MutableMapping
 from typing import Any, TextIO
 
@@ -37,13 +38,20 @@ class _CurrentStream:
 
 class RateLimiter:
     """A structlog processor: warnings and errors of one (event, source) at most once per
-    ``interval_s``; info and debug pass untouched."""
+    ``interval_s``; info and debug pass untouched. It remembers at most ``max_keys`` sources,
+    forgetting the least recently seen (with its count of dropped events) first, so one-off
+    events cannot grow it without bound."""
 
-    def __init__(self, interval_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, interval_s: float, clock: Callable[[], float] = time.monotonic,
+                 max_keys: int = 4096) -> None:
         self.interval_s = interval_s
+        self.max_keys = max_keys
         self._clock = clock
-        self._last: dict[tuple[object, ...], float] = {}
-        self._dropped: dict[tuple[object, ...], int] = {}
+        # key -> (time let through, events dropped since), least recently seen first
+        self._seen: OrderedDict[tuple[object, ...], tuple[float, int]] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._seen)
 
     def __call__(
         self, _logger: object, method: str, event: MutableMapping[str, Any]
@@ -52,16 +60,18 @@ class RateLimiter:
             return event
         key = (event.get("event"), *(event.get(k) for k in _KEYS))
         now = self._clock()
-        last = self._last.get(key)
-        if last is not None and now - last < self.interval_s:
-            self._dropped[key] = self._dropped.get(key, 0) + 1
-            raise structlog.DropEvent
-        self._last[key] = now
-        dropped = self._dropped.pop(key, 0)
-        if dropped:
-            event["suppressed"] = dropped
-        if len(self._last) > 4096:  # many one-off events: forget the oldest
-            self._last.pop(next(iter(self._last)))
+        seen = self._seen.get(key)
+        if seen is not None:
+            self._seen.move_to_end(key)
+            last, dropped = seen
+            if now - last < self.interval_s:
+                self._seen[key] = (last, dropped + 1)
+                raise structlog.DropEvent
+            if dropped:
+                event["suppressed"] = dropped
+        self._seen[key] = (now, 0)
+        while len(self._seen) > self.max_keys:
+            self._seen.popitem(last=False)
         return event
 
 
@@ -71,9 +81,13 @@ def configure(
     fmt: str = "json",
     level: int = logging.INFO,
     rate_limit_s: float = 0.0,
+    cache: bool = False,
 ) -> None:
     """Send events to ``stream`` (the current stderr by default; the service passes stdout so
-    the journal gets them) as JSON lines or in the console form."""
+    the journal gets them) as JSON lines or in the console form. ``cache``: each logger keeps
+    the configuration it was first used with (the vehicle process, configured once before its
+    frame loop, so that a log call there does not build its logger afresh); a later
+    :func:`configure` then no longer reaches loggers already used."""
     if fmt not in FORMATS:
         raise ValueError(f"log format {fmt!r}: allowed are {', '.join(FORMATS)}")
     renderer: Any = (
@@ -93,7 +107,7 @@ def configure(
         processors=processors,
         wrapper_class=structlog.make_filtering_bound_logger(level),
         logger_factory=structlog.PrintLoggerFactory(file=stream or _CurrentStream("stderr")),
-        cache_logger_on_first_use=False,
+        cache_logger_on_first_use=cache,
     )
 
 

@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
         log.stdout(),
         fmt=args.log_format or cfg.process.log_format,
         rate_limit_s=cfg.process.log_rate_limit_s,
+        cache=True,  # configured once, before the frame loop
     )
     status = None
     if not args.no_status:
