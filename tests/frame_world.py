@@ -21,7 +21,8 @@ from augv.world.plant import VehicleLimits, VehicleState, steer_for_heading
 from augv.world.plant import step as plant_step
 from tests.fusion_world import FRONT, TERRAIN, World, sensor_scan
 
-VEHICLE: FrameConfig = load_config()  # the shipped vehicle configuration's navigation part
+WHOLE = load_config()  # the shipped vehicle configuration
+VEHICLE: FrameConfig = WHOLE.nav  # its navigation part
 ORIGIN = (1.3, 103.8)
 LIMITS = VehicleLimits()
 FRAME = LocalFrame(*ORIGIN)

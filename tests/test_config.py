@@ -15,27 +15,31 @@ from augv.core.errors import ConfigError
 
 
 def test_shipped_config_is_the_paper_defaults() -> None:
-    cfg = load_config(DEFAULT_CONFIG_PATH)
+    whole = load_config(DEFAULT_CONFIG_PATH)
+    cfg = whole.nav
     assert (cfg.grid.rows, cfg.grid.cols, cfg.grid.resolution_m) == (75, 75, 0.2)
     assert (cfg.costs.road, cfg.costs.cross_country, cfg.costs.trench) == (1, 3, 5)
     assert cfg.costs.obstacle == 9999 and cfg.costs.unreachable == 999999
     nav = {f.name for f in dataclasses.fields(NavConfig)} - {"clearance", "cspace"}
     for name in nav:  # the navigation sections are the dataclass defaults
-        assert getattr(cfg, name) == getattr(AugvConfig(), name), f"[{name}] drifted apart"
+        assert getattr(cfg, name) == getattr(AugvConfig().nav, name), f"[{name}] drifted apart"
     # the vehicle keeps a soft clearance band off obstacles; the paper's figures do not
     assert cfg.clearance.band_m == 1.0 and NavConfig().clearance.band_m == 0.0
     assert cfg.cspace.body_behind and not NavConfig().cspace.body_behind
     assert dataclasses.replace(cfg.cspace, body_behind=False) == NavConfig().cspace
     # the vehicle's devices: the paper's pair of scanners, the GPS, the bus
-    assert {n: la.driver for n, la in cfg.lasers.items()} == {"front": "lms2xx", "terrain": "cola"}
-    assert cfg.lasers["front"].device.port == "/dev/ttyUSB1"  # type: ignore[union-attr]
-    assert cfg.gps.transport.port == "/dev/ttyUSB0" and cfg.can.channel == "can0"
+    assert {n: la.driver for n, la in whole.lasers.items()} == {
+        "front": "lms2xx", "terrain": "cola"}
+    assert whole.lasers["front"].device.port == "/dev/ttyUSB1"  # type: ignore[union-attr]
+    assert whole.gps.transport.port == "/dev/ttyUSB0" and whole.can.channel == "can0"
+    # the frame's scanners are the [lasers] tables' mounts and windows
+    assert cfg.scanners == {n: la.scanner for n, la in whole.lasers.items()}
 
 
 def test_config_is_immutable() -> None:
     cfg = load_config()
     with pytest.raises(AttributeError):
-        cfg.grid.rows = 10  # type: ignore[misc]
+        cfg.nav.grid.rows = 10  # type: ignore[misc]
 
 
 # mounts for the laser rows below (written before their own [lasers.X] table, as TOML allows)
@@ -135,7 +139,7 @@ def test_the_simulation_config_is_the_shipped_one_with_the_devices_moved() -> No
     # a key the overlay does not name stays as the base has it, inside an overlaid table too
     assert sim.lasers["front"].device.name == ship.lasers["front"].device.name == "front"
     assert sim.lasers["terrain"].device.protocol == ship.lasers["terrain"].device.protocol
-    assert sim.scanners == ship.scanners and sim.grid == ship.grid and sim.costs == ship.costs
+    assert sim.nav == ship.nav
     assert sim.process.frame_period_s == ship.process.frame_period_s
     assert sim.process.lock_memory is False and ship.process.lock_memory is True
 

@@ -24,7 +24,7 @@ from augv.app.recording.live import LiveSink, parse_address
 from augv.app.recording.recorder import RunRecorder
 from augv.core.errors import InputError
 from augv.core.protocols.scan import Scan
-from tests.frame_world import VEHICLE, Loop
+from tests.frame_world import WHOLE, Loop
 from tests.fusion_world import Box, World
 
 DEVICES = {"gps": "nmea", "lasers.front": "lms2xx", "lasers.terrain": "cola-b"}
@@ -60,7 +60,7 @@ def _loop() -> Loop:
 
 def test_it_advertises_the_recordings_channels_and_streams_frames() -> None:
     sink = LiveSink("127.0.0.1", 0)
-    rec = RunRecorder(VEHICLE, DEVICES, [sink])
+    rec = RunRecorder(WHOLE, DEVICES, [sink])
     rec.start()
     loop = _loop()
 
@@ -115,7 +115,7 @@ def test_it_advertises_the_recordings_channels_and_streams_frames() -> None:
 @pytest.mark.slow
 def test_a_client_that_never_reads_holds_nothing_up() -> None:
     sink = LiveSink("127.0.0.1", 0, backlog=8)
-    rec = RunRecorder(VEHICLE, DEVICES, [sink])
+    rec = RunRecorder(WHOLE, DEVICES, [sink])
     rec.start()
     loop = _loop()
     n = 150  # 15 s of frames: grids, scans, plan, about 90 kB each

@@ -33,7 +33,7 @@ from augv.core.grid import Grid
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.resources import shipped_path
-from tests.frame_world import VEHICLE, Loop
+from tests.frame_world import VEHICLE, WHOLE, Loop
 from tests.fusion_world import Box, World
 
 FRAMES = 40
@@ -50,8 +50,8 @@ class Run:
 def _record(path: Path, frames: int = FRAMES) -> Run:
     loop = Loop(World(boxes=[Box(25.0, 26.0, -1.0, 3.0, 1.5)]),
                 route=[(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)])
-    meta, files = run_metadata(command="test", cfg=VEHICLE, config_path=shipped_path("augv.toml"))
-    rec = RunRecorder(VEHICLE, DEVICES, [McapSink(path, metadata=meta, attachments=files)])
+    meta, files = run_metadata(command="test", cfg=WHOLE, config_path=shipped_path("augv.toml"))
+    rec = RunRecorder(WHOLE, DEVICES, [McapSink(path, metadata=meta, attachments=files)])
     rec.start()
     run = Run()
     for k in range(frames):
@@ -284,13 +284,12 @@ def test_the_attached_configuration_stands_alone_and_loads_back_equal() -> None:
     file that needs no other: loaded back, it is the configuration the run had."""
     import tomllib
 
-    from augv.app.config import AugvConfig, load_config
+    from augv.app.config import config_from_table, load_config
     from augv.app.recording.recorder import config_text
-    from augv.core.config import load_section
 
     cfg = load_config(shipped_path("augv-sim.toml"))
     table = tomllib.loads(config_text(cfg).decode())
     assert "base" not in table
-    again = load_section(AugvConfig, table, "attachment")
+    again = config_from_table(table, "attachment")
     assert again == cfg
     assert again.can.interface == "udp_multicast"  # the overlay's, not the base's

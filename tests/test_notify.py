@@ -14,11 +14,10 @@ import can
 import cantools
 import pytest
 
-from augv.app.config import AugvConfig
+from augv.app.config import config_from_table
 from augv.app.vehicle import process as process_module
 from augv.app.vehicle.notify import Notifier, watchdog_period_s
 from augv.app.vehicle.process import Process
-from augv.core.config import load_section
 from augv.core.resources import shipped_path
 
 
@@ -128,7 +127,7 @@ def test_ready_after_warm_up_watchdog_from_frames_none_when_stuck(
         "can": {"interface": "virtual", "channel": f"notify-{uuid.uuid4().hex}"},
         "process": {"realtime_priority": 0, "lock_memory": False},
     }
-    cfg = load_section(AugvConfig, table, "test")
+    cfg = config_from_table(table, "test")
     rx = Receiver(tmp_path / "notify")
     bus = BusListener(cfg.can.channel)
     marks: dict[str, float] = {}

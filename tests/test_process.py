@@ -149,8 +149,9 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
     # where the simulation configuration looks for them, relative to the process's folder
     devices = open_ground_devices(folder / "sim", stationary(1.3, 103.8), SIM_COLA_PORT)
     await devices.start()
-    limits = {"gps": cfg.limits.gps_timeout_s, "lasers.front": cfg.limits.laser_timeout_s,
-              "lasers.terrain": cfg.limits.laser_timeout_s, "vehicle": cfg.limits.vcu_timeout_s}
+    lim = cfg.nav.limits
+    limits = {"gps": lim.gps_timeout_s, "lasers.front": lim.laser_timeout_s,
+              "lasers.terrain": lim.laser_timeout_s, "vehicle": lim.vcu_timeout_s}
     tap = Tap(interface, channel)
     listening = asyncio.create_task(tap.listen())
     vcu = await asyncio.create_subprocess_exec(

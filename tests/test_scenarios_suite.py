@@ -24,8 +24,8 @@ MARGIN_M = 0.3  # [cspace] lateral_margin_m of the shipped configuration
 def drive(name: str, seed: int | None = None) -> RunLog:
     sc = load_scenario(name)
     cfg, devices = configure(sc)
-    assert cfg.cspace.lateral_margin_m == MARGIN_M
-    return FastRun(sc, cfg, devices, seed).run()
+    assert cfg.nav.cspace.lateral_margin_m == MARGIN_M
+    return FastRun(sc, cfg.nav, devices, seed).run()
 
 
 def during(log: RunLog, t0: float, t1: float) -> list[FrameEntry]:

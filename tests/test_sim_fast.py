@@ -53,7 +53,7 @@ Seen = list[tuple[FrameRecord, FrameEntry]]
 def run(sc: Scenario, seed: int | None = None) -> tuple[FastRun, Seen]:
     cfg, devices = configure(sc)
     seen: Seen = []
-    fr = FastRun(sc, cfg, devices, seed, on_frame=lambda r, e: seen.append((r, e)))
+    fr = FastRun(sc, cfg.nav, devices, seed, on_frame=lambda r, e: seen.append((r, e)))
     fr.run()
     return fr, seen
 

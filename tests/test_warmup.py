@@ -58,7 +58,7 @@ def test_no_frame_compiles_on_decoded_device_bytes() -> None:
 
     scenario = load_scenario("paper-fig8")
     cfg, devices = configure(scenario, str(ROOT / "config" / "augv-sim.toml"))
-    run = FastRun(scenario, cfg, devices, 1)
+    run = FastRun(scenario, cfg.nav, devices, 1)
     warm_up(run.cfg, run.route)
     before = _overloads()
     log = run.run()

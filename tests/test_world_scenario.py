@@ -32,7 +32,7 @@ def test_every_shipped_scenario_loads_and_the_suite_is_there() -> None:
     for name in names:
         sc = load_scenario(name)
         assert sc.name == name
-        cfg = sc.frame_config(base)
+        cfg = sc.frame_config(base.nav)
         assert sc.local_route(cfg).count >= 2
         assert sc.spec.time_limit_s > max([e.t_s for e in sc.spec.events] + [0.0])
 
@@ -110,11 +110,11 @@ def test_local_route_points_are_where_the_file_says(tmp_path: Path) -> None:
 def test_overrides_change_only_what_they_name() -> None:
     base = load_config()
     sc = load_scenario("paper-fig8")
-    cfg = sc.frame_config(base)
-    assert type(cfg) is type(base)
-    assert cfg.costs.road_half_width_m == 2.0 != base.costs.road_half_width_m
-    assert cfg.costs.obstacle == base.costs.obstacle and cfg.guidance == base.guidance
-    assert cfg.lasers == base.lasers
+    cfg = sc.frame_config(base.nav)
+    assert type(cfg) is type(base.nav)
+    assert cfg.costs.road_half_width_m == 2.0 != base.nav.costs.road_half_width_m
+    assert cfg.costs.obstacle == base.nav.costs.obstacle and cfg.guidance == base.nav.guidance
+    assert cfg.scanners == base.nav.scanners
 
 
 def test_timeline_conditions() -> None:

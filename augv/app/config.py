@@ -22,11 +22,14 @@ an overlay such as ``config/augv-sim.toml`` holds only what differs.
 Every key is optional except a laser's mount and driver table. A wrong key or value is a
 :class:`~augv.core.errors.ConfigError` that names the file, the table, the key, the value and what
 is allowed; ``augv check-config FILE`` reports it with exit status 2. The navigation core never
-sees this module: the frame code takes the :class:`NavConfig` part.
+sees this module: the frame step takes ``AugvConfig.nav``, a
+:class:`augv.core.frame.FrameConfig`, and nothing of the devices.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -147,10 +150,16 @@ class ProcessConfig:
             )
 
 
+#: the navigation core's sections of the file: :class:`augv.core.frame.FrameConfig`'s, except
+#: its scanners, which follow from the ``[lasers.<name>]`` tables
+NAV_SECTIONS: tuple[str, ...] = tuple(
+    f.name for f in dataclasses.fields(FrameConfig) if f.name != "scanners"
+)
+
+
 @dataclass(frozen=True)
-class AugvConfig(FrameConfig):
-    """The root: the navigation sections (inherited) and the devices. The fusion's
-    ``scanners`` are the ``[lasers.<name>]`` tables' mounts and range windows."""
+class DeviceSections:
+    """The sections of the file that are the process's own: devices, bus, frame loop, status."""
 
     gps: GpsConfig = field(default_factory=GpsConfig)
     lasers: dict[str, LaserConfig] = field(default_factory=dict)
@@ -158,13 +167,7 @@ class AugvConfig(FrameConfig):
     process: ProcessConfig = field(default_factory=ProcessConfig)
     status: StatusConfig = field(default_factory=StatusConfig)
 
-    def __post_init__(self) -> None:
-        if self.lasers:
-            scanners = {name: laser.scanner for name, laser in self.lasers.items()}
-            object.__setattr__(self, "scanners", scanners)
-
     def check(self, where: str) -> None:
-        super().check(where)
         ports: dict[str, str] = {}
         serial = [("gps", self.gps.transport.port)] if self.gps.transport.kind == "serial" else []
         serial += [
@@ -179,6 +182,49 @@ class AugvConfig(FrameConfig):
                     f"[{owner}]: allowed is one device per port"
                 )
             ports[port] = owner
+
+
+@dataclass(frozen=True)
+class AugvConfig:
+    """The root: the navigation core's configuration (``nav``, the only part the frame step
+    sees; its scanners are the ``[lasers.<name>]`` tables' mounts and range windows) beside the
+    process's own sections."""
+
+    nav: FrameConfig = field(default_factory=FrameConfig)
+    gps: GpsConfig = field(default_factory=GpsConfig)
+    lasers: dict[str, LaserConfig] = field(default_factory=dict)
+    can: CanConfig = field(default_factory=CanConfig)
+    process: ProcessConfig = field(default_factory=ProcessConfig)
+    status: StatusConfig = field(default_factory=StatusConfig)
+
+    def with_nav(self, nav: FrameConfig) -> AugvConfig:
+        """The same devices with another navigation configuration (a scenario's overrides)."""
+        return dataclasses.replace(self, nav=nav)
+
+
+def config_from_table(table: Mapping[str, object], where: str) -> AugvConfig:
+    """The configuration of a file's tables (already laid over its base): the navigation
+    sections become ``nav``, the rest the process's own; every key and value checked."""
+    table = dict(table)
+    if "scanners" in table:
+        raise ConfigError(
+            f"{where}: table 'scanners' is not read here: a scanner's mount and range window go "
+            "in its [lasers.<name>] table, with its driver"
+        )
+    device_keys = [f.name for f in dataclasses.fields(DeviceSections)]
+    allowed = sorted([*NAV_SECTIONS, *device_keys])
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}: unknown key '{key}': allowed keys are "
+                              f"{', '.join(allowed)}")
+    nav_table = {k: table.pop(k) for k in list(table) if k in NAV_SECTIONS}
+    devices = load_section(DeviceSections, table, where)
+    nav = load_section(FrameConfig, nav_table, where)
+    if devices.lasers:
+        scanners = {name: laser.scanner for name, laser in devices.lasers.items()}
+        nav = dataclasses.replace(nav, scanners=scanners)
+        nav.check(where)
+    return AugvConfig(nav=nav, **{k: getattr(devices, k) for k in device_keys})
 
 
 BASE_KEY = "base"
@@ -224,10 +270,4 @@ def load_config(path: str | Path | None = None) -> AugvConfig:
     """Load a configuration file (laid over its ``base``, if it names one); ``None`` means the
     shipped ``config/augv.toml``."""
     p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
-    table = read_config_table(p)
-    if "scanners" in table:
-        raise ConfigError(
-            f"{p}: table 'scanners' is not read here: a scanner's mount and range window go in "
-            "its [lasers.<name>] table, with its driver"
-        )
-    return load_section(AugvConfig, table, str(p))
+    return config_from_table(read_config_table(p), str(p))

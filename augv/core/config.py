@@ -291,7 +291,7 @@ class PlannerConfig:
 @dataclass(frozen=True)
 class NavConfig:
     """The navigation core's sections. The process's root configuration
-    (:class:`augv.app.config.AugvConfig`) adds the device and bus sections to these."""
+    (:class:`augv.app.config.AugvConfig`) holds a FrameConfig beside the device and bus sections."""
 
     grid: GridConfig = field(default_factory=GridConfig)
     costs: CostConfig = field(default_factory=CostConfig)

@@ -313,7 +313,7 @@ class Scenario:
 
     def frame_config(self, base: FrameConfig) -> FrameConfig:
         """``base`` with this scenario's ``[config.<section>]`` overrides applied (the result
-        has the type of ``base``: an ``AugvConfig`` stays one)."""
+        is a new :class:`~augv.core.frame.FrameConfig` like ``base``)."""
         return apply_overrides(base, self.overrides, f"{self.path} [config]")
 
 

@@ -59,8 +59,8 @@ def _route() -> object:
 
 
 def measure_rows(frames: int) -> list[dict[str, object]]:
-    cfg = load_config()
-    state = new_state(cfg, _route())  # type: ignore[arg-type]
+    cfg = load_config().nav
+    state = new_state(cfg, _route())
     inputs = list(_frames(frames + 50))
     for inp in inputs[:50]:  # compile or load every kernel, settle the estimate
         _, state, _ = step(inp, state, cfg, timer=time.perf_counter)

@@ -35,7 +35,7 @@ SCENARIO = "loop-1km"
 def cast_rows(calls: int) -> list[dict[str, object]]:
     sc = load_scenario(SCENARIO)
     cfg, devices = configure(sc)
-    world = World(sc, laser_models(cfg, devices), cfg.vehicle, devices.vcu.wheelbase_m)
+    world = World(sc, laser_models(cfg.nav, devices), cfg.nav.vehicle, devices.vcu.wheelbase_m)
     # heading west along the north side, the block, the trees and a ditch in range
     world.apply_vehicle(VehicleState(130.0, 160.0, math.pi), 1.0)
     front = np.deg2rad(np.linspace(-90.0, 90.0, 361))
@@ -64,13 +64,13 @@ def speed_rows(runs: int, seconds: float, progress: Progress) -> list[dict[str, 
     sc = dataclasses.replace(full, spec=dataclasses.replace(full.spec, time_limit_s=seconds))
     cfg, devices = configure(sc)
     warm = dataclasses.replace(full, spec=dataclasses.replace(full.spec, time_limit_s=2.0))
-    FastRun(warm, cfg, devices).run()  # every kernel compiled or loaded before the clock runs
+    FastRun(warm, cfg.nav, devices).run()  # every kernel compiled or loaded before the clock runs
     walls, cpus, steps = [], [], []
     simulated = 0.0
     for k in range(runs):
         progress(f"fast mode, run {k + 1} of {runs}: {seconds:.0f} simulated s of {SCENARIO}")
         c0, t0 = time.process_time(), time.perf_counter()
-        log = FastRun(sc, cfg, devices).run()
+        log = FastRun(sc, cfg.nav, devices).run()
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
         simulated = log.frames[-1].t_s

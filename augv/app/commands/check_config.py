@@ -24,13 +24,13 @@ def _where(laser: LaserConfig) -> str:
 def run(args: argparse.Namespace) -> int:
     path = args.file or str(DEFAULT_CONFIG_PATH)
     cfg = load_config(path)
-    g = cfg.grid
+    g = cfg.nav.grid
     t = cfg.gps.transport
     gps = f"{t.port} {t.baudrate} Bd" if t.kind == "serial" else f"tcp {t.host}:{t.tcp_port}"
     lasers = ", ".join(f"{n} {laser.driver} {_where(laser)}" for n, laser in cfg.lasers.items())
     print(
         f"{path}: ok (grid {g.rows}x{g.cols} at {g.resolution_m} m, "
-        f"diagonal {cfg.planner.diagonal}, planner {cfg.planner.implementation}; "
+        f"diagonal {cfg.nav.planner.diagonal}, planner {cfg.nav.planner.implementation}; "
         f"gps {gps}; lasers {lasers or 'none'}; can {cfg.can.interface} {cfg.can.channel})"
     )
     return 0

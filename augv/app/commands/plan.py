@@ -101,18 +101,18 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     raw = load_cost_array(args.cost)
     try:
-        cost = validate_costs(raw, cfg.costs.obstacle)
+        cost = validate_costs(raw, cfg.nav.costs.obstacle)
     except InputError as exc:
         raise InputError(f"--cost {args.cost}: {exc}") from None
-    diagonal = args.diagonal or cfg.planner.diagonal
+    diagonal = args.diagonal or cfg.nav.planner.diagonal
     result = plan(
         cost,
         args.goal,
         args.start,
         diagonal=diagonal,
-        implementation=args.implementation or cfg.planner.implementation,
-        impassable=cfg.costs.obstacle,
-        unreachable=cfg.costs.unreachable,
+        implementation=args.implementation or cfg.nav.planner.implementation,
+        impassable=cfg.nav.costs.obstacle,
+        unreachable=cfg.nav.costs.unreachable,
     )
     scale = result.scale
     if not result.reachable:
@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         write_output(args.values_out, buf.getvalue(), "--values-out")
     if args.path_out:
         doc = summary | {"cells": result.cells.tolist()}
-        grid = Grid.from_config(cfg.grid)
+        grid = Grid.from_config(cfg.nav.grid)
         if grid.shape == result.values.shape:
             doc["metres"] = [[round(x, 4), round(y, 4)] for x, y in result.metres(grid)]
         write_output(args.path_out, (json.dumps(doc) + "\n").encode(), "--path-out")

@@ -111,7 +111,7 @@ def recorder_for(
 def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     route_file = args.route or cfg.process.route_file
-    route = to_local(load_route(route_file), cfg.route) if route_file else None
+    route = to_local(load_route(route_file), cfg.nav.route) if route_file else None
     log.configure(
         log.stdout(),
         fmt=args.log_format or cfg.process.log_format,

@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     for seed in range(first, first + args.seeds):
         if not args.json:
             print(f"augv sim: {scenario.name} seed {seed} ...", file=sys.stderr, flush=True)
-        fr = FastRun(scenario, cfg, devices, seed)
+        fr = FastRun(scenario, cfg.nav, devices, seed)
         rec = None
         if args.out is not None:
             name = "run.mcap" if args.seeds == 1 else f"{scenario.name}-seed{seed}.mcap"
@@ -116,8 +116,8 @@ def run(args: argparse.Namespace) -> int:
             from augv.app.sim.pictures import draw_run
 
             for path in draw_run(scenario, log, Path(args.out),
-                                 cfg.vehicle.crossable_trench_width_m,
-                                 cfg.cspace.lateral_margin_m):
+                                 cfg.nav.vehicle.crossable_trench_width_m,
+                                 cfg.nav.cspace.lateral_margin_m):
                 print(f"augv sim: wrote {path}", file=sys.stderr)
     if not args.json:
         from augv.app.sim.table import print_table

@@ -39,9 +39,10 @@ import tomli_w
 from mcap.writer import CompressionType, Writer
 
 from augv import __version__
+from augv.app.config import AugvConfig
 from augv.app.recording import channels as rc
 from augv.core.config import spec
-from augv.core.frame import Command, FrameConfig, FrameInputs, FrameRecord
+from augv.core.frame import Command, FrameInputs, FrameRecord
 from augv.core.grid import Grid
 from augv.core.inputs import digest
 from augv.core.log import get_logger
@@ -198,7 +199,7 @@ class RunRecorder:
 
     def __init__(
         self,
-        cfg: FrameConfig | None,
+        cfg: AugvConfig | None,
         devices: Mapping[str, str],
         sinks: Sequence[Sink],
         options: RecorderOptions | None = None,
@@ -206,7 +207,7 @@ class RunRecorder:
     ) -> None:
         self.cfg = cfg
         self.options = options or RecorderOptions()
-        self.grid = Grid.from_config(cfg.grid) if cfg is not None else None
+        self.grid = Grid.from_config(cfg.nav.grid) if cfg is not None else None
         self.channels = rc.run_channels(devices, frames=cfg is not None,
                                         metadata=channel_metadata)
         self.sinks = list(sinks)
@@ -403,20 +404,20 @@ class RunRecorder:
                         rc.grid_message(record.classes, grid, "class", tick_s)))
             out.append((rc.GRID_COST, t, seq,
                         rc.grid_message(record.costmap.cost, grid, "cost", tick_s)))
-            out.append((rc.PLAN, t, seq, rc.scene(record, grid, cfg.vehicle)))
+            out.append((rc.PLAN, t, seq, rc.scene(record, grid, cfg.nav.vehicle)))
             pose = rc.pose_transform(record)
             if pose is not None:
                 out.append((rc.TF, t, seq, pose))
         if self._next_mounts_s is None or tick_s >= self._next_mounts_s:
             # a viewer that joins late, or a panel opened mid-file, finds them within a period
             self._next_mounts_s = tick_s + self.options.mounts_period_s
-            for name, scanner in sorted(cfg.scanners.items()):
+            for name, scanner in sorted(cfg.nav.scanners.items()):
                 out.append((rc.TF, t, seq, rc.mount_transform(name, scanner.mount, tick_s)))
         out.append((rc.FRAME, t, seq, rc.dumps(frame)))
         return out
 
 
-def config_text(cfg: Any) -> bytes:
+def config_text(cfg: AugvConfig) -> bytes:
     """A process configuration (:class:`augv.app.config.AugvConfig`) as a TOML file that
     loads back into an equal one: every section and key, the scanners (which follow from the
     ``[lasers.<name>]`` tables) and unset optional keys left out."""
@@ -429,11 +430,12 @@ def config_text(cfg: Any) -> bytes:
         return v
 
     table = clean(dataclasses.asdict(cfg))
-    table.pop("scanners", None)
-    return tomli_w.dumps(table).encode()
+    nav = table.pop("nav")
+    nav.pop("scanners", None)
+    return tomli_w.dumps({**nav, **table}).encode()
 
 
-def device_families(cfg: Any) -> dict[str, str]:
+def device_families(cfg: AugvConfig) -> dict[str, str]:
     """The devices of a process configuration (:class:`augv.app.config.AugvConfig`) and the
     protocol family of each one's bytes."""
     out = {"gps": "nmea"}

@@ -20,9 +20,8 @@ from typing import Any, BinaryIO
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, NonSeekingReader, make_reader
 
-from augv.app.config import AugvConfig
+from augv.app.config import AugvConfig, config_from_table
 from augv.app.recording import channels as rc
-from augv.core.config import load_section
 from augv.core.errors import InputError
 from augv.core.frame import Command
 from augv.core.inputs import VcuStateInput
@@ -78,14 +77,14 @@ def open_recording(path: str | Path) -> Recording:
         table = tomllib.loads(files[cfg_name].decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"{where}: not valid TOML: {exc}") from None
-    cfg = load_section(AugvConfig, table, where)
+    cfg = config_from_table(table, where)
     route = None
     route_name = meta.get("route", "")
     if route_name:
         text = files[route_name].decode("utf-8")
         suffix = Path(route_name).suffix.lower().lstrip(".")
         fmt = suffix if suffix in ("gpx", "csv") else None
-        route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.route)
+        route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.nav.route)
     raws = [ch for ch in summary.channels.values()
             if ch.message_encoding == rc.RAW_ENCODING and "device" in ch.metadata]
     devices = {ch.metadata["device"]: ch.metadata["family"] for ch in raws}
@@ -137,7 +136,7 @@ def make_replay(rec: Recording) -> Replay:
     else:
         codec = CanCodec(can.dbc or None)
     vcu = VcuStateInput(codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0)
-    return Replay(rec.cfg, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence,
+    return Replay(rec.cfg.nav, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence,
                   rec.device_options)
 
 

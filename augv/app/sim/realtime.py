@@ -192,14 +192,14 @@ class RealTimeRun:
         self.progress = progress
         self.process_args = process_args
         self.recording = folder / "run.mcap"
-        self.world = World(scenario, laser_models(cfg, devices), cfg.vehicle,
+        self.world = World(scenario, laser_models(cfg.nav, devices), cfg.nav.vehicle,
                            devices.vcu.wheelbase_m)
         route = scenario.local_route(cfg)
         self.nav_to_world = FrameMap(route.frame, self.world.frame)
         self.log = RunLog(scenario.name, seed, scenario.route_xy(), route.length_m(),
                           route.count)
         self.outcome = Outcome()
-        self.grid = Grid.from_config(cfg.grid)
+        self.grid = Grid.from_config(cfg.nav.grid)
         self.sim = SimDevices(
             folder / "sim", self.world.gps_track, self._lasers(), gps_cfg=devices.gps,
             seed=seed, epoch_filter=self._reported,
@@ -592,8 +592,8 @@ def drive(
     (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     pictures = []
     if log_.frames:
-        pictures = draw_run(scenario, log_, folder, cfg.vehicle.crossable_trench_width_m,
-                            cfg.cspace.lateral_margin_m)
+        pictures = draw_run(scenario, log_, folder, cfg.nav.vehicle.crossable_trench_width_m,
+                            cfg.nav.cspace.lateral_margin_m)
     if as_json:
         print(json.dumps(summary), flush=True)
     else:

@@ -33,8 +33,7 @@ def devices_for(scenario: Scenario, cfg: AugvConfig) -> Devices:
 def configure(scenario: Scenario, config: str | None = None) -> tuple[AugvConfig, Devices]:
     """The vehicle's configuration with the scenario's overrides, and its devices."""
     base = load_config(config)
-    cfg = scenario.frame_config(base)
-    assert isinstance(cfg, AugvConfig)
+    cfg = base.with_nav(scenario.frame_config(base.nav))
     return cfg, devices_for(scenario, cfg)
 
 

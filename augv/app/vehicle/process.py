@@ -190,7 +190,7 @@ class Process:
     ) -> None:
         self.cfg = cfg
         self.route = route
-        self.frame_cfg: FrameConfig = cfg
+        self.frame_cfg: FrameConfig = cfg.nav
         self.clock = clock
         self.notifier = notifier or Notifier()
         self.status = status
