@@ -1,11 +1,14 @@
 """The frame clock: absolute deadlines, overruns counted, lateness measured.
 
 Frames are scheduled on absolute deadlines, ``next += period``, never ``sleep(period)`` after
-the work (which drifts by the work's time every frame). A frame that ends after the next
-deadline is an overrun: the clock skips to the first deadline still ahead and counts the
-deadlines it skipped, so a slow frame never makes the following ones run late in a burst.
-Lateness is how long after its deadline a frame actually woke: the event loop's and the
-kernel's scheduling delay, which ``SCHED_FIFO`` makes small.
+the work (which drifts by the work's time every frame). A frame whose deadline has already
+passed when the loop comes back for it (the last frame's work ran past it, or the loop was held
+up) runs at once, as the frame of the latest deadline that passed: the vehicle has waited long
+enough. The deadlines before that one that got no frame at all are counted as skipped, and the
+next deadline stays on the grid, so a slow frame never makes the following ones run late in a
+burst. Lateness is how long after its deadline a frame actually woke: the event loop's and the
+kernel's scheduling delay, which ``SCHED_FIFO`` makes small; a frame that waited for nothing is
+late by how far behind the loop was.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ class Tick:
     seq: int  # frames run so far, this one included
     deadline: float  # when this frame was due (monotonic seconds)
     woke: float  # when it woke
-    skipped: int  # deadlines skipped just before this frame (an overrun)
+    skipped: int  # deadlines before this frame's that passed with no frame run
 
     @property
     def lateness_s(self) -> float:
@@ -85,23 +88,22 @@ class FrameClock:
         self.lateness = Window(window)
 
     async def tick(self) -> Tick:
-        """Sleep until the next deadline (the first call: now) and return the frame's tick."""
+        """Sleep until the next deadline (the first call: now) and return the frame's tick;
+        a deadline already passed is served at once (see the module docstring)."""
         now = self._clock()
         if self._next is None:
             self._next = now
-        skipped = 0
         if now > self._next:
-            # the last frame ran past this frame's deadline: skip to the first one still ahead
-            skipped = math.floor((now - self._next) / self.period_s) + 1
-            self._next += skipped * self.period_s
-            self.overruns += 1
-            self.skipped += skipped
-        delay = self._next - now
-        if delay > 0:
-            await self._sleep(delay)
+            self.overruns += 1  # the last frame's work ran past this frame's deadline
+        elif self._next > now:
+            await self._sleep(self._next - now)
         woke = self._clock()
+        # the deadlines that passed while nobody ran: this frame serves the latest of them
+        skipped = max(0, math.floor((woke - self._next) / self.period_s))
+        deadline = self._next + skipped * self.period_s
+        self.skipped += skipped
         self.seq += 1
-        tick = Tick(self.seq, self._next, woke, skipped)
+        tick = Tick(self.seq, deadline, woke, skipped)
         self.lateness.add(max(0.0, tick.lateness_s))
-        self._next += self.period_s
+        self._next = deadline + self.period_s
         return tick
