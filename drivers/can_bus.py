@@ -30,7 +30,7 @@ from augv.core.config import spec
 from augv.core.errors import ConfigError, DeviceGone
 from augv.core.log import get_logger
 from augv.core.protocols import e2e
-from augv.core.protocols.can import COMMAND, STATE, STATUS
+from augv.core.protocols.can import COMMAND, DIAG, STATE, STATUS
 from augv.core.timestamps import whole_ns
 from drivers.lifecycle import Backoff, Device, check_backoff
 
@@ -65,6 +65,7 @@ class CanConfig:
     command_data_id: int = field(default=0x1200, metadata=spec(min=0, max=0xFFFF))
     state_data_id: int = field(default=0x1180, metadata=spec(min=0, max=0xFFFF))
     status_data_id: int = field(default=0x1300, metadata=spec(min=0, max=0xFFFF))
+    diag_data_id: int = field(default=0x1301, metadata=spec(min=0, max=0xFFFF))
     state_timeout_ms: float = field(
         default=100.0,
         metadata=spec(min=20.0, max=10_000.0, doc="VCU_State older than this is not valid"),
@@ -79,15 +80,20 @@ class CanConfig:
         default=3,
         metadata=spec(min=1, max=14, doc="in-sequence frames after a resync before acting"),
     )
+    conflict_hold_s: float = field(
+        default=1.0,
+        metadata=spec(min=0.0, max=600.0,
+                      doc="STOP BUS_CONFLICT until this long after the last foreign NAV frame"),
+    )
     backoff_initial_s: float = field(
         default=0.1, metadata=spec(min=0.01, max=60.0, doc="first reopen delay of a failed bus")
     )
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.01, max=600.0))
 
     def check(self, where: str) -> None:
-        ids = (self.command_data_id, self.state_data_id, self.status_data_id)
+        ids = (self.command_data_id, self.state_data_id, self.status_data_id, self.diag_data_id)
         if len(set(ids)) != len(ids):
-            raise ConfigError(f"{where}: the three data IDs must differ, got {ids}")
+            raise ConfigError(f"{where}: the four data IDs must differ, got {ids}")
         # The CRC is linear: two data IDs with the same CRC over one payload have the same CRC
         # over every payload, so one message would pass for the other.
         crcs = [e2e.frame_crc(i, bytes(e2e.FRAME_LENGTH)) for i in ids]
@@ -103,6 +109,7 @@ class CanConfig:
             COMMAND: self.command_data_id,
             STATE: self.state_data_id,
             STATUS: self.status_data_id,
+            DIAG: self.diag_data_id,
         }
 
     def e2e_params(self) -> e2e.E2EParams:

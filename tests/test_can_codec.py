@@ -10,7 +10,15 @@ from hypothesis import strategies as st
 
 from augv.core.frame import StopReason
 from augv.core.protocols import e2e
-from augv.core.protocols.can import COMMAND, PROTECTED, STATE, STATUS, CanCodec, CanEncodeError
+from augv.core.protocols.can import (
+    COMMAND,
+    DIAG,
+    PROTECTED,
+    STATE,
+    STATUS,
+    CanCodec,
+    CanEncodeError,
+)
 from drivers.can_bus import CanConfig
 
 CODEC = CanCodec()
@@ -19,13 +27,10 @@ MESSAGES = {m.name: m for m in CODEC.db.messages}
 
 
 def test_dbc_describes_the_contract() -> None:
-    assert (CODEC.frame_id(COMMAND), CODEC.frame_id(STATE), CODEC.frame_id(STATUS)) == (
-        0x200,
-        0x180,
-        0x300,
-    )
+    assert (CODEC.frame_id(COMMAND), CODEC.frame_id(STATE), CODEC.frame_id(STATUS),
+            CODEC.frame_id(DIAG)) == (0x200, 0x180, 0x300, 0x301)
     cycle = {m.name: m.cycle_time for m in CODEC.db.messages}
-    assert cycle == {COMMAND: 100, STATE: 20, STATUS: 1000}
+    assert cycle == {COMMAND: 100, STATE: 20, STATUS: 1000, DIAG: 1000}
     cmd = MESSAGES[COMMAND]
     reasons = {str(v) for v in cmd.get_signal_by_name("StopReason").choices.values()}
     assert {
@@ -191,7 +196,7 @@ def test_candump_payload_decodes() -> None:
 
 
 @settings(max_examples=300, deadline=None)
-@given(frame_id=st.sampled_from([0x180, 0x200, 0x300, 0x123]), data=st.binary(max_size=8))
+@given(frame_id=st.sampled_from([0x180, 0x200, 0x300, 0x301, 0x123]), data=st.binary(max_size=8))
 def test_decode_never_raises(frame_id: int, data: bytes) -> None:
     d = CODEC.decode(frame_id, data)
     if frame_id == 0x123 or len(data) != 8:
@@ -209,3 +214,40 @@ def test_whole_number_signals_refuse_fractions() -> None:
         codec.encode("NAV_Status", {**good, "FrameOverruns": 1.5}, counter=3, data_id=0x1300)
     with pytest.raises(CanEncodeError, match="whole number"):
         codec.encode("NAV_Status", good, counter=3.5, data_id=0x1300)  # type: ignore[arg-type]
+
+
+def test_nav_diag_carries_the_process_faults() -> None:
+    """NAV_Diag: four wrapping 8-bit counters, the conflict flag, the worst lateness in 2 ms
+    steps; the alive counter and CRC like the other protected messages."""
+    m = MESSAGES[DIAG]
+    layout = {s.name: (s.start, s.length, s.scale) for s in m.signals}
+    assert layout == {
+        "CRC": (0, 8, 1), "AliveCounter": (8, 4, 1), "BusConflict": (12, 1, 1),
+        "LateFrames": (16, 8, 1), "SkippedDeadlines": (24, 8, 1), "InternalErrors": (32, 8, 1),
+        "BusConflicts": (40, 8, 1), "MaxLateness": (48, 8, 2),
+    }
+    values = {"BusConflict": "ACTIVE", "LateFrames": 7, "SkippedDeadlines": 255,
+              "InternalErrors": 0, "BusConflicts": 130, "MaxLateness": 264}
+    data = CODEC.encode(DIAG, values, counter=9, data_id=IDS[DIAG])
+    assert data[2:7] == bytes([7, 255, 0, 130, 132])
+    assert data[1] == 0x19  # counter 9 in the low nibble, BusConflict in bit 12
+    d = CODEC.decode(0x301, data)
+    assert d is not None and d.signals["BusConflict"] == "ACTIVE"
+    assert d.signals["MaxLateness"] == 264
+    with pytest.raises(CanEncodeError, match="0 to 255"):
+        CODEC.encode(DIAG, {**values, "LateFrames": 256}, counter=0, data_id=IDS[DIAG])
+    # every data ID differs under the CRC from the others (CanConfig checks it)
+    crcs = {e2e.frame_crc(i, bytes(8)) for i in IDS.values()}
+    assert len(crcs) == len(IDS) == 4
+
+
+def test_a_dbc_without_nav_diag_still_loads(tmp_path) -> None:
+    """A recording made before NAV_Diag existed replays with its own DBC."""
+    text = CODEC.path.read_text()
+    start = text.index("BO_ 769 NAV_Diag")
+    end = text.index("\n\n", start)
+    old = [line for line in (text[:start] + text[end:]).splitlines() if " 769 " not in line]
+    path = tmp_path / "old.dbc"
+    path.write_text("\n".join(old) + "\n")
+    codec = CanCodec(path)
+    assert not codec.has(DIAG) and codec.has(COMMAND)

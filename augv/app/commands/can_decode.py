@@ -55,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
             name, ids[name], cfg.e2e_params(), _timeout(codec, name)
         )
         for name in PROTECTED
+        if codec.has(name)
     }
     totals: Counter[str] = Counter()
     for msg in frames(path):  # refuses a file not in its suffix's format, or with no frames

@@ -33,7 +33,10 @@ DEFAULT_DBC_PATH = shipped_path("augv.dbc")
 COMMAND = "NAV_Command"
 STATE = "VCU_State"
 STATUS = "NAV_Status"
-PROTECTED = (COMMAND, STATE, STATUS)
+DIAG = "NAV_Diag"
+PROTECTED = (COMMAND, STATE, STATUS, DIAG)
+# a DBC without NAV_Diag (a recording made before it existed) still replays
+REQUIRED = (COMMAND, STATE, STATUS)
 
 
 class CanEncodeError(EncodeError):
@@ -61,12 +64,15 @@ class CanCodec:
         self.path = path
         self._by_name = {m.name: m for m in self.db.messages}
         self._by_id = {m.frame_id: m for m in self.db.messages}
-        for name in PROTECTED:
+        for name in REQUIRED:
             if name not in self._by_name:
                 raise ConfigError(f"{path}: message {name} is missing")
 
     def frame_id(self, name: str) -> int:
         return int(self._by_name[name].frame_id)
+
+    def has(self, name: str) -> bool:
+        return name in self._by_name
 
     def limits(self, name: str, signal: str) -> tuple[float, float]:
         """The DBC range of one signal."""
