@@ -20,7 +20,7 @@ from augv import __version__
 from augv.app.files import read_input
 from augv.app.recording import channels as rc
 from augv.app.recording.recorder import McapSink
-from augv.core.errors import InputError
+from augv.core.errors import AugvError, InputError
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.streams import decode_chunks
@@ -104,6 +104,9 @@ def run(args: argparse.Namespace) -> int:
             sink.write(decoded, to_ns(msg.host_time), seq, rc.laser_scan(device, msg))
         n_decoded += 1
     sink.close({"items": str(seq), "dropped": "0", "drops": ""})
+    if sink.failure is not None:  # the sink ended the file at its last whole chunk
+        raise AugvError(f"--out {out}: writing failed ({sink.failure}); the file holds what "
+                        "was written before")
     print(json.dumps({"file": str(out), "device": device, "family": args.family,
                       "chunks": n_raw, "bytes": sum(len(r.data) for r in records
                                                     if r.kind == recording.DATA),

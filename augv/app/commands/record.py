@@ -114,4 +114,7 @@ def _record_mcap(
             asyncio.run(recording.record_for(recorder, args.duration))
     finally:
         rec.close()
+    if sink.failure is not None:  # the sink ended the file at its last whole chunk
+        raise AugvError(f"the recording failed ({sink.failure}); the file holds what was "
+                        "written before")
     return recorder, recorder.health.messages, recorder.bytes

@@ -59,6 +59,9 @@ def _summary(r: ReplayReport) -> str:
              f"{r.identical_commands}, inputs identical in {r.identical_inputs}"
              + (f"; {r.overruns} frames overran in the run (their STOP OVERRUN is the run's, "
                 "the step's own command is compared)" if r.overruns else "")]
+    if r.ended != "finished":
+        lines.append(f"note: the recording was not finished ({r.ended}: its disk failed or the "
+                     "run ended without closing it); replayed up to its last whole chunk")
     if r.recorder.get("dropped", "0") not in ("", "0"):
         lines.append(f"warning: the recorder dropped items ({r.recorder.get('drops')}): "
                      "the reconstruction cannot be exact")

@@ -17,6 +17,17 @@ configuration, route and DBC as attachments) and the live Foxglove server
 0.3 ms (``YIELD_S``), so the loop thread waits at most that and one item's encoding for it (never a
 chunk's compression, which zstd does without holding it); it counts its own CPU time by kind of
 item, written with the drops into the ``recorder`` metadata record at the end.
+
+A recording never ends the run, and a failing disk never spoils what is already on it: the MCAP
+file is written through :class:`SinkFile`, which hands every write to the operating system at
+once and whole, so after a failed write (``ENOSPC``, ``EIO``, ``EFBIG``) the sink knows the last
+record boundary the file holds. It cuts the file back to that boundary and ends it with a
+``DataEnd`` and a footer without a summary (an MCAP file whose summary is optional; the cut back
+frees the room the footer needs on a full disk); where even that cannot be written the file ends
+at the boundary and the readers (:mod:`augv.app.recording.replay`) read it up to there. Either way
+every chunk completed before the failure stays readable. The sink then drops its writer (its
+chunk buffer and indexes), the recorder stops queueing, memory stays bounded, and
+:meth:`RunRecorder.state` says ``failed`` with the error, for the status socket.
 """
 
 from __future__ import annotations
@@ -24,6 +35,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import dataclasses
+import errno
 import itertools
 import os
 import threading
@@ -36,7 +48,9 @@ from typing import Any, BinaryIO, Protocol
 
 import can
 import tomli_w
-from mcap.writer import CompressionType, Writer
+from mcap.data_stream import RecordBuilder
+from mcap.records import DataEnd, Footer
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 from augv import __version__
 from augv.app.config import AugvConfig
@@ -99,10 +113,63 @@ class Attachment:
     data: bytes
 
 
+class SinkFile:
+    """The recording's bytes on their way to the file: each ``write`` handed to the operating
+    system at once and whole (an unbuffered file may take part of a buffer), its offset counted.
+    The MCAP writer writes whole records in each call, so ``good`` — the offset after the last
+    write that went through whole — is always a record boundary. This is the recorder's I/O
+    seam: tests give the sink a file object that fails after so many bytes."""
+
+    def __init__(self, raw: BinaryIO) -> None:
+        self.raw = raw
+        self.pos = self.good = raw.tell() if raw.seekable() else 0
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        view = memoryview(data).cast("B")
+        done = 0
+        while done < len(view):
+            n = self.raw.write(view[done:])
+            if n is None:  # a non-blocking file that is full for now
+                raise BlockingIOError(errno.EAGAIN, "the file takes no more bytes for now")
+            if n <= 0:
+                raise OSError(errno.EIO, "the file took no byte")
+            done += n
+            self.pos += n
+        self.good = self.pos
+        return done
+
+    def tell(self) -> int:
+        return self.pos
+
+    def flush(self) -> None:
+        self.raw.flush()
+
+    def cut(self) -> None:
+        """Truncate the file to its last record boundary (what a failed write left beyond it
+        is a piece of a record)."""
+        self.raw.seek(self.good)
+        self.raw.truncate(self.good)
+        self.pos = self.good
+
+    def close(self) -> None:
+        self.raw.close()
+
+
+def _mcap_end() -> bytes:
+    """``DataEnd``, a footer that says there is no summary, the closing magic: what ends a
+    file cut back to a record boundary."""
+    b = RecordBuilder()
+    DataEnd(0).write(b)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(b)
+    return bytes(b.end()) + MCAP0_MAGIC
+
+
 class McapSink:
     """An MCAP file written with the ``mcap`` package: chunked, compressed, indexed, with the
     run's metadata records and attachments; at close a ``recorder`` metadata record with the
-    counts of messages written and items dropped."""
+    counts of messages written and items dropped. A write that fails ends the recording, not the
+    run (see the module docstring): ``failure`` then says why, ``lost`` counts the messages
+    handed over after it."""
 
     def __init__(
         self,
@@ -116,23 +183,37 @@ class McapSink:
         opts = options or RecorderOptions()
         if isinstance(path, str | Path):
             self.path: Path | None = Path(path)
-            self._fh: BinaryIO = self.path.open("wb")
+            # unbuffered: a failed write is seen at the write that failed (SinkFile)
+            raw: BinaryIO = self.path.open("wb", buffering=0)
             self._owns = True
         else:
-            self.path, self._fh, self._owns = None, path, False
+            self.path, raw, self._owns = None, path, False
+        self._file = SinkFile(raw)
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                  "none": CompressionType.NONE}
-        self.writer = Writer(self._fh, chunk_size=opts.chunk_bytes,
-                             compression=kinds[opts.compression])
+        self.writer: Writer | None = Writer(self._file, chunk_size=opts.chunk_bytes,  # type: ignore[arg-type]
+                                            compression=kinds[opts.compression])
         self._metadata = {k: dict(v) for k, v in (metadata or {}).items()}
         self._attachments = list(attachments)
         self._clock_ns = clock_ns
         self._ids: dict[str, int] = {}
+        self._header_end = 0  # the file offset after the header: a file worth ending
         self.messages = 0
+        self.lost = 0
+        self.failure: str | None = None
+        self.ended = ""  # how the file ended: "finished", "footer", "cut", "empty"
 
     def open(self, channels: Mapping[str, rc.ChannelSpec]) -> None:
+        try:
+            self._open(channels)
+        except OSError as exc:
+            self._fail(exc, "open")
+
+    def _open(self, channels: Mapping[str, rc.ChannelSpec]) -> None:
         w = self.writer
+        assert w is not None
         w.start(profile=PROFILE, library=LIBRARY)
+        self._header_end = self._file.good
         for name, data in self._metadata.items():
             w.add_metadata(name, data)
         now = self._clock_ns()
@@ -152,17 +233,75 @@ class McapSink:
                                                   dict(s.metadata))
 
     def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None:
-        self.writer.add_message(self._ids[topic], log_time=log_ns, data=data,
-                                publish_time=log_ns, sequence=seq & 0xFFFFFFFF)
+        w = self.writer
+        if w is None:
+            self.lost += 1
+            return
+        try:
+            w.add_message(self._ids[topic], log_time=log_ns, data=data,
+                          publish_time=log_ns, sequence=seq & 0xFFFFFFFF)
+        except OSError as exc:
+            self.lost += 1
+            self._fail(exc, "write")
+            return
         self.messages += 1
 
     def close(self, summary: Mapping[str, str]) -> None:
-        self.writer.add_metadata("recorder", dict(summary))
-        self.writer.finish()
+        w = self.writer
+        if w is None:
+            return  # failed: already ended and closed
+        try:
+            w.add_metadata("recorder", dict(summary))
+            w.finish()
+            self._file.flush()
+        except OSError as exc:
+            self._fail(exc, "finish")
+            return
+        self.writer = None
+        self.ended = "finished"
+        self._release()
+
+    def _release(self) -> None:
         if self._owns:
-            self._fh.close()
+            try:
+                self._file.close()
+            except OSError as exc:  # a delayed write-back error
+                if self.failure is None:
+                    self.failure = _why(exc)
+                    log.error("recording_failed", path=str(self.path), error=self.failure,
+                              at="close")
         else:
-            self._fh.flush()
+            with contextlib.suppress(OSError, ValueError):
+                self._file.flush()
+
+    def _fail(self, exc: OSError, at: str) -> None:
+        """End the recording after a failed write: the file cut back to its last record
+        boundary and ended there (where the disk lets it), the writer and its buffers let go."""
+        self.writer = None  # its chunk in progress and its indexes: memory stays bounded
+        self.failure = _why(exc)
+        f = self._file
+        try:
+            f.cut()
+            if f.good >= self._header_end > 0:
+                f.write(_mcap_end())
+                self.ended = "footer"
+            else:
+                self.ended = "empty"
+        except (OSError, ValueError) as again:
+            with contextlib.suppress(OSError, ValueError):
+                f.cut()  # a piece of the footer that got out
+            self.ended = "cut" if f.good == f.pos else "as-is"
+            log.warning("recording_not_ended", path=str(self.path), error=_why(again))
+        log.error("recording_failed", path=str(self.path), error=self.failure, at=at,
+                  kept_bytes=f.good, ended=self.ended, messages=self.messages)
+        self._release()
+
+
+def _why(exc: OSError) -> str:
+    """``ENOSPC: No space left on device``."""
+    name = errno.errorcode.get(exc.errno or 0, "") if exc.errno else ""
+    text = exc.strerror or str(exc) or type(exc).__name__
+    return f"{name}: {text}" if name else text
 
 
 class _DeviceTap:
@@ -225,10 +364,14 @@ class RunRecorder:
         self.cpu_total = 0.0
         self._thread: threading.Thread | None = None
         self._next_mounts_s: float | None = None
+        self.stopped = False  # every sink failed: the recorder takes nothing more
+        self.closed = False
 
     # --- the producer side (the event loop) --------------------------------------------------
 
     def _put(self, item: tuple[Any, ...]) -> None:
+        if self.stopped:
+            return  # every sink failed: nothing would be written
         if len(self._queue) >= self._limit:
             self.drops[item[0]] += 1
             return
@@ -283,8 +426,24 @@ class RunRecorder:
         self._thread = threading.Thread(target=self._drain, name="augv-recorder", daemon=True)
         self._thread.start()
 
+    def state(self) -> dict[str, object]:
+        """What the status socket says of the recording: ``state`` (``recording``, ``failed``
+        or ``closed``), the file, the error that ended it, messages written and lost, items
+        dropped."""
+        files = [s for s in self.sinks if isinstance(s, McapSink)]
+        failure = next((s.failure for s in files if s.failure), None)
+        return {
+            "state": "failed" if failure else ("closed" if self.closed else "recording"),
+            "file": next((str(s.path) for s in files if s.path is not None), None),
+            "error": failure,
+            "messages": sum(s.messages for s in files),
+            "lost": sum(s.lost for s in files),
+            "dropped": sum(self.drops.values()),
+        }
+
     def close(self) -> None:
         """Write what is queued, then close every sink with the counts."""
+        self.closed = True
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
@@ -337,6 +496,9 @@ class RunRecorder:
                 self.write_errors += 1
                 log.exception("recorder_write_failed", kind=item[1], error=repr(exc))
                 c1 = c0
+            if all(getattr(sink, "failure", None) for sink in self.sinks):
+                self.stopped = True  # nothing left to write to: let go of what is queued
+                q.clear()
             c2 = time.thread_time()
             self.cpu_build[item[1]] += c1 - c0
             self.cpu_write[item[1]] += c2 - c1

@@ -5,11 +5,17 @@ attachments), its devices and their protocol families (the raw channels' metadat
 records in the order the process heard and did them (the file order, which the recorder's
 single writer keeps; each message's ``sequence`` is that order's number). The records are read
 one by one, so a long recording is replayed in constant memory.
+
+A recording whose disk filled up or failed has no summary: the recorder ended it with a footer
+that says so, or, where the disk took nothing more, it ends in the middle of a record. Both are
+read front to back up to the last whole record (:attr:`Recording.truncated` says the second), so
+every chunk completed before the failure replays.
 """
 
 from __future__ import annotations
 
 import json
+import struct
 import tempfile
 import tomllib
 from collections.abc import Iterator
@@ -19,6 +25,8 @@ from typing import Any, BinaryIO
 
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, NonSeekingReader, make_reader
+from mcap.records import Attachment, Channel, Footer, Metadata
+from mcap.stream_reader import StreamReader
 
 from augv.app.config import AugvConfig, config_from_table
 from augv.app.recording import channels as rc
@@ -43,6 +51,44 @@ class Recording:
     device_options: dict[str, dict[str, str]] = field(default_factory=dict)  # raw channels
     dbc: bytes | None = None
     attachments: dict[str, bytes] = field(default_factory=dict)
+    summary: bool = True  # False: read front to back (no summary: a failed disk, a crash)
+    truncated: bool = False  # the file ends inside a record
+
+
+#: what a file that stops short raises in the mcap readers
+_SHORT = (McapError, ValueError, EOFError, struct.error)
+
+
+@dataclass
+class _Scan:
+    files: dict[str, bytes]
+    metadata: dict[str, dict[str, str]]
+    channels: list[Channel]
+    truncated: bool
+
+
+def _scan(fh: BinaryIO) -> _Scan:
+    """Attachments, metadata and channels of a file without a summary, in one pass front to
+    back up to the last whole record (the channel records are inside the chunks, so every
+    chunk is expanded: a file without a summary is the exception)."""
+    files: dict[str, bytes] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    channels: list[Channel] = []
+    truncated = True
+    fh.seek(0)
+    try:
+        for record in StreamReader(fh).records:
+            if isinstance(record, Attachment):
+                files[record.name] = record.data
+            elif isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, Channel):
+                channels.append(record)
+            elif isinstance(record, Footer):
+                truncated = False
+    except _SHORT:
+        pass  # the end of what the disk took
+    return _Scan(files, metadata, channels, truncated)
 
 
 def _reader(fh: BinaryIO, path: Path) -> McapReader:
@@ -62,15 +108,23 @@ def open_recording(path: str | Path) -> Recording:
         raise InputError(f"{p}: cannot be read: {exc.strerror}") from None
     with fh:
         reader = _reader(fh, p)
+        summary = None
         try:
-            files = {a.name: a.data for a in reader.iter_attachments()}
-            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             summary = reader.get_summary()
-        except (McapError, ValueError, EOFError) as exc:
-            raise InputError(f"{p}: unreadable MCAP ({exc})") from None
+            if summary is not None:
+                files = {a.name: a.data for a in reader.iter_attachments()}
+                metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        except _SHORT:
+            summary = None  # no footer at the end: a file the disk stopped taking
+        if summary is None:
+            scanned = _scan(fh)
+            files, metadata, channels = scanned.files, scanned.metadata, scanned.channels
+            truncated = scanned.truncated
+        else:
+            channels, truncated = list(summary.channels.values()), False
     meta = metadata.get("augv", {})
     cfg_name = meta.get("config", "config/augv.toml")
-    if cfg_name not in files or summary is None:
+    if cfg_name not in files:
         raise InputError(f"{p}: not a run recording (no {cfg_name} attached)")
     where = f"{p} [attachment {cfg_name}]"
     try:
@@ -85,13 +139,14 @@ def open_recording(path: str | Path) -> Recording:
         suffix = Path(route_name).suffix.lower().lstrip(".")
         fmt = suffix if suffix in ("gpx", "csv") else None
         route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.nav.route)
-    raws = [ch for ch in summary.channels.values()
+    raws = [ch for ch in channels
             if ch.message_encoding == rc.RAW_ENCODING and "device" in ch.metadata]
     devices = {ch.metadata["device"]: ch.metadata["family"] for ch in raws}
     dbc_name = meta.get("dbc", "")
     return Recording(p, cfg, route, devices, metadata,
                      device_options={ch.metadata["device"]: dict(ch.metadata) for ch in raws},
-                     dbc=files.get(dbc_name) if dbc_name else None, attachments=files)
+                     dbc=files.get(dbc_name) if dbc_name else None, attachments=files,
+                     summary=summary is not None, truncated=truncated)
 
 
 def _record(topic: str, seq: int, log_time: int, data: bytes) -> Record | None:
@@ -119,7 +174,14 @@ def iter_records(path: str | Path) -> Iterator[Record]:
         # the non-seeking reader streams the file in its order, a chunk at a time (the seeking
         # one, out of log-time order, expands every chunk before it yields the first message)
         reader = NonSeekingReader(fh)
-        for _, channel, message in reader.iter_messages(log_time_order=False):
+        messages = reader.iter_messages(log_time_order=False)
+        while True:
+            try:
+                _, channel, message = next(messages)
+            except StopIteration:
+                return
+            except _SHORT:
+                return  # a file that stops short: every whole chunk before was read
             got = _record(channel.topic, message.sequence, message.log_time, message.data)
             if got is not None:
                 yield got
@@ -158,6 +220,7 @@ class ReplayReport:
     differing_frames: list[int] = field(default_factory=list)
     published: dict[str, int] = field(default_factory=dict)
     recorder: dict[str, str] = field(default_factory=dict)
+    ended: str = "finished"  # or "no summary" (ended after a failed write), "truncated"
 
     def add(self, check: FrameCheck) -> None:
         self.frames += 1
@@ -188,7 +251,7 @@ class ReplayReport:
             "first_difference": self.first_difference,
             "first_input_difference": self.first_input_difference,
             "differing_frames": self.differing_frames[:100],
-            "published": self.published, "recorder": self.recorder,
+            "published": self.published, "recorder": self.recorder, "ended": self.ended,
         }
 
 
@@ -196,7 +259,9 @@ def replay_file(path: str | Path, on_frame: Any = None) -> ReplayReport:
     """Replay a run recording; ``on_frame(check)`` for each frame if given."""
     rec = open_recording(path)
     replay = make_replay(rec)
-    report = ReplayReport(str(path), recorder=rec.metadata.get("recorder", {}))
+    report = ReplayReport(str(path), recorder=rec.metadata.get("recorder", {}),
+                          ended="truncated" if rec.truncated else (
+                              "finished" if rec.summary else "no summary"))
     for check in replay.run(iter_records(rec.path)):
         report.add(check)
         if on_frame is not None:
