@@ -3,9 +3,15 @@
 :class:`VehicleLink` owns a :class:`~drivers.can_bus.BusSession`, checks every ``VCU_State``
 (CRC over the data ID, alive counter, timeout) with the pure
 :class:`~augv.core.protocols.can.ProtectedReceiver`, and sends ``NAV_Command`` and
-``NAV_Status``. It has no periodic sender: the command's counter advances only in
-:meth:`VehicleLink.send_command`, called once per navigation frame, so a dead planner looks dead
-on the bus and the VCU stops the vehicle.
+``NAV_Status`` and ``NAV_Diag``. It has no periodic sender: the command's counter advances only
+in :meth:`VehicleLink.send_command`, called once per navigation frame, so a dead planner looks
+dead on the bus and the VCU stops the vehicle.
+
+The bus is NAV's alone for its own IDs: a ``NAV_Command``, ``NAV_Status`` or ``NAV_Diag`` that
+this link did not send (a second navigation process, a node that misbehaves, an attacker) is a
+*bus conflict*: counted, logged, and :meth:`VehicleLink.conflict_active` says so for
+``[can] conflict_hold_s`` after the last one, so the frame loop sends STOP ``BUS_CONFLICT``.
+Detecting cannot stop a node that outshouts NAV: docs/can.md says what the vehicle must add.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from augv.core.log import get_logger
 from augv.core.protocols import e2e
 from augv.core.protocols.can import (
     COMMAND,
+    DIAG,
     STATE,
     STATUS,
     CanCodec,
@@ -59,7 +66,14 @@ class VehicleLink:
         self._clock = clock
         self._ids = cfg.data_ids()
         # the first frame of each message carries counter 0
-        self._counters = {COMMAND: e2e.COUNTER_MODULO - 1, STATUS: e2e.COUNTER_MODULO - 1}
+        self._counters = {name: e2e.COUNTER_MODULO - 1 for name in (COMMAND, STATUS, DIAG)}
+        # NAV's own IDs: on this bus nobody else may send them
+        self._own_ids = frozenset(
+            self.codec.frame_id(n) for n in (COMMAND, STATUS, DIAG) if self.codec.has(n)
+        )
+        self.conflicts = 0  # frames with one of NAV's IDs that this link did not send
+        self.last_conflict_s: float | None = None
+        self.conflict_hold_s = cfg.conflict_hold_s
         # the acceptance of VCU_State is the pure piece a replay runs too
         self.vcu = VcuStateInput(
             self.codec, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
@@ -73,7 +87,8 @@ class VehicleLink:
             log_path=log_path,
             clock=clock,
             name="nav",
-            receive_ids=(self._state_frame_id,),
+            # the kernel filter lets NAV's own IDs through too: only another node's can arrive
+            receive_ids=(self._state_frame_id, *sorted(self._own_ids)),
         )
 
     @property
@@ -100,6 +115,9 @@ class VehicleLink:
             await self.session.opened.wait()
 
     def _on_message(self, msg: can.Message, now: float) -> None:
+        if not msg.is_extended_id and msg.arbitration_id in self._own_ids:
+            self._foreign(msg, now)
+            return
         got = self.vcu.on_frame(msg.arbitration_id, msg.is_extended_id, bytes(msg.data), now)
         verdict = got.verdict
         if verdict is None:
@@ -115,6 +133,25 @@ class VehicleLink:
         if got.undecodable:
             self.counts["state_undecodable"] += 1
             log.warning("vcu_state_undecodable", out_of_range=list(got.out_of_range) or None)
+
+    def _foreign(self, msg: can.Message, now: float) -> None:
+        """A frame with one of NAV's IDs that this link did not send (its own never come back:
+        socketcan and the virtual bus do not deliver them, udp_multicast's echoes are
+        recognised by the session)."""
+        first = not self.conflict_active(now)
+        self.conflicts += 1
+        self.last_conflict_s = now
+        self.counts["bus_conflicts"] += 1
+        if first:  # the start of a conflict; its frames are counted, not each logged
+            log.error("bus_conflict", frame_id=hex(msg.arbitration_id),
+                      name=self.codec.name_of(msg.arbitration_id), data=bytes(msg.data).hex(),
+                      conflicts=self.conflicts)
+
+    def conflict_active(self, now: float | None = None) -> bool:
+        """Whether a foreign NAV frame was seen within ``conflict_hold_s`` of ``now``."""
+        last = self.last_conflict_s
+        t = self._clock() if now is None else now
+        return last is not None and t - last <= self.conflict_hold_s
 
     def _sync_counts(self) -> None:
         """The VCU_State verdicts into the one health record, as ``vcu_state_<verdict>``."""
@@ -152,6 +189,21 @@ class VehicleLink:
             if key in values and isinstance(values[key], int):
                 values[key] = min(int(values[key]), 0xFFFF)
         return self._send_protected(STATUS, values)
+
+    def send_diag(self, signals: Mapping[str, float | int | str]) -> bool:
+        """Send NAV_Diag (the caller's counters are taken modulo 256, the lateness saturates);
+        False if the DBC has no NAV_Diag or the bus refused the frame."""
+        if not self.codec.has(DIAG):
+            return False
+        values = dict(signals)
+        for key in ("LateFrames", "SkippedDeadlines", "InternalErrors", "BusConflicts"):
+            if key in values and isinstance(values[key], int):
+                values[key] = int(values[key]) % 256
+        late = values.get("MaxLateness")
+        if isinstance(late, int | float):
+            lo, hi = self.codec.limits(DIAG, "MaxLateness")
+            values["MaxLateness"] = min(max(round(float(late) / 2.0) * 2, lo), hi)
+        return self._send_protected(DIAG, values)
 
     def latest_state(self, now: float | None = None) -> LatestState:
         latest = self.vcu.latest_state(self._clock() if now is None else now)

@@ -114,7 +114,7 @@ def test_version_on_connect_and_on_request(tmp_path: Path, run: Any) -> None:
             peer = await Peer.connect(server.path)
             first = await peer.obj()
             assert first == {"class": "VERSION", "release": augv.__version__, "proto_major": 1,
-                             "proto_minor": 0}
+                             "proto_minor": 1}
             await peer.send(b"?VERSION;")
             assert await peer.obj() == first
             await peer.close()

@@ -127,6 +127,12 @@ class ProcessConfig:
         default=0.08,
         metadata=spec(min=0.001, max=1.0, doc="a frame computed longer: STOP with OVERRUN"),
     )
+    late_fraction: float = field(
+        default=0.5,
+        metadata=spec(min=0.01, max=1.0,
+                      doc="a frame that wakes later than this share of the period: STOP with "
+                      "OVERRUN"),
+    )
     nav_status_period_s: float = field(default=1.0, metadata=spec(min=0.1, max=60.0))
     road_host: str = field(default="127.0.0.1", metadata=spec(doc="road-centroid datagrams"))
     road_port: int = field(

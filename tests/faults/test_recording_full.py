@@ -11,10 +11,16 @@ replays what was written.
 
 from __future__ import annotations
 
+import asyncio
 import errno
 import io
+import json
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
@@ -22,6 +28,7 @@ from mcap.reader import NonSeekingReader, make_reader
 from augv.app.recording import channels as rc
 from augv.app.recording.recorder import McapSink, RecorderOptions, RunRecorder
 from augv.app.recording.replay import iter_records
+from tests.faults.harness import ROOT, Harness, run_in_netns
 from tests.faults.launch import FailingRaw
 
 DEVICES = {"gps": "nmea"}
@@ -107,3 +114,76 @@ def test_the_recorder_stops_taking_items_once_its_file_failed(tmp_path: Path) ->
     finally:
         rec.close()
     assert rec.state()["state"] == "failed"
+
+
+# --- the real augv run ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_augv_run_keeps_driving_when_its_recording_disk_fills(tmp_path: Path) -> None:
+    v = run_in_netns("tests.faults.test_recording_full", tmp_path)
+    assert v["first_drive"]
+    # the recording failed, the run did not: it drives on, no STOP for it (a loaded machine
+    # may make a frame late or an input stale meanwhile: those STOPs are not the recording's)
+    rec = v["recording"]
+    assert rec["state"] == "failed" and rec["error"].startswith("ENOSPC"), rec
+    assert v["drive_after_failure"] and "INTERNAL_ERROR" not in v["reasons_after_failure"], v
+    assert v["failure_logged"] and v["exit"] == 0
+    # what was written before is a valid MCAP file: the mcap reader reads it to its end
+    assert v["mcap_messages"] > 0 and v["mcap_frames"] > 0 and v["mcap_error"] is None
+    # and augv replay replays it: every frame's command identical
+    replay = v["replay"]
+    assert replay["frames"] > 0 and replay["identical_commands"] == replay["frames"], replay
+    assert replay["ended"] == "no summary"
+    # a disk that died mid-record (the file ends inside a chunk): replayed up to there
+    cut = v["replay_cut"]
+    assert 0 < cut["frames"] < replay["frames"] and cut["identical"] and cut["ended"] == "truncated"
+    assert v["leftover_children"] == []
+
+
+DISK_BYTES = 400_000  # the file's first chunks, some seconds in
+
+
+async def scenario(h: Harness) -> dict[str, Any]:
+    await h.start()
+    out = h.folder / "run.mcap"
+    run = await h.augv_run("run", "--record", str(out),
+                           env={"AUGV_FAULT_DISK": f"ENOSPC:{DISK_BYTES}"})
+    v: dict[str, Any] = {"first_drive": await h.first_drive(run) is not None}
+    failed = await run.wait_event("recording_failed", 60.0)
+    t_fail = time.monotonic()
+    v["failure_logged"] = failed is not None
+    await asyncio.sleep(2.0)
+    frame = await run.apoll()
+    v["recording"] = ((frame or {}).get("faults") or {}).get("recording")
+    after = h.tap.commands(t_fail)
+    v["drive_after_failure"] = any(f.mode == "DRIVE" for f in after)
+    v["reasons_after_failure"] = sorted({f.reason for f in after})
+    v["exit"] = await h.stop_run(run)
+    messages = frames = 0
+    v["mcap_error"] = None
+    try:
+        with out.open("rb") as fh:
+            for _, channel, _m in make_reader(fh).iter_messages(log_time_order=False):
+                messages += 1
+                frames += channel.topic == rc.FRAME
+    except Exception as exc:  # the verdict says what the reader raised
+        v["mcap_error"] = repr(exc)
+    v["mcap_messages"], v["mcap_frames"] = messages, frames
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "augv", "replay", "--json", str(out),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    stdout, stderr = await proc.communicate()
+    try:
+        v["replay"] = json.loads(stdout.decode().strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        v["replay"] = {"frames": 0, "stderr": stderr.decode()[-2000:]}
+    from augv.app.recording.replay import replay_file
+
+    data = out.read_bytes()
+    cut = h.folder / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])  # no footer, the end inside a chunk
+    r = await asyncio.to_thread(replay_file, cut)
+    v["replay_cut"] = {"frames": r.frames, "identical": r.identical, "ended": r.ended}
+    return v

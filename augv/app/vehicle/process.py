@@ -18,16 +18,27 @@ the piece a replay runs too. With a recorder (``augv run --record``, ``--foxglov
 fixes and every frame go to it; it never makes the loop wait.
 
 Safety: a frame that raises sends STOP with ``INTERNAL_ERROR`` (and starts from a fresh state);
-a frame whose computation overran its budget sends STOP with ``OVERRUN`` instead of its late
-command; the step itself stops the vehicle on stale inputs. Until the first frame in which every
-input was seen, STOP frames say ``STARTUP``. SIGTERM or SIGINT: a STOP with ``SHUTDOWN`` is the
-first thing sent, then ``STOPPING=1``, the devices are closed, exit 0.
+so does the frame after one whose work after the send failed (the recorder, the status socket,
+``NAV_Status``: each guarded, counted, logged, never the end of the process); a frame whose
+computation overran its budget sends STOP with ``OVERRUN`` instead of its late command, and so
+does a frame that woke later than ``[process] late_fraction`` of the period or after deadlines
+that passed with no frame (its STOP goes out at once, before the step's work); while a frame with
+one of NAV's IDs that this process did not send was seen within ``[can] conflict_hold_s``, STOP
+with ``BUS_CONFLICT``; the step itself stops the vehicle on stale inputs. Until the first frame in
+which every input was seen, STOP frames say ``STARTUP``. Every catchable signal whose default is
+to end the process (:data:`TERMINATING_SIGNALS`: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGUSR1,
+SIGUSR2, ...): a STOP with ``SHUTDOWN`` is the first thing sent, then ``STOPPING=1``, the devices
+are closed, exit 0. ``NAV_Diag`` carries the process's own fault counters (late frames, skipped
+deadlines, internal errors, bus conflicts) every status period and in any frame in which one
+moved; the ``FRAME`` on the status socket carries them as ``faults``.
 
 Start-up: every Numba kernel is compiled or loaded from its cache and run once by frames on
 synthetic inputs; then ``gc.collect(); gc.freeze()`` (a full collection of a large heap inside a
 frame takes tens of milliseconds; frozen, the start-up objects are never scanned again); then
 ``SCHED_FIFO`` and ``mlockall`` where the process is allowed them (a logged note where not);
-then ``READY=1``.
+then ``READY=1``. The status socket listens before the warm-up, so a second process given
+the same socket path is refused at once (the instance lock of :mod:`augv.app.vehicle.lock`,
+taken by ``augv run`` before anything else, refuses one on the same bus).
 """
 
 from __future__ import annotations
@@ -45,7 +56,7 @@ from typing import Any
 
 from augv.app.config import AugvConfig
 from augv.app.recording.recorder import RunRecorder
-from augv.app.vehicle.clock import FrameClock, Window
+from augv.app.vehicle.clock import FrameClock, Tick, Window
 from augv.app.vehicle.notify import Notifier
 from augv.app.vehicle.status.codec import frame_message, map_message
 from augv.app.vehicle.status.server import StatusServer
@@ -78,6 +89,14 @@ from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
 from drivers.vehicle_link import VehicleLink
 
 log = get_logger(__name__)
+
+#: the catchable signals whose default action ends the process: each ends in STOP SHUTDOWN
+TERMINATING_SIGNALS: tuple[signal.Signals, ...] = tuple(
+    getattr(signal, name) for name in (
+        "SIGTERM", "SIGINT", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM",
+        "SIGVTALRM", "SIGPROF", "SIGIO", "SIGPWR", "SIGXCPU",
+    ) if hasattr(signal, name)
+)
 
 
 class RoadSocket:
@@ -162,21 +181,24 @@ def _try_realtime(priority: int, lock_memory: bool) -> dict[str, object]:
 
 
 def frame_timings(
-    compute: Window, lateness: Window | None, *, overruns: int, skipped: int, frames: int
+    compute: Window, lateness: Window | None, *, overruns: int, skipped: int, frames: int,
+    late: int = 0,
 ) -> dict[str, object]:
     """The ``timings`` of a published ``FRAME`` (docs/status.md): compute time and wake lateness
-    in milliseconds, overruns, skipped deadlines, frames."""
+    in milliseconds, overruns, skipped deadlines, late frames, frames."""
     return {
         "compute_ms": compute.summary(1000.0),
         "lateness_ms": lateness.summary(1000.0) if lateness is not None else None,
         "overruns": overruns,
         "skipped": skipped,
+        "late": late,
         "frames": frames,
     }
 
 
 class Process:
-    """``augv run``: see the module docstring. :meth:`run` until SIGTERM/SIGINT or ``stop()``."""
+    """``augv run``: see the module docstring. :meth:`run` until a terminating signal
+    (:data:`TERMINATING_SIGNALS`) or ``stop()``."""
 
     def __init__(
         self,
@@ -225,12 +247,19 @@ class Process:
         self.state: FrameState = new_state(self.frame_cfg, route)
         self.compute = Window()
         self.frames = 0
-        self.overruns = 0
+        self.overruns = 0  # frames whose computation overran the budget
+        self.late_frames = 0  # frames that woke late, or after skipped deadlines
+        self.skipped = 0  # deadlines that passed with no frame
         self.internal_errors = 0
+        self.failures: Counter[str] = Counter()  # internal errors by where they happened
+        self._failed_after_send = False  # the next frame stops: INTERNAL_ERROR
         self.last_record: FrameRecord | None = None
         self.last_command: Command | None = None
         self.realtime: dict[str, object] = {}
+        self.stop_signal: str | None = None
         self._stop = asyncio.Event()
+        self._diag_sent: tuple[int, ...] | None = None  # NAV_Diag's counters when last sent
+        self._diag_late_s = 0.0  # the latest wake since the last NAV_Diag
 
     # --- inputs ------------------------------------------------------------------------------
 
@@ -264,10 +293,14 @@ class Process:
         ``STOP INTERNAL_ERROR`` goes out instead, see :func:`augv.core.frame.command_frame`)."""
         sent, ok = self.link.send_command(command)
         if sent is not command:
-            self.internal_errors += 1
+            self._internal_error("command")
             log.error("command_not_encodable", command=repr(command))
         self.last_command = sent
         return ok
+
+    def _internal_error(self, where: str) -> None:
+        self.internal_errors += 1
+        self.failures[where] += 1
 
     def send_status(self, record: FrameRecord | None) -> None:
         """``NAV_Status``: each input's health, the fix quality, overruns, rejected states."""
@@ -295,6 +328,38 @@ class Process:
         except EncodeError as exc:
             log.error("status_not_encodable", error=str(exc))
 
+    def diag_counters(self) -> tuple[int, ...]:
+        """NAV_Diag's counters: late frames, skipped deadlines, internal errors, bus
+        conflicts."""
+        return (self.late_frames, self.skipped, self.internal_errors, self.link.conflicts)
+
+    def send_diag(self, now: float) -> None:
+        """``NAV_Diag``: the process's own faults (docs/can.md)."""
+        late, skipped, errors, conflicts = counters = self.diag_counters()
+        try:
+            self.link.send_diag({
+                "BusConflict": "ACTIVE" if self.link.conflict_active(now) else "CLEAR",
+                "LateFrames": late, "SkippedDeadlines": skipped, "InternalErrors": errors,
+                "BusConflicts": conflicts, "MaxLateness": self._diag_late_s * 1000.0,
+            })
+        except EncodeError as exc:
+            log.error("diag_not_encodable", error=str(exc))
+        self._diag_sent = counters
+        self._diag_late_s = 0.0
+
+    def faults(self, now: float) -> dict[str, object]:
+        """The ``faults`` of a published ``FRAME`` (docs/status.md)."""
+        rec = self.recorder
+        return {
+            "bus_conflict": self.link.conflict_active(now),
+            "bus_conflicts": self.link.conflicts,
+            "late_frames": self.late_frames,
+            "skipped_deadlines": self.skipped,
+            "internal_errors": self.internal_errors,
+            "internal_errors_by_place": dict(self.failures),
+            "recording": rec.state() if rec is not None else None,
+        }
+
     # --- start-up ----------------------------------------------------------------------------
 
     def warm_up(self) -> None:
@@ -312,50 +377,101 @@ class Process:
 
     async def _frames(self) -> None:
         period = self.cfg.process.frame_period_s
-        budget = self.cfg.process.frame_budget_s
         clock = FrameClock(period, clock=self.clock, sleep=self._sleep)
         self.frame_clock = clock
-        next_status = self.clock()
+        self._next_status = self.clock()
         while True:
             tick = await clock.tick()
             if self._stop.is_set():
                 return
-            t0 = time.perf_counter()
-            record: FrameRecord | None = None
-            inputs: FrameInputs | None = None
-            stepped: Command | None = None
-            try:
-                inputs = self.snapshot(tick.woke)
-                stepped, self.state, record = step(
-                    inputs, self.state, self.frame_cfg, timer=time.perf_counter
-                )
-                command = stepped
-            except Exception as exc:  # a bug in the frame: stop, say so, and go on afresh
-                self.internal_errors += 1
-                log.exception("frame_failed", error=repr(exc), seq=tick.seq)
-                command = stop_command(StopReason.INTERNAL_ERROR)
-                self.state = new_state(self.frame_cfg, self.route)
-            spent = time.perf_counter() - t0
-            self.compute.add(spent)
-            overrun = spent > budget
-            if overrun:
-                self.overruns += 1
-                log.warning("frame_overrun", compute_s=round(spent, 4), budget_s=budget)
-                command = stop_command(StopReason.OVERRUN, command.heading_deg)
-            self.send(command)
-            if self.recorder is not None:
-                self.recorder.frame(self.frames + 1, inputs, record, stepped,
-                                    self.last_command or command, tick_s=tick.woke,
-                                    overrun=overrun, compute_s=spent)
-            self.notifier.watchdog()
-            self.frames += 1
-            if record is not None:
-                self.last_record = record
-            self._publish(record, command, tick.lateness_s)
-            if tick.woke >= next_status:
-                self.send_status(record)
-                next_status += self.cfg.process.nav_status_period_s
-                self.notifier.status(self.summary())
+            self._frame(tick)
+
+    def _frame(self, tick: Tick) -> None:
+        """One frame: the step, its command (or the STOP that replaces it) on the bus, then the
+        work after the send, each piece guarded: nothing here ends the process."""
+        proc = self.cfg.process
+        t0 = time.perf_counter()
+        self.skipped += tick.skipped
+        self._diag_late_s = max(self._diag_late_s, tick.lateness_s)
+        late = tick.skipped > 0 or tick.lateness_s > proc.late_fraction * proc.frame_period_s
+        heading = self.last_command.heading_deg if self.last_command is not None else 0.0
+        if late:
+            # the vehicle has waited long enough: its STOP goes out before the step's work
+            self.late_frames += 1
+            log.warning("frame_late", lateness_s=round(tick.lateness_s, 4),
+                        skipped=tick.skipped, seq=tick.seq)
+            self._guarded("send", lambda: self.send(stop_command(StopReason.OVERRUN, heading)))
+        record: FrameRecord | None = None
+        inputs: FrameInputs | None = None
+        stepped: Command | None = None
+        try:
+            inputs = self.snapshot(tick.woke)
+            stepped, self.state, record = step(
+                inputs, self.state, self.frame_cfg, timer=time.perf_counter
+            )
+            command = stepped
+        except Exception as exc:  # a bug in the frame: stop, say so, and go on afresh
+            self._internal_error("step")
+            log.exception("frame_failed", error=repr(exc), seq=tick.seq)
+            command = stop_command(StopReason.INTERNAL_ERROR, heading)
+            self.state = new_state(self.frame_cfg, self.route)
+        spent = time.perf_counter() - t0
+        self.compute.add(spent)
+        overrun = spent > proc.frame_budget_s
+        if overrun:
+            self.overruns += 1
+            log.warning("frame_overrun", compute_s=round(spent, 4), budget_s=proc.frame_budget_s)
+        if not late:
+            command = self._override(command, overrun, tick.woke)
+            self._guarded("send", lambda: self.send(command))
+        self.notifier.watchdog()
+        self.frames += 1
+        if record is not None:
+            self.last_record = record
+        sent = self.last_command or command
+        rec = self.recorder
+        if rec is not None:
+            self._guarded("recorder", lambda: rec.frame(
+                self.frames, inputs, record, stepped, sent, tick_s=tick.woke,
+                overrun=overrun or late, compute_s=spent))
+        self._guarded("publish", lambda: self._publish(record, sent, tick.woke))
+        now = tick.woke
+        due = now >= self._next_status
+        if due:
+            self._next_status += proc.nav_status_period_s
+            if self._next_status <= now:  # after a stall: the next one a period from now
+                self._next_status = now + proc.nav_status_period_s
+            self._guarded("status", lambda: self._status(record))
+        if due or self.diag_counters() != self._diag_sent:
+            self._guarded("diag", lambda: self.send_diag(now))
+
+    def _status(self, record: FrameRecord | None) -> None:
+        self.send_status(record)
+        self.notifier.status(self.summary())
+
+    def _override(self, command: Command, overrun: bool, now: float) -> Command:
+        """The process's own reasons to stop, which replace the step's command: an internal
+        error (in this frame, or after the last one's send), a bus conflict, an overrun."""
+        if self._failed_after_send:
+            self._failed_after_send = False
+            return stop_command(StopReason.INTERNAL_ERROR, command.heading_deg)
+        if command.stop_reason is StopReason.INTERNAL_ERROR:
+            return command
+        if self.link.conflict_active(now):
+            return stop_command(StopReason.BUS_CONFLICT, command.heading_deg)
+        if overrun:
+            return stop_command(StopReason.OVERRUN, command.heading_deg)
+        return command
+
+    def _guarded(self, where: str, work: Callable[[], object]) -> None:
+        """Run a piece of the frame's work after the step; a failure is an internal error,
+        counted and logged, and the next frame's command is STOP INTERNAL_ERROR."""
+        try:
+            work()
+        except Exception as exc:
+            self._internal_error(where)
+            self._failed_after_send = True
+            log.exception("frame_work_failed", where=where, error=repr(exc))
 
     def summary(self) -> str:
         c = self.last_command
@@ -363,67 +479,82 @@ class Process:
             f"{c.mode} {c.stop_reason}" if c.mode == "STOP" else
             f"DRIVE {c.speed_mps:.1f} m/s {c.heading_deg:+.0f} deg"
         )
-        return f"frame {self.frames}: {cmd}; overruns {self.overruns}"
+        return (f"frame {self.frames}: {cmd}; overruns {self.overruns}, late {self.late_frames}"
+                f", internal errors {self.internal_errors}, bus conflicts {self.link.conflicts}")
 
-    def _publish(self, record: FrameRecord | None, command: Command, lateness_s: float) -> None:
+    def _publish(self, record: FrameRecord | None, command: Command, woke: float) -> None:
         if self.status is None:
             return
         clock = getattr(self, "frame_clock", None)
         timings = frame_timings(self.compute, clock.lateness if clock else None,
-                                overruns=self.overruns, skipped=clock.skipped if clock else 0,
-                                frames=self.frames)
-        now = record.time_s if record is not None else self.clock()
+                                overruns=self.overruns, skipped=self.skipped,
+                                frames=self.frames, late=self.late_frames)
+        now = record.time_s if record is not None else woke
         self.status.publish(frame_message(
-            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings
+            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings,
+            faults=self.faults(woke),
         ))
         if record is not None:
             self.status.set_map(map_message(record, self.state.work.grid))
 
     # --- the whole run -----------------------------------------------------------------------
 
-    def stop(self) -> None:
+    def stop(self, sig: signal.Signals | None = None) -> None:
+        if sig is not None and self.stop_signal is None:
+            self.stop_signal = sig.name
+            log.info("signal_received", signal=sig.name)
         self._stop.set()
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            loop.add_signal_handler(sig, self.stop)
-        t_start = time.perf_counter()
-        self.warm_up()
-        gc.collect()
-        gc.freeze()
-        if self.recorder is not None:
-            # its threads (the writer, the live server's) start before SCHED_FIFO, so they
-            # keep the normal policy: recording never competes with the frame loop
-            self.recorder.start()
-        self.realtime = _try_realtime(self.cfg.process.realtime_priority,
-                                      self.cfg.process.lock_memory)
-        if self.status is not None:
-            await self.status.start()
-        self.supervisor.add("gps", self.gps.run)
-        for name, dev in self.lasers.items():
-            self.supervisor.add(f"lasers.{name}", dev.run)
-        self.supervisor.add("can", self.link.session.run)
-        if self.roads is not None:
-            self.supervisor.add("roads", self.roads.run)
-        self.supervisor.start()
-        ready_s = time.perf_counter() - t_start
-        log.info("ready", after_s=round(ready_s, 3), **self.realtime)
-        self.notifier.ready(f"ready after {ready_s:.2f} s: warming up inputs")
+        for sig in TERMINATING_SIGNALS:
+            loop.add_signal_handler(sig, self.stop, sig)
         try:
-            await self._frames()
+            return await self._run()
         finally:
-            # the first thing on the way out: the vehicle is told to stop, and why
-            self.send(stop_command(StopReason.SHUTDOWN))
-            self.notifier.stopping("shutting down: STOP sent")
-            log.info("shutdown", frames=self.frames, overruns=self.overruns)
-            await self.supervisor.stop()
-            await self.link.session.stop()
+            for sig in TERMINATING_SIGNALS:
+                loop.remove_signal_handler(sig)
+
+    async def _run(self) -> int:
+        t_start = time.perf_counter()
+        if self.status is not None:
+            # before the warm-up: a second process given this path is refused at once
+            await self.status.start()
+        try:
+            self.warm_up()
+            gc.collect()
+            gc.freeze()
+            if self.recorder is not None:
+                # its threads (the writer, the live server's) start before SCHED_FIFO, so they
+                # keep the normal policy: recording never competes with the frame loop
+                self.recorder.start()
+            self.realtime = _try_realtime(self.cfg.process.realtime_priority,
+                                          self.cfg.process.lock_memory)
+            self.supervisor.add("gps", self.gps.run)
+            for name, dev in self.lasers.items():
+                self.supervisor.add(f"lasers.{name}", dev.run)
+            self.supervisor.add("can", self.link.session.run)
+            if self.roads is not None:
+                self.supervisor.add("roads", self.roads.run)
+            self.supervisor.start()
+            ready_s = time.perf_counter() - t_start
+            log.info("ready", after_s=round(ready_s, 3), **self.realtime)
+            self.notifier.ready(f"ready after {ready_s:.2f} s: warming up inputs")
+            try:
+                await self._frames()
+            finally:
+                # the first thing on the way out: the vehicle is told to stop, and why
+                self._guarded("send", lambda: self.send(stop_command(StopReason.SHUTDOWN)))
+                self.notifier.stopping("shutting down: STOP sent")
+                log.info("shutdown", frames=self.frames, overruns=self.overruns,
+                         late_frames=self.late_frames, internal_errors=self.internal_errors,
+                         bus_conflicts=self.link.conflicts, signal=self.stop_signal)
+                await self.supervisor.stop()
+                await self.link.session.stop()
+                if self.recorder is not None:
+                    # what is still queued is written, and the file finished (off the loop)
+                    await asyncio.to_thread(self.recorder.close)
+        finally:
             if self.status is not None:
                 await self.status.close()
-            if self.recorder is not None:
-                # what is still queued is written, and the file finished (off the loop)
-                await asyncio.to_thread(self.recorder.close)
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                loop.remove_signal_handler(sig)
         return 0

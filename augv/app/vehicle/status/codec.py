@@ -25,7 +25,7 @@ from augv.core.protocols.nmea import GpsFix
 PROTO_MAJOR = 1
 
 
-PROTO_MINOR = 0
+PROTO_MINOR = 1
 
 
 class MapClass(IntEnum):
@@ -204,9 +204,11 @@ def frame_message(
     time_s: float,
     fix: GpsFix | None,
     timings: Mapping[str, Any] | None = None,
+    faults: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ``FRAME`` object (docs/status.md) of one frame: its command, pose, fix, waypoint and
-    inputs from its record (None: a frame that produced no record, such as one that failed)."""
+    inputs from its record (None: a frame that produced no record, such as one that failed),
+    the process's timings and its own faults."""
     out: dict[str, Any] = {
         "class": "FRAME",
         "seq": seq,
@@ -221,6 +223,7 @@ def frame_message(
         },
         "pose": None, "fix": None, "waypoint": None, "inputs": {},
         "timings": dict(timings) if timings is not None else None,
+        "faults": dict(faults) if faults is not None else None,
     }
     if fix is not None:
         out["fix"] = {
