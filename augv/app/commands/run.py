@@ -1,7 +1,9 @@
 """``augv run [--config FILE]``: the vehicle process (see :mod:`augv.app.vehicle.process`).
 
-Runs until SIGTERM or SIGINT (then: one STOP with reason SHUTDOWN on the bus, the devices closed,
-exit 0). Log events are JSON lines on standard output (the journal under systemd) or, with
+Runs until SIGTERM, SIGINT or another terminating signal (then: one STOP with reason SHUTDOWN
+on the bus, the devices closed, exit 0). One process per bus: a second ``augv run`` on the same
+bus is refused at once, naming the first one's PID, exit 1 (:mod:`augv.app.vehicle.lock`).
+Log events are JSON lines on standard output (the journal under systemd) or, with
 ``--log-format console``, lines for a person. A bad configuration or route file is exit 2 with
 the key or line named; a device that is missing is not: the process runs, keeps the vehicle
 stopped and retries the device.
@@ -34,12 +36,14 @@ from augv.app.recording.recorder import (
     route_attachment,
     run_metadata,
 )
+from augv.app.vehicle.lock import InstanceLock
 from augv.app.vehicle.notify import Notifier
 from augv.app.vehicle.process import Process
+from augv.app.vehicle.status.paths import runtime_dir
 from augv.app.vehicle.status.server import StatusServer
 from augv.core.errors import InputError
 from augv.core.protocols.can import DEFAULT_DBC_PATH
-from augv.core.route import load_route, to_local
+from augv.core.route import LocalRoute, load_route, to_local
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -118,6 +122,19 @@ def run(args: argparse.Namespace) -> int:
         rate_limit_s=cfg.process.log_rate_limit_s,
         cache=True,  # configured once, before the frame loop
     )
+    # before anything is opened or written: the warm-up, the bus, the status socket, a recording
+    lock = InstanceLock.for_bus(cfg.can, runtime_dir())
+    if lock is not None:
+        lock.acquire()
+    try:
+        return _run(args, cfg, route, route_file)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run(args: argparse.Namespace, cfg: AugvConfig, route: LocalRoute | None,
+         route_file: str) -> int:
     status = None
     if not args.no_status:
         status = StatusServer.from_config(cfg.status)

@@ -15,28 +15,36 @@ SOCKET_NAME = "status.sock"
 
 
 
-def default_socket_path(
-    environ: Mapping[str, str] | None = None, uid: int | None = None
-) -> Path:
-    """Where the process serves its status when the configuration names no path.
+def runtime_dir(environ: Mapping[str, str] | None = None, uid: int | None = None) -> Path:
+    """The folder of the process's runtime files (its status socket, its instance lock).
 
-    In order: ``$RUNTIME_DIRECTORY/status.sock`` (systemd's ``RuntimeDirectory=``; the first
-    directory if it lists several), ``$XDG_RUNTIME_DIR/augv/status.sock``,
-    ``/run/user/<uid>/augv/status.sock`` if that directory exists, else
-    ``<temp dir>/augv-<uid>/status.sock``.
+    In order: ``$RUNTIME_DIRECTORY`` (systemd's ``RuntimeDirectory=``; the first directory if it
+    lists several), ``$XDG_RUNTIME_DIR/augv``, ``/run/user/<uid>/augv`` if ``/run/user/<uid>``
+    exists, else ``<temp dir>/augv-<uid>``.
     """
     env = os.environ if environ is None else environ
     uid = os.getuid() if uid is None else uid
     runtime = env.get("RUNTIME_DIRECTORY", "").split(":")[0]
     if runtime:
-        return Path(runtime) / SOCKET_NAME
+        return Path(runtime)
     xdg = env.get("XDG_RUNTIME_DIR", "")
     if xdg:
-        return Path(xdg) / "augv" / SOCKET_NAME
+        return Path(xdg) / "augv"
     run_user = Path(f"/run/user/{uid}")
     if run_user.is_dir():
-        return run_user / "augv" / SOCKET_NAME
-    return Path(tempfile.gettempdir()) / f"augv-{uid}" / SOCKET_NAME
+        return run_user / "augv"
+    return Path(tempfile.gettempdir()) / f"augv-{uid}"
+
+
+def default_socket_path(
+    environ: Mapping[str, str] | None = None, uid: int | None = None
+) -> Path:
+    """Where the process serves its status when the configuration names no path:
+    ``status.sock`` in :func:`runtime_dir` (``$RUNTIME_DIRECTORY/status.sock``,
+    ``$XDG_RUNTIME_DIR/augv/status.sock``, ``/run/user/<uid>/augv/status.sock`` if that
+    directory exists, else ``<temp dir>/augv-<uid>/status.sock``).
+    """
+    return runtime_dir(environ, uid) / SOCKET_NAME
 
 
 def socket_candidates(
