@@ -44,7 +44,17 @@ FRAME: dict[str, Any] = {
         "lateness_ms": {"last": 0.2, "median": 0.1, "p99": 0.9, "max": 1.5},
         "overruns": 0,
         "skipped": 0,
+        "late": 0,
         "frames": 0,
+    },
+    "faults": {
+        "bus_conflict": False,
+        "bus_conflicts": 0,
+        "late_frames": 0,
+        "skipped_deadlines": 0,
+        "internal_errors": 0,
+        "internal_errors_by_place": {},
+        "recording": None,
     },
 }
 

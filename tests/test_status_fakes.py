@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 from augv.app.vehicle.clock import Window
-from augv.app.vehicle.process import frame_timings
+from augv.app.vehicle.process import frame_faults, frame_timings
 from augv.app.vehicle.status.codec import frame_message
 from tests.frame_world import Loop
 from tests.fusion_world import World
@@ -39,8 +39,10 @@ def test_the_fake_frame_has_the_shape_of_a_published_frame() -> None:
         window.add(v)
     timings = frame_timings(window, window, overruns=0, skipped=0, frames=30)
     fix = loop.inputs().fix
+    faults = frame_faults(bus_conflict=False, bus_conflicts=0, late_frames=0,
+                          skipped_deadlines=0, internal_errors=0)
     real = frame_message(record, record.command, seq=30, time_s=record.time_s, fix=fix,
-                         timings=timings)
+                         timings=timings, faults=faults)
     assert real.pop("class") == "FRAME"
     # a route point may have no name (this one has none): the fake's is a name
     assert real["waypoint"]["name"] is None

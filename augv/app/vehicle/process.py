@@ -51,7 +51,7 @@ import os
 import signal
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from augv.app.config import AugvConfig
@@ -193,6 +193,23 @@ def frame_timings(
         "skipped": skipped,
         "late": late,
         "frames": frames,
+    }
+
+
+def frame_faults(
+    *, bus_conflict: bool, bus_conflicts: int, late_frames: int, skipped_deadlines: int,
+    internal_errors: int, by_place: Mapping[str, int] | None = None,
+    recording: Mapping[str, object] | None = None,
+) -> dict[str, object]:
+    """The ``faults`` of a published ``FRAME`` (docs/status.md): the process's own."""
+    return {
+        "bus_conflict": bus_conflict,
+        "bus_conflicts": bus_conflicts,
+        "late_frames": late_frames,
+        "skipped_deadlines": skipped_deadlines,
+        "internal_errors": internal_errors,
+        "internal_errors_by_place": dict(by_place or {}),
+        "recording": dict(recording) if recording is not None else None,
     }
 
 
@@ -350,15 +367,12 @@ class Process:
     def faults(self, now: float) -> dict[str, object]:
         """The ``faults`` of a published ``FRAME`` (docs/status.md)."""
         rec = self.recorder
-        return {
-            "bus_conflict": self.link.conflict_active(now),
-            "bus_conflicts": self.link.conflicts,
-            "late_frames": self.late_frames,
-            "skipped_deadlines": self.skipped,
-            "internal_errors": self.internal_errors,
-            "internal_errors_by_place": dict(self.failures),
-            "recording": rec.state() if rec is not None else None,
-        }
+        return frame_faults(
+            bus_conflict=self.link.conflict_active(now), bus_conflicts=self.link.conflicts,
+            late_frames=self.late_frames, skipped_deadlines=self.skipped,
+            internal_errors=self.internal_errors, by_place=self.failures,
+            recording=rec.state() if rec is not None else None,
+        )
 
     # --- start-up ----------------------------------------------------------------------------
 

@@ -142,8 +142,27 @@ def counts_text(frame: Mapping[str, Any]) -> str:
     t = frame.get("timings") or {}
     return "  ".join(
         f"{k} {t.get(k) if t.get(k) is not None else UNKNOWN_TEXT}"
-        for k in ("frames", "overruns", "skipped")
+        for k in ("frames", "overruns", "skipped", "late")
     )
+
+
+def faults_text(frame: Mapping[str, Any]) -> str:
+    """The process's own faults in one line: ``none``, or what happened."""
+    f = frame.get("faults")
+    if not isinstance(f, Mapping):
+        return UNKNOWN_TEXT
+    parts = []
+    if f.get("bus_conflict"):
+        parts.append("BUS CONFLICT")
+    for key, label in (("bus_conflicts", "foreign frames"), ("late_frames", "late frames"),
+                       ("skipped_deadlines", "skipped deadlines"),
+                       ("internal_errors", "internal errors")):
+        if f.get(key):
+            parts.append(f"{label} {f[key]}")
+    rec = f.get("recording")
+    if isinstance(rec, Mapping) and rec.get("state") == "failed":
+        parts.append(f"recording FAILED ({rec.get('error') or UNKNOWN_TEXT})")
+    return "  ".join(parts) or "none"
 
 
 def summary(version: Mapping[str, Any], path: str, poll: Mapping[str, Any],
@@ -176,6 +195,7 @@ def summary(version: Mapping[str, Any], path: str, poll: Mapping[str, Any],
     for label, *vals in timing_rows(frame):
         lines.append(f"  {label:<10}" + "".join(v.rjust(10) for v in vals))
     lines.append(f"  {counts_text(frame)}")
+    lines.append(f"faults     {faults_text(frame)}")
     if map_view is not None:
         lines.append(map_summary(map_view))
     return "\n".join(lines)
@@ -291,6 +311,9 @@ def _side(state: WatchState) -> RenderableType:
     info.add_row("pose", pose_text(frame).replace("  heading", "\nheading"))
     info.add_row("fix", fix_text(frame).replace("  hdop", "\nhdop"))
     info.add_row("waypoint", waypoint_text(frame))
+    faults = faults_text(frame) if frame else UNKNOWN_TEXT
+    info.add_row("faults", Text(faults, style="" if faults in ("none", UNKNOWN_TEXT)
+                                else "bold red"))
     inputs = Table(box=None, padding=(0, 1), show_edge=False, header_style="dim")
     inputs.add_column("input")
     inputs.add_column("health")
