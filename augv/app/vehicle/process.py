@@ -406,14 +406,16 @@ class Process:
         proc = self.cfg.process
         t0 = time.perf_counter()
         self.skipped += tick.skipped
-        self._diag_late_s = max(self._diag_late_s, tick.lateness_s)
-        late = tick.skipped > 0 or tick.lateness_s > proc.late_fraction * proc.frame_period_s
+        # how long after the first deadline that got no frame this one woke
+        behind_s = tick.lateness_s + tick.skipped * proc.frame_period_s
+        self._diag_late_s = max(self._diag_late_s, behind_s)
+        late = behind_s > proc.late_fraction * proc.frame_period_s
         heading = self.last_command.heading_deg if self.last_command is not None else 0.0
         if late:
             # the vehicle has waited long enough: its STOP goes out before the step's work
             self.late_frames += 1
-            log.warning("frame_late", lateness_s=round(tick.lateness_s, 4),
-                        skipped=tick.skipped, seq=tick.seq)
+            log.warning("frame_late", late_s=round(behind_s, 4), skipped=tick.skipped,
+                        seq=tick.seq)
             self._guarded("send", lambda: self.send(stop_command(StopReason.OVERRUN, heading)))
         record: FrameRecord | None = None
         inputs: FrameInputs | None = None
@@ -485,7 +487,8 @@ class Process:
         except Exception as exc:
             self._internal_error(where)
             self._failed_after_send = True
-            log.exception("frame_work_failed", where=where, error=repr(exc))
+            # one event per place (frame_publish_failed, ...): each rate-limited on its own
+            log.exception(f"frame_{where}_failed", error=repr(exc))
 
     def summary(self) -> str:
         c = self.last_command
