@@ -96,8 +96,10 @@ class ColaConfig:
     stop_timeout_s: float = field(
         default=1.0, metadata=spec(min=0.01, max=30.0, doc="a clean stop waits this long")
     )
-    backoff_initial_s: float = field(default=0.2, metadata=spec(min=0.001, max=10.0))
-    backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=120.0))
+    # a scanner on its own Ethernet link: a connection attempt twice a second costs nothing,
+    # and a storm of resets is over for the driver half a second after it is over
+    backoff_initial_s: float = field(default=0.1, metadata=spec(min=0.001, max=10.0))
+    backoff_cap_s: float = field(default=0.5, metadata=spec(min=0.001, max=120.0))
 
     def check(self, where: str) -> None:
         check_backoff(where, self.backoff_initial_s, self.backoff_cap_s)

@@ -23,7 +23,10 @@ every test:
   bytes); ``sWN EIHstCola`` (after log-in) switches the device's dialect;
 - ``method_answer="sMA"``: methods are acknowledged with ``sMA`` instead of answered ``sAN``;
 - ``model``: a TiM240 refuses ``LMCstartmeas`` with ``sFA`` (code ``startmeas_refusal``, 2
-  unless given: the sim's choice, the code a real unit sends is not documented at hand).
+  unless given: the sim's choice, the code a real unit sends is not documented at hand);
+- faults for the recovery tests and ``augv bench recovery``: ``reset_connections`` (while
+  above 0, each new connection is accepted and reset at once, RST: a connection-reset storm),
+  :meth:`inject` (raw bytes into every open connection's stream: junk in the framing).
 
 Ranges come from a pluggable ``ranges_fn(angles_rad) -> ranges_m``.
 """
@@ -32,6 +35,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import socket
 import struct
 from collections import Counter
 from collections.abc import Callable
@@ -100,6 +104,7 @@ class ColaSim:
         self.errors: dict[str, int] = {}  # test hook: command name -> sFA code to answer
         if startmeas_refusal is not None or model.startswith("TiM240"):
             self.errors["LMCstartmeas"] = 2 if startmeas_refusal is None else startmeas_refusal
+        self.reset_connections = 0  # a reset storm: the next N connections are reset at once
         self.stats: Counter[str] = Counter()
         self.dialect_log: list[tuple[str, str]] = []  # (dialect, "kind name") of each request
         self._server: asyncio.Server | None = None
@@ -139,8 +144,17 @@ class ColaSim:
         task = asyncio.current_task()
         assert task is not None
         self._conns.add(task)
-        self._writers.add(writer)
         self.stats["connections"] += 1
+        if self.reset_connections > 0:
+            self.reset_connections -= 1
+            self.stats["connections_reset"] += 1
+            sock = writer.get_extra_info("socket")
+            if sock is not None:  # linger 0: close() sends RST, not FIN
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+            writer.transport.abort()
+            self._conns.discard(task)
+            return
+        self._writers.add(writer)
         session: dict = {"level": 0, "stream": None, "name": self.name_output}
         session["framer"] = self._framer()
         try:
@@ -164,6 +178,17 @@ class ColaSim:
 
     def _framer(self) -> C.FramerA | C.FramerB:
         return C.FramerA() if self.protocol == "a" else C.FramerB()
+
+    def inject(self, data: bytes) -> int:
+        """Write ``data`` as it is into every open connection (between two telegrams);
+        the number of connections it went to."""
+        n = 0
+        for w in list(self._writers):
+            if not w.is_closing():
+                w.write(data)
+                n += 1
+        self.stats["injected_bytes"] += len(data) * n
+        return n
 
     def _tel(self, kind: str, name: str, a_args: list[str], b_args: bytes) -> bytes:
         if self.protocol == "a":

@@ -144,7 +144,11 @@ class FramerA:
 class FramerB:
     """``02020202 | len | payload | xor`` framer. Frames are taken by their length (payloads
     may contain 02020202); an implausible length or a bad XOR drops one byte and hunts for the
-    next magic, so a frame embedded in a corrupted one is still found."""
+    next magic, so a frame embedded in a corrupted one is still found. A payload that does not
+    begin as every CoLa telegram does (``s`` and two letters: ``sSN``, ``sRA``, ``sFA``...) is
+    no frame either, and is given up as soon as its first three bytes are in: junk that looks
+    like a header announcing a long frame would otherwise hold every telegram behind it until
+    that many bytes had come (a second of scans for 60 KiB)."""
 
     def __init__(self, max_len: int = MAX_PAYLOAD) -> None:
         self.max_len = max_len
@@ -181,6 +185,13 @@ class FramerB:
             length = int.from_bytes(buf[pos + 4 : pos + 8], "big")
             if length < 3 or length > self.max_len:
                 self.rejects["length"] += 1
+                self.rejects["garbage"] += 1
+                pos += 1
+                continue
+            # the payload's first three bytes, as far as they are in: b"s" and two letters
+            head = bytes(buf[pos + 8 : pos + 11])
+            if head and (head[0] != 0x73 or not (len(head) == 1 or head[1:].isalpha())):
+                self.rejects["kind"] += 1
                 self.rejects["garbage"] += 1
                 pos += 1
                 continue
