@@ -12,11 +12,17 @@ from __future__ import annotations
 
 import asyncio
 import time
+import uuid
 from pathlib import Path
 from typing import Any
 
+import can
 import pytest
 
+from augv.core.frame import Command, Mode
+from augv.core.protocols.can import COMMAND, DIAG, STATUS, CanCodec
+from drivers.can_bus import CanConfig, open_bus
+from drivers.vehicle_link import VehicleLink
 from tests.faults.harness import (
     COMMAND_ID,
     Harness,
@@ -27,6 +33,43 @@ from tests.faults.harness import (
 )
 
 INJECT_S = 1.5
+
+
+def test_the_link_tells_a_foreign_nav_frame_from_its_own(run: Any) -> None:
+    """On a virtual bus: the link's own frames never count; another node's NAV_Command,
+    NAV_Status or NAV_Diag each do, and the conflict holds for conflict_hold_s after the last
+    (the link's clock is the test's)."""
+    cfg = CanConfig(interface="virtual", channel=f"conflict-{uuid.uuid4().hex}",
+                    conflict_hold_s=1.0)
+    now = [100.0]
+    codec = CanCodec()
+
+    async def body() -> VehicleLink:
+        other = open_bus(cfg)
+        try:
+            async with VehicleLink(cfg, clock=lambda: now[0]) as link:
+                await link.wait_open(5.0)
+                for _ in range(5):
+                    link.send_command(Command(Mode.DRIVE, 0.0, 2.0))
+                link.send_diag({"BusConflict": "CLEAR", "LateFrames": 300, "SkippedDeadlines": 0,
+                                "InternalErrors": 0, "BusConflicts": 0, "MaxLateness": 999.0})
+                await asyncio.sleep(0.2)
+                assert link.conflicts == 0 and not link.conflict_active()
+                for name in (COMMAND, STATUS, DIAG):
+                    other.send(can.Message(arbitration_id=codec.frame_id(name), data=bytes(8),
+                                           is_extended_id=False))
+                deadline = asyncio.get_running_loop().time() + 5.0
+                while link.conflicts < 3 and asyncio.get_running_loop().time() < deadline:
+                    await asyncio.sleep(0.01)
+                return link
+        finally:
+            other.shutdown()
+
+    link = run(body())
+    assert link.conflicts == 3 and link.counts["bus_conflicts"] == 3
+    assert link.last_conflict_s is not None
+    assert link.conflict_active(link.last_conflict_s + 1.0)
+    assert not link.conflict_active(link.last_conflict_s + 1.01)
 
 
 @pytest.mark.slow
