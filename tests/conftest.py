@@ -9,11 +9,14 @@ from __future__ import annotations
 import asyncio
 import os
 from collections.abc import Callable, Coroutine, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 import pytest
 import structlog
 from hypothesis import settings
+
+from tests.terminal import Tmux
 
 # In CI the property tests run the same examples every time (a red main must be reproducible);
 # elsewhere each run explores new ones.
@@ -49,3 +52,13 @@ def restore_logging() -> Iterator[None]:
     ``main`` uses this (``pytestmark = pytest.mark.usefixtures("restore_logging")``)."""
     yield
     structlog.reset_defaults()
+
+
+@pytest.fixture
+def tmux(tmp_path: Path) -> Iterator[Tmux]:
+    """A private tmux server for a terminal program's test (tests/terminal.py), killed after."""
+    t = Tmux(tmp_path)
+    try:
+        yield t
+    finally:
+        t.kill()

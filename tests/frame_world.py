@@ -79,7 +79,7 @@ class Loop:
         fix = GpsFix(
             host_time=self.t - 0.05, time_us=self.epoch * 100_000, date=None, valid=True,
             mode=3, lat=float(lat), lon=float(lon), hdop=1.0, speed_mps=tr.speed,
-            course_deg=course, quality=1, satellites=9,
+            course_deg=course, quality=1, satellites=9, alt_m=15.0,
         )
         vcu = VcuState(tr.speed, math.degrees(tr.yaw_rate), 0.0, "AUTO", False, "TRACKING",
                        self.epoch % 16)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from augv.app.vehicle.status import gpsd
 from augv.app.vehicle.status.codec import MapClass, make_map
 from augv.app.vehicle.status.server import StatusServer
 from augv.core.grid import Grid
@@ -28,8 +29,9 @@ FRAME: dict[str, Any] = {
     "stop_reason": "NONE",
     "command": {"heading_deg": -3.2, "speed_mps": 4.5, "mode": "DRIVE", "stop_reason": "NONE"},
     "pose": {"east_m": 12.3, "north_m": -4.5, "heading_deg": 87.0, "speed_mps": 4.4,
-             "std_m": 3.1},
-    "fix": {"valid": True, "lat": 1.3001, "lon": 103.8002, "hdop": 1.1, "age_s": 0.04},
+             "std_m": 3.1, "lat": 1.299959304, "lon": 103.800110521},  # from an origin 1.3, 103.8
+    "fix": {"valid": True, "lat": 1.3001, "lon": 103.8002, "hdop": 1.1, "age_s": 0.04, "mode": 3,
+            "alt_m": 15.2, "satellites": 7},
     "waypoint": {"index": 3, "count": 12, "name": "wp3", "distance_m": 41.2},
     "inputs": {
         "gps": {"health": "OK", "age_s": 0.04},
@@ -90,11 +92,14 @@ class ServerThread:
     every ``period_s``; for clients that run as separate processes."""
 
     def __init__(self, path: Path, period_s: float = 0.05, with_map: bool = True,
-                 with_frames: bool = True, **server_kw: Any) -> None:
+                 with_frames: bool = True, frames: list[dict[str, Any]] | None = None,
+                 receiver: gpsd.Device | None = None, **server_kw: Any) -> None:
         self.path = path
         self.period_s = period_s
         self.with_map = with_map
         self.with_frames = with_frames
+        self.frames = frames  # published in turn, over and over; None: the fake frame
+        self.receiver = receiver  # the GPS receiver DEVICES lists
         self.server_kw = server_kw
         self.published = 0
         self.server: StatusServer | None = None
@@ -132,6 +137,7 @@ class ServerThread:
         self._stop = asyncio.Event()
         try:
             self.server = StatusServer(self.path, **self.server_kw)
+            self.server.set_devices(self.receiver, self.period_s)
             await self.server.start()
         except BaseException as exc:
             self._error = exc
@@ -146,7 +152,10 @@ class ServerThread:
                 self.published += 1
                 if self.with_map:
                     self.server.set_map(small_map(self.published))
-                self.server.publish(frame(self.published))
+                if self.frames is None:
+                    self.server.publish(frame(self.published))
+                else:
+                    self.server.publish(self.frames[(self.published - 1) % len(self.frames)])
                 with suppress(TimeoutError):
                     await asyncio.wait_for(self._stop.wait(), self.period_s)
         except BaseException as exc:  # pragma: no cover - reported by stop()

@@ -30,7 +30,7 @@ def test_human_summary_shows_every_part_of_the_frame(tmp_path: Path) -> None:
         r = augv("status", "--socket", str(path))
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
-    assert lines[0] == f"augv 0.1.0 at {path} (protocol 1.0)"
+    assert lines[0] == f"augv 0.1.0 at {path} (protocol 1.1)"
     assert srv.published >= 1
     text = r.stdout
     for needle in (

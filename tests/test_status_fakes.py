@@ -39,8 +39,9 @@ def test_the_fake_frame_has_the_shape_of_a_published_frame() -> None:
         window.add(v)
     timings = frame_timings(window, window, overruns=0, skipped=0, frames=30)
     fix = loop.inputs().fix
+    assert loop.state.estimator is not None
     real = frame_message(record, record.command, seq=30, time_s=record.time_s, fix=fix,
-                         timings=timings)
+                         timings=timings, local_frame=loop.state.estimator.frame)
     assert real.pop("class") == "FRAME"
     # a route point may have no name (this one has none): the fake's is a name
     assert real["waypoint"]["name"] is None

@@ -114,7 +114,7 @@ def test_version_on_connect_and_on_request(tmp_path: Path, run: Any) -> None:
             peer = await Peer.connect(server.path)
             first = await peer.obj()
             assert first == {"class": "VERSION", "release": augv.__version__, "proto_major": 1,
-                             "proto_minor": 0}
+                             "proto_minor": 1}
             await peer.send(b"?VERSION;")
             assert await peer.obj() == first
             await peer.close()
@@ -223,7 +223,11 @@ def test_request_forms(tmp_path: Path, run: Any, data: bytes, classes: list[str]
         (b'?WATCH={"enable":tru};', "not JSON"),
         (b"?FOO;", "'FOO'"),
         (b"?poll;", "'poll'"),
-        (b'?WATCH={"enable":true,"raw":1};', "'raw'"),
+        (b'?WATCH={"enable":true,"frames":1};', "unknown key 'frames'"),
+        (b'?WATCH={"enable":true,"json":1};', "'json' must be true or false"),
+        (b'?WATCH={"enable":true,"raw":5};', "'raw' must be 0, 1 or 2"),
+        (b'?WATCH={"enable":true,"device":"/dev/nope"};', "no such device as '/dev/nope'"),
+        (b"?DEVICES=1;", "takes no argument"),
         (b'?WATCH={"enable":"yes"};', "'enable' must be true or false"),
         (b"?WATCH=[1];", "JSON object"),
         (b"POLL;", "starts with '?'"),

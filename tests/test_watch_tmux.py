@@ -6,10 +6,8 @@ from __future__ import annotations
 import os
 import shlex
 import shutil
-import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -24,52 +22,11 @@ from tests.status_fakes import (
     SMALL_GRID,
     ServerThread,
 )
+from tests.terminal import WAIT_S, Tmux
 
 ROOT = Path(__file__).resolve().parent.parent
-WAIT_S = 30.0  # a bound on a hang, not a measurement
 
 pytestmark = pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed")
-
-
-class Tmux:
-    """One private tmux server: its socket in the test's own directory, no user configuration."""
-
-    def __init__(self, folder: Path) -> None:
-        self.socket = folder / "tmux.sock"
-
-    def __call__(self, *args: str) -> str:
-        r = subprocess.run(["tmux", "-S", str(self.socket), "-f", "/dev/null", *args],
-                           capture_output=True, text=True, timeout=10)
-        assert r.returncode == 0, r.stderr
-        return r.stdout
-
-    def screen(self) -> list[str]:
-        return self("capture-pane", "-p", "-t", "watch").splitlines()
-
-    def wait_for(self, what: str, cond: Callable[[list[str]], bool]) -> list[str]:
-        end = time.monotonic() + WAIT_S
-        while True:
-            lines = self.screen()
-            if cond(lines):
-                return lines
-            if time.monotonic() > end:
-                raise AssertionError(f"timed out waiting for {what}; screen:\n" +
-                                     "\n".join(lines))
-            time.sleep(0.1)
-
-    def kill(self) -> None:
-        subprocess.run(["tmux", "-S", str(self.socket), "kill-server"], capture_output=True,
-                       timeout=10)
-        self.socket.unlink(missing_ok=True)
-
-
-@pytest.fixture
-def tmux(tmp_path: Path) -> Iterator[Tmux]:
-    t = Tmux(tmp_path)
-    try:
-        yield t
-    finally:
-        t.kill()
 
 
 def expected_grid() -> list[str]:

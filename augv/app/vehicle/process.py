@@ -48,6 +48,7 @@ from augv.app.recording.recorder import RunRecorder
 from augv.app.vehicle.clock import FrameClock, Window
 from augv.app.vehicle.notify import Notifier
 from augv.app.vehicle.status.codec import frame_message, map_message
+from augv.app.vehicle.status.gpsd import receiver_device
 from augv.app.vehicle.status.server import StatusServer
 from augv.app.vehicle.supervisor import Supervisor
 from augv.core.errors import EncodeError
@@ -373,8 +374,11 @@ class Process:
                                 overruns=self.overruns, skipped=clock.skipped if clock else 0,
                                 frames=self.frames)
         now = record.time_s if record is not None else self.clock()
+        # the frame the pose is in: the route's, or the first fix's without a route
+        estimator = self.state.estimator
         self.status.publish(frame_message(
-            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings
+            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings,
+            local_frame=estimator.frame if estimator is not None else None,
         ))
         if record is not None:
             self.status.set_map(map_message(record, self.state.work.grid))
@@ -399,6 +403,8 @@ class Process:
         self.realtime = _try_realtime(self.cfg.process.realtime_priority,
                                       self.cfg.process.lock_memory)
         if self.status is not None:
+            self.status.set_devices(receiver_device(self.cfg.gps.transport),
+                                    self.cfg.process.frame_period_s)
             await self.status.start()
         self.supervisor.add("gps", self.gps.run)
         for name, dev in self.lasers.items():

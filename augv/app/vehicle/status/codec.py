@@ -19,13 +19,20 @@ import numpy as np
 from augv.core.costmap import CostMap
 from augv.core.errors import InputError
 from augv.core.frame import Command, FrameRecord
+from augv.core.geodesy import LocalFrame
 from augv.core.grid import Grid
 from augv.core.protocols.nmea import GpsFix
 
 PROTO_MAJOR = 1
 
 
-PROTO_MINOR = 0
+# 1.1: the FRAME's pose.lat/lon, fix.mode/alt_m/satellites; gpsd's WATCH keys, DEVICES, TPV, SKY
+PROTO_MINOR = 1
+
+
+# Every line ends in CR LF, as gpsd's do: the Python gps module takes a report only from a line
+# that ends "}\r\n", and a JSON parser reads the CR as whitespace.
+EOL = b"\r\n"
 
 
 class MapClass(IntEnum):
@@ -71,13 +78,13 @@ def _finite(obj: Any) -> Any:
 
 
 def encode(obj: Mapping[str, Any]) -> bytes:
-    """One protocol line: compact JSON, ASCII, newline-terminated. A NaN or infinity is not
-    JSON: it is sent as null, as every unknown value is."""
+    """One protocol line: compact JSON, ASCII, ending in CR LF (:data:`EOL`). A NaN or infinity
+    is not JSON: it is sent as null, as every unknown value is."""
     try:
         text = json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_jsonable)
     except ValueError:
         text = json.dumps(_finite(obj), separators=(",", ":"), allow_nan=False)
-    return text.encode("ascii") + b"\n"
+    return text.encode("ascii") + EOL
 
 
 def _cell(value: object, grid_shape: tuple[int, int], what: str) -> list[int]:
@@ -204,9 +211,12 @@ def frame_message(
     time_s: float,
     fix: GpsFix | None,
     timings: Mapping[str, Any] | None = None,
+    local_frame: LocalFrame | None = None,
 ) -> dict[str, Any]:
     """The ``FRAME`` object (docs/status.md) of one frame: its command, pose, fix, waypoint and
-    inputs from its record (None: a frame that produced no record, such as one that failed)."""
+    inputs from its record (None: a frame that produced no record, such as one that failed).
+    ``local_frame``: the frame the pose is in (the estimator's), which gives the pose's
+    latitude and longitude, the position gpsd's clients read in the ``TPV`` made of it."""
     out: dict[str, Any] = {
         "class": "FRAME",
         "seq": seq,
@@ -225,7 +235,8 @@ def frame_message(
     if fix is not None:
         out["fix"] = {
             "valid": fix.valid, "lat": fix.lat, "lon": fix.lon, "hdop": fix.hdop,
-            "age_s": _r(time_s - fix.host_time),
+            "age_s": _r(time_s - fix.host_time), "mode": fix.mode, "alt_m": _r(fix.alt_m, 1),
+            "satellites": fix.satellites,
         }
     if record is None:
         return out
@@ -235,7 +246,11 @@ def frame_message(
             "east_m": _r(p.east_m, 2), "north_m": _r(p.north_m, 2),
             "heading_deg": _r(math.degrees(p.heading_rad), 1) if p.heading_known else None,
             "speed_mps": _r(p.speed_mps, 2), "std_m": _r(p.position_sigma_m, 2),
+            "lat": None, "lon": None,
         }
+        if local_frame is not None:
+            lat, lon, _ = local_frame.to_geodetic(p.east_m, p.north_m)
+            out["pose"]["lat"], out["pose"]["lon"] = _r(float(lat), 9), _r(float(lon), 9)
     w = record.waypoint
     if w is not None:
         out["waypoint"] = {"index": w.index, "count": w.count, "name": w.name,

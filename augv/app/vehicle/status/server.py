@@ -11,6 +11,10 @@ vehicle nor grow its memory. One writer task per client does the socket writes.
 
 Requests cannot change what the process does: the only state a client can set is its own
 subscription. There is no request that moves the vehicle.
+
+gpsd's clients (gpspipe, cgps, the Python ``gps`` module) work too (:mod:`.gpsd`): a ``WATCH``
+naming gpsd's keys subscribes to ``TPV`` and ``SKY`` reports of the navigation estimate instead
+of ``FRAME``; ``?DEVICES;`` lists the GPS receiver and the estimate.
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ from typing import Any
 
 from augv import __version__
 from augv.app.config import StatusConfig
-from augv.app.vehicle.status.codec import PROTO_MAJOR, PROTO_MINOR, encode, quote
+from augv.app.vehicle.status import gpsd
+from augv.app.vehicle.status.codec import EOL, PROTO_MAJOR, PROTO_MINOR, encode, quote
 from augv.app.vehicle.status.paths import default_socket_path
 from augv.core.errors import AugvError
 from augv.core.log import get_logger
@@ -59,10 +64,7 @@ _CLIENT_WRITE_HIGH = 64 * 1024
 REPLY_WAIT_S = 5.0
 
 
-REQUESTS = ("VERSION", "WATCH", "POLL", "MAP")
-
-
-WATCH_KEYS = ("enable",)
+REQUESTS = ("VERSION", "WATCH", "POLL", "MAP", "DEVICES")
 
 
 _TERMINATOR = re.compile(rb"[;\n]")
@@ -78,7 +80,8 @@ class _Dropped(Exception):
 
 
 class _Client:
-    __slots__ = ("closed", "id", "peer", "queue", "reader", "tasks", "watching", "writer")
+    __slots__ = ("closed", "id", "peer", "policy", "queue", "reader", "tasks", "watching",
+                 "writer")
 
     def __init__(
         self, cid: int, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, queue_lines: int
@@ -87,7 +90,8 @@ class _Client:
         self.reader = reader
         self.writer = writer
         self.queue: asyncio.Queue[bytes | None] = asyncio.Queue(maxsize=queue_lines)
-        self.watching = False
+        self.watching = False  # receiving reports: FRAMEs, or gpsd's (policy.gpsd)
+        self.policy = gpsd.WatchPolicy()
         self.closed = False
         self.tasks: list[asyncio.Task[None]] = []
         self.peer = _peer_credentials(writer)
@@ -134,7 +138,9 @@ class StatusServer:
         self._inode: tuple[int, int] | None = None
         self._clients: dict[int, _Client] = {}
         self._next_id = 1
-        self._frame: bytes | None = None  # the latest FRAME, encoded, without its newline
+        self._frame: bytes | None = None  # the latest FRAME, encoded, without its line end
+        self._devices: tuple[gpsd.Device, ...] = (gpsd.estimate_device(0.1),)
+        self._receiver: str | None = None  # the GPS receiver's path (SKY's device)
         self._map: bytes | None = None
         self._counts = {
             "accepted": 0,
@@ -214,6 +220,13 @@ class StatusServer:
                 self.path.unlink()
         self._inode = None
 
+    def set_devices(self, receiver: gpsd.Device | None, frame_period_s: float) -> None:
+        """What ``DEVICES`` lists (the GPS receiver, the navigation estimate) and the device of
+        the ``SKY`` reports: the process says so once, before its frames."""
+        estimate = gpsd.estimate_device(frame_period_s)
+        self._devices = (estimate,) if receiver is None else (receiver, estimate)
+        self._receiver = None if receiver is None else receiver.path
+
     # --- what the frame loop calls ----------------------------------------------------------------
 
     def publish(self, frame: Mapping[str, Any]) -> None:
@@ -230,16 +243,35 @@ class StatusServer:
             log.error("status_frame_unencodable", error=str(exc))
             return
         self._counts["frames_published"] += 1
-        self._frame = line[:-1]
+        self._frame = line[: -len(EOL)]
+        reports: list[tuple[str, bytes]] | None = None  # gpsd's, built once if anyone watches
         slow = []
         for client in self._clients.values():
-            if client.watching:
-                try:
-                    client.queue.put_nowait(line)
-                except asyncio.QueueFull:
-                    slow.append(client)
+            if not client.watching:
+                continue
+            if not client.policy.gpsd:
+                lines = [line]
+            else:
+                if reports is None:
+                    reports = self._gpsd_reports(doc)
+                lines = [b for device, b in reports if client.policy.wants(device)]
+            try:
+                for b in lines:
+                    client.queue.put_nowait(b)
+            except asyncio.QueueFull:
+                slow.append(client)
         for client in slow:
             self._drop(client, "queue_full")
+
+    def _gpsd_reports(self, frame: Mapping[str, Any]) -> list[tuple[str, bytes]]:
+        """The TPV (and the SKY, where the receiver gave what it holds) of a frame, encoded,
+        each with its device."""
+        out = [(gpsd.ESTIMATE_PATH, encode(gpsd.tpv(frame)))]
+        if self._receiver is not None:
+            sky = gpsd.sky(frame, self._receiver)
+            if sky is not None:
+                out.append((self._receiver, encode(sky)))
+        return out
 
     def set_map(self, map_obj: Mapping[str, Any]) -> None:
         """The latest ``MAP`` (see :func:`make_map`), encoded once, sent on ``?MAP``."""
@@ -410,12 +442,14 @@ class StatusServer:
             await self._reply(client, self._version_line)
         elif name == "POLL":
             frame = self._frame if self._frame is not None else b"null"
-            await self._reply(client, b'{"class":"POLL","frame":' + frame + b"}\n")
+            await self._reply(client, b'{"class":"POLL","frame":' + frame + b"}" + EOL)
         elif name == "MAP":
             if self._map is None:
                 await self._reply_error(client, "no map yet: the process has planned no frame")
             else:
                 await self._reply(client, self._map)
+        elif name == "DEVICES":
+            await self._reply(client, encode(gpsd.devices_object(self._devices)))
         else:
             await self._watch(client, arg.strip() if eq else "")
 
@@ -431,24 +465,25 @@ class StatusServer:
                 await self._reply_error(client, f"?WATCH: argument must be a JSON object, got "
                                                 f"{quote(arg)}")
                 return
-            unknown = sorted(set(settings) - set(WATCH_KEYS))
-            if unknown:
-                await self._reply_error(
-                    client, f"?WATCH: unknown key {unknown[0]!r}: allowed keys are "
-                    + ", ".join(WATCH_KEYS)
-                )
-                return
-            enable = settings.get("enable", client.watching)
-            if not isinstance(enable, bool):
-                await self._reply_error(client, f"?WATCH: 'enable' must be true or false, got "
-                                                f"{json.dumps(enable)}")
+            try:
+                policy = gpsd.apply_watch(client.policy, settings,
+                                          [d.path for d in self._devices])
+            except gpsd.WatchError as exc:
+                await self._reply_error(client, f"?WATCH: {exc}")
                 return
         else:
-            enable = client.watching
-        # the echo goes on the queue before the first FRAME can: the flag is set after it
-        await self._reply(client, encode({"class": "WATCH", "enable": enable}))
+            policy = client.policy
+        client.policy = policy
+        echo = encode(gpsd.watch_echo(policy))
+        if policy.gpsd:  # gpsd answers a WATCH with its device list, then the policy
+            echo = encode(gpsd.devices_object(self._devices)) + echo
+        # No report follows the echo of a watch that ends, and the first report of one that
+        # starts comes after its echo: the flag is cleared before it and set after it.
+        if not policy.enable:
+            client.watching = False
+        await self._reply(client, echo)
         if not client.closed:
-            client.watching = enable
+            client.watching = policy.enable
 
 
 def _clear_stale(path: Path) -> None:
