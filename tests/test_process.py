@@ -6,14 +6,17 @@ the multicast route never leaves this machine), or ``socketcan`` on a ``vcan0`` 
 namespace where the kernel has CAN.
 
 The helper below runs inside the namespace (this file, run as a script). It starts the devices,
-the VCU and the process, listens to the bus, and: waits for DRIVE; cuts each device in turn and
-times the STOP that names it; restores the device and waits for DRIVE again; then SIGTERM. The
-test asserts on what it saw."""
+the VCU and the process, listens to the bus, and: waits for DRIVE; reads the status socket with
+gpsd's own clients (gpspipe and the Python gps module, through socat); cuts each device in turn
+and times the STOP that names it; restores the device and waits for DRIVE again; then SIGTERM.
+The tests assert on what it saw, and on every line the process wrote on stdout and stderr. The
+run is made once per interface and shared by the tests that read it."""
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import itertools
 import json
 import os
@@ -48,28 +51,50 @@ CUTS = [  # device, how, the reason its loss must give
 PERIOD_S = 0.1
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("interface", ["udp_multicast", "socketcan"])
-def test_the_process_against_simulated_devices(interface: str, tmp_path: Path) -> None:
+_VERDICTS: dict[str, dict[str, Any] | str] = {}  # interface -> what the run saw, or why none
+
+
+def _verdict(interface: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The run against simulated devices on ``interface``, made once (skips with the reason
+    where it cannot run here)."""
+    if interface not in _VERDICTS:
+        _VERDICTS[interface] = _run(interface, tmp_path_factory.mktemp(f"process-{interface}"))
+    got = _VERDICTS[interface]
+    if isinstance(got, str):
+        pytest.skip(got)
+    return got
+
+
+def _run(interface: str, folder: Path) -> dict[str, Any] | str:
     problem = _unshare_problem()
     if problem:
-        pytest.skip(problem)
+        return problem
     setup = NETNS_SETUP
     if interface == "socketcan":
         problem = _af_can_problem()
         if problem:
-            pytest.skip(problem)
+            return problem
         setup = f"{NETNS_SETUP} && {{ {VCAN_SETUP} || exit {VCAN_FAILED_EXIT}; }}"
-    out = tmp_path / "verdict.json"
+    out = folder / "verdict.json"
     helper = shlex.join([sys.executable, str(Path(__file__).resolve()), "--interface", interface,
-                         "--dir", str(tmp_path), "--out", str(out)])
+                         "--dir", str(folder), "--out", str(out)])
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run(["unshare", "-n", "sh", "-c", f"{setup} && exec {helper}"],
-                          capture_output=True, text=True, timeout=240, cwd=ROOT, env=env)
+                          capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
     if interface == "socketcan" and proc.returncode == VCAN_FAILED_EXIT:
-        pytest.skip(f"kernel cannot create vcan0: {proc.stderr.strip()}")
+        return f"kernel cannot create vcan0: {proc.stderr.strip()}"
     assert proc.returncode == 0, proc.stderr[-4000:]
-    v = json.loads(out.read_text())
+    verdict: dict[str, Any] = json.loads(out.read_text())
+    verdict["folder"] = str(folder)
+    return verdict
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("interface", ["udp_multicast", "socketcan"])
+def test_the_process_against_simulated_devices(
+    interface: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    v = _verdict(interface, tmp_path_factory)
     limits = v["limits"]
     # it drives toward its waypoint once every input is there
     assert v["first_drive_s"] is not None and v["startup_reasons"] == ["STARTUP"]
@@ -84,6 +109,59 @@ def test_the_process_against_simulated_devices(interface: str, tmp_path: Path) -
     assert v["last_frame"] == ["STOP", "SHUTDOWN"] and v["run_exit"] == 0
     assert v["counter_ok"], "NAV_Command's alive counter advanced by one every frame"
     assert v["leftover_children"] == []
+
+
+# Where the simulated receiver stands (the helper's stationary track), and how far the estimate
+# of a standalone receiver's fixes may be from it: its 10 m errors and jumps, with room.
+STANDS_AT = (1.3, 103.8)
+NEAR_DEG = 60.0 / 111_000.0
+
+
+@pytest.mark.slow
+def test_gpsd_clients_read_the_running_process(tmp_path_factory: pytest.TempPathFactory) -> None:
+    g = _verdict("udp_multicast", tmp_path_factory)["gpsd"]
+    if "skipped" in g:
+        pytest.skip(g["skipped"])
+    lines = g["gpspipe"]
+    assert len(lines) == 10 and [o["class"] for o in lines[:3]] == ["VERSION", "DEVICES", "WATCH"]
+    paths = [d["path"] for d in lines[1]["devices"]]
+    assert paths[-1] == "augv:estimate" and paths[0].endswith("gps")  # the pty of the config
+    tpvs = [o for o in lines if o["class"] == "TPV"]
+    assert len(tpvs) >= 3
+    for t in tpvs + g["python_gps"]:
+        assert t["device"] == "augv:estimate" and t["mode"] in (2, 3), t
+        assert abs(t["lat"] - STANDS_AT[0]) < NEAR_DEG and abs(t["lon"] - STANDS_AT[1]) < NEAR_DEG
+    assert len(g["python_gps"]) == 5
+
+
+@pytest.mark.slow
+def test_every_line_the_process_writes_is_json(tmp_path_factory: pytest.TempPathFactory) -> None:
+    v = _verdict("udp_multicast", tmp_path_factory)
+    folder = Path(v["folder"])
+    events = []
+    for name in ("run.stdout", "run.stderr"):
+        for n, line in enumerate((folder / name).read_text().splitlines(), 1):
+            try:
+                events.append(json.loads(line))
+            except ValueError:
+                raise AssertionError(f"{name} line {n} is not JSON: {line!r}") from None
+    kinds = {e["event"] for e in events}
+    # a whole session: start, each cut device's warnings, the shutdown
+    assert {"ready", "shutdown", "status_closed"} <= kinds
+    assert any(e["level"] == "warning" for e in events)
+
+
+def _gpsd_clients(status_socket: Path) -> dict[str, Any]:
+    """gpspipe and the Python gps module on the running process's status socket."""
+    from tests import gpsd_clients as clients
+
+    why = clients.missing("gpspipe", "gps", "socat")
+    if why:
+        return {"skipped": why}
+    with clients.tcp_bridge(status_socket) as port:
+        lines = clients.gpspipe(port, 10)
+        reports = [r for r in clients.python_gps(port, 5) if "mode" in r]
+    return {"gpspipe": lines, "python_gps": reports}
 
 
 # --- the helper, run inside the namespace ------------------------------------------------------
@@ -156,10 +234,11 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
     vcu = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "augv", "sim-vcu", "--interface", interface, "--channel", channel,
         "--duration", "200", stdout=asyncio.subprocess.DEVNULL, cwd=ROOT)
-    log = (folder / "run.log").open("w")
+    log = (folder / "run.stdout").open("w")
+    err = (folder / "run.stderr").open("w")
     run = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "augv", "run", "--config", str(config),
-        "--status-socket", str(folder / "status.sock"), stdout=log, stderr=subprocess.STDOUT,
+        "--status-socket", str(folder / "status.sock"), stdout=log, stderr=err,
         cwd=folder, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     verdict: dict[str, Any] = {"limits": limits, "cuts": []}
     try:
@@ -168,6 +247,7 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
         verdict["first_drive_s"] = None if first is None else first - t0
         verdict["startup_reasons"] = sorted({r for t, m, r, _, _ in tap.frames
                                              if first is not None and t < first and m == "STOP"})
+        verdict["gpsd"] = await asyncio.to_thread(_gpsd_clients, folder / "status.sock")
         for device, reason in CUTS:
             await asyncio.sleep(1.0)  # driving for a while
             t_cut = time.monotonic()
@@ -200,7 +280,8 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
             (b - a) % 16 == 1 for a, b in itertools.pairwise(counters)
         )
     finally:
-        await end_run(run, vcu, log, listening, tap, devices)
+        with contextlib.closing(err):
+            await end_run(run, vcu, log, listening, tap, devices)
     from tests.test_can_netns import _children
 
     verdict["leftover_children"] = _children()

@@ -50,7 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except AugvError as exc:
-        print(f"augv {args.command}: error: {exc}", file=sys.stderr)
+        # under systemd the journal files it as an error (the line's <3>), not as plain output
+        print(f"{log.priority_prefix(sys.stderr, 'error')}augv {args.command}: error: {exc}",
+              file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         return 130

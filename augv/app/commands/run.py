@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         fmt=args.log_format or cfg.process.log_format,
         rate_limit_s=cfg.process.log_rate_limit_s,
         cache=True,  # configured once, before the frame loop
+        capture=True,  # libraries' logging, warnings, uncaught exceptions: JSON lines too
     )
     status = None
     if not args.no_status:
