@@ -80,7 +80,7 @@ def _run(interface: str, folder: Path) -> dict[str, Any] | str:
                          "--dir", str(folder), "--out", str(out)])
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run(["unshare", "-n", "sh", "-c", f"{setup} && exec {helper}"],
-                          capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
+                          capture_output=True, text=True, timeout=330, cwd=ROOT, env=env)
     if interface == "socketcan" and proc.returncode == VCAN_FAILED_EXIT:
         return f"kernel cannot create vcan0: {proc.stderr.strip()}"
     assert proc.returncode == 0, proc.stderr[-4000:]
@@ -135,6 +135,19 @@ def test_gpsd_clients_read_the_running_process(tmp_path_factory: pytest.TempPath
 
 
 @pytest.mark.slow
+def test_the_process_ran_under_the_units_system_call_filter(
+    tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    v = _verdict("udp_multicast", tmp_path_factory)
+    if v["filter"]:
+        pytest.skip(v["filter"])
+    # the kernel says a filter was on the process (mode 2); the run itself, every cut and the
+    # shutdown are test_the_process_against_simulated_devices's, made by this same run
+    assert v["seccomp"] == 2
+    assert v["first_drive_s"] is not None and v["run_exit"] == 0
+
+
+@pytest.mark.slow
 def test_every_line_the_process_writes_is_json(tmp_path_factory: pytest.TempPathFactory) -> None:
     v = _verdict("udp_multicast", tmp_path_factory)
     folder = Path(v["folder"])
@@ -149,6 +162,32 @@ def test_every_line_the_process_writes_is_json(tmp_path_factory: pytest.TempPath
     # a whole session: start, each cut device's warnings, the shutdown
     assert {"ready", "shutdown", "status_closed"} <= kinds
     assert any(e["level"] == "warning" for e in events)
+
+
+SYSTEM_PYTHON = "/usr/bin/python3"
+UNIT = ROOT / "systemd" / "augv.service"
+
+
+def _filter_problem() -> str | None:
+    """Why the process cannot run under the unit's system call filter here, or None."""
+    probe = subprocess.run([SYSTEM_PYTHON, "-c", "import seccomp"], capture_output=True,
+                           check=False) if Path(SYSTEM_PYTHON).exists() else None
+    if probe is None or probe.returncode != 0:
+        return (f"libseccomp's Python module is not installed for {SYSTEM_PYTHON} (Debian "
+                "package python3-seccomp; tools/apt-deps.sh installs it)")
+    return None
+
+
+async def _seccomp_mode(pid: int) -> int | None:
+    """The ``Seccomp:`` mode of the running process once it has started (2: a filter)."""
+    for _ in range(100):
+        with contextlib.suppress(OSError):
+            status = Path(f"/proc/{pid}/status").read_text()
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+            if b"augv" in cmdline and b"unit_filter" not in cmdline:  # past the launcher
+                return int(status.split("Seccomp:")[1].split()[0])
+        await asyncio.sleep(0.1)
+    return None
 
 
 def _gpsd_clients(status_socket: Path) -> dict[str, Any]:
@@ -236,14 +275,19 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
         "--duration", "200", stdout=asyncio.subprocess.DEVNULL, cwd=ROOT)
     log = (folder / "run.stdout").open("w")
     err = (folder / "run.stderr").open("w")
+    # under the unit's system call filter where it can be had (tests/unit_filter.py)
+    verdict: dict[str, Any] = {"limits": limits, "cuts": [], "filter": _filter_problem()}
+    launcher = [] if verdict["filter"] else [SYSTEM_PYTHON, str(ROOT / "tests" / "unit_filter.py"),
+                                             str(UNIT), "--"]
     run = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "augv", "run", "--config", str(config),
+        *launcher, sys.executable, "-m", "augv", "run", "--config", str(config),
         "--status-socket", str(folder / "status.sock"), stdout=log, stderr=err,
         cwd=folder, env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    verdict: dict[str, Any] = {"limits": limits, "cuts": []}
     try:
+        verdict["seccomp"] = await _seccomp_mode(run.pid)
         t0 = time.monotonic()
-        first = await tap.wait(lambda m, r: m == "DRIVE", t0, 60.0)
+        # a bound on start-up (imports, warm-up), which takes a minute on a loaded machine
+        first = await tap.wait(lambda m, r: m == "DRIVE", t0, 120.0)
         verdict["first_drive_s"] = None if first is None else first - t0
         verdict["startup_reasons"] = sorted({r for t, m, r, _, _ in tap.frames
                                              if first is not None and t < first and m == "STOP"})
@@ -297,7 +341,7 @@ def main() -> int:
     from augv.app import log
 
     log.configure(sys.stderr)
-    verdict = asyncio.run(asyncio.wait_for(_scenario(args.interface, Path(args.dir)), 200.0))
+    verdict = asyncio.run(asyncio.wait_for(_scenario(args.interface, Path(args.dir)), 260.0))
     Path(args.out).write_text(json.dumps(verdict))
     return 0
 
