@@ -13,7 +13,11 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import os
 import struct
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -29,6 +33,7 @@ from tests.fusion_world import Box, World
 
 DEVICES = {"gps": "nmea", "lasers.front": "lms2xx", "lasers.terrain": "cola-b"}
 SUBPROTOCOL = "foxglove.sdk.v1"  # the subprotocol foxglove-sdk 0.30 serves
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _feed(rec: RunRecorder, loop: Loop, frames: int) -> None:
@@ -161,3 +166,68 @@ def test_addresses() -> None:
     assert parse_address("0.0.0.0") == ("0.0.0.0", 8765)
     with pytest.raises(InputError, match="port"):
         parse_address("host:99999")
+
+
+OLD_SUBPROTOCOL = "foxglove.websocket.v1"  # the protocol of @foxglove/ws-protocol's clients
+
+
+@pytest.mark.parametrize(
+    ("offered", "agreed"),
+    [
+        ([SUBPROTOCOL], SUBPROTOCOL),
+        ([OLD_SUBPROTOCOL, SUBPROTOCOL], SUBPROTOCOL),  # a viewer that offers both connects
+        ([OLD_SUBPROTOCOL], None),  # one that offers only the old protocol is refused
+        ([], None),
+    ],
+)
+def test_which_viewers_connect(offered: list[str], agreed: str | None) -> None:
+    sink = LiveSink("127.0.0.1", 0)
+    sink.open(rc.run_channels(DEVICES))
+
+    async def connect() -> tuple[str | None, int | None, str | None]:
+        try:
+            async with websockets.connect(f"ws://127.0.0.1:{sink.port}",
+                                          subprotocols=offered or None) as ws:
+                first = json.loads(await asyncio.wait_for(ws.recv(), 10.0))
+                return ws.subprotocol, None, first["op"]
+        except websockets.exceptions.InvalidStatus as exc:
+            return None, exc.response.status_code, None
+
+    try:
+        subprotocol, status, op = asyncio.run(connect())
+    finally:
+        sink.close({})
+    if agreed is None:
+        assert status == 400 and subprotocol is None  # refused at the HTTP handshake
+    else:
+        assert subprotocol == agreed and op == "serverInfo"
+
+
+_REFUSED = r"""
+import asyncio, websockets
+from augv.app import log
+from augv.app.recording import channels as rc
+from augv.app.recording.live import LiveSink
+log.configure(log.stdout(), capture=True)  # as augv run configures it
+sink = LiveSink("127.0.0.1", 0)
+sink.open(rc.run_channels({"gps": "nmea"}))
+async def old_viewer():
+    try:
+        async with websockets.connect(f"ws://127.0.0.1:{sink.port}",
+                                      subprotocols=["foxglove.websocket.v1"]):
+            pass
+    except websockets.exceptions.InvalidStatus:
+        pass
+asyncio.run(old_viewer())
+sink.close({})
+"""
+
+
+def test_a_refused_viewer_is_logged_as_one_json_event() -> None:
+    proc = subprocess.run([sys.executable, "-c", _REFUSED], capture_output=True, text=True,
+                          timeout=60, check=False, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    events = [json.loads(line) for line in proc.stdout.splitlines()]  # JSON, every line
+    refused = [e for e in events if "handshake failed" in e["event"]]
+    assert len(refused) == 1 and refused[0]["logger"].startswith("foxglove")
+    assert refused[0]["level"] == "error"
