@@ -6,8 +6,10 @@ made from real frame records."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -234,12 +236,19 @@ def _skip_unless(*tools: str) -> None:
         pytest.skip(why)
 
 
+@contextlib.contextmanager
+def bridged(tmp_path: Path, frames: list[dict[str, Any]], period_s: float = 0.05) -> Iterator[int]:
+    """A server publishing ``frames`` over and over, and the TCP port of a socat bridge to it."""
+    with serving(sock_path(tmp_path), frames=frames, receiver=RECEIVER, with_map=False,
+                 period_s=period_s) as srv, clients.tcp_bridge(srv.path) as port:
+        yield port
+
+
 def test_gpspipe_reads_tpvs_through_a_socat_bridge(tmp_path: Path, real: Any) -> None:
     _skip_unless("gpspipe", "socat")
     records, frames = real
     want = {expected_position(r) for r in records}
-    with serving(sock_path(tmp_path), frames=frames, receiver=RECEIVER, with_map=False) as srv, \
-            clients.tcp_bridge(srv.path) as port:
+    with bridged(tmp_path, frames) as port:
         lines = clients.gpspipe(port, 10)
     assert len(lines) == 10
     assert [o["class"] for o in lines[:3]] == ["VERSION", "DEVICES", "WATCH"]
@@ -256,8 +265,7 @@ def test_the_python_gps_module_reads_the_estimate(tmp_path: Path, real: Any) -> 
     _skip_unless("gps", "socat")
     records, frames = real
     want = {expected_position(r) for r in records}
-    with serving(sock_path(tmp_path), frames=frames, receiver=RECEIVER, with_map=False) as srv, \
-            clients.tcp_bridge(srv.path) as port:
+    with bridged(tmp_path, frames) as port:
         got = clients.python_gps(port, 5)
     tpvs = [g for g in got if "mode" in g]
     assert len(tpvs) == 5 and any(g.get("class") == "SKY" and g["hdop"] == 1.0 for g in got)
@@ -273,8 +281,7 @@ def test_cgps_shows_the_estimate(tmp_path: Path, real: Any, tmux: Tmux) -> None:
     _skip_unless("cgps", "socat", "tmux")
     records, frames = real
     shown = {clients.cgps_latitude(expected_position(r)[0]) for r in records}
-    with serving(sock_path(tmp_path), frames=frames, receiver=RECEIVER, with_map=False,
-                 period_s=0.1) as srv, clients.tcp_bridge(srv.path) as port:
+    with bridged(tmp_path, frames, period_s=0.1) as port:
         clients.cgps(tmux, port)
         screen = "\n".join(tmux.wait_for(
             "cgps to show a 3-D fix and a latitude of the estimate",

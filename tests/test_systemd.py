@@ -11,21 +11,14 @@ from pathlib import Path
 
 import pytest
 
+from tests.unit_filter import unit_settings
+
 ROOT = Path(__file__).resolve().parent.parent
 UNIT = ROOT / "systemd" / "augv.service"
 
 
 def _service() -> dict[str, list[str]]:
-    values: dict[str, list[str]] = {}
-    section = None
-    for line in UNIT.read_text().splitlines():
-        line = line.strip()
-        if line.startswith("["):
-            section = line
-        elif line and not line.startswith("#") and section == "[Service]":
-            key, _, value = line.partition("=")
-            values.setdefault(key, []).append(value)
-    return values
+    return unit_settings(str(UNIT))
 
 
 def test_the_unit_has_what_the_process_relies_on() -> None:
