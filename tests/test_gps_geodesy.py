@@ -78,3 +78,7 @@ def test_one_point_in_floats_is_the_same_as_in_arrays(
     assert all(isinstance(v, float) for v in scalar)
     for s, a, want in zip(scalar, array, (e, n, u), strict=True):
         assert abs(s - a[0]) < 1e-6 and abs(s - want) < 1e-6
+    # and back: the scalar path of to_geodetic gives what the array path gives
+    geo = f.to_geodetic(np.array([e]), np.array([n]), np.array([u]))
+    for s, a in zip((lat, lon, h), geo, strict=True):
+        assert abs(s - a[0]) < 1e-9

@@ -118,10 +118,34 @@ class LocalFrame:
         enu = d @ self._rotation().T
         return enu[..., 0], enu[..., 1], enu[..., 2]
 
+    def _geodetic_scalar(self, e: float, n: float, u: float) -> tuple[F64, F64, F64]:
+        # One point, as the status socket converts the pose every frame: ecef_to_geodetic's
+        # formulas in scalar math, about a hundredth of the cost of NumPy on 0-d arrays.
+        (ox, oy, oz), r = self._scalar_terms
+        x = e * r[0] + n * r[3] + u * r[6] + ox
+        y = e * r[1] + n * r[4] + u * r[7] + oy
+        z = e * r[2] + n * r[5] + u * r[8] + oz
+        p = math.hypot(x, y)
+        beta = math.atan2(z * WGS84_A, p * WGS84_B)
+        lat = math.atan2(z + WGS84_EP2 * WGS84_B * math.sin(beta) ** 3,
+                         p - WGS84_E2 * WGS84_A * math.cos(beta) ** 3)
+        for _ in range(3):
+            beta = math.atan2((1.0 - WGS84_F) * math.sin(lat), math.cos(lat))
+            lat = math.atan2(z + WGS84_EP2 * WGS84_B * math.sin(beta) ** 3,
+                             p - WGS84_E2 * WGS84_A * math.cos(beta) ** 3)
+        sl, cl = math.sin(lat), math.cos(lat)
+        h = p * cl + z * sl - WGS84_A * math.sqrt(1.0 - WGS84_E2 * sl * sl)
+        return (np.float64(math.degrees(lat)), np.float64(math.degrees(math.atan2(y, x))),
+                np.float64(h))
+
     def to_geodetic(
         self, east_m: ArrayLike, north_m: ArrayLike, up_m: ArrayLike = 0.0
     ) -> tuple[F64, F64, F64]:
         """Latitude, longitude (degrees) and height (m) of local points."""
+        if isinstance(east_m, float | int) and isinstance(north_m, float | int) and isinstance(
+            up_m, float | int
+        ):
+            return self._geodetic_scalar(float(east_m), float(north_m), float(up_m))
         enu = np.stack(
             np.broadcast_arrays(
                 np.asarray(east_m, np.float64),
