@@ -216,6 +216,30 @@ def test_a_gpsd_watch_on_the_wire(tmp_path: Path, run: Any, real: Any) -> None:
     run(body())
 
 
+def test_a_frame_no_tpv_can_be_made_of_is_skipped_not_raised(
+    tmp_path: Path, run: Any, real: Any
+) -> None:
+    good = real[1][0]
+    bad = {**good, "pose": {**good["pose"], "heading_deg": "north"}}  # a bug upstream
+
+    async def body() -> None:
+        async with StatusServer(sock_path(tmp_path)) as server:
+            peer = await Peer.connect(server.path)
+            await peer.obj()
+            await peer.send(b'?WATCH={"enable":true,"json":true};')
+            await peer.until("WATCH")
+            assert server.publish(bad) is None  # nothing raised into the frame loop
+            server.publish(good)
+            tpv = await peer.obj()
+            assert tpv == gpsd.tpv(good)  # the good frame's; none of the bad one's
+            await peer.send(b"?VERSION;")
+            seen, _ = await peer.until("VERSION")
+            assert seen == [] and server.stats()["reports_unencodable"] == 1
+            await peer.close()
+
+    run(body())
+
+
 async def line(peer: Peer) -> bytes:
     """The next line as it came, its line end included."""
     return await asyncio.wait_for(peer.reader.readline(), 10.0)

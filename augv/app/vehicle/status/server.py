@@ -149,6 +149,7 @@ class StatusServer:
             "errors_sent": 0,
             "frames_published": 0,
             "frames_unencodable": 0,
+            "reports_unencodable": 0,
         }
 
     @classmethod
@@ -265,12 +266,18 @@ class StatusServer:
 
     def _gpsd_reports(self, frame: Mapping[str, Any]) -> list[tuple[str, bytes]]:
         """The TPV (and the SKY, where the receiver gave what it holds) of a frame, encoded,
-        each with its device."""
-        out = [(gpsd.ESTIMATE_PATH, encode(gpsd.tpv(frame)))]
-        if self._receiver is not None:
-            sky = gpsd.sky(frame, self._receiver)
-            if sky is not None:
-                out.append((self._receiver, encode(sky)))
+        each with its device; none for a frame they cannot be made of (counted and logged,
+        never raised into the frame loop, as for a FRAME)."""
+        try:
+            out = [(gpsd.ESTIMATE_PATH, encode(gpsd.tpv(frame)))]
+            if self._receiver is not None:
+                sky = gpsd.sky(frame, self._receiver)
+                if sky is not None:
+                    out.append((self._receiver, encode(sky)))
+        except (TypeError, ValueError, AttributeError) as exc:
+            self._counts["reports_unencodable"] += 1
+            log.error("status_gpsd_report_unencodable", error=repr(exc))
+            return []
         return out
 
     def set_map(self, map_obj: Mapping[str, Any]) -> None:
