@@ -21,6 +21,7 @@ import itertools
 import json
 import os
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -170,6 +171,8 @@ UNIT = ROOT / "systemd" / "augv.service"
 
 def _filter_problem() -> str | None:
     """Why the process cannot run under the unit's system call filter here, or None."""
+    if shutil.which("systemd-analyze") is None:
+        return "systemd-analyze is not installed (Debian package systemd): no group lists"
     probe = subprocess.run([SYSTEM_PYTHON, "-c", "import seccomp"], capture_output=True,
                            check=False) if Path(SYSTEM_PYTHON).exists() else None
     if probe is None or probe.returncode != 0:
