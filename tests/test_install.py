@@ -31,7 +31,8 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str]) -> subprocess.Completed
 def test_the_package_list_is_whole() -> None:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
     listed = set(project["tool"]["setuptools"]["packages"])
-    found = set(find_packages(str(ROOT), include=["augv*", "drivers*"])) | {"augv_config"}
+    data = {"augv_config", "augv_config.scenarios", "augv_config.scenes"}
+    found = set(find_packages(str(ROOT), include=["augv*", "drivers*"])) | data
     assert listed == found
 
 
@@ -46,11 +47,13 @@ def test_installed_wheel_runs_outside_the_checkout(tmp_path: Path) -> None:
         ".hypothesis", ".pytest_cache", ".ruff_cache",
     ))
     wheels = tmp_path / "wheels"
-    _run(
+    built = _run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
          "--no-index", "-q", "-w", str(wheels), str(src)],
         tmp_path, env,
     )
+    # a quiet build: setuptools names every data folder missing from the package list
+    assert "absent from the `packages`" not in built.stderr + built.stdout
     (wheel,) = wheels.glob("augv-*.whl")
     venv = tmp_path / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], tmp_path, env)

@@ -19,7 +19,10 @@ _augv_env() {
   want="$(sha256sum < "$root/pyproject.toml" | cut -d' ' -f1)" || return 1
   if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     "$venv/bin/python" -m pip install --quiet --upgrade pip || return 1
-    "$venv/bin/python" -m pip install --quiet -e "$root[test]" || return 1
+    # setuptools warns on every editable install that a folder named like a package may shadow
+    # it; the checkout is laid out for that (config/ is augv_config), so the warning is noise
+    PYTHONWARNINGS="ignore:Editable installation:UserWarning" \
+      "$venv/bin/python" -m pip install --quiet -e "$root[test]" || return 1
     echo "$want" > "$stamp"
   fi
   AUGV_ROOT="$root"
