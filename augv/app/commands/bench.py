@@ -16,6 +16,7 @@ import time
 from types import ModuleType
 
 from augv.app import benchmarks
+from augv.app.commands import plain
 from augv.core.errors import AugvError
 
 
@@ -34,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
         help="measure speed: medians and ratios against peers in one run",
-        description=__doc__.split("\n\n", 1)[1],
+        description=plain(__doc__).split("\n\n", 1)[1],
     )
     p.add_argument("target", choices=targets, metavar="TARGET",
                    help=f"what to measure: {', '.join(targets)}")

@@ -17,6 +17,7 @@ import re
 from pathlib import Path
 
 from augv import __version__
+from augv.app.commands import plain
 from augv.app.files import read_input
 from augv.app.recording import channels as rc
 from augv.app.recording.recorder import McapSink
@@ -32,7 +33,7 @@ FAMILIES = ("nmea", "lms2xx", "cola-a", "cola-b")
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("convert", help="convert an augv-raw recording into an MCAP file",
-                       description=__doc__.splitlines()[0])
+                       description=plain(__doc__).splitlines()[0])
     p.add_argument("input", help="an augv-raw v1 recording (augv record before MCAP)")
     p.add_argument("--out", required=True, help="the MCAP file to write")
     p.add_argument("--family", required=True, choices=FAMILIES,

@@ -18,6 +18,7 @@ from collections.abc import Iterator
 
 import structlog
 
+from augv.app.commands import plain
 from augv.app.files import read_input
 from augv.core.errors import AugvError, InputError
 from augv.core.protocols import records as families
@@ -28,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "decode",
         help="decode a recorded device stream (raw bytes) into JSON lines",
-        description=__doc__.splitlines()[0],
+        description=plain(__doc__).splitlines()[0],
     )
     p.add_argument("family", choices=sorted(families.FAMILIES), help="protocol family")
     p.add_argument("file", help="raw bytes or an augv-raw recording ('-' for standard input)")

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from augv.app.args import add_field_option
+from augv.app.commands import plain
 from augv.app.config import load_config
 from augv.app.files import check_output, read_input, write_output
 from augv.core.config import PlannerConfig
@@ -48,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "plan",
         help="plan over a saved cost grid (.npy)",
         description="Plan over a saved cost grid with the MDT.",
-        epilog=__doc__.split("\n\n", 1)[1],
+        epilog=plain(__doc__).split("\n\n", 1)[1],
     )
     p.add_argument(
         "--cost", required=True, metavar="FILE.npy",

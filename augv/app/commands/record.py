@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from augv import __version__
+from augv.app.commands import plain
 from augv.app.recording.recorder import McapSink, RecorderOptions, RunRecorder
 from augv.core.errors import AugvError, InputError
 from drivers import recording
@@ -34,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "record",
         help="record timestamped raw bytes from a serial or TCP device",
-        description=__doc__.splitlines()[0],
+        description=plain(__doc__).splitlines()[0],
     )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--serial", metavar="DEV", help="serial device, e.g. /dev/ttyUSB0")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from augv.app.commands import plain
 from augv.app.files import read_input
 from augv.app.vehicle.status.codec import decode_map
 from augv.app.views.frame_picture import draw_frame
@@ -20,7 +21,7 @@ from augv.core.errors import InputError
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render-frame", help="draw one navigation frame (augv status --json --map)",
-                       description=__doc__.split("\n\n", 1)[1])
+                       description=plain(__doc__).split("\n\n", 1)[1])
     p.add_argument("file", help="JSON lines: a POLL or FRAME object and a MAP object")
     p.add_argument("--out", required=True, help="picture to write (.png, .svg, .pdf, ...)")
     p.set_defaults(func=run)

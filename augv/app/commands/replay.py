@@ -18,6 +18,7 @@ import sys
 from typing import Any
 
 from augv.app import log
+from augv.app.commands import plain
 from augv.app.recording.replay import ReplayReport, replay_file
 from augv.core.errors import InputError
 from augv.core.replay import FrameCheck
@@ -26,7 +27,7 @@ from augv.core.replay import FrameCheck
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="replay a recorded run (MCAP) through the decoders and "
                        "the frame step; report whether the commands are identical",
-                       description=__doc__.splitlines()[0])
+                       description=plain(__doc__).splitlines()[0])
     p.add_argument("file", help="a run recording (augv run --record, augv sim)")
     p.add_argument("--json", action="store_true", help="the report as one JSON line")
     p.add_argument("--frames", action="store_true",

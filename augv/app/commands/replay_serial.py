@@ -17,6 +17,7 @@ import sys
 from dataclasses import dataclass, field
 
 from augv.app.args import add_field_option
+from augv.app.commands import plain
 from augv.app.files import read_input
 from augv.core.config import spec
 from augv.core.errors import InputError
@@ -55,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "replay-serial",
         help="serve a recorded log on a pty at its recorded pace (as gpsfake does)",
-        description=__doc__.split("\n\n")[0],
+        description=plain(__doc__).split("\n\n")[0],
     )
     p.add_argument("log", help="an augv-raw recording or a plain log (e.g. NMEA)")
     add_field_option(p, "--rate", ReplayOptions, "rate", default=ReplayOptions.rate)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from augv.app import log
 from augv.app.args import add_field_option
+from augv.app.commands import plain
 from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
 from augv.app.recording.live import LiveSink, parse_address
 from augv.app.recording.recorder import (
@@ -44,7 +45,7 @@ from augv.core.route import load_route, to_local
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the vehicle process (the systemd service's command)",
-                       description=__doc__.splitlines()[0])
+                       description=plain(__doc__).splitlines()[0])
     p.add_argument("--config", help=f"configuration file (default {DEFAULT_CONFIG_PATH})")
     p.add_argument("--route", help="route file (GPX or CSV); default: [process] route_file")
     p.add_argument("--log-format", choices=("json", "console"),

@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 
 from augv.app import log as log_setup
+from augv.app.commands import plain
 from augv.app.sim.setup import configure, recorder_for_run
 from augv.core.errors import InputError
 from augv.world.fast import FastRun
@@ -42,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sim",
         help="drive a scenario in the simulated world (--fast: on simulated time)",
-        description=__doc__.split("\n\n", 1)[0].split(": ", 1)[1],
+        description=plain(__doc__).split("\n\n", 1)[0].split(": ", 1)[1],
     )
     p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, metavar="SCENARIO",
                    help=f"a shipped scenario or a scenario file (default {DEFAULT_SCENARIO})")
