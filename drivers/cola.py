@@ -30,19 +30,22 @@ Every scan's device status is read (:func:`augv.core.protocols.cola.status_meani
 error is a fault in the health and its scans are not handed on while it holds; a pollution
 warning is logged and shown (:mod:`drivers.laser_status`).
 
-The u16 telegram counter and the u32 µs clock wrap; the driver unwraps both (in the scan's
+The u16 telegram counter and the u32 µs clock wrap; they are unwrapped (in the scan's
 ``extra``) per connection: a reconnect may be to a device that rebooted, so the unwrapped values
 start again from the raw ones. A telegram repeating the previous one's bytes is dropped. A
 scan's ``host_time`` is the clock read right after the read that completed its telegram.
+
+What is published follows the family's stream decoder
+(:class:`augv.core.streams.cola.ColaStream`), fed every chunk and session event the lifecycle
+hears (a switch to the other dialect too: a ``dialect`` event); the driver keeps what needs a
+clock or the socket (the requests and their answers, the timeouts, the clean stop). The dialect
+is the configuration's ``protocol`` as one object (:func:`augv.core.protocols.cola.dialect`).
 """
 
 from __future__ import annotations
 
 import asyncio
-import dataclasses
-import struct
 import time
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -50,16 +53,15 @@ from augv.core.config import spec
 from augv.core.errors import DeviceError, DeviceRefused, DeviceTimeout
 from augv.core.log import get_logger
 from augv.core.protocols import cola as C
-from augv.core.protocols.scan import CounterUnwrapper, Scan
+from augv.core.protocols.cola import u8, u16, u32
+from augv.core.protocols.scan import Scan
+from augv.core.streams.base import DeviceStatus, Event, Withheld
+from augv.core.streams.cola import ColaStream, Reply
 from drivers.laser_status import StatusLatch
 from drivers.lifecycle import Backoff, Device, check_backoff
 from drivers.transport import TcpTransport, Transport
 
 log = get_logger(__name__)
-
-EIHSTCOLA = {"a": 0, "b": 1}
-"""``sWN EIHstCola`` values: 0 CoLa A, 1 CoLa B (the real LMS111 session writes 1 while it
-speaks CoLa B)."""
 
 
 @dataclass(frozen=True)
@@ -68,7 +70,7 @@ class ColaConfig:
 
     host: str = field(default="192.168.0.1", metadata=spec(doc="scanner address"))
     port: int = field(default=2112, metadata=spec(min=1, max=65535, doc="2111 A/B, 2112 B"))
-    protocol: str = field(default="b", metadata=spec(choices=("a", "b")))
+    protocol: str = field(default="b", metadata=spec(choices=tuple(C.DIALECTS)))
     name: str = field(default="cola", metadata=spec(doc="name in log events"))
     access_level: int = field(default=3, metadata=spec(min=1, max=255))
     password: int = field(
@@ -98,6 +100,16 @@ class ColaConfig:
     )
     backoff_initial_s: float = field(default=0.2, metadata=spec(min=0.001, max=10.0))
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=120.0))
+
+    @property
+    def dialect(self) -> C.Dialect:
+        """The dialect ``protocol`` names."""
+        return C.dialect(self.protocol)
+
+    @property
+    def family(self) -> str:
+        """The protocol family of its bytes (augv.core.families): ``cola-a``/``cola-b``."""
+        return self.dialect.family
 
     def check(self, where: str) -> None:
         check_backoff(where, self.backoff_initial_s, self.backoff_cap_s)
@@ -129,28 +141,17 @@ class ColaDriver(Device[Scan]):
         self.cfg = cfg
         self.transport: Transport
         self.last_refusal: DeviceRefused | None = None
-        self.dialect = cfg.protocol  # the one spoken now (another one only while switching)
+        self.configured = cfg.dialect
+        self.dialect = self.configured  # the one spoken now (another one only while switching)
         self.model: str | None = None
         self.status = StatusLatch(self.health, self.kind)
-        self._framer: C.FramerA | C.FramerB = self._new_framer()
-        self._queue: list[tuple[bytes, float]] = []  # payloads, each with its chunk's time
-        self._tcount = CounterUnwrapper(16)
-        self._clock_us = CounterUnwrapper(32)
-        self._last_payload: bytes | None = None
-        self._old_rejects: Counter[str] = Counter()
-
-    def _new_framer(self) -> C.FramerA | C.FramerB:
-        return C.FramerA() if self.dialect == "a" else C.FramerB()
+        self.stream: ColaStream = ColaStream(self.configured)
+        self._queue: list[Event] = []  # what the decoder gave, not yet taken
 
     def _opened(self) -> None:
-        self._old_rejects.update(self._framer.rejects)
-        self.dialect = self.cfg.protocol
-        self._framer = self._new_framer()
+        # the decoder started afresh at the open: its dialect, counters, duplicate check
+        self.dialect = self.configured
         self._queue.clear()
-        # a reconnect may be to a rebooted device: a fresh counter is no wrap of the old one
-        self._tcount = CounterUnwrapper(16)
-        self._clock_us = CounterUnwrapper(32)
-        self._last_payload = None
         self.status.reset()
         log.info("cola_session", device=self.cfg.name, host=self.cfg.host, port=self.cfg.port)
 
@@ -169,22 +170,22 @@ class ColaDriver(Device[Scan]):
 
     # --- telegrams ---------------------------------------------------------------------------
 
-    def _encode(self, kind: str, name: str, a_args: list[str], b_args: bytes) -> bytes:
-        if self.dialect == "a":
-            return C.encode_a(kind, name, *a_args)
-        return C.encode_b(kind, name, b_args)
+    def _use(self, dialect: C.Dialect) -> None:
+        """Speak ``dialect`` from now on (its decoder too: the ``dialect`` session event)."""
+        self.dialect = dialect
+        self._queue.clear()
+        self._session_event("dialect", dialect.name)
 
-    def _parse(self, payload: bytes) -> C.Telegram | C.ColaError | None:
-        return C.parse_a(payload) if self.dialect == "a" else C.parse_b(payload)
-
-    async def _next_payload(self, timeout_s: float, step: str) -> tuple[bytes, float]:
-        """The next framed payload and the host time of the read that completed it."""
+    async def _next_event(self, timeout_s: float, step: str) -> Event:
+        """The decoder's next event (a device status goes into the health at once)."""
         try:
             async with asyncio.timeout(timeout_s):
                 while not self._queue:
-                    data = await self._receive(65536)
-                    now = self.rx_s  # one reading per chunk: the receive time it completed
-                    self._queue.extend((p, now) for p in self._framer.feed(data))
+                    for ev in await self._receive_events(65536):
+                        if type(ev) is DeviceStatus:
+                            self.status.update(ev.level, ev.meaning, ev.raw)
+                        else:
+                            self._queue.append(ev)
         except TimeoutError:
             raise DeviceTimeout(step) from None
         return self._queue.pop(0)
@@ -193,8 +194,7 @@ class ColaDriver(Device[Scan]):
         self,
         kind: str,
         name: str,
-        a_args: list[str],
-        b_args: bytes,
+        args: tuple[C.Arg, ...],
         want: str,
         *,
         quiet: bool = False,
@@ -203,21 +203,20 @@ class ColaDriver(Device[Scan]):
         """Send a request and wait for the answer ``want name`` (for a method also ``sMA``,
         its acknowledgement); sFA -> DeviceRefused (logged, unless ``quiet``; ``hint`` is
         added to its meaning)."""
-        await self.transport.write(self._encode(kind, name, a_args, b_args))
+        await self.transport.write(self.dialect.request(kind, name, *args))
         step = f"{kind} {name}"
         loop = asyncio.get_running_loop()
         deadline = loop.time() + self.cfg.reply_timeout_s
         while True:
-            payload, _ = await self._next_payload(max(0.0, deadline - loop.time()), step)
-            tg = self._parse(payload)
+            ev = await self._next_event(max(0.0, deadline - loop.time()), step)
+            if type(ev) is not Reply:
+                continue  # no scan is published before the session streams
+            tg = ev.telegram
             if isinstance(tg, C.ColaError):
                 meaning = tg.meaning + (f"; {hint}" if hint else "")
                 if quiet:
                     raise DeviceRefused(step, tg.code, meaning)
                 raise self._refused(step, tg.code, meaning)
-            if tg is None:
-                self.counts["unparsable"] += 1
-                continue
             if tg.name == name and (tg.kind == want or (want == "sAN" and tg.kind == "sMA")):
                 if tg.kind == "sMA":
                     self.counts["method_accepted"] += 1
@@ -234,9 +233,11 @@ class ColaDriver(Device[Scan]):
         if cfg.configure:
             self._set_state("configuring")
             rem, tim = int(cfg.remission), int(cfg.time_block)
-            a_args = ["01", "00", str(rem), "0", "0", "00", "00", "0", "0", "0", str(tim), "+1"]
-            b_args = struct.pack(">BBBBBBBBBBBH", 1, 0, rem, 0, 0, 0, 0, 0, 0, 0, tim, 1)
-            await self._call("sWN", "LMDscandatacfg", a_args, b_args, "sWA")
+            # output channel (2), remission, resolution, unit, encoder (2), position, name,
+            # comment, time, output interval (every scan)
+            args = (u8(1, "02X"), u8(0, "02X"), u8(rem), u8(0), u8(0), u8(0, "02X"),
+                    u8(0, "02X"), u8(0), u8(0), u8(0), u8(tim), u16(1, "+d"))
+            await self._call("sWN", "LMDscandatacfg", args, "sWA")
         measuring = streaming = False
         try:
             if cfg.start_measurement:
@@ -245,17 +246,17 @@ class ColaDriver(Device[Scan]):
                     f"the {self.model or 'device'} refuses LMCstartmeas: set "
                     "start_measurement = false (it measures without it)"
                 )
-                tg = await self._call("sMN", "LMCstartmeas", [], b"", "sAN", hint=hint)
+                tg = await self._call("sMN", "LMCstartmeas", (), "sAN", hint=hint)
                 if tg.kind == "sAN" and C.first_uint(tg) != 0:  # 0 = measurement started
                     raise self._refused("sMN LMCstartmeas", None, "start of measurement refused")
                 measuring = True
             await self._wait_ready()
             if cfg.configure or cfg.start_measurement:
-                tg = await self._call("sMN", "Run", [], b"", "sAN")
+                tg = await self._call("sMN", "Run", (), "sAN")
                 if tg.kind == "sAN" and C.first_uint(tg) != 1:  # 1 = parameters taken over
                     raise self._refused("sMN Run", None, "Run refused")
             self._set_state("starting")
-            await self._call("sEN", "LMDscandata", ["1"], b"\x01", "sEA")
+            await self._call("sEN", "LMDscandata", (u8(1),), "sEA")
             streaming = True
             await self._stream()
         except asyncio.CancelledError:
@@ -268,22 +269,23 @@ class ColaDriver(Device[Scan]):
         try:
             tg = await self._access()
         except DeviceTimeout:
-            other = "a" if cfg.protocol == "b" else "b"
+            other = self.configured.other
             if not await self._speaks(other):
                 raise
-            self.health.detail["dialect"] = other
+            self.health.detail["dialect"] = other.name
             said = (
-                f"the device speaks CoLa {other.upper()} on this port, not the configured "
-                f"CoLa {cfg.protocol.upper()}"
+                f"the device speaks {other.label} on this port, not the configured "
+                f"{self.configured.label}"
             )
             if not cfg.switch_dialect:
                 log.error(
-                    "cola_wrong_dialect", device=cfg.name, speaks=other, configured=cfg.protocol
+                    "cola_wrong_dialect", device=cfg.name, speaks=other.name,
+                    configured=cfg.protocol
                 )
                 raise self._refused(
                     "dialect",
                     None,
-                    f'{said}: set protocol = "{other}", or switch_dialect = true to switch '
+                    f'{said}: set protocol = "{other.name}", or switch_dialect = true to switch '
                     "the device (sWN EIHstCola)",
                 ) from None
             await self._switch_dialect(other)
@@ -296,52 +298,45 @@ class ColaDriver(Device[Scan]):
         return await self._call(
             "sMN",
             "SetAccessMode",
-            [f"{cfg.access_level:02X}", f"{cfg.password:08X}"],
-            struct.pack(">BI", cfg.access_level, cfg.password),
+            (u8(cfg.access_level, "02X"), u32(cfg.password, "08X")),
             "sAN",
         )
 
-    async def _speaks(self, dialect: str) -> bool:
+    async def _speaks(self, dialect: C.Dialect) -> bool:
         """Whether the device answers a request in ``dialect``: ``sRN DeviceIdent`` written
-        in it, any telegram (or sFA) framed and parsed in it within the reply timeout."""
-        framer: C.FramerA | C.FramerB = C.FramerA() if dialect == "a" else C.FramerB()
-        parse = C.parse_a if dialect == "a" else C.parse_b
-        probe = (
-            C.encode_a("sRN", "DeviceIdent") if dialect == "a" else C.encode_b("sRN", "DeviceIdent")
-        )
-        await self.transport.write(probe)
+        in it, any telegram (or sFA) framed and parsed in it within the reply timeout. The
+        session speaks ``dialect`` from then on (it ends when it does not)."""
+        self._use(dialect)
+        await self.transport.write(dialect.request("sRN", "DeviceIdent"))
         try:
             async with asyncio.timeout(self.cfg.reply_timeout_s):
                 while True:
-                    for payload in framer.feed(await self._receive(65536)):
-                        if parse(payload) is not None:
-                            return True
+                    if any(type(ev) is Reply for ev in await self._receive_events(65536)):
+                        return True
         except TimeoutError:
             return False
 
-    async def _switch_dialect(self, other: str) -> None:
+    async def _switch_dialect(self, other: C.Dialect) -> None:
         """Log in in the device's dialect and have it switch to the configured one."""
         cfg = self.cfg
-        log.warning("cola_switching_dialect", device=cfg.name, speaks=other, to=cfg.protocol)
-        self.dialect, self._framer = other, (C.FramerA() if other == "a" else C.FramerB())
-        self._queue.clear()
+        log.warning("cola_switching_dialect", device=cfg.name, speaks=other.name,
+                    to=cfg.protocol)
+        self._use(other)
         try:
             await self._access()
-            value = EIHSTCOLA[cfg.protocol]
-            await self._call("sWN", "EIHstCola", [str(value)], bytes([value]), "sWA")
+            value = self.configured.eihstcola
+            await self._call("sWN", "EIHstCola", (u8(value),), "sWA")
         finally:
-            self.dialect = cfg.protocol
-            self._framer = self._new_framer()
-            self._queue.clear()
+            self._use(self.configured)
         self.health.detail["dialect"] = cfg.protocol
-        self.health.detail["dialect_switched_from"] = other
+        self.health.detail["dialect_switched_from"] = other.name
         log.info("cola_dialect_switched", device=cfg.name, to=cfg.protocol)
 
     async def _identify(self) -> None:
         """``sRN DeviceIdent``: the model in the health and the log. A device that does not
         answer it is not refused for that: the model stays unknown."""
         try:
-            tg = await self._call("sRN", "DeviceIdent", [], b"", "sRA", quiet=True)
+            tg = await self._call("sRN", "DeviceIdent", (), "sRA", quiet=True)
         except (DeviceRefused, DeviceTimeout) as exc:
             log.warning("cola_device_unidentified", device=self.cfg.name, error=str(exc))
             return
@@ -364,7 +359,7 @@ class ColaDriver(Device[Scan]):
         var, ready_value, states = "SCdevicestate", 1, C.SC_DEVICE_STATES
         while True:
             try:
-                tg = await self._call("sRN", var, [], b"", "sRA", quiet=True)
+                tg = await self._call("sRN", var, (), "sRA", quiet=True)
             except DeviceRefused as exc:
                 if var == "SCdevicestate":
                     var, ready_value, states = "STlms", 7, C.STLMS_STATES
@@ -394,35 +389,26 @@ class ColaDriver(Device[Scan]):
         # liveness is per scan: other telegrams (or unusable scans) do not keep a stream alive
         deadline = loop.time() + cfg.stream_timeout_s
         while True:
-            payload, now = await self._next_payload(
-                max(0.0, deadline - loop.time()), "stream silent"
-            )
-            tg = self._parse(payload)
-            if isinstance(tg, C.ColaError):
-                raise self._refused("stream", tg.code, tg.meaning)
-            if tg is None or not C.is_scandata(tg):
+            ev = await self._next_event(max(0.0, deadline - loop.time()), "stream silent")
+            kind = type(ev)
+            if kind is Reply:
+                if isinstance(ev.telegram, C.ColaError):
+                    raise self._refused("stream", ev.telegram.code, ev.telegram.meaning)
                 self.counts["stray_telegrams"] += 1
                 continue
-            if payload == self._last_payload:
-                self.counts["duplicates"] += 1
-                continue
-            self._last_payload = payload
-            decoded = self._decode(tg, now)
-            if decoded is None:
-                continue
-            scan, status = decoded
+            if kind is not Scan and kind is not Withheld:
+                continue  # the telegram's fields (for augv decode's records)
             # a scan of a faulted device still proves the stream alive
             deadline = loop.time() + cfg.stream_timeout_s
             self.health.rejects = self.rejects
-            level, meaning = C.status_meaning(status)
-            if not self.status.update(level, meaning, f"{status[0]} {status[1]}"):
+            if kind is Withheld:
                 self.counts["scans_withheld"] += 1
                 continue
             self.counts["scans"] += 1
             if first:
                 first = False
-                log.info("cola_first_scan", device=cfg.name, beams=scan.n_beams)
-            self._publish(scan, scan.host_time)
+                log.info("cola_first_scan", device=cfg.name, beams=ev.n_beams)
+            self._publish(ev, ev.host_time)
 
     async def _clean_stop(self, streaming: bool) -> None:
         """Stop the stream and the measurement, as the reference drivers do on shutdown;
@@ -432,35 +418,14 @@ class ColaDriver(Device[Scan]):
         try:
             async with asyncio.timeout(cfg.stop_timeout_s):
                 if streaming:
-                    await self._call("sEN", "LMDscandata", ["0"], b"\x00", "sEA", quiet=True)
+                    await self._call("sEN", "LMDscandata", (u8(0),), "sEA", quiet=True)
                 await self._access()
-                await self._call("sMN", "LMCstopmeas", [], b"", "sAN", quiet=True)
+                await self._call("sMN", "LMCstopmeas", (), "sAN", quiet=True)
             log.info("cola_stopped", device=cfg.name)
         except (TimeoutError, DeviceError, OSError) as exc:
             log.warning("cola_stop_incomplete", device=cfg.name, error=str(exc) or repr(exc))
 
-    def _decode(self, tg: C.Telegram, now: float) -> tuple[Scan, tuple[int, int]] | None:
-        """One LMDscandata -> (Scan with the unwrapped counters, device status), or None
-        (counted, logged): whatever goes wrong costs this telegram only, never the session."""
-        try:
-            sd = C.decode_telegram(tg)
-            scan = sd.to_scan(now)
-        except C.BadScan as exc:
-            self.counts[f"bad_scan_{exc.args[0]}"] += 1
-            return None
-        except Exception as exc:
-            self.counts["decode_errors"] += 1
-            log.exception("cola_decode_error", device=self.cfg.name, error=repr(exc))
-            return None
-        if scan is None:
-            self.counts["no_distance_channel"] += 1
-            return None
-        extra = dict(scan.extra)
-        extra["telegram_counter_unwrapped"] = self._tcount.update(sd.telegram_counter)
-        extra["device_time_us_unwrapped"] = self._clock_us.update(sd.time_since_startup_us)
-        return dataclasses.replace(scan, extra=extra), sd.status
-
     @property
     def rejects(self) -> dict[str, int]:
-        """Framer rejects by reason since the driver started (across reconnects)."""
-        return dict(self._old_rejects + self._framer.rejects)
+        """The decoder's rejects by reason since the driver started (across reconnects)."""
+        return self.stream.rejects

@@ -1,9 +1,10 @@
 """The GPS driver task: a transport in, the newest fix (with its host receive time) out.
 
-A :class:`~drivers.lifecycle.Device`: its session feeds every byte to the pure
-:class:`~augv.core.protocols.nmea.NmeaDecoder` with the host's monotonic time of arrival and
-publishes each fix; the lifecycle closes, backs off and reopens when the device goes away (EOF,
-EIO, reset; see :mod:`drivers.transport`), and the decoder's partial line is discarded then. A
+A :class:`~drivers.lifecycle.Device`: its session feeds every byte to the pure stream decoder of
+its family (:class:`augv.core.streams.nmea.NmeaStream`) with the host's monotonic time of
+arrival and publishes each fix it gives; the lifecycle closes, backs off and reopens when the
+device goes away (EOF, EIO, reset; see :mod:`drivers.transport`), and at the session's end the
+decoder gives the cycle still open and discards its partial line. A
 device that stays open but sends nothing for ``reopen_after_silent_s`` is treated as gone too (a
 TCP converter whose far side died without a FIN, a wedged USB adapter); TCP keepalive catches a
 dead peer on its own as well.
@@ -15,7 +16,7 @@ next rate is tried: the configured one first, then 4800 (NMEA's standard rate), 
 first after a reconnect. ``baud_hunt = false`` forces the configured rate. The sentence bound
 is gpsd's ``NMEA_MAX`` (:data:`~augv.core.protocols.nmea.MAX_SENTENCE`).
 
-The published stream: every fix the decoder emits, in order. A fix with ``revision > 0``
+The published stream: every fix the decoder gives, in order. A fix with ``revision > 0``
 refines one already published (same UTC ``time_us``; a sentence of that cycle came late) and
 keeps the ``host_time`` of the first publication, since its data is no fresher: consumers key
 fixes by ``(time_us, revision)`` and let the higher revision replace the lower. The driver does
@@ -30,11 +31,14 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from augv.core.config import spec
 from augv.core.errors import ConfigError, DeviceGone
 from augv.core.log import get_logger
-from augv.core.protocols.nmea import MAX_SENTENCE, GpsFix, NmeaDecoder
+from augv.core.protocols.nmea import MAX_SENTENCE, GpsFix
+from augv.core.streams.base import Event
+from augv.core.streams.nmea import NmeaStream
 from drivers.lifecycle import Backoff, Device, check_backoff
 from drivers.transport import SerialTransport, Transport, TransportConfig, open_transport
 
@@ -74,6 +78,8 @@ class GpsConfig:
         default=10.0, metadata=spec(min=0.1, max=3600.0, doc="log new rejects at most this often")
     )
 
+    family: ClassVar[str] = "nmea"  # the protocol family of its bytes (augv.core.families)
+
     def check(self, where: str) -> None:
         check_backoff(where, self.backoff_initial_s, self.backoff_cap_s)
         if 0 < self.reopen_after_silent_s < self.silence_s:
@@ -107,7 +113,7 @@ class GpsDriver(Device[GpsFix]):
         )
         self.cfg = cfg
         self.transport: Transport = transport
-        self.decoder = NmeaDecoder(cfg.max_sentence)
+        self.stream: NmeaStream = NmeaStream(cfg.max_sentence)
         self.latest_valid: GpsFix | None = None
         self._recent: deque[GpsFix] = deque(maxlen=RECENT_FIXES)
         self._handed_out = 0  # fixes returned by wait_fix so far
@@ -140,11 +146,12 @@ class GpsDriver(Device[GpsFix]):
         self._publish(fix, fix.host_time)
         self._updated.set()
 
+    def _heard(self, events: list[Event]) -> None:
+        for fix in events:  # the cycle still open when the session closed
+            self._fix(fix)
+
     def _closed(self) -> None:
         self._log_rejects(self.clock(), force=True)
-        for fix in self.decoder.flush():
-            self._fix(fix)
-        self.decoder.reset()
 
     def _hunt_rates(self) -> list[int]:
         """The rates to try, in order (the one found last first); empty: no hunting (a fixed
@@ -170,7 +177,7 @@ class GpsDriver(Device[GpsFix]):
             hunt_deadline = loop.time() + self.cfg.hunt_after_s
         else:
             self._set_state("streaming")
-        sentences = self.decoder.sentences
+        sentences = self.stream.sentences
         silent = False
         last_data = loop.time()
         reopen_s = self.cfg.reopen_after_silent_s
@@ -181,7 +188,7 @@ class GpsDriver(Device[GpsFix]):
             try:
                 # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
                 async with asyncio.timeout(wait):
-                    data = await self._receive()
+                    fixes = await self._receive_events()
             except TimeoutError:
                 if hunting and loop.time() >= hunt_deadline:
                     hunt_i = (hunt_i + 1) % len(rates)
@@ -205,12 +212,11 @@ class GpsDriver(Device[GpsFix]):
                 log.info("gps_talking_again", device=name)
                 self._set_state("baud_search" if hunting else "streaming")
                 silent = False
-            self.counts["bytes_in"] += len(data)
-            for fix in self.decoder.feed(data, now):
+            for fix in fixes:
                 self._fix(fix)
-            self.health.rejects = dict(self.decoder.rejects)
+            self.health.rejects = self.stream.rejects
             self._log_rejects(now)
-            if hunting and self.decoder.sentences > sentences:
+            if hunting and self.stream.sentences > sentences:
                 hunting = False  # a checksum-valid sentence: this is the rate
                 self._good_baud = rates[hunt_i]
                 self.health.detail["baudrate"] = rates[hunt_i]
@@ -222,11 +228,11 @@ class GpsDriver(Device[GpsFix]):
 
     async def _next_rate(self, baud: int) -> float:
         """Switch the port to ``baud``; the loop time by which it must have proven itself.
-        A partial line at the old rate is noise: it is dropped."""
+        A partial line at the old rate is noise: the decoder drops it at the change of speed
+        (the lifecycle's ``baud`` event)."""
         self.counts["baud_changes"] += 1
         log.info("gps_baud_trying", device=self.name, baudrate=baud)
         await self.transport.set_baudrate(baud)  # type: ignore[attr-defined]
-        self.decoder.framer.reset()
         return asyncio.get_running_loop().time() + self.cfg.hunt_after_s
 
     def _log_rejects(self, now: float, force: bool = False) -> None:
@@ -235,7 +241,7 @@ class GpsDriver(Device[GpsFix]):
         last = self._rejects_logged_at
         if not force and last is not None and now - last < self.cfg.reject_log_s:
             return
-        counts = self.decoder.rejects
+        counts = self.stream.rejects
         new = {k: v - self._rejects_logged.get(k, 0) for k, v in counts.items()}
         new = {k: v for k, v in new.items() if v}
         if new:

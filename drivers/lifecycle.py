@@ -26,12 +26,15 @@ driver's configuration when not given.
 
 Receiving is written once too: a byte driver reads through :meth:`Device._receive`, which stamps
 the chunk with the device clock in whole nanoseconds (``rx_s``, :mod:`augv.core.timestamps`) and
-hands chunk and time to the device's :class:`Tap` when one is attached (a recorder). The driver
-stamps what the chunk completes with that same ``rx_s``, so a recording holds the very bytes and
-times the decoders saw. The tap also hears the session: each open of the transport and each
-change of state (``closed``, ``streaming``, ...), each change of a serial line's speed, each
-partial telegram a driver gave up on because the line went quiet, and each failure, in the
-order they happened.
+hands chunk and time to the device's :class:`Tap` when one is attached (a recorder). The tap also
+hears the session: each open of the transport and each change of state (``closed``,
+``streaming``, ...), each change of a serial line's speed, each partial telegram a driver gave
+up on because the line went quiet, each change of dialect, and each failure, in the order they
+happened. A driver's decoding is its family's pure stream decoder (``stream``,
+:mod:`augv.core.streams`), and the lifecycle gives it exactly what the tap hears, in the same
+calls (:meth:`Device._receive_events`, :meth:`Device._session_event`): what the driver publishes
+is what that decoder gives, and a replay of the tap's recording through the same decoder gives
+the same.
 
 Cancellation ends ``run`` (the transport is closed in a ``finally``). Python 3.11's
 ``asyncio.wait_for`` can swallow a cancellation inside a transport; :func:`honour_cancellation`
@@ -51,6 +54,7 @@ from typing import Generic, Protocol, TypeVar
 
 from augv.core.errors import ConfigError, DeviceError, DeviceGone
 from augv.core.log import get_logger
+from augv.core.streams.base import Event, StreamDecoder
 from augv.core.timestamps import whole_ns
 
 log = get_logger(__name__)
@@ -82,7 +86,8 @@ class Tap(Protocol):
         """``kind`` is ``open`` (the transport opened; ``value`` the connect count), ``state``
         (``value`` the new state), ``baud`` (the line's new speed: a serial driver starts its
         framer afresh), ``expire`` (the driver gave up on a partial telegram: the line went
-        quiet) or ``error`` (``value`` what failed: an open, a session)."""
+        quiet), ``dialect`` (a CoLa driver speaks ``value``, ``a`` or ``b``, from now on) or
+        ``error`` (``value`` what failed: an open, a session)."""
 
 
 class Backoff:
@@ -193,6 +198,7 @@ class Device(abc.ABC, Generic[M]):
         self.latest: M | None = None
         self._flowing = False  # a message was published in this session
         self.tap: Tap | None = None  # a recorder, attached before run()
+        self.stream: StreamDecoder | None = None  # a byte driver's decoder (set by the driver)
         self.rx_s: float = math.nan  # receive time of the newest chunk (:meth:`_receive`)
 
     @property
@@ -211,23 +217,35 @@ class Device(abc.ABC, Generic[M]):
         """Called once the transport is open, before the session (reset per-connection state)."""
 
     def _closed(self) -> None:
-        """Called after the transport was closed (flush a decoder, note the loss)."""
+        """Called after the transport was closed (note the loss)."""
+
+    def _heard(self, events: list[Event]) -> None:
+        """What the stream decoder gave at a session event (an expired telegram's bytes, the
+        GPS cycle open when the session closed); a driver with such events takes them here."""
 
     # --- for the session ---------------------------------------------------------------------
 
     def _set_state(self, state: str) -> None:
         if state != self.health.state:
-            self._tap_event("state", state)
-        self.health.state = state
+            self.health.state = state
+            self._session_event("state", state)
 
     async def _receive(self, max_bytes: int = 4096) -> bytes:
         """One chunk from the byte transport; its receive time is ``rx_s`` from now on (the
         device clock in whole nanoseconds), and the tap, if any, records both."""
         data: bytes = await self.transport.read(max_bytes)  # type: ignore[attr-defined]
         now = self.rx_s = whole_ns(self.clock())
+        self.health.counts["bytes_in"] += len(data)
         if self.tap is not None:
             self.tap.chunk(now, data)
         return data
+
+    async def _receive_events(self, max_bytes: int = 4096) -> list[Event]:
+        """One chunk, as :meth:`_receive`, through the stream decoder: what it gives, each
+        message stamped with the chunk's ``rx_s``."""
+        data = await self._receive(max_bytes)
+        assert self.stream is not None, "a driver that decodes sets its stream"
+        return self.stream.feed(data, self.rx_s)
 
     def _publish(self, msg: M, now: float) -> None:
         """Hand out one message: ``latest``, health, back-off reset on the session's first one,
@@ -246,31 +264,36 @@ class Device(abc.ABC, Generic[M]):
             self.health.counts["on_message_errors"] += 1
             log.exception(f"{self.kind}_on_message_failed", device=self.name, error=repr(exc))
 
-    def _tap_event(self, kind: str, value: str) -> None:
-        """A session event for the tap, if any (:meth:`Tap.event`), at the device clock."""
+    def _session_event(self, kind: str, value: str) -> None:
+        """A session event (:meth:`Tap.event`): for the tap, if any, at the device clock, and
+        for the stream decoder, whose events go to :meth:`_heard`."""
         if self.tap is not None:
             self.tap.event(whole_ns(self.clock()), kind, value)
+        if self.stream is not None:
+            got = self.stream.session(kind, value)
+            if got:
+                self._heard(got)
 
     def _baud_changed(self, baudrate: int) -> None:
-        self._tap_event("baud", str(baudrate))
+        self._session_event("baud", str(baudrate))
 
     def _input_expired(self) -> None:
         """The driver gave up on the partial telegram its framer held (the line went quiet, a
         judgement on the driver's own clock): the tap hears it, so a replay gives up on it at
         the same point of the stream."""
-        self._tap_event("expire", "quiet line")
+        self._session_event("expire", "quiet line")
 
     def _failed(self, exc: BaseException, counter: str) -> None:
         self.health.counts[counter] += 1
         self.health.last_error = str(exc) or type(exc).__name__
-        self._tap_event("error", f"{counter}: {self.health.last_error}")
+        self._session_event("error", f"{counter}: {self.health.last_error}")
 
     # --- the lifecycle, written once ---------------------------------------------------------
 
     async def run(self) -> None:
         """Open, run the session, recover; until cancelled."""
         kind, name = self.kind, self.name
-        if self.tap is not None and hasattr(self.transport, "on_baudrate"):
+        if hasattr(self.transport, "on_baudrate"):
             self.transport.on_baudrate = self._baud_changed
         try:
             while True:
@@ -286,7 +309,7 @@ class Device(abc.ABC, Generic[M]):
                     continue
                 self.health.connects += 1
                 self._flowing = False
-                self._tap_event("open", str(self.health.connects))
+                self._session_event("open", str(self.health.connects))
                 log.info(f"{kind}_connected", device=name, connects=self.health.connects)
                 try:
                     self._opened()

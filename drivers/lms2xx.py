@@ -26,21 +26,28 @@ byte of every reply and scan is read (:func:`augv.core.protocols.lms2xx.status_m
 error is a fault in the health and no scan is handed on while it holds; pollution is logged
 and shown (:mod:`drivers.laser_status`). A scan's ``host_time`` is the clock read right after
 the read that completed its telegram.
+
+What is published follows the family's stream decoder
+(:class:`augv.core.streams.lms2xx.Lms2xxStream`), fed every chunk and session event the
+lifecycle hears: the driver keeps what needs a clock or the line (the requests and their
+answers, the timeouts, the quiet line, the baud search) and publishes the scans it gives.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from augv.core.config import spec
 from augv.core.errors import ConfigError, DeviceRefused, DeviceTimeout
 from augv.core.log import get_logger
 from augv.core.protocols import lms2xx as L
 from augv.core.protocols.scan import Scan
+from augv.core.streams.base import DeviceStatus, Event, Withheld
+from augv.core.streams.lms2xx import Lms2xxStream, Reply
 from drivers.laser_status import StatusLatch
 from drivers.lifecycle import Backoff, Device, check_backoff
 from drivers.transport import SerialTransport
@@ -100,6 +107,8 @@ class Lms2xxConfig:
     backoff_initial_s: float = field(default=0.1, metadata=spec(min=0.001, max=10.0))
     backoff_cap_s: float = field(default=5.0, metadata=spec(min=0.001, max=60.0))
 
+    family: ClassVar[str] = "lms2xx"  # the protocol family of its bytes (augv.core.families)
+
     @property
     def line_baudrate(self) -> int:
         """The speed the session runs at: ``baudrate``, or the line's default (an unknown
@@ -146,11 +155,8 @@ class Lms2xxDriver(Device[Scan]):
         )
         self.cfg = cfg
         self.transport: SerialTransport
-        self.framer = L.Framer()
-        # each event with the host time of the read that completed it
-        self._events: list[tuple[L.FramerEvent, float]] = []
-        self._chunk_t = 0.0  # host time of the newest read
-        self._old_rejects: Counter[str] = Counter()
+        self.stream: Lms2xxStream = Lms2xxStream()
+        self._events: list[Event] = []  # what the decoder gave, not yet taken
         self._last_good_baud: int | None = None
         self.measuring_mode: int | None = None  # from the scanner's 0xF4 reply
         self.realtime_indices: bool | None = None  # from the 0xF4 reply's availability
@@ -170,9 +176,9 @@ class Lms2xxDriver(Device[Scan]):
 
     # --- reading -----------------------------------------------------------------------------
 
-    async def _next_event(self, deadline: float) -> tuple[L.FramerEvent, float] | None:
-        """The next framer event before ``deadline`` (loop time) with the host time of the
-        read that completed it, or None at the deadline."""
+    async def _next_event(self, deadline: float) -> Event | None:
+        """The decoder's next event before ``deadline`` (loop time), or None at the
+        deadline."""
         loop = asyncio.get_running_loop()
         while not self._events:
             left = deadline - loop.time()
@@ -184,18 +190,25 @@ class Lms2xxDriver(Device[Scan]):
                 # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation
                 # that arrives as the read completes, and the driver would never stop
                 async with asyncio.timeout(wait):
-                    data = await self._receive(4096)
+                    events = await self._receive_events(4096)
             except TimeoutError:
-                if self.framer.pending and wait >= self.cfg.quiet_gap_s:
+                if self.stream.pending and wait >= self.cfg.quiet_gap_s:
                     await self._quiet_line(loop.time() - started - wait)
                 continue
-            self._feed(data)
+            self._take(events)
         return self._events.pop(0)
 
-    def _feed(self, data: bytes) -> None:
-        """One chunk read: one clock reading, the receive time of every event it completes."""
-        now = self._chunk_t = self.rx_s
-        self._events.extend((ev, now) for ev in self.framer.feed(data))
+    def _take(self, events: list[Event]) -> None:
+        """The decoder's events: each device status into the health at once, the rest queued
+        for the session."""
+        for ev in events:
+            if type(ev) is DeviceStatus:
+                self.status.update(ev.level, ev.meaning, ev.raw)
+            else:
+                self._events.append(ev)
+
+    def _heard(self, events: list[Event]) -> None:
+        self._take(events)  # what an expired telegram's bytes still held
 
     async def _quiet_line(self, late_s: float) -> None:
         """The read timed out with a partial telegram pending. The line only counts as quiet
@@ -203,32 +216,31 @@ class Lms2xxDriver(Device[Scan]):
         the loop woke on time: a loop blocked past the timeout has not watched the line."""
         # let whatever woke with us run first (a stalled loop wakes many at once)
         await asyncio.sleep(0)
-        data = await self._read_ready()
-        if data:
+        events = await self._read_ready()
+        if events is not None:
             self.counts["late_reads"] += 1
-            self._feed(data)
+            self._take(events)
             return
         if late_s > min(self.cfg.quiet_gap_s / 2, LATE_WAKEUP_S):
             self.counts["late_wakeups"] += 1
             return  # watch the line for another quiet gap before giving up on the telegram
-        # the quiet line completes nothing new: its events came with the newest read
+        # the decoder gives up on the telegram (its events: :meth:`_heard`)
         self._input_expired()
-        self._events.extend((ev, self._chunk_t) for ev in self.framer.expire())
 
-    async def _read_ready(self) -> bytes:
-        """What is already waiting on the port, without waiting for more. The transport's read
-        tries the descriptor before it waits, so a zero timeout returns waiting bytes and
-        times out otherwise."""
+    async def _read_ready(self) -> list[Event] | None:
+        """What is already waiting on the port, through the decoder, without waiting for more
+        (None: nothing waits). The transport's read tries the descriptor before it waits, so
+        a zero timeout returns waiting bytes and times out otherwise."""
         try:
             async with asyncio.timeout(0):
-                return await self._receive(4096)
+                return await self._receive_events(4096)
         except TimeoutError:
-            return b""
+            return None
 
     def _flush_input(self) -> None:
+        """What was read before now is no answer to what comes (the decoder starts afresh at
+        the session's ``open`` and at every ``baud`` event)."""
         self._events.clear()
-        self._old_rejects.update(self.framer.rejects)
-        self.framer = L.Framer()
 
     # --- commands ----------------------------------------------------------------------------
 
@@ -239,9 +251,9 @@ class Lms2xxDriver(Device[Scan]):
         probe: bool = False,
         reply_timeout_s: float | None = None,
         resend_after_ack: bool = True,
-    ) -> tuple[L.Telegram, float]:
-        """Send ``request`` until its reply (cmd + 0x80) arrives; the reply and its receive
-        time. NAK -> wait, resend; no ACK in time -> resend; ``retries`` exhausted ->
+    ) -> L.Reply | None:
+        """Send ``request`` until its reply (cmd + 0x80) arrives; the reply, decoded. NAK ->
+        wait, resend; no ACK in time -> resend; ``retries`` exhausted ->
         DeviceTimeout; 0x92 -> DeviceRefused naming the command. After the ACK the reply is
         waited for ``reply_timeout_s`` (default the section's), and, without
         ``resend_after_ack``, not asked for again (a flash write is not restarted). With
@@ -260,14 +272,13 @@ class Lms2xxDriver(Device[Scan]):
             if self._events:
                 self.counts["stale_events"] += len(self._events)
                 self._events.clear()
-            self.framer.expect_answer()
+            self.stream.expect_answer()
             acked = False
             deadline = loop.time() + self.cfg.ack_timeout_s
             while True:
-                got = await self._next_event(deadline)
-                if got is None:
+                ev = await self._next_event(deadline)
+                if ev is None:
                     break
-                ev, t = got
                 if isinstance(ev, L.Nak):
                     # the scanner heard us at this rate but our CRC was bad: send it again
                     self.counts["naks"] += 1
@@ -285,10 +296,11 @@ class Lms2xxDriver(Device[Scan]):
                         )
                         deadline = loop.time() + wait
                     continue
-                self._note_status(ev)
-                if ev.cmd == want:
-                    return ev, t
-                if ev.cmd == L.CMD_INCORRECT:
+                if not isinstance(ev, Reply):
+                    continue  # no scan is published before the session streams
+                if ev.telegram.cmd == want:
+                    return ev.reply
+                if ev.telegram.cmd == L.CMD_INCORRECT:
                     self.counts["incorrect_command"] += 1
                     log.error(
                         "lms2xx_incorrect_command",
@@ -311,16 +323,8 @@ class Lms2xxDriver(Device[Scan]):
                 break
         raise DeviceTimeout(step)
 
-    def _note_status(self, tg: L.Telegram) -> bool:
-        """Read a reply's or scan's status byte into the health; False if it is an error."""
-        if tg.status is None:
-            return True
-        level, meaning = L.status_meaning(tg.status)
-        return self.status.update(level, meaning, f"0x{tg.status:02X}")
-
     async def _mode(self, request: bytes, step: str, probe: bool = False) -> None:
-        tg, t = await self._command(request, step, probe)
-        reply = L.decode_reply(tg, t)
+        reply = await self._command(request, step, probe)
         if not isinstance(reply, L.ModeReply) or not reply.ok:
             log.warning("lms2xx_mode_refused", device=self.cfg.name, step=step, reply=repr(reply))
             raise DeviceTimeout(f"{step} refused")
@@ -357,14 +361,12 @@ class Lms2xxDriver(Device[Scan]):
                 resolution_cdeg=cfg.resolution_cdeg,
             )
         else:
-            tg, t = await self._command(
+            reply = await self._command(
                 L.request_variant(cfg.angle_deg, cfg.resolution_cdeg), "variant"
             )
-            reply = L.decode_reply(tg, t)
             if not isinstance(reply, L.VariantReply) or not reply.ok:
                 raise DeviceTimeout("variant refused")
-        tg, t = await self._command(L.encode(L.CMD_CONFIG_READ), "config read")
-        conf = L.decode_reply(tg, t)
+        conf = await self._command(L.encode(L.CMD_CONFIG_READ), "config read")
         if not isinstance(conf, L.ConfigReply):
             raise DeviceTimeout("config read unreadable")
         self._take_config(conf)
@@ -374,13 +376,12 @@ class Lms2xxDriver(Device[Scan]):
             block = bytearray(conf.block)
             block[L.CONFIG_UNIT_INDEX] = unit
             # the scanner writes its flash: up to 15 s, and a second request would not help
-            tg, t = await self._command(
+            written = await self._command(
                 L.encode(L.CMD_CONFIG_WRITE, bytes(block)),
                 "config write",
                 reply_timeout_s=cfg.config_timeout_s,
                 resend_after_ack=False,
             )
-            written = L.decode_reply(tg, t)
             if not isinstance(written, L.ConfigReply) or not written.ok:
                 raise DeviceTimeout("config write refused")
             self._take_config(written)
@@ -400,11 +401,10 @@ class Lms2xxDriver(Device[Scan]):
         """The type (0x3A) -> ``model`` (health and log). A scanner that refuses it (0x92)
         stays of unknown model, and every command is tried."""
         try:
-            tg, t = await self._command(L.request_type(), "type")
+            reply = await self._command(L.request_type(), "type")
         except DeviceRefused:
             log.warning("lms2xx_model_unknown", device=self.cfg.name)
             return
-        reply = L.decode_reply(tg, t)
         if isinstance(reply, L.TypeReply):
             self.model = reply.text
             self.health.detail["model"] = reply.text
@@ -416,8 +416,9 @@ class Lms2xxDriver(Device[Scan]):
         self.health.detail["realtime_indices"] = conf.realtime_indices
 
     def _take_measuring_mode(self, conf: L.ConfigReply) -> None:
-        """Scans are decoded in the scanner's own measuring mode (13, 14 or 15 range bits);
-        a mode the decoder does not know is refused, not guessed at."""
+        """Scans are decoded in the scanner's own measuring mode (13, 14 or 15 range bits: the
+        decoder took it from the reply); a mode the decoder does not know is refused, not
+        guessed at."""
         if L.range_bits(conf.measuring_mode) is None:
             log.error(
                 "lms2xx_measuring_mode_unsupported",
@@ -460,38 +461,28 @@ class Lms2xxDriver(Device[Scan]):
         # liveness is per scan: ACKs, stray telegrams or noise do not keep a stream alive
         deadline = loop.time() + timeout_s
         while True:
-            got = await self._next_event(deadline)
-            if got is None:
+            ev = await self._next_event(deadline)
+            if ev is None:
                 self.counts["stream_stalls"] += 1
                 raise DeviceTimeout("stream silent")
-            ev, t = got
-            if not isinstance(ev, L.Telegram):
-                continue
-            try:
-                msg = L.decode_reply(ev, t, self.measuring_mode, self.realtime_indices)
-            except Exception as exc:  # a decoder bug must cost one telegram, not the driver
-                self.counts["decode_errors"] += 1
-                log.exception("lms2xx_decode_error", device=self.cfg.name, error=repr(exc))
-                continue
-            ok = self._note_status(ev)
-            if not isinstance(msg, Scan):
+            kind = type(ev)
+            if kind is Reply:
                 self.counts["stray_telegrams"] += 1
-                if isinstance(msg, L.Rejected):
-                    self.counts[f"rejected_{msg.reason}"] += 1
+            if kind is not Scan and kind is not Withheld:
                 continue
             # a scan of a faulted scanner still proves the stream alive
             deadline = loop.time() + timeout_s
             self.health.rejects = self.rejects
-            if not ok:
+            if kind is Withheld:
                 self.counts["scans_withheld"] += 1
                 continue
             self.counts["scans"] += 1
             if first:
                 first = False
-                log.info("lms2xx_first_scan", device=self.cfg.name, beams=msg.n_beams)
-            self._publish(msg, msg.host_time)
+                log.info("lms2xx_first_scan", device=self.cfg.name, beams=ev.n_beams)
+            self._publish(ev, ev.host_time)
 
     @property
     def rejects(self) -> dict[str, int]:
-        """Framer rejects by reason since the driver started."""
-        return dict(self._old_rejects + self.framer.rejects)
+        """The decoder's rejects by reason since the driver started."""
+        return self.stream.rejects

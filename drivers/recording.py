@@ -37,7 +37,7 @@ import statistics
 import struct
 import time
 import urllib.parse
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import BinaryIO
 
@@ -62,14 +62,27 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 RAW_ENCODING = "application/octet-stream"  # a raw channel's messages: the bytes as read
 
 
+RAW_PREFIX, SESSION_PREFIX = "/raw/", "/session/"
+
+
 def raw_topic(device: str) -> str:
     """The channel of a device's bytes in an MCAP recording."""
-    return f"/raw/{device}"
+    return RAW_PREFIX + device
 
 
 def session_topic(device: str) -> str:
     """The channel of a device's session events (JSON ``{kind, value}``)."""
-    return f"/session/{device}"
+    return SESSION_PREFIX + device
+
+
+def raw_device(topic: str) -> str | None:
+    """The device whose bytes ``topic`` carries (:func:`raw_topic`), or None."""
+    return topic[len(RAW_PREFIX):] if topic.startswith(RAW_PREFIX) else None
+
+
+def session_device(topic: str) -> str | None:
+    """The device whose session events ``topic`` carries (:func:`session_topic`), or None."""
+    return topic[len(SESSION_PREFIX):] if topic.startswith(SESSION_PREFIX) else None
 
 
 @dataclass(frozen=True)
@@ -137,8 +150,8 @@ def parse_mcap_device(
     except (McapError, ValueError, EOFError, AssertionError) as exc:
         raise InputError(f"unreadable MCAP recording ({exc})") from None
     channels = list(summary.channels.values()) if summary is not None else []
-    raws = {c.topic.removeprefix("/raw/"): c for c in channels
-            if c.topic.startswith("/raw/") and c.message_encoding == RAW_ENCODING}
+    raws = {raw_device(c.topic): c for c in channels
+            if raw_device(c.topic) and c.message_encoding == RAW_ENCODING}
     if not raws:
         raise InputError("MCAP recording without device bytes (no /raw/<device> channel)")
     if device is None:
@@ -376,7 +389,3 @@ async def record_for(recorder: Recorder, duration_s: float | None = None) -> Non
             await recorder.run()
     except TimeoutError:
         pass
-
-
-def iter_data(records: list[Record]) -> Iterator[bytes]:
-    return (r.data for r in records if r.kind == DATA)

@@ -344,7 +344,9 @@ def test_an_empty_name_does_not_swallow_the_next_field() -> None:
 
 
 def test_a_decoder_bug_costs_one_telegram_not_the_stream(monkeypatch: pytest.MonkeyPatch) -> None:
-    real = C.decode_telegram
+    from augv.core.protocols.cola import scandata
+
+    real = scandata.decode_telegram
     calls = {"n": 0}
 
     def flaky(tg: C.Telegram) -> C.ScanData:
@@ -353,7 +355,7 @@ def test_a_decoder_bug_costs_one_telegram_not_the_stream(monkeypatch: pytest.Mon
             raise RuntimeError("decoder bug")
         return real(tg)
 
-    monkeypatch.setattr(C, "decode_telegram", flaky)
+    monkeypatch.setattr(scandata, "decode_telegram", flaky)  # where the stream decoder reads it
     records, rejects = R.decode_cola_a(read(TIM_SRA) + read(TIM_SSN))
     assert [r["type"] for r in records] == ["scan"] and rejects == {"decoder_error": 1}
 
@@ -463,9 +465,9 @@ def test_cola_a_dist_scaling_other_than_sicks_is_rejected() -> None:
 
 def test_cola_ranges_beyond_the_familys_80_m_are_implausible_beams() -> None:
     layout = C.ScanLayout(count=4, step=10000, start_angle=400000)
-    # encode_scandata writes scale 1: 65.535 m at most; patch scale 2 to reach beyond 80 m
+    # the encoder writes scale 1: 65.535 m at most; patch scale 2 to reach beyond 80 m
     tel = bytearray(
-        C.encode_scandata("b", layout, np.array([1.0, 39.999, 40.001, 65.0]), 1, 1, 0, 0)
+        C.COLA_B.scandata(layout, np.array([1.0, 39.999, 40.001, 65.0]), 1, 1, 0, 0)
     )
     p = 8 + tel[8:].index(b"DIST1") + 5
     tel[p : p + 4] = bytes.fromhex("40000000")

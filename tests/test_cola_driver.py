@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 from structlog.testing import capture_logs
 
+from augv.core.families import FAMILIES
 from augv.core.protocols import cola as C
 from augv.core.protocols import records as R
-from augv.core.protocols.cola import ScanLayout, encode_scandata
+from augv.core.protocols.cola import ScanLayout, scandata
 from augv.core.protocols.scan import Scan
 from drivers.cola import ColaConfig, ColaDriver
 from drivers.sim.cola import ColaSim
@@ -163,7 +164,7 @@ def test_stream_silence_reconnects_without_a_busy_loop() -> None:
 
 def test_duplicate_telegram_is_dropped() -> None:
     layout = ScanLayout(count=11, step=10000, start_angle=400000)
-    tel = encode_scandata("b", layout, np.full(11, 3.0), 7, 7, 100, 200)
+    tel = C.COLA_B.scandata(layout, np.full(11, 3.0), 7, 7, 100, 200)
     (payload,) = C.FramerB().feed(tel)
     records, rejects = R.decode_cola_b(tel + tel)
     assert len(records) == 1 and rejects == {"duplicate": 1}
@@ -175,8 +176,8 @@ def test_duplicate_telegram_is_dropped() -> None:
 def test_encoder_round_trip_with_name_time_and_rssi(protocol: str) -> None:
     layout = ScanLayout(count=5, step=2500, start_angle=850000)
     ranges = np.array([1.0, np.nan, 2.5, 0.0, 65.0])
-    tel = encode_scandata(
-        protocol,
+    dialect = C.dialect(protocol)
+    tel = dialect.scandata(
         layout,
         ranges,
         0xFFFF,
@@ -187,7 +188,7 @@ def test_encoder_round_trip_with_name_time_and_rssi(protocol: str) -> None:
         time_block=(2024, 2, 29, 23, 59, 58, 999),
         name="front left",
     )
-    dec = R.decode_cola_a if protocol == "a" else R.decode_cola_b
+    dec = FAMILIES[dialect.family].decoder()
     (rec,), rejects = dec(tel)
     assert rejects == {}
     assert rec["ranges"] == [1.0, None, 2.5, None, 65.0]
@@ -233,7 +234,7 @@ def test_an_error_in_a_telegram_or_callback_does_not_stop_the_driver(
 ) -> None:
     calls = {"n": 0}
     if where == "decoder":
-        real = C.decode_telegram
+        real = scandata.decode_telegram
 
         def flaky(tg: C.Telegram) -> C.ScanData:
             calls["n"] += 1
@@ -241,7 +242,7 @@ def test_an_error_in_a_telegram_or_callback_does_not_stop_the_driver(
                 raise OverflowError("decoder bug")
             return real(tg)
 
-        monkeypatch.setattr(C, "decode_telegram", flaky)
+        monkeypatch.setattr(scandata, "decode_telegram", flaky)  # where the decoder reads it
 
     async def main() -> None:
         sim = ColaSim("a", ranges_fn=wall)
@@ -264,13 +265,15 @@ def test_an_error_in_a_telegram_or_callback_does_not_stop_the_driver(
             with contextlib.suppress(asyncio.CancelledError):
                 await task
             await sim.stop()
-        key = "on_message_errors" if where == "on_scan" else "decode_errors"
-        assert drv.counts[key] >= 3
+        if where == "on_scan":
+            assert drv.counts["on_message_errors"] >= 3
+        else:  # counted where the decoder counts what it did not publish
+            assert drv.health.rejects["decoder_error"] >= 3
         assert drv.health.connects == 1 and drv.counts["timeouts"] == 0
 
     with capture_logs() as logs:
         asyncio.run(main())
-    event = "cola_on_message_failed" if where == "on_scan" else "cola_decode_error"
+    event = "cola_on_message_failed" if where == "on_scan" else "cola_decoder_error"
     assert any(e["event"] == event for e in logs)
 
 

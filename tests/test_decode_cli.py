@@ -6,13 +6,14 @@ import json
 import subprocess
 import sys
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 import structlog
 
 from augv.app.cli import main
-from augv.core.protocols import records as families
+from augv.core import families
 
 ROOT = Path(__file__).resolve().parent.parent
 GPS = ROOT / "tests" / "data" / "gps"
@@ -70,12 +71,15 @@ def test_decode_missing_file_is_an_input_error(tmp_path: Path) -> None:
 def test_decode_unavailable_family_says_so(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setitem(families.FAMILIES, "lms2xx", "drivers.no_such_module:decode_stream")
+    lms2xx = families.FAMILIES["lms2xx"]
+    monkeypatch.setitem(families.FAMILIES, "lms2xx",
+                        replace(lms2xx, records="drivers.no_such_module:decode_stream"))
     rc = main(["decode", "lms2xx", str(GPS / "ublox-lea-4h.log")])
     assert rc == 1
     err = capsys.readouterr().err
     assert "lms2xx decoder is not available" in err and "drivers.no_such_module" in err
-    monkeypatch.setitem(families.FAMILIES, "lms2xx", "augv.core.protocols.nmea:no_such_function")
+    monkeypatch.setitem(families.FAMILIES, "lms2xx",
+                        replace(lms2xx, records="augv.core.protocols.nmea:no_such_function"))
     assert main(["decode", "lms2xx", str(GPS / "ublox-lea-4h.log")]) == 1
     assert "not defined" in capsys.readouterr().err
 

@@ -75,6 +75,7 @@ def test_every_channel_with_its_schema_and_the_counts_of_the_run(run_dir: dict[s
     assert schema == {
         "/raw/gps": None, "/raw/lasers.front": None, "/raw/lasers.terrain": None,
         "/raw/roads": None, "/session/gps": "augv.DeviceEvent",
+        "/session/roads": "augv.DeviceEvent",  # every device has one; the fast mode's is empty
         "/session/lasers.front": "augv.DeviceEvent", "/session/lasers.terrain":
         "augv.DeviceEvent", "/can": "augv.CanFrame", "/gps/fix": "foxglove.LocationFix",
         "/lasers/front/scan": "foxglove.LaserScan", "/lasers/terrain/scan": "foxglove.LaserScan",
@@ -133,8 +134,8 @@ def test_the_messages_are_valid_against_their_schemas(run_dir: dict[str, Any]) -
                 jsonschema.validate(json.loads(m.data), json.loads(sch.data))
                 checked += 1
     # every JSON message of the file was checked: the frames' three and the bus and sessions
-    counts = info.statistics.channel_message_counts
-    assert checked == sum(counts[i] for i, c in info.channels.items()
+    counts = info.statistics.channel_message_counts  # an empty channel is not listed
+    assert checked == sum(counts.get(i, 0) for i, c in info.channels.items()
                           if c.message_encoding == "json") > 3 * 90
 
 

@@ -208,7 +208,7 @@ def test_a_u16_name_length_still_decodes() -> None:
     """Wireshark's dissector reads the name's length as a u16: a tail that does not fit one
     byte of length is read with two."""
     layout = C.ScanLayout(count=3, step=10000, start_angle=800000)
-    tel = C.encode_scandata("b", layout, np.full(3, 2.0), 1, 1, 10, 20)
+    tel = C.COLA_B.scandata(layout, np.full(3, 2.0), 1, 1, 10, 20)
     (payload,) = C.FramerB().feed(tel)
     body = payload[len(b"sSN LMDscandata ") : -8]  # keep the absent position block
     body += struct.pack(">HH", 1, 5) + b"front" + struct.pack(">HHH", 0, 0, 0)

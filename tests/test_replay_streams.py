@@ -3,8 +3,9 @@
 Each unmodified driver runs against its simulated device (the LMS2xx on a pty, CoLa A and B on
 TCP) or against real recorded bytes on a pty (the RX210 GPS log), with a tap that keeps every
 chunk and session event in order, as a recorder's tap does. The tap's records are then fed to
-the replay's decoder for that device (:mod:`augv.core.streams`), and what it publishes must be
-what the driver published: the same messages, bit for bit, with the same receive times."""
+the replay's decoder for that device (:mod:`augv.core.streams`, made by the replay's
+:func:`augv.core.replay.recorded_decoder`), and what it publishes must be what the driver
+published: the same messages, bit for bit, with the same receive times."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ import pytest
 
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
-from augv.core.replay import stream_decoder
+from augv.core.replay import recorded_decoder
+from augv.core.streams.base import Event, StreamDecoder
 from drivers.cola import ColaConfig, ColaDriver
 from drivers.gps import GpsConfig, GpsDriver
 from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
@@ -45,20 +47,19 @@ class ListTap:
         self.records.append(("event", kind, value))
 
 
-def replayed(family: str, tap: ListTap) -> list[Any]:
+def published(dec: StreamDecoder, events: list[Event]) -> list[Any]:
+    return [e for e in events if type(e) is dec.message]
+
+
+def replayed(family: str, tap: ListTap, dec: StreamDecoder | None = None) -> list[Any]:
+    """What the replay's decoder of ``family`` (or ``dec``) publishes from the tap's records."""
+    dec = dec or recorded_decoder(family)
     out: list[Any] = []
-    dec = stream_decoder(family, out.append)
     for rec in tap.records:
         if rec[0] == "chunk":
-            dec.feed(rec[2], rec[1])
-        elif rec[1] == "open":
-            dec.open()
-        elif rec[1] == "state":
-            dec.state(rec[2])
-        elif rec[1] == "baud":
-            dec.baud(int(rec[2]))
-        elif rec[1] == "expire":
-            dec.expire()
+            out += published(dec, dec.feed(rec[2], rec[1]))
+        else:
+            out += published(dec, dec.session(rec[1], rec[2]))
     return out
 
 
@@ -221,28 +222,25 @@ def test_lms2xx_stream_set_to_a_mode_follows_baud_changes_and_withholds_faults()
     old one (the driver flushes its input); a scan whose status byte is an error is withheld."""
     from augv.core.protocols import lms2xx as L
 
-    out: list[Scan] = []
-    dec = stream_decoder("lms2xx", out.append, options={"measuring_mode": str(L.MODE_32M_FA)})
+    dec = recorded_decoder("lms2xx", options={"measuring_mode": str(L.MODE_32M_FA)})
     a, b, c = _telegrams(3)
-    dec.feed(a, 1.0)
+    out: list[Scan] = published(dec, dec.feed(a, 1.0))
     assert out == []  # not streaming yet
-    dec.state("streaming")
-    dec.feed(a, 2.0)
+    dec.session("state", "streaming")
+    out += published(dec, dec.feed(a, 2.0))
     assert [s.host_time for s in out] == [2.0]
-    dec.feed(b[: len(b) // 2], 3.0)
-    dec.baud(38400)
-    dec.feed(b[len(b) // 2:] + c, 4.0)
+    out += published(dec, dec.feed(b[: len(b) // 2], 3.0))
+    dec.session("baud", "38400")
+    out += published(dec, dec.feed(b[len(b) // 2:] + c, 4.0))
     assert [s.host_time for s in out] == [2.0, 4.0]  # b's halves are not joined across it
     assert np.array_equal(out[1].ranges, out[0].ranges, equal_nan=True)
     (faulty,) = _telegrams(1, status=0x13)  # general status 3: an error
-    dec.feed(faulty + a, 5.0)
+    out += published(dec, dec.feed(faulty + a, 5.0))
     assert [s.host_time for s in out] == [2.0, 4.0, 5.0]
     # without a mode, from the bytes or the channel, nothing is decoded
-    bare: list[Scan] = []
-    dec = stream_decoder("lms2xx", bare.append)
-    dec.state("streaming")
-    dec.feed(a + b, 1.0)
-    assert bare == []
+    dec = recorded_decoder("lms2xx")
+    dec.session("state", "streaming")
+    assert published(dec, dec.feed(a + b, 1.0)) == []
 
 
 def test_lms2xx_stream_gives_up_on_a_cut_telegram_where_the_driver_did() -> None:
@@ -251,20 +249,19 @@ def test_lms2xx_stream_gives_up_on_a_cut_telegram_where_the_driver_did() -> None
     line went quiet, which its tap records as an ``expire`` event, and so does the decoder,
     which then reads the reply. Without the event the cut telegram's declared length swallows
     the reply, and the stream never learns its measuring mode."""
-    from augv.core.streams import Lms2xxStream
+    from augv.core.streams.lms2xx import Lms2xxStream
     from tests.test_lms2xx_decode import _config_reply
 
     cut = _telegrams(1)[0][:19]
     reply = _config_reply(4)
     for expired in (True, False):
-        out: list[Scan] = []
-        dec = stream_decoder("lms2xx", out.append)
+        dec = recorded_decoder("lms2xx")
         assert isinstance(dec, Lms2xxStream)
-        dec.feed(cut, 1.0)
+        out: list[Scan] = published(dec, dec.feed(cut, 1.0))
         if expired:
-            dec.expire()
-        dec.feed(reply, 1.1)
+            out += published(dec, dec.session("expire", "quiet line"))
+        out += published(dec, dec.feed(reply, 1.1))
         assert dec.measuring_mode == (4 if expired else None)
-        dec.state("streaming")
-        dec.feed(b"".join(_telegrams(2)), 2.0)
+        dec.session("state", "streaming")
+        out += published(dec, dec.feed(b"".join(_telegrams(2)), 2.0))
         assert len(out) == (2 if expired else 0)

@@ -122,10 +122,10 @@ def test_cola_sim_answers_a_poll_and_refuses_unknown_requests(protocol: str) -> 
         await sim.start()
         try:
             reader, writer = await asyncio.open_connection("127.0.0.1", sim.port)
-            enc = C.encode_a if protocol == "a" else C.encode_b
-            writer.write(enc("sRN", "LMDscandata"))
-            writer.write(enc("sRN", "NoSuchVariable"))
-            framer = C.FramerA() if protocol == "a" else C.FramerB()
+            dialect = C.dialect(protocol)
+            writer.write(dialect.request("sRN", "LMDscandata"))
+            writer.write(dialect.request("sRN", "NoSuchVariable"))
+            framer = dialect.framer()
             frames: list[bytes] = []
             async with asyncio.timeout(5):
                 while len(frames) < 2:
@@ -137,7 +137,7 @@ def test_cola_sim_answers_a_poll_and_refuses_unknown_requests(protocol: str) -> 
             await sim.stop()
 
     poll, err = asyncio.run(main())
-    parse = C.parse_a if protocol == "a" else C.parse_b
+    parse = C.dialect(protocol).parse
     tg = parse(poll)
     assert isinstance(tg, C.Telegram) and tg.kind == "sRA" and C.is_scandata(tg)
     scan = C.decode_telegram(tg).to_scan(0.0)

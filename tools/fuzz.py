@@ -4,10 +4,12 @@
     python -m tools.fuzz --family nmea --inputs 1000000 --seed 1
     nice -n 19 python -m tools.fuzz --inputs 1000000 --save tests/data/fuzz
 
-Every decoder entry point is driven twice per input: the path a driver takes (NMEA
-``NmeaDecoder.feed`` in uneven reads; LMS2xx ``Framer`` + ``decode_reply``; CoLa ``FramerA/B`` +
-``parse_a/b`` + ``decode_telegram`` + ``to_scan``; CAN ``CanCodec.decode`` + ``e2e.check``) and
-the path of ``augv decode`` (``records.decoder(family)``). The contract checked on every input:
+Every decoder entry point is driven twice per input: the path a driver takes (the family's
+stream decoder of :mod:`augv.core.streams` in uneven reads, streaming: NMEA's ``NmeaDecoder``,
+LMS2xx's ``Framer`` + ``decode_reply``, CoLa's framer and parser of the dialect +
+``decode_telegram`` + ``to_scan``; CAN ``CanCodec.decode`` + ``e2e.check``) and the path of
+``augv decode`` (the family's records, :data:`augv.core.families.FAMILIES`). The contract
+checked on every input:
 
 - no exception leaves a decoder, and no ``decoder_error`` reject (a catch-all that fired is a
   bug found, not a success);
@@ -61,16 +63,21 @@ from typing import Any
 import numpy as np
 
 from augv.app import log as augv_log
+from augv.core import families
 from augv.core.protocols import cola as C
-from augv.core.protocols import e2e, records
+from augv.core.protocols import e2e
 from augv.core.protocols import lms2xx as L
 from augv.core.protocols import nmea as N
 from augv.core.protocols.scan import BeamReason, Scan
+from augv.core.streams.base import Withheld
+from augv.core.streams.cola import ColaStream
+from augv.core.streams.lms2xx import Lms2xxStream
+from augv.core.streams.nmea import NmeaStream
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"
 CORPUS = DATA / "fuzz"
-FAMILIES = ("nmea", "lms2xx", "cola-a", "cola-b", "can")
+FAMILIES = (*families.byte_families(), "can")
 
 # A piece of an input: raw bytes sent as they are, or the inside of a frame that the family's
 # ``render`` frames with a good checksum (and length).
@@ -457,7 +464,8 @@ class NmeaTarget(Target):
         out: list[str] = []
         # the driver's path: uneven reads, host time advancing, the framer's every sentence
         # checked for its checksum
-        dec = N.NmeaDecoder()
+        stream = NmeaStream()
+        dec = stream.decoder
         framed: list[str] = []
         real_feed = dec.framer.feed
 
@@ -470,8 +478,8 @@ class NmeaTarget(Target):
         rng = random.Random(len(data))
         fixes: list[N.GpsFix] = []
         for k, chunk in enumerate(_chunks(data, rng)):
-            fixes += dec.feed(chunk, float(k))
-        fixes += dec.flush()
+            fixes += stream.feed(chunk, float(k))
+        fixes += stream.flush()
         for s in framed:
             if not nmea_sentence_ok(s):
                 out.append(f"nmea_frame: a sentence with a bad checksum passed: {s!r}")
@@ -479,7 +487,7 @@ class NmeaTarget(Target):
             out += fix_problems(f)
         if "decoder_error" in dec.rejects:
             out.append("decoder_error: the catch-all fired (a decoder bug)")
-        recs, rejects = records.decoder("nmea")(data)
+        recs, rejects = families.FAMILIES["nmea"].decoder()(data)
         out += record_problems(recs, rejects, self.outcomes)
         return out
 
@@ -563,21 +571,22 @@ class Lms2xxTarget(Target):
     def check(self, data: bytes) -> list[str]:
         out: list[str] = []
         rng = random.Random(len(data))
-        framer = L.Framer()
-        events: list[L.FramerEvent] = []
+        # the driver's decoder, streaming: the mode of the stream's configuration replies (the
+        # recordings' before the first), a mode it cannot decode leaving scans undecoded
+        dec = Lms2xxStream(L.DEFAULT_MEASURING_MODE)
+        dec.state("streaming")
+        telegrams = _spy_framer(dec.framer, ("feed", "expire"))
+        events = []
         for chunk in _chunks(data, rng):
-            events += framer.feed(chunk)
-        events += framer.expire()
-        mode: int | None = L.DEFAULT_MEASURING_MODE
-        for ev in events:
-            if not isinstance(ev, L.Telegram):
-                continue
-            if L.crc_reference(ev.raw[:-2]) != ev.raw[-2] | (ev.raw[-1] << 8):
+            events += dec.feed(chunk, 1.0)
+        events += dec.expire()
+        for ev in telegrams:
+            if isinstance(ev, L.Telegram) and (
+                L.crc_reference(ev.raw[:-2]) != ev.raw[-2] | (ev.raw[-1] << 8)
+            ):
                 out.append("lms2xx_frame: a telegram with a bad CRC passed")
-            msg = L.decode_reply(ev, 1.0, mode)
-            if isinstance(msg, L.ConfigReply):
-                # as the driver: a mode it cannot decode leaves scans undecoded ("mode")
-                mode = msg.measuring_mode if L.range_bits(msg.measuring_mode) else None
+        for ev in events:
+            msg = ev.scan if isinstance(ev, Withheld) else ev
             if isinstance(msg, Scan):
                 unit = {"cm": 0, "mm": 1, "dm": 2}[str(msg.extra["unit"])]
                 largest = L.max_range_m(unit, int(msg.extra["measuring_mode"]))  # type: ignore[arg-type]
@@ -585,10 +594,12 @@ class Lms2xxTarget(Target):
                     out.append(f"lms2xx_range: no or too large a bound {largest}")
                     largest = L.MAX_RANGE_M
                 out += scan_problems(msg, largest, (-math.pi / 2, math.pi / 2))
+        if "decoder_error" in dec.rejects:
+            out.append("decoder_error: the catch-all fired (a decoder bug)")
         # as augv decode reads it: the mode from the stream, and now and then one given
         modes = (None, rng.randrange(7)) if rng.random() < 0.25 else (None,)
         for measuring_mode in modes:
-            decode: Any = records.decoder("lms2xx")  # takes the mode as augv decode passes it
+            decode: Any = families.FAMILIES["lms2xx"].decoder()  # takes augv decode's mode
             recs, rejects = decode(data, measuring_mode=measuring_mode)
             out += record_problems(recs, rejects, self.outcomes)
         return out
@@ -613,10 +624,9 @@ def _cola_seed_scans() -> list[bytes]:
     ranges[3] = math.nan
     rssi = np.arange(31) * 7
     out = []
-    for proto in ("a", "b"):
+    for dialect in (C.COLA_A, C.COLA_B):
         out.append(
-            C.encode_scandata(
-                proto,
+            dialect.scandata(
                 layout,
                 ranges,
                 0xFFFF,
@@ -679,7 +689,7 @@ class ColaATarget(Target):
         return Piece(FRAMED, toks)
 
     def check(self, data: bytes) -> list[str]:
-        return _cola_check(data, "a", self.outcomes)
+        return _cola_check(data, C.COLA_A, self.outcomes)
 
     def shrink_units(
         self, p: Piece
@@ -713,33 +723,34 @@ class ColaBTarget(Target):
         return Piece(p.how, mutate_bytes(rng, p.body, self.payloads))
 
     def check(self, data: bytes) -> list[str]:
-        return _cola_check(data, "b", self.outcomes)
+        return _cola_check(data, C.COLA_B, self.outcomes)
 
 
-def _cola_check(data: bytes, proto: str, outcomes: Counter[str]) -> list[str]:
+def _cola_check(data: bytes, dialect: C.Dialect, outcomes: Counter[str]) -> list[str]:
     out: list[str] = []
     rng = random.Random(len(data))
-    framer: C.FramerA | C.FramerB = C.FramerA() if proto == "a" else C.FramerB()
-    payloads: list[bytes] = []
+    # the driver's decoder, streaming
+    dec = ColaStream(dialect)
+    dec.state("streaming")
+    payloads = _spy_framer(dec.framer, ("feed",))
+    events = []
     for chunk in _chunks(data, rng):
-        payloads += framer.feed(chunk)
-    if proto == "b":
+        events += dec.feed(chunk, 1.0)
+    if dialect is C.COLA_B:
         # a payload is only passed with its XOR: find each in the input with its trailer
         for pl in payloads:
             frame = C.B_MAGIC + struct.pack(">I", len(pl)) + pl + bytes([xor8(pl)])
             if frame not in data:
                 out.append("cola_frame: a payload passed without a good length and XOR")
-    for pl in payloads:
-        tg = C.parse_a(pl) if proto == "a" else C.parse_b(pl)
-        if not isinstance(tg, C.Telegram) or not C.is_scandata(tg):
+    sd: C.ScanData | None = None
+    for ev in events:
+        if isinstance(ev, C.ScanData):
+            sd = ev
             continue
-        try:
-            sd = C.decode_telegram(tg)
-        except C.BadScan:
+        scan = ev.scan if isinstance(ev, Withheld) else ev
+        if not isinstance(scan, Scan):
             continue
-        scan = sd.to_scan(1.0)
-        if scan is None:
-            continue
+        assert sd is not None
         dist = sd.channel("DIST")
         assert dist is not None
         if dist.scale not in C.DIST_SCALES or dist.offset != 0.0:
@@ -749,9 +760,27 @@ def _cola_check(data: bytes, proto: str, outcomes: Counter[str]) -> list[str]:
         out += scan_problems(scan, C.MAX_RANGE_M, (first, last))
         if scan.n_beams and (scan.ranges[~np.isnan(scan.ranges)] <= 0).any():
             out.append("scan_ranges: a valid CoLa range of 0 m or less")
-    recs, rejects = records.decoder("cola-a" if proto == "a" else "cola-b")(data)
+    if "decoder_error" in dec.rejects:
+        out.append("decoder_error: the catch-all fired (a decoder bug)")
+    recs, rejects = families.FAMILIES[dialect.family].decoder()(data)
     out += record_problems(recs, rejects, outcomes)
     return out
+
+
+def _spy_framer(framer: Any, methods: tuple[str, ...]) -> list[Any]:
+    """Everything ``framer``'s ``methods`` give from now on, in order (checked against the
+    bytes independently)."""
+    seen: list[Any] = []
+    for name in methods:
+        real = getattr(framer, name)
+
+        def spy(*args: Any, real: Any = real) -> Any:
+            got = real(*args)
+            seen.extend(got)
+            return got
+
+        setattr(framer, name, spy)
+    return seen
 
 
 # CAN --------------------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ from augv.core.protocols.can import CanCodec
 from augv.core.replay import CanFrame, Chunk, FrameCheck, Record, Replay, SessionEvent, Tick
 from augv.core.route import LocalRoute, parse_route, to_local
 from augv.core.timestamps import from_ns
+from drivers.recording import RAW_ENCODING, raw_device, session_device
 
 
 @dataclass
@@ -87,7 +88,7 @@ def open_recording(path: str | Path) -> Recording:
         fmt = suffix if suffix in ("gpx", "csv") else None
         route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.route)
     raws = [ch for ch in summary.channels.values()
-            if ch.message_encoding == rc.RAW_ENCODING and "device" in ch.metadata]
+            if ch.message_encoding == RAW_ENCODING and "device" in ch.metadata]
     devices = {ch.metadata["device"]: ch.metadata["family"] for ch in raws}
     dbc_name = meta.get("dbc", "")
     return Recording(p, cfg, route, devices, metadata,
@@ -96,12 +97,13 @@ def open_recording(path: str | Path) -> Recording:
 
 
 def _record(topic: str, seq: int, log_time: int, data: bytes) -> Record | None:
-    if topic.startswith("/raw/"):
-        return Chunk(seq, topic.removeprefix("/raw/"), from_ns(log_time), data)
-    if topic.startswith("/session/"):
+    device = raw_device(topic)
+    if device is not None:
+        return Chunk(seq, device, from_ns(log_time), data)
+    device = session_device(topic)
+    if device is not None:
         ev = json.loads(data)
-        return SessionEvent(seq, topic.removeprefix("/session/"), from_ns(log_time),
-                            ev["kind"], ev["value"])
+        return SessionEvent(seq, device, from_ns(log_time), ev["kind"], ev["value"])
     if topic == rc.CAN:
         f = json.loads(data)
         return CanFrame(seq, from_ns(log_time), f["id"], f["extended"], f["error"],

@@ -66,7 +66,6 @@ from augv.core.protocols.scan import Scan
 from augv.core.timestamps import to_ns
 from drivers.recording import RAW_ENCODING, raw_topic, session_topic
 
-__all__ = ["RAW_ENCODING", "raw_topic", "session_topic"]  # the raw channels' names, re-exported
 LOCAL, VEHICLE = "local", "vehicle"
 
 # topics
@@ -79,7 +78,6 @@ COMMAND = "/command"
 INPUTS = "/inputs"
 FRAME = "/frame"
 CAN = "/can"
-RAW_ROADS = "/raw/roads"
 
 
 def scan_topic(laser: str) -> str:
@@ -121,8 +119,9 @@ SESSION_SCHEMA: dict[str, Any] = {
     "description": "A device's session: its transport opened (value: the connect count), "
                    "its state changed (value: the new state), its serial line changed speed "
                    "(value: the rate), its driver gave up on a partial telegram (the line went "
-                   "quiet) or something failed (value: what)",
-    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "error"]},
+                   "quiet), its driver speaks another CoLa dialect (value: a or b) or something "
+                   "failed (value: what)",
+    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "dialect", "error"]},
                    "value": _STR},
     "required": ["kind", "value"], "additionalProperties": False,
 }
@@ -212,8 +211,7 @@ def run_channels(
     for device, family in sorted(devices.items()):
         specs.append(ChannelSpec(raw_topic(device), RAW_ENCODING, metadata={
             **dict(extra.get(device, {})), "device": device, "family": family}))
-        if family != "roads":
-            specs.append(_json(session_topic(device), SESSION_SCHEMA))
+        specs.append(_json(session_topic(device), SESSION_SCHEMA))
         if frames and device.startswith("lasers."):
             specs.append(_protobuf(scan_topic(device.removeprefix("lasers.")), LaserScan))
     return {s.topic: s for s in specs}

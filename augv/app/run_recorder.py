@@ -41,6 +41,7 @@ from mcap.writer import CompressionType, Writer
 from augv import __version__
 from augv.app import run_channels as rc
 from augv.core.config import spec
+from augv.core.families import run_devices
 from augv.core.frame import Command, FrameConfig, FrameInputs, FrameRecord
 from augv.core.grid import Grid
 from augv.core.inputs import digest
@@ -48,6 +49,7 @@ from augv.core.log import get_logger
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.timestamps import to_ns
+from drivers.recording import raw_topic, session_topic
 
 log = get_logger(__name__)
 
@@ -351,10 +353,10 @@ class RunRecorder:
         seq, kind = item[0], item[1]
         if kind == "chunk":
             _, _, device, t, data = item
-            return [(rc.raw_topic(device), to_ns(t), seq, data)]
+            return [(raw_topic(device), to_ns(t), seq, data)]
         if kind == "event":
             _, _, device, t, ekind, value = item
-            return [(rc.session_topic(device), to_ns(t), seq, rc.session_json(ekind, value))]
+            return [(session_topic(device), to_ns(t), seq, rc.session_json(ekind, value))]
         if kind == "can":
             _, _, t, arb, ext, err, data, direction, channel = item
             return [(rc.CAN, to_ns(t), seq, rc.can_json(arb, ext, err, data, direction, channel))]
@@ -436,13 +438,8 @@ def config_text(cfg: Any) -> bytes:
 def device_families(cfg: Any) -> dict[str, str]:
     """The devices of a process configuration (:class:`augv.app.config.AugvConfig`) and the
     protocol family of each one's bytes."""
-    out = {"gps": "nmea"}
-    for name, laser in cfg.lasers.items():
-        out[f"lasers.{name}"] = laser.driver if laser.driver == "lms2xx" else (
-            f"cola-{laser.device.protocol}")
-    if cfg.process.road_port > 0:
-        out["roads"] = "roads"
-    return out
+    return run_devices({name: laser.device.family for name, laser in cfg.lasers.items()},
+                       cfg.process.road_port > 0)
 
 
 MONOTONIC_CLOCK = "log times are host CLOCK_MONOTONIC nanoseconds"

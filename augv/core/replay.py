@@ -6,8 +6,10 @@ frame received, and per frame the tick time, a digest of what the frame was give
 command the step returned. :class:`Replay` takes those records in that order and does what the
 process did, purely:
 
-- a chunk goes to its device's stream decoder (:mod:`augv.core.streams`), whose messages go to
-  the :class:`~augv.core.inputs.InputAssembler`;
+- a chunk, and a device's session event, go to the device's stream decoder (the one its driver
+  ran: :mod:`augv.core.streams`, made by the registry :mod:`augv.core.families` for the raw
+  channel's family), whose published messages go to the
+  :class:`~augv.core.inputs.InputAssembler`;
 - a received ``VCU_State`` goes to the assembler's :class:`~augv.core.inputs.VcuStateInput`;
 - a tick takes the assembler's snapshot at the recorded tick time with the recorded faults (the
   drivers' health is no decoding matter), compares its digest with the recorded one, runs
@@ -25,17 +27,12 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from augv.core.families import stream_decoder
 from augv.core.frame import Command, FrameConfig, FrameState, new_state, step
 from augv.core.inputs import InputAssembler, VcuStateInput, digest, digest_difference
 from augv.core.protocols.nmea import MAX_SENTENCE
 from augv.core.route import LocalRoute
-from augv.core.streams import (
-    ColaStream,
-    Lms2xxStream,
-    NmeaStream,
-    RoadStream,
-    StreamDecoder,
-)
+from augv.core.streams.base import Event, StreamDecoder
 
 
 @dataclass(frozen=True)
@@ -51,7 +48,7 @@ class SessionEvent:
     seq: int
     device: str
     t: float
-    kind: str  # open / state / baud / expire / error
+    kind: str  # open / state / baud / expire / dialect / error
     value: str
 
 
@@ -113,27 +110,15 @@ def _same(recorded: Mapping[str, Any] | None, replayed: Command | None) -> bool:
     return True
 
 
-def stream_decoder(
-    family: str,
-    publish: Callable[[Any], None],
-    *,
-    max_sentence: int = MAX_SENTENCE,
-    options: Mapping[str, str] | None = None,
+def recorded_decoder(
+    family: str, max_sentence: int = MAX_SENTENCE, options: Mapping[str, str] | None = None
 ) -> StreamDecoder:
-    """The decoder of a device whose bytes are of ``family`` (``nmea``, ``lms2xx``,
-    ``cola-a``, ``cola-b``, ``roads``). ``options`` are its raw channel's metadata: an LMS2xx
-    set to a ``measuring_mode`` rather than configured through its bytes says so there."""
-    opts = options or {}
-    if family == "nmea":
-        return NmeaStream(publish, max_sentence)
-    if family == "lms2xx":
-        mode = opts.get("measuring_mode")
-        return Lms2xxStream(publish, int(mode) if mode else None)
-    if family in ("cola-a", "cola-b"):
-        return ColaStream(publish, family[-1])
-    if family == "roads":
-        return RoadStream(publish)
-    raise ValueError(f"no stream decoder for family {family!r}")
+    """The stream decoder of a recorded device of ``family``; ``options`` are its raw channel's
+    metadata: an LMS2xx set to a ``measuring_mode`` rather than configured through its bytes
+    says so there."""
+    mode = (options or {}).get("measuring_mode")
+    return stream_decoder(family, max_sentence=max_sentence,
+                          measuring_mode=int(mode) if mode else None)
 
 
 @dataclass
@@ -157,10 +142,11 @@ class Replay:
         self.state = new_state(self.cfg, self.route)
         self.published = {}
         self.decoders = {}
+        self._publish: dict[str, Callable[[Any], None]] = {}
         for device, family in self.devices.items():
-            self.decoders[device] = stream_decoder(
-                family, self._publisher(device), max_sentence=self.max_sentence,
-                options=self.options.get(device))
+            self.decoders[device] = recorded_decoder(family, self.max_sentence,
+                                                     self.options.get(device))
+            self._publish[device] = self._publisher(device)
 
     def _publisher(self, device: str) -> Callable[[Any], None]:
         a = self.assembler
@@ -185,24 +171,23 @@ class Replay:
         if isinstance(record, Chunk):
             dec = self.decoders.get(record.device)
             if dec is not None:
-                dec.feed(record.data, record.t)
+                self._published(record.device, dec, dec.feed(record.data, record.t))
         elif isinstance(record, SessionEvent):
             dec = self.decoders.get(record.device)
             if dec is not None:
-                if record.kind == "open":
-                    dec.open()
-                elif record.kind == "state":
-                    dec.state(record.value)
-                elif record.kind == "baud":
-                    dec.baud(int(record.value))
-                elif record.kind == "expire":
-                    dec.expire()
+                self._published(record.device, dec, dec.session(record.kind, record.value))
         elif isinstance(record, CanFrame):
             if record.direction == "rx" and not record.error:
                 self.vcu.on_frame(record.arbitration_id, record.extended, record.data, record.t)
         else:
             return self._tick(record)
         return None
+
+    def _published(self, device: str, dec: StreamDecoder, events: list[Event]) -> None:
+        kind, publish = dec.message, self._publish[device]
+        for ev in events:
+            if type(ev) is kind:
+                publish(ev)
 
     def _tick(self, tick: Tick) -> FrameCheck:
         if tick.inputs is None:

@@ -2,19 +2,17 @@
 
 No processes, no sockets, no clock: one loop steps simulated time in the VCU's own tick
 (``[sim_vcu] tick_ms``, 5 ms) and every device speaks its real bytes to the real decoders, as
-``augv run`` would receive them:
+``augv run`` would receive them, each device's bytes into the stream decoder its driver runs
+(:mod:`augv.core.streams`, in a session that streams from the start):
 
 - **front** and any LMS2xx scanner: 37.5 Hz (a 0.5° scan is two interlaced 75 Hz turns), each
   scan ray-cast in the world at its measurement time, encoded as the 0xB0 telegram of the
   simulated device (:class:`drivers.sim.lms2xx.Lms2xxSim` in the 32 m mode, the driver's unit),
-  framed by :class:`augv.core.protocols.lms2xx.Framer` and decoded, received after the
-  telegram's time on the line at the driver's baud rate;
+  received after the telegram's time on the line at the driver's baud rate;
 - **terrain** and any CoLa scanner: 50 Hz, ``LMDscandata`` from the simulated device's encoder
-  (:func:`drivers.sim.cola.encode_scandata`) in the configured protocol, framed and decoded,
-  received 1 ms later;
+  in the configured dialect (:class:`augv.core.protocols.cola.Dialect`), received 1 ms later;
 - **GPS**: :class:`drivers.sim.gps.GpsSimulator` on the world's truth track at 10 Hz (its noise:
-  CEP, wander, jumps, outages), NMEA bytes into :class:`augv.core.protocols.nmea.NmeaDecoder`,
-  received 40 ms after the epoch;
+  CEP, wander, jumps, outages), NMEA bytes received 40 ms after the epoch;
 - **road detection**: the world's datagram at the camera's rate, parsed by
   :func:`augv.core.roads.parse_road_centroids`;
 - **VCU**: :func:`augv.world.vcu.vcu_step` every tick with the ``NAV_Command`` frames the
@@ -50,6 +48,7 @@ from typing import Protocol
 import numpy as np
 
 from augv.core.errors import EncodeError
+from augv.core.families import run_devices, stream_decoder
 from augv.core.frame import (
     Command,
     FrameConfig,
@@ -60,11 +59,10 @@ from augv.core.frame import (
     stop_command,
 )
 from augv.core.geodesy import LocalFrame
-from augv.core.protocols import cola as C
 from augv.core.protocols import e2e
 from augv.core.protocols import lms2xx as L
 from augv.core.protocols.can import COMMAND, STATE, CanCodec, ProtectedReceiver, VcuState
-from augv.core.protocols.nmea import GpsFix, NmeaDecoder
+from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, parse_road_centroids
 from augv.core.timestamps import whole_ns
@@ -75,7 +73,7 @@ from augv.world.world import LaserModel, Pose, World
 from drivers.can_bus import CanConfig
 from drivers.cola import ColaConfig
 from drivers.lms2xx import Lms2xxConfig
-from drivers.sim.cola import ScanLayout, encode_scandata
+from drivers.sim.cola import ScanLayout
 from drivers.sim.gps import GpsSimConfig, GpsSimulator
 from drivers.sim.lms2xx import Lms2xxSim
 
@@ -201,7 +199,7 @@ class FastRun:
         self.inbox: list[tuple[int, bytes]] = []
         self.counter = e2e.COUNTER_MODULO - 1
         self.gps = GpsSimulator(self.world.gps_track, devices.gps, self.seed)
-        self.nmea = NmeaDecoder()
+        self.nmea = stream_decoder("nmea")
         self.lasers = [self._laser(name, dev) for name, dev in sorted(devices.lasers.items())
                        if name in cfg.scanners]
         self.pending: dict[str, list[Scan]] = {las.name: [] for las in self.lasers}
@@ -231,36 +229,29 @@ class FastRun:
         def ranges(angles: np.ndarray) -> np.ndarray:
             return world.ranges(name, angles, when[0])
 
+        # the host decodes as the device's driver does: its family's stream decoder, in a
+        # session that streams from the start (no set-up in the fast mode), the LMS2xx set to
+        # its measuring mode rather than configured through its bytes
+        stream = stream_decoder(dev.family, measuring_mode=LMS2XX_MODE)
+        stream.session("open", "1")
+        stream.session("state", "streaming")
         if isinstance(dev, Lms2xxConfig):
             unit = L.Unit.MM if dev.unit == "mm" else L.Unit.CM
             sim = Lms2xxSim(ranges_fn=ranges, unit=unit, measuring_mode=LMS2XX_MODE,
                             variant=(dev.angle_deg, dev.resolution_cdeg))
-            framer = L.Framer(L.REPLY_ADDR)
 
             def encode_l(t: float) -> bytes:
                 when[0] = t
                 return sim.scan_telegram()
 
-            def decode_l(data: bytes, host: float) -> list[Scan]:
-                out = []
-                for ev in framer.feed(data):
-                    if isinstance(ev, L.Telegram):
-                        msg = L.decode_reply(ev, host, LMS2XX_MODE)
-                        if isinstance(msg, Scan):
-                            out.append(msg)
-                return out
-
             n = dev.angle_deg * 100 // dev.resolution_cdeg + 1
             line_s = (2 * n + 10) * 10 / dev.baudrate  # the telegram's time on the line
             return _Laser(name, "lms2xx", 1 / LMS2XX_HZ, line_s, PHASE_S["lms2xx"], encode_l,
-                          decode_l)
+                          stream.messages)
 
         layout = ScanLayout()
         counters = {"telegram": 0, "scan": 0, "us": 1_000_000}
-        protocol = dev.protocol
-        framer_c: C.FramerA | C.FramerB = C.FramerA() if protocol == "a" else C.FramerB()
-        parse = C.parse_a if protocol == "a" else C.parse_b
-
+        encode = dev.dialect.scandata
         angles = layout.angles_rad()
         time_block = (1970, 1, 1, 0, 0, 0, 0) if dev.time_block else None  # a clock never set
 
@@ -271,28 +262,14 @@ class FastRun:
             rssi = np.where(np.isfinite(r), 200.0 - np.clip(r, 0.0, 100.0), 0.0) \
                 if dev.remission else None
             counters["us"] = 1_000_000 + round(t * 1e6)
-            data = encode_scandata(protocol, layout, r, counters["telegram"], counters["scan"],
-                                   counters["us"], counters["us"] + 1200, rssi, time_block,
-                                   dev.name)
+            data = encode(layout, r, counters["telegram"], counters["scan"], counters["us"],
+                          counters["us"] + 1200, rssi, time_block, dev.name)
             counters["telegram"] += 1
             counters["scan"] += 1
             return data
 
-        def decode_c(data: bytes, host: float) -> list[Scan]:
-            out = []
-            for payload in framer_c.feed(data):
-                tg = parse(payload)
-                if isinstance(tg, C.Telegram) and C.is_scandata(tg):
-                    try:
-                        scan = C.decode_telegram(tg).to_scan(host)
-                    except C.BadScan:
-                        continue
-                    if scan is not None:
-                        out.append(scan)
-            return out
-
         return _Laser(name, "cola", 1 / COLA_HZ, COLA_LATENCY_S, PHASE_S["cola"], encode_c,
-                      decode_c)
+                      stream.messages)
 
     def _gps_epoch(self, t: float) -> None:
         e = self.world.reported_epoch(self.gps.step(t))
@@ -310,7 +287,7 @@ class FastRun:
             self._gps_fixes(data, host, t, truth)
 
     def _gps_fixes(self, data: bytes, host: float, t: float, truth: Pose) -> None:
-        for fix in self.nmea.feed(data, host):
+        for fix in self.nmea.messages(data, host):
             self.fixes.append(fix)
             if self.recording is not None:
                 self.recording.fix(fix)
@@ -467,14 +444,8 @@ class FastRun:
 
     def recorded_devices(self) -> dict[str, str]:
         """The devices whose bytes a recording gets, each with its protocol family."""
-        out = {"gps": "nmea"}
-        for las in self.lasers:
-            dev = self.devices.lasers[las.name]
-            out[f"lasers.{las.name}"] = (
-                "lms2xx" if isinstance(dev, Lms2xxConfig) else f"cola-{dev.protocol}")
-        if self.scenario.spec.roads:
-            out["roads"] = "roads"
-        return out
+        return run_devices({las.name: self.devices.lasers[las.name].family for las in self.lasers},
+                           bool(self.scenario.spec.roads))
 
     def run(self) -> RunLog:
         """Step to the end: the route's end reached and the vehicle at rest, or the scenario's

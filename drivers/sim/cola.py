@@ -40,7 +40,7 @@ import numpy as np
 
 from augv.core.log import get_logger
 from augv.core.protocols import cola as C
-from augv.core.protocols.cola import ScanLayout, encode_scandata
+from augv.core.protocols.cola import ScanLayout, text, u8, u16
 
 log = get_logger(__name__)
 
@@ -74,11 +74,9 @@ class ColaSim:
         startmeas_refusal: int | None = None,
         knows_scdevicestate: bool = True,
     ) -> None:
-        if protocol not in ("a", "b"):
-            raise ValueError(f"protocol must be 'a' or 'b', not {protocol!r}")
+        self.dialect = C.dialect(protocol)  # ValueError for one there is not
         if method_answer not in ("sAN", "sMA"):
             raise ValueError(f"method_answer must be 'sAN' or 'sMA', not {method_answer!r}")
-        self.protocol = protocol
         self.ranges_fn = ranges_fn or (lambda a: np.full(a.shape, 5.0))
         self.layout = layout or ScanLayout()
         self.port = port
@@ -130,6 +128,11 @@ class ColaSim:
         log.info("cola_sim_stopped", port=self.port)
 
     @property
+    def protocol(self) -> str:
+        """The dialect it speaks now: ``a`` or ``b``."""
+        return self.dialect.name
+
+    @property
     def warm(self) -> bool:
         return asyncio.get_running_loop().time() - self._started_at >= self.warmup_s
 
@@ -163,31 +166,26 @@ class ColaSim:
             self._conns.discard(task)
 
     def _framer(self) -> C.FramerA | C.FramerB:
-        return C.FramerA() if self.protocol == "a" else C.FramerB()
+        return self.dialect.framer()
 
-    def _tel(self, kind: str, name: str, a_args: list[str], b_args: bytes) -> bytes:
-        if self.protocol == "a":
-            return C.encode_a(kind, name, *a_args)
-        return C.encode_b(kind, name, b_args)
+    def _tel(self, kind: str, name: str, *args: C.Arg) -> bytes:
+        return self.dialect.request(kind, name, *args)
 
     def _sfa(self, code: int) -> bytes:
         self.stats[f"sfa_{code}"] += 1
-        if self.protocol == "a":
-            return b"\x02" + f"sFA {code:X}".encode() + b"\x03"
-        payload = b"sFA " + struct.pack(">H", code)
-        return C.B_MAGIC + struct.pack(">I", len(payload)) + payload + bytes([C.xor(payload)])
+        return self.dialect.error(code)
 
-    def _answer(self, name: str, a_args: list[str], b_args: bytes) -> bytes:
+    def _answer(self, name: str, *args: C.Arg) -> bytes:
         """A method's answer: ``sAN`` with its result, or only ``sMA`` (accepted)."""
         if self.method_answer == "sMA":
-            return self._tel("sMA", name, [], b"")
-        return self._tel("sAN", name, a_args, b_args)
+            return self._tel("sMA", name)
+        return self._tel("sAN", name, *args)
 
     async def _request(self, payload: bytes, writer: asyncio.StreamWriter, session: dict) -> None:
         if asyncio.get_running_loop().time() - self._started_at < self.boot_s:
             self.stats["ignored_while_booting"] += 1
             return
-        tg = C.parse_a(payload) if self.protocol == "a" else C.parse_b(payload)
+        tg = self.dialect.parse(payload)
         if not isinstance(tg, C.Telegram):
             writer.write(self._sfa(12))  # unknown CoLa command
             return
@@ -207,15 +205,9 @@ class ColaSim:
                 ok = len(a) == 2 and C.parse_number(a[1]) == self.password
                 level = (C.parse_number(a[0]) or 0) if ok else 0
             session["level"] = level
-            out = self._answer("SetAccessMode", ["1" if ok else "0"], bytes([ok]))
+            out = self._answer("SetAccessMode", u8(ok))
         elif key == ("sRN", "DeviceIdent"):
-            m, f = self.model.encode("latin-1"), self.firmware.encode("latin-1")
-            out = self._tel(
-                "sRA",
-                "DeviceIdent",
-                [format(len(m), "X"), self.model, format(len(f), "X"), self.firmware],
-                struct.pack(">H", len(m)) + m + struct.pack(">H", len(f)) + f,
-            )
+            out = self._tel("sRA", "DeviceIdent", text(self.model), text(self.firmware))
         elif key == ("sWN", "LMDscandatacfg"):
             if session["level"] < C.ACCESS_AUTHORIZED_CLIENT:
                 out = self._sfa(10)  # variable write access denied
@@ -225,16 +217,17 @@ class ColaSim:
                     out = self._sfa(5)  # invalid data
                 else:
                     session["remission"], session["name"], session["time"] = cfg
-                    out = self._tel("sWA", "LMDscandatacfg", [], b"")
+                    out = self._tel("sWA", "LMDscandatacfg")
         elif key == ("sWN", "EIHstCola"):
             value = (a[0] if a else None) if isinstance(a, bytes) else C.parse_number(a[0])
+            chosen = None if value is None else C.by_eihstcola(value)
             if session["level"] < C.ACCESS_AUTHORIZED_CLIENT:
                 out = self._sfa(10)
-            elif value not in (0, 1):
+            elif chosen is None:
                 out = self._sfa(5)
             else:
-                writer.write(self._tel("sWA", "EIHstCola", [], b""))
-                self.protocol = "b" if value == 1 else "a"
+                writer.write(self._tel("sWA", "EIHstCola"))
+                self.dialect = chosen
                 session["framer"] = self._framer()
                 self.stats["dialect_switches"] += 1
                 return
@@ -242,22 +235,22 @@ class ColaSim:
             if session["level"] < C.ACCESS_AUTHORIZED_CLIENT:
                 out = self._sfa(1)
             else:
-                out = self._answer("LMCstartmeas", ["0"], b"\x00")
+                out = self._answer("LMCstartmeas", u8(0))
         elif key == ("sMN", "LMCstopmeas"):
             if session["level"] < C.ACCESS_AUTHORIZED_CLIENT:
                 out = self._sfa(1)
             else:
-                out = self._answer("LMCstopmeas", ["0"], b"\x00")
+                out = self._answer("LMCstopmeas", u8(0))
         elif key == ("sMN", "Run"):
             session["level"] = 0  # Run ends the configuration session, as on the device
-            out = self._answer("Run", ["1"], b"\x01")
+            out = self._answer("Run", u8(1))
         elif key == ("sRN", "SCdevicestate") and self.knows_scdevicestate:
             state = WARM_SC if self.warm else BUSY_SC
-            out = self._tel("sRA", "SCdevicestate", [str(state)], bytes([state]))
+            out = self._tel("sRA", "SCdevicestate", u8(state))
         elif key == ("sRN", "STlms"):
             state = WARM_STLMS if self.warm else BUSY_STLMS
             # state, temperature in range, then the device's time and date (not modelled)
-            out = self._tel("sRA", "STlms", [str(state), "0"], struct.pack(">HB", state, 0))
+            out = self._tel("sRA", "STlms", u16(state), u8(0))
         elif key == ("sRN", "LMDscandata"):
             out = self._scan(session, kind="sRA")
         elif key == ("sEN", "LMDscandata"):
@@ -266,7 +259,7 @@ class ColaSim:
             if isinstance(old, asyncio.Task):
                 old.cancel()
                 session["stream"] = None
-            out = self._tel("sEA", "LMDscandata", ["1" if on else "0"], bytes([on]))
+            out = self._tel("sEA", "LMDscandata", u8(on))
             writer.write(out)
             if on:
                 session["stream"] = asyncio.create_task(self._stream(writer, session))
@@ -284,10 +277,7 @@ class ColaSim:
         tb = (1970, 1, 1, 0, 0, 0, 0) if session.get("time", True) else None
         name = self.device_name if session.get("name") else None
         self.time_us += int(1e6 / self.scan_hz)
-        # the shared encoder writes the channels; status and the optional blocks are the
-        # device's own bytes here, so the simulator does not share the decoder's beliefs
-        tel = encode_scandata(
-            self.protocol,
+        tel = self.dialect.scandata(
             self.layout,
             ranges,
             self.telegram_counter,
@@ -295,11 +285,11 @@ class ColaSim:
             self.time_us,
             self.time_us + 1200,
             rssi,
-            None,
-            None,
+            tb,
+            name,
             kind=kind,
+            status=self.device_status,
         )
-        tel = _as_device_sends(tel, self.protocol, self.device_status, name, None, tb)
         self.telegram_counter = (self.telegram_counter + 1) & 0xFFFF
         self.scan_counter = (self.scan_counter + 1) & 0xFFFF
         self.stats["scans"] += 1
@@ -319,53 +309,6 @@ class ColaSim:
                 await asyncio.sleep(max(0.0, nxt - loop.time()))
         except (ConnectionError, OSError):
             pass
-
-
-def _as_device_sends(
-    tel: bytes,
-    protocol: str,
-    status: tuple[int, int],
-    name: str | None,
-    comment: str | None,
-    time_block: tuple[int, ...] | None,
-) -> bytes:
-    """An LMDscandata telegram encoded without its optional blocks -> with the device's status
-    bytes and its own position/name/comment/time/event blocks (name and comment with a u8
-    length in CoLa B, as the telegram listing gives them)."""
-    if protocol == "a":
-        toks = tel[1:-1].split(b" ")
-        toks[5], toks[6] = (format(v, "X").encode() for v in status)
-        tail = [b"0"]  # no position
-        for text in (name, comment):
-            if text is None:
-                tail.append(b"0")
-            else:
-                raw = text.encode("latin-1")
-                tail += [b"1", format(len(raw), "X").encode(), raw]
-        if time_block is None:
-            tail.append(b"0")
-        else:
-            tail += [b"1"] + [format(v, "X").encode() for v in time_block]
-        tail.append(b"0")  # no event
-        return b"\x02" + b" ".join(toks[:-5] + tail) + b"\x03"
-    (payload,) = C.FramerB().feed(tel)
-    head = len(b"sSN LMDscandata ")
-    kind = payload[:3].decode()
-    body = bytearray(payload[head:-10])  # the 5 absent blocks are 5 u16 zeros
-    body[8], body[9] = status
-    out = bytes(body) + struct.pack(">H", 0)
-    for text in (name, comment):
-        if text is None:
-            out += struct.pack(">H", 0)
-        else:
-            raw = text.encode("latin-1")
-            out += struct.pack(">HB", 1, len(raw)) + raw
-    if time_block is None:
-        out += struct.pack(">H", 0)
-    else:
-        out += struct.pack(">H", 1) + struct.pack(">HBBBBBI", *time_block)
-    out += struct.pack(">H", 0)
-    return C.encode_b(kind, "LMDscandata", out)
 
 
 def _parse_scancfg(a: tuple[bytes, ...] | bytes) -> tuple[bool, bool, bool] | None:

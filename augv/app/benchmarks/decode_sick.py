@@ -1,8 +1,9 @@
 """Decode throughput of the SICK families against the devices' real scan rates.
 
-Each row decodes real telegrams from tests/data/sick through the path a driver uses (framer ->
-CRC/checksum -> typed scan with angles, ranges in metres and reasons) and, for information, the
-JSON path of ``augv decode``. Figures are medians over repeats, on one core.
+Each row decodes real telegrams from tests/data/sick through the path a driver uses, its
+family's stream decoder (framer -> CRC/checksum -> typed scan with angles, ranges in metres and
+reasons -> what the driver publishes) and, for information, the JSON path of ``augv decode``.
+Figures are medians over repeats, on one core.
 """
 
 from __future__ import annotations
@@ -12,9 +13,11 @@ import time
 from collections.abc import Callable, Iterator
 
 from augv.app.benchmarks import Progress, recorded_data, silent
+from augv.core.families import stream_decoder
 from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
 from augv.core.protocols import records
+from augv.core.protocols.scan import Scan
 
 TARGET = "decode"
 
@@ -33,32 +36,15 @@ def _median_rate(fn: Callable[[], int], repeats: int) -> float:
     return statistics.median(rates)
 
 
-def _lms2xx_typed(data: bytes) -> Callable[[], int]:
-    mode = L.DEFAULT_MEASURING_MODE  # the recording's (its session's 0xF4 says mode 4)
+def _typed(family: str, data: bytes, **options: object) -> Callable[[], int]:
+    """The driver's path: a new streaming session of the family's stream decoder, the scans it
+    publishes counted."""
 
     def run() -> int:
-        n = 0
-        framer = L.Framer()
-        for ev in framer.feed(data):
-            if isinstance(ev, L.Telegram) and isinstance(L.decode_reply(ev, 0.0, mode), L.Scan):
-                n += 1
-        return n
-
-    return run
-
-
-def _cola_typed(data: bytes, protocol: str) -> Callable[[], int]:
-    parse = C.parse_a if protocol == "a" else C.parse_b
-
-    def run() -> int:
-        n = 0
-        framer = C.FramerA() if protocol == "a" else C.FramerB()
-        for payload in framer.feed(data):
-            tg = parse(payload)
-            is_scan = isinstance(tg, C.Telegram) and C.is_scandata(tg)
-            if is_scan and C.decode_telegram(tg).to_scan(0.0) is not None:  # type: ignore[arg-type]
-                n += 1
-        return n
+        dec = stream_decoder(family, **options)
+        dec.session("open", "1")
+        dec.session("state", "streaming")
+        return sum(type(e) is Scan for e in dec.feed(data, 0.0))
 
     return run
 
@@ -89,8 +75,7 @@ def _lms111_as_cola_a(frame: bytes) -> bytes:
     )
     t = sd.time
     tb = None if t is None else (t.year, t.month, t.day, t.hour, t.minute, t.second, t.microsecond)
-    return C.encode_scandata(
-        "a",
+    return C.COLA_A.scandata(
         layout,
         d.values / 1000.0,
         sd.telegram_counter,
@@ -132,10 +117,12 @@ def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]
     lms111_a = _distinct_a(_lms111_as_cola_a(lms111), 50)  # one second of data
     lms111 = _distinct_b(lms111, 50)
     cases = [
-        ("lms2xx scans (361 values)", _lms2xx_typed(lms2xx), LMS2XX_RATE_HZ),
-        ("cola-a scans (TiM 271 pts + RSSI)", _cola_typed(tim, "a"), TIM_RATE_HZ),
-        ("cola-a scans (LMS111 541 pts as CoLa A)", _cola_typed(lms111_a, "a"), LMS1XX_RATE_HZ),
-        ("cola-b scans (LMS111 541 pts)", _cola_typed(lms111, "b"), LMS1XX_RATE_HZ),
+        # the recording's own mode (its session's 0xF4 says mode 4)
+        ("lms2xx scans (361 values)",
+         _typed("lms2xx", lms2xx, measuring_mode=L.DEFAULT_MEASURING_MODE), LMS2XX_RATE_HZ),
+        ("cola-a scans (TiM 271 pts + RSSI)", _typed("cola-a", tim), TIM_RATE_HZ),
+        ("cola-a scans (LMS111 541 pts as CoLa A)", _typed("cola-a", lms111_a), LMS1XX_RATE_HZ),
+        ("cola-b scans (LMS111 541 pts)", _typed("cola-b", lms111), LMS1XX_RATE_HZ),
         ("json: augv decode lms2xx", _json(records.decode_lms2xx, lms2xx), LMS2XX_RATE_HZ),
         ("json: augv decode cola-a", _json(records.decode_cola_a, tim), TIM_RATE_HZ),
         ("json: augv decode cola-b", _json(records.decode_cola_b, lms111), LMS1XX_RATE_HZ),

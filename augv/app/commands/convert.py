@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from augv import __version__
@@ -21,13 +22,13 @@ from augv.app import run_channels as rc
 from augv.app.files import read_input
 from augv.app.run_recorder import McapSink
 from augv.core.errors import InputError
+from augv.core.families import FAMILIES, byte_families
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
-from augv.core.streams import decode_chunks
+from augv.core.streams.base import StreamDecoder
 from augv.core.timestamps import from_ns, to_ns
 from drivers import recording
-
-FAMILIES = ("nmea", "lms2xx", "cola-a", "cola-b")
+from drivers.recording import raw_topic, session_topic
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__.splitlines()[0])
     p.add_argument("input", help="an augv-raw v1 recording (augv record before MCAP)")
     p.add_argument("--out", required=True, help="the MCAP file to write")
-    p.add_argument("--family", required=True, choices=FAMILIES,
+    p.add_argument("--family", required=True, choices=byte_families(),
                    help="the protocol of the recorded bytes")
     p.add_argument("--device", help="the device's name in the file (default: gps for nmea, "
                    "laser for the scanners)")
@@ -48,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.input}: not an augv-raw v1 recording (no '#augv-raw v1' "
                          "header): nothing to convert")
     header, records = recording.parse_recording(data)
-    device = args.device or ("gps" if args.family == "nmea" else "laser")
+    family = FAMILIES[args.family]
+    device = args.device or family.device
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", device):
         raise InputError(f"--device {device!r}: letters, digits, '_', '.' and '-' only")
     out = Path(args.out)
@@ -60,15 +62,9 @@ def run(args: argparse.Namespace) -> int:
         # whole nanoseconds survive the float seconds the decoders take (augv.core.timestamps)
         return to_ns(t)
 
-    chunks: list[tuple[float, bytes | None]] = []
-    for r in records:
-        if r.kind == recording.DATA:
-            chunks.append((from_ns(log_ns(r.t)), r.data))
-        elif r.data.startswith(b"gone"):
-            chunks.append((from_ns(log_ns(r.t)), None))
     specs = rc.run_channels({device: args.family}, frames=False,
                             metadata={device: dict(header)})
-    decoded_spec = rc.fix_channel() if args.family == "nmea" else rc.scan_channel(device)
+    decoded_spec = rc.fix_channel() if family.message == "fix" else rc.scan_channel(device)
     decoded = decoded_spec.topic
     specs[decoded] = decoded_spec
     meta = {"device": dict(header), "augv": {
@@ -84,16 +80,16 @@ def run(args: argparse.Namespace) -> int:
     for r in records:
         seq += 1
         if r.kind == recording.DATA:
-            sink.write(rc.raw_topic(device), log_ns(r.t), seq, r.data)
+            sink.write(raw_topic(device), log_ns(r.t), seq, r.data)
             n_raw += 1
         else:
             text = r.data.decode("utf-8", "replace")
             kind, value = ("open", "1") if text == "open" else ("error", text)
-            sink.write(rc.session_topic(device), log_ns(r.t), seq, rc.session_json(kind, value))
+            sink.write(session_topic(device), log_ns(r.t), seq, rc.session_json(kind, value))
             if text.startswith("gone"):
-                sink.write(rc.session_topic(device), log_ns(r.t), seq,
+                sink.write(session_topic(device), log_ns(r.t), seq,
                            rc.session_json("state", "closed"))
-    for msg in decode_chunks(args.family, chunks):
+    for msg in _published(family.stream(file=True), records, log_ns):
         seq += 1
         if isinstance(msg, GpsFix):
             body = rc.location_fix(msg)
@@ -110,3 +106,22 @@ def run(args: argparse.Namespace) -> int:
                       "decoded": n_decoded, "topic": decoded}))
     return 0
 
+
+def _published(
+    dec: StreamDecoder, records: list[recording.Record], log_ns: Callable[[float], int]
+) -> Iterator[object]:
+    """What the device published, read by its family's stream decoder as a file: each chunk at
+    its receive time (as the decoders take it, whole nanoseconds), a new session at each
+    ``open`` note and its end at each ``gone`` one (a GPS cycle still open is given then)."""
+    kind = dec.message
+    for r in records:
+        if r.kind == recording.DATA:
+            got = dec.feed(r.data, from_ns(log_ns(r.t)))
+        elif r.data == b"open":
+            got = dec.open()
+        elif r.data.startswith(b"gone"):
+            got = dec.state("closed")
+        else:
+            continue
+        yield from (e for e in got if type(e) is kind)
+    yield from (e for e in dec.flush() if type(e) is kind)

@@ -19,8 +19,8 @@ from collections.abc import Iterator
 import structlog
 
 from augv.app.files import read_input
+from augv.core import families
 from augv.core.errors import AugvError, InputError
-from augv.core.protocols import records as families
 from drivers import recording
 
 
@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="decode a recorded device stream (raw bytes) into JSON lines",
         description=__doc__.splitlines()[0],
     )
-    p.add_argument("family", choices=sorted(families.FAMILIES), help="protocol family")
+    p.add_argument("family", choices=sorted(families.byte_families()), help="protocol family")
     p.add_argument("file", help="raw bytes or an augv-raw recording ('-' for standard input)")
     p.add_argument(
         "--lms2xx-mode",
@@ -45,9 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def load_decoder(family: str) -> families.DecodeStream:
     """The family's ``decode_stream``, or an AugvError saying which module is missing."""
-    target = families.FAMILIES[family]
+    target = families.FAMILIES[family].records
     try:
-        return families.decoder(family)
+        return families.FAMILIES[family].decoder()
     except ImportError as exc:
         raise AugvError(
             f"the {family} decoder is not available: {target} cannot be imported ({exc})"
@@ -72,12 +72,12 @@ def _quiet() -> Iterator[None]:
 def _other_families(family: str, data: bytes) -> list[str]:
     """The other families that find messages in ``data``, as "nmea (12 messages)"."""
     found = []
-    for other in sorted(families.FAMILIES):
+    for other in sorted(families.byte_families()):
         if other == family:
             continue
         try:
             with _quiet():
-                records, _ = families.decoder(other)(data)
+                records, _ = families.FAMILIES[other].decoder()(data)
         except (ImportError, AttributeError):
             continue  # an unavailable decoder cannot hint
         if records:

@@ -24,10 +24,11 @@ from pathlib import Path
 from augv import __version__
 from augv.app.run_recorder import McapSink, RecorderOptions, RunRecorder
 from augv.core.errors import AugvError, InputError
+from augv.core.families import byte_families
 from drivers import recording
 from drivers.transport import TransportConfig, open_transport
 
-FAMILIES = ("", "nmea", "lms2xx", "cola-a", "cola-b")
+FAMILIES = ("", *byte_families())  # "": not said
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,7 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="mcap (default) or the earlier augv-raw v1")
     p.add_argument("--device", default="device",
                    help="the device's name in the MCAP file (/raw/NAME; default 'device')")
-    p.add_argument("--family", choices=FAMILIES, default="", metavar="{nmea,lms2xx,cola-a,cola-b}",
+    p.add_argument("--family", choices=FAMILIES, default="",
+                   metavar="{" + ",".join(FAMILIES[1:]) + "}",
                    help="the protocol of its bytes, noted in the MCAP file for readers")
     p.set_defaults(func=run)
 

@@ -1,46 +1,33 @@
-"""The JSON-ready records of ``augv decode``, and its decoder families.
+"""The JSON-ready records of ``augv decode``: every family's messages as the documented records.
 
-The protocol modules (:mod:`~augv.core.protocols.nmea`, :mod:`~augv.core.protocols.lms2xx`,
-:mod:`~augv.core.protocols.cola`) turn bytes into typed messages; this module turns those messages
-into the records of ``augv decode`` (schema in docs/decoding.md) and decodes whole recorded
-streams. Each family of :data:`FAMILIES` names a function
-``decode(data: bytes) -> tuple[list[dict], dict[str, int]]`` that decodes a whole recorded byte
-stream into records and counts of rejects by reason. Such a function never raises on device bytes.
-Records hold no host time: a file of raw bytes has none (the drivers attach it live).
+The stream decoders (:mod:`augv.core.streams`) read bytes as the drivers do; this module turns
+what they give into the records of ``augv decode`` (schema in docs/decoding.md), reading a whole
+recorded stream as a file (no session known). Each function ``decode(data: bytes) ->
+tuple[list[dict], dict[str, int]]`` gives the records and the counts of rejects by reason, and
+never raises on device bytes; the registry of families names it
+(:data:`augv.core.families.FAMILIES`). Records hold no host time: a file of raw bytes has none
+(the drivers attach it live).
 """
 
 from __future__ import annotations
 
-import importlib
 import math
-from collections import Counter
-from collections.abc import Callable
 
 import numpy as np
 
 from augv.core.log import get_logger
 from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
-from augv.core.protocols.nmea import GpsFix, NmeaDecoder
+from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
+from augv.core.streams import cola as cola_stream
+from augv.core.streams import lms2xx as lms2xx_stream
+from augv.core.streams.base import Withheld
+from augv.core.streams.cola import ColaStream
+from augv.core.streams.lms2xx import Lms2xxStream
+from augv.core.streams.nmea import NmeaStream
 
 log = get_logger(__name__)
-
-DecodeStream = Callable[[bytes], tuple[list[dict[str, object]], dict[str, int]]]
-
-FAMILIES: dict[str, str] = {
-    "nmea": "augv.core.protocols.records:decode_nmea",
-    "lms2xx": "augv.core.protocols.records:decode_lms2xx",
-    "cola-a": "augv.core.protocols.records:decode_cola_a",
-    "cola-b": "augv.core.protocols.records:decode_cola_b",
-}
-"""Family name -> ``module:function`` of its stream decoder (imported when asked for)."""
-
-
-def decoder(family: str) -> DecodeStream:
-    """The stream decoder of ``family`` (a key of :data:`FAMILIES`)."""
-    module_name, func = FAMILIES[family].split(":")
-    return getattr(importlib.import_module(module_name), func)
 
 
 # --- scans (every laser family) -----------------------------------------------------------------
@@ -118,10 +105,9 @@ def fix_to_record(fix: GpsFix, with_host_time: bool = False) -> dict[str, object
 
 def decode_nmea(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
     """A whole recorded NMEA byte stream -> fix records and reject counts."""
-    dec = NmeaDecoder(comments=True)
-    fixes = dec.feed(data, 0.0)
-    fixes.extend(dec.flush())
-    return [fix_to_record(f) for f in fixes], dict(dec.rejects)
+    dec = NmeaStream(file=True)
+    fixes = dec.feed(data, 0.0) + dec.flush()
+    return [fix_to_record(f) for f in fixes], dec.rejects
 
 
 # --- lms2xx -------------------------------------------------------------------------------------
@@ -164,9 +150,6 @@ def lms2xx_record(msg: L.Reply) -> dict[str, object]:
     return {"type": "rejected", "reason": msg.reason, "cmd": msg.cmd}
 
 
-_CONFIG_REPLIES = (L.CMD_CONFIG_READ + 0x80, L.CMD_CONFIG_WRITE + 0x80)
-
-
 def decode_lms2xx(
     data: bytes, measuring_mode: int | None = None
 ) -> tuple[list[dict[str, object]], dict[str, int]]:
@@ -177,54 +160,43 @@ def decode_lms2xx(
     configuration replies in the stream itself: the first one applies from the start of the
     file, each later one from where it appears; a file without any uses
     :data:`~augv.core.protocols.lms2xx.DEFAULT_MEASURING_MODE` (the mode of the shared real
-    recordings)."""
-    framer = L.Framer(L.REPLY_ADDR)
-    events: list[L.FramerEvent] = []
+    recordings). Every scan is a record, a withheld one (its status byte a fault) too."""
+    dec = Lms2xxStream(measuring_mode, file=True)
+    events = []
     chunk = 4096
     for start in range(0, len(data), chunk):
-        events += framer.feed(data[start : start + chunk])
-    events += framer.expire()
-    mode = measuring_mode
-    if mode is None:
-        mode = L.DEFAULT_MEASURING_MODE
-        for ev in events:
-            if isinstance(ev, L.Telegram) and ev.cmd in _CONFIG_REPLIES:
-                conf = L.decode_reply(ev, 0.0)
-                if isinstance(conf, L.ConfigReply):
-                    mode = conf.measuring_mode
-                    break
+        events += dec.feed(data[start : start + chunk], 0.0)
+    events += dec.flush()
     records: list[dict[str, object]] = []
-    rejects: Counter[str] = Counter()
     for ev in events:
-        if isinstance(ev, L.Ack):
+        kind = type(ev)
+        if kind is L.Ack:
             records.append({"type": "ack"})
-            continue
-        if isinstance(ev, L.Nak):
+        elif kind is L.Nak:
             records.append({"type": "nak"})
-            continue
-        msg = L.decode_reply(ev, 0.0, mode)
-        if isinstance(msg, L.ConfigReply) and measuring_mode is None:
-            mode = msg.measuring_mode
-        if isinstance(msg, L.Rejected):
-            rejects[msg.reason] += 1
-        rec = lms2xx_record(msg)
-        rec.pop("host_time", None)
-        records.append(rec)
-    rejects.update(framer.rejects)
+        elif kind is Scan or kind is Withheld or kind is lms2xx_stream.Reply:
+            msg = ev.scan if kind is Withheld else ev.reply if kind is lms2xx_stream.Reply else ev
+            rec = lms2xx_record(msg)
+            rec.pop("host_time", None)
+            records.append(rec)
+    rejects = dec.rejects
     if rejects:
-        log.info("lms2xx_rejects", **dict(rejects))
-    return records, dict(rejects)
+        log.info("lms2xx_rejects", **rejects)
+    return records, rejects
 
 
 # --- cola ---------------------------------------------------------------------------------------
 
 
-def scandata_record(sd: C.ScanData) -> dict[str, object]:
-    """The record of one LMDscandata telegram: the scan of its DIST1 channel and every header
-    field."""
-    scan = sd.to_scan(0.0)
-    rec: dict[str, object] = {"type": "scan"} if scan is None else scan_record(scan)
-    rec.pop("host_time", None)
+_UNWRAPPED = ("telegram_counter_unwrapped", "device_time_us_unwrapped")
+
+
+def scandata_record(sd: C.ScanData, scan: Scan) -> dict[str, object]:
+    """The record of one LMDscandata telegram: its scan (of the DIST1 channel, as the stream
+    decoder gave it; the counters as the telegram has them) and every header field."""
+    rec = scan_record(scan)
+    for key in ("host_time", *_UNWRAPPED):
+        rec.pop(key, None)
     rec.update(
         {
             "command": "LMDscandata",
@@ -274,71 +246,41 @@ def _args_json(args: tuple[bytes, ...] | bytes) -> object:
     return [a.decode("latin-1") for a in args]
 
 
-def _decode_payloads(
-    payloads: list[bytes],
-    parse: Callable[[bytes], C.Telegram | C.ColaError | None],
-    rejects: Counter[str],
-) -> list[dict[str, object]]:
+def _decode_cola(dialect: C.Dialect, data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
+    """A recorded CoLa byte stream (one direction or a capture of both) -> records, rejects."""
+    dec = ColaStream(dialect, file=True)
+    events = dec.feed(data, 0.0) + dec.flush()
     records: list[dict[str, object]] = []
-    last_scan: bytes | None = None
-    for payload in payloads:
-        tg = parse(payload)
-        if tg is None:
-            rejects["syntax"] += 1
-            continue
-        if isinstance(tg, C.ColaError):
-            records.append({"type": "error", "code": tg.code, "meaning": tg.meaning})
-            continue
-        if C.is_scandata(tg):
-            if payload == last_scan:
-                # TCP captures carry retransmitted segments: the same scan twice
-                rejects["duplicate"] += 1
-                continue
+    sd: C.ScanData | None = None
+    for ev in events:
+        kind = type(ev)
+        if kind is C.ScanData:
+            sd = ev
+        elif kind is Scan or kind is Withheld:
+            assert sd is not None
             try:
-                sd = C.decode_telegram(tg)
-            except C.BadScan as exc:
-                rejects[str(exc.args[0])] += 1
-                continue
-            except Exception as exc:  # a decoder bug must cost one telegram, not the stream
-                rejects["decoder_error"] += 1
-                log.exception("cola_decoder_error", error=repr(exc))
-                continue
-            last_scan = payload
-            if sd.channel("DIST") is None:
-                # well-formed but without distances (or a corrupted channel name): no scan
-                rejects["no_distance"] += 1
-                continue
-            try:
-                records.append(scandata_record(sd))
-            except Exception as exc:  # as above: a record bug costs one telegram
-                rejects["decoder_error"] += 1
+                records.append(scandata_record(sd, ev.scan if kind is Withheld else ev))
+            except Exception as exc:  # a record bug costs one telegram, not the stream
+                dec.reject("decoder_error")
                 log.exception("cola_record_error", error=repr(exc))
-            continue
-        records.append(
-            {"type": "telegram", "kind": tg.kind, "name": tg.name, "args": _args_json(tg.args)}
-        )
-    return records
+        elif kind is cola_stream.Reply:
+            tg = ev.telegram
+            if isinstance(tg, C.ColaError):
+                records.append({"type": "error", "code": tg.code, "meaning": tg.meaning})
+            else:
+                records.append({"type": "telegram", "kind": tg.kind, "name": tg.name,
+                                "args": _args_json(tg.args)})
+    rejects = dec.rejects
+    if rejects:
+        log.info(f"cola_{dialect.name}_rejects", **rejects)
+    return records, rejects
 
 
 def decode_cola_a(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
     """A recorded CoLa A byte stream -> records and reject counts."""
-    framer = C.FramerA()
-    payloads = framer.feed(data)
-    framer.flush()
-    rejects: Counter[str] = Counter(framer.rejects)
-    records = _decode_payloads(payloads, C.parse_a, rejects)
-    if rejects:
-        log.info("cola_a_rejects", **dict(rejects))
-    return records, dict(rejects)
+    return _decode_cola(C.COLA_A, data)
 
 
 def decode_cola_b(data: bytes) -> tuple[list[dict[str, object]], dict[str, int]]:
     """A recorded CoLa B byte stream (one direction or a capture of both) -> records, rejects."""
-    framer = C.FramerB()
-    payloads = framer.feed(data)
-    framer.flush()
-    rejects: Counter[str] = Counter(framer.rejects)
-    records = _decode_payloads(payloads, C.parse_b, rejects)
-    if rejects:
-        log.info("cola_b_rejects", **dict(rejects))
-    return records, dict(rejects)
+    return _decode_cola(C.COLA_B, data)
