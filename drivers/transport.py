@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import abc
 import asyncio
+import collections
 import contextlib
 import os
 import socket
@@ -315,6 +316,77 @@ class TcpTransport(Transport):
             with contextlib.suppress(TimeoutError, OSError):
                 async with asyncio.timeout(1.0):
                     await writer.wait_closed()
+
+
+class UdpTransport(Transport):
+    """Datagrams received on a bound UDP port (a sender on the vehicle's network, such as the
+    road-detection module). :meth:`read` gives one datagram, as sent (an empty one too),
+    whatever ``max_bytes``; what arrives while nobody reads waits, up to ``backlog``
+    datagrams (older ones dropped, counted in ``dropped``). ``port`` 0 binds a free port,
+    ``port`` says which once open. Nothing is written: a receiver only."""
+
+    def __init__(self, host: str, port: int, name: str = "", backlog: int = 64) -> None:
+        self.host = host
+        self.port = port
+        self.name = name or f"udp {host}:{port}"
+        self.backlog = backlog
+        self.dropped = 0
+        self._transport: asyncio.DatagramTransport | None = None
+        self._queue: collections.deque[bytes] = collections.deque()
+        self._waiter: asyncio.Future[None] | None = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._transport is not None
+
+    async def open(self) -> None:
+        if self._transport is not None:
+            return
+        loop = asyncio.get_running_loop()
+        udp = self
+
+        class Protocol(asyncio.DatagramProtocol):
+            def datagram_received(self, data: bytes, addr: object) -> None:
+                udp._arrived(data)
+
+        try:
+            transport, _ = await loop.create_datagram_endpoint(
+                Protocol, local_addr=(self.host, self.port)
+            )
+        except OSError as exc:
+            raise DeviceGone(f"{self.name}: cannot bind {self.host}:{self.port}: {exc!r}") from exc
+        self._transport = transport
+        self.port = transport.get_extra_info("sockname")[1]
+        self._queue.clear()
+
+    def _arrived(self, data: bytes) -> None:
+        if len(self._queue) >= self.backlog:
+            self._queue.popleft()
+            self.dropped += 1
+        self._queue.append(data)
+        if self._waiter is not None and not self._waiter.done():
+            self._waiter.set_result(None)
+
+    async def read(self, max_bytes: int = 65536) -> bytes:
+        while not self._queue:
+            if self._transport is None:
+                raise DeviceGone(f"{self.name}: not open")
+            self._waiter = asyncio.get_running_loop().create_future()
+            try:
+                await self._waiter  # close() ends it with DeviceGone
+            finally:
+                self._waiter = None
+        return self._queue.popleft()
+
+    async def write(self, data: bytes) -> None:
+        raise DeviceGone(f"{self.name}: a receiver, it sends nothing")
+
+    async def close(self) -> None:
+        transport, self._transport = self._transport, None
+        if transport is not None:
+            transport.close()
+        if self._waiter is not None and not self._waiter.done():
+            self._waiter.set_exception(DeviceGone(f"{self.name}: closed"))
 
 
 def _set_keepalive(sock: socket.socket, idle_s: float, interval_s: float, count: int) -> None:

@@ -106,7 +106,8 @@ def _check_recording(path: Path, frames_seen: int) -> None:
               for i, c in info.channels.items()}
     devices = ("gps", "lasers.front", "lasers.terrain")
     assert set(counts) == {
-        *(f"/raw/{d}" for d in (*devices, "roads")), *(f"/session/{d}" for d in devices),
+        *(f"/raw/{d}" for d in (*devices, "roads")),
+        *(f"/session/{d}" for d in (*devices, "roads")),
         "/can", "/gps/fix", "/lasers/front/scan", "/lasers/terrain/scan", "/grid/classes",
         "/grid/cost", "/tf", "/plan", "/command", "/inputs", "/frame"}
     # every frame the status socket showed was recorded (and the few after it, to SHUTDOWN)

@@ -39,9 +39,7 @@ import gc
 import os
 import signal
 import time
-from collections import Counter
 from collections.abc import Callable
-from typing import Any
 
 from augv.app.clock import FrameClock, Window
 from augv.app.config import AugvConfig
@@ -65,66 +63,15 @@ from augv.core.inputs import InputAssembler
 from augv.core.log import get_logger
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
-from augv.core.roads import RoadCentroids, RoadRejection, parse_road_centroids
 from augv.core.route import LocalRoute
-from augv.core.timestamps import whole_ns
 from drivers.cola import ColaDriver
 from drivers.gps import GpsDriver
 from drivers.lifecycle import Device
 from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
+from drivers.roads import RoadsConfig, RoadsDriver
 from drivers.vehicle_link import VehicleLink
 
 log = get_logger(__name__)
-
-
-class RoadSocket:
-    """The road-detection module's datagrams (docs/road-centroids.md) on a UDP port of
-    127.0.0.1: the newest accepted one is the input; a refused one is counted by reason and
-    logged (rate-limited)."""
-
-    def __init__(
-        self,
-        host: str,
-        port: int,
-        clock: Callable[[], float] = time.monotonic,
-        on_message: Callable[[RoadCentroids], None] | None = None,
-        tap: Callable[[float, bytes], None] | None = None,
-    ) -> None:
-        self.host, self.port = host, port
-        self.clock = clock
-        self.on_message = on_message
-        self.tap = tap  # every datagram with its receive time (a recorder)
-        self.latest: RoadCentroids | None = None
-        self.counts: Counter[str] = Counter()
-
-    async def run(self) -> None:
-        loop = asyncio.get_running_loop()
-        sock = self
-
-        class Protocol(asyncio.DatagramProtocol):
-            def datagram_received(self, data: bytes, addr: Any) -> None:
-                now = whole_ns(sock.clock())
-                if sock.tap is not None:
-                    sock.tap(now, data)
-                got = parse_road_centroids(data, now)
-                if isinstance(got, RoadRejection):
-                    sock.counts["rejected"] += 1
-                    log.warning("road_centroids_refused", input="roads", reason=got.reason)
-                    return
-                sock.counts["accepted"] += 1
-                sock.latest = got
-                if sock.on_message is not None:
-                    sock.on_message(got)
-
-        transport, _ = await loop.create_datagram_endpoint(
-            Protocol, local_addr=(self.host, self.port)
-        )
-        self.port = transport.get_extra_info("sockname")[1]
-        log.info("road_socket_open", host=self.host, port=self.port)
-        try:
-            await asyncio.Future()  # until cancelled
-        finally:
-            transport.close()
 
 
 def _try_realtime(priority: int, lock_memory: bool) -> dict[str, object]:
@@ -193,18 +140,17 @@ class Process:
             else:
                 self.lasers[name] = ColaDriver(dev, on_message=on_scan)
         proc = cfg.process
-        self.roads: RoadSocket | None = None
+        self.roads: RoadsDriver | None = None
         if proc.road_port > 0:
-            self.roads = RoadSocket(proc.road_host, proc.road_port, clock,
-                                    on_message=self.inputs.on_roads)
+            self.roads = RoadsDriver(RoadsConfig(proc.road_host, proc.road_port),
+                                     on_message=self.inputs.on_roads, clock=clock)
         if recorder is not None:
             self.gps.tap = recorder.device_tap("gps")
             for name, laser_dev in self.lasers.items():
                 laser_dev.tap = recorder.device_tap(f"lasers.{name}")
             self.link.session.frame_tap = recorder.can_tap(cfg.can.channel)
             if self.roads is not None:
-                rec = recorder
-                self.roads.tap = lambda t, data: rec.chunk("roads", t, data)
+                self.roads.tap = recorder.device_tap("roads")
         self.state: FrameState = new_state(self.frame_cfg, route)
         self.compute = Window()
         self.frames = 0
