@@ -73,10 +73,6 @@ class CanCodec:
         sig = self._by_name[name].get_signal_by_name(signal)
         return (float(sig.minimum), float(sig.maximum))
 
-    def name_of(self, frame_id: int) -> str | None:
-        m = self._by_id.get(frame_id)
-        return None if m is None else str(m.name)
-
     def encode(
         self,
         name: str,

@@ -173,11 +173,6 @@ LMS_FAST_MODELS = ("LMS211;S14", "LMS221;S14", "LMS291;S14")
 refuses them before asking)."""
 
 
-def model_of(type_text: str) -> str:
-    """The model of a 0xBA type string: ``LMS200;S18063;V02.19`` -> ``LMS200;S18063``."""
-    return ";".join(type_text.split(";")[:2]).strip()
-
-
 def supports_variant(type_text: str) -> bool:
     """False for the models that refuse 0x3B (:data:`LMS_FAST_MODELS`)."""
     return not any(m in type_text for m in LMS_FAST_MODELS)
@@ -266,10 +261,6 @@ def request_stop_stream() -> bytes:
 
 def request_one_scan() -> bytes:
     return encode(CMD_GET_SCAN, b"\x01")
-
-
-def request_status() -> bytes:
-    return encode(CMD_STATUS)
 
 
 def request_type() -> bytes:

@@ -16,7 +16,7 @@ The records of ``augv decode cola-a|cola-b`` are made in :mod:`augv.core.protoco
 The names below are the ones the rest of the project reads through this package.
 """
 
-from augv.core.protocols.cola.a import FramerA, encode_a, parse_a, parse_hex_run, parse_number
+from augv.core.protocols.cola.a import FramerA, parse_a, parse_hex_run, parse_number
 from augv.core.protocols.cola.b import B_MAGIC, FramerB, encode_b, parse_b, xor
 from augv.core.protocols.cola.device import (
     ACCESS_AUTHORIZED_CLIENT,
@@ -44,7 +44,7 @@ from augv.core.protocols.cola.scandata import (
     is_scandata,
 )
 from augv.core.protocols.cola.sopas import SOPAS_ERRORS
-from augv.core.protocols.cola.telegram import Arg, BadScan, ColaError, Telegram, text, u8, u16, u32
+from augv.core.protocols.cola.telegram import Arg, ColaError, Telegram, text, u8, u16, u32
 
 __all__ = [
     "ACCESS_AUTHORIZED_CLIENT",
@@ -59,7 +59,6 @@ __all__ = [
     "SOPAS_ERRORS",
     "STLMS_STATES",
     "Arg",
-    "BadScan",
     "ColaError",
     "Dialect",
     "FramerA",
@@ -70,7 +69,6 @@ __all__ = [
     "by_eihstcola",
     "decode_telegram",
     "dialect",
-    "encode_a",
     "encode_b",
     "first_uint",
     "is_scandata",
