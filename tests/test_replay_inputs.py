@@ -105,3 +105,24 @@ def test_the_digest_reads_back_equal_and_says_what_differs() -> None:
     other = dict(d, fix={**d["fix"], "host_time": 0.3333})
     (diff,) = digest_difference(d, other)
     assert diff.startswith("fix:")
+
+
+def test_scans_with_other_ranges_are_other_inputs() -> None:
+    """Two snapshots whose scans came at the same times but measured other ranges are not the
+    same inputs: the digest keeps a digest of each scan's range bytes, and a NaN (a beam
+    without a range) differs from a range too."""
+    ranges = np.array([1.0, 2.0, np.nan])
+
+    def snapshot_of(r: np.ndarray) -> dict[str, object]:
+        a = InputAssembler(LASERS, _vcu())
+        a.on_scan("front", Scan("lms2xx", 0.3, np.zeros(3), r, np.zeros(3, np.uint8)))
+        return digest(a.snapshot(0.4))
+
+    same = snapshot_of(ranges.copy())
+    assert digest_difference(snapshot_of(ranges), same) == []
+    assert json.loads(json.dumps(same)) == same
+    for other in ([1.0, 2.001, np.nan], [1.0, 2.0, 3.0], [1.0, np.nan, np.nan]):
+        d = snapshot_of(np.array(other))
+        assert d["scans"] == same["scans"]  # the same receive times
+        (diff,) = digest_difference(same, d)
+        assert diff.startswith("scan_ranges:"), other

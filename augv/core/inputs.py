@@ -21,10 +21,13 @@ name the first frame whose reconstruction parts from the run.
 
 from __future__ import annotations
 
+import hashlib
 from collections import deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from augv.core.frame import FrameInputs
 from augv.core.protocols import e2e
@@ -141,26 +144,33 @@ class InputAssembler:
         )
 
 
-def _scan_times(given: Scan | Iterable[Scan] | None) -> list[float]:
+def _scans(given: Scan | Iterable[Scan] | None) -> list[Scan]:
     if given is None:
         return []
-    if isinstance(given, Scan):
-        return [float(given.host_time)]
-    return [float(s.host_time) for s in given]
+    return [given] if isinstance(given, Scan) else list(given)
+
+
+def ranges_digest(scan: Scan) -> str:
+    """A digest of a scan's ranges: 16 hex digits of BLAKE2b over the float64 bytes (NaN where
+    a beam has no range), equal exactly when the ranges are (to one chance in 2^64)."""
+    data = np.ascontiguousarray(scan.ranges, np.float64).tobytes()
+    return hashlib.blake2b(data, digest_size=8).hexdigest()
 
 
 def digest(inputs: FrameInputs) -> dict[str, Any]:
     """The compact account of one snapshot: the tick time, each scanner's scans by receive
-    time, the fix (receive time, UTC time, revision), the VCU state's receive time and alive
-    counter, the road datagram's time and faults. Floats are kept whole (JSON's shortest repr
-    reads back as the same float), so two digests are equal exactly when the snapshots hold
-    the same messages."""
+    time and by a digest of their ranges (:func:`ranges_digest`), the fix (receive time, UTC
+    time, revision), the VCU state's receive time and alive counter, the road datagram's time
+    and faults. Floats are kept whole (JSON's shortest repr reads back as the same float), so
+    two digests are equal exactly when the snapshots hold the same messages."""
     fix = inputs.fix
     vcu = inputs.vcu
     roads = inputs.roads
+    scans = {name: _scans(given) for name, given in sorted(inputs.scans.items())}
     return {
         "now_s": inputs.now_s,
-        "scans": {name: _scan_times(given) for name, given in sorted(inputs.scans.items())},
+        "scans": {name: [float(s.host_time) for s in got] for name, got in scans.items()},
+        "scan_ranges": {name: [ranges_digest(s) for s in got] for name, got in scans.items()},
         "fix": None if fix is None else {
             "host_time": fix.host_time, "time_us": fix.time_us, "revision": fix.revision,
         },
