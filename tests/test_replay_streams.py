@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 from pathlib import Path
 from typing import Any
 
@@ -126,14 +127,34 @@ def test_lms2xx_unplugged_and_plugged_back(tmp_path: Path) -> None:
 
 
 def test_lms2xx_stream_cut_mid_telegram(tmp_path: Path) -> None:
+    """One scan telegram cut in half in the stream: the driver loses that scan and only that
+    one (each scan carries the scanner's real-time index: one index is missing), its framer
+    counts the cut (a CRC reject when the next telegram completes the cut one's declared
+    length, or ``truncated`` when the line went quiet first: an ``expire`` the tap heard), and
+    the replay's decoder, fed what the tap heard, counts the same and publishes the same."""
+    drivers: list[Lms2xxDriver] = []
+
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        drivers.append(drv)
         await wait_for(lambda: len(scans) >= 5, 15, "streaming")
         n = len(scans)
         sim.cut_next_frame()
+        await wait_for(lambda: sim.stats["frames_cut"] == 1, 5, "the cut")
         await wait_for(lambda: len(scans) >= n + 10, 5, "scans after the cut")
 
-    published, tap = lms2xx_run(tmp_path, body, baud=500000)
-    assert_same_scans(published, replayed("lms2xx", tap))
+    published, tap = lms2xx_run(tmp_path, body, baud=500000, availability=0x02)
+    (drv,) = drivers
+    index = [int(s.extra["realtime_index"]) for s in published]  # type: ignore[call-overload]
+    steps = [(b - a) % 256 for a, b in itertools.pairwise(index)]
+    assert steps.count(2) == 1 and set(steps) == {1, 2}, steps  # one scan lost, the cut one
+    cut = drv.rejects.get("crc", 0) + drv.rejects.get("truncated", 0)
+    assert cut >= 1, drv.rejects
+    expired = sum(1 for r in tap.records if r[:2] == ("event", "expire"))
+    assert drv.rejects.get("truncated", 0) == expired  # the line went quiet only if the tap says
+    dec = recorded_decoder("lms2xx")
+    assert_same_scans(published, replayed("lms2xx", tap, dec))
+    for reason in ("crc", "truncated"):  # the replay framed the bytes as the driver did
+        assert dec.rejects.get(reason, 0) == drv.rejects.get(reason, 0), reason
 
 
 @pytest.mark.parametrize("protocol", ["a", "b"])

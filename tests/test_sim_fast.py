@@ -14,9 +14,14 @@ import numpy as np
 import pytest
 
 from augv.app.commands.sim import configure
-from augv.core.frame import FrameRecord
+from augv.core.frame import Command, FrameInputs, FrameRecord
+from augv.core.protocols import cola as C
+from augv.core.protocols import lms2xx as L
 from augv.core.protocols.can import STATE
-from augv.world.fast import FastRun
+from augv.core.protocols.nmea import GpsFix
+from augv.core.protocols.scan import Scan
+from augv.core.timestamps import whole_ns
+from augv.world.fast import LMS2XX_MODE, FastRun
 from augv.world.runlog import FrameEntry, summarise
 from augv.world.scenario import Scenario, load_scenario
 
@@ -78,21 +83,62 @@ def test_every_device_speaks_bytes_the_decoders_accept(tmp_path: Path) -> None:
     assert seen[-1][1].mode == "DRIVE" and seen[-1][1].x_m > 20.0
 
 
+class FramesGiven:
+    """A fast run's recording that keeps what each frame was given."""
+
+    def __init__(self) -> None:
+        self.inputs: list[FrameInputs] = []
+
+    def chunk(self, device: str, t: float, data: bytes) -> None: ...
+
+    def event(self, device: str, t: float, kind: str, value: str) -> None: ...
+
+    def can_frame(self, t: float, arbitration_id: int, data: bytes, direction: str) -> None: ...
+
+    def scan(self, laser: str, scan: Scan) -> None: ...
+
+    def fix(self, fix: GpsFix) -> None: ...
+
+    def frame(self, seq: int, inputs: FrameInputs | None, record: FrameRecord | None,
+              step_command: Command | None, sent: Command, **_: object) -> None:
+        assert inputs is not None
+        self.inputs.append(inputs)
+
+
 def test_a_range_reaches_the_frame_as_the_world_measured_it(tmp_path: Path) -> None:
-    """Through each encoder and decoder: the LMS2xx in millimetres, CoLa's DIST1 in mm."""
-    fr, _ = run(short(tmp_path, limit=1.0))
+    """Every scan a frame is given holds the ranges the world measured for it, to the
+    millimetre both devices send (NaN beyond what the device reports: the LMS2xx's 32 m mode),
+    measured at its receive time less the device's latency; and every scan measured and
+    received by the last frame reaches exactly one frame, in order."""
+    sc = short(tmp_path, limit=2.0)
+    cfg, devices = configure(sc)
+    given = FramesGiven()
+    fr = FastRun(sc, cfg, devices, recording=given)
+    measured: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {}
+    world_ranges = fr.world.ranges
+
+    def measure(name: str, angles: np.ndarray, t: float) -> np.ndarray:
+        got = world_ranges(name, angles, t)
+        measured.setdefault(name, []).append((t, angles.copy(), got.copy()))
+        return got
+
+    fr.world.ranges = measure  # type: ignore[method-assign]
+    fr.run()
+    last_tick = given.inputs[-1].now_s
+    reach = {"front": L.max_range_m(L.Unit.MM, LMS2XX_MODE), "terrain": C.MAX_RANGE_M}
+    assert {las.name: devices.lasers[las.name].unit for las in fr.lasers if las.kind == "lms2xx"
+            } == {"front": "mm"}
     for las in fr.lasers:
-        t = 0.5
-        scans = las.decode(las.encode(t), t + las.latency_s)
-        assert len(scans) == 1
-        scan = scans[0]
-        want = fr.world.ranges(las.name, scan.angles, t)
-        seen = np.isfinite(want)
-        assert seen.sum() > 5  # the box ahead (front), the ground (terrain)
-        np.testing.assert_array_equal(np.isfinite(scan.ranges), seen)
-        np.testing.assert_allclose(scan.ranges[seen], np.round(want[seen] * 1000) / 1000,
-                                   atol=1e-9)
-        assert scan.host_time == pytest.approx(t + las.latency_s)
+        scans = [s for inputs in given.inputs for s in inputs.scans[las.name]]
+        due = [m for m in measured[las.name] if whole_ns(m[0] + las.latency_s) <= last_tick]
+        assert len(scans) == len(due) > 40, las.name
+        for scan, (t, angles, want) in zip(scans, due, strict=True):
+            assert scan.host_time == whole_ns(t + las.latency_s)
+            np.testing.assert_allclose(scan.angles, angles, rtol=0, atol=1e-12)
+            mm = np.round(want * 1000) / 1000
+            expected = np.where(np.isfinite(want) & (mm <= reach[las.name]), mm, np.nan)
+            assert np.isfinite(expected).sum() > 5  # the box ahead (front), the ground (terrain)
+            np.testing.assert_allclose(scan.ranges, expected, rtol=0, atol=1e-9)
 
 
 def test_the_same_scenario_and_seed_give_the_same_commands(tmp_path: Path) -> None:

@@ -25,16 +25,19 @@ every test:
 - ``model``: a TiM240 refuses ``LMCstartmeas`` with ``sFA`` (code ``startmeas_refusal``, 2
   unless given: the sim's choice, the code a real unit sends is not documented at hand).
 
-Ranges come from a pluggable ``ranges_fn(angles_rad) -> ranges_m``.
+Ranges come from a pluggable ``ranges_fn(angles_rad) -> ranges_m``, or the streamed scans are
+recorded ones (``telegrams``: LMDscandata telegrams, framed, as a real scanner sent them in the
+sim's dialect, sent in turn, round and round), as gpsfake serves a recorded log.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import struct
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -73,6 +76,7 @@ class ColaSim:
         method_answer: str = "sAN",
         startmeas_refusal: int | None = None,
         knows_scdevicestate: bool = True,
+        telegrams: Sequence[bytes] = (),
     ) -> None:
         self.dialect = C.dialect(protocol)  # ValueError for one there is not
         if method_answer not in ("sAN", "sMA"):
@@ -90,6 +94,7 @@ class ColaSim:
         self.firmware = firmware
         self.method_answer = method_answer
         self.knows_scdevicestate = knows_scdevicestate
+        self._recorded = itertools.cycle(telegrams) if telegrams else None
         self.device_status: tuple[int, int] = (0, 0)
         self._started_at = 0.0
         self.telegram_counter = first_telegram_counter
@@ -301,7 +306,8 @@ class ColaSim:
         try:
             while not writer.is_closing():
                 if self.warm:
-                    writer.write(self._scan(session))
+                    writer.write(self._scan(session) if self._recorded is None
+                                 else next(self._recorded))
                     await writer.drain()
                 else:
                     self.stats["scans_held_warming_up"] += 1

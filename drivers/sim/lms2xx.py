@@ -22,17 +22,20 @@ every test:
 - ``line="rs232"``: the scanner acknowledges a switch to 500 kBd and its line is dead from then
   on, until it is power-cycled (:meth:`plug`).
 
-Ranges come from a pluggable ``ranges_fn(angles_rad) -> ranges_m``.
+Ranges come from a pluggable ``ranges_fn(angles_rad) -> ranges_m``, or the streamed scans are
+recorded ones (``telegrams``: 0xB0 telegrams as a real scanner sent them, sent in turn, round
+and round), as gpsfake serves a recorded log.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import random
 import struct
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +93,7 @@ class Lms2xxSim:
         model: str = "LMS200;SIM;V02.19",
         incorrect_commands: set[int] | None = None,
         line: str = "rs422",
+        telegrams: Sequence[bytes] = (),
     ) -> None:
         if line not in ("rs232", "rs422"):
             raise ValueError(f"line must be 'rs232' or 'rs422', not {line!r}")
@@ -126,6 +130,7 @@ class Lms2xxSim:
         self._pending_baud = baud
         self._corrupt_next = False
         self._stalled = False
+        self._recorded = itertools.cycle(telegrams) if telegrams else None
 
     # --- life cycle --------------------------------------------------------------------------
 
@@ -372,7 +377,11 @@ class Lms2xxSim:
                     await self._wait_reply(next_scan - now)
                     continue
                 next_scan = max(next_scan + 1.0 / SCAN_RATE_HZ, now)
-                frame = self.scan_telegram()
+                if self._recorded is None:
+                    frame = self.scan_telegram()
+                else:
+                    frame = next(self._recorded)
+                    self.stats["scans"] += 1
                 if self._cut_next:
                     self._cut_next = False
                     frame = frame[: len(frame) // 2]
