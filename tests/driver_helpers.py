@@ -9,6 +9,24 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Any
 
 
+class ListTap:
+    """What a recorder's device tap (:class:`drivers.lifecycle.Tap`) hears, kept in order:
+    ``("chunk", t, data)`` and ``("event", t, kind, value)``."""
+
+    def __init__(self) -> None:
+        self.records: list[tuple[Any, ...]] = []
+
+    def chunk(self, t: float, data: bytes) -> None:
+        self.records.append(("chunk", t, data))
+
+    def event(self, t: float, kind: str, value: str) -> None:
+        self.records.append(("event", t, kind, value))
+
+    def events(self, kind: str) -> list[str]:
+        """The values of the session events of ``kind``, in order."""
+        return [r[3] for r in self.records if r[0] == "event" and r[2] == kind]
+
+
 def record_backoff(drv: Any) -> list[float]:
     """The back-off delays the driver sleeps, in order (patched before its task runs)."""
     delays: list[float] = []

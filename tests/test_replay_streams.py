@@ -1,8 +1,9 @@
 """The replay's stream decoders publish what the drivers published, from what the tap heard.
 
 Each unmodified driver runs against its simulated device (the LMS2xx on a pty, CoLa A and B on
-TCP) or against real recorded bytes on a pty (the RX210 GPS log), with a tap that keeps every
-chunk and session event in order, as a recorder's tap does. The tap's records are then fed to
+TCP), with a tap that keeps every chunk and session event in order, as a recorder's tap does
+(real recorded bytes through the drivers, the replay and the fast loop:
+tests/test_streams_everywhere.py). The tap's records are then fed to
 the replay's decoder for that device (:mod:`augv.core.streams`, made by the replay's
 :func:`augv.core.replay.recorded_decoder`), and what it publishes must be what the driver
 published: the same messages, bit for bit, with the same receive times."""
@@ -10,7 +11,6 @@ published: the same messages, bit for bit, with the same receive times."""
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import itertools
 from pathlib import Path
 from typing import Any
@@ -18,34 +18,18 @@ from typing import Any
 import numpy as np
 import pytest
 
-from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.replay import recorded_decoder
 from augv.core.streams.base import Event, StreamDecoder
 from drivers.cola import ColaConfig, ColaDriver
-from drivers.gps import GpsConfig, GpsDriver
 from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
 from drivers.sim.cola import ColaSim
 from drivers.sim.lms2xx import Lms2xxSim
-from drivers.transport import TransportConfig
-from tests.driver_helpers import run_driver, wait_for
+from tests.driver_helpers import ListTap, run_driver, wait_for
 from tests.test_cola_driver import wall
 from tests.test_lms2xx_driver import ramp
 
 DATA = Path(__file__).parent / "data"
-
-
-class ListTap:
-    """What a recorder's device tap hears, kept in order."""
-
-    def __init__(self) -> None:
-        self.records: list[tuple[Any, ...]] = []
-
-    def chunk(self, t: float, data: bytes) -> None:
-        self.records.append(("chunk", t, data))
-
-    def event(self, t: float, kind: str, value: str) -> None:
-        self.records.append(("event", kind, value))
 
 
 def published(dec: StreamDecoder, events: list[Event]) -> list[Any]:
@@ -60,7 +44,7 @@ def replayed(family: str, tap: ListTap, dec: StreamDecoder | None = None) -> lis
         if rec[0] == "chunk":
             out += published(dec, dec.feed(rec[2], rec[1]))
         else:
-            out += published(dec, dec.session(rec[1], rec[2]))
+            out += published(dec, dec.session(rec[2], rec[3]))
     return out
 
 
@@ -106,7 +90,7 @@ def test_lms2xx_found_streaming_at_another_baud_rate(tmp_path: Path) -> None:
 
     published, tap = lms2xx_run(tmp_path, body, baud=38400, streaming=True)
     # the tap heard the line change speed: the hunt, then the switch to the RS-422 rate
-    bauds = [r[2] for r in tap.records if r[:2] == ("event", "baud")]
+    bauds = tap.events("baud")
     assert "38400" in bauds and bauds[-1] == "500000"
     assert_same_scans(published, replayed("lms2xx", tap))
 
@@ -122,7 +106,7 @@ def test_lms2xx_unplugged_and_plugged_back(tmp_path: Path) -> None:
         await wait_for(lambda: len(scans) >= n + 10, 15, "scans after plugging back")
 
     published, tap = lms2xx_run(tmp_path, body, baud=500000)
-    assert sum(1 for r in tap.records if r[:2] == ("event", "open")) == 2
+    assert len(tap.events("open")) == 2
     assert_same_scans(published, replayed("lms2xx", tap))
 
 
@@ -149,7 +133,7 @@ def test_lms2xx_stream_cut_mid_telegram(tmp_path: Path) -> None:
     assert steps.count(2) == 1 and set(steps) == {1, 2}, steps  # one scan lost, the cut one
     cut = drv.rejects.get("crc", 0) + drv.rejects.get("truncated", 0)
     assert cut >= 1, drv.rejects
-    expired = sum(1 for r in tap.records if r[:2] == ("event", "expire"))
+    expired = len(tap.events("expire"))
     assert drv.rejects.get("truncated", 0) == expired  # the line went quiet only if the tap says
     dec = recorded_decoder("lms2xx")
     assert_same_scans(published, replayed("lms2xx", tap, dec))
@@ -181,52 +165,12 @@ def test_cola_sessions_with_a_reconnect(protocol: str) -> None:
         await run_driver(sim, drv, scans, body, 30.0)
 
     asyncio.run(main())
-    assert sum(1 for r in tap.records if r[:2] == ("event", "open")) >= 2
+    assert len(tap.events("open")) >= 2
     got = replayed(f"cola-{protocol}", tap)
     assert_same_scans(scans, got)
     # the counters are unwrapped per session, as the driver does
     assert [s.extra["telegram_counter_unwrapped"] for s in got] == [
         s.extra["telegram_counter_unwrapped"] for s in scans]
-
-
-def test_gps_real_bytes_on_a_pty_with_the_device_going_away(tmp_path: Path) -> None:
-    """The RX210 log's bytes through a pty in uneven pieces; the pty closes at the end (the
-    driver flushes the cycle it holds) and the driver keeps trying to reopen it."""
-    from drivers.pty import PtyDevice
-    from drivers.recording import wait_listener
-
-    raw = b"".join(line for line in (DATA / "gps" / "rx210.log").read_bytes().splitlines(True)
-                   if not line.startswith(b"#"))
-    tap = ListTap()
-    fixes: list[GpsFix] = []
-
-    async def main() -> None:
-        dev = PtyDevice(link=tmp_path / "gps")
-        drv = GpsDriver(GpsConfig(transport=TransportConfig(port=str(tmp_path / "gps")),
-                                  backoff_initial_s=0.05), on_message=fixes.append)
-        drv.tap = tap
-        task = asyncio.create_task(drv.run())
-        try:
-            assert await wait_listener(dev, timeout_s=10.0)
-            for k in range(0, len(raw), 333):
-                await dev.write(raw[k:k + 333], timeout_s=5.0)
-                await asyncio.sleep(0.01)
-            await asyncio.sleep(0.3)
-            dev.close()
-            await wait_for(lambda: drv.health.state in ("closed", "opening")
-                           and drv.health.connects == 1 and drv.counts["device_gone"] == 1,
-                           10, "the device gone")
-            await asyncio.sleep(0.2)
-        finally:
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
-            dev.close()
-
-    asyncio.run(main())
-    got = replayed("nmea", tap)
-    assert len(fixes) > 40 and sum(f.valid for f in fixes) == 48
-    assert got == fixes  # dataclass equality: every field, the receive time included
 
 
 def _telegrams(n: int, status: int = 0x10) -> list[bytes]:

@@ -6,25 +6,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import socket
-from typing import Any
 
 from structlog.testing import capture_logs
 
 from augv.core.roads import RoadCentroids
 from drivers.roads import RoadsConfig, RoadsDriver
-from tests.driver_helpers import record_backoff, wait_for
+from tests.driver_helpers import ListTap, record_backoff, wait_for
 from tests.test_roads import datagram
-
-
-class ListTap:
-    def __init__(self) -> None:
-        self.records: list[tuple[Any, ...]] = []
-
-    def chunk(self, t: float, data: bytes) -> None:
-        self.records.append(("chunk", t, data))
-
-    def event(self, t: float, kind: str, value: str) -> None:
-        self.records.append(("event", kind, value))
 
 
 def test_datagrams_are_published_refusals_counted_and_the_tap_hears_both() -> None:
@@ -57,8 +45,8 @@ def test_datagrams_are_published_refusals_counted_and_the_tap_hears_both() -> No
     chunks = [r for r in tap.records if r[0] == "chunk"]
     assert [r[2] for r in chunks] == [datagram(seq=1), b"not json", datagram(seq=2)]
     assert got[0].time_s == chunks[0][1] - 0.04  # received_s - latency_s
-    assert ("event", "open", "1") in tap.records and ("event", "state", "listening") in tap.records
-    assert tap.records[-1] == ("event", "state", "closed")
+    assert tap.events("open") == ["1"] and "listening" in tap.events("state")
+    assert tap.records[-1][2:] == ("state", "closed")
 
 
 def test_a_port_taken_is_retried_with_the_back_off() -> None:

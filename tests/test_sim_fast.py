@@ -18,10 +18,8 @@ from augv.core.frame import Command, FrameInputs, FrameRecord
 from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
 from augv.core.protocols.can import STATE
-from augv.core.protocols.nmea import GpsFix
-from augv.core.protocols.scan import Scan
 from augv.core.timestamps import whole_ns
-from augv.world.fast import LMS2XX_MODE, FastRun
+from augv.world.fast import LMS2XX_MODE, FastRun, Recording
 from augv.world.runlog import FrameEntry, summarise
 from augv.world.scenario import Scenario, load_scenario
 
@@ -83,24 +81,15 @@ def test_every_device_speaks_bytes_the_decoders_accept(tmp_path: Path) -> None:
     assert seen[-1][1].mode == "DRIVE" and seen[-1][1].x_m > 20.0
 
 
-class FramesGiven:
-    """A fast run's recording that keeps what each frame was given."""
+class FramesGiven(Recording):
+    """A fast run's recording that keeps what each frame was given (and nothing else)."""
 
     def __init__(self) -> None:
         self.inputs: list[FrameInputs] = []
 
-    def chunk(self, device: str, t: float, data: bytes) -> None: ...
-
-    def event(self, device: str, t: float, kind: str, value: str) -> None: ...
-
-    def can_frame(self, t: float, arbitration_id: int, data: bytes, direction: str) -> None: ...
-
-    def scan(self, laser: str, scan: Scan) -> None: ...
-
-    def fix(self, fix: GpsFix) -> None: ...
-
     def frame(self, seq: int, inputs: FrameInputs | None, record: FrameRecord | None,
-              step_command: Command | None, sent: Command, **_: object) -> None:
+              step_command: Command | None, sent: Command, *, tick_s: float, overrun: bool,
+              compute_s: float) -> None:
         assert inputs is not None
         self.inputs.append(inputs)
 

@@ -45,24 +45,11 @@ from drivers.recording import wait_listener
 from drivers.sim.cola import ColaSim
 from drivers.sim.lms2xx import Lms2xxSim
 from drivers.transport import TransportConfig
-from tests.driver_helpers import run_driver, wait_for
+from tests.driver_helpers import ListTap, run_driver, wait_for
 from tests.test_sim_fast import short
 
 DATA = Path(__file__).parent / "data"
 SICK = DATA / "sick"
-
-
-class ListTap:
-    """What a recorder's device tap hears, in order."""
-
-    def __init__(self) -> None:
-        self.records: list[tuple[Any, ...]] = []
-
-    def chunk(self, t: float, data: bytes) -> None:
-        self.records.append(("chunk", t, data))
-
-    def event(self, t: float, kind: str, value: str) -> None:
-        self.records.append(("event", t, kind, value))
 
 
 def same(a: Any, b: Any, where: str = "") -> None:
@@ -204,14 +191,14 @@ def _tim_scans() -> list[bytes]:
             for k in ("sSN", "sRA")]
 
 
-@pytest.mark.parametrize("protocol", ["a", "b"])
-def test_the_cola_captures(
-    scenario: Scenario, protocol: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
+@pytest.mark.parametrize(("protocol", "captured", "n", "duplicates"), [
+    ("a", _tim_scans, 2, False), ("b", _lms111_scans, 18, True)])
+def test_the_cola_captures(scenario: Scenario, protocol: str, captured: Any, n: int,
+                           duplicates: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """CoLa B: the LMS111's 18 streamed scans (one a TCP duplicate of the one before); CoLa A:
     the TiM55x's two scans in turn."""
-    real = _lms111_scans() if protocol == "b" else _tim_scans()
-    assert len(real) == (18 if protocol == "b" else 2)
+    real = captured()
+    assert len(real) == n
     tap = ListTap()
     scans: list[Any] = []
     box: list[ColaConfig] = []
@@ -226,8 +213,8 @@ def test_the_cola_captures(
 
         async def body(sim: ColaSim, drv: ColaDriver, scans: list[Any]) -> None:
             await wait_for(lambda: len(scans) >= 40, 20, "40 scans")
-            if protocol == "b":  # the capture's duplicate was dropped each time round
-                assert drv.health.rejects.get("duplicate", 0) >= 2
+            # the capture's duplicate was dropped each time round
+            assert (drv.health.rejects.get("duplicate", 0) >= 2) is duplicates
 
         await run_driver(sim, drv, scans, body, 30.0)
 

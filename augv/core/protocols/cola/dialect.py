@@ -13,8 +13,16 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from augv.core.protocols.cola import a, b
-from augv.core.protocols.cola.encoder import encode_scandata_a, encode_scandata_b
+from augv.core.protocols.cola.encoder import (
+    ScanContent,
+    ScanLayout,
+    TimeBlock,
+    encode_scandata_a,
+    encode_scandata_b,
+)
 from augv.core.protocols.cola.telegram import Arg, ColaError, Telegram
 
 Framer = a.FramerA | b.FramerB
@@ -33,9 +41,7 @@ class Dialect:
     _request: Callable[[str, str, Sequence[Arg]], bytes]
     error: Callable[[int], bytes]
     """A device's ``sFA <code>``, framed."""
-    scandata: Callable[..., bytes]
-    """An LMDscandata telegram, framed (:func:`.encoder.encode_scandata_a` /
-    :func:`.encoder.encode_scandata_b`)."""
+    _scandata: Callable[[ScanContent], bytes]
 
     @property
     def family(self) -> str:
@@ -55,6 +61,28 @@ class Dialect:
     def request(self, kind: str, name: str, *args: Arg) -> bytes:
         """A telegram ``kind name args...``, framed: a host's request or a device's answer."""
         return self._request(kind, name, args)
+
+    def scandata(
+        self,
+        layout: ScanLayout,
+        ranges_m: np.ndarray,
+        telegram_counter: int,
+        scan_counter: int,
+        t_start_us: int,
+        t_tx_us: int,
+        rssi: np.ndarray | None = None,
+        time_block: TimeBlock | None = None,
+        name: str | None = None,
+        kind: str = "sSN",
+        *,
+        status: tuple[int, int] = (0, 0),
+        comment: str | None = None,
+    ) -> bytes:
+        """An LMDscandata telegram, framed (:class:`.encoder.ScanContent` says what each
+        argument is)."""
+        return self._scandata(ScanContent(
+            layout, ranges_m, telegram_counter, scan_counter, t_start_us, t_tx_us, rssi,
+            time_block, name, kind, status, comment))
 
 
 COLA_A = Dialect("a", 0, a.FramerA, a.parse_a, a.request, a.error, encode_scandata_a)

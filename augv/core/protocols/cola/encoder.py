@@ -48,25 +48,32 @@ def _hex_i32(v: int) -> str:
     return format(v & 0xFFFFFFFF, "X")
 
 
-def encode_scandata_a(
-    layout: ScanLayout,
-    ranges_m: np.ndarray,
-    telegram_counter: int,
-    scan_counter: int,
-    t_start_us: int,
-    t_tx_us: int,
-    rssi: np.ndarray | None = None,
-    time_block: TimeBlock | None = None,
-    name: str | None = None,
-    kind: str = "sSN",
-    *,
-    status: tuple[int, int] = (0, 0),
-    comment: str | None = None,
-) -> bytes:
+@dataclass(frozen=True, slots=True)
+class ScanContent:
+    """What one LMDscandata telegram says, in either dialect: ``kind`` ``sSN`` (streamed) or
+    ``sRA`` (polled); counters and times as the device counts them (they wrap); ``rssi`` the
+    RSSI1 channel's values (8-bit) or None; the device ``status`` bytes."""
+
+    layout: ScanLayout
+    ranges_m: np.ndarray
+    telegram_counter: int
+    scan_counter: int
+    t_start_us: int
+    t_tx_us: int
+    rssi: np.ndarray | None = None
+    time_block: TimeBlock | None = None
+    name: str | None = None
+    kind: str = "sSN"
+    status: tuple[int, int] = (0, 0)
+    comment: str | None = None
+
+
+def encode_scandata_a(c: ScanContent) -> bytes:
     """One CoLa A LMDscandata telegram (framed)."""
-    dist = _millimetres(ranges_m)
-    tc, sc = telegram_counter & 0xFFFF, scan_counter & 0xFFFF
-    ts, tt = t_start_us & 0xFFFFFFFF, t_tx_us & 0xFFFFFFFF
+    layout, status, rssi, kind = c.layout, c.status, c.rssi, c.kind
+    dist = _millimetres(c.ranges_m)
+    tc, sc = c.telegram_counter & 0xFFFF, c.scan_counter & 0xFFFF
+    ts, tt = c.t_start_us & 0xFFFFFFFF, c.t_tx_us & 0xFFFFFFFF
     channel = [_hex_i32(layout.start_angle), format(layout.step, "X"), format(layout.count, "X")]
     toks = [
         "1", "1", format(layout.serial, "X"), format(status[0], "X"), format(status[1], "X"),
@@ -83,15 +90,15 @@ def encode_scandata_a(
         toks += ["1", "RSSI1", "3F800000", "00000000", *channel]
         toks += [format(v & 0xFF, "X") for v in np.asarray(rssi, np.int64).tolist()]
     toks.append("0")  # position
-    for text in (name, comment):
+    for text in (c.name, c.comment):
         if text is None:
             toks.append("0")
         else:
             toks += ["1", format(len(text.encode("latin-1")), "X"), text]
-    if time_block is None:
+    if c.time_block is None:
         toks.append("0")
     else:
-        toks += ["1"] + [format(v, "X") for v in time_block]
+        toks += ["1"] + [format(v, "X") for v in c.time_block]
     toks.append("0")  # event
     return b"\x02" + f"{kind} LMDscandata ".encode() + " ".join(toks).encode("latin-1") + b"\x03"
 
@@ -100,28 +107,15 @@ _HEAD = struct.Struct(">HHIBBHHIIBBBBHII")
 _CHANNEL = struct.Struct(">ffiHH")
 
 
-def encode_scandata_b(
-    layout: ScanLayout,
-    ranges_m: np.ndarray,
-    telegram_counter: int,
-    scan_counter: int,
-    t_start_us: int,
-    t_tx_us: int,
-    rssi: np.ndarray | None = None,
-    time_block: TimeBlock | None = None,
-    name: str | None = None,
-    kind: str = "sSN",
-    *,
-    status: tuple[int, int] = (0, 0),
-    comment: str | None = None,
-) -> bytes:
+def encode_scandata_b(c: ScanContent) -> bytes:
     """One CoLa B LMDscandata telegram (framed)."""
-    dist = _millimetres(ranges_m)
+    layout, status, rssi = c.layout, c.status, c.rssi
+    dist = _millimetres(c.ranges_m)
     channel = _CHANNEL.pack(1.0, 0.0, layout.start_angle, layout.step, layout.count)
     parts = [
         _HEAD.pack(
-            1, 1, layout.serial, status[0], status[1], telegram_counter & 0xFFFF,
-            scan_counter & 0xFFFF, t_start_us & 0xFFFFFFFF, t_tx_us & 0xFFFFFFFF,
+            1, 1, layout.serial, status[0], status[1], c.telegram_counter & 0xFFFF,
+            c.scan_counter & 0xFFFF, c.t_start_us & 0xFFFFFFFF, c.t_tx_us & 0xFFFFFFFF,
             0, 0, 0, 0, 0, layout.scan_frequency, layout.measurement_frequency,
         ),
         b"\x00\x00\x00\x01DIST1",  # no encoders, one 16-bit channel
@@ -134,15 +128,15 @@ def encode_scandata_b(
         parts += [b"\x00\x01RSSI1", channel,
                   (np.asarray(rssi, np.int64) & 0xFF).astype(np.uint8).tobytes()]
     parts.append(b"\x00\x00")  # position
-    for text in (name, comment):
+    for text in (c.name, c.comment):
         if text is None:
             parts.append(b"\x00\x00")
         else:
             raw = text.encode("latin-1")
             parts.append(struct.pack(">HB", 1, len(raw)) + raw)  # u8 length, as the listing
-    if time_block is None:
+    if c.time_block is None:
         parts.append(b"\x00\x00")
     else:
-        parts.append(b"\x00\x01" + struct.pack(">HBBBBBI", *time_block))
+        parts.append(b"\x00\x01" + struct.pack(">HBBBBBI", *c.time_block))
     parts.append(b"\x00\x00")  # event
-    return encode_b(kind, "LMDscandata", b"".join(parts))
+    return encode_b(c.kind, "LMDscandata", b"".join(parts))

@@ -214,30 +214,10 @@ def decode_scandata_a(args: tuple[bytes, ...]) -> ScanData:
         event = (t.take(), t.u32(), t.u32(), t.i32())
     if t.i != len(args):
         raise BadScan("field_count")
-    return ScanData(
-        version,
-        device,
-        serial,
-        status,
-        tcount,
-        scount,
-        t_start,
-        t_tx,
-        inputs,
-        outputs,
-        reserved,
-        scan_f,
-        meas_f,
-        encoders,
-        chans[0],
-        chans[1],
-        position,
-        name,
-        comment,
-        dtime,
-        event,
-        source="cola-a",
-    )
+    head = (version, device, serial, status, tcount, scount, t_start, t_tx, inputs, outputs,
+            reserved, scan_f, meas_f)
+    return ScanData(*head, encoders, *chans, position, name, comment, dtime, event,
+                    source="cola-a")
 
 
 _HEAD_B = struct.Struct(">HHIBBHHIIBBBBHII")
@@ -249,24 +229,9 @@ def decode_scandata_b(args: bytes) -> ScanData:
     n = len(args)
     if n < _HEAD_B.size + 2:
         raise BadScan("length")
-    (
-        version,
-        device,
-        serial,
-        st0,
-        st1,
-        tcount,
-        scount,
-        t_start,
-        t_tx,
-        in0,
-        in1,
-        out0,
-        out1,
-        reserved,
-        scan_f,
-        meas_f,
-    ) = _HEAD_B.unpack_from(mv, 0)
+    v = _HEAD_B.unpack_from(mv, 0)
+    # status, inputs and outputs are pairs of bytes
+    head = (*v[:3], (v[3], v[4]), *v[5:9], (v[9], v[10]), (v[11], v[12]), *v[13:])
     p = _HEAD_B.size
 
     def need(k: int) -> None:
@@ -313,30 +278,8 @@ def decode_scandata_b(args: bytes) -> ScanData:
         # length; Wireshark's dissector reads a u16. A tail that does not fit with u8 lengths
         # is read once more with u16 ones, so either firmware decodes.
         position, name, comment, dtime, event = _tail_b(mv, p, 2)
-    return ScanData(
-        version,
-        device,
-        serial,
-        (st0, st1),
-        tcount,
-        scount,
-        t_start,
-        t_tx,
-        (in0, in1),
-        (out0, out1),
-        reserved,
-        scan_f,
-        meas_f,
-        encoders,
-        chans[0],
-        chans[1],
-        position,
-        name,
-        comment,
-        dtime,
-        event,
-        source="cola-b",
-    )
+    return ScanData(*head, encoders, *chans, position, name, comment, dtime, event,
+                    source="cola-b")
 
 
 def _tail_b(
