@@ -210,21 +210,24 @@ def _shift_tables(n: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-_LO, _HI = _shift_tables(MAX_TELEGRAM)
+_LO, _HI = (t.ravel() for t in _shift_tables(MAX_TELEGRAM))  # flat: row j at j * 256
+# the row offset of each byte: the last n of these for n bytes (byte i's row is n-1-i)
+_ROWS = np.arange(MAX_TELEGRAM - 1, -1, -1) * 256
 
 
 def crc(data: bytes | bytearray | memoryview) -> int:
-    """SICK's CRC, vectorised with numpy (same result as :func:`crc_reference`)."""
+    """SICK's CRC, vectorised with numpy (same result as :func:`crc_reference`): byte i of n
+    looks up row n-1-i of the tables, flat."""
     n = len(data)
     if n == 0:
         return 0
     if n > MAX_TELEGRAM:
         return crc_reference(data)
+    rows = _ROWS[MAX_TELEGRAM - n :]
     d = np.frombuffer(data, np.uint8)
-    j = np.arange(n - 1, -1, -1)
-    acc = np.bitwise_xor.reduce(_LO[j, d])
+    acc = np.bitwise_xor.reduce(_LO.take(rows + d))
     if n > 1:
-        acc ^= np.bitwise_xor.reduce(_HI[j[1:], d[:-1]])
+        acc ^= np.bitwise_xor.reduce(_HI.take(rows[1:] + d[:-1]))
     return int(acc)
 
 
@@ -557,6 +560,8 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 _ANGLES = {n: _frozen(a) for n in VARIANT_BY_COUNT if (a := beam_angles(n)) is not None}
 _SCALE = {Unit.CM: 0.01, Unit.MM: 0.001, Unit.DM: 0.1}
+_UNITS = tuple(Unit)  # by code
+_UNIT_NAMES = {u: u.name.lower() for u in Unit}
 _SCALE_OF_CODE = {int(u): v for u, v in _SCALE.items()}
 _LARGEST = {(u, b): _largest_value(u, b) for u in _SCALE_OF_CODE for b in (13, 14, 15)}
 
@@ -575,7 +580,7 @@ def decode_values(
     flags = (raw >> bits).astype(np.uint8)
     first_error = first_error_code(bits)
     bad = rng >= first_error
-    ranges = rng.astype(np.float64) * _SCALE[unit]
+    ranges = rng * _SCALE[unit]  # float64
     reasons = np.zeros(raw.shape[0], np.uint8)
     if bad.any():
         ranges[bad] = math.nan
@@ -620,9 +625,10 @@ def decode_scan(
     if angles is None:
         return Rejected("count", tg.cmd)
     raw = np.frombuffer(d, "<u2", count=n, offset=2)
-    ranges, reasons, flags = decode_values(raw, Unit(unit_code), measuring_mode)
+    unit = _UNITS[unit_code]
+    ranges, reasons, flags = decode_values(raw, unit, measuring_mode)
     extra: dict[str, object] = {
-        "unit": Unit(unit_code).name.lower(),
+        "unit": _UNIT_NAMES[unit],
         "measuring_mode": measuring_mode,
         "range_bits": bits,
         "partial_bits": (word >> 10) & 0xF,

@@ -45,10 +45,26 @@ class Channel:
 
     @property
     def angles_rad(self) -> np.ndarray:
-        """Scanner-frame angles (REP-103): SICK angle minus 90 deg."""
-        idx = np.arange(self.values.shape[0], dtype=np.float64)
-        deg = (self.start_angle + idx * self.step) / 10000.0 - 90.0
-        return np.deg2rad(deg)
+        """Scanner-frame angles (REP-103): SICK angle minus 90 deg (read-only: one array
+        serves every scan of a field)."""
+        return _angles(self.start_angle, self.step, self.values.shape[0])
+
+
+_ANGLES: dict[tuple[int, int, int], np.ndarray] = {}
+_ANGLES_KEPT = 64  # fields kept: a scanner sends one; corrupt telegrams must not fill memory
+
+
+def _angles(start: int, step: int, n: int) -> np.ndarray:
+    key = (start, step, n)
+    got = _ANGLES.get(key)
+    if got is None:
+        idx = np.arange(n, dtype=np.float64)
+        got = np.deg2rad((start + idx * step) / 10000.0 - 90.0)
+        got.setflags(write=False)
+        if len(_ANGLES) >= _ANGLES_KEPT:
+            _ANGLES.clear()
+        _ANGLES[key] = got
+    return got
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,7 +127,11 @@ class ScanData:
         if dist is None:
             return None
         raw = dist.values
-        ranges = (raw.astype(np.float64) * dist.scale + dist.offset) * 0.001
+        if dist.offset == 0.0 and dist.scale in DIST_SCALES:
+            # the scales SICK sends are powers of two: one product, the very same floats
+            ranges = raw * (dist.scale * 0.001)
+        else:
+            ranges = (raw.astype(np.float64) * dist.scale + dist.offset) * 0.001
         reasons = np.zeros(raw.shape[0], np.uint8)
         # 0 is SICK's "no return" (a range of 0, as is anything a scaling makes non-positive
         # or NaN); beyond the family's reach is no distance either
