@@ -26,7 +26,6 @@ from augv.core.streams.base import StreamDecoder
 from augv.core.streams.cola import ColaStream
 from augv.core.streams.lms2xx import Lms2xxStream
 from augv.core.streams.nmea import NmeaStream
-from augv.core.streams.roads import RoadStream
 
 DecodeStream = Callable[..., tuple[list[dict[str, object]], dict[str, int]]]
 """``decode(data: bytes) -> (records, rejects by reason)``: ``augv decode`` of a whole stream."""
@@ -76,6 +75,10 @@ def _cola(d: Dialect) -> Callable[..., StreamDecoder]:
 
 
 def _roads(*, file: bool = False, **_: Any) -> StreamDecoder:
+    # imported when asked for: augv.core.roads needs numba (1.7 s to import), which augv
+    # decode and the other families never do
+    from augv.core.streams.roads import RoadStream
+
     return RoadStream(file=file)
 
 

@@ -66,7 +66,6 @@ class StreamDecoder(abc.ABC):
 
     def __init__(self, *, file: bool = False) -> None:
         self.file = file
-        self.sessions = 0
         self.in_session = False
         self._rejects: Counter[str] = Counter()
 
@@ -83,7 +82,6 @@ class StreamDecoder(abc.ABC):
         return [] if handler is None else handler(self, value)
 
     def open(self) -> list[Event]:
-        self.sessions += 1
         self.in_session = True
         return self._open()
 
