@@ -1,4 +1,5 @@
-"""NMEA decode throughput: framer + pynmea2 fields + epoch assembler, on one core.
+"""NMEA decode throughput: the GPS driver's stream decoder (framer + pynmea2 fields + epoch
+assembler), on one core.
 
 Two inputs: the simulated receiver's 10 Hz stream (GGA, GSA, RMC, VTG, the sentences a fix is
 made of) and the recorded gpsd logs of tests/data/gps (NUL bytes, garbage, GSV and proprietary
@@ -14,7 +15,7 @@ import time
 from collections.abc import Iterator
 
 from augv.app.benchmarks import Progress, recorded_data, silent
-from augv.core.protocols.nmea import NmeaDecoder
+from augv.core.streams.nmea import NmeaStream
 from drivers.sim.gps import GpsSimulator, straight_line
 
 TARGET = "decode"
@@ -36,7 +37,7 @@ def _measure(data: bytes, repeats: int) -> tuple[float, int, int]:
     times: list[float] = []
     fixes = sentences = 0
     for _ in range(repeats):
-        dec = NmeaDecoder()
+        dec = NmeaStream()
         t0 = time.perf_counter()
         # 64-byte reads, as a serial port at speed delivers them
         out = []
@@ -45,7 +46,7 @@ def _measure(data: bytes, repeats: int) -> tuple[float, int, int]:
         out += dec.flush()
         times.append(time.perf_counter() - t0)
         fixes = len(out)
-        sentences = sum(dec.stats.values())
+        sentences = sum(dec.decoder.stats.values())
     return statistics.median(times), fixes, sentences
 
 

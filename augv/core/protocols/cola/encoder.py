@@ -35,13 +35,13 @@ class ScanLayout:
         return np.deg2rad(sick_deg - 90.0)
 
 
-def _millimetres(ranges_m: np.ndarray) -> np.ndarray:
-    """DIST1's values: whole millimetres, 1..65535, 0 for a beam without a return."""
+def _millimetres(ranges_m: np.ndarray, dtype: str = "<i8") -> np.ndarray:
+    """DIST1's values: whole millimetres, 1..65535, 0 for a beam without a return (NaN, not
+    positive, infinite), as ``dtype``."""
     r = np.asarray(ranges_m, np.float64)
-    dist = np.where(
-        np.isfinite(r) & (r > 0), np.clip(np.round(np.nan_to_num(r) * 1000), 1, 65535), 0
-    )
-    return dist.astype(np.int64)
+    mm = np.rint(r * 1000.0)  # NaN stays NaN: replaced below
+    np.clip(mm, 1, 65535, out=mm)
+    return np.where(np.isfinite(r) & (r > 0), mm, 0).astype(dtype)
 
 
 def _hex_i32(v: int) -> str:
@@ -110,7 +110,7 @@ _CHANNEL = struct.Struct(">ffiHH")
 def encode_scandata_b(c: ScanContent) -> bytes:
     """One CoLa B LMDscandata telegram (framed)."""
     layout, status, rssi = c.layout, c.status, c.rssi
-    dist = _millimetres(c.ranges_m)
+    dist = _millimetres(c.ranges_m, ">u2")
     channel = _CHANNEL.pack(1.0, 0.0, layout.start_angle, layout.step, layout.count)
     parts = [
         _HEAD.pack(
@@ -120,7 +120,7 @@ def encode_scandata_b(c: ScanContent) -> bytes:
         ),
         b"\x00\x00\x00\x01DIST1",  # no encoders, one 16-bit channel
         channel,
-        dist.astype(">u2").tobytes(),
+        dist.tobytes(),
     ]
     if rssi is None:
         parts.append(b"\x00\x00")
