@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from augv.app.commands.sim import configure
+from augv.app.sim.setup import configure
 from augv.core.frame import Command, FrameInputs, FrameRecord
 from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
@@ -56,7 +56,7 @@ Seen = list[tuple[FrameRecord, FrameEntry]]
 def run(sc: Scenario, seed: int | None = None) -> tuple[FastRun, Seen]:
     cfg, devices = configure(sc)
     seen: Seen = []
-    fr = FastRun(sc, cfg, devices, seed, on_frame=lambda r, e: seen.append((r, e)))
+    fr = FastRun(sc, cfg.nav, devices, seed, on_frame=lambda r, e: seen.append((r, e)))
     fr.run()
     return fr, seen
 
@@ -102,7 +102,7 @@ def test_a_range_reaches_the_frame_as_the_world_measured_it(tmp_path: Path) -> N
     sc = short(tmp_path, limit=2.0)
     cfg, devices = configure(sc)
     given = FramesGiven()
-    fr = FastRun(sc, cfg, devices, recording=given)
+    fr = FastRun(sc, cfg.nav, devices, recording=given)
     measured: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {}
     world_ranges = fr.world.ranges
 

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from augv.app.commands.sim import configure
+from augv.app.sim.setup import configure
 from augv.core import replay as replay_module
 from augv.core.inputs import InputAssembler, VcuStateInput
 from augv.core.protocols import cola as C
@@ -100,7 +100,7 @@ def replay_path(sc: Scenario, device: str, family: str, tap: ListTap,
     monkeypatch.setattr(replay_module, "InputAssembler", Collecting)
     cfg, _ = configure(sc)
     vcu = VcuStateInput(CanCodec(), 0x1180, e2e.E2EParams(), 0.1)
-    rp = Replay(cfg, None, vcu, {device: family})
+    rp = Replay(cfg.nav, None, vcu, {device: family})
     for seq, rec in enumerate(tap.records):
         if rec[0] == "chunk":
             rp.feed(Chunk(seq, device, rec[1], rec[2]))
@@ -117,7 +117,7 @@ def fast_path(sc: Scenario, laser: ColaConfig | Lms2xxConfig | None, tap: ListTa
     lasers = dict(devices.lasers)
     if laser is not None:
         lasers["front" if isinstance(laser, Lms2xxConfig) else "terrain"] = laser
-    fr = FastRun(sc, cfg, Devices(lasers, devices.can, devices.vcu, devices.gps))
+    fr = FastRun(sc, cfg.nav, Devices(lasers, devices.can, devices.vcu, devices.gps))
     if laser is None:
         decode = fr.nmea.messages
         stream: StreamDecoder = fr.nmea

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from augv.core.frame import FrameInputs
+from augv.core.frame import FrameInputs, scans_given
 from augv.core.protocols import e2e
 from augv.core.protocols.can import STATE, CanCodec, ProtectedReceiver, VcuState
 from augv.core.protocols.nmea import GpsFix
@@ -144,12 +144,6 @@ class InputAssembler:
         )
 
 
-def _scans(given: Scan | Iterable[Scan] | None) -> list[Scan]:
-    if given is None:
-        return []
-    return [given] if isinstance(given, Scan) else list(given)
-
-
 def ranges_digest(scan: Scan) -> str:
     """A digest of a scan's ranges: 16 hex digits of BLAKE2b over the float64 bytes (NaN where
     a beam has no range), equal exactly when the ranges are (to one chance in 2^64)."""
@@ -166,7 +160,7 @@ def digest(inputs: FrameInputs) -> dict[str, Any]:
     fix = inputs.fix
     vcu = inputs.vcu
     roads = inputs.roads
-    scans = {name: _scans(given) for name, given in sorted(inputs.scans.items())}
+    scans = {name: scans_given(given) for name, given in sorted(inputs.scans.items())}
     return {
         "now_s": inputs.now_s,
         "scans": {name: [float(s.host_time) for s in got] for name, got in scans.items()},

@@ -18,9 +18,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from augv import __version__
-from augv.app import run_channels as rc
 from augv.app.files import read_input
-from augv.app.run_recorder import McapSink
+from augv.app.recording import channels as rc
+from augv.app.recording.recorder import McapSink
 from augv.core.errors import InputError
 from augv.core.families import FAMILIES, byte_families
 from augv.core.protocols.nmea import GpsFix

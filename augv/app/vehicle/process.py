@@ -2,11 +2,11 @@
 
 One asyncio event loop runs everything:
 
-- the **supervisor** (:mod:`augv.app.supervisor`) runs one task per device — the GPS, each
+- the **supervisor** (:mod:`augv.app.vehicle.supervisor`) runs one task per device — the GPS, each
   laser scanner, the CAN bus — and one for the road-centroid datagram socket; a task that dies
   is logged and restarted while the others go on;
-- the **frame loop** wakes on absolute deadlines (:mod:`augv.app.clock`), takes a snapshot of
-  the newest input of each kind, calls the pure frame step (:func:`augv.core.frame.step`), puts
+- the **frame loop** wakes on absolute deadlines (:mod:`augv.app.vehicle.clock`), takes a snapshot
+  of the newest input of each kind, calls the pure frame step (:func:`augv.core.frame.step`), puts
   the protected ``NAV_Command`` on the bus — there is no other sender of it, so its alive
   counter advances only here and a stuck loop looks dead on the bus — then feeds the systemd
   watchdog and publishes the frame on the status socket, which never makes it wait;
@@ -14,8 +14,8 @@ One asyncio event loop runs everything:
 
 The snapshot is the pure :class:`augv.core.inputs.InputAssembler`, fed by the drivers' callbacks:
 the piece a replay runs too. With a recorder (``augv run --record``, ``--foxglove``:
-:mod:`augv.app.run_recorder`) every device's bytes, the bus frames, the decoded scans and fixes
-and every frame go to it; it never makes the loop wait.
+:mod:`augv.app.recording.recorder`) every device's bytes, the bus frames, the decoded scans and
+fixes and every frame go to it; it never makes the loop wait.
 
 Safety: a frame that raises sends STOP with ``INTERNAL_ERROR`` (and starts from a fresh state);
 a frame whose computation overran its budget sends STOP with ``OVERRUN`` instead of its late
@@ -41,12 +41,14 @@ import signal
 import time
 from collections.abc import Callable
 
-from augv.app.clock import FrameClock, Window
 from augv.app.config import AugvConfig
-from augv.app.notify import Notifier
-from augv.app.run_recorder import RunRecorder
-from augv.app.status import StatusServer, frame_message, map_message
-from augv.app.supervisor import Supervisor
+from augv.app.recording.recorder import RunRecorder
+from augv.app.vehicle.clock import FrameClock, Window
+from augv.app.vehicle.notify import Notifier
+from augv.app.vehicle.status.codec import frame_message, map_message
+from augv.app.vehicle.status.gpsd import receiver_device
+from augv.app.vehicle.status.server import StatusServer
+from augv.app.vehicle.supervisor import Supervisor
 from augv.core.errors import EncodeError
 from augv.core.frame import (
     Command,
@@ -54,6 +56,8 @@ from augv.core.frame import (
     FrameInputs,
     FrameRecord,
     FrameState,
+    StopReason,
+    command_frame,
     new_state,
     step,
     stop_command,
@@ -105,6 +109,20 @@ def _try_realtime(priority: int, lock_memory: bool) -> dict[str, object]:
     return out
 
 
+def frame_timings(
+    compute: Window, lateness: Window | None, *, overruns: int, skipped: int, frames: int
+) -> dict[str, object]:
+    """The ``timings`` of a published ``FRAME`` (docs/status.md): compute time and wake lateness
+    in milliseconds, overruns, skipped deadlines, frames."""
+    return {
+        "compute_ms": compute.summary(1000.0),
+        "lateness_ms": lateness.summary(1000.0) if lateness is not None else None,
+        "overruns": overruns,
+        "skipped": skipped,
+        "frames": frames,
+    }
+
+
 class Process:
     """``augv run``: see the module docstring. :meth:`run` until SIGTERM/SIGINT or ``stop()``."""
 
@@ -120,7 +138,7 @@ class Process:
     ) -> None:
         self.cfg = cfg
         self.route = route
-        self.frame_cfg: FrameConfig = cfg
+        self.frame_cfg: FrameConfig = cfg.nav
         self.clock = clock
         self.notifier = notifier or Notifier()
         self.status = status
@@ -189,18 +207,13 @@ class Process:
     # --- the bus -----------------------------------------------------------------------------
 
     def send(self, command: Command) -> bool:
-        """Put ``command`` on the bus now. A value the DBC does not allow is an internal error:
-        a STOP goes out instead (and that cannot fail to encode)."""
-        try:
-            ok = self.link.send_command(
-                command.heading_deg, command.speed_mps, command.mode, command.stop_reason
-            )
-        except EncodeError as exc:
+        """Put ``command`` on the bus now (a value the DBC does not allow is an internal error:
+        ``STOP INTERNAL_ERROR`` goes out instead, see :func:`augv.core.frame.command_frame`)."""
+        sent, ok = self.link.send_command(command)
+        if sent is not command:
             self.internal_errors += 1
-            log.error("command_not_encodable", error=str(exc), command=repr(command))
-            command = stop_command("INTERNAL_ERROR")
-            ok = self.link.send_command(0.0, 0.0, command.mode, command.stop_reason)
-        self.last_command = command
+            log.error("command_not_encodable", command=repr(command))
+        self.last_command = sent
         return ok
 
     def send_status(self, record: FrameRecord | None) -> None:
@@ -235,10 +248,7 @@ class Process:
         """Every Numba kernel compiled or loaded from its cache and run once, the CAN codec
         once (:func:`augv.core.frame.warm_up`)."""
         warm_up(self.frame_cfg, self.route)
-        self.link.codec.encode(
-            "NAV_Command", {"Heading": 0.0, "Speed": 0.0, "Mode": "STOP", "StopReason": "STARTUP"},
-            counter=0, data_id=0,
-        )
+        command_frame(self.link.codec, stop_command(StopReason.STARTUP), counter=0, data_id=0)
 
     # --- the frame loop ----------------------------------------------------------------------
 
@@ -270,7 +280,7 @@ class Process:
             except Exception as exc:  # a bug in the frame: stop, say so, and go on afresh
                 self.internal_errors += 1
                 log.exception("frame_failed", error=repr(exc), seq=tick.seq)
-                command = stop_command("INTERNAL_ERROR")
+                command = stop_command(StopReason.INTERNAL_ERROR)
                 self.state = new_state(self.frame_cfg, self.route)
             spent = time.perf_counter() - t0
             self.compute.add(spent)
@@ -278,7 +288,7 @@ class Process:
             if overrun:
                 self.overruns += 1
                 log.warning("frame_overrun", compute_s=round(spent, 4), budget_s=budget)
-                command = stop_command("OVERRUN", command.heading_deg)
+                command = stop_command(StopReason.OVERRUN, command.heading_deg)
             self.send(command)
             if self.recorder is not None:
                 self.recorder.frame(self.frames + 1, inputs, record, stepped,
@@ -306,16 +316,15 @@ class Process:
         if self.status is None:
             return
         clock = getattr(self, "frame_clock", None)
-        timings = {
-            "compute_ms": self.compute.summary(1000.0),
-            "lateness_ms": clock.lateness.summary(1000.0) if clock else None,
-            "overruns": self.overruns,
-            "skipped": clock.skipped if clock else 0,
-            "frames": self.frames,
-        }
+        timings = frame_timings(self.compute, clock.lateness if clock else None,
+                                overruns=self.overruns, skipped=clock.skipped if clock else 0,
+                                frames=self.frames)
         now = record.time_s if record is not None else self.clock()
+        # the frame the pose is in: the route's, or the first fix's without a route
+        estimator = self.state.estimator
         self.status.publish(frame_message(
-            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings
+            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings,
+            local_frame=estimator.frame if estimator is not None else None,
         ))
         if record is not None:
             self.status.set_map(map_message(record, self.state.work.grid))
@@ -340,6 +349,8 @@ class Process:
         self.realtime = _try_realtime(self.cfg.process.realtime_priority,
                                       self.cfg.process.lock_memory)
         if self.status is not None:
+            self.status.set_devices(receiver_device(self.cfg.gps.transport),
+                                    self.cfg.process.frame_period_s)
             await self.status.start()
         self.supervisor.add("gps", self.gps.run)
         for name, dev in self.lasers.items():
@@ -355,7 +366,7 @@ class Process:
             await self._frames()
         finally:
             # the first thing on the way out: the vehicle is told to stop, and why
-            self.send(stop_command("SHUTDOWN"))
+            self.send(stop_command(StopReason.SHUTDOWN))
             self.notifier.stopping("shutting down: STOP sent")
             log.info("shutdown", frames=self.frames, overruns=self.overruns)
             await self.supervisor.stop()
