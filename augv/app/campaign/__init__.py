@@ -1,0 +1,1 @@
+"""Campaigns: scenarios x seeds run on a Dask cluster, rows in Parquet, a report."""
