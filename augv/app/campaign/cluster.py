@@ -68,6 +68,9 @@ def connect(workers: int, scheduler: str | None) -> Iterator[Any]:
                                   "distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                        host="127.0.0.1", dashboard_address=None,
+                                       # the scheduler's HTTP server (health, metrics) is
+                                       # always started: on loopback, on a free port
+                                       scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                        silence_logs=logging.ERROR,
                                        env={"NUMBA_CACHE_DIR": cache})
             client = Client(cluster)

@@ -77,6 +77,7 @@ def make_row(task: Task, world: World, result: Mapping[str, object]) -> dict[str
         "run_timeout_s": task.timeout_s, "lateral_margin_m": result.get("lateral_margin_m"),
         "augv_version": result.get("augv_version"), "git_commit": result.get("git_commit"),
         "worker": result.get("worker"), "wall_s": result.get("wall_s"),
+        "cpu_s": result.get("cpu_s"),
         "error": result.get("error"),
     }
     if isinstance(summary, Mapping):
@@ -124,6 +125,7 @@ class Campaign:
     scheduler: str | None = None
     record_failed: bool = True
     run: runner.RunFn = runner.summary_of  # what a worker runs (tests put faults in here)
+    submit_until: float | None = None  # time.monotonic() after which nothing new is sent
     rows: dict[int, dict[str, object]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     _in_flight: dict[Any, tuple[str, Task]] = field(default_factory=dict, init=False)
@@ -165,18 +167,25 @@ class Campaign:
         if not todo:
             self.save()
             return progress
+        with cluster.connect(self.workers, self.scheduler) as client:
+            return self.run_on(client, display, todo, progress)
+
+    def run_on(self, client: Any, display: Display, todo: list[Task],
+               progress: Progress | None = None) -> Progress:
+        """Run ``todo`` on the cluster of ``client``."""
+        if progress is None:
+            progress = Progress(total=len(todo))
         paths = sorted({t.scenario_path for t in todo} | {t.config_path for t in todo
                                                           if t.config_path})
-        with cluster.connect(self.workers, self.scheduler) as client:
-            self.notes += cluster.preflight(client, paths, runner.project_version())
-            try:
-                self._loop(client, todo, progress, display)
-            except BaseException:
-                with contextlib.suppress(Exception):
-                    client.cancel(list(self._in_flight), force=True)
-                raise
-            finally:
-                self.save()
+        self.notes += cluster.preflight(client, paths, runner.project_version())
+        try:
+            self._loop(client, todo, progress, display)
+        except BaseException:
+            with contextlib.suppress(Exception):
+                client.cancel(list(self._in_flight), force=True)
+            raise
+        finally:
+            self.save()
         return progress
 
     def _loop(self, client: Any, todo: list[Task], progress: Progress, display: Display) -> None:
@@ -195,8 +204,12 @@ class Campaign:
             self._in_flight[fut] = (kind, task)
             completed.add(fut)
 
-        while queue or self._in_flight:
-            while queue and sum(k == "run" for k, _ in self._in_flight.values()) < limit:
+        def open_() -> bool:
+            return self.submit_until is None or time.monotonic() < self.submit_until
+
+        while (queue and open_()) or self._in_flight:
+            while queue and open_() and \
+                    sum(k == "run" for k, _ in self._in_flight.values()) < limit:
                 submit("run", queue.pop())
             batch = completed.next_batch(block=False) if completed.has_ready() else []
             if not batch:

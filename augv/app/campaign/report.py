@@ -185,6 +185,7 @@ def draw(out: Path, figs: Sequence[Figures]) -> list[str]:
         ax.set_title(f"{f.name}: {len(f.clearances)} runs with something in reach, "
                      f"{f.nothing_near} without", fontsize=9)
         ax.set_ylabel("runs")
+        ax.yaxis.get_major_locator().set_params(integer=True)
         if f.margin_m is not None:
             ax.axvline(f.margin_m, color="#d62728", ls="--", lw=1)
             ax.axvline(f.margin_m / 2, color="#ff7f0e", ls=":", lw=1)
@@ -200,11 +201,12 @@ def draw(out: Path, figs: Sequence[Figures]) -> list[str]:
     for f in figs:
         for what, s in (("arrived", f.arrival), ("clean stop", f.clean_stop),
                         ("contact", f.contact)):
-            if s.n:
-                assert s.rate is not None and s.low is not None and s.high is not None
-                ax.errorbar([100 * s.rate], [y], xerr=[[100 * (s.rate - s.low)],
-                                                       [100 * (s.high - s.rate)]],
-                            fmt="o", color=colours[what], capsize=3)
+            if not s.n:  # no world of the family expects it
+                continue
+            assert s.rate is not None and s.low is not None and s.high is not None
+            ax.errorbar([100 * s.rate], [y], xerr=[[100 * (s.rate - s.low)],
+                                                   [100 * (s.high - s.rate)]],
+                        fmt="o", color=colours[what], capsize=3)
             labels.append(f"{f.name}: {what} ({s.k}/{s.n})")
             y += 1
     ax.set_yticks(range(len(labels)), labels, fontsize=8)

@@ -142,8 +142,9 @@ def _watchdog(task: Task) -> None:
 
 
 def execute(task: Task, run: RunFn = summary_of) -> dict[str, object]:
-    """Run ``task``: its summary or its error, the wall time, the worker, the version."""
-    t0 = time.perf_counter()
+    """Run ``task``: its summary or its error, the wall time and the worker process's CPU time
+    over it, the worker, the version."""
+    t0, c0 = time.perf_counter(), time.process_time()
     dog = None
     if math.isfinite(task.hard_cap_s):
         dog = threading.Timer(task.hard_cap_s, _watchdog, args=(task,))
@@ -166,7 +167,8 @@ def execute(task: Task, run: RunFn = summary_of) -> dict[str, object]:
             dog.cancel()
     version, commit = project_version()
     return {"summary": summary, "error": error, "wall_s": round(time.perf_counter() - t0, 3),
-            "worker": worker_name(), "augv_version": version, "git_commit": commit, **extra}
+            "cpu_s": round(time.process_time() - c0, 3), "worker": worker_name(),
+            "augv_version": version, "git_commit": commit, **extra}
 
 
 def record(task: Task) -> dict[str, object]:

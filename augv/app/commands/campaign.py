@@ -161,32 +161,38 @@ def _check(args: argparse.Namespace) -> None:
         load_config(args.config)  # a bad file is named now, not in every worker
 
 
-def _prepare_out(args: argparse.Namespace) -> tuple[Path, dict[str, Any] | None]:
-    """The campaign's folder, ready; the earlier campaign's request when resuming."""
+def _earlier(args: argparse.Namespace) -> dict[str, Any] | None:
+    """Refuse an --out that cannot serve (before anything is made); the earlier campaign's
+    record when resuming in it."""
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {args.out}: is a file; allowed is a folder")
-    earlier = None
-    if out.is_dir() and any(out.iterdir()):
-        if args.resume:
-            try:
-                earlier = json.loads((out / CAMPAIGN_FILE).read_text())
-            except (OSError, ValueError):
-                raise InputError(f"--resume: {out} holds no campaign ({CAMPAIGN_FILE})") \
-                    from None
-        elif args.force:
-            for name in OWN_FILES:
-                (out / name).unlink(missing_ok=True)
-            for name in OWN_FOLDERS:
-                shutil.rmtree(out / name, ignore_errors=True)
-        else:
-            raise InputError(f"--out {args.out}: is not empty: give --resume to go on with the "
-                             "campaign in it or --force to start afresh")
+    if not (out.is_dir() and any(out.iterdir())):
+        return None
+    if args.resume:
+        try:
+            return json.loads((out / CAMPAIGN_FILE).read_text())  # type: ignore[no-any-return]
+        except (OSError, ValueError):
+            raise InputError(f"--resume: {out} holds no campaign ({CAMPAIGN_FILE})") from None
+    if not args.force:
+        raise InputError(f"--out {args.out}: is not empty: give --resume to go on with the "
+                         "campaign in it or --force to start afresh")
+    return None
+
+
+def _make_out(args: argparse.Namespace) -> Path:
+    """The campaign's folder, made; with --force the earlier campaign's files cleared."""
+    out = Path(args.out)
+    if args.force and out.is_dir():
+        for name in OWN_FILES:
+            (out / name).unlink(missing_ok=True)
+        for name in OWN_FOLDERS:
+            shutil.rmtree(out / name, ignore_errors=True)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {args.out}: cannot be made: {exc.strerror}") from None
-    return out, earlier
+    return out
 
 
 REQUEST_KEYS = ("items", "family", "count", "gen_seed", "seeds", "seed", "config",
@@ -216,29 +222,30 @@ def _resume_request(req: dict[str, Any], earlier: dict[str, Any], given: bool) -
 
 
 def _run_campaign(args: argparse.Namespace, items: list[str]) -> int:
-    _check(args)
     if not items and not args.family and not args.resume:
         raise InputError("give scenario files, folders of them, shipped scenario names or "
-                         "--family NAME")
+                         "--family NAME (and --out DIR)")
+    _check(args)
     from augv.app.campaign import plan
 
     plan.check_families(args.family)
-    out, earlier = _prepare_out(args)
+    earlier = _earlier(args)
     req = _request(args, items)
     if earlier is not None:
         req = _resume_request(req, earlier, bool(items or args.family))
-    files = plan.scenario_files(req["items"])
-    if req["family"]:
-        files += plan.generated_files(req["family"], req["count"], req["gen_seed"],
-                                      out / plan.WORLDS_FOLDER)
-    if not files:
-        raise InputError("no scenarios to run")
+    elif args.resume and not (items or args.family):
+        raise InputError(f"--resume: {args.out} holds no campaign to go on with")
     from augv.app.campaign.worlds import describe
 
-    worlds = {}
-    for f in files:
-        w = describe(f)
-        worlds[str(w.path)] = w
+    # every file given is read and checked before anything is made
+    worlds = {str(w.path): w for w in map(describe, plan.scenario_files(req["items"]))}
+    out = _make_out(args)
+    if req["family"]:
+        generated = plan.generated_files(req["family"], req["count"], req["gen_seed"],
+                                         out / plan.WORLDS_FOLDER)
+        worlds.update({str(w.path): w for w in map(describe, generated)})
+    if not worlds:
+        raise InputError("no scenarios to run")
     tasks = plan.tasks(list(worlds.values()), req["seeds"], req["seed"], req["config"],
                        req["time_limit_s"], req["run_timeout_s"])
     (out / CAMPAIGN_FILE).write_text(json.dumps({"request": req, "runs": len(tasks)}, indent=2)
