@@ -24,7 +24,7 @@ import pytest
 from campaign_worlds import alive, descendants, outcomes, write_worlds
 from scipy.stats import binomtest
 
-from augv.app.campaign import plan
+from augv.app.campaign import plan, runner
 from augv.app.campaign.driver import Campaign, make_row, write_run_dir
 from augv.app.campaign.report import by_family, markdown
 from augv.app.campaign.rows import flatten, verdict
@@ -271,21 +271,29 @@ def test_a_local_campaign_resumes_and_reruns(tmp_path: Path,
     assert main(["campaign", "report", str(out)]) == 0
 
 
-def test_dead_workers_and_runs_past_their_cap_become_error_rows(tmp_path: Path) -> None:
-    worlds = write_worlds(tmp_path / "w", limit=6.0)
-    described = {str(w.path): w for w in map(describe, worlds)}
-    tasks = plan.tasks(list(described.values()), 2, 1, None, None, None)
-    # row 1: the worker process dies; row 3: a run past its 0.5 s cap; the others as they come
-    tasks[3] = dataclasses.replace(tasks[3], timeout_s=0.5)
+def _faulty_campaign(tmp_path: Path, worlds: int, seeds: int, workers: int,
+                     run: runner.RunFn, changes: dict[int, dict[str, float]],
+                     ) -> list[dict[str, object]]:
+    """A campaign whose workers run ``run``, with ``changes`` made to the tasks of some rows."""
+    files = write_worlds(tmp_path / "w", limit=6.0)[:worlds]
+    described = {str(w.path): w for w in map(describe, files)}
+    tasks = plan.tasks(list(described.values()), seeds, 1, None, None, None)
+    for row, change in changes.items():
+        tasks[row] = dataclasses.replace(tasks[row], **change)
     cloudpickle.register_pickle_by_value(campaign_faults)
-    c = Campaign(out=tmp_path / "c", tasks=tasks, worlds=described, workers=2,
-                 run=campaign_faults.die_on_row)
     (tmp_path / "c").mkdir()
-    progress = c.run_all(_quiet)
+    c = Campaign(out=tmp_path / "c", tasks=tasks, worlds=described, workers=workers, run=run)
+    assert c.run_all(_quiet).done == len(tasks)
     rows = _rows(tmp_path / "c")
-    assert len(rows) == len(tasks) == 6 and progress.done == 6
-    assert "worker died running it" in str(rows[1]["error"])
-    assert "KilledWorker" in str(rows[1]["error"]) or "died" in str(rows[1]["error"])
+    assert len(rows) == len(tasks)
+    return rows
+
+
+def test_dead_workers_and_runs_past_their_cap_become_error_rows(tmp_path: Path) -> None:
+    # row 1: the worker process dies, every time; row 3: a run past its 0.5 s cap
+    rows = _faulty_campaign(tmp_path, 3, 2, 2, campaign_faults.die_on_row,
+                            {3: {"timeout_s": 0.5}})
+    assert str(rows[1]["error"]).startswith("worker died running it (KilledWorker)")
     assert str(rows[3]["error"]).startswith("timeout: past its wall-clock cap of 0.5 s")
     assert rows[1]["verdict"] == rows[3]["verdict"] == "error"
     for i in (0, 2, 4, 5):
@@ -293,18 +301,10 @@ def test_dead_workers_and_runs_past_their_cap_become_error_rows(tmp_path: Path) 
 
 
 def test_a_run_stuck_inside_a_step_is_ended_by_the_watchdog(tmp_path: Path) -> None:
-    worlds = write_worlds(tmp_path / "w", limit=6.0)[:2]
-    described = {str(w.path): w for w in map(describe, worlds)}
-    tasks = plan.tasks(list(described.values()), 1, 1, None, None, None)
-    tasks[1] = dataclasses.replace(tasks[1], hard_cap_s=3.0)
-    cloudpickle.register_pickle_by_value(campaign_faults)
-    c = Campaign(out=tmp_path / "c", tasks=tasks, worlds=described, workers=1,
-                 run=campaign_faults.hang_on_row)
-    (tmp_path / "c").mkdir()
-    c.run_all(_quiet)
-    rows = _rows(tmp_path / "c")
+    rows = _faulty_campaign(tmp_path, 2, 1, 1, campaign_faults.hang_on_row,
+                            {1: {"hard_cap_s": 3.0}})
     assert rows[0]["error"] is None
-    assert "worker died running it" in str(rows[1]["error"])
+    assert str(rows[1]["error"]).startswith("worker died running it (KilledWorker)")
 
 
 def test_ctrl_c_leaves_no_process_and_the_rows_so_far(tmp_path: Path) -> None:

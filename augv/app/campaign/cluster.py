@@ -8,8 +8,8 @@ that cluster (``dask scheduler``, ``dask worker``; ``docs/campaigns.md``).
 
 Either way the scheduler is set so that a task whose worker died twice while running it is given
 up on (``allowed_failures = 1``: a killed run is reported as ``KilledWorker``, not retried three
-times; a task that merely shared the dead worker runs again elsewhere), and each worker is given
-one task at a time (``worker-saturation = 1``).
+times; a task that merely shared the dead worker runs again elsewhere), and a worker is given
+no more tasks than it has threads (``worker-saturation = 1``, for the scheduler's queue).
 """
 
 from __future__ import annotations
@@ -72,7 +72,8 @@ def connect(workers: int, scheduler: str | None) -> Iterator[Any]:
                                        # always started: on loopback, on a free port
                                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                        silence_logs=logging.ERROR,
-                                       env={"NUMBA_CACHE_DIR": cache})
+                                       env={"NUMBA_CACHE_DIR": cache},
+                                       preload=["augv.app.campaign.worker_setup"])
             client = Client(cluster)
         else:
             try:

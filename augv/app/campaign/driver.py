@@ -1,7 +1,7 @@
 """A campaign's run: its tasks on a Dask cluster, a row for each, kept in ``runs.parquet``.
 
-Tasks are submitted a few at a time (at most ``in_flight``: twice the cluster's threads) and
-taken as they complete (``distributed.as_completed``), so a campaign of any size holds little
+Tasks are submitted a few at a time (as many as the cluster has worker threads) and taken as
+they complete (``distributed.as_completed``), so a campaign of any size holds little
 in the scheduler and a finished row is never waiting behind a slow one. Every task ends as a
 row: a run that failed in the worker carries its error; a task whose worker died under it
 (``KilledWorker``) or that the cluster lost carries that. A run judged a failure
@@ -36,7 +36,8 @@ from augv.core.errors import AugvError
 RUNS_FOLDER = "runs"
 FLUSH_ROWS = 16
 FLUSH_S = 10.0
-POLL_S = 0.1
+POLL_S = 0.02  # a worker's idle time between its task's end and the next one's arrival
+LIMIT_EVERY_S = 5.0
 
 
 @dataclass
@@ -93,7 +94,7 @@ def failed_result(exc: BaseException) -> dict[str, object]:
     from distributed import KilledWorker
 
     if isinstance(exc, KilledWorker):
-        return {"error": f"worker died running it: {exc}"}
+        return {"error": f"worker died running it (KilledWorker): {exc}"}
     return {"error": f"{type(exc).__name__}: {exc}"}
 
 
@@ -145,12 +146,14 @@ class Campaign:
         write_rows(self.runs_file, [self.rows[k] for k in sorted(self.rows)])
 
     def to_do(self) -> list[Task]:
-        """The tasks not done yet; the rows of those done are taken into :attr:`rows`."""
+        """The tasks not done yet; the rows of those done (of the same scenario file, by its
+        hash) are taken into :attr:`rows`."""
         done = self.done_rows()
         todo = []
         for task in self.tasks:
             old = done.get(task.key)
-            if old is not None:
+            world = self.worlds[task.scenario_path]
+            if old is not None and old.get("scenario_sha256") == world.sha256:
                 self.rows[task.row] = {**old, "row": task.row, "run": task.run}
             else:
                 todo.append(task)
@@ -191,7 +194,10 @@ class Campaign:
     def _loop(self, client: Any, todo: list[Task], progress: Progress, display: Display) -> None:
         from distributed import as_completed
 
-        limit = max(2, 2 * sum(client.nthreads().values()))
+        # one task a worker thread: a task waiting on a worker would share that worker's fate
+        # if the task it waits behind ends the worker (a second death gives it up too)
+        limit = max(1, sum(client.nthreads().values()))
+        limit_at = time.monotonic()
         queue = list(reversed(todo))
         completed = as_completed()
         saved_at, unsaved = time.monotonic(), 0
@@ -208,6 +214,9 @@ class Campaign:
             return self.submit_until is None or time.monotonic() < self.submit_until
 
         while (queue and open_()) or self._in_flight:
+            if time.monotonic() - limit_at > LIMIT_EVERY_S:  # workers come and go
+                limit = max(1, sum(client.nthreads().values()))
+                limit_at = time.monotonic()
             while queue and open_() and \
                     sum(k == "run" for k, _ in self._in_flight.values()) < limit:
                 submit("run", queue.pop())

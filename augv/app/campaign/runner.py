@@ -79,7 +79,9 @@ def worker_name() -> str:
 
 @functools.cache
 def _quiet() -> None:
-    log_setup.configure(level=logging.WARNING)  # as augv sim --fast: the info events off
+    # a campaign's thousands of runs would bury the terminal in the navigation's warnings (a
+    # failed world's NO_PATH stops): what a run did is in its row
+    log_setup.configure(level=logging.ERROR)
 
 
 def prepare(task: Task) -> tuple[Scenario, AugvConfig, Devices]:
