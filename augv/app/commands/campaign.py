@@ -259,12 +259,13 @@ def _drive(args: argparse.Namespace, out: Path, tasks: list[Any], worlds: dict[s
     from augv.app.campaign.report import write_report
 
     workers = args.workers or os.cpu_count() or 1
-    where = args.scheduler or f"{workers} local workers"
+    where = args.scheduler or _count(workers, "local worker")
     campaign = Campaign(out=out, tasks=tasks, worlds=worlds, workers=workers,
                         scheduler=args.scheduler, record_failed=not args.no_record)
     todo = campaign.to_do()
-    print(f"augv campaign: {len(tasks)} runs of {len(worlds)} worlds, {len(todo)} runs to do, "
-          f"on {where} into {out}", file=sys.stderr, flush=True)
+    print(f"augv campaign: {_count(len(tasks), 'run')} of {_count(len(worlds), 'world')}, "
+          f"{_count(len(todo), 'run')} to do, on {where} into {out}", file=sys.stderr,
+          flush=True)
     display = Display("augv campaign", len(tasks))
     progress = None
     try:
@@ -282,6 +283,10 @@ def _drive(args: argparse.Namespace, out: Path, tasks: list[Any], worlds: dict[s
     print(f"augv campaign: {summary_line(progress)}; wrote {campaign.runs_file}, {report}")
     bad = progress.failed + progress.errors
     return 1 if bad else 0
+
+
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}" + ("" if n == 1 else "s")
 
 
 def _rerun(folder: Path, which: str) -> int:
