@@ -411,3 +411,37 @@ def test_a_row_carries_the_world_the_run_and_every_summary_key(tmp_path: Path) -
     assert json.loads(str(row["summary_json"])) == summary
     assert row["verdict"] == "fail" and "did not arrive: ended stuck" in str(row["verdict_reason"])
     assert task.timeout_s == 120.0 + 12.0 and task.hard_cap_s == 2 * 132.0 + 60.0
+
+
+def test_generated_families_are_written_into_the_campaign_and_planned(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Against the generator's interface (FAMILIES, generate(family, count, seed, out_dir)),
+    with a stand-in generator: the files land in the campaign's worlds/ and their marks in the
+    plan."""
+    import types
+
+    from campaign_worlds import SHORT
+
+    def generate(family: str, count: int, seed: int, out_dir: Path) -> list[Path]:
+        out = []
+        for i in range(count):
+            p = out_dir / f"{family}-s{seed}-{i:04d}.toml"
+            p.write_text(SHORT.format(name=p.stem, expect="arrive", limit=9.0, obstacle="",
+                                      family=family, index=i, length=10.0 + i))
+            out.append(p)
+        return out
+
+    fake = types.ModuleType("augv.world.generate")
+    fake.FAMILIES = {"lanes": types.SimpleNamespace(name="lanes", description="x")}  # type: ignore[attr-defined]
+    fake.generate = generate  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "augv.world.generate", fake)
+    with pytest.raises(Exception, match="--family ruts: no such family: allowed is one of lanes"):
+        plan.check_families(["ruts"])
+    files = plan.generated_files(["lanes"], 3, 42, tmp_path / "c" / plan.WORLDS_FOLDER)
+    assert [f.name for f in files] == [f"lanes-s42-000{i}.toml" for i in range(3)]
+    worlds = [describe(f) for f in files]
+    tasks = plan.tasks(worlds, 2, None, None, None, None)
+    assert [t.run for t in tasks[:3]] == ["lanes-s42-0000-seed1", "lanes-s42-0000-seed2",
+                                          "lanes-s42-0001-seed1"]
+    assert {w.family for w in worlds} == {"lanes"}
+    assert [w.columns()["gen_length_m"] for w in worlds] == [10.0, 11.0, 12.0]
