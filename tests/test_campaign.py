@@ -34,6 +34,9 @@ from augv.app.campaign.worlds import describe
 from augv.app.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
+# a bound on a hang, not a measurement: the cluster tests took one to five minutes each on a
+# shared two-core machine
+CLUSTER_TEST_BOUND_S = 900
 
 
 def _quiet(*_: object) -> None:
@@ -207,6 +210,7 @@ def _rows(out: Path) -> list[dict[str, object]]:
     return sorted(read_rows(out / "runs.parquet"), key=lambda r: int(r["row"]))  # type: ignore[call-overload]
 
 
+@pytest.mark.timeout(CLUSTER_TEST_BOUND_S)
 def test_a_local_campaign_resumes_and_reruns(tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     worlds = write_worlds(tmp_path / "worlds")
@@ -289,6 +293,7 @@ def _faulty_campaign(tmp_path: Path, worlds: int, seeds: int, workers: int,
     return rows
 
 
+@pytest.mark.timeout(CLUSTER_TEST_BOUND_S)
 def test_dead_workers_and_runs_past_their_cap_become_error_rows(tmp_path: Path) -> None:
     # row 1: the worker process dies, every time; row 3: a run past its 0.5 s cap
     rows = _faulty_campaign(tmp_path, 3, 2, 2, campaign_faults.die_on_row,
@@ -300,6 +305,7 @@ def test_dead_workers_and_runs_past_their_cap_become_error_rows(tmp_path: Path) 
         assert rows[i]["error"] is None and rows[i]["summary_json"], rows[i]["error"]
 
 
+@pytest.mark.timeout(CLUSTER_TEST_BOUND_S)
 def test_a_run_stuck_inside_a_step_is_ended_by_the_watchdog(tmp_path: Path) -> None:
     rows = _faulty_campaign(tmp_path, 2, 1, 1, campaign_faults.hang_on_row,
                             {1: {"hard_cap_s": 3.0}})
@@ -307,6 +313,7 @@ def test_a_run_stuck_inside_a_step_is_ended_by_the_watchdog(tmp_path: Path) -> N
     assert str(rows[1]["error"]).startswith("worker died running it (KilledWorker)")
 
 
+@pytest.mark.timeout(CLUSTER_TEST_BOUND_S)
 def test_ctrl_c_leaves_no_process_and_the_rows_so_far(tmp_path: Path) -> None:
     write_worlds(tmp_path / "w")
     out = tmp_path / "c"
@@ -348,6 +355,7 @@ def _start(argv: list[str], env: dict[str, str]) -> subprocess.Popen[str]:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(2 * CLUSTER_TEST_BOUND_S)
 def test_a_scheduler_and_two_workers_give_the_local_outcomes(tmp_path: Path) -> None:
     write_worlds(tmp_path / "w")
     dask = str(Path(sys.executable).with_name("dask"))
