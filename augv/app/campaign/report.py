@@ -173,7 +173,7 @@ def markdown(folder: str, rows: Sequence[Row], pictures: Sequence[str], note: st
 
 def draw(out: Path, figs: Sequence[Figures]) -> list[str]:
     """The clearance histograms and the rates with their intervals; the files' names."""
-    from augv.app.render import _pyplot
+    from augv.app.views.render import _pyplot
 
     plt = _pyplot()
     fams = [f for f in figs if f.name != "all"] or list(figs)

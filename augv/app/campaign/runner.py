@@ -87,7 +87,7 @@ def _quiet() -> None:
 def prepare(task: Task) -> tuple[Scenario, AugvConfig, Devices]:
     """The task's scenario (its time limit overridden if the task says so), configuration
     and devices."""
-    from augv.app.commands.sim import configure
+    from augv.app.sim.setup import configure
 
     scenario = load_world(Path(task.scenario_path))
     if task.time_limit_s is not None:
@@ -112,10 +112,10 @@ def simulate(task: Task, deadline: float | None = None,
             raise RunTimeout(f"past its wall-clock cap of {task.timeout_s:g} s at simulated "
                              f"t = {entry.t_s:.1f} s of {limit:g} s")
 
-    fr = FastRun(scenario, cfg, devices, task.seed, on_frame=check)
+    fr = FastRun(scenario, cfg.nav, devices, task.seed, on_frame=check)
     rec = None
     if mcap is not None:
-        from augv.app.commands.sim import recorder_for_run
+        from augv.app.sim.setup import recorder_for_run
 
         rec = recorder_for_run(fr, scenario, cfg, task.seed, mcap)
         fr.recording = rec
@@ -131,7 +131,7 @@ def summary_of(task: Task, deadline: float | None) -> tuple[dict[str, object], d
     """The run's summary, and the columns the campaign adds from its configuration."""
     log, scenario, cfg = simulate(task, deadline)
     return summarise(log), {"time_limit_s": scenario.spec.time_limit_s,
-                            "lateral_margin_m": cfg.cspace.lateral_margin_m}
+                            "lateral_margin_m": cfg.nav.cspace.lateral_margin_m}
 
 
 RunFn = Callable[[Task, float | None], tuple[dict[str, object], dict[str, object]]]
@@ -186,10 +186,10 @@ def record(task: Task) -> dict[str, object]:
             (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
             note = None
             try:
-                from augv.app.sim_pictures import draw_run
+                from augv.app.sim.pictures import draw_run
 
-                draw_run(scenario, log, folder, cfg.vehicle.crossable_trench_width_m,
-                         cfg.cspace.lateral_margin_m)
+                draw_run(scenario, log, folder, cfg.nav.vehicle.crossable_trench_width_m,
+                         cfg.nav.cspace.lateral_margin_m)
             except AugvError as exc:  # no matplotlib on this worker
                 note = str(exc)
             files = {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
