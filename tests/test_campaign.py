@@ -358,11 +358,13 @@ def _start(argv: list[str], env: dict[str, str]) -> subprocess.Popen[str]:
 @pytest.mark.timeout(2 * CLUSTER_TEST_BOUND_S)
 def test_a_scheduler_and_two_workers_give_the_local_outcomes(tmp_path: Path) -> None:
     write_worlds(tmp_path / "w")
-    dask = str(Path(sys.executable).with_name("dask"))
+    # the dask command through this interpreter: a venv that reuses another's packages has no
+    # dask script of its own beside its python
+    dask = [sys.executable, "-m", "dask"]
     env = {**os.environ, "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR",
                                                            str(ROOT / ".numba_cache"))}
     sched_file = tmp_path / "scheduler.json"
-    procs = [_start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+    procs = [_start([*dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                      "--scheduler-file", str(sched_file)], env)]
     started: set[int] = set()
     try:
@@ -372,7 +374,7 @@ def test_a_scheduler_and_two_workers_give_the_local_outcomes(tmp_path: Path) -> 
         address = json.loads(sched_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
         for i in range(2):
-            procs.append(_start([dask, "worker", "--scheduler-file", str(sched_file),
+            procs.append(_start([*dask, "worker", "--scheduler-file", str(sched_file),
                                  "--nthreads", "1", "--no-dashboard", "--name", f"w{i}",
                                  "--host", "127.0.0.1"], env))
         remote, local = tmp_path / "remote", tmp_path / "local"
