@@ -295,11 +295,13 @@ def _faulty_campaign(tmp_path: Path, worlds: int, seeds: int, workers: int,
 
 @pytest.mark.timeout(CLUSTER_TEST_BOUND_S)
 def test_dead_workers_and_runs_past_their_cap_become_error_rows(tmp_path: Path) -> None:
-    # row 1: the worker process dies, every time; row 3: a run past its 0.5 s cap
+    # row 1: the worker process dies, every time; row 3: a run past its 0.05 s cap (the run,
+    # its kernels loaded by the worker's warm-up before its clock, takes over half a second of
+    # CPU)
     rows = _faulty_campaign(tmp_path, 3, 2, 2, campaign_faults.die_on_row,
-                            {3: {"timeout_s": 0.5}})
+                            {3: {"timeout_s": 0.05}})
     assert str(rows[1]["error"]).startswith("worker died running it (KilledWorker)")
-    assert str(rows[3]["error"]).startswith("timeout: past its wall-clock cap of 0.5 s")
+    assert str(rows[3]["error"]).startswith("timeout: past its wall-clock cap of 0.05 s")
     assert rows[1]["verdict"] == rows[3]["verdict"] == "error"
     for i in (0, 2, 4, 5):
         assert rows[i]["error"] is None and rows[i]["summary_json"], rows[i]["error"]
@@ -421,6 +423,49 @@ def test_a_row_carries_the_world_the_run_and_every_summary_key(tmp_path: Path) -
     assert json.loads(str(row["summary_json"])) == summary
     assert row["verdict"] == "fail" and "did not arrive: ended stuck" in str(row["verdict_reason"])
     assert task.timeout_s == 120.0 + 12.0 and task.hard_cap_s == 2 * 132.0 + 60.0
+
+
+KERNEL_MODULES = ("augv.core.costmap", "augv.core.estimator", "augv.core.fusion",
+                  "augv.core.guidance", "augv.core.mdt", "augv.core.mounts", "augv.core.odometry",
+                  "augv.core.planner", "augv.core.frame", "augv.world.raycast")
+
+
+def _overloads() -> dict[str, int]:
+    """How many typed versions each Numba kernel holds: one more is a compilation or a load
+    from the cache."""
+    import importlib
+
+    out: dict[str, int] = {}
+    for name in KERNEL_MODULES:
+        for attr, value in vars(importlib.import_module(name)).items():
+            if hasattr(value, "overloads") and hasattr(value, "py_func"):
+                out[f"{name}.{attr}"] = len(value.overloads)
+    return out
+
+
+def test_a_workers_warm_up_comes_before_its_first_runs_clock(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A worker's first run starts its clock after the warm-up, and compiles or loads no
+    kernel itself; a warm-up that fails is left to the run to report, and tried again."""
+    world = describe(write_worlds(tmp_path, limit=6.0)[1])
+    task = plan.tasks([world], 1, 1, None, None, None)[0]
+    monkeypatch.setattr(runner, "_warmed", False)
+    gone = runner.execute(dataclasses.replace(task, scenario_path=str(tmp_path / "gone.toml")))
+    assert "gone.toml" in str(gone["error"]) and runner._warmed is False
+    seen: list[tuple[bool, dict[str, int]]] = []
+
+    def run(t: plan.Task, deadline: float | None) -> tuple[dict[str, object],
+                                                           dict[str, object]]:
+        seen.append((runner._warmed, _overloads()))
+        return runner.summary_of(t, deadline)
+
+    result = runner.execute(task, run)
+    assert result["error"] is None and result["summary"]
+    warmed, before = seen[0]
+    assert warmed, "the run's clock started before the warm-up"
+    assert sum(before.values()) > 10  # the kernels are found
+    grew = {k: (before.get(k, 0), v) for k, v in _overloads().items() if v != before.get(k, 0)}
+    assert grew == {}, f"kernels first run inside the timed run: {grew}"
 
 
 def test_generated_families_are_written_into_the_campaign_and_planned(

@@ -43,6 +43,11 @@ from augv.world.runlog import FrameEntry, RunLog, summarise
 from augv.world.scenario import Scenario
 
 WATCHDOG_EXIT = 70  # the worker's exit status when its watchdog ends it
+WARM_TIME_LIMIT_S = 2.0  # the simulated length of a worker's warm-up run
+# the warm-up's own watchdog: compiling every kernel on a cold cache took minutes on a loaded
+# two-core machine; one that has not ended in half an hour is stuck
+WARM_CAP_S = 1800.0
+_warmed = False
 
 
 class RunTimeout(Exception):
@@ -137,19 +142,50 @@ def summary_of(task: Task, deadline: float | None) -> tuple[dict[str, object], d
 RunFn = Callable[[Task, float | None], tuple[dict[str, object], dict[str, object]]]
 
 
-def _watchdog(task: Task) -> None:
-    print(f"augv campaign: {task.run} is past its hard cap of {task.hard_cap_s:g} s (stuck "
-          "inside one frame step?): ending this worker", file=sys.stderr, flush=True)
+def _watchdog(what: str, cap_s: float) -> None:
+    print(f"augv campaign: {what} is past its hard cap of {cap_s:g} s (stuck inside one frame "
+          "step?): ending this worker", file=sys.stderr, flush=True)
     os._exit(WATCHDOG_EXIT)
+
+
+def warm(task: Task) -> None:
+    """Once a worker process, before its first run's clock starts: every kernel a run can need
+    compiled, or loaded from Numba's cache (the frame's warm-up, then a short run of the
+    task's world for the world's own kernels). A cold cache's compiling is the worker's, not
+    the run's: inside the run it took over the 132 s cap of a 12 s world on a loaded two-core
+    machine. Whatever goes wrong here is left to the run itself to report."""
+    global _warmed
+    if _warmed:
+        return
+    from augv.core.frame import warm_up
+    from augv.world.fast import FastRun
+
+    dog = threading.Timer(WARM_CAP_S, _watchdog, args=("the warm-up", WARM_CAP_S))
+    dog.daemon = True
+    dog.start()
+    try:
+        _quiet()
+        scenario, cfg, devices = prepare(dataclasses.replace(task,
+                                                             time_limit_s=WARM_TIME_LIMIT_S))
+        fr = FastRun(scenario, cfg.nav, devices, task.seed)
+        warm_up(fr.cfg, fr.route)
+        fr.run()
+        _warmed = True
+    except Exception:
+        pass  # the run that follows meets it again and says so in its row
+    finally:
+        dog.cancel()
 
 
 def execute(task: Task, run: RunFn = summary_of) -> dict[str, object]:
     """Run ``task``: its summary or its error, the wall time and the worker process's CPU time
-    over it, the worker, the version."""
+    over it, the worker, the version. The worker's warm-up (:func:`warm`) comes first, outside
+    the run's cap and its figures."""
+    warm(task)
     t0, c0 = time.perf_counter(), time.process_time()
     dog = None
     if math.isfinite(task.hard_cap_s):
-        dog = threading.Timer(task.hard_cap_s, _watchdog, args=(task,))
+        dog = threading.Timer(task.hard_cap_s, _watchdog, args=(task.run, task.hard_cap_s))
         dog.daemon = True
         dog.start()
     summary: dict[str, object] | None = None
