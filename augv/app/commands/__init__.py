@@ -13,6 +13,7 @@ import re
 # command -> (module in this package, one-line help as the module registers it)
 COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("bench", "measure speed: medians and ratios against peers in one run"),
+    "campaign": ("campaign", "run scenarios x seeds on a Dask cluster; Parquet rows and a report"),
     "can-decode": ("can_decode", "decode a CAN log (candump .log, .asc, .blf, .csv...) "
                                  "with the DBC, checking E2E"),
     "check-config": ("check_config", "validate a configuration file (exit 2 if invalid)"),
