@@ -68,9 +68,10 @@ class VehicleLink:
         # the first frame of each message carries counter 0
         self._counters = {name: e2e.COUNTER_MODULO - 1 for name in (COMMAND, STATUS, DIAG)}
         # NAV's own IDs: on this bus nobody else may send them
-        self._own_ids = frozenset(
-            self.codec.frame_id(n) for n in (COMMAND, STATUS, DIAG) if self.codec.has(n)
-        )
+        self._own_names = {
+            self.codec.frame_id(n): n for n in (COMMAND, STATUS, DIAG) if self.codec.has(n)
+        }
+        self._own_ids = frozenset(self._own_names)
         self.conflicts = 0  # frames with one of NAV's IDs that this link did not send
         self.last_conflict_s: float | None = None
         self.conflict_hold_s = cfg.conflict_hold_s
@@ -144,7 +145,7 @@ class VehicleLink:
         self.counts["bus_conflicts"] += 1
         if first:  # the start of a conflict; its frames are counted, not each logged
             log.error("bus_conflict", frame_id=hex(msg.arbitration_id),
-                      name=self.codec.name_of(msg.arbitration_id), data=bytes(msg.data).hex(),
+                      name=self._own_names[msg.arbitration_id], data=bytes(msg.data).hex(),
                       conflicts=self.conflicts)
 
     def conflict_active(self, now: float | None = None) -> bool:

@@ -41,8 +41,9 @@ def test_the_fake_frame_has_the_shape_of_a_published_frame() -> None:
     fix = loop.inputs().fix
     faults = frame_faults(bus_conflict=False, bus_conflicts=0, late_frames=0,
                           skipped_deadlines=0, internal_errors=0)
+    assert loop.state.estimator is not None
     real = frame_message(record, record.command, seq=30, time_s=record.time_s, fix=fix,
-                         timings=timings, faults=faults)
+                         timings=timings, local_frame=loop.state.estimator.frame, faults=faults)
     assert real.pop("class") == "FRAME"
     # a route point may have no name (this one has none): the fake's is a name
     assert real["waypoint"]["name"] is None

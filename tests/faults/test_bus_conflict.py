@@ -67,6 +67,7 @@ def test_the_link_tells_a_foreign_nav_frame_from_its_own(run: Any) -> None:
 
     link = run(body())
     assert link.conflicts == 3 and link.counts["bus_conflicts"] == 3
+    assert link.counts["internal_errors"] == 0  # each handled (and logged) without a fault
     assert link.last_conflict_s is not None
     assert link.conflict_active(link.last_conflict_s + 1.0)
     assert not link.conflict_active(link.last_conflict_s + 1.01)

@@ -66,7 +66,6 @@ from augv.core.protocols.scan import Scan
 from augv.core.timestamps import to_ns
 from drivers.recording import RAW_ENCODING, raw_topic, session_topic
 
-__all__ = ["RAW_ENCODING", "raw_topic", "session_topic"]  # the raw channels' names, re-exported
 LOCAL, VEHICLE = "local", "vehicle"
 
 # topics
@@ -79,7 +78,6 @@ COMMAND = "/command"
 INPUTS = "/inputs"
 FRAME = "/frame"
 CAN = "/can"
-RAW_ROADS = "/raw/roads"
 
 
 def scan_topic(laser: str) -> str:
@@ -121,8 +119,9 @@ SESSION_SCHEMA: dict[str, Any] = {
     "description": "A device's session: its transport opened (value: the connect count), "
                    "its state changed (value: the new state), its serial line changed speed "
                    "(value: the rate), its driver gave up on a partial telegram (the line went "
-                   "quiet) or something failed (value: what)",
-    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "error"]},
+                   "quiet), its driver speaks another CoLa dialect (value: a or b) or something "
+                   "failed (value: what)",
+    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "dialect", "error"]},
                    "value": _STR},
     "required": ["kind", "value"], "additionalProperties": False,
 }
@@ -177,11 +176,13 @@ FRAME_SCHEMA: dict[str, Any] = {
             "now_s": {"type": "number"},
             "scans": {"type": "object",
                       "additionalProperties": {"type": "array", "items": {"type": "number"}}},
+            "scan_ranges": {"type": "object", "additionalProperties": {
+                "type": "array", "items": {"type": "string", "pattern": "^[0-9a-f]{16}$"}}},
             "fix": {"type": ["object", "null"]}, "vcu_rx_s": _NUM,
             "vcu_counter": {"type": ["integer", "null"]}, "roads_s": _NUM,
             "faults": {"type": "object", "additionalProperties": _STR},
-        }, "required": ["now_s", "scans", "fix", "vcu_rx_s", "vcu_counter", "roads_s",
-                        "faults"]},
+        }, "required": ["now_s", "scans", "scan_ranges", "fix", "vcu_rx_s", "vcu_counter",
+                        "roads_s", "faults"]},
         "step": _NULL_COMMAND, "sent": _NULL_COMMAND["oneOf"][1],
         "overrun": {"type": "boolean"}, "compute_s": {"type": "number"},
         "clearance_m": _NUM, "vehicle_speed_mps": _NUM,
@@ -212,8 +213,7 @@ def run_channels(
     for device, family in sorted(devices.items()):
         specs.append(ChannelSpec(raw_topic(device), RAW_ENCODING, metadata={
             **dict(extra.get(device, {})), "device": device, "family": family}))
-        if family != "roads":
-            specs.append(_json(session_topic(device), SESSION_SCHEMA))
+        specs.append(_json(session_topic(device), SESSION_SCHEMA))
         if frames and device.startswith("lasers."):
             specs.append(_protobuf(scan_topic(device.removeprefix("lasers.")), LaserScan))
     return {s.topic: s for s in specs}

@@ -194,7 +194,7 @@ class RealTimeRun:
         self.recording = folder / "run.mcap"
         self.world = World(scenario, laser_models(cfg.nav, devices), cfg.nav.vehicle,
                            devices.vcu.wheelbase_m)
-        route = scenario.local_route(cfg)
+        route = scenario.local_route(cfg.nav)
         self.nav_to_world = FrameMap(route.frame, self.world.frame)
         self.log = RunLog(scenario.name, seed, scenario.route_xy(), route.length_m(),
                           route.count)
