@@ -414,6 +414,9 @@ class PoseEstimator:
         self._last_fix_t: float | None = None
         self._epoch_key: tuple[object, int] | None = None  # (date, UTC time) of the last fix
         self._epoch_parts: set[str] = set()  # what that epoch has already contributed
+        # the last fix's distance from where the estimate expected it (None: not compared);
+        # beyond relock_offset_m it is a jump (augv.core.gps_checks)
+        self.last_offset_m: float | None = None
 
     # --- inputs ---------------------------------------------------------------------------
 
@@ -467,6 +470,7 @@ class PoseEstimator:
     def update_gps(self, fix: GpsFix) -> FixOutcome:
         """Correct with one receiver epoch, stamped with its ``host_time``."""
         t_fix = fix.host_time
+        self.last_offset_m = None
         if not math.isfinite(t_fix):
             self.stats["bad_time"] += 1
             return FixOutcome.BAD_TIME
@@ -659,6 +663,7 @@ class PoseEstimator:
             h = np.array([x[E] + x[BE], x[N] + x[BN]])
             r_var += (math.hypot(self.cfg.antenna_x_m, self.cfg.antenna_y_m) + abs(v) * lag) ** 2
         nu = np.array([z[0], z[1]]) - h
+        self.last_offset_m = math.hypot(nu[0], nu[1])
         R = np.eye(2) * r_var
         S = H @ self.P @ H.T + R
         # Within a run of refused fixes the gate keeps the innovation covariance of the run's

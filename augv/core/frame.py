@@ -57,6 +57,13 @@ from augv.core.fusion import (
     sample_grid,
 )
 from augv.core.geodesy import LocalFrame
+from augv.core.gps_checks import (
+    ClockState,
+    GpsCheckConfig,
+    JumpState,
+    clock_update,
+    jump_update,
+)
 from augv.core.grid import Grid
 from augv.core.guidance import (
     GuidanceConfig,
@@ -76,6 +83,7 @@ from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, RoadConfig, RoadReport, roads_in_vehicle_frame
 from augv.core.route import LocalRoute, RouteConfig
+from augv.core.scan_checks import BlindState, ScanCheckConfig, assess_scan, blind_update
 from augv.core.waypoints import Guidance, WaypointConfig, WaypointTracker
 
 
@@ -211,6 +219,8 @@ class FrameConfig(NavConfig):
     waypoints: WaypointConfig = field(default_factory=WaypointConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
+    gps_checks: GpsCheckConfig = field(default_factory=GpsCheckConfig)
+    scan_checks: ScanCheckConfig = field(default_factory=ScanCheckConfig)
 
     def check(self, where: str) -> None:
         super().check(where)
@@ -222,6 +232,7 @@ class InputHealth:
     health: Health
     age_s: float | None  # since the input's newest message; None: never
     why: str = ""
+    reason: StopReason | None = None  # the STOP this input asks for, where not its kind's own
 
 
 @dataclass
@@ -274,6 +285,12 @@ class FrameState:
     last_scan_s: dict[str, float] = field(default_factory=dict)  # newest scan seen, by scanner
     goal_odom: np.ndarray | None = None  # the last goal in the odometry frame (goal hysteresis)
     path_odom: np.ndarray | None = None  # the last path, (N, 2) in the odometry frame (ditto)
+    # the receiver's own clock, the jump check (augv.core.gps_checks) and whether the newest
+    # epoch was fresh by that clock (a refinement of it inherits the verdict)
+    gps_clock: ClockState = field(default_factory=ClockState)
+    gps_jump: JumpState = field(default_factory=JumpState)
+    fix_fresh: bool = True
+    blind: dict[str, BlindState] = field(default_factory=dict)  # by scanner (scan_checks)
 
 
 def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
@@ -362,11 +379,73 @@ def _newest_scan_s(given: Scan | Sequence[Scan] | None) -> float | None:
     return max(times) if times else None
 
 
+@dataclass(frozen=True)
+class InputChecks:
+    """This frame's verdicts of the checks on what the inputs say, not only on when they came:
+    the receiver's own clock and the jump check (:mod:`augv.core.gps_checks`), each scanner's
+    blindness (:mod:`augv.core.scan_checks`)."""
+
+    clock: ClockState
+    fix_fresh: bool  # the frame's fix is fresh by the receiver's clock (or carries no time)
+    new_fix: bool  # the frame's fix was not seen by the frame before
+    blind: dict[str, BlindState]
+    plausible: dict[str, Scan | Sequence[Scan] | None]  # the scans that reach the fusion
+    valid_fix_s: float | None  # host time of the newest valid fix fresh by the clock
+
+
+def _fix_key(fix: GpsFix | None) -> tuple[object, ...] | None:
+    return None if fix is None else (fix.time_us, fix.revision, fix.host_time)
+
+
+def check_inputs(inputs: FrameInputs, state: FrameState, cfg: FrameConfig) -> InputChecks:
+    """Run the plausibility checks over this frame's new messages (pure: ``state`` is read,
+    not changed)."""
+    fix = inputs.fix
+    clock, fresh = state.gps_clock, state.fix_fresh
+    new_fix = fix is not None and _fix_key(fix) != state.last_fix_key
+    if fix is not None and new_fix and fix.time_us is not None and (
+        fix.revision == 0 or clock.last_tod_s != fix.time_us / 1e6
+    ):
+        # a new epoch (a refinement of the last one inherits its verdict)
+        clock, verdict = clock_update(clock, fix, cfg.gps_checks)
+        fresh = verdict.fresh
+    elif fix is not None and new_fix and fix.time_us is None:
+        fresh = True  # nothing to judge it by: as before the check
+    valid_s = state.last_valid_fix_s
+    if fix is not None and fix.valid and fresh:
+        valid_s = fix.host_time
+    blind = dict(state.blind)
+    plausible: dict[str, Scan | Sequence[Scan] | None] = dict(inputs.scans)
+    for name, scanner in cfg.scanners.items():
+        given = scans_given(inputs.scans.get(name))
+        if not given:
+            continue
+        last = state.last_scan_s.get(name, -math.inf)
+        b = blind.get(name, BlindState())
+        kept = []
+        for scan in sorted(given, key=lambda sc: float(sc.host_time)):
+            why = assess_scan(scan, scanner, cfg.scan_checks)
+            if float(scan.host_time) > last:
+                b = blind_update(b, float(scan.host_time), why, cfg.scan_checks)
+            if not why:
+                kept.append(scan)
+        blind[name] = b
+        plausible[name] = kept
+    return InputChecks(clock, fresh, new_fix, blind, plausible, valid_s)
+
+
 def assess_inputs(
-    inputs: FrameInputs, state: FrameState, cfg: FrameConfig
+    inputs: FrameInputs,
+    state: FrameState,
+    cfg: FrameConfig,
+    checks: InputChecks | None = None,
 ) -> dict[str, InputHealth]:
-    """Each input's health this frame: ``lasers.<name>``, ``gps``, ``gps_fix``, ``vehicle``,
-    ``roads``."""
+    """Each input's health this frame: ``lasers.<name>``, ``gps`` (a message within its limit),
+    ``gps_time`` (an epoch fresh by the receiver's own clock within the same limit), ``gps_fix``,
+    ``gps_jump``, ``vehicle``, ``roads``. ``checks``: this frame's (:func:`check_inputs`, run
+    here when not given)."""
+    if checks is None:
+        checks = check_inputs(inputs, state, cfg)
     now, lim, faults = inputs.now_s, cfg.limits, inputs.faults
     out: dict[str, InputHealth] = {}
     for name in sorted(cfg.scanners):
@@ -374,17 +453,41 @@ def assess_inputs(
         newest = _newest_scan_s(inputs.scans.get(name))
         if newest is None or (name in state.last_scan_s and state.last_scan_s[name] > newest):
             newest = state.last_scan_s.get(name)  # no new scan this frame: the last one's age
-        out[key] = _health(_age(now, newest), lim.laser_timeout_s, faults.get(key))
+        health = _health(_age(now, newest), lim.laser_timeout_s, faults.get(key))
+        blind = checks.blind.get(name)
+        if health.health == OK and blind is not None and blind.blind:
+            health = InputHealth(FAULT, health.age_s, f"blind: {blind.why}",
+                                 StopReason.LASER_BLIND)
+        out[key] = health
     fix = inputs.fix
     out["gps"] = _health(_age(now, fix.host_time if fix else None), lim.gps_timeout_s,
                          faults.get("gps"))
-    valid_s = fix.host_time if fix is not None and fix.valid else state.last_valid_fix_s
-    out["gps_fix"] = _health(_age(now, valid_s), lim.gps_fix_timeout_s, None)
+    out["gps_time"] = _clock_health(checks.clock, now, lim.gps_timeout_s)
+    out["gps_fix"] = _health(_age(now, checks.valid_fix_s), lim.gps_fix_timeout_s, None)
+    out["gps_jump"] = _jump_health(state.gps_jump, cfg)
     out["vehicle"] = _health(_age(now, inputs.vcu_rx_s), lim.vcu_timeout_s, faults.get("vehicle"))
     roads = inputs.roads
     out["roads"] = _health(_age(now, roads.time_s if roads else None), lim.road_timeout_s,
                            faults.get("roads"))
     return out
+
+
+def _clock_health(clock: ClockState, now: float, limit: float) -> InputHealth:
+    if clock.epochs == 0:
+        return InputHealth(ABSENT, None, "no epoch with a time")
+    age = _age(now, clock.fresh_s)
+    if age is not None and age <= limit:
+        return InputHealth(OK, age)
+    if not clock.trusted or clock.why:
+        return InputHealth(FAULT, age, f"receiver clock: {clock.why}", StopReason.GPS_FROZEN)
+    return InputHealth(STALE, age, f"no fresh epoch for {age:.3f} s, limit {limit} s"
+                       if age is not None else "no fresh epoch")
+
+
+def _jump_health(jump: JumpState, cfg: FrameConfig) -> InputHealth:
+    if jump.active:
+        return InputHealth(FAULT, None, jump.why(cfg.gps_checks), StopReason.GPS_JUMP)
+    return InputHealth(OK, None)
 
 
 def decide(
@@ -401,9 +504,18 @@ def decide(
         return StopReason.OPERATOR
     if health["vehicle"].health != OK:
         return StopReason.STALE_VEHICLE_STATE
-    if any(h.health != OK for k, h in health.items() if k.startswith("lasers.")):
+    lasers = [h for k, h in health.items() if k.startswith("lasers.") and h.health != OK]
+    if lasers:
+        if all(h.reason == StopReason.LASER_BLIND for h in lasers):
+            return StopReason.LASER_BLIND
         return StopReason.STALE_LASER
-    if health["gps"].health != OK or health["gps_fix"].health != OK:
+    if health["gps"].health != OK:
+        return StopReason.STALE_GPS
+    for key in ("gps_time", "gps_jump"):
+        h = health.get(key)
+        if h is not None and h.health != OK:
+            return h.reason or StopReason.STALE_GPS
+    if health["gps_fix"].health != OK:
         return StopReason.STALE_GPS
     if pose is None or not pose.initialised:
         return StopReason.STALE_GPS
@@ -442,13 +554,15 @@ def step(
     now = inputs.now_s
     work = state.work
     grid = work.grid
-    health = assess_inputs(inputs, state, cfg)
+    checks = check_inputs(inputs, state, cfg)
+    health = assess_inputs(inputs, state, cfg, checks)
     vcu = inputs.vcu if health["vehicle"].health == OK else None
     speed = vcu.speed_mps if vcu is not None else math.nan
     yaw_dps = vcu.yaw_rate_dps if vcu is not None else math.nan
 
+    # an implausible scan never reaches the memory (scan_checks)
     fusion, freport = fusion_update(
-        state.fusion, inputs.scans, speed_mps=speed, yaw_rate_rps=math.radians(yaw_dps),
+        state.fusion, checks.plausible, speed_mps=speed, yaw_rate_rps=math.radians(yaw_dps),
         now_s=now, cfg=cfg.fusion, scanners=cfg.scanners,
     )
     lap("fusion")
@@ -456,19 +570,24 @@ def step(
     estimator = state.estimator
     fix = inputs.fix
     fix_outcome = None
-    last_valid = state.last_valid_fix_s
-    key = None if fix is None else (fix.time_us, fix.revision, fix.host_time)
-    if fix is not None and key != state.last_fix_key and fix.valid:
-        if estimator is None and fix.lat is not None and fix.lon is not None:
-            estimator = PoseEstimator(LocalFrame(fix.lat, fix.lon), cfg.estimator)
-        last_valid = fix.host_time
+    jump = state.gps_jump
+    key = _fix_key(fix)
+    # a fix that is not fresh by the receiver's own clock is not given to the estimator
+    usable = fix is not None and checks.new_fix and checks.fix_fresh
+    if (fix is not None and usable and fix.valid and estimator is None
+            and fix.lat is not None and fix.lon is not None):
+        estimator = PoseEstimator(LocalFrame(fix.lat, fix.lon), cfg.estimator)
     if estimator is not None:
         fresh_vcu = inputs.vcu_rx_s is not None and inputs.vcu_rx_s != state.last_vcu_rx_s
         if vcu is not None and fresh_vcu:
             estimator.update_vcu(inputs.vcu_rx_s, vcu.speed_mps, vcu.yaw_rate_dps)
-        if fix is not None and key != state.last_fix_key:
-            fix_outcome = str(estimator.update_gps(fix).value)
+        if fix is not None and usable:
+            outcome = estimator.update_gps(fix).value
+            fix_outcome = str(outcome)
+            jump = jump_update(jump, fix_outcome, estimator.last_offset_m, fix.host_time,
+                               cfg.estimator.relock_offset_m, cfg.gps_checks)
         estimator.advance(now)
+    health["gps_jump"] = _jump_health(jump, cfg)
     pose = estimator.pose() if estimator is not None else None
     lap("estimate")
 
@@ -574,7 +693,7 @@ def step(
         time_s=now,
         command=command,
         last_fix_key=key if key is not None else state.last_fix_key,
-        last_valid_fix_s=last_valid,
+        last_valid_fix_s=checks.valid_fix_s,
         last_vcu_rx_s=inputs.vcu_rx_s if vcu is not None else state.last_vcu_rx_s,
         seq=state.seq + 1,
         started=started,
@@ -586,6 +705,10 @@ def step(
         path_odom=(
             fusion.pose.to_odometry(grid.cells_to_metres(path)) if len(path) > 1 else None
         ),
+        gps_clock=checks.clock,
+        gps_jump=jump,
+        fix_fresh=checks.fix_fresh,
+        blind=checks.blind,
     )
     timings = {
         stage: t - marks[i - 1][1] for i, (stage, t) in enumerate(marks) if i > 0

@@ -282,7 +282,10 @@ class Process:
         signals: dict[str, float | int | str] = {
             "GpsFixQuality": int(fix.quality) if fix is not None and fix.quality is not None
             and 0 <= fix.quality <= 8 else 0,
-            "GpsHealth": h("gps") if h("gps") != "OK" else h("gps_fix"),
+            # the first of the GPS's inputs that is not OK: messages, the receiver's clock,
+            # jumps, a valid fix
+            "GpsHealth": next((h(k) for k in ("gps", "gps_time", "gps_jump", "gps_fix")
+                               if h(k) != "OK" and k in health), "OK" if health else "ABSENT"),
             "Laser1Health": h(lasers[0]) if lasers else "ABSENT",
             "Laser2Health": h(lasers[1]) if len(lasers) > 1 else "ABSENT",
             "VehicleStateHealth": h("vehicle"),
