@@ -60,6 +60,7 @@ from augv.core.config import spec
 from augv.core.protocols.nmea import GpsFix
 
 DAY_S = 86_400.0
+EPS_S = 1e-9  # host times are whole nanoseconds: sums of periods must not slip an epoch
 DRIFT_PER_S = 1e-3
 """How fast the reference offset may fall: 1000 ppm, ten times a free-running crystal's error,
 so a host clock without NTP never looks like a late receiver, while a frozen receiver (whose
@@ -191,7 +192,7 @@ def clock_update(
         return new, ClockVerdict(False, new.why)
     start = state.settle_from_s if state.settle_from_s is not None else host
     run_ref = max(state.settle_ref_s, offset)
-    if host - start >= cfg.time_settle_s:
+    if host - start >= cfg.time_settle_s - EPS_S:
         new = replace(base, trusted=True, why="", settle_from_s=None, settle_ref_s=-math.inf,
                       ref_offset_s=run_ref, fresh_s=host)
         return new, ClockVerdict(True)
@@ -246,6 +247,6 @@ def jump_update(
     if outcome != _ACCEPTED:
         return replace(state, accepted_since_s=None)
     start = state.accepted_since_s if state.accepted_since_s is not None else host_s
-    if host_s - start >= cfg.jump_settle_s:
+    if host_s - start >= cfg.jump_settle_s - EPS_S:
         return JumpState(jumps=state.jumps)
     return replace(state, accepted_since_s=start)

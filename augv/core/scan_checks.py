@@ -41,6 +41,7 @@ from augv.core.config import spec
 from augv.core.mounts import ScannerConfig
 from augv.core.protocols.scan import BeamReason, Scan
 
+EPS_S = 1e-9  # host times are whole nanoseconds: sums of periods must not slip a scan
 _NOT_ERRORS = np.array([BeamReason.VALID, BeamReason.NO_RETURN], dtype=np.uint8)
 
 
@@ -139,7 +140,7 @@ def blind_update(
         return state
     if why:
         since = state.implausible_since_s if state.implausible_since_s is not None else host_s
-        blind = state.blind or host_s - since >= cfg.blind_after_s
+        blind = state.blind or host_s - since >= cfg.blind_after_s - EPS_S
         return replace(state, blind=blind, why=why, implausible_since_s=since,
                        plausible_since_s=None, implausible=state.implausible + 1)
     if not state.blind:
@@ -147,6 +148,6 @@ def blind_update(
             return state
         return replace(state, implausible_since_s=None)
     since = state.plausible_since_s if state.plausible_since_s is not None else host_s
-    if host_s - since >= cfg.clear_after_s:
+    if host_s - since >= cfg.clear_after_s - EPS_S:
         return replace(state, blind=False, implausible_since_s=None, plausible_since_s=None)
     return replace(state, implausible_since_s=None, plausible_since_s=since)

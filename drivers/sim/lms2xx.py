@@ -126,6 +126,9 @@ class Lms2xxSim:
         self._pending_baud = baud
         self._corrupt_next = False
         self._stalled = False
+        # every beam of every scan this raw value while set: a covered window (0), a saturated
+        # receiver (the largest range value), a dazzled one (the dazzle code)
+        self.raw_value: int | None = None
 
     # --- life cycle --------------------------------------------------------------------------
 
@@ -338,6 +341,8 @@ class Lms2xxSim:
         # beyond the range: the "above the maximum" code, never a distance
         code = np.where(code >= first_error, first_error, code)
         raw = np.where(finite, code, no_return).astype("<u2")
+        if self.raw_value is not None:
+            raw = np.full(n, self.raw_value, "<u2")
         word = n | (int(unit) << 14)
         data = struct.pack("<H", word) + raw.tobytes()
         if self.config[AVAILABILITY_INDEX] & REALTIME_INDICES:

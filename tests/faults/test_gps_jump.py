@@ -85,7 +85,7 @@ def test_a_jump_that_ends_before_the_relock_stops_until_the_settle_time() -> Non
     assert first - start <= 0.1 + 1e-9
     drive = next(t for t, m, r in seen if t >= end and m == "DRIVE")
     assert {(m, r) for t, m, r in seen if first <= t < drive} == {("STOP", "GPS_JUMP")}
-    assert CFG.jump_settle_s <= drive - end <= CFG.jump_settle_s + 0.3
+    assert CFG.jump_settle_s - 1e-6 <= drive - end <= CFG.jump_settle_s + 0.3
 
 
 def test_a_jump_that_persists_is_believed_after_the_relock_and_the_settle_time() -> None:
@@ -99,8 +99,8 @@ def test_a_jump_that_persists_is_believed_after_the_relock_and_the_settle_time()
     first = next(t for t, m, r in seen if r == "GPS_JUMP")
     believed = next(t for t, m, r in seen if t > first and m == "DRIVE")
     assert {(m, r) for t, m, r in seen if first <= t < believed} == {("STOP", "GPS_JUMP")}
-    assert hold <= believed - start <= hold + 0.4
+    assert hold - 1e-6 <= believed - start <= hold + 0.4
     back = next(t for t, m, r in seen if t >= end and r == "GPS_JUMP")
     assert back - end <= 0.1 + 1e-9
     again = next(t for t, m, r in seen if t > back and m == "DRIVE")
-    assert hold <= again - end <= hold + 0.4
+    assert hold - 1e-6 <= again - end <= hold + 0.4

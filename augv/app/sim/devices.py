@@ -190,8 +190,10 @@ class SimDevices:
 
 
 def open_ground_front(angles: np.ndarray) -> np.ndarray:
-    """A near-horizontal scanner on open ground: a distant wall all round, 25 m."""
-    return np.full(angles.shape, 25.0)
+    """A near-horizontal scanner on open ground: nothing within its reach, every beam "no
+    return" (as a real one sees it: not a ring of one distance, which is no world a scanner can
+    see, and which augv.core.scan_checks takes for a stuck scanner)."""
+    return np.full(angles.shape, np.nan)
 
 
 def open_ground_terrain(pitch_deg: float = 20.0, height_m: float = 2.0) -> RangesFn:
