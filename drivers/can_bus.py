@@ -79,6 +79,13 @@ class CanConfig:
         default=3,
         metadata=spec(min=1, max=14, doc="in-sequence frames after a resync before acting"),
     )
+    echo_latency_ms: float = field(
+        default=50.0,
+        metadata=spec(
+            min=5.0, max=1000.0,
+            doc="a VCU_State may echo the command before the newest this long after it was sent",
+        ),
+    )
     backoff_initial_s: float = field(
         default=0.1, metadata=spec(min=0.01, max=60.0, doc="first reopen delay of a failed bus")
     )
@@ -298,6 +305,7 @@ class BusSession(Device[can.Message]):
         self._sent: dict[tuple[int, bytes], int] = {}
         self.opened = asyncio.Event()
         self.frame_tap: FrameTap | None = None  # a recorder, attached before start()
+        self.last_tx_s: float | None = None  # when the last frame the bus took was sent
 
     @property
     def bus_open(self) -> bool:
@@ -349,8 +357,9 @@ class BusSession(Device[can.Message]):
             return False
         self._tx_fail_run = 0
         self.counts["tx_frames"] += 1
+        self.last_tx_s = whole_ns(self.clock())
         if self.frame_tap is not None:
-            self.frame_tap.frame(whole_ns(self.clock()), msg, "tx")
+            self.frame_tap.frame(self.last_tx_s, msg, "tx")
         if self._echo:
             key = (msg.arbitration_id, bytes(msg.data))
             self._sent[key] = self._sent.get(key, 0) + 1

@@ -62,9 +62,11 @@ class VehicleLink:
         self._counters = {COMMAND: e2e.COUNTER_MODULO - 1, STATUS: e2e.COUNTER_MODULO - 1}
         # the acceptance of VCU_State is the pure piece a replay runs too
         self.vcu = VcuStateInput(
-            self.codec, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
+            self.codec, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0,
+            echo_latency_s=cfg.echo_latency_ms / 1000.0,
         )
         self._last_verdict: e2e.Verdict | None = None
+        self._echo_stale = False
         self._state_frame_id = self.codec.frame_id(STATE)
         self.session = BusSession(
             cfg,
@@ -115,6 +117,15 @@ class VehicleLink:
         if got.undecodable:
             self.counts["state_undecodable"] += 1
             log.warning("vcu_state_undecodable", out_of_range=list(got.out_of_range) or None)
+        taken = verdict.accepted and not got.undecodable
+        if taken and got.echo_stale != self._echo_stale:  # transitions only, as the verdicts
+            if got.echo_stale:
+                log.warning("vcu_state_echo_stale",
+                            note="VCU_State's CommandEcho does not follow the commands sent")
+            else:
+                log.info("vcu_state_echo_follows")
+            self._echo_stale = got.echo_stale
+        self.counts["vcu_state_echo_stale"] = self.vcu.counts["echo_stale"]
 
     def _sync_counts(self) -> None:
         """The VCU_State verdicts into the one health record, as ``vcu_state_<verdict>``."""
@@ -143,7 +154,12 @@ class VehicleLink:
         self._counters[COMMAND] = counter
         msg = can.Message(arbitration_id=self.codec.frame_id(COMMAND), data=data,
                           is_extended_id=False)
-        return sent, self.session.send(msg)
+        ok = self.session.send(msg)
+        if ok and self.session.last_tx_s is not None:
+            # the VCU_State echoes are judged against what went out, and when (the time the
+            # recording keeps, so that a replay judges them the same)
+            self.vcu.on_sent(msg.arbitration_id, data, self.session.last_tx_s)
+        return sent, ok
 
     def send_status(self, signals: Mapping[str, float | int | str]) -> bool:
         """Send NAV_Status; the caller passes the health signals (counters saturate at 65535)."""

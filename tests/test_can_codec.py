@@ -209,3 +209,27 @@ def test_whole_number_signals_refuse_fractions() -> None:
         codec.encode("NAV_Status", {**good, "FrameOverruns": 1.5}, counter=3, data_id=0x1300)
     with pytest.raises(CanEncodeError, match="whole number"):
         codec.encode("NAV_Status", good, counter=3.5, data_id=0x1300)  # type: ignore[arg-type]
+
+
+def test_vcu_state_uses_all_64_bits_and_echoes_the_command_counter() -> None:
+    """SteeringAngle in 12 bits at 0.025 deg (the +-45 deg contract inside +-51.2), the 4-bit
+    CommandEcho in the bits that freed; the example frame of docs/can.md."""
+    m = MESSAGES[STATE]
+    layout = {s.name: (s.start, s.length, s.scale) for s in m.signals}
+    assert layout["SteeringAngle"] == (48, 12, 0.025) and layout["CommandEcho"] == (60, 4, 1)
+    assert sum(s.length for s in m.signals) == 64
+    steer = m.get_signal_by_name("SteeringAngle")
+    assert (steer.minimum, steer.maximum) == (-45, 45) and steer.is_signed
+    signals = {"DriveMode": "AUTO", "EmergencyStop": "OFF", "Supervision": "TRACKING",
+               "Speed": 2.5, "YawRate": -3.2, "SteeringAngle": -4.0, "CommandEcho": 7}
+    data = CODEC.encode(STATE, signals, counter=1, data_id=IDS[STATE])
+    assert data.hex(" ").upper() == "67 51 FA 00 C0 FE 60 7F"
+    for echo in range(16):
+        for angle in (-45.0, -0.025, 0.0, 12.35, 45.0):
+            got = CODEC.decode(CODEC.frame_id(STATE), CODEC.encode(
+                STATE, {**signals, "CommandEcho": echo, "SteeringAngle": angle}, counter=3,
+                data_id=IDS[STATE]))
+            assert got is not None and got.signals["CommandEcho"] == echo
+            assert math.isclose(got.signals["SteeringAngle"], angle, abs_tol=1e-9)
+    with pytest.raises(CanEncodeError, match="CommandEcho"):
+        CODEC.encode(STATE, {**signals, "CommandEcho": 16}, counter=1, data_id=IDS[STATE])

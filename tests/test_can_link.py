@@ -137,7 +137,8 @@ def test_counter_advances_only_when_a_command_is_sent(run, cfg: CanConfig, tap: 
         ("STOP", "INTERNAL_ERROR"), ("STOP", "INTERNAL_ERROR"), ("STOP", "SHUTDOWN")]
 
 
-def _state_frame(counter: int, data_id: int, speed: float = 1.0) -> can.Message:
+def _state_frame(counter: int, data_id: int, speed: float = 1.0, echo: int = 0) -> can.Message:
+    """A VCU_State; ``echo``: the command counter it answers (the link's first command is 0)."""
     data = CODEC.encode(
         STATE,
         {
@@ -147,6 +148,7 @@ def _state_frame(counter: int, data_id: int, speed: float = 1.0) -> can.Message:
             "Speed": speed,
             "YawRate": 0.0,
             "SteeringAngle": 0.0,
+            "CommandEcho": echo,
         },
         counter=counter,
         data_id=data_id,
@@ -159,6 +161,7 @@ def test_received_state_is_checked_counted_and_times_out(run, cfg: CanConfig, ta
         async with VehicleLink(cfg) as link:
             await link.wait_open(2.0)
             assert not link.latest_state().valid and link.latest_state().state is None
+            link.send_command(stop_command(StopReason.STARTUP))  # counter 0: what they echo
             good = [_state_frame(i, cfg.state_data_id, speed=i / 10) for i in range(8)]
             for m in good[:6]:  # initial, sync_frames (3) syncing, then 2 ok
                 tap.bus.send(m)
@@ -372,6 +375,7 @@ def test_a_failing_frame_handler_is_counted_and_reception_continues(run,
                 return real(frame_id, data)
 
             monkeypatch.setattr(link.codec, "decode", broken_once)
+            link.send_command(stop_command(StopReason.STARTUP))  # counter 0: what they echo
             # decoded only once trusted: initial, sync_frames syncing, then the broken decode
             first_decoded = 1 + cfg.sync_frames
             for i in range(first_decoded + 1):

@@ -98,7 +98,9 @@ def test_navigation_and_sim_vcu_in_separate_processes(interface: str, tmp_path: 
     assert proc.returncode == 0, proc.stderr[-3000:]
     verdict = json.loads(proc.stdout.strip().splitlines()[-1])
     phases = verdict["phases"]
-    assert phases["before"]["valid"] and phases["before"]["supervision"] == "NO_COMMAND"
+    before = phases["before"]
+    assert before["ok"] >= 5 and before["echo_stale"] >= 5 and not before["valid"]
+    assert phases["drive"]["valid"]
     assert phases["drive"]["supervision"] == "TRACKING"
     assert phases["drive"]["max_speed_mps"] > 0.5
     assert phases["silence"]["supervision"] == "SAFE_STOP"
@@ -204,8 +206,11 @@ async def _helper(interface: str, channel: str, vcu_log: str) -> dict[str, Any]:
                     await asyncio.sleep(max(0.0, deadline - time.monotonic()))
                 return top
 
-            await until(lambda: link.latest_state().valid, 10.0)
-            result["phases"]["before"] = snap()
+            # heard before any command: intact, but answering none (CommandEcho), so not taken
+            await until(lambda: link.counts["vcu_state_ok"] >= 5, 10.0)
+            result["phases"]["before"] = snap() | {
+                "echo_stale": link.counts["vcu_state_echo_stale"],
+                "ok": link.counts["vcu_state_ok"]}
             top = await drive(2.5)
             result["phases"]["drive"] = snap() | {"max_speed_mps": top}
             await asyncio.sleep(1.0)  # the planner falls silent

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from augv.core.inputs import SCANS_KEPT, InputAssembler, VcuStateInput, digest, digest_difference
 from augv.core.protocols import e2e
-from augv.core.protocols.can import STATE, CanCodec
+from augv.core.protocols.can import COMMAND, STATE, CanCodec
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 
@@ -33,7 +33,7 @@ def _fix(t: float) -> GpsFix:
 
 
 def _vcu() -> VcuStateInput:
-    return VcuStateInput(CanCodec(), 0x1180, e2e.E2EParams(), 0.1)
+    return VcuStateInput(CanCodec(), 0x1180, e2e.E2EParams(), 0.1, echo_latency_s=0.05)
 
 
 events = st.lists(st.one_of(
@@ -73,8 +73,11 @@ def test_the_newest_accepted_vcu_state_and_only_that() -> None:
     a = InputAssembler(LASERS, vcu)
     fid = codec.frame_id(STATE)
     signals = {"Speed": 2.0, "YawRate": 1.0, "SteeringAngle": 0.0, "DriveMode": "AUTO",
-               "EmergencyStop": "OFF", "Supervision": "TRACKING"}
+               "EmergencyStop": "OFF", "Supervision": "TRACKING", "CommandEcho": 3}
     t = 10.0
+    # the command the states answer (tests/faults/test_vcu_replay.py holds the echo's rules)
+    command = bytes((0, 3, 0, 0, 0, 0, 0, 0))
+    vcu.on_sent(codec.frame_id(COMMAND), command, t - 0.01)
     accepted: list[tuple[int, float]] = []
     for counter in range(6):
         data = codec.encode(STATE, {**signals, "Speed": float(counter)}, counter=counter,

@@ -6,8 +6,9 @@ snapshot (:class:`~augv.core.frame.FrameInputs`). :class:`InputAssembler` is tha
 - **scans**: every scan of each scanner since the last snapshot, oldest first (at most
   ``scans_kept`` of them: the fusion takes them all, see :mod:`augv.core.fusion`);
 - **fix**: the newest fix published (a refined revision replaces its first publication);
-- **VCU state**: the newest ``VCU_State`` the protected receiver accepted and the DBC decoded
-  (:class:`VcuStateInput`, which also counts a timeout as soon as a snapshot sees the gap);
+- **VCU state**: the newest ``VCU_State`` the protected receiver accepted, the DBC decoded and
+  whose ``CommandEcho`` answers the commands this side sent (:class:`VcuStateInput`, which also
+  counts a timeout as soon as a snapshot sees the gap);
 - **roads**: the newest accepted road-centroid datagram;
 - **faults**: what the caller says is faulted (in the process, the drivers' health; in a
   replay, what the recording says the run was told).
@@ -21,14 +22,14 @@ name the first frame whose reconstruction parts from the run.
 
 from __future__ import annotations
 
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from augv.core.frame import FrameInputs, scans_given
 from augv.core.protocols import e2e
-from augv.core.protocols.can import STATE, CanCodec, ProtectedReceiver, VcuState
+from augv.core.protocols.can import COMMAND, STATE, CanCodec, ProtectedReceiver, VcuState
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids
@@ -54,11 +55,28 @@ class VcuFrameResult:
     verdict: e2e.Verdict | None
     undecodable: bool = False
     out_of_range: tuple[str, ...] = ()
+    echo_stale: bool = False  # accepted and decoded, but its echo answers no recent command
 
 
 class VcuStateInput:
     """The newest accepted ``VCU_State``: every received frame through the E2E check (CRC over
-    the data ID, alive counter, timeout) and the DBC; pure (times are given)."""
+    the data ID, alive counter, timeout), the DBC and the command echo; pure (times are given).
+
+    **The echo.** A VCU_State carries in ``CommandEcho`` the alive counter of the last
+    ``NAV_Command`` the VCU accepted. A state answers this side when its echo is the counter of
+    the newest command sent before it was received, or of the one before that while the newest
+    is younger than ``echo_latency_s`` (the VCU has not had it yet: its next state comes within
+    a state period, 20 ms, and the bus's latency). Any other echo is stale: the state is not
+    taken (counted ``echo_stale``), so a VCU that no longer hears the commands, a stuck
+    transmitter that repeats its buffer with a fresh counter, or a replayed recording of states
+    — whose echoes follow commands sent long ago, not these — goes STALE after
+    ``[limits] vcu_timeout_s`` as a silent one does. A single lost command costs the states
+    between the lost one and the next (80 ms), within that timeout. The 4-bit echo cannot tell a
+    replay whose recorded echoes happen to run in step with the present commands, to within
+    ``echo_latency_s``; such an alignment lasts at most to the recording's end, where the echo
+    jumps. Every sent command is given to :meth:`on_sent` with its send time."""
+
+    SENT_KEPT = 4  # commands remembered: more than a state can answer
 
     def __init__(
         self,
@@ -66,12 +84,34 @@ class VcuStateInput:
         data_id: int,
         params: e2e.E2EParams,
         timeout_s: float,
+        *,
+        echo_latency_s: float,
     ) -> None:
         self.codec = codec
         self.frame_id = codec.frame_id(STATE)
+        self.command_id = codec.frame_id(COMMAND)
         self.receiver = ProtectedReceiver(STATE, data_id, params, timeout_s)
+        self.echo_latency_s = echo_latency_s
+        self.sent: deque[tuple[int, float]] = deque(maxlen=self.SENT_KEPT)
+        self.counts: Counter[str] = Counter()
         self.latest: VcuState | None = None
         self.latest_rx: float | None = None
+
+    def on_sent(self, arbitration_id: int, data: bytes, t_s: float) -> None:
+        """A frame this side put on the bus at host time ``t_s`` (only ``NAV_Command`` counts)."""
+        if arbitration_id == self.command_id and len(data) == e2e.FRAME_LENGTH:
+            self.sent.append((e2e.counter_of(data), t_s))
+
+    def answers(self, echo: int | None, rx_s: float) -> bool:
+        """Whether a state received at ``rx_s`` with ``echo`` answers the commands sent."""
+        before = [(c, t) for c, t in self.sent if t <= rx_s]
+        if echo is None or not before:
+            return False
+        newest, t_newest = before[-1]
+        if echo == newest:
+            return True
+        return len(before) >= 2 and echo == before[-2][0] and rx_s - t_newest <= (
+            self.echo_latency_s)
 
     def on_frame(
         self, arbitration_id: int, is_extended: bool, data: bytes, rx_s: float
@@ -85,7 +125,11 @@ class VcuStateInput:
         decoded = self.codec.decode(arbitration_id, data)
         if decoded is None or decoded.out_of_range:
             return VcuFrameResult(verdict, True, tuple(decoded.out_of_range) if decoded else ())
-        self.latest = VcuState.from_signals(decoded.signals)
+        state = VcuState.from_signals(decoded.signals)
+        if not self.answers(state.command_echo, rx_s):
+            self.counts["echo_stale"] += 1
+            return VcuFrameResult(verdict, echo_stale=True)
+        self.latest = state
         self.latest_rx = rx_s
         return VcuFrameResult(verdict)
 

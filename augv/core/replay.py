@@ -8,7 +8,8 @@ process did, purely:
 
 - a chunk goes to its device's stream decoder (:mod:`augv.core.streams`), whose messages go to
   the :class:`~augv.core.inputs.InputAssembler`;
-- a received ``VCU_State`` goes to the assembler's :class:`~augv.core.inputs.VcuStateInput`;
+- a received ``VCU_State`` goes to the assembler's :class:`~augv.core.inputs.VcuStateInput`, and
+  so does every ``NAV_Command`` sent (its echo is judged against them);
 - a tick takes the assembler's snapshot at the recorded tick time with the recorded faults (the
   drivers' health is no decoding matter), compares its digest with the recorded one, runs
   :func:`~augv.core.frame.step` and compares the command with the recorded one.
@@ -200,6 +201,8 @@ class Replay:
         elif isinstance(record, CanFrame):
             if record.direction == "rx" and not record.error:
                 self.vcu.on_frame(record.arbitration_id, record.extended, record.data, record.t)
+            elif record.direction == "tx" and not record.extended:
+                self.vcu.on_sent(record.arbitration_id, record.data, record.t)
         else:
             return self._tick(record)
         return None

@@ -19,9 +19,9 @@ No processes, no sockets, no clock: one loop steps simulated time in the VCU's o
   :func:`augv.core.roads.parse_road_centroids`;
 - **VCU**: :func:`augv.world.vcu.vcu_step` every tick with the ``NAV_Command`` frames the
   navigation sent (encoded by :class:`augv.core.protocols.can.CanCodec` with the frame step's
-  own alive counter and CRC), its ``VCU_State`` checked by
-  :class:`augv.core.protocols.can.ProtectedReceiver` and decoded as
-  :class:`drivers.vehicle_link.VehicleLink` does; the plant state goes to the world;
+  own alive counter and CRC), its ``VCU_State`` checked (E2E, DBC, command echo) by
+  :class:`augv.core.inputs.VcuStateInput` as :class:`drivers.vehicle_link.VehicleLink` does;
+  the plant state goes to the world;
 - **frames** at 10 Hz: every scan received since the last frame, the newest fix, the newest
   accepted VCU_State and its receive time, the newest road centroids; the command goes on the
   bus and reaches the VCU at its next tick.
@@ -59,10 +59,11 @@ from augv.core.frame import (
     step,
 )
 from augv.core.geodesy import LocalFrame
+from augv.core.inputs import VcuStateInput
 from augv.core.protocols import cola as C
 from augv.core.protocols import e2e
 from augv.core.protocols import lms2xx as L
-from augv.core.protocols.can import COMMAND, STATE, CanCodec, ProtectedReceiver, VcuState
+from augv.core.protocols.can import COMMAND, CanCodec, VcuState
 from augv.core.protocols.nmea import GpsFix, NmeaDecoder
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, parse_road_centroids
@@ -194,9 +195,12 @@ class FastRun:
         self.codec = CanCodec(devices.can.dbc or None)
         self.vcu = VcuSimState(vehicle=self.world.initial_vehicle(), drive_mode=vcu_cfg.drive_mode)
         can = devices.can
-        self.receiver = ProtectedReceiver(
-            STATE, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0
+        # the acceptance of VCU_State as augv run's (augv.core.inputs): E2E, DBC, command echo
+        self.vcu_input = VcuStateInput(
+            self.codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0,
+            echo_latency_s=can.echo_latency_ms / 1000.0,
         )
+        self.receiver = self.vcu_input.receiver
         self.inbox: list[tuple[int, bytes]] = []
         self.counter = e2e.COUNTER_MODULO - 1
         self.gps = GpsSimulator(self.world.gps_track, devices.gps, self.seed)
@@ -350,13 +354,11 @@ class FastRun:
         for frame_id, data in out:
             if self.recording is not None:
                 self.recording.can_frame(rx, frame_id, data, "rx")
-            if not self.receiver.on_frame(data, rx).accepted:
-                continue
-            decoded = self.codec.decode(frame_id, data)
-            if decoded is None or decoded.out_of_range:
-                continue
-            self.vcu_state = VcuState.from_signals(decoded.signals)
-            self.vcu_rx_s = rx
+            before = self.vcu_input.latest_rx
+            self.vcu_input.on_frame(frame_id, False, data, rx)
+            if self.vcu_input.latest_rx != before:
+                self.vcu_state = self.vcu_input.latest
+                self.vcu_rx_s = rx
         return True
 
     def _send(self, command: Command) -> Command:
@@ -366,6 +368,7 @@ class FastRun:
                                       data_id=self.devices.can.command_data_id)
         self.counter = counter
         self.inbox.append((self.codec.frame_id(COMMAND), data))
+        self.vcu_input.on_sent(self.codec.frame_id(COMMAND), data, whole_ns(self._now))
         if self.recording is not None:
             self.recording.can_frame(whole_ns(self._now), self.codec.frame_id(COMMAND), data,
                                      "tx")

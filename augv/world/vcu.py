@@ -91,6 +91,9 @@ class VcuSimState:
     time_s: float | None = None
     next_report_s: float | None = None
     counter: int = e2e.COUNTER_MODULO - 1  # the first VCU_State carries 0
+    # the AliveCounter of the last NAV_Command accepted, echoed in VCU_State's CommandEcho (15
+    # before the first: the navigation's first command carries 0)
+    echo: int = e2e.COUNTER_MODULO - 1
     counts: tuple[tuple[str, int], ...] = ()  # verdict counts, sorted, for the status output
 
     def count(self, key: str) -> int:
@@ -126,7 +129,7 @@ def vcu_step(
     params = can_cfg.e2e_params()
     cmd_id = codec.frame_id(COMMAND)
     s = state if state.time_s is not None else replace(state, time_s=now_s, next_report_s=now_s)
-    check, supervision, valid_in_row = s.check, s.supervision, s.valid_in_row
+    check, supervision, valid_in_row, echo = s.check, s.supervision, s.valid_in_row, s.echo
     last_valid, v_target, d_target = s.last_valid_s, s.speed_target_mps, s.steer_target_rad
 
     for frame_id, data in received:
@@ -142,6 +145,7 @@ def vcu_step(
             _bump(counts, "out_of_range")
             valid_in_row = 0
             continue
+        echo = e2e.counter_of(data)  # heard, whether or not it may be followed now
         if s.estop or s.drive_mode != "AUTO":
             _bump(counts, "ignored")  # intact, but nobody may drive the vehicle now
             continue
@@ -191,7 +195,8 @@ def vcu_step(
     if now_s >= next_report - 1e-6:  # 1 µs: float sums of the period must not slip a tick
         counter = e2e.next_counter(counter)
         out.append(
-            (codec.frame_id(STATE), _encode_state(codec, can_cfg, vehicle, s, supervision, counter))
+            (codec.frame_id(STATE),
+             _encode_state(codec, can_cfg, vehicle, s, supervision, counter, echo))
         )
         next_report += period
         if next_report <= now_s:  # late by a whole period or more: skip, never burst
@@ -208,6 +213,7 @@ def vcu_step(
         time_s=now_s,
         next_report_s=next_report,
         counter=counter,
+        echo=echo,
         counts=tuple(sorted(counts.items())),
     )
     return new, out
@@ -224,6 +230,7 @@ def _encode_state(
     s: VcuSimState,
     supervision: str,
     counter: int,
+    echo: int,
 ) -> bytes:
     # Measured values are clipped to the DBC range: a sensor reading beyond it is reported at
     # the limit rather than the VCU falling silent.
@@ -238,6 +245,7 @@ def _encode_state(
             "DriveMode": s.drive_mode,
             "EmergencyStop": "ACTIVE" if s.estop else "OFF",
             "Supervision": supervision,
+            "CommandEcho": echo,
             **{k: _clip(round(x, 2), *codec.limits(STATE, k)) for k, x in measured.items()},
         },
         counter=counter,

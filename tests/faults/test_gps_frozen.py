@@ -158,3 +158,15 @@ def test_the_frame_stops_with_gps_frozen_within_two_frames_and_drives_on() -> No
     loop.epoch += 20
     after = loop.run(30)
     assert any(c.mode == "DRIVE" for c in after[: 10 + int(CFG.time_settle_s * 10) + 3])
+
+
+# --- the real process ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_augv_run_stops_for_a_frozen_and_a_backwards_receiver(tmp_path: Path) -> None:
+    from tests.faults.harness import assert_fault, run_faults
+
+    verdict = run_faults(tmp_path, ["gps_frozen", "gps_backwards"])
+    for fault in verdict["faults"]:
+        assert_fault(fault, "GPS_FROZEN")

@@ -7,6 +7,10 @@ the real ``augv run`` against a simulated receiver whose fixes jump by 1 km."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import pytest
+
 from augv.core.gps_checks import GpsCheckConfig, JumpState, jump_update
 
 CFG = GpsCheckConfig()
@@ -104,3 +108,15 @@ def test_a_jump_that_persists_is_believed_after_the_relock_and_the_settle_time()
     assert back - end <= 0.1 + 1e-9
     again = next(t for t, m, r in seen if t > back and m == "DRIVE")
     assert hold - 1e-6 <= again - end <= hold + 0.4
+
+
+# --- the real process ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_augv_run_stops_for_a_1_km_jump_and_drives_on(tmp_path: Path) -> None:
+    from tests.faults.harness import assert_fault, run_faults
+
+    verdict = run_faults(tmp_path, ["gps_jump"])
+    (fault,) = verdict["faults"]
+    assert_fault(fault, "GPS_JUMP")

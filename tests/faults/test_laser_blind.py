@@ -189,3 +189,16 @@ def test_the_scenes_and_a_drive_through_the_fusion_world_are_plausible() -> None
                 count += 1
             x += 0.5
     assert count > 100
+
+
+# --- the real process ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_augv_run_stops_for_each_blinded_scanner_and_drives_on(tmp_path: Path) -> None:
+    from tests.faults.harness import assert_fault, run_faults
+
+    faults = ["front_zero", "front_largest", "front_dazzle", "terrain_zero"]
+    verdict = run_faults(tmp_path, faults)
+    for fault in verdict["faults"]:
+        assert_fault(fault, "LASER_BLIND")

@@ -135,7 +135,8 @@ def make_replay(rec: Recording) -> Replay:
             codec = CanCodec(dbc)
     else:
         codec = CanCodec(can.dbc or None)
-    vcu = VcuStateInput(codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0)
+    vcu = VcuStateInput(codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0,
+                        echo_latency_s=can.echo_latency_ms / 1000.0)
     return Replay(rec.cfg.nav, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence,
                   rec.device_options)
 

@@ -218,6 +218,7 @@ class VcuState:
     emergency_stop: bool
     supervision: str  # NO_COMMAND / TRACKING / SAFE_STOP / RESUMING
     counter: int
+    command_echo: int | None = None  # AliveCounter of the last NAV_Command the VCU accepted
 
     @classmethod
     def from_signals(cls, s: Mapping[str, float | int | str]) -> VcuState:
@@ -229,4 +230,5 @@ class VcuState:
             emergency_stop=str(s["EmergencyStop"]) == "ACTIVE",
             supervision=str(s["Supervision"]),
             counter=int(s["AliveCounter"]),
+            command_echo=int(s["CommandEcho"]) if "CommandEcho" in s else None,
         )
