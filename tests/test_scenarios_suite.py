@@ -32,10 +32,16 @@ def during(log: RunLog, t0: float, t1: float) -> list[FrameEntry]:
     return [f for f in log.frames if t0 <= f.t_s <= t1]
 
 
+# the reasons of inputs that keep arriving but lie: no shipped scenario has such a fault
+PLAUSIBILITY_STOPS = {"GPS_FROZEN", "GPS_JUMP", "LASER_BLIND"}
+
+
 def assert_safe(log: RunLog) -> None:
     touched = [(f.t_s, f.contacts) for f in log.frames if f.contacts]
     assert not touched, touched[:3]
     assert min(f.clearance_m for f in log.frames) >= MARGIN_M
+    false = [(f.t_s, f.stop_reason) for f in log.frames if f.stop_reason in PLAUSIBILITY_STOPS]
+    assert not false, false[:5]
 
 
 def assert_completed(log: RunLog) -> None:

@@ -11,7 +11,10 @@ Order of work (paper Figure 3):
 
 1. **Inputs**: the age of each against its limit (``[limits]``), its health (OK / STALE /
    FAULT / ABSENT: never seen is ABSENT, older than its limit STALE, a fault the supervisor
-   reports FAULT);
+   reports FAULT), and what the messages say (:func:`check_inputs`): ``gps_time``, the newest
+   epoch fresh by the receiver's own clock, and ``gps_jump`` (:mod:`augv.core.gps_checks`); a
+   blind scanner FAULT, its implausible scans kept from the fusion
+   (:mod:`augv.core.scan_checks`);
 2. **Ego-motion and laser memory** (:mod:`augv.core.fusion`) from the VCU's speed and yaw rate;
 3. **Position estimate** (:mod:`augv.core.estimator`) from the VCU and each new GPS fix;
 4. **Grid** of terrain classes sampled from the memory, road centroids carried to now
@@ -29,9 +32,11 @@ Order of work (paper Figure 3):
 6. **Local goal** (the reachable cell nearest the target), **MDT** path, **heading** by pure
    pursuit and **speed** (:mod:`augv.core.guidance`);
 7. **Decision**, the first that applies: ``OPERATOR`` (the VCU is in MANUAL or its emergency
-   stop is on), ``STALE_VEHICLE_STATE``, ``STALE_LASER`` (a scanner stale, absent or faulted),
-   ``STALE_GPS`` (no GPS message within ``gps_timeout_s``, no valid fix within
-   ``gps_fix_timeout_s``, or no position yet), ``ARRIVED``, ``NO_PATH``; otherwise ``DRIVE``.
+   stop is on), ``STALE_VEHICLE_STATE``, ``LASER_BLIND`` (every scanner that is not OK is blind)
+   or ``STALE_LASER`` (a scanner stale, absent or faulted), ``STALE_GPS`` (no GPS message within
+   ``gps_timeout_s``), ``GPS_FROZEN`` (no epoch fresh by the receiver's clock within it, the
+   clock untrusted), ``GPS_JUMP``, ``STALE_GPS`` (no valid fix within ``gps_fix_timeout_s``, or
+   no position yet), ``ARRIVED``, ``NO_PATH``; otherwise ``DRIVE``.
    A STOP command asks for speed 0 and keeps the path's heading.
 """
 
