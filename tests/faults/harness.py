@@ -79,6 +79,10 @@ def run_faults(tmp_path: Path, faults: list[str], timeout_s: float = 240.0) -> d
     assert verdict["first_drive_s"] is not None, "the vehicle never drove before the faults"
     assert [f["name"] for f in verdict["faults"]] == faults
     assert verdict["run_exit"] == 0 and verdict["leftover_children"] == []
+    # no false STOP: outside the faults (from each injection to the DRIVE after it) none of the
+    # reasons of inputs that lie; before the first DRIVE only STARTUP
+    assert not set(verdict["stops_outside"]) & {"GPS_FROZEN", "GPS_JUMP", "LASER_BLIND"}, verdict
+    assert verdict["startup_reasons"] == ["STARTUP"], verdict
     return verdict
 
 
@@ -299,6 +303,9 @@ async def _scenario(names: list[str], folder: Path) -> dict[str, Any]:
         t0 = time.monotonic()
         first = await tap.wait(lambda m, r: m == "DRIVE", t0, 90.0)
         verdict["first_drive_s"] = None if first is None else first - t0
+        verdict["startup_reasons"] = sorted({r for t, m, r, _, _ in tap.frames
+                                             if first is not None and t < first and m == "STOP"})
+        windows: list[tuple[float, float]] = []
         for name in names if first is not None else []:
             inject, end = FAULTS[name]
             await asyncio.sleep(1.0)
@@ -309,6 +316,7 @@ async def _scenario(names: list[str], folder: Path) -> dict[str, Any]:
             t_end = time.monotonic()
             await end(ctx)
             t_back = await tap.wait(lambda m, r: m == "DRIVE", t_end, 30.0)
+            windows.append((t_inject, t_back if t_back is not None else time.monotonic()))
             stops = [(t, r) for t, m, r, _, _ in tap.frames if t >= t_inject and m == "STOP"]
             t_stop, seen = stops[0] if stops and stops[0][0] <= t_end else (None, None)
             during = sorted({(m, r) for t, m, r, _, _ in tap.frames
@@ -320,6 +328,11 @@ async def _scenario(names: list[str], folder: Path) -> dict[str, Any]:
                 "commands_during": [list(p) for p in during],
                 "drive_again_after_s": None if t_back is None else t_back - t_end,
             })
+        end_s = time.monotonic()
+        verdict["stops_outside"] = sorted({
+            r for t, m, r, _, _ in tap.frames
+            if m == "STOP" and first is not None and first < t < end_s
+            and not any(a <= t <= b for a, b in windows)})
         run.send_signal(signal.SIGTERM)
         verdict["run_exit"] = await asyncio.wait_for(run.wait(), 30.0)
     finally:
