@@ -33,7 +33,9 @@ FRAME: dict[str, Any] = {
     "waypoint": {"index": 3, "count": 12, "name": "wp3", "distance_m": 41.2},
     "inputs": {
         "gps": {"health": "OK", "age_s": 0.04},
+        "gps_time": {"health": "OK", "age_s": 0.04},
         "gps_fix": {"health": "OK", "age_s": 0.04},
+        "gps_jump": {"health": "OK", "age_s": None},
         "lasers.front": {"health": "OK", "age_s": 0.02},
         "lasers.terrain": {"health": "STALE", "age_s": 0.61},
         "vehicle": {"health": "OK", "age_s": 0.01},
