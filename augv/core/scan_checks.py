@@ -42,7 +42,6 @@ from augv.core.mounts import ScannerConfig
 from augv.core.protocols.scan import BeamReason, Scan
 
 EPS_S = 1e-9  # host times are whole nanoseconds: sums of periods must not slip a scan
-_NOT_ERRORS = np.array([BeamReason.VALID, BeamReason.NO_RETURN], dtype=np.uint8)
 
 
 @dataclass(frozen=True)
@@ -84,13 +83,40 @@ class ScanCheckConfig:
 
 def ground_beams(scan: Scan, scanner: ScannerConfig, cfg: ScanCheckConfig) -> np.ndarray:
     """The beams of ``scan`` that meet flat ground within ``ground_reach`` of the scanner's
-    range window (vehicle level, as the fusion takes it)."""
-    rot = scanner.mount.rotation()
+    range window (vehicle level, as the fusion takes it). Read-only: shared between scans of
+    the same fan (a scanner's beams are the same from scan to scan)."""
     a = np.asarray(scan.angles, dtype=np.float64)
-    dz = rot[2, 0] * np.cos(a) + rot[2, 1] * np.sin(a)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(dz < 0.0, scanner.mount.z_m / -dz, np.inf)
-    return (t >= scanner.range_min_m) & (t <= cfg.ground_reach * scanner.range_max_m)
+    n = int(a.shape[0])
+    key = (scanner, cfg.ground_reach, n, float(a[0]) if n else 0.0, float(a[-1]) if n else 0.0)
+    got = _GROUND.get(key)
+    if got is None:
+        rot = scanner.mount.rotation()
+        dz = rot[2, 0] * np.cos(a) + rot[2, 1] * np.sin(a)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(dz < 0.0, scanner.mount.z_m / -dz, np.inf)
+        got = (t >= scanner.range_min_m) & (t <= cfg.ground_reach * scanner.range_max_m)
+        got.setflags(write=False)
+        if len(_GROUND) >= 64:  # a handful of scanners and fans; never grows without bound
+            _GROUND.clear()
+        _GROUND[key] = got
+    return got
+
+
+_GROUND: dict[tuple[object, ...], np.ndarray] = {}
+
+
+def _most_common(values: np.ndarray, more_than: float) -> tuple[float, int]:
+    """The most common of ``values`` and its count, where it may exceed ``more_than`` values
+    (else any value and a count no larger): more than half of them one value puts it in the
+    middle of their order, found in linear time."""
+    n = int(values.shape[0])
+    if more_than >= n / 2:
+        k = n // 2
+        v = float(np.partition(values, k)[k])
+        return v, int(np.count_nonzero(values == v))
+    uniq, counts = np.unique(values, return_counts=True)
+    i = int(np.argmax(counts))
+    return float(uniq[i]), int(counts[i])
 
 
 def assess_scan(scan: Scan, scanner: ScannerConfig, cfg: ScanCheckConfig) -> str:
@@ -99,22 +125,22 @@ def assess_scan(scan: Scan, scanner: ScannerConfig, cfg: ScanCheckConfig) -> str
     n = int(reasons.shape[0])
     if n == 0 or np.asarray(scan.ranges).shape[0] != n or np.asarray(scan.angles).shape[0] != n:
         return ""  # malformed: the fusion counts and leaves it out
-    errors = n - int(np.count_nonzero(np.isin(reasons, _NOT_ERRORS)))
+    # every reason but VALID (0) and NO_RETURN (1) is an error code
+    errors = int(np.count_nonzero(reasons > BeamReason.NO_RETURN))
     if errors > cfg.max_error_fraction * n:
         return f"{errors} of {n} beams error or dazzle codes"
     ranges = np.asarray(scan.ranges, dtype=np.float64)
-    valid = ranges[(reasons == BeamReason.VALID) & np.isfinite(ranges)]
-    if valid.shape[0] > cfg.max_identical_fraction * n:
-        values, counts = np.unique(valid, return_counts=True)
-        k = int(np.argmax(counts))
-        if counts[k] > cfg.max_identical_fraction * n:
-            return f"{int(counts[k])} of {n} beams at exactly {float(values[k]):.3f} m"
+    valid_mask = (reasons == BeamReason.VALID) & np.isfinite(ranges)
+    limit = cfg.max_identical_fraction * n
+    if np.count_nonzero(valid_mask) > limit:
+        value, count = _most_common(ranges[valid_mask], limit)
+        if count > limit:
+            return f"{count} of {n} beams at exactly {value:.3f} m"
     ground = ground_beams(scan, scanner, cfg)
     expected = int(np.count_nonzero(ground))
     if expected >= cfg.min_ground_beams:
         r = ranges[ground]
-        ok = (reasons[ground] == BeamReason.VALID) & (r >= scanner.range_min_m) & (
-            r <= scanner.range_max_m)
+        ok = valid_mask[ground] & (r >= scanner.range_min_m) & (r <= scanner.range_max_m)
         seen = int(np.count_nonzero(ok))
         if seen < cfg.min_ground_fraction * expected:
             return f"sees {seen} of the {expected} beams of ground it must see"
