@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 
 from augv.app.sim.devices import open_ground_front, open_ground_terrain
+from augv.core.families import stream_decoder
 from augv.core.mounts import default_scanners
-from augv.core.protocols import cola as C
 from augv.core.protocols import lms2xx as L
+from augv.core.protocols.cola.dialect import COLA_B
 from augv.core.protocols.scan import Scan
 from augv.core.scan_checks import BlindState, ScanCheckConfig, assess_scan, blind_update
-from augv.core.streams import ColaStream, Lms2xxStream
-from drivers.sim.cola import ScanLayout, encode_scandata
+from drivers.sim.cola import ScanLayout
 
 CFG = ScanCheckConfig()
 SCANNERS = default_scanners()
@@ -50,18 +50,14 @@ def lms_ranges(ranges_m: np.ndarray) -> np.ndarray:
 
 
 def cola_scan(ranges_m: np.ndarray, t: float = 1.0) -> Scan:
-    """What the driver makes of the LMDscandata telegram the simulated LMS1xx sends."""
-    layout = ScanLayout()
-    data = encode_scandata("b", layout, ranges_m, 1, 1, 1_000_000, 1_001_200, None, None,
+    """What the driver's stream decoder makes of the LMDscandata telegram the simulated LMS1xx
+    sends for these ranges."""
+    data = COLA_B.scandata(ScanLayout(), ranges_m, 1, 1, 1_000_000, 1_001_200, None, None,
                            "terrain")
-    scans: list[Scan] = []
-    for payload in C.FramerB().feed(data):
-        tg = C.parse_b(payload)
-        assert isinstance(tg, C.Telegram)
-        scan = C.decode_telegram(tg).to_scan(t)
-        assert scan is not None
-        scans.append(scan)
-    (scan,) = scans
+    stream = stream_decoder("cola-b")
+    stream.open()
+    stream.state("streaming")
+    (scan,) = [m for m in stream.messages(data, t) if isinstance(m, Scan)]
     return scan
 
 
@@ -116,16 +112,16 @@ def test_the_pitched_scanner_must_see_the_ground() -> None:
 
 
 def test_real_captures_are_plausible_on_either_mount() -> None:
-    captures = [("lms2xx_atlas_b0_stream50.bin", lambda p: Lms2xxStream(p, 4), 50),
-                ("colab_lms111_session_first120frames.bin", lambda p: ColaStream(p, "b"), 17),
-                ("colaa_tim55x_sRA_271pts_dist_rssi.raw", lambda p: ColaStream(p, "a"), 1)]
-    for name, make, count in captures:
-        scans: list[Scan] = []
-        stream = make(scans.append)
+    captures = [("lms2xx_atlas_b0_stream50.bin", "lms2xx", {"measuring_mode": 4}, 50),
+                ("colab_lms111_session_first120frames.bin", "cola-b", {}, 17),
+                ("colaa_tim55x_sRA_271pts_dist_rssi.raw", "cola-a", {}, 1)]
+    for name, family, options, count in captures:
+        stream = stream_decoder(family, **options)
         stream.open()
         stream.state("streaming")
-        stream.feed((SICK / name).read_bytes(), 1.0)
-        assert len(scans) == count, name
+        scans = [m for m in stream.messages((SICK / name).read_bytes(), 1.0)
+                 if isinstance(m, Scan)]
+        assert len(scans) == count, (name, len(scans))
         for scan in scans:
             assert assess_scan(scan, FRONT, CFG) == "", name
             assert assess_scan(scan, TERRAIN, CFG) == "", name
