@@ -227,11 +227,21 @@ class CostConfig:
 
 @dataclass(frozen=True)
 class VehicleConfig:
-    """The cost map uses the width (C-space) and the crossable trench width; the length is for
-    the navigation step that follows the path."""
+    """The body and what it can cross. The cost map uses the width (C-space) and the crossable
+    trench width; the frame and the safety layer (:mod:`augv.core.safety`) the whole body: the
+    rectangle from ``front_overhang_m`` ahead of the front axle centre to ``length_m +
+    rear_overhang_m`` behind it, ``width_m`` wide."""
 
     width_m: float = field(default=3.0, metadata=spec(min=0.1, max=20.0))
-    length_m: float = field(default=5.0, metadata=spec(min=0.1, max=50.0))
+    length_m: float = field(
+        default=5.0, metadata=spec(min=0.1, max=50.0, doc="the body behind the front axle")
+    )
+    front_overhang_m: float = field(
+        default=0.0, metadata=spec(min=0.0, max=10.0, doc="the body ahead of the front axle")
+    )
+    rear_overhang_m: float = field(
+        default=0.0, metadata=spec(min=0.0, max=10.0, doc="the body behind length_m")
+    )
     crossable_trench_width_m: float = field(
         default=1.0, metadata=spec(min=0.0, max=20.0, doc="widest trench the tracks can span")
     )

@@ -19,8 +19,8 @@ holds the truth and answers questions about it; it sends nothing and reads no cl
   (``docs/road-centroids.md``): the centre line of the road in view, in the vehicle frame at the
   exposure;
 - **checks**: :meth:`World.collision` and :meth:`World.clearance_m` for the vehicle's footprint
-  (``[vehicle]`` width by length, behind the front axle) against the obstacles and the trenches
-  too wide to cross, :meth:`World.on_road`;
+  (``[vehicle]`` width by length behind the front axle, and the overhangs) against the obstacles
+  and the trenches too wide to cross, :meth:`World.on_road`;
 - **events**: :meth:`World.events_at`, the scenario's timeline (:mod:`augv.world.timeline`).
 
 World frame: x east, y north (the tangent plane at the scenario's origin), yaw counter-clockwise
@@ -131,7 +131,9 @@ class World:
         self._blocking = np.array([p for _, p in self.blocking], dtype=object)
         self._tree = shapely.STRtree(self._blocking)
         self._bbox = np.array([p.bounds for _, p in self.blocking]).reshape(-1, 4)
-        self._reach = math.hypot(vehicle.length_m, vehicle.width_m / 2)
+        rear = vehicle.length_m + vehicle.rear_overhang_m
+        front = vehicle.front_overhang_m
+        self._reach = math.hypot(max(rear, front), vehicle.width_m / 2)
         self.road_lines = [LineString(r.points_m) for r in s.roads]
         areas = [line.buffer(r.width_m / 2, cap_style="flat") for line, r in
                  zip(self.road_lines, s.roads, strict=True)]
@@ -141,8 +143,8 @@ class World:
         t = math.tan(math.radians(cam.half_fov_deg))
         self._view = Polygon([(cam.near_m, -cam.near_m * t), (cam.far_m, -cam.far_m * t),
                               (cam.far_m, cam.far_m * t), (cam.near_m, cam.near_m * t)])
-        hw, length = vehicle.width_m / 2, vehicle.length_m
-        self._body = ((0.0, hw), (-length, hw), (-length, -hw), (0.0, -hw))
+        hw = vehicle.width_m / 2
+        self._body = ((front, hw), (-rear, hw), (-rear, -hw), (front, -hw))
         self._history: deque[tuple[float, VehicleState]] = deque()
         self._times: list[float] = []
         self.apply_vehicle(self.initial_vehicle(), 0.0)
@@ -283,7 +285,8 @@ class World:
     # --- checks ------------------------------------------------------------------------------
 
     def footprint(self, t: float | None = None) -> Polygon:
-        """The body: ``[vehicle] width_m`` by ``length_m`` behind the front axle."""
+        """The body: ``[vehicle] width_m`` wide, from ``front_overhang_m`` ahead of the front
+        axle to ``length_m + rear_overhang_m`` behind it."""
         p = self.pose_at(t)
         c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)
         return shapely.polygons([(p.x_m + c * bx - s * by, p.y_m + s * bx + c * by)
