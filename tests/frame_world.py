@@ -81,7 +81,8 @@ class Loop:
             mode=3, lat=float(lat), lon=float(lon), hdop=1.0, speed_mps=tr.speed,
             course_deg=course, quality=1, satellites=9,
         )
-        vcu = VcuState(tr.speed, math.degrees(tr.yaw_rate), 0.0, "AUTO", False, "TRACKING",
+        vcu = VcuState(tr.speed, math.degrees(tr.yaw_rate), math.degrees(self.steer), "AUTO",
+                       False, "TRACKING",
                        self.epoch % 16)
         base = FrameInputs(now_s=self.t, scans=scans, fix=fix, vcu=vcu, vcu_rx_s=self.t - 0.01)
         return dataclasses.replace(base, **override)  # type: ignore[arg-type]
@@ -97,9 +98,10 @@ class Loop:
     def plant(self, command: Command, dt: float) -> None:
         tr = self.truth
         drive = command.mode == "DRIVE"
+        # a STOP holds the wheels where they are, as the VCU does
         steer = steer_for_heading(
-            math.radians(command.heading_deg) if drive else 0.0, LIMITS.wheelbase_m, 6.0
-        )
+            math.radians(command.heading_deg), LIMITS.wheelbase_m, 6.0
+        ) if drive else self.steer
         rear = VehicleState(
             tr.x - LIMITS.wheelbase_m * math.cos(tr.yaw),
             tr.y - LIMITS.wheelbase_m * math.sin(tr.yaw),
@@ -107,7 +109,7 @@ class Loop:
         )
         for _ in range(4):  # the VCU's own tick
             rear = plant_step(rear, LIMITS, dt / 4, command.speed_mps if drive else 0.0,
-                              steer, 1.5 if drive else 2.0)
+                              steer, 1.5)
         self.steer = rear.steer_rad
         tr.yaw, tr.speed, tr.yaw_rate = rear.yaw_rad, rear.speed_mps, rear.yaw_rate_rps
         tr.x = rear.x_m + LIMITS.wheelbase_m * math.cos(tr.yaw)

@@ -41,6 +41,7 @@ def test_config_is_immutable() -> None:
 # mounts for the laser rows below (written before their own [lasers.X] table, as TOML allows)
 MF = "[lasers.front.mount]\n"
 MA = "[lasers.a.mount]\n"
+SA = "[safety]\nfront_scanner = \"a\"\nterrain_scanner = \"a\"\n"  # the one scanner sees all
 
 
 @pytest.mark.parametrize(
@@ -77,8 +78,14 @@ MA = "[lasers.a.mount]\n"
         (MF + "[lasers.front]\nrange_min_m = 5.0\nrange_max_m = 2.0\n[lasers.front.lms2xx]\n",
          ["'range_max_m'", "> range_min_m"]),
         ("[process]\nframe_budget_s = 0.2\n", ["[process]", "'frame_budget_s'", "frame_period_s"]),
+        ("[safety]\ndeceleration_mps2 = 0\n", ["[safety]", "'deceleration_mps2'", "from 0.1"]),
+        ("[safety]\nreaction_s = 0.2\n", ["[safety]", "unknown key 'reaction_s'",
+                                           "reaction_time_s"]),
+        ("[safety]\nterrain_scanner = \"roof\"\n", ["[safety]", "'terrain_scanner'", "'roof'",
+                                                    "'front', 'terrain'"]),
+        ("[vehicle]\nrear_overhang_m = -1\n", ["[vehicle]", "'rear_overhang_m'", "from 0.0"]),
         ("lasers = 3\n", ["'lasers'", "a table"]),
-        (MA + "[lasers.a]\n[lasers.a.lms2xx]\nport = \"/dev/ttyUSB0\"\n",
+        (MA + SA + "[lasers.a]\n[lasers.a.lms2xx]\nport = \"/dev/ttyUSB0\"\n",
          ["'/dev/ttyUSB0'", "[gps]", "[lasers.a]", "one device per port"]),
         (MA + "[lasers.a]\n[lasers.a.lms2xx]\nportt = 3\n", ["unknown key 'portt'", "port"]),
     ],

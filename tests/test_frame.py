@@ -135,8 +135,10 @@ def test_a_wall_across_the_view_is_no_path() -> None:
     loop = _moving()
     wall = Box(loop.truth.x + 5.0, loop.truth.x + 6.0, -40.0, 40.0, 2.0)
     loop.world = World(boxes=[wall])
-    reasons = [c.stop_reason for c in loop.run(3)]
-    assert reasons[-1] == "NO_PATH"
+    # the first STOP says why; how many frames it takes depends on the speed, which the wall
+    # also bounds (the front scanner's clear range)
+    stops = [c.stop_reason for c in loop.run(5) if c.mode == "STOP"]
+    assert stops and stops[0] == "NO_PATH"
 
 
 def test_arrived_at_the_end_of_the_route() -> None:

@@ -13,7 +13,7 @@ from tests.fusion_world import Box, Trench, World
 EAST = [(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)]
 ROOT = Path(__file__).resolve().parents[1]
 MODULES = ("costmap", "estimator", "fusion", "guidance", "mdt", "mounts", "odometry", "planner",
-           "frame")
+           "frame", "safety", "seen")
 
 
 def _overloads() -> dict[str, int]:

@@ -74,6 +74,17 @@ from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, RoadConfig, RoadReport, roads_in_vehicle_frame
 from augv.core.route import LocalRoute, RouteConfig
+from augv.core.safety import (
+    UNSAFE,
+    Body,
+    GuardInputs,
+    Motion,
+    SafetyConfig,
+    SafetyReport,
+    SafetyState,
+    guard,
+    new_safety_state,
+)
 from augv.core.waypoints import Guidance, WaypointConfig, WaypointTracker
 
 OK, STALE, FAULT, ABSENT = "OK", "STALE", "FAULT", "ABSENT"
@@ -155,10 +166,12 @@ class FrameConfig(NavConfig):
     waypoints: WaypointConfig = field(default_factory=WaypointConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def check(self, where: str) -> None:
         super().check(where)
         self.fusion.check_setup(Grid.from_config(self.grid), self.scanners, where + " [fusion]")
+        self.safety.check_setup(self.scanners, where + " [safety]")
 
 
 @dataclass(frozen=True)
@@ -195,8 +208,18 @@ def _costmap_grid(cfg: FrameConfig, grid: Grid) -> tuple[Grid, int, np.ndarray]:
     ext = Grid(grid.rows + rows, grid.cols, grid.resolution_m,
                grid.x_min_m - rows * grid.resolution_m, grid.y_max_m)
     xs, ys = ext.cell_centres()
-    body = (xs <= 0.0) & (xs >= -cfg.vehicle.length_m) & (np.abs(ys) <= cfg.vehicle.width_m / 2)
-    return ext, rows, body
+    return ext, rows, Body.of(cfg.vehicle).covers(xs, ys)
+
+
+def _safety_grid(cfg: FrameConfig, costmap_grid: Grid) -> Grid:
+    """The grid the safety layer finds hazards on: the cost map's when it reaches a cell past
+    the body's rear and the layer's margin (``[cspace] body_behind``), else that grid reaching
+    so far back."""
+    res = costmap_grid.resolution_m
+    need = Body.of(cfg.vehicle).x_rear_m - cfg.safety.lateral_margin_m - res
+    rows = max(0, math.ceil((costmap_grid.x_min_m - need) / res - 1e-9))
+    return Grid(costmap_grid.rows + rows, costmap_grid.cols, res,
+                costmap_grid.x_min_m - rows * res, costmap_grid.y_max_m)
 
 
 @dataclass
@@ -218,6 +241,7 @@ class FrameState:
     last_scan_s: dict[str, float] = field(default_factory=dict)  # newest scan seen, by scanner
     goal_odom: np.ndarray | None = None  # the last goal in the odometry frame (goal hysteresis)
     path_odom: np.ndarray | None = None  # the last path, (N, 2) in the odometry frame (ditto)
+    safety: SafetyState | None = None  # the safety layer's buffers and last ground range
 
 
 def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
@@ -251,6 +275,7 @@ def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
         estimator=PoseEstimator(route.frame, cfg.estimator) if route is not None else None,
         tracker=WaypointTracker(route, cfg.waypoints) if route is not None else None,
         work=work,
+        safety=new_safety_state(_safety_grid(cfg, cm_grid)),
     )
 
 
@@ -276,6 +301,7 @@ class FrameRecord:
     roads: RoadReport
     fix_outcome: str | None  # what the estimator did with this frame's new fix
     timings: dict[str, float]  # seconds per stage, when a timer was given
+    safety: SafetyReport | None = None  # what the safety layer did (augv.core.safety)
 
 
 def _age(now: float, t: float | None) -> float | None:
@@ -418,6 +444,7 @@ def step(
         work.params, work.costmap_grid, terrain=classes, roads=roads,
         speed_mps=max(0.0, speed) if math.isfinite(speed) else 0.0, first_row=work.back_rows,
     )
+    around = classes  # reaching behind the front axle: the safety layer's map
     classes = classes[work.back_rows :]
     lap("costmap")
 
@@ -501,6 +528,9 @@ def step(
     else:
         command = stop_command(reason, heading)
     lap("guidance")
+    command, safety, safety_state = _guard(command, inputs, state, cfg, fusion, vcu, around,
+                                           path, limits)
+    lap("safety")
 
     new = FrameState(
         fusion=fusion,
@@ -522,6 +552,7 @@ def step(
         path_odom=(
             fusion.pose.to_odometry(grid.cells_to_metres(path)) if len(path) > 1 else None
         ),
+        safety=safety_state,
     )
     timings = {
         stage: t - marks[i - 1][1] for i, (stage, t) in enumerate(marks) if i > 0
@@ -532,9 +563,39 @@ def step(
         seq=new.seq, time_s=now, command=command, inputs=health, classes=classes,
         costmap=costmap, start=start, goal=goal, path=path, lookahead=lookahead,
         target_xy=target, pose=pose, waypoint=waypoint, speed_limits=limits, fusion=freport,
-        roads=rreport, fix_outcome=fix_outcome, timings=timings,
+        roads=rreport, fix_outcome=fix_outcome, timings=timings, safety=safety,
     )
     return command, new, record
+
+
+def _guard(
+    command: Command, inputs: FrameInputs, state: FrameState, cfg: FrameConfig,
+    fusion: FusionState, vcu: VcuState | None, around: np.ndarray, path: np.ndarray,
+    limits: dict[str, float],
+) -> tuple[Command, SafetyReport, SafetyState]:
+    """The safety layer (:mod:`augv.core.safety`) on the frame's command: the speed limits
+    within what was seen join ``limits``; a DRIVE command is slowed, or replaced by STOP
+    ``UNSAFE_COMMAND``, when the body's stopping sweep would come within the margin of a
+    hazard."""
+    work = state.work
+    safety = state.safety or new_safety_state(_safety_grid(cfg, work.costmap_grid))
+    grid = safety.work.grid
+    if grid.x_min_m < work.costmap_grid.x_min_m:
+        around = sample_grid(fusion, grid)  # the cost map's grid stops short of the body's rear
+        xs, ys = grid.cell_centres()
+        around[Body.of(cfg.vehicle).covers(xs, ys)] = Terrain.CROSS_COUNTRY
+    motion = None
+    if vcu is not None:
+        motion = Motion.of(vcu.speed_mps, vcu.yaw_rate_dps, vcu.steering_deg, cfg.safety)
+    g = GuardInputs(command.mode, command.heading_deg, command.speed_mps, around, path,
+                    work.grid, motion, inputs.scans, inputs.now_s, fusion.pose,
+                    fusion.poses.pose_at)
+    speed, report, new = guard(g, safety, limits, cfg.safety, cfg.vehicle, cfg.scanners)
+    if command.mode != DRIVE:
+        return command, report, new
+    if speed is None:
+        return stop_command(UNSAFE, command.heading_deg), report, new
+    return Command(DRIVE, command.heading_deg, round(speed, 2)), report, new
 
 
 # --- start-up ----------------------------------------------------------------------------------
@@ -549,6 +610,7 @@ def warm_up(cfg: FrameConfig, route: LocalRoute | None = None) -> None:
 
     from augv.core.costmap import distance_m, near_distance_m, rasterise_polyline, trench_width
     from augv.core.protocols.scan import BeamReason
+    from augv.core.safety import warm_up as safety_warm_up
 
     state = new_state(cfg, route)
     origin = route.frame if route is not None else LocalFrame(1.3, 103.8)
@@ -580,3 +642,4 @@ def warm_up(cfg: FrameConfig, route: LocalRoute | None = None) -> None:
     ref = Planner(grid.shape, diagonal=reference.diagonal, implementation="reference")
     cost = np.full(grid.shape, 3, dtype=np.int32)
     ref.solve(cost, (grid.rows - 1, grid.cols // 2), (0, grid.cols // 2))
+    safety_warm_up(cfg.safety, cfg.vehicle, grid)

@@ -30,7 +30,7 @@ from augv.core.route import parse_route, to_local
 
 TARGET = "frame"
 ORIGIN = (1.3, 103.8)
-STAGES = ("fusion", "estimate", "costmap", "plan", "guidance")
+STAGES = ("fusion", "estimate", "costmap", "plan", "guidance", "safety")
 
 
 def _frames(n: int) -> Iterator[FrameInputs]:
