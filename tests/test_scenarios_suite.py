@@ -6,14 +6,18 @@ GPS noise."""
 from __future__ import annotations
 
 import functools
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 
 from augv.app.commands.sim import configure
+from augv.core.resources import shipped_path
 from augv.world.fast import FastRun
 from augv.world.runlog import FrameEntry, RunLog, summarise
-from augv.world.scenario import load_scenario
+from augv.world.scenario import SCENARIO_FOLDER, load_scenario
 
 pytestmark = pytest.mark.slow
 
@@ -134,3 +138,33 @@ def test_loop_1km_over_20_seeds(seed: int) -> None:
     assert_completed(log)
     ratio = float(s["distance_m"]) / float(s["route_length_m"])  # type: ignore[arg-type]
     assert 0.85 <= ratio <= 1.15, ratio  # no circling near waypoints
+
+
+def ditch_at(speed_mps: float, folder: Path) -> Path:
+    """ditch-head-on with its speeds set to ``speed_mps`` (its ``[config.guidance]``)."""
+    table = tomllib.loads(shipped_path(SCENARIO_FOLDER, "ditch-head-on.toml").read_text())
+    table["config"]["guidance"] = {
+        "max_speed_mps": speed_mps, "road_speed_mps": speed_mps,
+        "cross_country_speed_mps": speed_mps,
+    }
+    path = folder / f"ditch-head-on-{speed_mps:g}.toml"
+    path.write_bytes(tomli_w.dumps(table).encode())
+    return path
+
+
+@pytest.mark.parametrize("speed", [3.0, 5.0, 6.0, 8.0])
+def test_a_ditch_met_head_on_is_stopped_for_at_any_speed(speed: float, tmp_path: Path) -> None:
+    """A 6 m ditch across the way that the pitched scanner sees 5.5 m ahead: whatever the
+    configured speed, the body never reaches its edge and the vehicle stops before it (on the
+    truth: the footprint's clearance to the ditch stays positive, the front axle ends at rest
+    short of the edge)."""
+    sc = load_scenario(str(ditch_at(speed, tmp_path)))
+    cfg, devices = configure(sc)
+    assert cfg.guidance.max_speed_mps == speed
+    log = FastRun(sc, cfg, devices, None).run()
+    edge = sc.spec.trenches[0].rect_m[0]  # type: ignore[index]
+    assert not any(f.contacts for f in log.frames)
+    assert min(f.clearance_m for f in log.frames) > 0.1
+    last = log.frames[-20:]
+    assert all(f.speed_mps == 0.0 for f in last) and last[-1].x_m < edge
+    assert all(f.mode == "STOP" or f.speed_cmd_mps == 0.0 for f in last)
