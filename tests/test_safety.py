@@ -98,8 +98,9 @@ def test_the_prediction_follows_the_simulated_vcu_s_plant(
     v0: float, steer0: float, heading: float, speed: float
 ) -> None:
     """The simulated VCU's kinematic bicycle in its 5 ms steps, steering for the command's
-    heading, at the command's speed for the reaction time, then braking at the service
-    deceleration: the predicted poses lie on its track within 3 cm."""
+    heading at the command's speed for the reaction time, then a STOP as the VCU makes it
+    (braking at the service deceleration, the wheels held): the predicted poses lie on its
+    track within 3 cm."""
     cfg = dataclasses.replace(SAFETY, distance_margin_m=0.0)
     poses = predict(Motion(v0, steer0), heading, speed, cfg, BODY)
     lim = VehicleLimits()
@@ -108,8 +109,9 @@ def test_the_prediction_follows_the_simulated_vcu_s_plant(
     track = [(0.0, 0.0)]
     t = 0.0
     while t < cfg.reaction_time_s - 1e-9 or st_.speed_mps > 0.0:
-        v = speed if t < cfg.reaction_time_s - 1e-9 else 0.0
-        st_ = step(st_, lim, 0.005, v, target, cfg.deceleration_mps2)
+        acting = t < cfg.reaction_time_s - 1e-9
+        v, wheels = (speed, target) if acting else (0.0, st_.steer_rad)
+        st_ = step(st_, lim, 0.005, v, wheels, cfg.deceleration_mps2)
         t += 0.005
         track.append((st_.x_m + lim.wheelbase_m * math.cos(st_.yaw_rad),
                       st_.y_m + lim.wheelbase_m * math.sin(st_.yaw_rad)))
@@ -118,6 +120,16 @@ def test_the_prediction_follows_the_simulated_vcu_s_plant(
     off = shapely.distance(line, shapely.points(poses[:, :2]))
     assert float(off.max()) < 0.03
     assert math.hypot(poses[-1, 0] - track[-1][0], poses[-1, 1] - track[-1][1]) < 0.03
+
+
+def test_the_shipped_model_is_the_simulated_vcu_s() -> None:
+    from augv.world.vcu import VcuConfig
+
+    vcu = VcuConfig()
+    assert (SAFETY.deceleration_mps2, SAFETY.accel_mps2, SAFETY.wheelbase_m,
+            SAFETY.steer_lookahead_m, SAFETY.max_steer_deg, SAFETY.max_steer_rate_dps) == (
+        vcu.service_decel_mps2, vcu.max_accel_mps2, vcu.wheelbase_m, vcu.lookahead_m,
+        vcu.max_steer_deg, vcu.max_steer_rate_dps)
 
 
 def test_a_heading_command_steers_as_the_vcu_does() -> None:
@@ -231,11 +243,7 @@ def drive_plant(motion: Motion, heading: float, speed: float, seconds: float) ->
     out = []
     for _ in range(round(seconds / 0.005)):
         st_ = step(st_, lim, 0.005, speed, target, SAFETY.deceleration_mps2)
-        c, s = math.cos(st_.yaw_rad), math.sin(st_.yaw_rad)
-        fx, fy = st_.x_m + lim.wheelbase_m * c, st_.y_m + lim.wheelbase_m * s
-        out.append(shapely.Polygon([(fx + c * u - s * w, fy + s * u + c * w) for u, w in (
-            (BODY.x_front_m, BODY.half_width_m), (BODY.x_rear_m, BODY.half_width_m),
-            (BODY.x_rear_m, -BODY.half_width_m), (BODY.x_front_m, -BODY.half_width_m))]))
+        out.append(outline(st_))
     return out
 
 
@@ -244,15 +252,64 @@ def touches(outlines: list[shapely.Polygon], cells: list[tuple[int, int]]) -> bo
     return any(o.intersects(hazards) for o in outlines)
 
 
+def outline(st_: VehicleState) -> shapely.Polygon:
+    """The body's rectangle of the plant's state (the frame the plant started in)."""
+    lim = VehicleLimits()
+    c, s = math.cos(st_.yaw_rad), math.sin(st_.yaw_rad)
+    fx, fy = st_.x_m + lim.wheelbase_m * c, st_.y_m + lim.wheelbase_m * s
+    return shapely.Polygon([(fx + c * u - s * w, fy + s * u + c * w) for u, w in (
+        (BODY.x_front_m, BODY.half_width_m), (BODY.x_rear_m, BODY.half_width_m),
+        (BODY.x_rear_m, -BODY.half_width_m), (BODY.x_front_m, -BODY.half_width_m))])
+
+
+def drive_guarded(cells: list[tuple[int, int]], motion: Motion, heading: float, speed: float,
+                  seconds: float = 4.0) -> tuple[list[shapely.Polygon], list[str]]:
+    """The same command every 0.1 s frame, judged by the layer on the map seen from where the
+    plant is (the cells of the frame's grid whose centres lie in a hazard square of the start
+    frame: a map rasterised anew each frame, as the fusion's is), and driven by the plant as
+    the VCU drives what the layer sends (a STOP brakes at the service deceleration and holds
+    the wheels): the body's outlines at every 5 ms step, and the actions."""
+    lim = VehicleLimits()
+    hazards = shapely.union_all(squares(cells))
+    near = hazards.buffer(1e-6)
+    shapely.prepare(near)
+    xs, ys = GRID.cell_centres()
+    st_ = VehicleState(x_m=-lim.wheelbase_m, speed_mps=motion.speed_mps,
+                       steer_rad=motion.steer_rad)
+    target = steer_for_heading(heading, SAFETY)
+    outlines, actions = [], []
+    for _ in range(round(seconds / 0.1)):
+        c, s = math.cos(st_.yaw_rad), math.sin(st_.yaw_rad)
+        fx, fy = st_.x_m + lim.wheelbase_m * c, st_.y_m + lim.wheelbase_m * s
+        seen = shapely.contains_xy(near, fx + c * xs - s * ys, fy + s * xs + c * ys)
+        seen &= ~BODY.covers(xs, ys)  # the frame clears the body's own cells
+        work = SafetyWork(GRID)
+        work.use_map(np.where(seen, Terrain.OBSTACLE, Terrain.CROSS_COUNTRY).astype(np.uint8),
+                     CFG.vehicle.crossable_trench_width_m)
+        verdict = judge(Motion(st_.speed_mps, st_.steer_rad), heading, speed, SAFETY, BODY,
+                        work)
+        actions.append(verdict.action)
+        if verdict.action == "stopped":
+            v, wheels = 0.0, st_.steer_rad
+        else:
+            v, wheels = verdict.speed_mps, target
+        for _ in range(20):
+            st_ = step(st_, lim, 0.005, v, wheels, SAFETY.deceleration_mps2)
+            outlines.append(outline(st_))
+    return outlines, actions
+
+
 def assert_held_back(cells: list[tuple[int, int]], motion: Motion, heading: float,
                      speed: float) -> None:
     """The command, followed as the VCU would for two seconds, puts the body on the hazard;
-    the layer slows it to a speed whose stopping sweep keeps the margin, or stops it."""
+    given frame after frame through the layer, it is slowed or stopped, and the body keeps
+    the margin all the way (to the oracle's tolerance: the map is rasterised in each frame's
+    pose)."""
     assert touches(drive_plant(motion, heading, speed, 2.0), cells), "the premise"
-    verdict = judge(motion, heading, speed, SAFETY, BODY, work_on(cells))
-    assert verdict.action in ("slowed", "stopped"), verdict
-    if verdict.action == "slowed":
-        assert oracle(motion, heading, verdict.speed_mps, cells)[0] >= MARGIN - TOL
+    outlines, actions = drive_guarded(cells, motion, heading, speed)
+    assert set(actions) & {"slowed", "stopped"}, actions
+    hazards = shapely.union_all(squares(cells))
+    assert min(o.distance(hazards) for o in outlines) >= MARGIN - TOL, actions
 
 
 def gate(x_m: float, left_m: float, right_m: float) -> list[tuple[int, int]]:
@@ -274,12 +331,12 @@ def test_a_turn_while_the_body_is_still_in_the_gate_is_held_back() -> None:
 
 def test_the_trailing_body_may_not_cut_the_corner_it_has_just_rounded() -> None:
     """A wall on the left ends 1.2 m behind the front axle, 0.4 m from the body, and the
-    wheels are already turned 20° left round its end: turning on harder would bring the body's
-    left side back across it. Straightening out is clear."""
+    wheels are already turned 15° left round its end: turning on harder would bring the body's
+    left side back across it. Straightening out is clear (its stop holds the wheels at 9°)."""
     cells = cells_in(-12.0, -1.2, 1.5 + 0.4 + 0.1, 2.6)
-    motion = Motion(2.5, math.radians(20.0))
-    assert judge(motion, 0.0, 2.5, SAFETY, BODY, work_on(cells)).action == "clear"
-    assert_held_back(cells, motion, 60.0, 2.5)
+    motion = Motion(2.0, math.radians(15.0))
+    assert judge(motion, 0.0, 2.0, SAFETY, BODY, work_on(cells)).action == "clear"
+    assert_held_back(cells, motion, 60.0, 2.0)
 
 
 def test_a_zigzag_does_not_sweep_the_body_into_the_boulder_beside_it() -> None:

@@ -28,11 +28,12 @@ drives it (:mod:`augv.world.vcu` and its plant): the road-wheel angle target is
 and speed ``v`` while it moves faster than 0.5 m/s, else its measured steering angle). The speed
 follows ``v_c`` for ``reaction_time_s`` (rising at most ``accel_mps2``, falling at
 ``deceleration_mps2``), the time a command acts before a later frame's STOP can take over, then
-brakes to a standstill at ``deceleration_mps2``; the steering follows the command's target
-throughout. The kinematic bicycle (wheelbase ``L``, turning about the rear axle) integrates this
-as the simulated VCU's plant does (mean speed; the mid-step steering angle stands for the
-plant's 5 ms steps), in steps in which no point of the body moves more than ``step_m``; past the
-standstill the arc goes on by ``distance_margin_m`` at the last steering angle. Against the
+brakes to a standstill at ``deceleration_mps2``; the steering follows the command's target while
+it acts and is then held where it is, as the VCU holds it on a STOP. The kinematic bicycle
+(wheelbase ``L``, turning about the rear axle) integrates this as the simulated VCU's plant does
+(mean speed; the mid-step steering angle stands for the plant's 5 ms steps), in steps in which
+no point of the body moves more than ``step_m``; past the standstill the arc goes on by
+``distance_margin_m`` at the last steering angle. Against the
 plant itself the prediction's end pose is within 0.03 m over 12 m of arc
 (tests/test_safety.py).
 
