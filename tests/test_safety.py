@@ -219,6 +219,38 @@ def test_the_verdict_agrees_with_the_swept_body_oracle(
         assert sw.clearance_m is not None and sw.clearance_m < MARGIN
 
 
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), boxes=st.lists(st.tuples(
+    st.integers(0, GRID.rows - 1), st.integers(0, GRID.rows - 1),
+    st.integers(0, GRID.cols - 1), st.integers(0, GRID.cols - 1)), min_size=1, max_size=3))
+def test_the_trench_widths_of_a_box_are_the_whole_grid_s(
+    seed: int, boxes: list[tuple[int, int, int, int]]
+) -> None:
+    """The layer works out which trench cells are too wide only for the boxes its sweeps
+    reach (grown by the crossable width): inside every box known, the verdict is the one of
+    the widths over the whole grid."""
+    from augv.core.costmap import trench_width
+
+    rng = np.random.default_rng(seed)
+    classes = np.zeros(GRID.shape, np.uint8)
+    for _ in range(int(rng.integers(1, 12))):  # trenches of random widths and directions
+        r, c = int(rng.integers(0, GRID.rows)), int(rng.integers(0, GRID.cols))
+        h, w = int(rng.integers(1, 40)), int(rng.integers(1, 40))
+        classes[r : r + h, c : c + w] = Terrain.TRENCH
+    crossable = CFG.vehicle.crossable_trench_width_m
+    whole = trench_width(classes == Terrain.TRENCH, GRID.resolution_m) > crossable + 1e-9
+    work = SafetyWork(GRID)
+    work.use_map(classes, crossable)
+    for r0, r1, c0, c1 in boxes:
+        work.know_widths(min(r0, r1), max(r0, r1), min(c0, c1), max(c0, c1))
+        k0, k1, k2, k3 = (int(v) for v in work.known)
+        assert k0 <= min(r0, r1) and max(r0, r1) <= k1 and k2 <= min(c0, c1)
+        assert max(c0, c1) <= k3
+        trench = classes[k0 : k1 + 1, k2 : k3 + 1] == Terrain.TRENCH
+        assert np.array_equal(work.wide[k0 : k1 + 1, k2 : k3 + 1] & trench,
+                              whole[k0 : k1 + 1, k2 : k3 + 1] & trench)
+
+
 def test_a_trench_too_wide_to_cross_is_a_hazard_and_a_narrow_one_is_not() -> None:
     """A 0.8 m trench across the way 3 m ahead is driven over; the same at 2.4 m stops the
     vehicle at 3 m/s (the cost map's rule, the shortest chord through a cell, worked out by the

@@ -333,24 +333,41 @@ def _is_hazard(classes: np.ndarray, wide: np.ndarray, r: int, c: int) -> bool:
     return cls == _OBSTACLE or (cls == _TRENCH and wide[r, c])
 
 
-# the slots of a sweep's result
+# the slots of a sweep's result; the last four: the box whose trench widths it needs
 _FIRST, _BEST, _AT, _ROW, _COL, _NOW, _EVALUATED, _NEEDS_WIDTHS = range(8)
-RESULT_SLOTS = 8
+_NEED = 8
+RESULT_SLOTS = 12
+
+
+@njit(cache=True, nogil=True)
+def _needs_widths(classes: np.ndarray, known: np.ndarray, r0: int, r1: int, c0: int,
+                  c1: int) -> bool:
+    """Whether a trench cell of the box lies outside the box ``known`` (its widths known)."""
+    if known[0] <= r0 and r1 <= known[1] and known[2] <= c0 and c1 <= known[3]:
+        return False
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            if classes[r, c] == _TRENCH and not (
+                known[0] <= r <= known[1] and known[2] <= c <= known[3]
+            ):
+                return True
+    return False
 
 
 @njit(cache=True, nogil=True)
 def _sweep(
-    poses: np.ndarray, n: int, classes: np.ndarray, wide: np.ndarray, widths_known: bool,
+    poses: np.ndarray, n: int, classes: np.ndarray, wide: np.ndarray, known: np.ndarray,
     x_min: float, y_max: float, res: float, x_rear: float, x_front: float, half_w: float,
     limit_d: float, cap: float, tol: float, stride_m: float, out: np.ndarray,
 ) -> None:
     """The sweep of the first ``n`` poses over the hazard cells of ``classes`` (``wide``: the
-    trench cells too wide to cross, valid when ``widths_known``). ``out``: the first pose
-    nearer than ``limit_d`` to a hazard (or n), the least clearance found (exact to ``tol``
-    below ``cap``, else ``cap``), its pose, the hazard's row and column (-1: none), the least
-    clearance at pose 0 (inf: none within the cap), the distances computed, and 1 in the last
-    slot when a trench cell lies in reach while the widths are not known (nothing else is then
-    valid). Poses after the first conflict are not searched."""
+    trench cells too wide to cross, valid inside the box ``known``: first and last row, first
+    and last column). ``out``: the first pose nearer than ``limit_d`` to a hazard (or n), the
+    least clearance found (exact to ``tol`` below ``cap``, else ``cap``), its pose, the
+    hazard's row and column (-1: none), the least clearance at pose 0 (inf: none within the
+    cap), the distances computed; or, when a trench cell in reach lies outside ``known``, 1 and
+    the box whose widths are needed (nothing else is then valid). Poses after the first
+    conflict are not searched."""
     rows, cols = classes.shape
     shrink = res * math.sqrt(0.5)
     first = n
@@ -374,13 +391,16 @@ def _sweep(
     r1 = min(rows - 1, math.floor((hi_x + reach - x_min) / res))
     c0 = max(0, math.floor((y_max - hi_y - reach) / res))
     c1 = min(cols - 1, math.floor((y_max - lo_y + reach) / res))
+    # the cells searched and their neighbours
+    b0, b1 = max(0, r0 - 1), min(rows - 1, r1 + 1)
+    b2, b3 = max(0, c0 - 1), min(cols - 1, c1 + 1)
+    if _needs_widths(classes, known, b0, b1, b2, b3):
+        out[_NEEDS_WIDTHS] = 1.0
+        out[_NEED], out[_NEED + 1], out[_NEED + 2], out[_NEED + 3] = b0, b1, b2, b3
+        return
     for row in range(r0, r1 + 1):
         px = x_min + (row + 0.5) * res
         for col in range(c0, c1 + 1):
-            cls = classes[row, col]
-            if cls == _TRENCH and not widths_known:
-                out[_NEEDS_WIDTHS] = 1.0
-                return
             if not _is_hazard(classes, wide, row, col):
                 continue
             edge = row == 0 or col == 0 or row == rows - 1 or col == cols - 1
@@ -459,7 +479,8 @@ class SafetyWork:
         self.beams: BeamCache | None = None  # the terrain scanner's beam directions
         self.classes = np.zeros(grid.shape, np.uint8)
         self.wide = np.zeros(grid.shape, np.bool_)
-        self.widths_known = False
+        # the box of cells whose trench widths are known: first, last row; first, last column
+        self.known = np.array([0, -1, 0, -1], np.int64)
         self.crossable_m = 0.0
 
     def use_map(self, classes: np.ndarray, crossable_trench_width_m: float) -> None:
@@ -468,14 +489,26 @@ class SafetyWork:
         if classes.shape != self.grid.shape:
             raise ValueError(f"classes {classes.shape}, the safety grid {self.grid.shape}")
         self.classes = np.ascontiguousarray(classes, dtype=np.uint8)
-        self.widths_known = False
+        self.known[:] = (0, -1, 0, -1)
         self.crossable_m = crossable_trench_width_m
 
-    def know_widths(self) -> None:
-        self.wide = trench_width(self.classes == _TRENCH, self.grid.resolution_m) > (
-            self.crossable_m + 1e-9
-        )
-        self.widths_known = True
+    def know_widths(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        """Which trench cells of the box (and of the box known before) are too wide to cross.
+        The widths are worked out on the box grown by the crossable width and a cell: a chord
+        cut there is still longer than the crossable width, so the verdict of every cell of
+        the box is the whole grid's (and a trench across the whole view costs its own box,
+        not the grid)."""
+        k = self.known
+        if k[0] <= k[1]:
+            r0, r1, c0, c1 = min(r0, k[0]), max(r1, k[1]), min(c0, k[2]), max(c1, k[3])
+        rows, cols = self.grid.shape
+        m = math.ceil(self.crossable_m / self.grid.resolution_m - 1e-9) + 1
+        g0, g1 = max(0, r0 - m), min(rows, r1 + m + 1)
+        g2, g3 = max(0, c0 - m), min(cols, c1 + m + 1)
+        widths = trench_width(self.classes[g0:g1, g2:g3] == _TRENCH, self.grid.resolution_m)
+        wide = widths > self.crossable_m + 1e-9
+        self.wide[r0 : r1 + 1, c0 : c1 + 1] = wide[r0 - g0 : r1 + 1 - g0, c0 - g2 : c1 + 1 - g2]
+        self.known[:] = (r0, r1, c0, c1)
 
     def terrain_beams(self, scanner: ScannerConfig) -> BeamCache:
         if self.beams is None:
@@ -527,12 +560,12 @@ def sweep(motion: Motion, heading_deg: float, speed_mps: float, cfg: SafetyConfi
     g, out = work.grid, work.out
     n = poses.shape[0]
     for _ in range(2):
-        _sweep(poses, n, work.classes, work.wide, work.widths_known, g.x_min_m, g.y_max_m,
+        _sweep(poses, n, work.classes, work.wide, work.known, g.x_min_m, g.y_max_m,
                g.resolution_m, body.x_rear_m, body.x_front_m, body.half_width_m, limit,
                CLEARANCE_CAP_M, CLEARANCE_TOLERANCE_M, 2.0 * cfg.step_m, out)
         if not out[_NEEDS_WIDTHS]:
             break
-        work.know_widths()
+        work.know_widths(*(int(v) for v in out[_NEED : _NEED + 4]))
     first, at = int(out[_FIRST]), int(out[_AT])
     cell = (int(out[_ROW]), int(out[_COL])) if at >= 0 else None
     kind = None
