@@ -104,6 +104,21 @@ def test_a_box_in_the_lane_hides_the_ground_behind_it() -> None:
     assert ground(world, path_through(STRAIGHT)) == pytest.approx(3.6, abs=0.15)
 
 
+def test_past_the_path_s_end_the_lane_goes_on_straight() -> None:
+    """A path that ends 4 m ahead (a goal near ahead): the line 5.5 m ahead is where its lane,
+    carried on straight, was seen."""
+    assert ground(World(), path_through([(3.1, 0.0), (4.0, 0.0)])) == pytest.approx(
+        LINE_M, abs=0.02)
+
+
+def test_a_lane_that_turns_away_before_the_line_takes_the_ground_seen_straight_ahead() -> None:
+    """A path turning 90° left 3.3 m ahead: its lane (1.7 m either side) ends 5.0 m ahead and
+    never meets the line 5.5 m ahead; the range is the line's, straight ahead, not none (which
+    would hold the speed at 0)."""
+    turn = [(3.1, 0.0), (3.3, 0.0), (3.3, 7.0)]
+    assert ground(World(), path_through(turn)) == pytest.approx(LINE_M, abs=0.02)
+
+
 def test_a_box_beside_the_lane_does_not() -> None:
     world = World(boxes=[Box(3.6, 4.2, 2.5, 3.5, 1.0)])
     assert ground(world, path_through(STRAIGHT)) == pytest.approx(LINE_M, abs=0.02)
@@ -131,7 +146,7 @@ def test_the_front_scanner_sees_the_path_free_up_to_a_corner_it_cannot_see_round
     import shapely
 
     path = path_through([(3.1, 0.0), (9.0, 0.0), (9.0, 6.0)])
-    n = path.n
+    n = path.n - 1  # the path's own points (the last goes on past its end, out of range here)
     assert clear_range(front(World()), STILL, path, SCANNERS["front"]) == pytest.approx(
         path.along[n - 1])
     block = Box(6.0, 8.0, 0.8, 2.5, 1.5)

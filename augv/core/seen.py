@@ -9,14 +9,17 @@ distance ``d`` observed ahead less a margin ``m``:
 (``v <= sqrt(2 a (d - m))`` without the reaction time), with the deceleration ``a``, the reaction
 time ``t_r`` and the margin of ``[safety]`` (:class:`augv.core.safety.SafetyConfig`). Per hazard
 class, ``d`` is what the sensor that sees that class has observed, measured along the path from
-the body's front (the path's cells behind the straight line from the front to its first cell):
+the body's front (the path's cells behind the straight line from the front to its first cell,
+and on straight past the path's end, so that a short path still has what lies beyond it):
 
 - **trenches**: the pitched terrain scanner's newest scan (:func:`ground_range`). A beam observed
   the ground up to where it ended: its return inside the scanner's range window (ground, a hole's
   floor, or whatever stopped it), or, for a downward beam without a return, its crossing of the
   ground plane inside the window (a drop-off: missing ground, observed). ``d`` is the least
   distance along the path of an end within the body's half width plus the lateral margin of the
-  path: how far the vehicle's lane has been seen. With the default mount the line lies 5.5 m
+  path: how far the vehicle's lane has been seen (a lane that never meets the line, a path
+  turning away sideways before it, takes the least distance of a beam's end straight ahead
+  within that half width). With the default mount the line lies 5.5 m
   ahead, which allows 3.6 m/s at 1.5 m/s², 0.2 s and 0.5 m: a wide ditch met head-on is stopped
   for, whatever the configured maximum speed;
 - **obstacles**: the front scanner's newest scan (:func:`clear_range`): the path's length up to
@@ -50,6 +53,9 @@ from augv.core.odometry import Pose2D
 from augv.core.protocols.scan import BeamReason, Scan
 
 _VALID = int(BeamReason.VALID)
+# the lane goes on straight past the path's end this far: a path shorter than the terrain line's
+# distance (a goal near ahead) still has the ground beyond its end observed
+PAST_END_M = 30.0
 _NO_RETURN = int(BeamReason.NO_RETURN)
 _MAX_EXCEEDED = int(BeamReason.MAX_EXCEEDED)
 
@@ -67,9 +73,10 @@ def stopping_speed(distance_m: float, decel_mps2: float, reaction_s: float,
 
 @njit(cache=True, nogil=True)
 def _path_points(cells: np.ndarray, x_min: float, y_max: float, res: float, x_front: float,
-                 pts: np.ndarray, along: np.ndarray) -> int:
-    """The body's front centre and the path's cell centres into ``pts``, each point's distance
-    along the polyline from the front into ``along``; returns how many."""
+                 extend_m: float, pts: np.ndarray, along: np.ndarray) -> int:
+    """The body's front centre, the path's cell centres and a last point ``extend_m`` on past
+    the path's end along its last step into ``pts``, each point's distance along the polyline
+    from the front into ``along``; returns how many."""
     n = cells.shape[0] + 1
     pts[0, 0], pts[0, 1] = x_front, 0.0
     along[0] = 0.0
@@ -78,7 +85,14 @@ def _path_points(cells: np.ndarray, x_min: float, y_max: float, res: float, x_fr
         pts[i, 1] = y_max - (cells[i - 1, 1] + 0.5) * res
         dx, dy = pts[i, 0] - pts[i - 1, 0], pts[i, 1] - pts[i - 1, 1]
         along[i] = along[i - 1] + math.sqrt(dx * dx + dy * dy)
-    return n
+    dx, dy = pts[n - 1, 0] - pts[n - 2, 0], pts[n - 1, 1] - pts[n - 2, 1]
+    step = math.sqrt(dx * dx + dy * dy)
+    if step <= 0.0:
+        dx, dy, step = 1.0, 0.0, 1.0
+    pts[n, 0] = pts[n - 1, 0] + extend_m * dx / step
+    pts[n, 1] = pts[n - 1, 1] + extend_m * dy / step
+    along[n] = along[n - 1] + extend_m
+    return n + 1
 
 
 @njit(cache=True, nogil=True)
@@ -126,18 +140,20 @@ def _ground_range(
     origin: np.ndarray, known: np.ndarray, dirs: np.ndarray, cos_r: float, sin_r: float,
     tx: float, ty: float, range_min: float, range_max: float, pts: np.ndarray,
     along: np.ndarray, n: int, half_w: float,
-) -> tuple[float, int]:
+) -> tuple[float, int, float]:
     """(the least distance along the path of a beam's end within ``half_w`` of the path, how
-    many beams ended there): see the module docstring. The scan's vehicle frame is carried to
+    many beams ended there, the least distance ahead of a beam's end within ``half_w`` of the
+    body's axis): see the module docstring. The scan's vehicle frame is carried to
     now by the rotation (cos_r, sin_r) and the translation (tx, ty). ``dirs`` caches the beam
     directions of the angles ``known`` (both updated where the scan's angles differ). The beams
     are taken from the middle of the scan outwards: the lane lies ahead, and once a beam has
     ended in it, every beam ending farther off than that is passed over at once."""
     best = math.inf
+    straight = math.inf
     count = 0
     nb = angles.shape[0]
     if n < 2 or nb == 0:
-        return best, count
+        return best, count, straight
     x0, y0 = pts[0, 0], pts[0, 1]
     lo_x, hi_x, lo_y, hi_y = math.inf, -math.inf, math.inf, -math.inf
     for j in range(n):
@@ -171,6 +187,8 @@ def _ground_range(
         ex, ey = origin[0] + t_end * vx, origin[1] + t_end * vy
         x = cos_r * ex - sin_r * ey + tx
         y = sin_r * ex + cos_r * ey + ty
+        if abs(y) <= half_w and x >= x0:
+            straight = min(straight, x - x0)
         if x < lo_x - half_w or x > hi_x + half_w or y < lo_y - half_w or y > hi_y + half_w:
             continue
         # a point within half_w of the path lies at least this far along it
@@ -181,7 +199,7 @@ def _ground_range(
         if at < math.inf:
             count += 1
             best = min(best, at)
-    return best, count
+    return best, count, straight
 
 
 @njit(cache=True, nogil=True)
@@ -302,15 +320,17 @@ class PathAhead:
 
     @classmethod
     def empty(cls, capacity: int) -> PathAhead:
-        return cls(np.zeros((capacity + 1, 2)), np.zeros(capacity + 1))
+        return cls(np.zeros((capacity + 2, 2)), np.zeros(capacity + 2))
 
     def fill(self, cells: np.ndarray, x_min: float, y_max: float, res: float,
              x_front: float) -> None:
-        if cells.shape[0] + 1 > self.pts.shape[0]:
-            self.pts = np.zeros((cells.shape[0] + 1, 2))
-            self.along = np.zeros(cells.shape[0] + 1)
+        """The path's cells (N >= 1, on the grid of ``x_min``, ``y_max``, ``res``) from the
+        body's front at ``x_front``, and on straight past its end by :data:`PAST_END_M`."""
+        if cells.shape[0] + 2 > self.pts.shape[0]:
+            self.pts = np.zeros((cells.shape[0] + 2, 2))
+            self.along = np.zeros(cells.shape[0] + 2)
         self.n = _path_points(np.ascontiguousarray(cells, dtype=np.int64), x_min, y_max, res,
-                              x_front, self.pts, self.along)
+                              x_front, PAST_END_M, self.pts, self.along)
 
 
 class BeamCache:
@@ -337,10 +357,13 @@ def ground_range(scan: Scan, carry: tuple[float, float, float, float], path: Pat
     if beams is None:
         return None
     cache.fit(beams[0].shape[0])
-    best, count = _ground_range(*beams, cache.rot, cache.origin, cache.known, cache.dirs,
-                                *carry, scanner.range_min_m, scanner.range_max_m, path.pts,
-                                path.along, path.n, half_width_m)
-    return float(best) if count else None
+    best, count, straight = _ground_range(
+        *beams, cache.rot, cache.origin, cache.known, cache.dirs, *carry, scanner.range_min_m,
+        scanner.range_max_m, path.pts, path.along, path.n, half_width_m,
+    )
+    if count:
+        return float(best)
+    return float(straight) if math.isfinite(straight) else None
 
 
 def clear_range(scan: Scan, carry: tuple[float, float, float, float], path: PathAhead,
