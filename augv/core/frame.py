@@ -32,7 +32,10 @@ Order of work (paper Figure 3):
    stop is on), ``STALE_VEHICLE_STATE``, ``STALE_LASER`` (a scanner stale, absent or faulted),
    ``STALE_GPS`` (no GPS message within ``gps_timeout_s``, no valid fix within
    ``gps_fix_timeout_s``, or no position yet), ``ARRIVED``, ``NO_PATH``; otherwise ``DRIVE``.
-   A STOP command asks for speed 0 and keeps the path's heading.
+   A STOP command asks for speed 0 and keeps the path's heading;
+8. **Safety layer** (:mod:`augv.core.safety`): the speed limits within what was seen join the
+   limits, and a DRIVE command whose whole body's stopping sweep would come within the margin
+   of a hazard of the fused map is slowed, or becomes STOP ``UNSAFE_COMMAND``.
 """
 
 from __future__ import annotations
