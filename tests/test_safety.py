@@ -428,19 +428,40 @@ def test_a_command_that_cannot_stop_short_of_the_wall_becomes_stop_unsafe_comman
     """A wall across the way 9 m ahead, the map built standing; then the VCU says 6 m/s (it
     went faster than asked): braking from there the body would reach the wall, at any speed
     asked for. The frame sends STOP UNSAFE_COMMAND and records why."""
-    from augv.core.protocols.can import VcuState
-    from tests.frame_world import Loop
-    from tests.fusion_world import Box as RayBox
-    from tests.fusion_world import World as RayWorld
-
-    loop = Loop(RayWorld(boxes=[RayBox(9.0, 9.6, -30.0, 30.0, 1.5)]),
-                route=[(0.0, 0.0), (100.0, 0.0)])
-    loop.run(5)  # at rest: the wall is mapped
-    fast = VcuState(6.0, 0.0, 0.0, "AUTO", False, "TRACKING", 7)
-    command = loop.frame(vcu=fast, vcu_rx_s=loop.t - 0.01)
-    record = loop.records[-1]
+    command, record = too_fast_before_a_wall()
     assert command.mode == "STOP" and command.stop_reason == "UNSAFE_COMMAND", record.safety
     sf = record.safety
     assert sf is not None and sf.stopped and sf.action == "stopped"
     assert sf.hazard == "obstacle" and sf.clearance_m < MARGIN
     assert sf.hazard_xy_m[0] == pytest.approx(9.0, abs=0.2)  # a cell of the wall's near face
+
+
+def too_fast_before_a_wall(**switches: bool) -> tuple[object, object]:
+    """(the command, the record) of the frame that finds the VCU at 6 m/s 9 m before a wall
+    across the way (mapped standing), with the ``[safety]`` switches given."""
+    from augv.core.protocols.can import VcuState
+    from tests.frame_world import VEHICLE, Loop
+    from tests.fusion_world import Box as RayBox
+    from tests.fusion_world import World as RayWorld
+
+    cfg = dataclasses.replace(VEHICLE, safety=dataclasses.replace(VEHICLE.safety, **switches))
+    loop = Loop(RayWorld(boxes=[RayBox(9.0, 9.6, -30.0, 30.0, 1.5)]), cfg=cfg,
+                route=[(0.0, 0.0), (100.0, 0.0)])
+    loop.run(5)  # at rest: the wall is mapped
+    fast = VcuState(6.0, 0.0, 0.0, "AUTO", False, "TRACKING", 7)
+    command = loop.frame(vcu=fast, vcu_rx_s=loop.t - 0.01)
+    return command, loop.records[-1]
+
+
+def test_the_layer_and_each_of_its_checks_can_be_switched_off() -> None:
+    """``enabled = false``: the command goes out as guidance made it, unjudged and without the
+    seen limits (a campaign measures before and after on the same code); ``sweep = false``: the
+    seen limits only; ``seen_limits = false``: the sweep only."""
+    command, record = too_fast_before_a_wall(enabled=False)
+    assert command.mode == "DRIVE" and command.speed_mps > 0.0
+    assert not record.safety.checked and "seen_trench" not in record.speed_limits
+    command, record = too_fast_before_a_wall(sweep=False)
+    assert command.mode == "DRIVE" and not record.safety.checked
+    assert command.speed_mps <= record.speed_limits["seen_trench"]
+    command, record = too_fast_before_a_wall(seen_limits=False)
+    assert command.stop_reason == "UNSAFE_COMMAND" and "seen_trench" not in record.speed_limits

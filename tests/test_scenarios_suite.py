@@ -140,14 +140,16 @@ def test_loop_1km_over_20_seeds(seed: int) -> None:
     assert 0.85 <= ratio <= 1.15, ratio  # no circling near waypoints
 
 
-def ditch_at(speed_mps: float, folder: Path) -> Path:
-    """ditch-head-on with its speeds set to ``speed_mps`` (its ``[config.guidance]``)."""
+def ditch_at(speed_mps: float, folder: Path, safety: bool = True) -> Path:
+    """ditch-head-on with its speeds set to ``speed_mps`` (its ``[config.guidance]``), the
+    safety layer on or off (``[config.safety] enabled``)."""
     table = tomllib.loads(shipped_path(SCENARIO_FOLDER, "ditch-head-on.toml").read_text())
     table["config"]["guidance"] = {
         "max_speed_mps": speed_mps, "road_speed_mps": speed_mps,
         "cross_country_speed_mps": speed_mps,
     }
-    path = folder / f"ditch-head-on-{speed_mps:g}.toml"
+    table["config"]["safety"] = {"enabled": safety}
+    path = folder / f"ditch-head-on-{speed_mps:g}-{'on' if safety else 'off'}.toml"
     path.write_bytes(tomli_w.dumps(table).encode())
     return path
 
@@ -168,3 +170,13 @@ def test_a_ditch_met_head_on_is_stopped_for_at_any_speed(speed: float, tmp_path:
     last = log.frames[-20:]
     assert all(f.speed_mps == 0.0 for f in last) and last[-1].x_m < edge
     assert all(f.mode == "STOP" or f.speed_cmd_mps == 0.0 for f in last)
+
+
+def test_without_the_safety_layer_the_ditch_is_driven_into(tmp_path: Path) -> None:
+    """The same at 6 m/s with ``[safety] enabled = false``: the planner alone sees the ditch
+    5.5 m ahead, too late to stop, and the body reaches it (what the test above would catch)."""
+    sc = load_scenario(str(ditch_at(6.0, tmp_path, safety=False)))
+    cfg, devices = configure(sc)
+    assert not cfg.safety.enabled
+    log = FastRun(sc, cfg, devices, None).run()
+    assert any(f.contacts for f in log.frames) or min(f.clearance_m for f in log.frames) <= 0.0

@@ -582,8 +582,10 @@ def _guard(
     hazard."""
     work = state.work
     safety = state.safety or new_safety_state(_safety_grid(cfg, work.costmap_grid))
+    if not cfg.safety.enabled:  # switched off: the command as guidance made it
+        return command, SafetyReport(False, ""), safety
     grid = safety.work.grid
-    if grid.x_min_m < work.costmap_grid.x_min_m:
+    if cfg.safety.sweep and grid.x_min_m < work.costmap_grid.x_min_m:
         around = sample_grid(fusion, grid)  # the cost map's grid stops short of the body's rear
         xs, ys = grid.cell_centres()
         around[Body.of(cfg.vehicle).covers(xs, ys)] = Terrain.CROSS_COUNTRY

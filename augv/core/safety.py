@@ -103,6 +103,10 @@ class SafetyConfig:
     seen. The defaults are the simulated VCU's (``[sim_vcu]``) and the shipped vehicle's."""
 
     enabled: bool = field(
+        default=True,
+        metadata=spec(doc="the layer at all; false: the command goes out as guidance made it"),
+    )
+    sweep: bool = field(
         default=True, metadata=spec(doc="judge every DRIVE command by its stopping sweep")
     )
     seen_limits: bool = field(
@@ -155,7 +159,7 @@ class SafetyConfig:
 
     def check_setup(self, scanners: Mapping[str, ScannerConfig], where: str) -> None:
         """The scanners the speed limits name must be configured."""
-        if not self.seen_limits:
+        if not (self.enabled and self.seen_limits):
             return
         for key in ("front_scanner", "terrain_scanner"):
             name = getattr(self, key)
@@ -688,6 +692,8 @@ def guard(
     (``seen_trench``, ``seen_obstacle``) join ``limits``, then a DRIVE command is judged by its
     sweep. Returns the speed to send (None: STOP ``UNSAFE_COMMAND``; for a STOP command the
     speed is meaningless), the report and the state for the next frame."""
+    if not cfg.enabled:
+        return g.speed_mps, SafetyReport(False, ""), state
     body = Body.of(vehicle)
     work = state.work
     speed = g.speed_mps
@@ -711,7 +717,7 @@ def guard(
         # the command's resolution is 0.01 m/s: down to it, so that what is judged is sent
         speed = min(speed, math.floor(min(found.values()) * 100.0 + 1e-9) / 100.0)
     new_state = SafetyState(work, memory)
-    if not cfg.enabled or g.command_mode != "DRIVE" or g.motion is None:
+    if not cfg.sweep or g.command_mode != "DRIVE" or g.motion is None:
         return speed, SafetyReport(False, "", seen_ground_m=ground, seen_clear_m=clear), new_state
     work.use_map(g.classes, vehicle.crossable_trench_width_m)
     verdict = judge(g.motion, g.heading_deg, speed, cfg, body, work)
