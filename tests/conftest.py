@@ -8,11 +8,15 @@ from __future__ import annotations
 
 import asyncio
 import os
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable, Coroutine, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 import pytest
+import structlog
 from hypothesis import settings
+
+from tests.terminal import Tmux
 
 # In CI the property tests run the same examples every time (a red main must be reproducible);
 # elsewhere each run explores new ones.
@@ -39,3 +43,22 @@ def run_bounded(coro: Coroutine[Any, Any, T], timeout_s: float = RUN_BOUND_S) ->
 def run() -> Callable[..., Any]:
     """``run(coro, timeout_s=60)``: the coroutine's result, on a fresh loop, bounded."""
     return run_bounded
+
+
+@pytest.fixture
+def restore_logging() -> Iterator[None]:
+    """``augv.app.cli.main`` points structlog at the ``sys.stderr`` of the moment, which pytest's
+    capture closes after the test: later tests must not log into it. A test module that calls
+    ``main`` uses this (``pytestmark = pytest.mark.usefixtures("restore_logging")``)."""
+    yield
+    structlog.reset_defaults()
+
+
+@pytest.fixture
+def tmux(tmp_path: Path) -> Iterator[Tmux]:
+    """A private tmux server for a terminal program's test (tests/terminal.py), killed after."""
+    t = Tmux(tmp_path)
+    try:
+        yield t
+    finally:
+        t.kill()

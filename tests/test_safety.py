@@ -31,7 +31,7 @@ from augv.core.safety import (
 )
 from augv.world.plant import VehicleLimits, VehicleState, step
 
-CFG = load_config()  # the shipped vehicle
+CFG = load_config().nav  # the shipped vehicle's navigation part
 SAFETY = CFG.safety
 BODY = Body.of(CFG.vehicle)
 MARGIN = SAFETY.lateral_margin_m

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import tomli_w
 
-from augv.app.commands.sim import configure
+from augv.app.sim.setup import configure
 from augv.core.resources import shipped_path
 from augv.world.fast import FastRun
 from augv.world.runlog import FrameEntry, RunLog, summarise
@@ -28,8 +28,8 @@ MARGIN_M = 0.3  # [cspace] lateral_margin_m of the shipped configuration
 def drive(name: str, seed: int | None = None) -> RunLog:
     sc = load_scenario(name)
     cfg, devices = configure(sc)
-    assert cfg.cspace.lateral_margin_m == MARGIN_M
-    return FastRun(sc, cfg, devices, seed).run()
+    assert cfg.nav.cspace.lateral_margin_m == MARGIN_M
+    return FastRun(sc, cfg.nav, devices, seed).run()
 
 
 def during(log: RunLog, t0: float, t1: float) -> list[FrameEntry]:
@@ -162,8 +162,8 @@ def test_a_ditch_met_head_on_is_stopped_for_at_any_speed(speed: float, tmp_path:
     short of the edge)."""
     sc = load_scenario(str(ditch_at(speed, tmp_path)))
     cfg, devices = configure(sc)
-    assert cfg.guidance.max_speed_mps == speed
-    log = FastRun(sc, cfg, devices, None).run()
+    assert cfg.nav.guidance.max_speed_mps == speed
+    log = FastRun(sc, cfg.nav, devices, None).run()
     edge = sc.spec.trenches[0].rect_m[0]  # type: ignore[index]
     assert not any(f.contacts for f in log.frames)
     assert min(f.clearance_m for f in log.frames) > 0.1
@@ -177,6 +177,6 @@ def test_without_the_safety_layer_the_ditch_is_driven_into(tmp_path: Path) -> No
     5.5 m ahead, too late to stop, and the body reaches it (what the test above would catch)."""
     sc = load_scenario(str(ditch_at(6.0, tmp_path, safety=False)))
     cfg, devices = configure(sc)
-    assert not cfg.safety.enabled
-    log = FastRun(sc, cfg, devices, None).run()
+    assert not cfg.nav.safety.enabled
+    log = FastRun(sc, cfg.nav, devices, None).run()
     assert any(f.contacts for f in log.frames) or min(f.clearance_m for f in log.frames) <= 0.0

@@ -92,7 +92,6 @@ CLEARANCE_CAP_M = 1.0  # the nearest hazard is reported exactly up to this, "non
 CLEARANCE_TOLERANCE_M = 0.01  # ... to within this
 ESCAPE_SLACK_M = 0.01  # "not nearer than now", less the sampling's numerical noise
 SPEED_STEP_MPS = 0.05  # the bisection of a slowed command stops at this
-UNSAFE = "UNSAFE_COMMAND"
 
 _OBSTACLE, _TRENCH = int(Terrain.OBSTACLE), int(Terrain.TRENCH)
 
