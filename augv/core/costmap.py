@@ -353,6 +353,11 @@ def _trench_width(mask: np.ndarray, resolution_m: float, runs: np.ndarray, out: 
                         out[r, c] = w
 
 
+# the kernel itself, for a caller that works out widths inside its own kernel (the safety layer,
+# on a box of its map each frame: the array function's set-up would cost more than the widths)
+trench_width_kernel = _trench_width
+
+
 def _bounding_box(mask: np.ndarray) -> tuple[slice, slice] | None:
     """The set cells' bounding box, or None when no cell is set: a trench covers a fraction of
     the grid, and the width kernel's time goes with the area it is given."""

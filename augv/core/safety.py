@@ -78,7 +78,7 @@ import numpy as np
 from numba import njit
 
 from augv.core.config import VehicleConfig, spec
-from augv.core.costmap import Terrain, trench_width
+from augv.core.costmap import Terrain, trench_width_kernel
 from augv.core.errors import ConfigError
 from augv.core.grid import Grid
 from augv.core.mounts import ScannerConfig, default_scanners
@@ -468,6 +468,26 @@ def _sweep(
     out[_EVALUATED] = evaluated
 
 
+@njit(cache=True, nogil=True)
+def _wide_in_box(classes: np.ndarray, r0: int, r1: int, c0: int, c1: int, grow: int,
+                 res: float, crossable: float, wide: np.ndarray) -> None:
+    """``wide`` in rows r0..r1, columns c0..c1: the trench cells wider than ``crossable``, their
+    widths worked out on the box grown by ``grow`` cells (see :meth:`SafetyWork.know_widths`)."""
+    rows, cols = classes.shape
+    g0, g1 = max(0, r0 - grow), min(rows, r1 + grow + 1)
+    g2, g3 = max(0, c0 - grow), min(cols, c1 + grow + 1)
+    h, w = g1 - g0, g3 - g2
+    mask = np.empty((h, w), np.bool_)
+    for r in range(h):
+        for c in range(w):
+            mask[r, c] = classes[g0 + r, g2 + c] == _TRENCH
+    widths = np.empty((h, w), np.float64)
+    trench_width_kernel(mask, res, np.empty((h, w), np.int32), widths)
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            wide[r, c] = mask[r - g0, c - g2] and widths[r - g0, c - g2] > crossable
+
+
 # --- the layer ---------------------------------------------------------------------------------
 
 class SafetyWork:
@@ -504,13 +524,9 @@ class SafetyWork:
         k = self.known
         if k[0] <= k[1]:
             r0, r1, c0, c1 = min(r0, k[0]), max(r1, k[1]), min(c0, k[2]), max(c1, k[3])
-        rows, cols = self.grid.shape
         m = math.ceil(self.crossable_m / self.grid.resolution_m - 1e-9) + 1
-        g0, g1 = max(0, r0 - m), min(rows, r1 + m + 1)
-        g2, g3 = max(0, c0 - m), min(cols, c1 + m + 1)
-        widths = trench_width(self.classes[g0:g1, g2:g3] == _TRENCH, self.grid.resolution_m)
-        wide = widths > self.crossable_m + 1e-9
-        self.wide[r0 : r1 + 1, c0 : c1 + 1] = wide[r0 - g0 : r1 + 1 - g0, c0 - g2 : c1 + 1 - g2]
+        _wide_in_box(self.classes, r0, r1, c0, c1, m, self.grid.resolution_m,
+                     self.crossable_m + 1e-9, self.wide)
         self.known[:] = (r0, r1, c0, c1)
 
     def terrain_beams(self, scanner: ScannerConfig) -> BeamCache:
