@@ -55,7 +55,8 @@ the 1 m up to which the least clearance is reported, are not searched at all.
 
 - *clear*: no pose of its sweep is in conflict: the command goes out as it is;
 - *slowed*: the highest speed below the command's (bisection to 0.05 m/s, then down to the
-  command's 0.01 m/s; every candidate's own sweep checked) whose sweep is clear;
+  command's 0.01 m/s; every candidate's own sweep checked, the trials only for clear or not,
+  the speed sent in full) whose sweep is clear;
 - *stopped*: no speed above 0 is clear: the command becomes ``STOP`` with reason
   ``UNSAFE_COMMAND`` (the VCU then brakes at its service deceleration and holds its steering).
 
@@ -571,9 +572,12 @@ class Sweep:
 
 
 def sweep(motion: Motion, heading_deg: float, speed_mps: float, cfg: SafetyConfig, body: Body,
-          work: SafetyWork, limit_m: float | None = None) -> Sweep:
+          work: SafetyWork, limit_m: float | None = None,
+          cap_m: float = CLEARANCE_CAP_M) -> Sweep:
     """The stopping sweep of a DRIVE command over the hazards of the work's map: the first pose
-    nearer than ``limit_m`` (default the lateral margin) to one, and the least clearance."""
+    nearer than ``limit_m`` (default the lateral margin) to one, and the least clearance up to
+    ``cap_m`` (a cap at the limit only decides clear or not, and searches far less: the
+    bisection's trials)."""
     poses = predict(motion, heading_deg, speed_mps, cfg, body, work)
     limit = cfg.lateral_margin_m if limit_m is None else limit_m
     g, out = work.grid, work.out
@@ -581,7 +585,7 @@ def sweep(motion: Motion, heading_deg: float, speed_mps: float, cfg: SafetyConfi
     for _ in range(2):
         _sweep(poses, n, work.classes, work.wide, work.known, g.x_min_m, g.y_max_m,
                g.resolution_m, body.x_rear_m, body.x_front_m, body.half_width_m, limit,
-               CLEARANCE_CAP_M, CLEARANCE_TOLERANCE_M, 2.0 * cfg.step_m, out)
+               cap_m, CLEARANCE_TOLERANCE_M, 2.0 * cfg.step_m, out)
         if not out[_NEEDS_WIDTHS]:
             break
         work.know_widths(*(int(v) for v in out[_NEED : _NEED + 4]))
@@ -630,24 +634,25 @@ def judge(motion: Motion, heading_deg: float, speed_mps: float, cfg: SafetyConfi
         return Verdict("clear", v_cmd, first, 1)
     evaluations = 1
     lo, hi = 0.0, v_cmd
-    best: Sweep | None = None
+    found = False
+    margin = cfg.lateral_margin_m
     while hi - lo > SPEED_STEP_MPS:
         mid = 0.5 * (lo + hi)
-        trial = sweep(motion, heading_deg, mid, cfg, body, work)
+        trial = sweep(motion, heading_deg, mid, cfg, body, work, cap_m=margin)
         evaluations += 1
         if trial.clear:
-            lo, best = mid, trial
+            lo, found = mid, True
         else:
             hi = mid
     v = math.floor(lo * 100.0 + 1e-9) / 100.0  # the command's resolution, never above lo
-    if best is None or v <= 0.0:
+    if not found or v <= 0.0:
         return Verdict("stopped", 0.0, first, evaluations)
-    if v < best.speed_mps:
-        best = sweep(motion, heading_deg, v, cfg, body, work)
-        evaluations += 1
-        if not best.clear:  # rounding down made it worse (the arc differs): stop
-            return Verdict("stopped", 0.0, first, evaluations)
-    return Verdict("slowed", v, best, evaluations)
+    # the speed sent, swept again in full: its own verdict, and the nearest hazard to report
+    sent = sweep(motion, heading_deg, v, cfg, body, work)
+    evaluations += 1
+    if not sent.clear:  # rounding down made it worse (the arc differs): stop
+        return Verdict("stopped", 0.0, first, evaluations)
+    return Verdict("slowed", v, sent, evaluations)
 
 
 @dataclass(frozen=True)
