@@ -44,6 +44,8 @@ import itertools
 import math
 from dataclasses import dataclass, field
 
+import structlog
+
 from augv.core.config import spec
 from augv.core.errors import InputError
 from augv.core.log import get_logger
@@ -110,7 +112,13 @@ def _wrap(a: float) -> float:
 class WaypointTracker:
     """Holds the active waypoint of one route (module docstring); deterministic."""
 
-    def __init__(self, route: LocalRoute, cfg: WaypointConfig | None = None) -> None:
+    def __init__(
+        self,
+        route: LocalRoute,
+        cfg: WaypointConfig | None = None,
+        *,
+        logger: structlog.typing.FilteringBoundLogger | None = None,
+    ) -> None:
         if route.count < 2:
             raise InputError(f"{route.source}: a route needs at least 2 points")
         self.route = route
@@ -123,10 +131,15 @@ class WaypointTracker:
         self.arrived = False
         self.start: tuple[float, float] | None = None
         self.last: Guidance | None = None
+        self._logger = logger  # a simulation's judge names its own; None: the module's
 
     @property
     def count(self) -> int:
         return len(self._pts)
+
+    @property
+    def log(self) -> structlog.typing.FilteringBoundLogger:
+        return log if self._logger is None else self._logger
 
     # --- geometry -------------------------------------------------------------------------
 
@@ -205,6 +218,24 @@ class WaypointTracker:
 
     # --- the step -------------------------------------------------------------------------
 
+    def advance(self, east_m: float, north_m: float) -> None:
+        """Advance past every waypoint the position ``(east_m, north_m)`` has passed (the rules
+        of the module docstring; finite numbers, which :meth:`update` checks). A simulation
+        runs this on the vehicle's true position to judge the same rule by the truth."""
+        p = (east_m, north_m)
+        if self.start is None:
+            self.start = p
+            if self._segment_distance(p, self._pts[0], self._pts[1]) <= self.cfg.start_radius_m:
+                self.index = 1
+                self.log.info("waypoint_start_at_p0", count=self.count)
+        while not self.arrived and self._passed(self.index, p):
+            if self.index == self.count - 1:
+                self.arrived = True
+                self.log.info("waypoint_arrived", index=self.index, count=self.count)
+            else:
+                self.log.info("waypoint_passed", index=self.index, count=self.count)
+                self.index += 1
+
     def update(self, east_m: float, north_m: float, heading_rad: float) -> Guidance:
         """Advance past every waypoint the estimate has passed, then guide from it."""
         if not all(math.isfinite(v) for v in (east_m, north_m, heading_rad)):
@@ -212,21 +243,8 @@ class WaypointTracker:
                 f"pose ({east_m}, {north_m}, {heading_rad}) is invalid: allowed are finite "
                 "numbers"
             )
-        p = (east_m, north_m)
-        c = self.cfg
-        if self.start is None:
-            self.start = p
-            if self._segment_distance(p, self._pts[0], self._pts[1]) <= c.start_radius_m:
-                self.index = 1
-                log.info("waypoint_start_at_p0", count=self.count)
-        while not self.arrived and self._passed(self.index, p):
-            if self.index == self.count - 1:
-                self.arrived = True
-                log.info("waypoint_arrived", index=self.index, count=self.count)
-            else:
-                log.info("waypoint_passed", index=self.index, count=self.count)
-                self.index += 1
-        self.last = self._guidance(p, heading_rad)
+        self.advance(east_m, north_m)
+        self.last = self._guidance((east_m, north_m), heading_rad)
         return self.last
 
     def _guidance(self, p: tuple[float, float], heading: float) -> Guidance:
