@@ -2,9 +2,10 @@
 
 The Foxglove app is not available here, so the layout is not shown to have opened in it: what is
 checked is that it is JSON of the layout's shape (panels in ``configById``, a split tree naming
-each of them once), that every topic it names is a channel of a recording with the schema that
-panel draws, that every plotted field is a property of its topic's JSON schema and is present in
-the recorded messages, and that every frame and grid field it names is one the recording has."""
+each of them once), that every topic it names is a channel of a recording (a simulated run's,
+with the world's truth added as ``augv sim`` adds it) with the schema that panel draws, that
+every plotted field is a property of its topic's JSON schema and is present in the recorded
+messages, and that every frame and grid field it names is one the recording has."""
 
 from __future__ import annotations
 
@@ -16,6 +17,11 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
+from augv.app.commands.sim import configure
+from augv.app.recording.truth import TruthFeed, add_truth
+from augv.world.fast import FrameMap, laser_models
+from augv.world.scenario import load_scenario
+from augv.world.world import World
 from tests.test_mcap_channels import _record
 
 LAYOUT = Path(__file__).resolve().parent.parent / "docs" / "foxglove-layout.json"
@@ -33,6 +39,11 @@ def _leaves(node: Any) -> list[str]:
 def recording(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     path = tmp_path_factory.mktemp("layout") / "run.mcap"
     _record(path, frames=12)
+    sc = load_scenario("paper-fig8")
+    cfg, devices = configure(sc)
+    world = World(sc, laser_models(cfg, devices), cfg.vehicle, devices.vcu.wheelbase_m)
+    feed = TruthFeed(world, FrameMap(sc.local_route(cfg).frame, world.frame))
+    add_truth(path, feed.channels(), feed.start() + feed.pose(0.5, 1.0, 0.0, 0.0))
     with path.open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
@@ -45,10 +56,12 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         for _, ch, _msg, obj in reader.iter_decoded_messages(
             topics=[t for t, c in channels.items() if c.message_encoding == "protobuf"]
         ):
-            if ch.topic == "/tf":
+            if ch.topic in ("/tf", "/truth/tf"):
                 frames |= {obj.parent_frame_id, obj.child_frame_id}
             elif hasattr(obj, "frame_id"):
                 frames.add(obj.frame_id)
+            elif hasattr(obj, "entities"):
+                frames |= {e.frame_id for e in obj.entities}
             if ch.topic.startswith("/grid/"):
                 grid_fields.setdefault(ch.topic, set()).update(f.name for f in obj.fields)
     with path.open("rb") as fh:
@@ -74,7 +87,8 @@ def test_the_3d_panel_draws_what_the_recording_has(recording: dict[str, Any]) ->
     drawn = {"/grid/cost": "foxglove.Grid", "/grid/classes": "foxglove.Grid",
              "/lasers/front/scan": "foxglove.LaserScan",
              "/lasers/terrain/scan": "foxglove.LaserScan", "/plan": "foxglove.SceneUpdate",
-             "/tf": "foxglove.FrameTransform"}
+             "/tf": "foxglove.FrameTransform", "/truth/body": "foxglove.SceneUpdate",
+             "/truth/world": "foxglove.SceneUpdate", "/truth/tf": "foxglove.FrameTransform"}
     assert set(panel["topics"]) == set(drawn)
     for topic, schema in drawn.items():
         assert schemas[topic].name == schema, topic

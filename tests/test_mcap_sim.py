@@ -81,13 +81,18 @@ def test_every_channel_with_its_schema_and_the_counts_of_the_run(run_dir: dict[s
         "/grid/classes": "foxglove.Grid", "/grid/cost": "foxglove.Grid",
         "/tf": "foxglove.FrameTransform", "/plan": "foxglove.SceneUpdate",
         "/command": "augv.Command", "/inputs": "augv.InputHealth", "/frame": "augv.Frame",
+        "/truth/pose": "foxglove.PoseInFrame", "/truth/tf": "foxglove.FrameTransform",
+        "/truth/body": "foxglove.SceneUpdate", "/truth/world": "foxglove.SceneUpdate",
+        "/truth/contacts": "augv.Contact",
     }
     n = Counter(t for t, _ in messages)
     frames = [json.loads(m.data) for t, m in messages if t == "/frame"]
     # one frame every 0.1 s of the run, each one's messages
     assert len(frames) == round(summary["time_s"] / 0.1) == 90
-    for topic in ("/command", "/inputs", "/grid/classes", "/grid/cost", "/plan"):
+    for topic in ("/command", "/inputs", "/grid/classes", "/grid/cost", "/plan", "/truth/pose",
+                  "/truth/body"):
         assert n[topic] == len(frames), topic
+    assert n["/truth/world"] == 1 and n["/truth/contacts"] == 0  # the scene once; no contact
     # every scan decoded went to a frame, and each came from one telegram of the bytes
     for laser in ("front", "terrain"):
         given = sum(len(f["inputs"]["scans"][laser]) for f in frames)
@@ -134,7 +139,7 @@ def test_the_messages_are_valid_against_their_schemas(run_dir: dict[str, Any]) -
                 checked += 1
     # every JSON message of the file was checked: the frames' three and the bus and sessions
     counts = info.statistics.channel_message_counts
-    assert checked == sum(counts[i] for i, c in info.channels.items()
+    assert checked == sum(counts.get(i, 0) for i, c in info.channels.items()
                           if c.message_encoding == "json") > 3 * 90
 
 

@@ -34,9 +34,11 @@ height_m = 1.0
 [[trenches]]
 rect_m = [18.0, -20.0, 18.8, 20.0]
 """
+# every key of a summary, the fast and the real-time mode's alike (real time adds "realtime")
 SUMMARY_KEYS = {
-    "scenario", "seed", "waypoints_reached", "waypoints_total", "arrived", "collisions",
-    "min_clearance_m", "distance_m", "route_length_m", "time_s", "mean_speed_mps",
+    "scenario", "seed", "ended", "stuck_reason", "waypoints_reached", "waypoints_total",
+    "arrived", "nav_waypoints", "nav_arrived", "worst_approach_m", "approach_m", "collisions",
+    "collision", "min_clearance_m", "distance_m", "route_length_m", "time_s", "mean_speed_mps",
     "share_on_road", "stops", "final_stop_reason", "frame_ms",
 }
 
@@ -109,8 +111,22 @@ def test_the_same_scenario_and_seed_give_the_same_commands(tmp_path: Path) -> No
 def test_summary_keys_and_figures(tmp_path: Path) -> None:
     fr, seen = run(short(tmp_path))
     s = summarise(fr.log)
-    assert set(s) >= SUMMARY_KEYS
+    assert set(s) == SUMMARY_KEYS
     assert s["time_s"] == pytest.approx(12.0) and s["waypoints_total"] == 3
+    assert s["ended"] == "time_limit" and s["stuck_reason"] is None and s["collision"] is None
+    # the truth's least distance to each waypoint it made active (the last one it has not by
+    # the time limit: none), from the track the run logged: sampled at the frames, so no nearer
+    # than the judge's, which follows every plant state (but for the frames' own pose, carried
+    # on from the newest state, less than 20 ms before)
+    active = s["waypoints_reached"] + 1  # type: ignore[operator]
+    assert active == 2 and s["approach_m"][active:] == [None]  # type: ignore[index]
+    track = np.array([(e.x_m, e.y_m) for _, e in seen])
+    route = fr.scenario.route_xy()[:active]
+    sampled = np.hypot(*(track[:, None, :] - route[None, :, :]).transpose(2, 0, 1)).min(axis=0)
+    approach = np.array(s["approach_m"][:active])  # type: ignore[index]
+    assert np.all(approach <= sampled + 0.1)
+    assert np.all(approach >= sampled - 0.5)  # 10 Hz frames: at most half a frame's travel
+    assert s["worst_approach_m"] == max(approach)
     track = np.array([(e.x_m, e.y_m) for _, e in seen])
     chord = float(np.hypot(*np.diff(track, axis=0).T).sum())
     assert s["distance_m"] == pytest.approx(chord, rel=0.02)
@@ -131,7 +147,7 @@ def test_cli_json_one_object_per_seed(tmp_path: Path) -> None:
     got = _augv("sim", "--fast", str(p), "--seeds", "2", "--seed", "5", "--json")
     assert got.returncode == 0, got.stderr
     rows = [json.loads(line) for line in got.stdout.splitlines()]
-    assert [r["seed"] for r in rows] == [5, 6] and all(set(r) >= SUMMARY_KEYS for r in rows)
+    assert [r["seed"] for r in rows] == [5, 6] and all(set(r) == SUMMARY_KEYS for r in rows)
     assert all(r["time_s"] == 4.0 and r["scenario"] == "short" for r in rows)
 
 
@@ -141,6 +157,9 @@ def test_cli_table_and_pictures(tmp_path: Path) -> None:
     got = _augv("sim", "--fast", str(p), "--out", str(tmp_path))
     assert got.returncode == 0, got.stderr
     assert "seed" in got.stdout and "dist/route" in got.stdout and "short" in got.stdout
+    # the ending, the truth's waypoints and the worst approach to one
+    assert "time_limit" in got.stdout and "worst approach" in got.stdout
+    assert "waypoints" in got.stdout and "nav says" in got.stdout
     for suffix in ("world", "timeline"):
         png = tmp_path / f"short-seed11-{suffix}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -175,6 +194,9 @@ def test_a_collision_is_exit_status_1(tmp_path: Path) -> None:
                  "[[obstacles]]\nrect_m = [2.0, -30.0, 2.5, 30.0]\nheight_m = 0.2\n")
     got = _augv("sim", "--fast", str(p), "--json")
     row = json.loads(got.stdout)
-    assert row["collisions"] >= 1 and row["min_clearance_m"] == 0.0
+    assert row["collisions"] == 1 and row["min_clearance_m"] == 0.0
+    assert row["ended"] == "collision" and row["collision"]["part"] == "front"
     assert got.returncode == 1
-    assert math.isfinite(row["distance_m"])
+    # the run ended at the contact: the front axle at the wall's face, not through it
+    assert math.isfinite(row["distance_m"]) and row["distance_m"] < 2.1
+    assert row["collision"]["x_m"] == pytest.approx(2.0, abs=0.05)

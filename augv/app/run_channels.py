@@ -17,18 +17,25 @@ lists every topic). Three kinds of channel:
   tool that knows protobuf;
 - **JSON** with a JSON schema: the command, each input's health, and per frame the account a
   replay checks itself against (``/frame``: the tick time, a digest of what the frame was given,
-  the command the step returned and the one sent).
+  the command the step returned and the one sent);
+- **the truth**, in a simulated run's recording only (:func:`truth_channels`, filled by
+  :mod:`augv.app.recording.truth`): the true pose (``/truth/pose``, ``foxglove.PoseInFrame``, and
+  ``world`` -> ``truth`` in ``/truth/tf`` with ``world`` -> ``local``), the true footprint
+  (``/truth/body``), the scenario's obstacles and trenches once (``/truth/world``) and each
+  contact (``/truth/contacts``, JSON).
 
 Frames (``frame_id``): ``local`` (the route's east-north plane), ``vehicle`` (x forward, y left,
-origin at the front axle centre) and ``lasers.<name>`` (a scanner's mount). Times are host
-monotonic nanoseconds, the clock every receive time is taken on.
+origin at the front axle centre), ``lasers.<name>`` (a scanner's mount) and, in a simulated run,
+``world`` (the scenario's plane, x east, y north) and ``truth`` (the true front axle). Times are
+host monotonic nanoseconds, the clock every receive time is taken on (a fast run's: simulated
+seconds).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +55,7 @@ from foxglove.messages import (
     PackedElementFieldNumericType,
     Point3,
     Pose,
+    PoseInFrame,
     Quaternion,
     SceneEntity,
     SceneUpdate,
@@ -64,10 +72,12 @@ from augv.core.mounts import MountPose
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.timestamps import to_ns
+from augv.world.runlog import Contact
 from drivers.recording import RAW_ENCODING, raw_topic, session_topic
 
 __all__ = ["RAW_ENCODING", "raw_topic", "session_topic"]  # the raw channels' names, re-exported
 LOCAL, VEHICLE = "local", "vehicle"
+WORLD, TRUTH = "world", "truth"
 
 # topics
 GPS_FIX = "/gps/fix"
@@ -79,7 +89,13 @@ COMMAND = "/command"
 INPUTS = "/inputs"
 FRAME = "/frame"
 CAN = "/can"
-RAW_ROADS = "/raw/roads"
+TRUTH_POSE = "/truth/pose"
+TRUTH_TF = "/truth/tf"
+TRUTH_BODY = "/truth/body"
+TRUTH_WORLD = "/truth/world"
+TRUTH_CONTACTS = "/truth/contacts"
+
+Outline = Sequence[tuple[float, float]]  # a polygon's vertices in the world frame
 
 
 def scan_topic(laser: str) -> str:
@@ -192,6 +208,24 @@ FRAME_SCHEMA: dict[str, Any] = {
 }
 
 
+CONTACT_SCHEMA: dict[str, Any] = {
+    "title": "augv.Contact", "type": "object",
+    "description": "The simulated body met an obstacle or a trench too wide to cross: when "
+                   "(the run's seconds), where (world frame, the centre of the overlap), what "
+                   "(names) and the part of the body; the run ends there",
+    "properties": {
+        "t_s": {"type": "number"}, "x_m": {"type": "number"}, "y_m": {"type": "number"},
+        "what": {"type": "array", "items": _STR},
+        "part": {"enum": ["front", "rear", "left side", "right side", "front-left",
+                          "front-right", "rear-left", "rear-right"]},
+        "vehicle": {"type": "object", "properties": {
+            "x_m": {"type": "number"}, "y_m": {"type": "number"}, "yaw_deg": {"type": "number"}},
+            "required": ["x_m", "y_m", "yaw_deg"], "additionalProperties": False},
+    },
+    "required": ["t_s", "x_m", "y_m", "what", "part", "vehicle"], "additionalProperties": False,
+}
+
+
 def run_channels(
     devices: Mapping[str, str],
     *,
@@ -216,6 +250,14 @@ def run_channels(
             specs.append(_json(session_topic(device), SESSION_SCHEMA))
         if frames and device.startswith("lasers."):
             specs.append(_protobuf(scan_topic(device.removeprefix("lasers.")), LaserScan))
+    return {s.topic: s for s in specs}
+
+
+def truth_channels() -> dict[str, ChannelSpec]:
+    """The simulated world's truth channels (a simulated run's recording only)."""
+    specs = [_protobuf(TRUTH_POSE, PoseInFrame), _protobuf(TRUTH_TF, FrameTransform),
+             _protobuf(TRUTH_BODY, SceneUpdate), _protobuf(TRUTH_WORLD, SceneUpdate),
+             _json(TRUTH_CONTACTS, CONTACT_SCHEMA)]
     return {s.topic: s for s in specs}
 
 
@@ -320,6 +362,76 @@ def pose_transform(record: FrameRecord) -> bytes | None:
         translation=Vector3(x=p.east_m, y=p.north_m, z=0.0),
         rotation=_quat(quaternion_zyx(0.0, 0.0, p.heading_rad)),
     ).encode()
+
+
+def plane_transform(t_s: float, parent: str, child: str, x_m: float, y_m: float,
+                    yaw_rad: float) -> bytes:
+    """``parent`` -> ``child``: ``child``'s origin at (x, y) of ``parent``'s plane, turned by
+    ``yaw_rad`` about z."""
+    return FrameTransform(
+        timestamp=timestamp(t_s), parent_frame_id=parent, child_frame_id=child,
+        translation=Vector3(x=x_m, y=y_m, z=0.0),
+        rotation=_quat(quaternion_zyx(0.0, 0.0, yaw_rad)),
+    ).encode()
+
+
+def pose_in_frame(t_s: float, frame: str, x_m: float, y_m: float, yaw_rad: float) -> bytes:
+    return PoseInFrame(timestamp=timestamp(t_s), frame_id=frame,
+                       pose=_at(x_m, y_m, 0.0, yaw_rad)).encode()
+
+
+def _loop(points: Outline, z: float, colour: Color,
+          thickness: float = 0.08) -> LinePrimitive:
+    return LinePrimitive(type=LinePrimitiveLineType.LineLoop, thickness=thickness,
+                         points=[Point3(x=float(x), y=float(y), z=z) for x, y in points],
+                         color=colour)
+
+
+def body_scene(t_s: float, outline: Outline, yaw_rad: float,
+               height_m: float = 1.5) -> bytes:
+    """The true body in the world frame: its outline on the ground and a box over it."""
+    (x0, y0), _, (x2, y2), _ = outline
+    box = CubePrimitive(pose=_at((x0 + x2) / 2, (y0 + y2) / 2, height_m / 2, yaw_rad),
+                        size=Vector3(x=math.dist(outline[0], outline[1]),
+                                     y=math.dist(outline[1], outline[2]), z=height_m),
+                        color=_colour(0.2, 0.9, 0.4, 0.35))
+    return SceneUpdate(entities=[SceneEntity(
+        timestamp=timestamp(t_s), frame_id=WORLD, id="body", cubes=[box],
+        lines=[_loop(outline, 0.02, _colour(0.2, 1.0, 0.4), 0.1)])]).encode()
+
+
+def world_scene(t_s: float, obstacles: Sequence[tuple[str, Outline, float]],
+                trenches: Sequence[tuple[str, Outline, float, bool]]) -> bytes:
+    """The scenario's obstacles (outline on the ground and at their height, with their
+    edges) and trenches (outline on the ground and at their floor; dark blue when too wide to
+    cross) in the world frame, one entity each."""
+    t = timestamp(t_s)
+    entities = []
+    for name, outline, height in obstacles:
+        grey = _colour(0.85, 0.85, 0.85)
+        edges = [Point3(x=float(x), y=float(y), z=z) for x, y in outline for z in (0.0, height)]
+        entities.append(SceneEntity(timestamp=t, frame_id=WORLD, id=f"obstacle {name}", lines=[
+            _loop(outline, 0.0, grey), _loop(outline, height, grey),
+            LinePrimitive(type=LinePrimitiveLineType.LineList, thickness=0.05, points=edges,
+                          color=grey)]))
+    for name, outline, depth, blocking in trenches:
+        blue = _colour(0.1, 0.25, 0.7) if blocking else _colour(0.45, 0.65, 0.95)
+        entities.append(SceneEntity(timestamp=t, frame_id=WORLD, id=f"trench {name}", lines=[
+            _loop(outline, 0.0, blue), _loop(outline, -depth, blue, 0.05)]))
+    return SceneUpdate(entities=entities).encode()
+
+
+def contact_scene(t_s: float, contact: Contact) -> bytes:
+    """A contact's place as a red sphere in the world frame."""
+    return SceneUpdate(entities=[SceneEntity(
+        timestamp=timestamp(t_s), frame_id=WORLD, id="contact",
+        spheres=[SpherePrimitive(pose=_at(contact.x_m, contact.y_m, 0.5),
+                                 size=Vector3(x=0.6, y=0.6, z=0.6),
+                                 color=_colour(1.0, 0.1, 0.1))])]).encode()
+
+
+def contact_json(contact: Contact) -> bytes:
+    return dumps(contact.as_dict())
 
 
 # the grid's own axes: its x along the columns (the vehicle's -y), its y along the rows (the

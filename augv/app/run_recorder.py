@@ -40,6 +40,7 @@ from mcap.writer import CompressionType, Writer
 
 from augv import __version__
 from augv.app import run_channels as rc
+from augv.app.recording.truth import TruthFeed
 from augv.core.config import spec
 from augv.core.frame import Command, FrameConfig, FrameInputs, FrameRecord
 from augv.core.grid import Grid
@@ -48,6 +49,8 @@ from augv.core.log import get_logger
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.timestamps import to_ns
+from augv.world.runlog import Contact
+from augv.world.world import Pose
 
 log = get_logger(__name__)
 
@@ -194,7 +197,9 @@ class RunRecorder:
     """See the module docstring. ``devices`` maps each device (``gps``, ``lasers.<name>``,
     ``roads``) to the protocol family of its bytes. :meth:`start` before the devices run,
     :meth:`close` after they stopped. Without a configuration ``cfg`` (``augv record``: one
-    device, no frames) only the devices' raw and session channels are recorded."""
+    device, no frames) only the devices' raw and session channels are recorded. With a
+    ``truth`` feed (a fast simulated run) the world's truth channels are recorded too: the
+    world's scene at the start, then what :meth:`truth` and :meth:`contact` are given."""
 
     def __init__(
         self,
@@ -203,12 +208,16 @@ class RunRecorder:
         sinks: Sequence[Sink],
         options: RecorderOptions | None = None,
         channel_metadata: Mapping[str, Mapping[str, str]] | None = None,
+        truth: TruthFeed | None = None,
     ) -> None:
         self.cfg = cfg
+        self.truth_feed = truth
         self.options = options or RecorderOptions()
         self.grid = Grid.from_config(cfg.grid) if cfg is not None else None
         self.channels = rc.run_channels(devices, frames=cfg is not None,
                                         metadata=channel_metadata)
+        if truth is not None:
+            self.channels |= truth.channels()
         self.sinks = list(sinks)
         self._queue: deque[tuple[Any, ...]] = deque()
         self._limit = self.options.queue_items
@@ -274,11 +283,21 @@ class RunRecorder:
         sent. ``inputs`` is None only if the snapshot itself failed."""
         self._put(("frame", seq, tick_s, inputs, record, step_command, sent, overrun, compute_s))
 
+    def truth(self, t: float, pose: Pose) -> None:
+        """The true front axle pose at world time ``t`` (a simulated run)."""
+        self._put(("truth", t, pose.x_m, pose.y_m, pose.yaw_rad))
+
+    def contact(self, contact: Contact) -> None:
+        """The simulated body met something (a simulated run)."""
+        self._put(("contact", contact))
+
     # --- the writer thread -------------------------------------------------------------------
 
     def start(self) -> None:
         for sink in self.sinks:
             sink.open(self.channels)
+        if self.truth_feed is not None:
+            self._put(("truth_start",))
         self._thread = threading.Thread(target=self._drain, name="augv-recorder", daemon=True)
         self._thread.start()
 
@@ -367,6 +386,12 @@ class RunRecorder:
             return [] if data is None else [(rc.GPS_FIX, to_ns(fix.host_time), seq, data)]
         if kind == "frame":
             return self._frame_messages(seq, *item[2:])
+        if kind in ("truth_start", "truth", "contact"):
+            feed = self.truth_feed
+            assert feed is not None, "truth needs a feed"
+            got = (feed.start() if kind == "truth_start" else feed.pose(*item[2:])
+                   if kind == "truth" else feed.contact(item[2]))
+            return [(topic, to_ns(t), seq, data) for topic, t, data in got]
         raise ValueError(f"unknown recorder item {kind!r}")
 
     def _frame_messages(

@@ -4,8 +4,8 @@ timeline.
 - ``<scenario>-seed<N>-world.png``: roads (grey, centre lines dashed), obstacles (black),
   trenches (blue; the ones too wide to cross dark), the route and its waypoints (numbered), the
   true track of the front axle, the GPS fixes, the position estimate, the planned path once a
-  second (on the true pose: the lasers see the world as it is), and where the vehicle stood
-  stopped, by reason.
+  second (on the true pose: the lasers see the world as it is), where the vehicle stood
+  stopped, by reason, and the contact that ended the run, if one did.
 - ``<scenario>-seed<N>-timeline.png``: true and commanded speed; the commanded heading (the
   heading error the VCU steers out); the footprint's clearance; the GPS fixes' and the
   estimate's distance from the truth; stops shaded by reason.
@@ -95,12 +95,24 @@ def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float =
         ax.scatter(pts[:, 0], pts[:, 1], marker="x", s=30, color=_colour(reason), zorder=9)
     if len(track):
         ax.scatter([track[0, 0]], [track[0, 1]], marker="^", s=80, color="#1f77b4", zorder=9)
+    contact = log.verdict.contact
+    if contact is not None:
+        ax.scatter([contact.x_m], [contact.y_m], marker="*", s=220, color="#ff0000",
+                   edgecolor="black", zorder=10)
+        ax.annotate(f"contact: {contact.part}, {', '.join(contact.what)}",
+                    (contact.x_m, contact.y_m), textcoords="offset points", xytext=(8, -12),
+                    fontsize=9, color="#b00000", zorder=10)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
-    ax.set_title(f"{scenario.name}, seed {log.seed}: {log.ended or 'running'}")
+    v = log.verdict
+    ended = log.ended or "running"
+    if v.stuck_reason:
+        ended += f" ({v.stuck_reason})"
+    ax.set_title(f"{scenario.name}, seed {log.seed}: {ended}; waypoints by the truth "
+                 f"{v.reached}/{log.waypoints_total}")
     handles: list[Any] = [
         Patch(color="#c8c8c8", label="road"),
         Patch(color="#202020", label="obstacle"),

@@ -18,16 +18,19 @@ configuration that points it at simulated devices, and meets them as it meets re
 - the **road camera**'s datagrams on UDP to the process's ``[process] road_port``.
 
 The run watches the process through its status socket (``?WATCH``: a ``FRAME`` per frame, and a
-``MAP`` every second for the planned path) and the world's truth every VCU tick (the footprint's
-clearance and contacts), and fills the same :class:`augv.world.runlog.RunLog` as the fast mode,
-so the summary, the table and the pictures are the same. It ends when the vehicle has arrived
-and stands still, at the scenario's time limit, when the process exits, or on SIGINT/SIGTERM;
-then ``augv run`` gets SIGTERM and must end with exit status 0.
+``MAP`` every second for the planned path), judges the world's truth with the fast mode's
+:class:`augv.world.judge.Judge` (every VCU tick, and every frame with the command the process
+reported), and fills the same :class:`augv.world.runlog.RunLog` as the fast mode, so the
+summary, the table and the pictures are the same. It ends as the judge decides (a contact, the
+route's end reached by the truth and the vehicle at rest, stuck), at the scenario's time limit,
+when the process exits, or on SIGINT/SIGTERM; then ``augv run`` gets SIGTERM and must end with
+exit status 0.
 
 The run directory holds ``augv.toml`` (the process's configuration: the base configuration with
 the simulated devices, the route and the scenario's overrides laid over it), ``route.csv``,
 ``augv-run.log`` (the process's JSON log lines), ``run.mcap`` (the process's own recording,
-``augv run --record``, with the scenario and seed in its metadata: ``augv replay`` replays it),
+``augv run --record``, with the scenario and seed in its metadata: ``augv replay`` replays it;
+the world's truth is added to it when the run has ended, :mod:`augv.app.recording.truth`),
 ``summary.json`` and the pictures.
 """
 
@@ -53,8 +56,10 @@ from typing import Any
 
 import numpy as np
 import tomli_w
+from mcap.exceptions import McapError
 
 from augv.app.config import AugvConfig
+from augv.app.recording.truth import TruthFeed, add_truth
 from augv.app.sim_devices import SimDevices, SimLaser
 from augv.core.errors import AugvError
 from augv.core.grid import Grid
@@ -62,6 +67,7 @@ from augv.core.log import get_logger
 from augv.core.protocols.can import COMMAND
 from augv.core.resources import shipped_path
 from augv.world.fast import Devices, FrameMap, laser_models
+from augv.world.judge import Judge
 from augv.world.runlog import FrameEntry, RunLog
 from augv.world.scenario import Scenario
 from augv.world.vcu import SimVcu, VcuSimState
@@ -204,11 +210,8 @@ class RealTimeRun:
             folder / "sim", self.world.gps_track, self._lasers(), gps_cfg=devices.gps,
             seed=seed, epoch_filter=self._reported,
         )
+        self.judge = Judge.for_run(self.world, scenario, cfg, devices.vcu.limits())
         self._t0 = 0.0
-        self._odometer = 0.0
-        self._last_xy: tuple[float, float] | None = None
-        self._clear = math.inf
-        self._contacts: set[str] = set()
         self._last_frame: tuple[Any, Any] = (None, None)
         self._stop = asyncio.Event()
         self._ended = ""
@@ -248,18 +251,14 @@ class RealTimeRun:
         return e
 
     def _on_tick(self, state: VcuSimState, mono: float) -> None:
-        """After every VCU step: the world follows the plant; the truth is checked."""
+        """After every VCU step: the world follows the plant; the truth is judged (once the
+        run has ended the world stands as it ended)."""
         t = mono - self._t0
-        if t < self.world.time_s:
+        if t < self.world.time_s or self.judge.ended:
             return
         self.world.apply_vehicle(state.vehicle, t)
-        p = self.world.pose_at(t)
-        if self._last_xy is not None:
-            self._odometer += math.hypot(p.x_m - self._last_xy[0], p.y_m - self._last_xy[1])
-        self._last_xy = (p.x_m, p.y_m)
-        self._clear = min(self._clear, self.world.clearance_m(t))
-        if self._clear <= 0.0:
-            self._contacts.update(self.world.collision(t))
+        if self.judge.tick(t):
+            self._end("collision")
         self._supervision = state.supervision
 
     async def _events(self, vcu: SimVcu) -> None:
@@ -342,9 +341,8 @@ class RealTimeRun:
         compute = (frame.get("timings") or {}).get("compute_ms") or {}
         entry = FrameEntry(
             t_s=t, x_m=p.x_m, y_m=p.y_m, yaw_rad=p.yaw_rad, speed_mps=p.speed_mps,
-            odometer_m=self._odometer, on_road=self.world.on_road(p.t_s),
-            clearance_m=self._clear, contacts=tuple(sorted(self._contacts)),
-            mode=str(frame.get("mode", "STOP")),
+            odometer_m=self.judge.odometer_m, on_road=self.world.on_road(p.t_s),
+            clearance_m=self.judge.take_clearance(), mode=str(frame.get("mode", "STOP")),
             heading_deg=float(command.get("heading_deg", 0.0)),
             speed_cmd_mps=float(command.get("speed_mps", 0.0)),
             stop_reason=str(frame.get("stop_reason", "NONE")),
@@ -352,11 +350,9 @@ class RealTimeRun:
             est_x_m=est[0], est_y_m=est[1], est_sigma_m=est[2],
             waypoint_index=int(wp["index"]) if wp else None,
             arrived=frame.get("stop_reason") == "ARRIVED",
-            supervision=self._supervision,
+            supervision=self._supervision, reached=self.judge.reached,
         )
         self._last_frame = (frame.get("seq"), p)
-        self._clear = math.inf
-        self._contacts = set()
         return entry
 
     def _add_map(self, m: dict[str, Any]) -> None:
@@ -397,7 +393,6 @@ class RealTimeRun:
                 await asyncio.sleep(0.2)
         writer.write(b'?WATCH={"enable":true}\n')
         await writer.drain()
-        arrived_at: float | None = None
         limit = self.scenario.spec.time_limit_s
         try:
             while True:
@@ -411,6 +406,8 @@ class RealTimeRun:
                     self._add_map(obj)
                 if kind != "FRAME":
                     continue
+                if self._ended:  # ended on the world's side (a contact): the log ends there
+                    return
                 self._note_timings(obj)
                 entry = self._entry(obj)
                 self.log.add(entry)
@@ -418,13 +415,11 @@ class RealTimeRun:
                     self.progress(entry, self.log)
                 if len(self.log.frames) % MAP_EVERY == 0:
                     writer.write(b"?MAP;\n")  # answered before the next FRAME, mostly
-                if entry.arrived and arrived_at is None:
-                    arrived_at = entry.t_s
-                if arrived_at is not None and entry.speed_mps == 0.0:
-                    self._end("arrived")
-                    return
-                if entry.t_s >= limit:
-                    self._end("time_limit")
+                ended = self.judge.frame(entry)
+                if not ended and entry.t_s >= limit:
+                    ended = "time_limit"
+                if ended:
+                    self._end(ended)
                     return
         finally:
             writer.close()
@@ -496,7 +491,26 @@ class RealTimeRun:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
         self.log.ended = self._ended
+        self.log.verdict = self.judge.verdict()
+        self._add_truth()
         return self.log
+
+    def _add_truth(self) -> None:
+        """The world's truth into the process's recording, beside its estimate: the scene,
+        the true pose and footprint at every frame the run logged, the contact."""
+        if not self.recording.exists():
+            return
+        feed = TruthFeed(self.world, self.nav_to_world, offset_s=self._t0)
+        messages = feed.start()
+        for f in self.log.frames:
+            messages += feed.pose(f.t_s, f.x_m, f.y_m, f.yaw_rad)
+        contact = self.log.verdict.contact
+        if contact is not None:
+            messages += feed.pose(contact.t_s, *contact.vehicle) + feed.contact(contact)
+        try:
+            add_truth(self.recording, feed.channels(), messages)
+        except (OSError, McapError, ValueError) as exc:  # the recording stays as it was
+            log.error("sim_truth_not_recorded", path=str(self.recording), error=repr(exc))
 
     def _on_frame(self, frame_id: int, data: bytes, now: float) -> None:
         """Every NAV_Command the VCU hears: the last one's mode and reason, from the bus."""
@@ -554,7 +568,7 @@ class _Bar:
             self.progress.stop()
 
     def __call__(self, entry: FrameEntry, log: RunLog) -> None:
-        done = log.waypoints_total if entry.arrived else (entry.waypoint_index or 0)
+        done = entry.reached  # by the truth
         state = (f"t {entry.t_s:6.1f} s  {entry.speed_mps:4.1f} m/s  "
                  f"{entry.mode if entry.mode == 'DRIVE' else entry.stop_reason:<20} "
                  f"waypoint {done}/{log.waypoints_total}  {entry.odometer_m:7.1f} m")
@@ -586,8 +600,7 @@ def drive(
     with _Bar(scenario, runner.log.waypoints_total) as bar:
         runner.progress = bar
         log_ = asyncio.run(runner.run())
-    summary = summarise(log_) if log_.frames else {"scenario": scenario.name, "seed": seed,
-                                                   "frames": 0, "ended": log_.ended}
+    summary = summarise(log_)
     summary["realtime"] = runner.outcome.as_dict()
     (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     pictures = []
@@ -611,5 +624,5 @@ def drive(
         print(f"augv sim: run directory {folder} ({', '.join(written)})")
     clean = runner.outcome.process_exit == 0 and runner.outcome.last_command == ("STOP",
                                                                                  "SHUTDOWN")
-    collided = bool(log_.frames) and int(summary["collisions"]) > 0  # type: ignore[call-overload]
+    collided = int(summary["collisions"]) > 0  # type: ignore[call-overload]
     return 0 if clean and not collided and log_.frames else 1

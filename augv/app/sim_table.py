@@ -1,4 +1,6 @@
-"""The summary table of simulated runs (``augv sim``), one row per run, drawn with rich."""
+"""The summary table of simulated runs (``augv sim``), one row per run, drawn with rich: how
+each run ended and what the truth made of it (its waypoints, the worst approach to one), the
+navigation's own count beside it, then the run's figures."""
 
 from __future__ import annotations
 
@@ -9,9 +11,10 @@ from rich.table import Table
 
 COLUMNS = (
     ("seed", "seed"),
+    ("ended", "ended"),
     ("waypoints", "waypoints"),
-    ("arrived", "arrived"),
-    ("collisions", "collisions"),
+    ("nav says", "nav"),
+    ("worst approach m", "worst_approach_m"),
     ("min clear m", "min_clearance_m"),
     ("distance m", "distance_m"),
     ("route m", "route_length_m"),
@@ -23,6 +26,18 @@ COLUMNS = (
     ("final", "final_stop_reason"),
     ("step ms med/p99", "frame_ms"),
 )
+LEFT = ("ended", "stops (frames)", "final")
+
+
+def ending(s: Mapping[str, object]) -> str:
+    """``arrived``, ``time_limit``, ``stuck NO_PATH``, ``collision front-right`` ..."""
+    ended = str(s["ended"])
+    if ended == "stuck" and s.get("stuck_reason"):
+        return f"stuck {s['stuck_reason']}"
+    collision = s.get("collision")
+    if ended == "collision" and isinstance(collision, Mapping):
+        return f"collision {collision['part']}"
+    return ended
 
 
 def cells(s: Mapping[str, object]) -> list[str]:
@@ -31,8 +46,13 @@ def cells(s: Mapping[str, object]) -> list[str]:
         if key is None:
             d, r = s["distance_m"], s["route_length_m"]
             out.append(f"{float(d) / float(r):.3f}" if r else "-")  # type: ignore[arg-type]
+        elif key == "ended":
+            out.append(ending(s))
         elif key == "waypoints":
             out.append(f"{s['waypoints_reached']}/{s['waypoints_total']}")
+        elif key == "nav":
+            out.append(f"{s['nav_waypoints']}/{s['waypoints_total']}"
+                       + (" arrived" if s["nav_arrived"] else ""))
         elif key == "stops":
             stops = s["stops"]
             assert isinstance(stops, Mapping)
@@ -41,8 +61,6 @@ def cells(s: Mapping[str, object]) -> list[str]:
             ms = s["frame_ms"]
             assert isinstance(ms, Mapping)
             out.append(f"{ms['median']}/{ms['p99']}")
-        elif key == "arrived":
-            out.append("yes" if s["arrived"] else "no")
         else:
             v = s[key]
             out.append("-" if v is None else str(v))
@@ -55,10 +73,9 @@ def print_table(
     mode: str = "--fast",
 ) -> None:
     title = ", ".join(sorted({str(s["scenario"]) for s in summaries}))
-    table = Table(title=f"augv sim{' ' + mode if mode else ''}: {title}")
+    table = Table(title=f"augv sim{' ' + mode if mode else ''}: {title} (waypoints by the truth)")
     for head, _ in COLUMNS:
-        table.add_column(head, justify="right" if head not in ("stops (frames)", "final")
-                         else "left")
+        table.add_column(head, justify="left" if head in LEFT else "right")
     for s in summaries:
         table.add_row(*cells(s))
     if console is None:

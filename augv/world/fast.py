@@ -68,7 +68,8 @@ from augv.core.protocols.nmea import GpsFix, NmeaDecoder
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, parse_road_centroids
 from augv.core.timestamps import whole_ns
-from augv.world.runlog import FrameEntry, RunLog
+from augv.world.judge import Judge
+from augv.world.runlog import Contact, FrameEntry, RunLog
 from augv.world.scenario import Scenario
 from augv.world.vcu import VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
 from augv.world.world import LaserModel, Pose, World
@@ -129,6 +130,10 @@ class Recording(Protocol):
     def frame(self, seq: int, inputs: FrameInputs | None, record: FrameRecord | None,
               step_command: Command | None, sent: Command, *, tick_s: float, overrun: bool,
               compute_s: float) -> None: ...
+
+    def truth(self, t: float, pose: Pose) -> None: ...
+
+    def contact(self, contact: Contact) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -217,10 +222,7 @@ class FastRun:
         self.roads: RoadCentroids | None = None
         self.log = RunLog(scenario.name, self.seed, scenario.route_xy(), self.route.length_m(),
                           self.route.count)
-        self.odometer = 0.0
-        self._last_xy: tuple[float, float] | None = None
-        self._clear = math.inf
-        self._contacts: set[str] = set()
+        self.judge = Judge.for_run(self.world, scenario, cfg, vcu_cfg.limits())
 
     # --- the devices -------------------------------------------------------------------------
 
@@ -326,6 +328,8 @@ class FastRun:
         v = self.vcu
         if self.inbox or estop != v.estop or v.time_s is None:
             return True
+        if t >= self.judge.check_by_s - 1e-9:  # the body may reach something by now
+            return True
         if v.next_report_s is not None and t >= v.next_report_s - 1e-6:
             return True
         timeout = self.devices.vcu.command_timeout_ms / 1000.0
@@ -379,16 +383,6 @@ class FastRun:
         return command
 
     # --- the loop ----------------------------------------------------------------------------
-
-    def _track_truth(self, t: float, check: bool) -> None:
-        p = self.world.pose_at(t)
-        if self._last_xy is not None:
-            self.odometer += math.hypot(p.x_m - self._last_xy[0], p.y_m - self._last_xy[1])
-        self._last_xy = (p.x_m, p.y_m)
-        if check:
-            self._clear = min(self._clear, self.world.clearance_m(t))
-            if self._clear <= 0.0:
-                self._contacts.update(self.world.collision(t))
 
     def _frame(self, t: float, index: int) -> FrameRecord:
         cond = self.world.events_at(t)
@@ -449,19 +443,20 @@ class FastRun:
             x, y = self.nav_to_world(pose.east_m, pose.north_m)
             est = (x, y, float(pose.position_sigma_m))
         wp = record.waypoint
+        judge = self.judge
         entry = FrameEntry(
             t_s=t, x_m=p.x_m, y_m=p.y_m, yaw_rad=p.yaw_rad, speed_mps=p.speed_mps,
-            odometer_m=self.odometer, on_road=self.world.on_road(t), clearance_m=self._clear,
-            contacts=tuple(sorted(self._contacts)), mode=command.mode,
+            odometer_m=judge.odometer_m, on_road=self.world.on_road(t),
+            clearance_m=judge.take_clearance(), mode=command.mode,
             heading_deg=command.heading_deg, speed_cmd_mps=command.speed_mps,
             stop_reason=command.stop_reason, step_s=step_s, est_x_m=est[0], est_y_m=est[1],
             est_sigma_m=est[2], waypoint_index=wp.index if wp is not None else None,
             arrived=bool(wp is not None and wp.arrived), goal_xy=goal, path_xy=path,
-            supervision=self.vcu.supervision,
+            supervision=self.vcu.supervision, reached=judge.reached,
         )
         self.log.add(entry)
-        self._clear = math.inf
-        self._contacts = set()
+        if self.recording is not None:
+            self.recording.truth(t, p)
         if self.on_frame is not None:
             self.on_frame(record, entry)
 
@@ -477,8 +472,9 @@ class FastRun:
         return out
 
     def run(self) -> RunLog:
-        """Step to the end: the route's end reached and the vehicle at rest, or the scenario's
-        time limit."""
+        """Step to the end: a contact, the route's end reached and the vehicle at rest, stuck, or
+        the scenario's time limit, as :class:`augv.world.judge.Judge` judges the truth (within
+        one tick in that order)."""
         tick_s = self.devices.vcu.tick_ms / 1000.0
         per_frame = round(FRAME_PERIOD_S / tick_s)
         if abs(per_frame * tick_s - FRAME_PERIOD_S) > 1e-9:
@@ -500,12 +496,12 @@ class FastRun:
                 self.recording.event(device, 0.0, "state", "streaming")
         k = 0
         index = 0
-        arrived_at: float | None = None
+        judge = self.judge
         while True:
             k += 1
             t = k * tick_s
-            if self._vcu_tick(t):
-                self._track_truth(t, True)
+            if self._vcu_tick(t) and judge.tick(t):
+                return self._end_at_contact(t)
             cond = self.world.events_at(t)
             for las in self.lasers:
                 while las.next_s <= t + 1e-12:
@@ -531,19 +527,23 @@ class FastRun:
             if k % per_frame:
                 continue
             index += 1
-            record = self._frame(t, index)
-            if record.waypoint is not None and record.waypoint.arrived and arrived_at is None:
-                arrived_at = t
-            if arrived_at is not None and self.world.pose_at(t).speed_mps == 0.0:
-                self.log.ended = "arrived"
-                return self.log
-            if t >= limit - 1e-9:
-                self.log.ended = "time_limit"
-                return self.log
+            self._frame(t, index)
+            ended = judge.frame(self.log.frames[-1])
+            if not ended and t >= limit - 1e-9:
+                ended = "time_limit"
+            if ended:
+                return self._end(ended)
 
+    def _end_at_contact(self, t: float) -> RunLog:
+        """The footprint met something at ``t``: the run ends there, the body where it met."""
+        contact = self.judge.contact
+        assert contact is not None
+        if self.recording is not None:
+            self.recording.truth(t, self.world.pose_at(t))
+            self.recording.contact(contact)
+        return self._end("collision")
 
-def run_fast(
-    scenario: Scenario, cfg: FrameConfig, devices: Devices, seed: int | None = None
-) -> RunLog:
-    """Run ``scenario`` to its end with ``seed`` (default: the scenario's)."""
-    return FastRun(scenario, cfg, devices, seed).run()
+    def _end(self, ended: str) -> RunLog:
+        self.log.ended = ended
+        self.log.verdict = self.judge.verdict()
+        return self.log

@@ -4,8 +4,8 @@ A scenario is a piece of ground around a geographic origin: roads (polylines wit
 obstacles (polygons standing ``height_m`` tall), trenches (polygons cut ``depth_m`` deep), the
 route to drive (inline local or geographic points, or a GPX/CSV file next to the scenario), the
 vehicle's start pose, a timeline of events (GPS outage, laser cut or fault, VCU silence, e-stop,
-GPS jump), the seed of the GPS noise, a time limit, and overrides of the navigation
-configuration, the simulated GPS receiver and the simulated VCU.
+GPS jump), the seed of the GPS noise, a time limit, how a run is judged (``[judge]``), and
+overrides of the navigation configuration, the simulated GPS receiver and the simulated VCU.
 
 World frame: the tangent plane at ``[origin]`` (:class:`augv.core.geodesy.LocalFrame`), x east,
 y north, metres; yaw counter-clockwise from east. The start pose is the front axle centre (the
@@ -251,6 +251,17 @@ class CameraSpec:
 
 
 @dataclass(frozen=True)
+class JudgeSpec:
+    """``[judge]``: how a run is judged by the truth (``augv.world.judge``)."""
+
+    stuck_after_s: float = field(
+        default=20.0,
+        metadata=spec(min=0.5, max=36_000.0,
+                      doc="stopped this long with one stop reason and no event in force: stuck"),
+    )
+
+
+@dataclass(frozen=True)
 class ScenarioSpec:
     """The whole file (``config`` is read apart: :func:`_load_overrides`)."""
 
@@ -268,6 +279,7 @@ class ScenarioSpec:
     camera: CameraSpec = field(default_factory=CameraSpec)
     gps: GpsSimConfig = field(default_factory=GpsSimConfig)
     sim_vcu: VcuConfig = field(default_factory=VcuConfig)
+    judge: JudgeSpec = field(default_factory=JudgeSpec)
 
 
 @dataclass(frozen=True)

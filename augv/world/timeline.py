@@ -27,6 +27,14 @@ class Conditions:
     vcu_silent: bool = False  # the VCU sends no VCU_State
     estop: bool = False  # the emergency stop is pressed
 
+    @property
+    def halting(self) -> bool:
+        """Is an event in force that stops the vehicle by design (an outage of the GPS, a
+        laser or the VCU's reports, or the e-stop)? A GPS jump moves the fix and stops
+        nothing by itself."""
+        return bool(self.gps_outage or self.lasers_cut or self.lasers_faulted or self.vcu_silent
+                    or self.estop)
+
 
 NOMINAL = Conditions()
 

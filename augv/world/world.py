@@ -18,9 +18,9 @@ holds the truth and answers questions about it; it sends nothing and reads no cl
 - **road detection**: :meth:`World.road_datagram` is the datagram the camera sends
   (``docs/road-centroids.md``): the centre line of the road in view, in the vehicle frame at the
   exposure;
-- **checks**: :meth:`World.collision` and :meth:`World.clearance_m` for the vehicle's footprint
-  (``[vehicle]`` width by length, behind the front axle) against the obstacles and the trenches
-  too wide to cross, :meth:`World.on_road`;
+- **checks**: :meth:`World.collision`, :meth:`World.overlaps` and :meth:`World.clearance_m`
+  for the vehicle's footprint (``[vehicle]`` width by length, behind the front axle) against
+  the obstacles and the trenches too wide to cross, :meth:`World.on_road`;
 - **events**: :meth:`World.events_at`, the scenario's timeline (:mod:`augv.world.timeline`).
 
 World frame: x east, y north (the tangent plane at the scenario's origin), yaw counter-clockwise
@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
+from shapely.geometry.base import BaseGeometry
 
 from augv.core.config import VehicleConfig
 from augv.core.mounts import MountPose
@@ -176,10 +177,6 @@ class World:
     def time_s(self) -> float:
         return self._history[-1][0]
 
-    @property
-    def vehicle_state(self) -> VehicleState:
-        return self._history[-1][1]
-
     def _front(self, t: float, s: VehicleState) -> Pose:
         L = self.wheelbase_m
         return Pose(t, s.x_m + L * math.cos(s.yaw_rad), s.y_m + L * math.sin(s.yaw_rad),
@@ -282,12 +279,16 @@ class World:
 
     # --- checks ------------------------------------------------------------------------------
 
+    def outline(self, x_m: float, y_m: float, yaw_rad: float) -> list[tuple[float, float]]:
+        """The body's corners in the world frame with the front axle centre at ``(x_m, y_m)``
+        heading ``yaw_rad``: front left, rear left, rear right, front right."""
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        return [(x_m + c * bx - s * by, y_m + s * bx + c * by) for bx, by in self._body]
+
     def footprint(self, t: float | None = None) -> Polygon:
         """The body: ``[vehicle] width_m`` by ``length_m`` behind the front axle."""
         p = self.pose_at(t)
-        c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)
-        return shapely.polygons([(p.x_m + c * bx - s * by, p.y_m + s * bx + c * by)
-                                 for bx, by in self._body])
+        return shapely.polygons(self.outline(p.x_m, p.y_m, p.yaw_rad))
 
     def collision(self, t: float | None = None) -> tuple[str, ...]:
         """The names of the obstacles and uncrossable trenches the footprint meets."""
@@ -295,6 +296,16 @@ class World:
             return ()
         hit = self._tree.query(self.footprint(t), predicate="intersects")
         return tuple(self.blocking[i][0] for i in sorted(hit))
+
+    def overlaps(self, t: float | None = None) -> list[tuple[str, BaseGeometry]]:
+        """What the footprint meets at ``t``, each by name with the overlap (a polygon, or a
+        line or point where they only touch), in the order of :meth:`collision`."""
+        if not len(self._blocking):
+            return []
+        body = self.footprint(t)
+        hit = self._tree.query(body, predicate="intersects")
+        return [(self.blocking[i][0], shapely.intersection(body, self.blocking[i][1]))
+                for i in sorted(hit)]
 
     def clearance_m(self, t: float | None = None) -> float:
         """The distance from the footprint to the nearest obstacle or uncrossable trench (0 when

@@ -33,6 +33,7 @@ from pathlib import Path
 
 from augv.app import log as log_setup
 from augv.app.config import AugvConfig, load_config
+from augv.app.recording.truth import TruthFeed
 from augv.app.run_recorder import (
     SIMULATED_CLOCK,
     Attachment,
@@ -92,7 +93,7 @@ def recorder_for_run(
     fr: FastRun, scenario: Scenario, cfg: AugvConfig, seed: int, path: Path
 ) -> RunRecorder:
     """A run recorder writing ``path`` for the fast run ``fr``: its configuration and route
-    attached, the scenario and seed in the metadata."""
+    attached, the scenario and seed in the metadata, the world's truth beside the estimate."""
     devices = fr.recorded_devices()
     meta, files = run_metadata(
         command=shlex.join(sys.argv), cfg=cfg,
@@ -110,7 +111,7 @@ def recorder_for_run(
         raise InputError(f"--out {path.parent}: cannot write {path.name}: {exc.strerror}") \
             from None
     return RunRecorder(cfg, devices, [sink], RecorderOptions(queue_items=1_000_000),
-                       channel_metadata=options)
+                       channel_metadata=options, truth=TruthFeed(fr.world, fr.nav_to_world))
 
 
 def _check_args(args: argparse.Namespace) -> None:

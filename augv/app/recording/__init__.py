@@ -1,0 +1,1 @@
+"""Run recordings: what goes into them and how they are read back."""
