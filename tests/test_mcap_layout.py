@@ -17,8 +17,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from augv.app.commands.sim import configure
 from augv.app.recording.truth import TruthFeed, add_truth
+from augv.app.sim.setup import configure
 from augv.world.fast import FrameMap, laser_models
 from augv.world.scenario import load_scenario
 from augv.world.world import World
@@ -41,8 +41,8 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     _record(path, frames=12)
     sc = load_scenario("paper-fig8")
     cfg, devices = configure(sc)
-    world = World(sc, laser_models(cfg, devices), cfg.vehicle, devices.vcu.wheelbase_m)
-    feed = TruthFeed(world, FrameMap(sc.local_route(cfg).frame, world.frame))
+    world = World(sc, laser_models(cfg.nav, devices), cfg.nav.vehicle, devices.vcu.wheelbase_m)
+    feed = TruthFeed(world, FrameMap(sc.local_route(cfg.nav).frame, world.frame))
     add_truth(path, feed.channels(), feed.start() + feed.pose(0.5, 1.0, 0.0, 0.0))
     with path.open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])

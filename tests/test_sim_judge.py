@@ -26,7 +26,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from shapely import affinity
 from shapely.geometry import Polygon, box
 
-from augv.app.commands.sim import configure, recorder_for_run
+from augv.app.sim.setup import configure, recorder_for_run
 from augv.core.errors import ConfigError
 from augv.world.fast import FastRun
 from augv.world.judge import CORNER_M, Judge, world_route
@@ -93,7 +93,7 @@ def scenario(tmp_path: Path, text: str) -> Scenario:
 
 def drive(sc: Scenario, **kw: object) -> tuple[FastRun, dict[str, object]]:
     cfg, devices = configure(sc)
-    fr = FastRun(sc, cfg, devices, **kw)  # type: ignore[arg-type]
+    fr = FastRun(sc, cfg.nav, devices, **kw)  # type: ignore[arg-type]
     return fr, summarise(fr.run())
 
 
@@ -162,7 +162,7 @@ def test_the_truth_passes_waypoints_by_the_navigations_own_rule(tmp_path: Path) 
     sc = scenario(tmp_path, AHEAD)
     cfg, _ = configure(sc)
     fr, s = drive(sc)
-    tracker = WaypointTracker(world_route(sc, cfg), cfg.waypoints)
+    tracker = WaypointTracker(world_route(sc, cfg.nav), cfg.nav.waypoints)
     for f in fr.log.frames:
         tracker.advance(f.x_m, f.y_m)
         assert f.reached >= (tracker.count if tracker.arrived else tracker.index)
@@ -182,8 +182,8 @@ def test_each_approach_is_the_least_distance_of_the_track_once_the_waypoint_was_
         "[[0.0, 0.0], [40.0, 0.0], [40.0, 40.0], [0.0, 40.0], [0.0, 0.0]]")
     sc = scenario(tmp_path, text.replace("[route]", "[start]\nx_m = 0.0\ny_m = -3.0\n[route]"))
     cfg, devices = configure(sc)
-    world = World(sc, {}, cfg.vehicle, devices.vcu.wheelbase_m)
-    judge = Judge.for_run(world, sc, cfg, devices.vcu.limits())
+    world = World(sc, {}, cfg.nav.vehicle, devices.vcu.wheelbase_m)
+    judge = Judge.for_run(world, sc, cfg.nav, devices.vcu.limits())
     track = [(0.0, -3.0)]
     active = [judge.tracker.index]
     corners = [(43.0, -3.0), (43.0, 43.0), (-3.0, 43.0), (-3.0, 10.0), (5.0, 1.0),
@@ -202,7 +202,7 @@ def test_each_approach_is_the_least_distance_of_the_track_once_the_waypoint_was_
             track.append((world.pose_at(t).x_m, world.pose_at(t).y_m))
             active.append(judge.tracker.index)
     assert judge.tracker.index == 4 and not judge.tracker.arrived
-    route = world_route(sc, cfg)  # the points as written, through latitude and longitude
+    route = world_route(sc, cfg.nav)  # the points as written, through latitude and longitude
     assert np.allclose(route.xy, [[0, 0], [40, 0], [40, 40], [0, 40], [0, 0]], atol=1e-5)
     for k, (wx, wy) in enumerate(route.xy):
         since = next(i for i, a in enumerate(active) if a >= k)
@@ -262,7 +262,7 @@ def test_the_part_is_where_the_contact_lies_on_the_body(
     heading: the judge names the part shapely finds."""
     sc = _square_world(tmp_path_factory)
     cfg, devices = configure(sc)
-    v = cfg.vehicle
+    v = cfg.nav.vehicle
     hw, length = v.width_m / 2, v.length_m
     corners = [(0.0, hw), (-length, hw), (-length, -hw), (0.0, -hw)]
     a, b = np.array(corners[edge]), np.array(corners[(edge + 1) % 4])
@@ -278,7 +278,7 @@ def test_the_part_is_where_the_contact_lies_on_the_body(
         name="post", polygon_m=tuple(tuple(p) for p in np.asarray(post.exterior.coords)[:-1]),
         height_m=1.0),))
     world = World(dataclasses.replace(sc, spec=spec), {}, v, devices.vcu.wheelbase_m)
-    judge = Judge.for_run(world, sc, cfg, devices.vcu.limits())
+    judge = Judge.for_run(world, sc, cfg.nav, devices.vcu.limits())
     assert not judge.ended  # the start, far away, meets nothing
     wheelbase = devices.vcu.wheelbase_m
     world.apply_vehicle(VehicleState(-wheelbase * c, -wheelbase * s_, yaw), 1.0)  # front axle 0
@@ -349,7 +349,7 @@ def test_the_judge_table_is_checked_strictly(tmp_path: Path) -> None:
 def test_the_recording_holds_the_truth_and_the_contact(tmp_path: Path) -> None:
     sc = scenario(tmp_path, POST)
     cfg, devices = configure(sc)
-    fr = FastRun(sc, cfg, devices)
+    fr = FastRun(sc, cfg.nav, devices)
     rec = recorder_for_run(fr, sc, cfg, fr.seed, tmp_path / "run.mcap")
     fr.recording = rec
     rec.start()

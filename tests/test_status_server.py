@@ -16,14 +16,16 @@ import stat
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import structlog
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import augv
-from augv.app import status as status_mod
-from augv.app.status import StatusConfig, StatusServer
+from augv.app.config import StatusConfig
+from augv.app.vehicle.status import server as status_server
+from augv.app.vehicle.status.server import StatusServer
 from augv.core.config import load_section
 from augv.core.errors import AugvError, ConfigError
 from tests.status_fakes import frame, small_map
@@ -112,7 +114,7 @@ def test_version_on_connect_and_on_request(tmp_path: Path, run: Any) -> None:
             peer = await Peer.connect(server.path)
             first = await peer.obj()
             assert first == {"class": "VERSION", "release": augv.__version__, "proto_major": 1,
-                             "proto_minor": 0}
+                             "proto_minor": 1}
             await peer.send(b"?VERSION;")
             assert await peer.obj() == first
             await peer.close()
@@ -221,7 +223,11 @@ def test_request_forms(tmp_path: Path, run: Any, data: bytes, classes: list[str]
         (b'?WATCH={"enable":tru};', "not JSON"),
         (b"?FOO;", "'FOO'"),
         (b"?poll;", "'poll'"),
-        (b'?WATCH={"enable":true,"raw":1};', "'raw'"),
+        (b'?WATCH={"enable":true,"frames":1};', "unknown key 'frames'"),
+        (b'?WATCH={"enable":true,"json":1};', "'json' must be true or false"),
+        (b'?WATCH={"enable":true,"raw":5};', "'raw' must be 0, 1 or 2"),
+        (b'?WATCH={"enable":true,"device":"/dev/nope"};', "no such device as '/dev/nope'"),
+        (b"?DEVICES=1;", "takes no argument"),
         (b'?WATCH={"enable":"yes"};', "'enable' must be true or false"),
         (b"?WATCH=[1];", "JSON object"),
         (b"POLL;", "starts with '?'"),
@@ -513,7 +519,7 @@ def test_a_client_that_never_reads_is_dropped_and_the_others_get_every_frame(
 def test_a_client_that_never_reads_its_answers_is_dropped(
     tmp_path: Path, run: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(status_mod, "REPLY_WAIT_S", 0.2)
+    monkeypatch.setattr(status_server, "REPLY_WAIT_S", 0.2)
 
     async def body() -> None:
         async with StatusServer(sock_path(tmp_path), queue_lines=4) as server:
@@ -605,8 +611,6 @@ def test_the_client_limit_counts_clients_now(tmp_path: Path, run: Any) -> None:
 def test_a_frame_with_nan_or_numpy_values_is_sent_and_a_bad_one_is_skipped(
     tmp_path: Path, run: Any
 ) -> None:
-    np = pytest.importorskip("numpy")
-
     async def body() -> None:
         async with StatusServer(sock_path(tmp_path)) as server:
             peer = await Peer.connect(server.path)

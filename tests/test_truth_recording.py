@@ -14,9 +14,9 @@ from mcap.records import Message
 from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
-from augv.app import run_channels as rc
-from augv.app.commands.sim import configure
+from augv.app.recording import channels as rc
 from augv.app.recording.truth import TruthFeed, add_truth
+from augv.app.sim.setup import configure
 from augv.world.fast import FrameMap, laser_models
 from augv.world.runlog import Contact
 from augv.world.scenario import load_scenario
@@ -47,8 +47,8 @@ def test_the_truth_is_merged_in_and_the_process_recording_kept(tmp_path: Path) -
     frame_times = [t for topic, t, _, _ in before["messages"] if topic == rc.FRAME]
     sc = load_scenario("paper-fig8")
     cfg, devices = configure(sc)
-    world = World(sc, laser_models(cfg, devices), cfg.vehicle, devices.vcu.wheelbase_m)
-    nav_to_world = FrameMap(sc.local_route(cfg).frame, world.frame)
+    world = World(sc, laser_models(cfg.nav, devices), cfg.nav.vehicle, devices.vcu.wheelbase_m)
+    nav_to_world = FrameMap(sc.local_route(cfg.nav).frame, world.frame)
     start_s = frame_times[0] / 1e9 - 0.05  # the world starts before the process's first frame
     feed = TruthFeed(world, nav_to_world, offset_s=start_s)
     truth = feed.start()

@@ -52,13 +52,13 @@ def test_no_frame_compiles_on_decoded_device_bytes() -> None:
     """The scans the drivers' decoders hand over (read-only arrays among them) and the fixes
     of the NMEA decoder take the warmed-up signatures too: the simulated mission, whose inputs
     are the devices' real bytes decoded, compiles nothing after the warm-up."""
-    from augv.app.commands.sim import configure
+    from augv.app.sim.setup import configure
     from augv.world.fast import FastRun
     from augv.world.scenario import load_scenario
 
     scenario = load_scenario("paper-fig8")
     cfg, devices = configure(scenario, str(ROOT / "config" / "augv-sim.toml"))
-    run = FastRun(scenario, cfg, devices, 1)
+    run = FastRun(scenario, cfg.nav, devices, 1)
     warm_up(run.cfg, run.route)
     before = _overloads()
     log = run.run()

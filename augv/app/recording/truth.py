@@ -1,15 +1,16 @@
 """The simulated world's truth in a run recording, beside the navigation's estimate.
 
 A simulated run's ``run.mcap`` gets the truth channels of
-:func:`augv.app.run_channels.truth_channels` (docs/recording.md): at the start the scenario's
+:func:`augv.app.recording.channels.truth_channels` (docs/recording.md): at the start the scenario's
 obstacles and trenches (``/truth/world``) and where the navigation's ``local`` plane lies in the
 ``world`` one (``/truth/tf``, again every second, so a viewer that seeks finds it); at every
 frame the true front axle pose (``/truth/pose`` and ``world`` -> ``truth`` in ``/truth/tf``) and
 the true footprint (``/truth/body``); at a contact its record (``/truth/contacts``) and its place
 (``/truth/world``). :class:`TruthFeed` builds these messages the same way for both simulations:
 
-- the fast mode hands each frame's true pose to its :class:`augv.app.run_recorder.RunRecorder`,
-  whose writer thread asks the feed for the messages, so they are written with the rest;
+- the fast mode hands each frame's true pose to its
+  :class:`augv.app.recording.recorder.RunRecorder`, whose writer thread asks the feed for the
+  messages, so they are written with the rest;
 - the real-time ``augv sim`` cannot give them to ``augv run``, which records the run as it would
   on a vehicle: when the process has ended, :func:`add_truth` rewrites its ``run.mcap`` with
   the truth's messages merged in by log time, every record of the process's file kept, in its
@@ -27,7 +28,7 @@ from mcap.records import Attachment, Channel, DataEnd, Header, Message, Metadata
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from augv.app import run_channels as rc
+from augv.app.recording import channels as rc
 from augv.core.timestamps import to_ns
 from augv.world.fast import FrameMap
 from augv.world.runlog import Contact

@@ -60,7 +60,7 @@ from mcap.exceptions import McapError
 
 from augv.app.config import AugvConfig
 from augv.app.recording.truth import TruthFeed, add_truth
-from augv.app.sim_devices import SimDevices, SimLaser
+from augv.app.sim.devices import SimDevices, SimLaser
 from augv.core.errors import AugvError
 from augv.core.grid import Grid
 from augv.core.log import get_logger
@@ -198,19 +198,19 @@ class RealTimeRun:
         self.progress = progress
         self.process_args = process_args
         self.recording = folder / "run.mcap"
-        self.world = World(scenario, laser_models(cfg, devices), cfg.vehicle,
+        self.world = World(scenario, laser_models(cfg.nav, devices), cfg.nav.vehicle,
                            devices.vcu.wheelbase_m)
-        route = scenario.local_route(cfg)
+        route = scenario.local_route(cfg.nav)
         self.nav_to_world = FrameMap(route.frame, self.world.frame)
         self.log = RunLog(scenario.name, seed, scenario.route_xy(), route.length_m(),
                           route.count)
         self.outcome = Outcome()
-        self.grid = Grid.from_config(cfg.grid)
+        self.grid = Grid.from_config(cfg.nav.grid)
         self.sim = SimDevices(
             folder / "sim", self.world.gps_track, self._lasers(), gps_cfg=devices.gps,
             seed=seed, epoch_filter=self._reported,
         )
-        self.judge = Judge.for_run(self.world, scenario, cfg, devices.vcu.limits())
+        self.judge = Judge.for_run(self.world, scenario, cfg.nav, devices.vcu.limits())
         self._t0 = 0.0
         self._last_frame: tuple[Any, Any] = (None, None)
         self._stop = asyncio.Event()
@@ -592,8 +592,8 @@ def drive(
     """One real-time run inside the namespace: progress, then the summary (a table, or JSON),
     ``summary.json`` and the pictures in ``folder``. Exit status 0 when the vehicle met nothing
     and the process ended cleanly (exit 0, a SHUTDOWN stop the last command on the bus)."""
-    from augv.app.sim_pictures import draw_run
-    from augv.app.sim_table import print_table
+    from augv.app.sim.pictures import draw_run
+    from augv.app.sim.table import print_table
     from augv.world.runlog import summarise
 
     runner = RealTimeRun(scenario, cfg, devices, seed, folder, base_config=base_config)
@@ -605,8 +605,8 @@ def drive(
     (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     pictures = []
     if log_.frames:
-        pictures = draw_run(scenario, log_, folder, cfg.vehicle.crossable_trench_width_m,
-                            cfg.cspace.lateral_margin_m)
+        pictures = draw_run(scenario, log_, folder, cfg.nav.vehicle.crossable_trench_width_m,
+                            cfg.nav.cspace.lateral_margin_m)
     if as_json:
         print(json.dumps(summary), flush=True)
     else:
