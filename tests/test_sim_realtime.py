@@ -121,7 +121,8 @@ def _check_recording(path: Path, frames_seen: int, summary: dict[str, object]) -
               for i, c in info.channels.items()}
     devices = ("gps", "lasers.front", "lasers.terrain")
     assert set(counts) == {
-        *(f"/raw/{d}" for d in (*devices, "roads")), *(f"/session/{d}" for d in devices),
+        *(f"/raw/{d}" for d in (*devices, "roads")),
+        *(f"/session/{d}" for d in (*devices, "roads")),
         "/can", "/gps/fix", "/lasers/front/scan", "/lasers/terrain/scan", "/grid/classes",
         "/grid/cost", "/tf", "/plan", "/command", "/inputs", "/frame", "/truth/pose",
         "/truth/tf", "/truth/body", "/truth/world", "/truth/contacts"}

@@ -22,19 +22,21 @@ import sys
 from pathlib import Path
 
 from augv import __version__
+from augv.app.commands import plain
 from augv.app.recording.recorder import McapSink, RecorderOptions, RunRecorder
 from augv.core.errors import AugvError, InputError
+from augv.core.families import byte_families
 from drivers import recording
 from drivers.transport import TransportConfig, open_transport
 
-FAMILIES = ("", "nmea", "lms2xx", "cola-a", "cola-b")
+FAMILIES = ("", *byte_families())  # "": not said
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "record",
         help="record timestamped raw bytes from a serial or TCP device",
-        description=__doc__.splitlines()[0],
+        description=plain(__doc__).splitlines()[0],
     )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--serial", metavar="DEV", help="serial device, e.g. /dev/ttyUSB0")
@@ -46,7 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="mcap (default) or the earlier augv-raw v1")
     p.add_argument("--device", default="device",
                    help="the device's name in the MCAP file (/raw/NAME; default 'device')")
-    p.add_argument("--family", choices=FAMILIES, default="", metavar="{nmea,lms2xx,cola-a,cola-b}",
+    p.add_argument("--family", choices=FAMILIES, default="",
+                   metavar="{" + ",".join(FAMILIES[1:]) + "}",
                    help="the protocol of its bytes, noted in the MCAP file for readers")
     p.set_defaults(func=run)
 

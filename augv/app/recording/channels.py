@@ -75,7 +75,6 @@ from augv.core.timestamps import to_ns
 from augv.world.runlog import Contact
 from drivers.recording import RAW_ENCODING, raw_topic, session_topic
 
-__all__ = ["RAW_ENCODING", "raw_topic", "session_topic"]  # the raw channels' names, re-exported
 LOCAL, VEHICLE = "local", "vehicle"
 WORLD, TRUTH = "world", "truth"
 
@@ -137,8 +136,9 @@ SESSION_SCHEMA: dict[str, Any] = {
     "description": "A device's session: its transport opened (value: the connect count), "
                    "its state changed (value: the new state), its serial line changed speed "
                    "(value: the rate), its driver gave up on a partial telegram (the line went "
-                   "quiet) or something failed (value: what)",
-    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "error"]},
+                   "quiet), its driver speaks another CoLa dialect (value: a or b) or something "
+                   "failed (value: what)",
+    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "dialect", "error"]},
                    "value": _STR},
     "required": ["kind", "value"], "additionalProperties": False,
 }
@@ -193,11 +193,13 @@ FRAME_SCHEMA: dict[str, Any] = {
             "now_s": {"type": "number"},
             "scans": {"type": "object",
                       "additionalProperties": {"type": "array", "items": {"type": "number"}}},
+            "scan_ranges": {"type": "object", "additionalProperties": {
+                "type": "array", "items": {"type": "string", "pattern": "^[0-9a-f]{16}$"}}},
             "fix": {"type": ["object", "null"]}, "vcu_rx_s": _NUM,
             "vcu_counter": {"type": ["integer", "null"]}, "roads_s": _NUM,
             "faults": {"type": "object", "additionalProperties": _STR},
-        }, "required": ["now_s", "scans", "fix", "vcu_rx_s", "vcu_counter", "roads_s",
-                        "faults"]},
+        }, "required": ["now_s", "scans", "scan_ranges", "fix", "vcu_rx_s", "vcu_counter",
+                        "roads_s", "faults"]},
         "step": _NULL_COMMAND, "sent": _NULL_COMMAND["oneOf"][1],
         "overrun": {"type": "boolean"}, "compute_s": {"type": "number"},
         "clearance_m": _NUM, "vehicle_speed_mps": _NUM,
@@ -246,8 +248,7 @@ def run_channels(
     for device, family in sorted(devices.items()):
         specs.append(ChannelSpec(raw_topic(device), RAW_ENCODING, metadata={
             **dict(extra.get(device, {})), "device": device, "family": family}))
-        if family != "roads":
-            specs.append(_json(session_topic(device), SESSION_SCHEMA))
+        specs.append(_json(session_topic(device), SESSION_SCHEMA))
         if frames and device.startswith("lasers."):
             specs.append(_protobuf(scan_topic(device.removeprefix("lasers.")), LaserScan))
     return {s.topic: s for s in specs}

@@ -173,11 +173,6 @@ LMS_FAST_MODELS = ("LMS211;S14", "LMS221;S14", "LMS291;S14")
 refuses them before asking)."""
 
 
-def model_of(type_text: str) -> str:
-    """The model of a 0xBA type string: ``LMS200;S18063;V02.19`` -> ``LMS200;S18063``."""
-    return ";".join(type_text.split(";")[:2]).strip()
-
-
 def supports_variant(type_text: str) -> bool:
     """False for the models that refuse 0x3B (:data:`LMS_FAST_MODELS`)."""
     return not any(m in type_text for m in LMS_FAST_MODELS)
@@ -215,21 +210,24 @@ def _shift_tables(n: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-_LO, _HI = _shift_tables(MAX_TELEGRAM)
+_LO, _HI = (t.ravel() for t in _shift_tables(MAX_TELEGRAM))  # flat: row j at j * 256
+# the row offset of each byte: the last n of these for n bytes (byte i's row is n-1-i)
+_ROWS = np.arange(MAX_TELEGRAM - 1, -1, -1) * 256
 
 
 def crc(data: bytes | bytearray | memoryview) -> int:
-    """SICK's CRC, vectorised with numpy (same result as :func:`crc_reference`)."""
+    """SICK's CRC, vectorised with numpy (same result as :func:`crc_reference`): byte i of n
+    looks up row n-1-i of the tables, flat."""
     n = len(data)
     if n == 0:
         return 0
     if n > MAX_TELEGRAM:
         return crc_reference(data)
+    rows = _ROWS[MAX_TELEGRAM - n :]
     d = np.frombuffer(data, np.uint8)
-    j = np.arange(n - 1, -1, -1)
-    acc = np.bitwise_xor.reduce(_LO[j, d])
+    acc = np.bitwise_xor.reduce(_LO.take(rows + d))
     if n > 1:
-        acc ^= np.bitwise_xor.reduce(_HI[j[1:], d[:-1]])
+        acc ^= np.bitwise_xor.reduce(_HI.take(rows[1:] + d[:-1]))
     return int(acc)
 
 
@@ -266,10 +264,6 @@ def request_stop_stream() -> bytes:
 
 def request_one_scan() -> bytes:
     return encode(CMD_GET_SCAN, b"\x01")
-
-
-def request_status() -> bytes:
-    return encode(CMD_STATUS)
 
 
 def request_type() -> bytes:
@@ -566,6 +560,8 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 _ANGLES = {n: _frozen(a) for n in VARIANT_BY_COUNT if (a := beam_angles(n)) is not None}
 _SCALE = {Unit.CM: 0.01, Unit.MM: 0.001, Unit.DM: 0.1}
+_UNITS = tuple(Unit)  # by code
+_UNIT_NAMES = {u: u.name.lower() for u in Unit}
 _SCALE_OF_CODE = {int(u): v for u, v in _SCALE.items()}
 _LARGEST = {(u, b): _largest_value(u, b) for u in _SCALE_OF_CODE for b in (13, 14, 15)}
 
@@ -584,7 +580,7 @@ def decode_values(
     flags = (raw >> bits).astype(np.uint8)
     first_error = first_error_code(bits)
     bad = rng >= first_error
-    ranges = rng.astype(np.float64) * _SCALE[unit]
+    ranges = rng * _SCALE[unit]  # float64
     reasons = np.zeros(raw.shape[0], np.uint8)
     if bad.any():
         ranges[bad] = math.nan
@@ -629,9 +625,10 @@ def decode_scan(
     if angles is None:
         return Rejected("count", tg.cmd)
     raw = np.frombuffer(d, "<u2", count=n, offset=2)
-    ranges, reasons, flags = decode_values(raw, Unit(unit_code), measuring_mode)
+    unit = _UNITS[unit_code]
+    ranges, reasons, flags = decode_values(raw, unit, measuring_mode)
     extra: dict[str, object] = {
-        "unit": Unit(unit_code).name.lower(),
+        "unit": _UNIT_NAMES[unit],
         "measuring_mode": measuring_mode,
         "range_bits": bits,
         "partial_bits": (word >> 10) & 0xF,
