@@ -76,6 +76,23 @@ def test_every_shipped_scenario_loads_and_the_suite_is_there() -> None:
         ('name = "t"\n[route]\npoints_deg = [[91.0, 0.0], [1.0, 1.0]]\n', "latitude 91.0"),
         ("[route]\npoints_m = [[0, 0], [1, 1]]\n", "missing required key 'name'"),
         ('name = "t"\n[route\n', "not valid TOML"),
+        ('expect = "maybe"\n' + HEAD, "key 'expect' = 'maybe' is invalid: allowed is one of "
+         "'arrive', 'stop'"),
+        ("expect = 1\n" + HEAD, "key 'expect' = 1"),
+        ("generator = 3\n" + HEAD, "[generator]: expected a table"),
+        (HEAD + "[generator]\nfamily = 'gate'\nversion = 1\nseed = 2\n",
+         "[generator]: missing required key 'index'"),
+        (HEAD + "[generator]\nfamily = 'gate'\nversion = 1\nseed = -2\nindex = 0\n",
+         "[generator]: key 'seed' = -2 is invalid: allowed is an integer >= 0"),
+        (HEAD + "[generator]\nfamily = 7\nversion = 1\nseed = 2\nindex = 0\n",
+         "[generator]: key 'family' = 7 is invalid: allowed is a string"),
+        # the body behind the front axle, not only the axle, must keep the margin
+        (HEAD + "[[obstacles]]\nrect_m = [-3.0, -0.5, -2.0, 0.5]\n",
+         "[obstacles[0]]: the body at the start"),
+        (HEAD + "[[obstacles]]\nrect_m = [-4.0, 1.7, -2.0, 3.0]\n",
+         "comes 0.200 m near it: allowed is a start whose body keeps the lateral margin (0.3 m)"),
+        (HEAD + "[[trenches]]\nrect_m = [-4.2, -0.6, -3.0, 0.6]\n",  # too wide to cross
+         "[trenches[0]]: the body at the start"),
     ],
 )
 def test_a_bad_file_is_refused_naming_the_key(tmp_path: Path, body: str, said: str) -> None:
@@ -83,6 +100,42 @@ def test_a_bad_file_is_refused_naming_the_key(tmp_path: Path, body: str, said: s
         load_scenario(write(tmp_path, body))
     assert said in str(err.value)
     assert "bad.toml" in str(err.value) or "missing.gpx" in said
+
+
+def test_the_start_check_covers_the_whole_body(tmp_path: Path) -> None:
+    """An obstacle behind the front axle, under the body: refused (the old check looked at the
+    front axle point only); moved beyond the body and its margin, or its margin overridden
+    away, accepted."""
+    under = HEAD + "[[obstacles]]\nrect_m = [-3.0, -0.5, -2.0, 0.5]\n"
+    with pytest.raises(ConfigError, match="the body at the start"):
+        load_scenario(write(tmp_path, under))
+    clear = HEAD + "[[obstacles]]\nrect_m = [-6.0, -0.5, -5.31, 0.5]\n"  # 0.31 m behind
+    assert len(load_scenario(write(tmp_path, clear)).spec.obstacles) == 1
+    near = HEAD + "[[obstacles]]\nrect_m = [-6.0, -0.5, -5.2, 0.5]\n"  # 0.2 m behind
+    with pytest.raises(ConfigError, match="lateral margin"):
+        load_scenario(write(tmp_path, near))
+    loose = near + "[config.cspace]\nlateral_margin_m = 0.1\n"
+    assert len(load_scenario(write(tmp_path, loose)).spec.obstacles) == 1
+    yawed = (HEAD.replace("[route]", "[start]\nyaw_deg = 90.0\n[route]")
+             + "[[obstacles]]\nrect_m = [-0.5, -3.0, 0.5, -2.0]\n")  # behind, facing north
+    with pytest.raises(ConfigError, match="yaw 90.0°"):
+        load_scenario(write(tmp_path, yawed))
+    # a crossable trench under the body is ground the tracks span: allowed
+    narrow = HEAD + "[[trenches]]\nrect_m = [-3.0, -2.5, -2.2, 2.5]\n"
+    assert len(load_scenario(write(tmp_path, narrow)).spec.trenches) == 1
+
+
+def test_expect_and_the_generator_table_are_kept(tmp_path: Path) -> None:
+    text = ('expect = "stop"\n' + HEAD + "[generator]\nfamily = 'dead-end'\nversion = 1\n"
+            "seed = 4\nindex = 2\nparams = { lane_m = 12.5, variant = 'closed' }\n"
+            "[generator.certificate]\nverdict = 'stop'\npath_m = [[1.0, 2.0, 3.0]]\n")
+    sc = load_scenario(write(tmp_path, text))
+    assert sc.spec.expect == "stop"
+    assert sc.generator == {"family": "dead-end", "version": 1, "seed": 4, "index": 2,
+                            "params": {"lane_m": 12.5, "variant": "closed"},
+                            "certificate": {"verdict": "stop", "path_m": [[1.0, 2.0, 3.0]]}}
+    plain = load_scenario(write(tmp_path, HEAD))
+    assert plain.spec.expect is None and plain.generator == {}
 
 
 def test_an_unknown_name_lists_the_shipped_ones() -> None:

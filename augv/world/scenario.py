@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from augv.core.config import load_section, read_toml, spec
+from augv.core.config import CSpaceConfig, VehicleConfig, load_section, read_toml, spec
 from augv.core.errors import ConfigError
 from augv.core.frame import FrameConfig
 from augv.core.geodesy import LocalFrame
@@ -54,6 +54,11 @@ EVENT_KINDS = (
     "estop_press",  # t_s: the emergency stop is pressed
     "estop_release",  # t_s: it is released
 )
+EXPECTATIONS = (
+    "arrive",  # a way exists: every waypoint can be passed (a generated world's certificate)
+    "stop",  # no way exists: the vehicle must end in a clean stop without contact
+)
+GENERATOR_KEYS = {"family": str, "version": int, "seed": int, "index": int}
 INTERVAL_KINDS = ("gps_outage", "gps_jump", "laser_cut", "laser_fault", "vcu_silence")
 # the navigation sections a scenario may override; the scanners and the route frame are the
 # vehicle's and stay as configured
@@ -256,6 +261,10 @@ class ScenarioSpec:
 
     name: str = field(metadata=spec(doc="the scenario's name, as used on the command line"))
     description: str = ""
+    expect: str | None = field(
+        default=None,
+        metadata=spec(choices=EXPECTATIONS, doc="what the truth allows: arrival, or a clean stop"),
+    )
     seed: int = field(default=0, metadata=spec(min=0, max=2**32 - 1, doc="the GPS noise"))
     time_limit_s: float = field(default=300.0, metadata=spec(min=1.0, max=36_000.0))
     origin: OriginSpec = field(default_factory=OriginSpec)
@@ -272,13 +281,15 @@ class ScenarioSpec:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A loaded scenario: its spec, where it came from, its route (as the navigation reads it)
-    and its overrides of the navigation configuration (checked, not yet applied)."""
+    """A loaded scenario: its spec, where it came from, its route (as the navigation reads it),
+    its overrides of the navigation configuration (checked, not yet applied) and, for a
+    generated world, its ``[generator]`` table (kept as data: ``docs/worlds.md``)."""
 
     spec: ScenarioSpec
     path: Path
     route: Route
     overrides: Mapping[str, Mapping[str, object]]
+    generator: Mapping[str, object] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -397,25 +408,79 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     table = dict(read_toml(path))
     where = str(path)
     overrides = _load_overrides(table.pop("config", None), f"{where} [config]")
+    generator = _load_generator(table.pop("generator", None), f"{where} [generator]")
     spec_ = load_section(ScenarioSpec, table, where)
     frame = LocalFrame(spec_.origin.lat_deg, spec_.origin.lon_deg)
     route = _route_of(spec_.route, frame, path.parent, where)
-    _check_world(spec_, where)
-    return Scenario(spec_, path, route, overrides)
+    _check_world(spec_, overrides, where)
+    return Scenario(spec_, path, route, overrides, generator)
 
 
-def _check_world(s: ScenarioSpec, where: str) -> None:
-    """What no single table can see: the vehicle must not start inside something."""
+def _load_generator(table: object, where: str) -> dict[str, object]:
+    """``[generator]``: how a generated world was drawn, kept as data; the keys that name the
+    draw (:data:`GENERATOR_KEYS`) must be there with their types."""
+    if table is None:
+        return {}
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table (how the world was generated), got "
+                          f"{table!r}")
+    for key, typ in GENERATOR_KEYS.items():
+        if key not in table:
+            raise ConfigError(f"{where}: missing required key '{key}': a generated world names "
+                              f"its {', '.join(GENERATOR_KEYS)}")
+        value = table[key]
+        if not isinstance(value, typ) or isinstance(value, bool) or (typ is int and value < 0):
+            allowed = "a string" if typ is str else "an integer >= 0"
+            raise ConfigError(f"{where}: key '{key}' = {value!r} is invalid: allowed is "
+                              f"{allowed}")
+    return dict(table)
+
+
+def start_body(s: ScenarioSpec, vehicle: VehicleConfig) -> tuple[XY, ...]:
+    """The footprint at the start: ``width_m`` by ``length_m`` behind the front axle at the
+    start yaw (world frame, counter-clockwise)."""
+    yaw = math.radians(s.start.yaw_deg)
+    c, sn = math.cos(yaw), math.sin(yaw)
+    hw = vehicle.width_m / 2
+    corners = ((0.0, -hw), (0.0, hw), (-vehicle.length_m, hw), (-vehicle.length_m, -hw))
+    return tuple((s.start.x_m + c * bx - sn * by, s.start.y_m + sn * bx + c * by)
+                 for bx, by in corners)
+
+
+def _check_world(s: ScenarioSpec, overrides: Mapping[str, Mapping[str, object]],
+                 where: str) -> None:
+    """What no single table can see: the vehicle must not start inside something, and its
+    whole body at the start keeps the lateral margin from every obstacle and every trench too
+    wide to cross (the body and margin of the scenario's ``[config.vehicle]`` and
+    ``[config.cspace]``, their defaults where it sets none)."""
     from shapely.geometry import Point
     from shapely.geometry import Polygon as ShapelyPolygon
 
+    from augv.world.world import min_width
+
+    vehicle = load_section(VehicleConfig, overrides.get("vehicle", {}), f"{where} [config]")
+    margin = load_section(CSpaceConfig, overrides.get("cspace", {}),
+                          f"{where} [config]").lateral_margin_m
     start = Point(s.start.x_m, s.start.y_m)
+    body = ShapelyPolygon(start_body(s, vehicle))
     for kind, items in (("obstacles", s.obstacles), ("trenches", s.trenches)):
         for i, item in enumerate(items):
-            if ShapelyPolygon(item.outline()).distance(start) < 1e-6:
+            outline = ShapelyPolygon(item.outline())
+            if outline.distance(start) < 1e-6:
                 raise ConfigError(
                     f"{where} [{kind}[{i}]]: the start point ({s.start.x_m}, {s.start.y_m}) "
                     "lies inside it: allowed is a start on open ground"
+                )
+            blocking = kind == "obstacles" or (
+                min_width(np.asarray(item.outline())) > vehicle.crossable_trench_width_m + 1e-9)
+            gap = outline.distance(body)
+            if blocking and gap < margin - 1e-9:
+                raise ConfigError(
+                    f"{where} [{kind}[{i}]]: the body at the start ({vehicle.width_m} m by "
+                    f"{vehicle.length_m} m behind the front axle at ({s.start.x_m}, "
+                    f"{s.start.y_m}), yaw {s.start.yaw_deg}°) comes {gap:.3f} m near it: "
+                    f"allowed is a start whose body keeps the lateral margin ({margin} m) from "
+                    "every obstacle and every trench too wide to cross"
                 )
     for i, ev in enumerate(s.events):
         if ev.t_s > s.time_limit_s:
