@@ -15,11 +15,13 @@ from augv.core.route import LocalRoute
 from augv.core.waypoints import WaypointTracker
 from augv.world.generate import lattice
 from augv.world.generate.certificate import (
+    FAR_RES_M,
     PASSES,
     Certificate,
     Pieces,
     Problem,
     Vehicle,
+    _far,
     certify,
     convex_pieces,
 )
@@ -131,18 +133,24 @@ def _random_convex(rng: np.random.Generator, scale: float) -> np.ndarray:
     return np.asarray(shapely.convex_hull(shapely.multipoints(pts)).exterior.coords)[:-1]
 
 
-def test_convex_distance_is_shapelys_distance() -> None:
+def test_convex_closer_is_shapelys_distance_below_the_limit() -> None:
     rng = np.random.default_rng(7)
-    for _ in range(2000):
+    checked = 0
+    for _ in range(3000):
         a = _random_convex(rng, rng.uniform(0.2, 3.0))
         b = _random_convex(rng, rng.uniform(0.2, 3.0))
         if len(a) < 3 or len(b) < 3:
             continue
         a, b = convex_pieces([a])[0], convex_pieces([b])[0]
-        want = Polygon(a).distance(Polygon(b))
-        got = lattice.convex_distance(a[:, 0].copy(), a[:, 1].copy(), len(a), b[:, 0].copy(),
-                                      b[:, 1].copy(), 0, len(b), 1e9)
-        assert got == pytest.approx(want, abs=1e-9)
+        d = Polygon(a).distance(Polygon(b))
+        for limit in (d - 1e-7, d + 1e-7, rng.uniform(0.0, 4.0)):
+            if limit <= 0.0:
+                continue  # the search asks for a margin, never a negative one
+            got = lattice.convex_closer(a[:, 0].copy(), a[:, 1].copy(), len(a),
+                                        b[:, 0].copy(), b[:, 1].copy(), 0, len(b), limit)
+            assert got == (d < limit)
+            checked += 1
+    assert checked > 6000
 
 
 def test_a_motion_the_kernel_calls_clear_keeps_the_margin_at_every_point() -> None:
@@ -184,9 +192,13 @@ def test_a_motion_the_kernel_calls_clear_keeps_the_margin_at_every_point() -> No
                                             ry[:, None] + sn[:, None] * lx + c[:, None] * ly],
                                            axis=2))
         least = float(shapely.distance(bodies, union).min())
-        ok = lattice.motion_clear(x, y, b, m, *table[:4], packed.vx, packed.vy, packed.start,
-                                  packed.bbox, packed.grid, packed.cells, packed.items, stamp,
-                                  np.empty(8), np.empty(8))
+        args = (x, y, b, m, *table[:4], packed.vx, packed.vy, packed.start, packed.bbox,
+                packed.grid, packed.cells, packed.items, stamp, np.empty(8), np.empty(8))
+        ok = lattice.motion_clear(*args, np.zeros((1, 1)), np.array([0.0, 0.0, 1.0]))
+        # the quick test on the distance grid never says clear where the geometry says not
+        quick = lattice.motion_clear(*args, _far(union, (-40, -40, 40, 40)),
+                                     np.array([-40.0, -40.0, FAR_RES_M]))
+        assert quick == ok
         if ok:
             clear += 1
             assert least >= v.margin_m - 1e-6
@@ -220,6 +232,18 @@ def test_the_waypoint_rule_is_the_trackers() -> None:
                 k += 1
             tracker.update(float(x), float(y), 0.0)
             assert (k if k < n else n - 1) == tracker.index and (k == n) == tracker.arrived
+
+
+def test_distance_grid_is_the_nearest_blocked_centre() -> None:
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        blocked = rng.random((23, 31)) > 0.97
+        got = lattice.distance_grid(blocked, 0.25)
+        r, c = np.nonzero(blocked)
+        yy, xx = np.mgrid[0:23, 0:31]
+        want = np.sqrt(((yy[..., None] - r) ** 2 + (xx[..., None] - c) ** 2).min(axis=2)) * 0.25
+        np.testing.assert_allclose(got, want, atol=1e-12)
+    assert np.isinf(lattice.distance_grid(np.zeros((3, 4), bool), 0.25)).all()
 
 
 def test_grid_distance_is_dijkstras() -> None:

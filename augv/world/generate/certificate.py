@@ -53,7 +53,9 @@ from augv.world.generate import lattice
 
 CHECK_STEP_M = 0.05  # the independent check's spacing along the path
 EVIDENCE_STEP_M = 2.0  # the path in the file: a pose this often
-FIELD_RES_M = 0.5  # the grid of the enclosed test and of the search's guess
+FIELD_RES_M = 0.5  # the grid of the search's guess and of its pruning
+FAR_RES_M = 0.25  # the grid of the search's quick test that nothing is near
+CHOP_M = 4.0  # pieces larger than this are cut (their boxes find them for the kernels)
 PAD_M = 25.0  # the search's box beyond everything: room for two turns and the body
 PROOF_SLACK_M = 1e-6  # the enclosed test grows by this less: an exact fit is never refused
 
@@ -109,7 +111,9 @@ class Problem:
 @dataclass(frozen=True)
 class Resolution:
     """One pass of the search: cell size, heading bins, the straight motions' lengths, the
-    arcs' radii in minimum radii, the guess's weight and the expansion budget."""
+    arcs' radii in minimum radii, the guess's weight, the expansion budget, and the distance
+    from every obstacle beyond which states are told apart on twice the cell and bin (0:
+    nowhere)."""
 
     name: str
     cell_m: float
@@ -118,11 +122,13 @@ class Resolution:
     radii: tuple[float, ...]
     weight: float
     max_expansions: int
+    merge_far_m: float = 0.0
 
 
 PASSES = (
-    Resolution("0.5 m, 5°", 0.5, 72, (0.75, 2.0), (1.0, 2.0, 4.0), 2.0, 400_000),
-    Resolution("0.25 m, 2.5°", 0.25, 144, (0.4, 1.0), (1.0, 1.5, 3.0), 1.5, 3_000_000),
+    Resolution("0.5 m, 5°", 0.5, 72, (0.75, 2.0), (1.0, 2.0, 4.0), 2.0, 500_000),
+    # 6 m and more from every obstacle (twice the body's reach) on the first pass's lattice
+    Resolution("0.25 m, 2.5°", 0.25, 144, (0.4, 1.0), (1.0, 1.5, 3.0), 1.5, 2_500_000, 6.0),
 )
 
 
@@ -184,6 +190,27 @@ def convex_pieces(outlines: Sequence[np.ndarray]) -> list[np.ndarray]:
                 if tri.area > 0.0:
                     pieces.append(_ccw(np.asarray(tri.exterior.coords)[:-1]))
     return pieces
+
+
+def chop(pieces: list[np.ndarray], size_m: float = CHOP_M) -> list[np.ndarray]:
+    """Each piece larger than ``size_m`` across cut by a grid of that spacing into convex
+    pieces (a convex piece and a square meet in a convex piece): a long wall at an angle keeps
+    its neighbourhood to itself instead of a box as large as its length."""
+    out: list[np.ndarray] = []
+    for p in pieces:
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        if max(hi - lo) <= size_m:
+            out.append(p)
+            continue
+        poly = Polygon(p)
+        x0, y0 = np.floor(lo / size_m) * size_m
+        for gx in np.arange(x0, hi[0], size_m):
+            for gy in np.arange(y0, hi[1], size_m):
+                part = poly.intersection(shapely.box(gx, gy, gx + size_m, gy + size_m))
+                if isinstance(part, Polygon) and part.area > 1e-12:
+                    q = np.asarray(part.exterior.coords)[:-1]
+                    out.append(_ccw(q))
+    return out
 
 
 def _ccw(p: np.ndarray) -> np.ndarray:
@@ -335,6 +362,24 @@ def _enclosed(problem: Problem, union: shapely.Geometry, box: tuple[float, float
 # --- the certificate --------------------------------------------------------------------------
 
 
+def _far(union: shapely.Geometry, box: tuple[float, float, float, float],
+         res: float = FAR_RES_M) -> np.ndarray:
+    """A lower bound of the distance from any point of each cell to the blocking outlines: the
+    distance between the cell's centre and the nearest centre of a cell an outline reaches,
+    less a cell's diagonal (the search's quick test that nothing is near)."""
+    x0, y0, x1, y1 = box
+    nx, ny = math.ceil((x1 - x0) / res), math.ceil((y1 - y0) / res)
+    if union.is_empty:
+        return np.full((ny, nx), np.inf)
+    gx, gy = np.meshgrid(x0 + (np.arange(nx) + 0.5) * res, y0 + (np.arange(ny) + 0.5) * res)
+    # every cell an outline reaches has its centre within half a diagonal of it (the arcs'
+    # polygons drawn round the true circles, so that none is missed)
+    grown = union.buffer(res * math.sqrt(2.0) / 2 / math.cos(math.pi / 32), quad_segs=8)
+    shapely.prepare(grown)
+    blocked = shapely.contains_xy(grown, gx, gy)
+    return np.maximum(lattice.distance_grid(blocked, res) - res * math.sqrt(2.0), 0.0)
+
+
 def _bounds(problem: Problem, pieces: list[np.ndarray], pad: float) -> tuple[float, ...]:
     v = problem.vehicle
     x, y, yaw = problem.start
@@ -351,7 +396,7 @@ def certify(problem: Problem, passes: Sequence[Resolution] = PASSES) -> Certific
     t0 = time.perf_counter()
     v = problem.vehicle
     rule = problem.rule
-    pieces = convex_pieces(problem.blocking)
+    pieces = chop(convex_pieces(problem.blocking))
     polys = [Polygon(p) for p in problem.blocking]
     union = shapely.union_all(polys) if polys else Polygon()
     pad = max(PAD_M, 2 * (v.min_radius_m + v.width_m) + v.length_m)
@@ -392,6 +437,7 @@ def certify(problem: Problem, passes: Sequence[Resolution] = PASSES) -> Certific
     tail = np.array([float(np.hypot(*np.diff(pts[k:], axis=0).T).sum()) for k in range(n)])
     total = 0
     body = np.array([v.wheelbase_m, v.wheelbase_m - v.length_m, v.width_m / 2, v.margin_m])
+    far = _far(union, fbounds)
     for res in passes:
         kappas = np.array([1.0 / (v.min_radius_m * m) for m in res.radii])
         dth = 2 * math.pi / res.headings
@@ -403,7 +449,8 @@ def certify(problem: Problem, passes: Sequence[Resolution] = PASSES) -> Certific
                 [rule.acceptance_radius_m, rule.arrival_radius_m, rule.corner_zone_m]), e,
             packed.vx, packed.vy, packed.start, packed.bbox, packed.grid, packed.cells,
             packed.items, np.array(bounds), np.array([fbounds[0], fbounds[1], fields.res]),
-            fields.heur, fields.reach, tail, res.headings, res.cell_m, *table, res.weight,
+            fields.heur, fields.reach, tail, res.headings, res.cell_m, *table, far,
+            np.array([fbounds[0], fbounds[1], FAR_RES_M]), res.merge_far_m, res.weight,
             res.max_expansions)
         total += expansions
         if status == lattice.FOUND:

@@ -12,8 +12,9 @@ Numba, so that the certificate is a check independent of the cost map, the plann
 distance of a convex polygon to a convex piece is found by the separating-axis gap (a lower
 bound) and, where that is below the threshold, the least vertex-to-edge distance (the exact
 distance between disjoint convex polygons; zero when no axis separates them). A straight motion
-is checked as one polygon, the rectangle it sweeps (exact). An arc is cut into sub-steps of at
-most :data:`SUB_STEP_RAD` of turn; each sub-step is checked as the convex hull of the body at its
+is checked as one polygon, the rectangle it sweeps (exact). An arc is cut into sub-steps short
+enough that the farthest body point's sagitta is at most :data:`SAG_M`; each sub-step is
+checked as the convex hull of the body at its
 two ends, the threshold raised by the sagitta of the farthest body point's arc: every point of
 the body between the two ends lies within that of the hull, so the test is conservative.
 
@@ -39,7 +40,7 @@ import math
 import numpy as np
 from numba import njit
 
-SUB_STEP_RAD = math.radians(1.25)  # an arc's sub-step: its sagitta stays below a millimetre
+SAG_M = 0.002  # an arc's sub-steps are short enough that its sagitta stays below this
 MAX_SUB = 15  # an arc turns at most MAX_SUB sub-steps
 SAMPLE_M = 0.25  # the waypoint rule is evaluated this often along a motion
 TOL = 1e-9  # a clearance equal to the margin, up to rounding, is kept
@@ -142,39 +143,40 @@ def _gap(ax: np.ndarray, ay: np.ndarray, na: int, bx: np.ndarray, by: np.ndarray
 
 
 @njit(cache=True, nogil=True)
-def convex_distance(ax: np.ndarray, ay: np.ndarray, na: int, bx: np.ndarray, by: np.ndarray,
-                    b0: int, nb: int, limit: float) -> float:
-    """The distance of convex polygon A (``a[:na]``) from convex polygon B
-    (``b[b0:b0 + nb]``), both counter-clockwise: exact when below ``limit``, else some value
-    at least ``limit``. Zero when they meet."""
+def convex_closer(ax: np.ndarray, ay: np.ndarray, na: int, bx: np.ndarray, by: np.ndarray, b0: int,
+            nb: int, limit: float) -> bool:
+    """Is convex polygon A (``a[:na]``) nearer than ``limit`` to convex polygon B
+    (``b[b0:b0 + nb]``), both counter-clockwise? The separating-axis gap over both's edge
+    normals is a lower bound of the distance (no axis: they meet); below the limit, the least
+    vertex-to-edge distance is the distance of disjoint convex polygons."""
     g = max(_gap(ax, ay, na, bx, by, b0, nb), _gap(bx[b0:b0 + nb], by[b0:b0 + nb], nb, ax, ay,
                                                    0, na))
     if g >= limit:
-        return g
+        return False
     if g <= 0.0:
-        return 0.0  # no separating axis among the edge normals: they meet
-    best = math.inf
+        return True
     for i in range(na):
         j = (i + 1) % na
         for k in range(nb):
-            best = min(best, _point_segment(bx[b0 + k], by[b0 + k], ax[i], ay[i], ax[j], ay[j]))
+            if _point_segment(bx[b0 + k], by[b0 + k], ax[i], ay[i], ax[j], ay[j]) < limit:
+                return True
     for k in range(nb):
         kk = b0 + (k + 1) % nb
         for i in range(na):
-            best = min(best, _point_segment(ax[i], ay[i], bx[b0 + k], by[b0 + k], bx[kk], by[kk]))
-    return best
+            if _point_segment(ax[i], ay[i], bx[b0 + k], by[b0 + k], bx[kk], by[kk]) < limit:
+                return True
+    return False
 
 
 @njit(cache=True, nogil=True)
-def polygon_clearance(qx: np.ndarray, qy: np.ndarray, nq: int, limit: float,
-                      vx: np.ndarray, vy: np.ndarray, start: np.ndarray, bbox: np.ndarray,
-                      grid: np.ndarray, cells: np.ndarray, items: np.ndarray,
-                      stamp: np.ndarray) -> float:
-    """The least distance of convex polygon ``q[:nq]`` to the pieces (exact below ``limit``,
-    else a value >= ``limit``). The pieces are found through a uniform grid:
-    ``grid = [x0, y0, size, nx, ny]``, cell c lists ``items[cells[c]:cells[c + 1]]``, each piece
-    entered in every cell its box, grown by the largest limit asked, touches. ``stamp[p]``
-    marks piece p seen by the query numbered ``stamp[-1]`` (counted up here)."""
+def polygon_closer(qx: np.ndarray, qy: np.ndarray, nq: int, limit: float, vx: np.ndarray,
+                   vy: np.ndarray, start: np.ndarray, bbox: np.ndarray, grid: np.ndarray,
+                   cells: np.ndarray, items: np.ndarray, stamp: np.ndarray) -> bool:
+    """Is convex polygon ``q[:nq]`` nearer than ``limit`` to any piece? The pieces are found
+    through a uniform grid: ``grid = [x0, y0, size, nx, ny]``, cell c lists
+    ``items[cells[c]:cells[c + 1]]``, each piece entered in every cell its box, grown by the
+    largest limit asked, touches. ``stamp[p]`` marks piece p seen by the query numbered
+    ``stamp[-1]`` (counted up here)."""
     stamp[-1] += 1
     qid = stamp[-1]
     x0, y0, size = grid[0], grid[1], grid[2]
@@ -189,7 +191,6 @@ def polygon_clearance(qx: np.ndarray, qy: np.ndarray, nq: int, limit: float,
     c1 = min(gnx - 1, math.floor((hi_x - x0) / size))
     r0 = max(0, math.floor((lo_y - y0) / size))
     r1 = min(gny - 1, math.floor((hi_y - y0) / size))
-    best = limit
     for r in range(r0, r1 + 1):
         for c in range(c0, c1 + 1):
             cell = r * gnx + c
@@ -198,15 +199,12 @@ def polygon_clearance(qx: np.ndarray, qy: np.ndarray, nq: int, limit: float,
                 if stamp[p] == qid:
                     continue
                 stamp[p] = qid
-                if (bbox[p, 0] - hi_x >= best or lo_x - bbox[p, 2] >= best
-                        or bbox[p, 1] - hi_y >= best or lo_y - bbox[p, 3] >= best):
+                if (bbox[p, 0] - hi_x >= limit or lo_x - bbox[p, 2] >= limit
+                        or bbox[p, 1] - hi_y >= limit or lo_y - bbox[p, 3] >= limit):
                     continue
-                d = convex_distance(qx, qy, nq, vx, vy, start[p], start[p + 1] - start[p], best)
-                if d < best:
-                    best = d
-                    if best <= 0.0:
-                        return 0.0
-    return best
+                if convex_closer(qx, qy, nq, vx, vy, start[p], start[p + 1] - start[p], limit):
+                    return True
+    return False
 
 
 # --- the waypoint rule ------------------------------------------------------------------------
@@ -295,10 +293,60 @@ def grid_distance(free: np.ndarray, target: np.ndarray, res: float) -> np.ndarra
     return dist
 
 
+@njit(cache=True, nogil=True)
+def _edt_1d(f: np.ndarray, n: int, d: np.ndarray, v: np.ndarray, z: np.ndarray) -> None:
+    """Felzenszwalb and Huttenlocher's squared distance transform of the samples ``f[:n]``."""
+    k = 0
+    v[0] = 0
+    z[0] = -np.inf
+    z[1] = np.inf
+    for q in range(1, n):
+        s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * q - 2.0 * v[k])
+        while s <= z[k]:  # z[0] is -inf: it stops at k = 0
+            k -= 1
+            s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * q - 2.0 * v[k])
+        k += 1
+        v[k] = q
+        z[k] = s
+        z[k + 1] = np.inf
+    k = 0
+    for q in range(n):
+        while z[k + 1] < q:
+            k += 1
+        d[q] = (q - v[k]) * (q - v[k]) + f[v[k]]
+
+
+@njit(cache=True, nogil=True)
+def distance_grid(blocked: np.ndarray, res: float) -> np.ndarray:
+    """The Euclidean distance (m) from each cell's centre to the nearest blocked cell's centre
+    (exact: Felzenszwalb and Huttenlocher, rows then columns); inf with none blocked."""
+    ny, nx = blocked.shape
+    big = 1e20
+    g = np.empty((ny, nx))
+    n = max(ny, nx)
+    f = np.empty(n)
+    d = np.empty(n)
+    v = np.empty(n, np.int64)
+    z = np.empty(n + 1)
+    for r in range(ny):
+        for c in range(nx):
+            f[c] = 0.0 if blocked[r, c] else big
+        _edt_1d(f, nx, d, v, z)
+        for c in range(nx):
+            g[r, c] = d[c]
+    for c in range(nx):
+        for r in range(ny):
+            f[r] = g[r, c]
+        _edt_1d(f, ny, d, v, z)
+        for r in range(ny):
+            g[r, c] = math.sqrt(d[r]) * res if d[r] < big / 2 else np.inf
+    return g
+
+
 # --- the motions ------------------------------------------------------------------------------
 
 # a motion's row in the table: what it does and the box of everything it sweeps
-KAPPA, LENGTH, BIN, DX, DY, HEADING, LIMIT, LO_X, LO_Y, HI_X, HI_Y = range(11)
+KAPPA, LENGTH, BIN, DX, DY, HEADING, LIMIT, LO_X, LO_Y, HI_X, HI_Y, CX, CY, RHO = range(14)
 
 
 @njit(cache=True, nogil=True)
@@ -310,11 +358,11 @@ def motion_table(headings: np.ndarray, nh: int, kappas: np.ndarray, straights: n
     motions: a straight of each length in ``straights``, then for each curvature an arc to the
     next bin left, then right.
 
-    Returns (info (B, M, 11) as :data:`KAPPA`..., hulls (H, 8, 2) and their vertex counts (H,),
+    Returns (info (B, M, 14) as :data:`KAPPA`..., hulls (H, 8, 2) and their vertex counts (H,),
     each motion's hulls (B, M, 2): first and count, its front-axle samples (S, 2) and
     (B, M, 2)). An arc's hulls are its sub-steps' (the body at both ends); a straight's one
     hull is the rectangle it sweeps. ``LIMIT`` is the margin, raised on an arc by the sagitta
-    of its sub-steps."""
+    of its sub-steps; ``CX``, ``CY``, ``RHO`` the circle round everything it sweeps."""
     wb, back, hw, margin = body[0], body[1], body[2], body[3]
     rows = headings.shape[0]
     nst = straights.shape[0]
@@ -324,7 +372,7 @@ def motion_table(headings: np.ndarray, nh: int, kappas: np.ndarray, straights: n
     for i in range(kappas.shape[0]):
         max_len = max(max_len, dth / kappas[i])
     per = math.ceil(max_len / SAMPLE_M) + 2
-    info = np.full((rows, moves, 11), np.nan)
+    info = np.full((rows, moves, 14), np.nan)
     hulls = np.zeros((rows * moves * MAX_SUB, 8, 2))
     hull_n = np.zeros(rows * moves * MAX_SUB, np.int64)
     mhull = np.zeros((rows, moves, 2), np.int64)
@@ -355,8 +403,11 @@ def motion_table(headings: np.ndarray, nh: int, kappas: np.ndarray, straights: n
                     kappa = -kappa
                 length = turn / kappa
                 th1 = th + turn
-            nsub = 1 if kappa == 0.0 else max(1, math.ceil(abs(kappa * length)
-                                                           / SUB_STEP_RAD - 1e-9))
+            nsub = 1
+            if kappa != 0.0:  # sub-steps short enough that the sagitta stays below SAG_M
+                reach = math.hypot(1.0 / abs(kappa) + hw, max(wb, -back))
+                step = 2.0 * math.acos(1.0 - SAG_M / reach)
+                nsub = max(1, math.ceil(abs(kappa * length) / step - 1e-9))
             if nsub > MAX_SUB:
                 continue
             if kappa == 0.0:
@@ -409,6 +460,13 @@ def motion_table(headings: np.ndarray, nh: int, kappas: np.ndarray, straights: n
             row[KAPPA], row[LENGTH], row[BIN], row[DX], row[DY] = kappa, length, nb, ex, ey
             row[HEADING] = (nb * dth) if nb < nh else th1
             row[LIMIT], row[LO_X], row[LO_Y], row[HI_X], row[HI_Y] = limit, lo_x, lo_y, hi_x, hi_y
+            # the circle round everything the motion sweeps: its box's centre, its farthest corner
+            cx, cy = (lo_x + hi_x) / 2, (lo_y + hi_y) / 2
+            rho = 0.0
+            for h in range(mhull[b, m, 0], mhull[b, m, 0] + mhull[b, m, 1]):
+                for i in range(hull_n[h]):
+                    rho = max(rho, math.hypot(hulls[h, i, 0] - cx, hulls[h, i, 1] - cy))
+            row[CX], row[CY], row[RHO] = cx, cy, rho
     return info, hulls[:nhull], hull_n[:nhull], mhull, samples[:nsamp], msamp
 
 
@@ -416,14 +474,42 @@ def motion_table(headings: np.ndarray, nh: int, kappas: np.ndarray, straights: n
 
 
 @njit(cache=True, nogil=True)
+def _may_pass(k: int, cx: float, cy: float, rho: float, pts: np.ndarray, first: np.ndarray,
+              rule: np.ndarray) -> bool:
+    """Could a point within ``rho`` of (cx, cy) pass waypoint ``k``? False only where no rule
+    can: beyond the radius of it and short of where its leg's corner zone begins."""
+    n = pts.shape[0]
+    if k >= n:
+        return False
+    last = k == n - 1
+    wx, wy = pts[k, 0], pts[k, 1]
+    if math.hypot(cx - wx, cy - wy) <= (rule[1] if last else rule[0]) + rho:
+        return True
+    ax, ay = (first[0], first[1]) if k == 0 else (pts[k - 1, 0], pts[k - 1, 1])
+    de, dn = wx - ax, wy - ay
+    length = math.hypot(de, dn)
+    if length == 0.0:
+        return True
+    s = ((cx - ax) * de + (cy - ay) * dn) / length
+    return s + rho >= (length if last else max(0.0, length - rule[2]))
+
+
+@njit(cache=True, nogil=True)
 def motion_clear(x: float, y: float, b: int, m: int, info: np.ndarray, hulls: np.ndarray,
                  hull_n: np.ndarray, mhull: np.ndarray, vx: np.ndarray, vy: np.ndarray,
                  start: np.ndarray, bbox: np.ndarray, grid: np.ndarray, cells: np.ndarray,
-                 items: np.ndarray, stamp: np.ndarray, hx: np.ndarray, hy: np.ndarray) -> bool:
+                 items: np.ndarray, stamp: np.ndarray, hx: np.ndarray, hy: np.ndarray,
+                 far: np.ndarray, far_at: np.ndarray) -> bool:
     """Does motion ``m`` of table row ``b`` from the rear axle at (x, y) keep its ``LIMIT``
-    (the margin, and an arc's sagitta) from every piece? ``h`` is scratch of 8."""
+    (the margin, and an arc's sagitta) from every piece? ``h`` is scratch of 8. ``far`` is a
+    lower bound of the distance to the pieces on a grid (``far_at`` = [x0, y0, res]): where it
+    exceeds the circle round the motion and the limit, nothing can be near."""
     row = info[b, m]
     limit = row[LIMIT]
+    fc = math.floor((x + row[CX] - far_at[0]) / far_at[2])
+    fr = math.floor((y + row[CY] - far_at[1]) / far_at[2])
+    if 0 <= fr < far.shape[0] and 0 <= fc < far.shape[1] and far[fr, fc] >= row[RHO] + limit:
+        return True
     if not _any_near(x + row[LO_X], y + row[LO_Y], x + row[HI_X], y + row[HI_Y], limit,
                      bbox, grid, cells, items):
         return True
@@ -433,8 +519,8 @@ def motion_clear(x: float, y: float, b: int, m: int, info: np.ndarray, hulls: np
         for v in range(nv):
             hx[v] = x + hulls[h, v, 0]
             hy[v] = y + hulls[h, v, 1]
-        if polygon_clearance(hx, hy, nv, limit, vx, vy, start, bbox, grid, cells, items,
-                             stamp) < limit - TOL:
+        if polygon_closer(hx, hy, nv, limit - TOL, vx, vy, start, bbox, grid, cells, items,
+                          stamp):
             return False
     return True
 
@@ -446,16 +532,20 @@ def search(pose: np.ndarray, k0: int, pts: np.ndarray, first: np.ndarray, rule: 
            bounds: np.ndarray, field: np.ndarray, heur: np.ndarray, reach: np.ndarray,
            tail: np.ndarray, nh: int, cell: float, info: np.ndarray, hulls: np.ndarray,
            hull_n: np.ndarray, mhull: np.ndarray, samples: np.ndarray, msamp: np.ndarray,
-           weight: float, max_expansions: int) -> tuple[int, int, int, np.ndarray, np.ndarray]:
+           far: np.ndarray, far_at: np.ndarray, merge_far: float, weight: float,
+           max_expansions: int) -> tuple[int, int, int, np.ndarray, np.ndarray]:
     """Weighted A* from the rear-axle ``pose`` (x, y, heading), waypoint ``k0`` active.
 
     ``pts`` the route, ``first`` where the vehicle was first seen (front axle), ``rule`` =
     [acceptance, arrival, corner zone]; ``disc`` the centre of the disc inscribed in the body,
-    ahead of the rear axle; the pieces and their grid as :func:`polygon_clearance` takes them;
+    ahead of the rear axle; the pieces and their grid as :func:`polygon_closer` takes them;
     ``bounds`` the rear axle stays in; ``field`` = [x0, y0, res] of the grids ``heur`` (the
     distance to waypoint k's region, the guess) and ``reach`` (can the disc reach waypoint k's
     region at all) of shape (n, ny, nx); ``tail[k]`` the route's length from waypoint k to its
-    end; the motions as :func:`motion_table` gives them (row ``nh``: the start's heading).
+    end; the motions as :func:`motion_table` gives them (row ``nh``: the start's heading);
+    ``far`` and ``far_at`` as :func:`motion_clear` takes them; where ``far`` at a state is at
+    least ``merge_far`` (> 0), states are told apart on a lattice of twice the cell and heading
+    bin (the finer one matters near obstacles only).
 
     Returns (status, goal node, expansions, nodes (m, 4): x, y, heading, parent; motions
     (m, 2): curvature, length of the motion that led to each node)."""
@@ -501,10 +591,12 @@ def search(pose: np.ndarray, k0: int, pts: np.ndarray, first: np.ndarray, rule: 
             if not (bounds[0] <= x1 <= bounds[2] and bounds[1] <= y1 <= bounds[3]):
                 continue
             if not motion_clear(x, y, b, m, info, hulls, hull_n, mhull, vx, vy, start, bbox,
-                                grid, cells, items, stamp, hx, hy):
+                                grid, cells, items, stamp, hx, hy, far, far_at):
                 continue
             k1 = k
             s0, sn = msamp[b, m, 0], msamp[b, m, 1]
+            if not _may_pass(k, x + row[CX], y + row[CY], row[RHO], pts, first, rule):
+                sn = 0  # no sample of this motion can pass waypoint k
             for t in range(s0, s0 + sn):
                 fx, fy = x + samples[t, 0], y + samples[t, 1]
                 while k1 < n and passed(k1, fx, fy, pts, first[0], first[1], acceptance,
@@ -539,7 +631,18 @@ def search(pose: np.ndarray, k0: int, pts: np.ndarray, first: np.ndarray, rule: 
                 return FOUND, j, expansions, nodes[:j + 1], motions[:j + 1]
             cx = int((x1 - bounds[0]) / cell)
             cy = int((y1 - bounds[1]) / cell)
-            if best[cy, cx, nb] >= k1:
+            kb = nb
+            if merge_far > 0.0:
+                qc = math.floor((x1 - far_at[0]) / far_at[2])
+                qr = math.floor((y1 - far_at[1]) / far_at[2])
+                if (0 <= qr < far.shape[0] and 0 <= qc < far.shape[1]
+                        and far[qr, qc] >= merge_far):
+                    # far from everything: states are told apart as on a lattice of twice the
+                    # cell and heading bin, where nothing needs finer
+                    cx, cy = cx - cx % 2, cy - cy % 2
+                    if nb < nh:
+                        kb = nb - nb % 2
+            if best[cy, cx, kb] >= k1:
                 continue
             ex = x1 + disc * math.cos(th1)
             ey = y1 + disc * math.sin(th1)
@@ -547,7 +650,7 @@ def search(pose: np.ndarray, k0: int, pts: np.ndarray, first: np.ndarray, rule: 
             fr = int((ey - field[1]) / field[2])
             if fc < 0 or fr < 0 or fc >= fnx or fr >= fny or not reach[k1, fr, fc]:
                 continue
-            best[cy, cx, nb] = k1
+            best[cy, cx, kb] = k1
             h = heur[k1, fr, fc]
             if not math.isfinite(h):
                 h = 1e6
