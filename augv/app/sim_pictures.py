@@ -39,7 +39,30 @@ def _colour(reason: str) -> str:
     return STOP_COLOURS.get(reason, "#17becf")
 
 
+def polygon_patch(poly: Any, **style: Any) -> Any:
+    """A matplotlib patch of a shapely polygon with its holes: the exterior counter-clockwise,
+    each interior clockwise, in one path (a ring road is a ring, not a disc)."""
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
+    from shapely.geometry.polygon import orient
+
+    poly = orient(poly, 1.0)
+    verts: list[np.ndarray] = []
+    codes: list[np.uint8] = []
+    for ring in (poly.exterior, *poly.interiors):
+        xy = np.asarray(ring.coords)
+        verts.append(xy)
+        codes += [MplPath.MOVETO] + [MplPath.LINETO] * (len(xy) - 2) + [MplPath.CLOSEPOLY]
+    return PathPatch(MplPath(np.concatenate(verts), codes), **style)
+
+
 def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float = 1.0) -> None:
+    fig, _ = world_figure(scenario, log, crossable_m)
+    _save(fig, path, layout=False)
+
+
+def world_figure(scenario: Scenario, log: RunLog, crossable_m: float = 1.0) -> tuple[Any, Any]:
+    """The world picture's figure and axes (not yet saved)."""
     plt = _pyplot()
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
@@ -61,8 +84,7 @@ def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float =
 
         area = LineString(road.points_m).buffer(road.width_m / 2, cap_style="flat")
         for poly in getattr(area, "geoms", [area]):
-            ax.add_patch(Patch2D(np.asarray(poly.exterior.coords), closed=True,
-                                 facecolor="#c8c8c8", edgecolor="none", zorder=1))
+            ax.add_patch(polygon_patch(poly, facecolor="#c8c8c8", edgecolor="none", zorder=1))
         pts = np.asarray(road.points_m)
         ax.plot(pts[:, 0], pts[:, 1], color="white", lw=1, ls="--", zorder=2)
     for ob in s.obstacles:
@@ -115,7 +137,7 @@ def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float =
          for r in reasons]
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 1.3 / height, 1, 1))
-    _save(fig, path, layout=False)
+    return fig, ax
 
 
 def _shade_stops(ax: Any, log: RunLog) -> None:
