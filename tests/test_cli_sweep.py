@@ -82,7 +82,12 @@ CONTENTS: dict[str, Callable[[], bytes]] = {
     "picture.png": lambda: b"\x89PNG\r\n\x1a\n" + bytes(range(256)),
     "rec.raw": lambda: (DATA / "raw" / "rx210.augv-raw").read_bytes(),
     "device.mcap": lambda: _device_mcap(),
+    "scenario.toml": lambda: SCENARIO,
+    "expect_maybe.toml": lambda: b'expect = "maybe"\n' + SCENARIO,
+    "expect_stop.toml": lambda: b'expect = "stop"\n' + SCENARIO,  # open ground: a way exists
+    "start_in_body.toml": lambda: SCENARIO + b"[[obstacles]]\nrect_m = [-3.0, -0.5, -2.0, 0.5]\n",
 }
+SCENARIO = b'name = "sweep"\n[route]\npoints_m = [[0.0, 0.0], [30.0, 0.0]]\n'
 
 
 def _device_mcap() -> bytes:
@@ -256,6 +261,45 @@ ROWS: list[Row] = [
     row("check-config", "@gps", needles=("bt451.log", "not valid TOML")),
     row("check-config", "@nan.toml", needles=("nan.toml", "width_m", "finite")),
     row("check-config", "@negative.toml", needles=("negative.toml", "rows", "-3")),
+    row("check-config", "@scenario.toml",
+        needles=("scenario.toml", "unknown key 'name'", "looks like a scenario file",
+                 "augv check-scenario")),
+    # check-scenario
+    row("check-scenario", "@missing.toml", needles=("missing.toml", "no such file")),
+    row("check-scenario", "@empty.toml", needles=("empty.toml", "missing required key 'name'")),
+    row("check-scenario", "@random.toml", needles=("random.toml", "not valid TOML")),
+    row("check-scenario", "@dir", needles=("adir",)),
+    row("check-scenario", "@gps", needles=("bt451.log", "not valid TOML")),
+    row("check-scenario", "@nan.toml", needles=("nan.toml", "unknown key 'vehicle'")),
+    row("check-scenario", "nosuch", needles=("no scenario 'nosuch'", "loop-1km")),
+    row("check-scenario", "@expect_maybe.toml",
+        needles=("expect_maybe.toml", "'expect'", "'maybe'", "'arrive', 'stop'")),
+    row("check-scenario", "@start_in_body.toml",
+        needles=("start_in_body.toml", "[obstacles[0]]", "the body at the start")),
+    row("check-scenario", "@scenario.toml", code=0),
+    row("check-scenario", "@expect_stop.toml", "--certify", code=1,
+        needles=("expect_stop.toml", "expect = 'stop'", "'arrive'")),
+    row("check-scenario", "@scenario.toml", "--config", "@random.toml", needles=("random.toml",)),
+    row("check-scenario", needles=("FILE",)),
+    # worlds
+    row("worlds", needles=("ACTION",)),
+    row("worlds", "erupt", needles=("ACTION", "erupt", "'list', 'generate'")),
+    row("worlds", "list", "gate", needles=("FAMILY", "gate", "list takes none")),
+    row("worlds", "generate", "--out", "@dir", needles=("FAMILY", "allowed are gate")),
+    row("worlds", "generate", "volcano", "--out", "@dir",
+        needles=("volcano", "allowed are gate, blocked-road")),
+    row("worlds", "generate", "gate", needles=("--out",)),
+    row("worlds", "generate", "gate", "--count", "-1", "--out", "@dir", needles=("--count", "-1")),
+    row("worlds", "generate", "gate", "--count", "two", "--out", "@dir", needles=("--count",)),
+    row("worlds", "generate", "gate", "--seed", "-1", "--out", "@dir", needles=("--seed", "-1")),
+    row("worlds", "generate", "gate", "--seed", str(2**32), "--out", "@dir",
+        needles=("--seed", str(2**32))),
+    row("worlds", "generate", "gate", "--out", "@file", needles=("--out", "is a file")),
+    row("worlds", "generate", "gate", "--out", "/proc/augv-sweep/w",
+        needles=("--out", "/proc/augv-sweep")),
+    row("worlds", "generate", "gate", "--out", "@dir", "--config", "@random.toml",
+        needles=("random.toml",)),
+    row("worlds", "generate", "gate", "--count", "0", "--out", "@dir", code=0),
     # decode
     row("decode", "nmea", "@missing.log", needles=("missing.log", "no such file")),
     row("decode", "nmea", "@empty.log", needles=("empty.log", "empty")),

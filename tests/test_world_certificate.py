@@ -84,7 +84,7 @@ def test_a_turn_too_tight_for_the_radius_is_no_way_and_with_room_to_swing_wide_a
                              vehicle=Vehicle(max_steer_deg=40.0)))
     assert nimble.verdict == "arrive"
     # the disc inscribed in the body fits the tight corridor: only the turn is in the way
-    assert 5.5 > NEED
+    assert NEED < 5.5
 
 
 def test_a_dead_end_is_no_way_and_one_with_a_way_out_is() -> None:

@@ -118,7 +118,7 @@ def test_the_start_check_covers_the_whole_body(tmp_path: Path) -> None:
     assert len(load_scenario(write(tmp_path, loose)).spec.obstacles) == 1
     yawed = (HEAD.replace("[route]", "[start]\nyaw_deg = 90.0\n[route]")
              + "[[obstacles]]\nrect_m = [-0.5, -3.0, 0.5, -2.0]\n")  # behind, facing north
-    with pytest.raises(ConfigError, match="yaw 90.0°"):
+    with pytest.raises(ConfigError, match=r"yaw 90\.0°"):
         load_scenario(write(tmp_path, yawed))
     # a crossable trench under the body is ground the tracks span: allowed
     narrow = HEAD + "[[trenches]]\nrect_m = [-3.0, -2.5, -2.2, 2.5]\n"
