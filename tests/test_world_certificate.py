@@ -234,18 +234,6 @@ def test_the_waypoint_rule_is_the_trackers() -> None:
             assert (k if k < n else n - 1) == tracker.index and (k == n) == tracker.arrived
 
 
-def test_distance_grid_is_the_nearest_blocked_centre() -> None:
-    rng = np.random.default_rng(9)
-    for _ in range(5):
-        blocked = rng.random((23, 31)) > 0.97
-        got = lattice.distance_grid(blocked, 0.25)
-        r, c = np.nonzero(blocked)
-        yy, xx = np.mgrid[0:23, 0:31]
-        want = np.sqrt(((yy[..., None] - r) ** 2 + (xx[..., None] - c) ** 2).min(axis=2)) * 0.25
-        np.testing.assert_allclose(got, want, atol=1e-12)
-    assert np.isinf(lattice.distance_grid(np.zeros((3, 4), bool), 0.25)).all()
-
-
 def test_grid_distance_is_dijkstras() -> None:
     """The fast sweeping kernel against scipy's Dijkstra on the same 8-connected grid."""
     from scipy.sparse import coo_matrix

@@ -46,6 +46,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from augv.core.distance import distance_m
 from augv.core.geodesy import LocalFrame
 from augv.core.route import LocalRoute
 from augv.core.waypoints import WaypointConfig, WaypointTracker
@@ -377,7 +378,7 @@ def _far(union: shapely.Geometry, box: tuple[float, float, float, float],
     grown = union.buffer(res * math.sqrt(2.0) / 2 / math.cos(math.pi / 32), quad_segs=8)
     shapely.prepare(grown)
     blocked = shapely.contains_xy(grown, gx, gy)
-    return np.maximum(lattice.distance_grid(blocked, res) - res * math.sqrt(2.0), 0.0)
+    return np.maximum(distance_m(blocked, res) - res * math.sqrt(2.0), 0.0)
 
 
 def _bounds(problem: Problem, pieces: list[np.ndarray], pad: float) -> tuple[float, ...]:

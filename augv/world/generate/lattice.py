@@ -93,15 +93,21 @@ def _hull(px: np.ndarray, py: np.ndarray, n: int, hx: np.ndarray, hy: np.ndarray
 
 
 @njit(cache=True, nogil=True)
+def _cells(lo_x: float, lo_y: float, hi_x: float, hi_y: float,
+           grid: np.ndarray) -> tuple[int, int, int, int, int]:
+    """The columns and rows (first, last) of the pieces' grid a box covers, and its width."""
+    x0, y0, size = grid[0], grid[1], grid[2]
+    gnx, gny = int(grid[3]), int(grid[4])
+    return (max(0, math.floor((lo_x - x0) / size)), min(gnx - 1, math.floor((hi_x - x0) / size)),
+            max(0, math.floor((lo_y - y0) / size)), min(gny - 1, math.floor((hi_y - y0) / size)),
+            gnx)
+
+
+@njit(cache=True, nogil=True)
 def _any_near(lo_x: float, lo_y: float, hi_x: float, hi_y: float, limit: float,
               bbox: np.ndarray, grid: np.ndarray, cells: np.ndarray, items: np.ndarray) -> bool:
     """Is any piece's box within ``limit`` of the box given? (False: nothing can be nearer.)"""
-    x0, y0, size = grid[0], grid[1], grid[2]
-    gnx, gny = int(grid[3]), int(grid[4])
-    c0 = max(0, math.floor((lo_x - x0) / size))
-    c1 = min(gnx - 1, math.floor((hi_x - x0) / size))
-    r0 = max(0, math.floor((lo_y - y0) / size))
-    r1 = min(gny - 1, math.floor((hi_y - y0) / size))
+    c0, c1, r0, r1, gnx = _cells(lo_x, lo_y, hi_x, hi_y, grid)
     for r in range(r0, r1 + 1):
         for c in range(c0, c1 + 1):
             cell = r * gnx + c
@@ -179,18 +185,13 @@ def polygon_closer(qx: np.ndarray, qy: np.ndarray, nq: int, limit: float, vx: np
     ``stamp[-1]`` (counted up here)."""
     stamp[-1] += 1
     qid = stamp[-1]
-    x0, y0, size = grid[0], grid[1], grid[2]
-    gnx, gny = int(grid[3]), int(grid[4])
     lo_x, lo_y, hi_x, hi_y = math.inf, math.inf, -math.inf, -math.inf
     for i in range(nq):
         lo_x = min(lo_x, qx[i])
         hi_x = max(hi_x, qx[i])
         lo_y = min(lo_y, qy[i])
         hi_y = max(hi_y, qy[i])
-    c0 = max(0, math.floor((lo_x - x0) / size))
-    c1 = min(gnx - 1, math.floor((hi_x - x0) / size))
-    r0 = max(0, math.floor((lo_y - y0) / size))
-    r1 = min(gny - 1, math.floor((hi_y - y0) / size))
+    c0, c1, r0, r1, gnx = _cells(lo_x, lo_y, hi_x, hi_y, grid)
     for r in range(r0, r1 + 1):
         for c in range(c0, c1 + 1):
             cell = r * gnx + c
@@ -291,56 +292,6 @@ def grid_distance(free: np.ndarray, target: np.ndarray, res: float) -> np.ndarra
                     c += dc
                 r += dr
     return dist
-
-
-@njit(cache=True, nogil=True)
-def _edt_1d(f: np.ndarray, n: int, d: np.ndarray, v: np.ndarray, z: np.ndarray) -> None:
-    """Felzenszwalb and Huttenlocher's squared distance transform of the samples ``f[:n]``."""
-    k = 0
-    v[0] = 0
-    z[0] = -np.inf
-    z[1] = np.inf
-    for q in range(1, n):
-        s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * q - 2.0 * v[k])
-        while s <= z[k]:  # z[0] is -inf: it stops at k = 0
-            k -= 1
-            s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * q - 2.0 * v[k])
-        k += 1
-        v[k] = q
-        z[k] = s
-        z[k + 1] = np.inf
-    k = 0
-    for q in range(n):
-        while z[k + 1] < q:
-            k += 1
-        d[q] = (q - v[k]) * (q - v[k]) + f[v[k]]
-
-
-@njit(cache=True, nogil=True)
-def distance_grid(blocked: np.ndarray, res: float) -> np.ndarray:
-    """The Euclidean distance (m) from each cell's centre to the nearest blocked cell's centre
-    (exact: Felzenszwalb and Huttenlocher, rows then columns); inf with none blocked."""
-    ny, nx = blocked.shape
-    big = 1e20
-    g = np.empty((ny, nx))
-    n = max(ny, nx)
-    f = np.empty(n)
-    d = np.empty(n)
-    v = np.empty(n, np.int64)
-    z = np.empty(n + 1)
-    for r in range(ny):
-        for c in range(nx):
-            f[c] = 0.0 if blocked[r, c] else big
-        _edt_1d(f, nx, d, v, z)
-        for c in range(nx):
-            g[r, c] = d[c]
-    for c in range(nx):
-        for r in range(ny):
-            f[r] = g[r, c]
-        _edt_1d(f, ny, d, v, z)
-        for r in range(ny):
-            g[r, c] = math.sqrt(d[r]) * res if d[r] < big / 2 else np.inf
-    return g
 
 
 # --- the motions ------------------------------------------------------------------------------
