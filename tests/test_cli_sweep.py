@@ -294,7 +294,7 @@ ROWS: list[Row] = [
     row("worlds", "generate", "gate", "--seed", "-1", "--out", "@dir", needles=("--seed", "-1")),
     row("worlds", "generate", "gate", "--seed", str(2**32), "--out", "@dir",
         needles=("--seed", str(2**32))),
-    row("worlds", "generate", "gate", "--out", "@file", needles=("--out", "is a file")),
+    row("worlds", "generate", "gate", "--out", "@file", needles=("--out", "not a directory")),
     row("worlds", "generate", "gate", "--out", "/proc/augv-sweep/w",
         needles=("--out", "/proc/augv-sweep")),
     row("worlds", "generate", "gate", "--out", "@dir", "--config", "@random.toml",

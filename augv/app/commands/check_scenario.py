@@ -33,7 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.file)
-    base = load_config(args.config)
+    loaded = load_config(args.config)
+    base = getattr(loaded, "nav", loaded)  # the navigation's sections (composed as .nav)
     cfg = scenario.frame_config(base)
     s = scenario.spec
     route = scenario.local_route(cfg)

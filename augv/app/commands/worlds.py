@@ -19,6 +19,7 @@ from pathlib import Path
 
 from augv.app import log as log_setup
 from augv.app.config import load_config
+from augv.app.files import output_dir
 from augv.core.errors import InputError
 from augv.world.generate import FAMILIES, MAX_SEED, family_named, make_world
 from augv.world.generate.family import COMMON
@@ -70,20 +71,17 @@ def _check(args: argparse.Namespace) -> Path:
         raise InputError(f"--count {args.count}: allowed is an integer >= 0")
     if not 0 <= args.seed <= MAX_SEED:
         raise InputError(f"--seed {args.seed}: allowed is an integer from 0 to {MAX_SEED}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {args.out}: is a file; allowed is a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {args.out}: cannot be made: {exc.strerror}") from None
-    return out
+    return output_dir(args.out, "--out")
 
 
 def run_generate(args: argparse.Namespace) -> int:
     out = _check(args)
     log_setup.configure(level=logging.WARNING)  # the tracker's check logs every waypoint
-    base = load_config(args.config) if args.config else None
+    # the navigation's sections of the vehicle's configuration (composed as .nav, or inherited)
+    base = None
+    if args.config:
+        cfg = load_config(args.config)
+        base = getattr(cfg, "nav", cfg)
     fam = family_named(args.family)
     verdicts: dict[str, int] = {}
     seconds: list[float] = []
