@@ -13,11 +13,13 @@ navigation (no cost map, MDT, planner, guidance or fusion: the import contract i
 :func:`certify` decides, in this order:
 
 1. **enclosed** (``stop``): the disc inscribed in the body cannot reach some waypoint's region.
-   Free space for the disc's centre is over-approximated on a grid (a cell counts as free when
-   its centre is within half a diagonal of a point where the disc would keep the margin) and so
-   is each waypoint's region (every point where the front axle could pass it, grown by the
-   distance from the disc's centre to the front axle and by half a cell diagonal). No
-   resolution limits this verdict: with no grid path, no motion of any kind exists.
+   On exact polygons (:func:`_enclosed`): the free space of the disc's centre is the box less
+   the blocking outlines grown by the disc's radius and the margin (less
+   :data:`PROOF_SLACK_M`), a waypoint's region every point where the front axle could pass it,
+   grown by the distance from the disc's centre to the front axle; when the start's piece of
+   free space does not meet it, no motion of any kind passes that waypoint. No resolution
+   limits this verdict. (The grids of :func:`_fields`, over-approximating both by half a cell
+   diagonal, only guide and prune the search.)
 2. **path** (``arrive``): a lattice search (:func:`augv.world.generate.lattice.search`) finds
    motions that keep the margin and pass every waypoint, and an independent check confirms them:
    shapely's distance from the footprint to the true polygons every :data:`CHECK_STEP_M` of the
@@ -31,8 +33,8 @@ navigation (no cost map, MDT, planner, guidance or fusion: the import contract i
 4. **unknown**: a search ran out of its budget; the generator draws such a world again.
 
 The search stays within the box round everything (obstacles, route, start) grown by
-:data:`PAD_M`; the grid of the enclosed test has free space all round the obstacles, so its
-verdict holds on the unbounded plane.
+:data:`PAD_M`; the box of the enclosed test is larger still (by the body's reach), with free
+space all round the obstacles, so its verdict holds on the unbounded plane.
 """
 
 from __future__ import annotations
