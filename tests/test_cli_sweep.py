@@ -25,13 +25,12 @@ import re
 import shutil
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
-import structlog
 
 from augv.app.cli import build_parser, main
 
@@ -188,6 +187,39 @@ ROWS: list[Row] = [
     row("bench", "nope", needles=("TARGET", "nope", "decode")),
     row("bench", needles=("TARGET",)),
     row("bench", "decode", "--bogus", needles=("--bogus",)),
+    # campaign: every refusal comes before a cluster is started or a folder made
+    row("campaign", needles=("scenario files", "--family")),
+    row("campaign", "paper-fig8", needles=("--out DIR is required",)),
+    row("campaign", "paper-fig8", "--out", "@file", needles=("--out", "is a file")),
+    row("campaign", "nosuch", "--out", "@out.d", needles=("no scenario 'nosuch'", "loop-1km")),
+    row("campaign", "@missing.toml", "--out", "@out.d", needles=("missing.toml", "no such file")),
+    row("campaign", "@random.toml", "--out", "@out.d", needles=("random.toml", "not valid TOML")),
+    row("campaign", "@dir", "--out", "@out.d", needles=("adir", "without scenario files")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--seeds", "0", needles=("--seeds", "0")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--seed", "-1", needles=("--seed", "-1")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--workers", "0",
+        needles=("--workers", "0")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--time-limit-s", "0",
+        needles=("--time-limit-s", "0")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--run-timeout-s", "-1",
+        needles=("--run-timeout-s", "-1")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--count", "0", needles=("--count", "0")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--resume", "--force",
+        needles=("--resume", "--force")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--scheduler", "localhost",
+        needles=("--scheduler", "localhost", "tcp://HOST:PORT")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--scheduler", "tcp://127.0.0.1:1",
+        "--workers", "2", needles=("--workers", "own workers")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--config", "@random.toml",
+        needles=("random.toml", "not valid TOML")),
+    row("campaign", "--family", "nosuch", "--out", "@out.d", needles=("--family", "nosuch")),
+    row("campaign", "--resume", "--out", "@out.d", needles=("--resume", "no campaign")),
+    row("campaign", "report", needles=("report DIR",)),
+    row("campaign", "report", "@dir", needles=("adir", "not a campaign folder")),
+    row("campaign", "report", "@dir", "--seeds", "3", needles=("--seeds", "not an option")),
+    row("campaign", "rerun", "@dir", needles=("rerun DIR ROW",)),
+    row("campaign", "rerun", "@dir", "3", needles=("adir", "not a campaign folder")),
+    row("campaign", "--rerun", "3", needles=("--rerun", "--out DIR")),
     # can-decode
     row("can-decode", "@missing.log", needles=("missing.log", "no such file")),
     row("can-decode", "@empty.log", needles=("empty.log", "no CAN frames")),
@@ -422,11 +454,7 @@ def _id(r: Row) -> str:
     return "-".join(a.lstrip("-@") for a in r.argv)[:60]
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging() -> Iterator[None]:
-    """main() points structlog at the stderr of the moment; later tests must not log into it."""
-    yield
-    structlog.reset_defaults()
+pytestmark = pytest.mark.usefixtures("restore_logging")
 
 
 def test_every_subcommand_has_rows() -> None:

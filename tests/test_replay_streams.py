@@ -1,64 +1,50 @@
 """The replay's stream decoders publish what the drivers published, from what the tap heard.
 
 Each unmodified driver runs against its simulated device (the LMS2xx on a pty, CoLa A and B on
-TCP) or against real recorded bytes on a pty (the RX210 GPS log), with a tap that keeps every
-chunk and session event in order, as a recorder's tap does. The tap's records are then fed to
-the replay's decoder for that device (:mod:`augv.core.streams`), and what it publishes must be
-what the driver published: the same messages, bit for bit, with the same receive times."""
+TCP), with a tap that keeps every chunk and session event in order, as a recorder's tap does
+(real recorded bytes through the drivers, the replay and the fast loop:
+tests/test_streams_everywhere.py). The tap's records are then fed to
+the replay's decoder for that device (:mod:`augv.core.streams`, made by the replay's
+:func:`augv.core.replay.recorded_decoder`), and what it publishes must be what the driver
+published: the same messages, bit for bit, with the same receive times."""
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
+import itertools
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
-from augv.core.replay import stream_decoder
+from augv.core.replay import recorded_decoder
+from augv.core.streams.base import Event, StreamDecoder
 from drivers.cola import ColaConfig, ColaDriver
-from drivers.gps import GpsConfig, GpsDriver
 from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
 from drivers.sim.cola import ColaSim
 from drivers.sim.lms2xx import Lms2xxSim
-from drivers.transport import TransportConfig
-from tests.driver_helpers import run_driver, wait_for
+from tests.driver_helpers import ListTap, run_driver, wait_for
 from tests.test_cola_driver import wall
 from tests.test_lms2xx_driver import ramp
 
 DATA = Path(__file__).parent / "data"
 
 
-class ListTap:
-    """What a recorder's device tap hears, kept in order."""
-
-    def __init__(self) -> None:
-        self.records: list[tuple[Any, ...]] = []
-
-    def chunk(self, t: float, data: bytes) -> None:
-        self.records.append(("chunk", t, data))
-
-    def event(self, t: float, kind: str, value: str) -> None:
-        self.records.append(("event", kind, value))
+def published(dec: StreamDecoder, events: list[Event]) -> list[Any]:
+    return [e for e in events if type(e) is dec.message]
 
 
-def replayed(family: str, tap: ListTap) -> list[Any]:
+def replayed(family: str, tap: ListTap, dec: StreamDecoder | None = None) -> list[Any]:
+    """What the replay's decoder of ``family`` (or ``dec``) publishes from the tap's records."""
+    dec = dec or recorded_decoder(family)
     out: list[Any] = []
-    dec = stream_decoder(family, out.append)
     for rec in tap.records:
         if rec[0] == "chunk":
-            dec.feed(rec[2], rec[1])
-        elif rec[1] == "open":
-            dec.open()
-        elif rec[1] == "state":
-            dec.state(rec[2])
-        elif rec[1] == "baud":
-            dec.baud(int(rec[2]))
-        elif rec[1] == "expire":
-            dec.expire()
+            out += published(dec, dec.feed(rec[2], rec[1]))
+        else:
+            out += published(dec, dec.session(rec[2], rec[3]))
     return out
 
 
@@ -104,7 +90,7 @@ def test_lms2xx_found_streaming_at_another_baud_rate(tmp_path: Path) -> None:
 
     published, tap = lms2xx_run(tmp_path, body, baud=38400, streaming=True)
     # the tap heard the line change speed: the hunt, then the switch to the RS-422 rate
-    bauds = [r[2] for r in tap.records if r[:2] == ("event", "baud")]
+    bauds = tap.events("baud")
     assert "38400" in bauds and bauds[-1] == "500000"
     assert_same_scans(published, replayed("lms2xx", tap))
 
@@ -120,19 +106,39 @@ def test_lms2xx_unplugged_and_plugged_back(tmp_path: Path) -> None:
         await wait_for(lambda: len(scans) >= n + 10, 15, "scans after plugging back")
 
     published, tap = lms2xx_run(tmp_path, body, baud=500000)
-    assert sum(1 for r in tap.records if r[:2] == ("event", "open")) == 2
+    assert len(tap.events("open")) == 2
     assert_same_scans(published, replayed("lms2xx", tap))
 
 
 def test_lms2xx_stream_cut_mid_telegram(tmp_path: Path) -> None:
+    """One scan telegram cut in half in the stream: the driver loses that scan and only that
+    one (each scan carries the scanner's real-time index: one index is missing), its framer
+    counts the cut (a CRC reject when the next telegram completes the cut one's declared
+    length, or ``truncated`` when the line went quiet first: an ``expire`` the tap heard), and
+    the replay's decoder, fed what the tap heard, counts the same and publishes the same."""
+    drivers: list[Lms2xxDriver] = []
+
     async def body(sim: Lms2xxSim, drv: Lms2xxDriver, scans: list[Scan]) -> None:
+        drivers.append(drv)
         await wait_for(lambda: len(scans) >= 5, 15, "streaming")
         n = len(scans)
         sim.cut_next_frame()
+        await wait_for(lambda: sim.stats["frames_cut"] == 1, 5, "the cut")
         await wait_for(lambda: len(scans) >= n + 10, 5, "scans after the cut")
 
-    published, tap = lms2xx_run(tmp_path, body, baud=500000)
-    assert_same_scans(published, replayed("lms2xx", tap))
+    published, tap = lms2xx_run(tmp_path, body, baud=500000, availability=0x02)
+    (drv,) = drivers
+    index = [int(s.extra["realtime_index"]) for s in published]  # type: ignore[call-overload]
+    steps = [(b - a) % 256 for a, b in itertools.pairwise(index)]
+    assert steps.count(2) == 1 and set(steps) == {1, 2}, steps  # one scan lost, the cut one
+    cut = drv.rejects.get("crc", 0) + drv.rejects.get("truncated", 0)
+    assert cut >= 1, drv.rejects
+    expired = len(tap.events("expire"))
+    assert drv.rejects.get("truncated", 0) == expired  # the line went quiet only if the tap says
+    dec = recorded_decoder("lms2xx")
+    assert_same_scans(published, replayed("lms2xx", tap, dec))
+    for reason in ("crc", "truncated"):  # the replay framed the bytes as the driver did
+        assert dec.rejects.get(reason, 0) == drv.rejects.get(reason, 0), reason
 
 
 @pytest.mark.parametrize("protocol", ["a", "b"])
@@ -159,52 +165,12 @@ def test_cola_sessions_with_a_reconnect(protocol: str) -> None:
         await run_driver(sim, drv, scans, body, 30.0)
 
     asyncio.run(main())
-    assert sum(1 for r in tap.records if r[:2] == ("event", "open")) >= 2
+    assert len(tap.events("open")) >= 2
     got = replayed(f"cola-{protocol}", tap)
     assert_same_scans(scans, got)
     # the counters are unwrapped per session, as the driver does
     assert [s.extra["telegram_counter_unwrapped"] for s in got] == [
         s.extra["telegram_counter_unwrapped"] for s in scans]
-
-
-def test_gps_real_bytes_on_a_pty_with_the_device_going_away(tmp_path: Path) -> None:
-    """The RX210 log's bytes through a pty in uneven pieces; the pty closes at the end (the
-    driver flushes the cycle it holds) and the driver keeps trying to reopen it."""
-    from drivers.pty import PtyDevice
-    from drivers.recording import wait_listener
-
-    raw = b"".join(line for line in (DATA / "gps" / "rx210.log").read_bytes().splitlines(True)
-                   if not line.startswith(b"#"))
-    tap = ListTap()
-    fixes: list[GpsFix] = []
-
-    async def main() -> None:
-        dev = PtyDevice(link=tmp_path / "gps")
-        drv = GpsDriver(GpsConfig(transport=TransportConfig(port=str(tmp_path / "gps")),
-                                  backoff_initial_s=0.05), on_message=fixes.append)
-        drv.tap = tap
-        task = asyncio.create_task(drv.run())
-        try:
-            assert await wait_listener(dev, timeout_s=10.0)
-            for k in range(0, len(raw), 333):
-                await dev.write(raw[k:k + 333], timeout_s=5.0)
-                await asyncio.sleep(0.01)
-            await asyncio.sleep(0.3)
-            dev.close()
-            await wait_for(lambda: drv.health.state in ("closed", "opening")
-                           and drv.health.connects == 1 and drv.counts["device_gone"] == 1,
-                           10, "the device gone")
-            await asyncio.sleep(0.2)
-        finally:
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
-            dev.close()
-
-    asyncio.run(main())
-    got = replayed("nmea", tap)
-    assert len(fixes) > 40 and sum(f.valid for f in fixes) == 48
-    assert got == fixes  # dataclass equality: every field, the receive time included
 
 
 def _telegrams(n: int, status: int = 0x10) -> list[bytes]:
@@ -221,28 +187,25 @@ def test_lms2xx_stream_set_to_a_mode_follows_baud_changes_and_withholds_faults()
     old one (the driver flushes its input); a scan whose status byte is an error is withheld."""
     from augv.core.protocols import lms2xx as L
 
-    out: list[Scan] = []
-    dec = stream_decoder("lms2xx", out.append, options={"measuring_mode": str(L.MODE_32M_FA)})
+    dec = recorded_decoder("lms2xx", options={"measuring_mode": str(L.MODE_32M_FA)})
     a, b, c = _telegrams(3)
-    dec.feed(a, 1.0)
+    out: list[Scan] = published(dec, dec.feed(a, 1.0))
     assert out == []  # not streaming yet
-    dec.state("streaming")
-    dec.feed(a, 2.0)
+    dec.session("state", "streaming")
+    out += published(dec, dec.feed(a, 2.0))
     assert [s.host_time for s in out] == [2.0]
-    dec.feed(b[: len(b) // 2], 3.0)
-    dec.baud(38400)
-    dec.feed(b[len(b) // 2:] + c, 4.0)
+    out += published(dec, dec.feed(b[: len(b) // 2], 3.0))
+    dec.session("baud", "38400")
+    out += published(dec, dec.feed(b[len(b) // 2:] + c, 4.0))
     assert [s.host_time for s in out] == [2.0, 4.0]  # b's halves are not joined across it
     assert np.array_equal(out[1].ranges, out[0].ranges, equal_nan=True)
     (faulty,) = _telegrams(1, status=0x13)  # general status 3: an error
-    dec.feed(faulty + a, 5.0)
+    out += published(dec, dec.feed(faulty + a, 5.0))
     assert [s.host_time for s in out] == [2.0, 4.0, 5.0]
     # without a mode, from the bytes or the channel, nothing is decoded
-    bare: list[Scan] = []
-    dec = stream_decoder("lms2xx", bare.append)
-    dec.state("streaming")
-    dec.feed(a + b, 1.0)
-    assert bare == []
+    dec = recorded_decoder("lms2xx")
+    dec.session("state", "streaming")
+    assert published(dec, dec.feed(a + b, 1.0)) == []
 
 
 def test_lms2xx_stream_gives_up_on_a_cut_telegram_where_the_driver_did() -> None:
@@ -251,20 +214,19 @@ def test_lms2xx_stream_gives_up_on_a_cut_telegram_where_the_driver_did() -> None
     line went quiet, which its tap records as an ``expire`` event, and so does the decoder,
     which then reads the reply. Without the event the cut telegram's declared length swallows
     the reply, and the stream never learns its measuring mode."""
-    from augv.core.streams import Lms2xxStream
+    from augv.core.streams.lms2xx import Lms2xxStream
     from tests.test_lms2xx_decode import _config_reply
 
     cut = _telegrams(1)[0][:19]
     reply = _config_reply(4)
     for expired in (True, False):
-        out: list[Scan] = []
-        dec = stream_decoder("lms2xx", out.append)
+        dec = recorded_decoder("lms2xx")
         assert isinstance(dec, Lms2xxStream)
-        dec.feed(cut, 1.0)
+        out: list[Scan] = published(dec, dec.feed(cut, 1.0))
         if expired:
-            dec.expire()
-        dec.feed(reply, 1.1)
+            out += published(dec, dec.session("expire", "quiet line"))
+        out += published(dec, dec.feed(reply, 1.1))
         assert dec.measuring_mode == (4 if expired else None)
-        dec.state("streaming")
-        dec.feed(b"".join(_telegrams(2)), 2.0)
+        dec.session("state", "streaming")
+        out += published(dec, dec.feed(b"".join(_telegrams(2)), 2.0))
         assert len(out) == (2 if expired else 0)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from augv.app.sim_pictures import world_figure
+from augv.app.sim.pictures import world_figure
 from augv.world.runlog import RunLog
 from augv.world.scenario import load_scenario
 

@@ -10,7 +10,6 @@ import tomllib
 from pathlib import Path
 
 import pytest
-import structlog
 
 from augv.app.cli import main
 from augv.core.errors import InputError
@@ -20,14 +19,10 @@ from augv.world.generate.make import _base, setting_of
 from augv.world.generate.problem import certify_scenario
 from augv.world.scenario import load_scenario
 
+pytestmark = pytest.mark.usefixtures("restore_logging")
+
 SEED = 2
 COUNT = 2
-
-
-@pytest.fixture(autouse=True)
-def _restore_logging() -> None:
-    yield
-    structlog.reset_defaults()
 
 
 @pytest.fixture(scope="module")

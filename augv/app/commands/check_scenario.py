@@ -33,8 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.file)
-    loaded = load_config(args.config)
-    base = getattr(loaded, "nav", loaded)  # the navigation's sections (composed as .nav)
+    base = load_config(args.config).nav  # the navigation's sections
     cfg = scenario.frame_config(base)
     s = scenario.spec
     route = scenario.local_route(cfg)

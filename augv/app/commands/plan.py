@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from augv.app.args import add_field_option
+from augv.app.commands import plain
 from augv.app.config import load_config
 from augv.app.files import check_output, read_input, write_output
 from augv.core.config import PlannerConfig
@@ -48,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "plan",
         help="plan over a saved cost grid (.npy)",
         description="Plan over a saved cost grid with the MDT.",
-        epilog=__doc__.split("\n\n", 1)[1],
+        epilog=plain(__doc__).split("\n\n", 1)[1],
     )
     p.add_argument(
         "--cost", required=True, metavar="FILE.npy",
@@ -101,18 +102,18 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     raw = load_cost_array(args.cost)
     try:
-        cost = validate_costs(raw, cfg.costs.obstacle)
+        cost = validate_costs(raw, cfg.nav.costs.obstacle)
     except InputError as exc:
         raise InputError(f"--cost {args.cost}: {exc}") from None
-    diagonal = args.diagonal or cfg.planner.diagonal
+    diagonal = args.diagonal or cfg.nav.planner.diagonal
     result = plan(
         cost,
         args.goal,
         args.start,
         diagonal=diagonal,
-        implementation=args.implementation or cfg.planner.implementation,
-        impassable=cfg.costs.obstacle,
-        unreachable=cfg.costs.unreachable,
+        implementation=args.implementation or cfg.nav.planner.implementation,
+        impassable=cfg.nav.costs.obstacle,
+        unreachable=cfg.nav.costs.unreachable,
     )
     scale = result.scale
     if not result.reachable:
@@ -134,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         write_output(args.values_out, buf.getvalue(), "--values-out")
     if args.path_out:
         doc = summary | {"cells": result.cells.tolist()}
-        grid = Grid.from_config(cfg.grid)
+        grid = Grid.from_config(cfg.nav.grid)
         if grid.shape == result.values.shape:
             doc["metres"] = [[round(x, 4), round(y, 4)] for x, y in result.metres(grid)]
         write_output(args.path_out, (json.dumps(doc) + "\n").encode(), "--path-out")

@@ -3,7 +3,7 @@
 ``FILE`` holds a frame as the status socket gives it, the JSON lines of
 ``augv status --json --map`` (a ``POLL`` object with the frame, then the ``MAP``), or a
 ``FRAME`` and a ``MAP`` object: the grid classes, the path, the goal, the look-ahead point and
-the commanded heading are drawn in vehicle-frame metres (:mod:`augv.app.frame_picture`).
+the commanded heading are drawn in vehicle-frame metres (:mod:`augv.app.views.frame_picture`).
 """
 
 from __future__ import annotations
@@ -11,16 +11,17 @@ from __future__ import annotations
 import argparse
 import json
 
+from augv.app.commands import plain
 from augv.app.files import read_input
-from augv.app.frame_picture import draw_frame
-from augv.app.render import check_picture_path
-from augv.app.status import decode_map
+from augv.app.vehicle.status.codec import decode_map
+from augv.app.views.frame_picture import draw_frame
+from augv.app.views.render import check_picture_path
 from augv.core.errors import InputError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render-frame", help="draw one navigation frame (augv status --json --map)",
-                       description=__doc__.split("\n\n", 1)[1])
+                       description=plain(__doc__).split("\n\n", 1)[1])
     p.add_argument("file", help="JSON lines: a POLL or FRAME object and a MAP object")
     p.add_argument("--out", required=True, help="picture to write (.png, .svg, .pdf, ...)")
     p.set_defaults(func=run)

@@ -77,11 +77,8 @@ def _check(args: argparse.Namespace) -> Path:
 def run_generate(args: argparse.Namespace) -> int:
     out = _check(args)
     log_setup.configure(level=logging.WARNING)  # the tracker's check logs every waypoint
-    # the navigation's sections of the vehicle's configuration (composed as .nav, or inherited)
-    base = None
-    if args.config:
-        cfg = load_config(args.config)
-        base = getattr(cfg, "nav", cfg)
+    # the navigation's sections of the vehicle's configuration
+    base = load_config(args.config).nav if args.config else None
     fam = family_named(args.family)
     verdicts: dict[str, int] = {}
     seconds: list[float] = []

@@ -20,9 +20,8 @@ from typing import Any, BinaryIO
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, NonSeekingReader, make_reader
 
-from augv.app import run_channels as rc
-from augv.app.config import AugvConfig
-from augv.core.config import load_section
+from augv.app.config import AugvConfig, config_from_table
+from augv.app.recording import channels as rc
 from augv.core.errors import InputError
 from augv.core.frame import Command
 from augv.core.inputs import VcuStateInput
@@ -30,6 +29,7 @@ from augv.core.protocols.can import CanCodec
 from augv.core.replay import CanFrame, Chunk, FrameCheck, Record, Replay, SessionEvent, Tick
 from augv.core.route import LocalRoute, parse_route, to_local
 from augv.core.timestamps import from_ns
+from drivers.recording import RAW_ENCODING, raw_device, session_device
 
 
 @dataclass
@@ -78,16 +78,16 @@ def open_recording(path: str | Path) -> Recording:
         table = tomllib.loads(files[cfg_name].decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"{where}: not valid TOML: {exc}") from None
-    cfg = load_section(AugvConfig, table, where)
+    cfg = config_from_table(table, where)
     route = None
     route_name = meta.get("route", "")
     if route_name:
         text = files[route_name].decode("utf-8")
         suffix = Path(route_name).suffix.lower().lstrip(".")
         fmt = suffix if suffix in ("gpx", "csv") else None
-        route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.route)
+        route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.nav.route)
     raws = [ch for ch in summary.channels.values()
-            if ch.message_encoding == rc.RAW_ENCODING and "device" in ch.metadata]
+            if ch.message_encoding == RAW_ENCODING and "device" in ch.metadata]
     devices = {ch.metadata["device"]: ch.metadata["family"] for ch in raws}
     dbc_name = meta.get("dbc", "")
     return Recording(p, cfg, route, devices, metadata,
@@ -96,12 +96,13 @@ def open_recording(path: str | Path) -> Recording:
 
 
 def _record(topic: str, seq: int, log_time: int, data: bytes) -> Record | None:
-    if topic.startswith("/raw/"):
-        return Chunk(seq, topic.removeprefix("/raw/"), from_ns(log_time), data)
-    if topic.startswith("/session/"):
+    device = raw_device(topic)
+    if device is not None:
+        return Chunk(seq, device, from_ns(log_time), data)
+    device = session_device(topic)
+    if device is not None:
         ev = json.loads(data)
-        return SessionEvent(seq, topic.removeprefix("/session/"), from_ns(log_time),
-                            ev["kind"], ev["value"])
+        return SessionEvent(seq, device, from_ns(log_time), ev["kind"], ev["value"])
     if topic == rc.CAN:
         f = json.loads(data)
         return CanFrame(seq, from_ns(log_time), f["id"], f["extended"], f["error"],
@@ -137,7 +138,7 @@ def make_replay(rec: Recording) -> Replay:
     else:
         codec = CanCodec(can.dbc or None)
     vcu = VcuStateInput(codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0)
-    return Replay(rec.cfg, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence,
+    return Replay(rec.cfg.nav, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence,
                   rec.device_options)
 
 
