@@ -99,7 +99,7 @@ def replay_path(sc: Scenario, device: str, family: str, tap: ListTap,
 
     monkeypatch.setattr(replay_module, "InputAssembler", Collecting)
     cfg, _ = configure(sc)
-    vcu = VcuStateInput(CanCodec(), 0x1180, e2e.E2EParams(), 0.1)
+    vcu = VcuStateInput(CanCodec(), 0x1180, e2e.E2EParams(), 0.1, echo_latency_s=0.05)
     rp = Replay(cfg.nav, None, vcu, {device: family})
     for seq, rec in enumerate(tap.records):
         if rec[0] == "chunk":

@@ -1,27 +1,41 @@
-"""The machinery of the fault tests: the real ``augv run`` against its real devices, the bus
-heard independently of the process's codec.
+"""Faults injected into the real ``augv run`` through its real simulated devices.
 
-As in ``tests/test_process.py``: each test spawns a private network namespace (``unshare -n``:
-the ``udp_multicast`` route never leaves this machine; with ``socketcan`` a ``vcan0`` made there
-where the kernel has CAN) and runs this file inside it as a script, which imports the test's
-module and runs its ``scenario(h)`` with a :class:`Harness`: the simulated GPS, LMS2xx and CoLa
-scanner, ``augv sim-vcu``, a bus :class:`Tap`, and ``augv run`` started through
-``tests/faults/launch.py`` (the faults that need a bug to happen are triggered there by a file).
-The scenario returns a JSON verdict; the test asserts on it.
+As in tests/test_process.py (whose bus tap and namespace set-up this reuses): inside one
+private network namespace (``unshare -n``) the simulated GPS (pty) and scanners (an LMS2xx on a
+pty, a CoLa scanner on TCP) run in this helper, the simulated VCU runs as ``augv sim-vcu``, and
+``augv run --config config/augv-sim.toml`` runs unmodified. The bus is read independently:
+every ``NAV_Command`` decoded with cantools on the DBC (``CanCodec``).
 
-The tap decodes every frame with cantools on ``config/augv.dbc`` and checks its CRC with its own
-CRC-8 (SAE J1850, as docs/can.md gives it), not with the process's codec: a codec bug cannot
-hide itself. Verdicts count frames, not seconds ("within two frames"): a loaded machine slows
-the process and the tap alike.
+For each fault in turn, once the vehicle drives: the fault is injected at the device, held for
+``FAULT_S``, ended; the helper notes when the input's limit passed (from what the devices sent),
+the first STOP on the bus and its reason, every command while the fault lasted, and the first
+DRIVE after it ended. :func:`run_faults` runs the helper and returns that verdict;
+:func:`assert_fault` holds one fault's record to the rule: the STOP with its reason within two
+frames past the limit, no DRIVE while the fault lasts, DRIVE again after it.
+
+Faults (``FAULTS``):
+
+- ``gps_frozen``: the receiver repeats its last epoch (time and position) every 100 ms; the
+  limit is the last fresh epoch + ``[limits] gps_timeout_s``;
+- ``gps_backwards``: its time runs backwards, 100 ms an epoch; the same limit;
+- ``gps_jump``: its fixes 1 km north; the limit is the first jumped epoch;
+- ``front_zero`` / ``front_largest`` / ``front_dazzle``: every beam of the LMS2xx 0 m, its
+  largest range value, the dazzle code; ``terrain_zero``: every beam of the pitched CoLa
+  scanner 0 (no return: it sees no ground); the limit is the first blinded scan +
+  ``[scan_checks] blind_after_s``;
+- ``vcu_replay``: the VCU stops (SIGSTOP) and the last 96 VCU_State frames it sent (six
+  counter cycles: in sequence across every wrap) are looped onto the bus at 50 Hz; the limit is
+  the stop + ``[limits] vcu_timeout_s``.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import collections
 import contextlib
-import importlib
-import itertools
+import dataclasses
+import datetime as dt
 import json
 import os
 import shlex
@@ -30,338 +44,314 @@ import subprocess
 import sys
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 
-from tests.test_can_netns import (  # noqa: E402
-    NETNS_SETUP,
-    VCAN_FAILED_EXIT,
-    VCAN_SETUP,
-    _af_can_problem,
-    _unshare_problem,
-)
+from tests.test_can_netns import NETNS_SETUP, _unshare_problem  # noqa: E402
+from tests.test_process import SIM_CONFIG, Tap  # noqa: E402
 
-DBC = ROOT / "config" / "augv.dbc"
-SIM_CONFIG = ROOT / "config" / "augv-sim.toml"
-LAUNCH = Path(__file__).resolve().parent / "launch.py"
 PERIOD_S = 0.1
-COMMAND_ID, DIAG_ID, STATUS_ID = 0x200, 0x301, 0x300
-DATA_IDS = {COMMAND_ID: 0x1200, STATUS_ID: 0x1300, DIAG_ID: 0x1301}  # docs/can.md's defaults
+FAULT_S = 2.0  # how long each fault is held
+SLACK_S = 0.05  # the bus tap's and the scheduler's share, as tests/test_process.py allows
+REPLAY_FRAMES = 96  # VCU_State frames looped: six counter cycles
 
 
-def crc8_j1850(data: bytes) -> int:
-    """CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xor-out 0xFF), written here from docs/can.md."""
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
-
-
-def crc_ok(frame_id: int, data: bytes) -> bool:
-    did = DATA_IDS[frame_id]
-    return len(data) == 8 and data[0] == crc8_j1850(bytes((did & 0xFF, did >> 8)) + data[1:])
-
-
-def protect(frame_id: int, data: bytearray) -> bytes:
-    did = DATA_IDS[frame_id]
-    data[0] = crc8_j1850(bytes((did & 0xFF, did >> 8)) + bytes(data[1:]))
-    return bytes(data)
-
-
-# --- the test side ---------------------------------------------------------------------------
-
-
-def run_in_netns(module: str, tmp_path: Path, interface: str = "udp_multicast",
-                 timeout_s: float = 400.0) -> dict[str, Any]:
-    """Run ``module``'s ``scenario`` inside a private network namespace; its verdict. Skips
-    (with the reason) where the namespace or the kernel's CAN is not available."""
-    import pytest
-
+def run_faults(tmp_path: Path, faults: list[str], timeout_s: float = 240.0) -> dict[str, Any]:
+    """Run the helper below inside ``unshare -n`` with these faults; its verdict."""
     problem = _unshare_problem()
     if problem:
         pytest.skip(problem)
-    setup = NETNS_SETUP
-    if interface == "socketcan":
-        problem = _af_can_problem()
-        if problem:
-            pytest.skip(problem)
-        setup = f"{NETNS_SETUP} && {{ {VCAN_SETUP} || exit {VCAN_FAILED_EXIT}; }}"
     out = tmp_path / "verdict.json"
-    helper = shlex.join([sys.executable, str(Path(__file__).resolve()), "--module", module,
-                         "--interface", interface, "--dir", str(tmp_path), "--out", str(out)])
+    helper = shlex.join([sys.executable, str(Path(__file__).resolve()), "--faults",
+                         ",".join(faults), "--dir", str(tmp_path), "--out", str(out)])
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run(["unshare", "-n", "sh", "-c", f"{setup} && exec {helper}"],
+    proc = subprocess.run(["unshare", "-n", "sh", "-c", f"{NETNS_SETUP} && exec {helper}"],
                           capture_output=True, text=True, timeout=timeout_s, cwd=ROOT, env=env)
-    if interface == "socketcan" and proc.returncode == VCAN_FAILED_EXIT:
-        pytest.skip(f"kernel cannot create vcan0: {proc.stderr.strip()}")
-    assert proc.returncode == 0, proc.stderr[-6000:]
-    return json.loads(out.read_text())  # type: ignore[no-any-return]
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    verdict: dict[str, Any] = json.loads(out.read_text())
+    assert verdict["first_drive_s"] is not None, "the vehicle never drove before the faults"
+    assert [f["name"] for f in verdict["faults"]] == faults
+    assert verdict["run_exit"] == 0 and verdict["leftover_children"] == []
+    # no false STOP: outside the faults (from each injection to the DRIVE after it) none of the
+    # reasons of inputs that lie; before the first DRIVE only STARTUP
+    assert not set(verdict["stops_outside"]) & {"GPS_FROZEN", "GPS_JUMP", "LASER_BLIND"}, verdict
+    assert verdict["startup_reasons"] == ["STARTUP"], verdict
+    return verdict
 
 
-# --- inside the namespace --------------------------------------------------------------------
+def assert_fault(fault: dict[str, Any], reason: str) -> None:
+    """The STOP naming the fault within two frames past the input's limit, nothing but that
+    STOP while the fault lasts, DRIVE again once it has ended."""
+    assert fault["driving_before"], fault
+    assert fault["stop_reason_seen"] == reason, fault
+    assert fault["stop_after_limit_s"] <= 2 * PERIOD_S + SLACK_S, fault
+    assert fault["commands_during"] == [["STOP", reason]], fault
+    assert fault["drive_again_after_s"] is not None, fault
 
 
-@dataclass
-class Frame:
-    t: float
-    frame_id: int
-    data: bytes
-    signals: dict[str, Any]
-    crc_ok: bool
-    injected: bool  # sent by the test, not by the process
-
-    @property
-    def mode(self) -> str:
-        return str(self.signals.get("Mode"))
-
-    @property
-    def reason(self) -> str:
-        return str(self.signals.get("StopReason"))
+# --- the helper, run inside the namespace ------------------------------------------------------
 
 
-class Tap:
-    """Every frame on the bus, decoded with cantools on the DBC; the frames the test itself
-    sends are marked ``injected`` (by their bytes)."""
+class BusTap(Tap):
+    """tests/test_process.py's tap (every NAV_Command decoded, with its arrival time), which
+    also keeps the newest VCU_State frames and can loop them onto the bus."""
 
     def __init__(self, interface: str, channel: str) -> None:
-        import can
-        import cantools
-
-        kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
-        if interface == "udp_multicast":
-            kwargs.update(port=43113, fd=False)
-        self.kwargs = kwargs
-        self.bus = can.Bus(**kwargs)
-        self.db = cantools.database.load_file(str(DBC))
-        self.frames: list[Frame] = []
-        self.injected: set[bytes] = set()
+        super().__init__(interface, channel)
+        self.states: collections.deque[bytes] = collections.deque(maxlen=REPLAY_FRAMES)
+        self.recording = True
+        self.last_state_s: float | None = None
 
     async def listen(self) -> None:
         while True:
             msg = await asyncio.to_thread(self.bus.recv, 0.1)
-            if msg is None or msg.is_error_frame:
+            if msg is None:
                 continue
-            data = bytes(msg.data)
-            if msg.arbitration_id not in (COMMAND_ID, DIAG_ID, STATUS_ID):
+            if msg.arbitration_id == 0x180 and self.recording:
+                self.states.append(bytes(msg.data))
+                self.last_state_s = time.monotonic()
+            if msg.arbitration_id != 0x200:
                 continue
-            try:
-                signals = self.db.decode_message(msg.arbitration_id, data, decode_choices=True)
-            except Exception:
-                signals = {}
-            self.frames.append(Frame(time.monotonic(), msg.arbitration_id, data,
-                                     {k: (v if isinstance(v, int | float) else str(v))
-                                      for k, v in signals.items()},
-                                     crc_ok(msg.arbitration_id, data),
-                                     msg.arbitration_id == COMMAND_ID and data in self.injected))
+            d = self.codec.decode(0x200, bytes(msg.data))
+            if d is not None:
+                s = d.signals
+                self.frames.append((time.monotonic(), str(s["Mode"]), str(s["StopReason"]),
+                                    float(s["Speed"]), int(s["AliveCounter"])))
 
-    def commands(self, after: float = 0.0) -> list[Frame]:
-        """The process's NAV_Command frames (not the test's) after ``after``."""
-        return [f for f in self.frames
-                if f.frame_id == COMMAND_ID and not f.injected and f.t >= after]
+    async def replay(self, frames: list[bytes]) -> None:
+        """``frames`` in a loop at 50 Hz on absolute deadlines, until cancelled."""
+        import can
 
-    def diags(self, after: float = 0.0) -> list[Frame]:
-        return [f for f in self.frames if f.frame_id == DIAG_ID and f.t >= after]
-
-    async def wait(self, pred: Callable[[Frame], bool], after: float, timeout_s: float,
-                   kind: int = COMMAND_ID) -> Frame | None:
-        end = time.monotonic() + timeout_s
-        seen = 0
-        while time.monotonic() < end:
-            frames = self.frames
-            for f in frames[seen:]:
-                if f.t >= after and f.frame_id == kind and not f.injected and pred(f):
-                    return f
-            seen = len(frames)
-            await asyncio.sleep(0.02)
-        return None
-
-    def close(self) -> None:
-        self.bus.shutdown()
+        k, start = 0, time.monotonic()
+        while True:
+            msg = can.Message(arbitration_id=0x180, data=frames[k % len(frames)],
+                              is_extended_id=False)
+            await asyncio.to_thread(self.bus.send, msg)
+            k += 1
+            await asyncio.sleep(max(0.0, start + 0.02 * k - time.monotonic()))
 
 
-def frames_until(frames: list[Frame], pred: Callable[[Frame], bool]) -> int | None:
-    """How many frames came before the first one for which ``pred`` holds (0: the first one);
-    None if none does."""
-    return next((i for i, f in enumerate(frames) if pred(f)), None)
+@dataclasses.dataclass
+class GpsFault:
+    """The simulated receiver's epochs, altered while ``mode`` is set."""
+
+    mode: str | None = None
+    last_good: Any = None  # the last epoch sent unaltered
+    last_good_s: float | None = None  # when it was sent (monotonic)
+    first_s: float | None = None  # when the first altered one was sent
+    sent: int = 0
+
+    def __call__(self, e: Any) -> Any:
+        now = time.monotonic()
+        if self.mode is None:
+            self.last_good, self.last_good_s = e, now
+            return e
+        if self.first_s is None:
+            self.first_s = now
+        self.sent += 1
+        good = self.last_good
+        if self.mode == "frozen":  # the last epoch again: same time, same position
+            return good
+        if self.mode == "backwards":
+            return dataclasses.replace(e, utc=good.utc - dt.timedelta(seconds=0.1 * self.sent))
+        if self.mode == "jump":
+            return dataclasses.replace(e, lat=e.lat + 1000.0 / 110_574.0)  # 1 km north
+        raise ValueError(self.mode)
 
 
-def counters_advance(frames: list[Frame]) -> bool:
-    """The alive counter advanced by one from each frame to the next."""
-    counts = [int(f.signals.get("AliveCounter", -1)) for f in frames]
-    return all((b - a) % 16 == 1 for a, b in itertools.pairwise(counts))
+class Context:
+    """What the faults act on inside the namespace."""
+
+    def __init__(self, devices: Any, tap: BusTap, vcu: asyncio.subprocess.Process,
+                 gps: GpsFault, limits: Any, scan_checks: Any) -> None:
+        self.devices, self.tap, self.vcu, self.gps = devices, tap, vcu, gps
+        self.limits, self.scan_checks = limits, scan_checks
+        self._replay: asyncio.Task[None] | None = None
+        self._saved: Any = None
+
+    def laser_sim(self, name: str) -> Any:
+        return self.devices._laser(f"lasers.{name}").sim
 
 
-@dataclass
-class AugvRun:
-    """One ``augv run`` (through ``launch.py``), its log and its status socket."""
-
-    proc: asyncio.subprocess.Process
-    log_path: Path
-    socket: Path
-    faults: Path  # where a trigger file fires a fault (launch.py)
-    log_file: Any = field(repr=False, default=None)
-
-    def trigger(self, fault: str) -> None:
-        (self.faults / fault).touch()
-
-    def events(self) -> list[dict[str, Any]]:
-        out = []
-        for line in self.log_path.read_text(errors="replace").splitlines():
-            with contextlib.suppress(ValueError):
-                out.append(json.loads(line))
-        return out
-
-    def poll(self) -> dict[str, Any] | None:
-        """The latest FRAME from the status socket."""
-        from augv.app.vehicle.status.client import StatusClient
-
-        client = StatusClient(self.socket)
-        try:
-            client.connect()
-            got = client.request("?POLL;", "POLL")
-        finally:
-            client.close()
-        return got.get("frame")  # type: ignore[no-any-return]
-
-    async def apoll(self) -> dict[str, Any] | None:
-        return await asyncio.to_thread(self.poll)
-
-    async def wait_event(self, event: str, timeout_s: float) -> dict[str, Any] | None:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            for e in self.events():
-                if e.get("event") == event:
-                    return e
-            if self.proc.returncode is not None:
-                return None
-            await asyncio.sleep(0.05)
-        return None
+# each fault: (inject, end); inject returns the monotonic time the input's limit passes, as
+# soon as it can be known (a coroutine that may wait for the first altered message)
+Inject = Callable[[Context], Awaitable[float]]
+End = Callable[[Context], Awaitable[None]]
 
 
-class Harness:
-    """The devices, the VCU, the tap; ``augv_run`` starts the process under test."""
+def _gps(mode: str) -> tuple[Inject, End]:
+    async def inject(ctx: Context) -> float:
+        ctx.gps.first_s, ctx.gps.sent = None, 0
+        ctx.gps.mode = mode
+        while ctx.gps.first_s is None:
+            await asyncio.sleep(0.01)
+        if mode == "jump":
+            return ctx.gps.first_s
+        assert ctx.gps.last_good_s is not None
+        return ctx.gps.last_good_s + ctx.limits.gps_timeout_s
 
-    def __init__(self, interface: str, folder: Path) -> None:
-        self.interface = interface
-        self.folder = folder
-        self.config = self._write_config()
-        from augv.app.config import load_config
+    async def end(ctx: Context) -> None:
+        ctx.gps.mode = None
 
-        self.cfg = load_config(self.config)
-        self.channel = self.cfg.can.channel
-        self.tap = Tap(interface, self.channel)
-        self.devices: Any = None
-        self.vcu: asyncio.subprocess.Process | None = None
-        self.runs: list[AugvRun] = []
-        self._tasks: list[asyncio.Task[Any]] = []
-
-    def _write_config(self, extra: str = "") -> Path:
-        path = self.folder / "augv-test.toml"
-        text = f'base = "{SIM_CONFIG}"\n'
-        if self.interface == "socketcan":
-            text += '[can]\ninterface = "socketcan"\nchannel = "vcan0"\n'
-        path.write_text(text + extra)
-        return path
-
-    def config_with(self, name: str, text: str) -> Path:
-        """A configuration laid over the test's one."""
-        path = self.folder / name
-        path.write_text(f'base = "{self.config}"\n{text}')
-        return path
-
-    async def start(self, devices: bool = True, vcu: bool = True) -> None:
-        self._tasks.append(asyncio.create_task(self.tap.listen()))
-        if devices:
-            from augv.app.sim.devices import SIM_COLA_PORT, open_ground_devices
-            from drivers.sim.gps import stationary
-
-            self.devices = open_ground_devices(self.folder / "sim", stationary(1.3, 103.8),
-                                               SIM_COLA_PORT)
-            await self.devices.start()
-        if vcu:
-            self.vcu = await asyncio.create_subprocess_exec(
-                sys.executable, "-m", "augv", "sim-vcu", "--interface", self.interface,
-                "--channel", self.channel, "--duration", "400",
-                stdout=asyncio.subprocess.DEVNULL, cwd=ROOT)
-
-    async def augv_run(self, name: str = "run", *args: str, config: Path | None = None,
-                       env: dict[str, str] | None = None, socket: Path | None = None) -> AugvRun:
-        faults = self.folder / f"{name}-faults"
-        faults.mkdir(exist_ok=True)
-        runtime = self.folder / "runtime"
-        runtime.mkdir(exist_ok=True)
-        log_path = self.folder / f"{name}.log"
-        log_file = log_path.open("w")
-        sock = socket or self.folder / f"{name}.sock"
-        proc = await asyncio.create_subprocess_exec(
-            sys.executable, str(LAUNCH), "run", "--config", str(config or self.config),
-            "--status-socket", str(sock), *args, stdout=log_file, stderr=subprocess.STDOUT,
-            cwd=self.folder,
-            env=dict(os.environ, PYTHONPATH=str(ROOT), AUGV_FAULT_DIR=str(faults),
-                     RUNTIME_DIRECTORY=str(runtime), **(env or {})))
-        run = AugvRun(proc, log_path, sock, faults, log_file)
-        self.runs.append(run)
-        return run
-
-    async def first_drive(self, run: AugvRun, timeout_s: float = 90.0) -> Frame | None:
-        return await self.tap.wait(lambda f: f.mode == "DRIVE", 0.0, timeout_s)
-
-    async def stop_run(self, run: AugvRun, sig: int = signal.SIGTERM,
-                       timeout_s: float = 30.0) -> int | None:
-        if run.proc.returncode is None:
-            run.proc.send_signal(sig)
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(run.proc.wait(), timeout_s)
-        return run.proc.returncode
-
-    async def close(self) -> None:
-        from tests.driver_helpers import end_processes
-
-        await end_processes(*(r.proc for r in self.runs), *([self.vcu] if self.vcu else []))
-        for r in self.runs:
-            if r.log_file is not None:
-                r.log_file.close()
-        for t in self._tasks:
-            t.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await t
-        self.tap.close()
-        if self.devices is not None:
-            await self.devices.stop()
+    return inject, end
 
 
-async def _main(module: str, interface: str, folder: Path) -> dict[str, Any]:
-    scenario: Callable[[Harness], Awaitable[dict[str, Any]]] = importlib.import_module(
-        module).scenario
-    h = Harness(interface, folder)
-    try:
-        verdict = await scenario(h)
-    finally:
-        await h.close()
+def _blind(laser: str, what: str) -> tuple[Inject, End]:
+    from augv.core.protocols import lms2xx as L
+
+    async def inject(ctx: Context) -> float:
+        sim = ctx.laser_sim(laser)
+        seen: list[float] = []
+        ctx._saved = sim.ranges_fn
+        original = sim.ranges_fn
+
+        def blinded(angles: np.ndarray) -> np.ndarray:
+            if not seen:
+                seen.append(time.monotonic())
+            return np.zeros(angles.shape) if what == "zero" and laser == "terrain" else (
+                original(angles))
+
+        if laser == "front":
+            mode, unit = sim.config[L.CONFIG_MODE_INDEX], sim.config[L.CONFIG_UNIT_INDEX]
+            bits = L.range_bits(mode)
+            largest = L.max_range_m(unit, mode)
+            assert bits is not None and largest is not None
+            scale = 0.001 if unit == L.Unit.MM else 0.01
+            sim.raw_value = {"zero": 0, "largest": round(largest / scale),
+                             "dazzle": (1 << bits) - 2}[what]
+        sim.ranges_fn = blinded
+        while not seen:
+            await asyncio.sleep(0.005)
+        return seen[0] + ctx.scan_checks.blind_after_s
+
+    async def end(ctx: Context) -> None:
+        sim = ctx.laser_sim(laser)
+        sim.ranges_fn = ctx._saved
+        if laser == "front":
+            sim.raw_value = None
+
+    return inject, end
+
+
+async def _replay_inject(ctx: Context) -> float:
+    ctx.vcu.send_signal(signal.SIGSTOP)  # the VCU falls silent; its last frames come back
+    stopped = time.monotonic()
+    ctx.tap.recording = False
+    await asyncio.sleep(0.03)  # what was on its way has arrived
+    frames = list(ctx.tap.states)
+    assert len(frames) == REPLAY_FRAMES, len(frames)
+    ctx._replay = asyncio.create_task(ctx.tap.replay(frames))
+    last = ctx.tap.last_state_s or stopped
+    return min(last, stopped) + ctx.limits.vcu_timeout_s
+
+
+async def _replay_end(ctx: Context) -> None:
+    if ctx._replay is not None:
+        ctx._replay.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await ctx._replay
+    ctx.vcu.send_signal(signal.SIGCONT)
+    ctx.tap.recording = True
+
+
+FAULTS: dict[str, tuple[Inject, End]] = {
+    "gps_frozen": _gps("frozen"),
+    "gps_backwards": _gps("backwards"),
+    "gps_jump": _gps("jump"),
+    "front_zero": _blind("front", "zero"),
+    "front_largest": _blind("front", "largest"),
+    "front_dazzle": _blind("front", "dazzle"),
+    "terrain_zero": _blind("terrain", "zero"),
+    "vcu_replay": (_replay_inject, _replay_end),
+}
+
+
+async def _scenario(names: list[str], folder: Path) -> dict[str, Any]:
+    from augv.app.config import load_config
+    from augv.app.sim.devices import SIM_COLA_PORT, open_ground_devices
+    from drivers.sim.gps import GpsNoiseConfig, GpsSimConfig, stationary
+    from tests.driver_helpers import end_run
     from tests.test_can_netns import _children
 
+    cfg = load_config(SIM_CONFIG)
+    gps = GpsFault()
+    devices = open_ground_devices(folder / "sim", stationary(1.3, 103.8), SIM_COLA_PORT)
+    # the receiver's own wander, but none of its random jumps and outages: only the fault
+    devices.gps_cfg = GpsSimConfig(noise=GpsNoiseConfig(jump_rate_hz=0.0, outage_rate_hz=0.0))
+    devices.epoch_filter = gps
+    await devices.start()
+    tap = BusTap(cfg.can.interface, cfg.can.channel)
+    listening = asyncio.create_task(tap.listen())
+    vcu = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "augv", "sim-vcu", "--interface", cfg.can.interface, "--channel",
+        cfg.can.channel, "--duration", "200", stdout=asyncio.subprocess.DEVNULL, cwd=ROOT)
+    log = (folder / "run.log").open("w")
+    run = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "augv", "run", "--config", str(SIM_CONFIG),
+        "--status-socket", str(folder / "status.sock"), stdout=log, stderr=subprocess.STDOUT,
+        cwd=folder, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    ctx = Context(devices, tap, vcu, gps, cfg.nav.limits, cfg.nav.scan_checks)
+    verdict: dict[str, Any] = {"faults": []}
+    try:
+        t0 = time.monotonic()
+        first = await tap.wait(lambda m, r: m == "DRIVE", t0, 90.0)
+        verdict["first_drive_s"] = None if first is None else first - t0
+        verdict["startup_reasons"] = sorted({r for t, m, r, _, _ in tap.frames
+                                             if first is not None and t < first and m == "STOP"})
+        windows: list[tuple[float, float]] = []
+        for name in names if first is not None else []:
+            inject, end = FAULTS[name]
+            await asyncio.sleep(1.0)
+            driving = await tap.wait(lambda m, r: m == "DRIVE", time.monotonic(), 20.0)
+            t_inject = time.monotonic()
+            limit_at = await inject(ctx)
+            await asyncio.sleep(max(0.0, t_inject + FAULT_S - time.monotonic()))
+            t_end = time.monotonic()
+            await end(ctx)
+            t_back = await tap.wait(lambda m, r: m == "DRIVE", t_end, 30.0)
+            windows.append((t_inject, t_back if t_back is not None else time.monotonic()))
+            stops = [(t, r) for t, m, r, _, _ in tap.frames if t >= t_inject and m == "STOP"]
+            t_stop, seen = stops[0] if stops and stops[0][0] <= t_end else (None, None)
+            during = sorted({(m, r) for t, m, r, _, _ in tap.frames
+                             if t_stop is not None and t_stop <= t < t_end})
+            verdict["faults"].append({
+                "name": name, "driving_before": driving is not None,
+                "stop_reason_seen": seen,
+                "stop_after_limit_s": None if t_stop is None else t_stop - limit_at,
+                "commands_during": [list(p) for p in during],
+                "drive_again_after_s": None if t_back is None else t_back - t_end,
+            })
+        end_s = time.monotonic()
+        verdict["stops_outside"] = sorted({
+            r for t, m, r, _, _ in tap.frames
+            if m == "STOP" and first is not None and first < t < end_s
+            and not any(a <= t <= b for a, b in windows)})
+        run.send_signal(signal.SIGTERM)
+        verdict["run_exit"] = await asyncio.wait_for(run.wait(), 30.0)
+    finally:
+        await end_run(run, vcu, log, listening, tap, devices)
     verdict["leftover_children"] = _children()
     return verdict
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description="a fault scenario against augv run (in unshare -n)")
-    p.add_argument("--module", required=True)
-    p.add_argument("--interface", required=True)
+    p = argparse.ArgumentParser(description="faults into augv run (inside unshare -n)")
+    p.add_argument("--faults", required=True)
     p.add_argument("--dir", required=True)
     p.add_argument("--out", required=True)
     args = p.parse_args()
     from augv.app import log
 
     log.configure(sys.stderr)
-    verdict = asyncio.run(asyncio.wait_for(
-        _main(args.module, args.interface, Path(args.dir)), 380.0))
+    names = args.faults.split(",")
+    verdict = asyncio.run(asyncio.wait_for(_scenario(names, Path(args.dir)), 220.0))
     Path(args.out).write_text(json.dumps(verdict))
     return 0
 

@@ -23,7 +23,7 @@ from augv.core.frame import Command, Mode
 from augv.core.protocols.can import COMMAND, DIAG, STATUS, CanCodec
 from drivers.can_bus import CanConfig, open_bus
 from drivers.vehicle_link import VehicleLink
-from tests.faults.harness import (
+from tests.faults.process_harness import (
     COMMAND_ID,
     Harness,
     counters_advance,

@@ -18,7 +18,7 @@ import pytest
 
 from augv.app.vehicle.lock import InstanceLock, InstanceRefused, lock_path
 from drivers.can_bus import CanConfig
-from tests.faults.harness import Harness, counters_advance, run_in_netns
+from tests.faults.process_harness import Harness, counters_advance, run_in_netns
 
 BUS = CanConfig(interface="udp_multicast", channel="239.74.163.2")
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from tests.faults.harness import Harness, frames_until, run_in_netns
+from tests.faults.process_harness import Harness, frames_until, run_in_netns
 
 FAULTS = ("step-raise", "publish-raise", "status-raise", "recorder-raise")
 # frames from the trigger to the fault: the next frame, but NAV_Status goes out once a second,

@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 
-from tests.faults.harness import Harness, frames_until, run_in_netns
+from tests.faults.process_harness import Harness, frames_until, run_in_netns
 
 STALL_S = 0.35
 

@@ -28,8 +28,8 @@ from mcap.reader import NonSeekingReader, make_reader
 from augv.app.recording import channels as rc
 from augv.app.recording.recorder import McapSink, RecorderOptions, RunRecorder
 from augv.app.recording.replay import iter_records
-from tests.faults.harness import ROOT, Harness, run_in_netns
 from tests.faults.launch import FailingRaw
+from tests.faults.process_harness import ROOT, Harness, run_in_netns
 
 DEVICES = {"gps": "nmea"}
 SMALL = RecorderOptions(chunk_bytes=4096, compression="none")
@@ -153,11 +153,11 @@ async def scenario(h: Harness) -> dict[str, Any]:
     failed = await run.wait_event("recording_failed", 60.0)
     t_fail = time.monotonic()
     v["failure_logged"] = failed is not None
-    await asyncio.sleep(2.0)
+    drive = await h.tap.wait(lambda f: f.mode == "DRIVE", t_fail + 0.5, 20.0)
     frame = await run.apoll()
     v["recording"] = ((frame or {}).get("faults") or {}).get("recording")
     after = h.tap.commands(t_fail)
-    v["drive_after_failure"] = any(f.mode == "DRIVE" for f in after)
+    v["drive_after_failure"] = drive is not None
     v["reasons_after_failure"] = sorted({f.reason for f in after})
     v["exit"] = await h.stop_run(run)
     messages = frames = 0

@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 
 from augv.app.vehicle.process import TERMINATING_SIGNALS
-from tests.faults.harness import Harness, frames_until, run_in_netns
+from tests.faults.process_harness import Harness, frames_until, run_in_netns
 
 SIGNALS = ("SIGHUP", "SIGINT", "SIGTERM", "SIGQUIT", "SIGUSR1", "SIGUSR2")
 

@@ -17,6 +17,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "can-decode": ("can_decode", "decode a CAN log (candump .log, .asc, .blf, .csv...) "
                                  "with the DBC, checking E2E"),
     "check-config": ("check_config", "validate a configuration file (exit 2 if invalid)"),
+    "check-scenario": ("check_scenario", "validate a scenario file (exit 2 if invalid)"),
     "convert": ("convert", "convert an augv-raw recording into an MCAP file"),
     "decode": ("decode", "decode a recorded device stream (raw bytes) into JSON lines"),
     "figures": ("figures", "plan and draw every scenario (the paper's figures)"),
@@ -35,6 +36,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "status": ("status",
                "show the running process's state once (mode, command, pose, inputs, timings)"),
     "watch": ("watch", "live terminal view of the running process: grid, path, command, inputs"),
+    "worlds": ("worlds", "procedural worlds, each certified on the truth"),
 }
 
 _ROLE = re.compile(r":(?:mod|func|class|meth|attr|data|obj|exc):`(~?)([^`]+)`")

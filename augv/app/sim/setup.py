@@ -18,6 +18,7 @@ from augv.app.recording.recorder import (
     RunRecorder,
     run_metadata,
 )
+from augv.app.recording.truth import TruthFeed
 from augv.core.errors import InputError
 from augv.core.protocols.can import DEFAULT_DBC_PATH
 from augv.world.fast import LMS2XX_MODE, Devices, FastRun
@@ -41,7 +42,7 @@ def recorder_for_run(
     fr: FastRun, scenario: Scenario, cfg: AugvConfig, seed: int, path: Path
 ) -> RunRecorder:
     """A run recorder writing ``path`` for the fast run ``fr``: its configuration and route
-    attached, the scenario and seed in the metadata."""
+    attached, the scenario and seed in the metadata, the world's truth beside the estimate."""
     devices = fr.recorded_devices()
     meta, files = run_metadata(
         command=shlex.join(sys.argv), cfg=cfg,
@@ -59,4 +60,4 @@ def recorder_for_run(
         raise InputError(f"--out {path.parent}: cannot write {path.name}: {exc.strerror}") \
             from None
     return RunRecorder(cfg, devices, [sink], RecorderOptions(queue_items=1_000_000),
-                       channel_metadata=options)
+                       channel_metadata=options, truth=TruthFeed(fr.world, fr.nav_to_world))
