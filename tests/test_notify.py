@@ -167,12 +167,13 @@ def test_ready_after_warm_up_watchdog_from_frames_none_when_stuck(
         rx.close()
         bus.close()
     # the stuck frame computed for 1.5 s: it went out as STOP OVERRUN, the first command after
-    # the gap; the frame after it ran at once, 14 deadlines behind: late, STOP OVERRUN too;
-    # the frames after those are on time again
+    # the gap, and it was the only overrun; the frame after it ran at once, 14 deadlines
+    # behind: late, its STOP sent before its step, still saying STARTUP (the vehicle has not
+    # started: no GPS), counted as late
     after = [c for c in bus.commands if c[0] > marks["stuck"] + 0.05]
     assert after and after[0][1:] == ("STOP", "OVERRUN"), after[:3]
-    assert after[1][1:] == ("STOP", "OVERRUN") and after[2][2] != "OVERRUN", after[:3]
-    assert [c[2] for c in bus.commands].count("OVERRUN") == 2
+    assert after[1][1:] == ("STOP", "STARTUP"), after[:3]
+    assert [c[2] for c in bus.commands].count("OVERRUN") == 1
     assert proc.overruns == 1 and proc.late_frames == 1 and proc.skipped >= 14
     assert not [c for c in bus.commands if marks["stuck"] + 0.05 < c[0] < marks["unstuck"]]
     msgs = rx.messages

@@ -22,7 +22,8 @@ so does the frame after one whose work after the send failed (the recorder, the 
 ``NAV_Status``: each guarded, counted, logged, never the end of the process); a frame whose
 computation overran its budget sends STOP with ``OVERRUN`` instead of its late command, and so
 does a frame that woke later than ``[process] late_fraction`` of the period or after deadlines
-that passed with no frame (its STOP goes out at once, before the step's work); while a frame with
+that passed with no frame (its STOP goes out at once, before the step's work; it says
+``STARTUP`` while the vehicle has not started yet); while a frame with
 one of NAV's IDs that this process did not send was seen within ``[can] conflict_hold_s``, STOP
 with ``BUS_CONFLICT``; the step itself stops the vehicle on stale inputs. Until the first frame in
 which every input was seen, STOP frames say ``STARTUP``. Every catchable signal whose default is
@@ -222,6 +223,7 @@ class Process:
         self.last_command: Command | None = None
         self.realtime: dict[str, object] = {}
         self.stop_signal: str | None = None
+        self._started = False  # a step has said something else than STARTUP
         self._stop = asyncio.Event()
         self._diag_sent: tuple[int, ...] | None = None  # NAV_Diag's counters when last sent
         self._diag_late_s = 0.0  # the latest wake since the last NAV_Diag
@@ -363,11 +365,13 @@ class Process:
         late = behind_s > proc.late_fraction * proc.frame_period_s
         heading = self.last_command.heading_deg if self.last_command is not None else 0.0
         if late:
-            # the vehicle has waited long enough: its STOP goes out before the step's work
+            # the vehicle has waited long enough: its STOP goes out before the step's work;
+            # before the vehicle has started it goes on saying STARTUP (counted all the same)
             self.late_frames += 1
             log.warning("frame_late", late_s=round(behind_s, 4), skipped=tick.skipped,
                         seq=tick.seq)
-            self._guarded("send", lambda: self.send(stop_command(StopReason.OVERRUN, heading)))
+            reason = StopReason.OVERRUN if self._started else StopReason.STARTUP
+            self._guarded("send", lambda: self.send(stop_command(reason, heading)))
         record: FrameRecord | None = None
         inputs: FrameInputs | None = None
         stepped: Command | None = None
@@ -377,6 +381,7 @@ class Process:
                 inputs, self.state, self.frame_cfg, timer=time.perf_counter
             )
             command = stepped
+            self._started = self._started or stepped.stop_reason is not StopReason.STARTUP
         except Exception as exc:  # a bug in the frame: stop, say so, and go on afresh
             self._internal_error("step")
             log.exception("frame_failed", error=repr(exc), seq=tick.seq)
