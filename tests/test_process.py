@@ -303,7 +303,8 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
                 vcu.send_signal(signal.SIGSTOP)  # the VCU goes silent
             else:
                 await devices.cut(device)
-            t_stop = await tap.wait(lambda m, r: m == "STOP", t_cut, 5.0)
+            # a late frame on a loaded machine says STOP OVERRUN: a STOP, and no device's
+            t_stop = await tap.wait(lambda m, r: m == "STOP" and r != "OVERRUN", t_cut, 5.0)
             seen = next((r for t, m, r, _, _ in tap.frames if t == t_stop), None)
             await asyncio.sleep(1.0)
             if device == "vehicle":

@@ -128,10 +128,11 @@ class ProcessConfig:
         metadata=spec(min=0.001, max=1.0, doc="a frame computed longer: STOP with OVERRUN"),
     )
     late_fraction: float = field(
-        default=0.5,
+        default=0.8,
         metadata=spec(min=0.01, max=1.0,
-                      doc="a frame that wakes later than this share of the period: STOP with "
-                      "OVERRUN"),
+                      doc="a frame that wakes later than this share of the period after the "
+                      "first deadline it missed: STOP with OVERRUN (0.8: the bus then went "
+                      "1.8 periods without a command, the VCU stops at 3)"),
     )
     nav_status_period_s: float = field(default=1.0, metadata=spec(min=0.1, max=60.0))
     road_host: str = field(default="127.0.0.1", metadata=spec(doc="road-centroid datagrams"))

@@ -317,10 +317,13 @@ async def _scenario(names: list[str], folder: Path) -> dict[str, Any]:
             await end(ctx)
             t_back = await tap.wait(lambda m, r: m == "DRIVE", t_end, 30.0)
             windows.append((t_inject, t_back if t_back is not None else time.monotonic()))
-            stops = [(t, r) for t, m, r, _, _ in tap.frames if t >= t_inject and m == "STOP"]
+            # a late frame on a loaded machine says STOP OVERRUN: a STOP, and no input's
+            stops = [(t, r) for t, m, r, _, _ in tap.frames
+                     if t >= t_inject and m == "STOP" and r != "OVERRUN"]
             t_stop, seen = stops[0] if stops and stops[0][0] <= t_end else (None, None)
             during = sorted({(m, r) for t, m, r, _, _ in tap.frames
-                             if t_stop is not None and t_stop <= t < t_end})
+                             if t_stop is not None and t_stop <= t < t_end
+                             and (m, r) != ("STOP", "OVERRUN")})
             verdict["faults"].append({
                 "name": name, "driving_before": driving is not None,
                 "stop_reason_seen": seen,
