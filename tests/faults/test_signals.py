@@ -38,6 +38,11 @@ def test_each_terminating_signal_ends_in_a_shutdown_stop(tmp_path: Path) -> None
         assert r["frames_to_shutdown"] is not None and r["frames_to_shutdown"] <= 1, (name, r)
         assert r["after_shutdown"] == [] and r["last"] == ["STOP", "SHUTDOWN"], (name, r)
         assert r["exit"] == 0 and r["logged"] == name, (name, r)
+    # a signal in the warm-up (before the bus is open): handled once it is over, no frame but
+    # the SHUTDOWN (which finds the bus not open yet), exit 0
+    w = v["in_warm_up"]
+    assert w["exit"] == 0 and w["logged"] == "SIGTERM" and w["frames"] <= 1, w
+    assert w["reasons"] in ([], ["SHUTDOWN"]), w
     assert v["leftover_children"] == []
 
 
@@ -64,4 +69,17 @@ async def scenario(h: Harness) -> dict[str, Any]:
             "last": [after[-1].mode, after[-1].reason] if after else None,
             "before": [(f.mode, f.reason) for f in after[:3]],
         }
-    return {"runs": runs}
+    # SIGTERM while it warms up: its handlers are in place once the socket listens
+    t_start = time.monotonic()
+    run = await h.augv_run("run-warm-up")
+    await run.wait_event("status_listening", 120.0)
+    run.proc.send_signal(signal.SIGTERM)
+    code = await asyncio.wait_for(run.proc.wait(), 120.0)
+    await asyncio.sleep(0.3)
+    frames = h.tap.commands(t_start)
+    logged = next((e.get("signal") for e in run.events()
+                   if e.get("event") == "signal_received"), None)
+    return {"runs": runs, "in_warm_up": {
+        "exit": code, "logged": logged, "frames": len(frames),
+        "reasons": sorted({f.reason for f in frames}),
+        "ready_logged": any(e.get("event") == "ready" for e in run.events())}}

@@ -347,6 +347,8 @@ class Process:
         clock = FrameClock(period, clock=self.clock, sleep=self._sleep)
         self.frame_clock = clock
         self._next_status = self.clock()
+        if self._stop.is_set():
+            return  # stopped before the first frame: SHUTDOWN is the one command sent
         while True:
             tick = await clock.tick()
             if self._stop.is_set():
@@ -502,6 +504,10 @@ class Process:
             self.warm_up()
             gc.collect()
             gc.freeze()
+            # a signal that came during the warm-up (the loop was not running) is handled now,
+            # before the first frame: its handler runs in the loop's next turns
+            for _ in range(3):
+                await asyncio.sleep(0)
             if self.recorder is not None:
                 # its threads (the writer, the live server's) start before SCHED_FIFO, so they
                 # keep the normal policy: recording never competes with the frame loop
