@@ -235,3 +235,27 @@ def test_a_collision_is_exit_status_1(tmp_path: Path) -> None:
     # the run ended at the contact: the front axle at the wall's face, not through it
     assert math.isfinite(row["distance_m"]) and row["distance_m"] < 2.1
     assert row["collision"]["x_m"] == pytest.approx(2.0, abs=0.05)
+
+
+def test_the_frame_inputs_are_the_process_s_own_assembly(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every frame of the fast loop is given the snapshot of augv run's InputAssembler (the
+    same class, fed what was received by the tick), not inputs of its own making."""
+    from augv.core.inputs import InputAssembler
+
+    made: list[FrameInputs] = []
+    real = InputAssembler.snapshot
+
+    def snapshot(self: InputAssembler, now: float, faults: object = None) -> FrameInputs:
+        got = real(self, now, faults)  # type: ignore[arg-type]
+        made.append(got)
+        return got
+
+    monkeypatch.setattr(InputAssembler, "snapshot", snapshot)
+    sc = short(tmp_path, limit=3.0)
+    cfg, devices = configure(sc)
+    given = FramesGiven()
+    FastRun(sc, cfg.nav, devices, recording=given).run()
+    frames = given.inputs
+    assert len(frames) >= 25 and [id(g) for g in frames] == [id(m) for m in made]
+    assert any(g.vcu is not None for g in frames) and any(g.scans.get("front") for g in frames)

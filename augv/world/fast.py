@@ -21,7 +21,8 @@ No processes, no sockets, no clock: one loop steps simulated time in the VCU's o
   :class:`augv.core.inputs.VcuStateInput` as :class:`drivers.vehicle_link.VehicleLink` does;
   the plant state goes to the world;
 - **frames** at 10 Hz: every scan received since the last frame, the newest fix, the newest
-  accepted VCU_State and its receive time, the newest road centroids; the command goes on the
+  accepted VCU_State and its receive time, the newest road centroids, assembled by
+  :class:`augv.core.inputs.InputAssembler` as augv run assembles them; the command goes on the
   bus and reaches the VCU at its next tick.
 
 The scenario's timeline acts on the devices (a cut laser sends nothing, a silent VCU sends no
@@ -58,10 +59,10 @@ from augv.core.frame import (
     step,
 )
 from augv.core.geodesy import LocalFrame
-from augv.core.inputs import VcuStateInput
+from augv.core.inputs import InputAssembler, VcuStateInput
 from augv.core.protocols import e2e
 from augv.core.protocols import lms2xx as L
-from augv.core.protocols.can import COMMAND, CanCodec, VcuState
+from augv.core.protocols.can import COMMAND, CanCodec
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, parse_road_centroids
@@ -217,10 +218,9 @@ class FastRun:
         self.pending_gps: list[tuple[float, bytes, float, Pose]] = []
         self._now = 0.0  # the tick being run
         self.fixes: list[GpsFix] = []
-        self.fix: GpsFix | None = None
-        self.vcu_state: VcuState | None = None
-        self.vcu_rx_s: float | None = None
-        self.roads: RoadCentroids | None = None
+        # the frame's inputs assembled as augv run assembles them: what is received by a tick
+        # goes in, the snapshot comes out (the newest VCU_State accepted by vcu_input)
+        self.inputs = InputAssembler([las.name for las in self.lasers], self.vcu_input)
         self.log = RunLog(scenario.name, self.seed, scenario.route_xy(), self.route.length_m(),
                           self.route.count)
         self.judge = Judge.for_run(self.world, scenario, cfg, vcu_cfg.limits())
@@ -335,11 +335,7 @@ class FastRun:
         for frame_id, data in out:
             if self.recording is not None:
                 self.recording.can_frame(rx, frame_id, data, "rx")
-            before = self.vcu_input.latest_rx
             self.vcu_input.on_frame(frame_id, False, data, rx)
-            if self.vcu_input.latest_rx != before:
-                self.vcu_state = self.vcu_input.latest
-                self.vcu_rx_s = rx
         return True
 
     def _send(self, command: Command) -> Command:
@@ -372,17 +368,16 @@ class FastRun:
                     for scan in got:
                         self.recording.scan(las.name, scan)
         self._receive_gps(t)
-        scans: dict[str, list[Scan]] = {}
         for name, buf in self.pending.items():
-            ready = [s for s in buf if s.host_time <= t]
+            for scan in buf:
+                if scan.host_time <= t:
+                    self.inputs.on_scan(name, scan)
             self.pending[name] = [s for s in buf if s.host_time > t]
-            scans[name] = ready
         while self.fixes and self.fixes[0].host_time <= t:
-            self.fix = self.fixes.pop(0)
+            self.inputs.on_fix(self.fixes.pop(0))
         faults = {f"lasers.{n}": "driver reports a fault (scenario event)"
                   for n in sorted(cond.lasers_faulted)}
-        inputs = FrameInputs(now_s=t, scans=scans, fix=self.fix, vcu=self.vcu_state,
-                             vcu_rx_s=self.vcu_rx_s, roads=self.roads, faults=faults)
+        inputs = self.inputs.snapshot(t, faults)
         t0 = self.timer()
         stepped, self.state, record = step(inputs, self.state, self.cfg)
         step_s = self.timer() - t0
@@ -489,7 +484,7 @@ class FastRun:
                         self.recording.chunk("roads", rx, data)
                     got = parse_road_centroids(data, rx)
                     if isinstance(got, RoadCentroids):
-                        self.roads = got
+                        self.inputs.on_roads(got)
                 next_cam += cam_period
             if k % per_frame:
                 continue
