@@ -1,8 +1,8 @@
 """The scenario suite in fast mode, asserted on the simulated truth: the footprint never meets
 an obstacle or a trench too wide to cross, every reachable waypoint is reached by the true
 vehicle (the navigation's own rule on the true position), each failure stops the vehicle with its
-reason and the vehicle drives on after it, a dead end ends stuck; loop-1km over 20 seeds of GPS
-noise."""
+reason and the vehicle drives on after it, a dead end ends stuck; loop-1km over three seeds of
+GPS noise (all twenty are a campaign, not a test)."""
 
 from __future__ import annotations
 
@@ -172,8 +172,10 @@ def test_estop_is_the_vcu_braking_hard_and_latching() -> None:
     assert any(f.supervision == "TRACKING" for f in during(log, 22.0, 24.0))
 
 
-@pytest.mark.parametrize("seed", range(1, 21))
-def test_loop_1km_over_20_seeds(seed: int) -> None:
+# Two more seeds of the receiver's noise here; all twenty are a campaign (README, "Campaigns":
+# augv campaign loop-1km --seeds 20 --seed 1 --out DIR), not a test.
+@pytest.mark.parametrize("seed", [2, 3])
+def test_loop_1km_over_other_seeds(seed: int) -> None:
     log = drive("loop-1km", seed)
     s = summarise(log)
     assert_safe(log)
