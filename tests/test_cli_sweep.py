@@ -163,6 +163,15 @@ def _no_scenarios(monkeypatch: pytest.MonkeyPatch, tmp: Path) -> None:
     monkeypatch.setattr(scene, "SCENARIO_DIR", empty)
 
 
+def _earlier_run(*names: str) -> Setup:
+    """The folder @dir holding the files of an earlier run."""
+    def setup(monkeypatch: pytest.MonkeyPatch, tmp: Path) -> None:
+        (tmp / "adir").mkdir(exist_ok=True)
+        for name in names:
+            (tmp / "adir" / name).write_text("an earlier run's\n")
+    return setup
+
+
 def _no_asammdf() -> bool:
     try:
         import asammdf  # noqa: F401
@@ -213,6 +222,8 @@ ROWS: list[Row] = [
     row("run", "--config", "@empty.toml", "--record", "@dir", needles=("--record", "directory")),
     row("run", "--config", "@empty.toml", "--record", "@nodir/run.mcap",
         needles=("--record", "no_such_dir")),
+    row("run", "--status-socket", "@nodir/s.sock",
+        needles=("--status-socket", "no_such_dir", "does not exist")),
     row("run", "--config", "@empty.toml", "--foxglove", "host:99999",
         needles=("--foxglove", "99999")),
     row("run", "--record-queue", "0", needles=("--record-queue", "0")),
@@ -233,6 +244,10 @@ ROWS: list[Row] = [
     row("convert", "@rec.raw", "--out", "@nodir/x.mcap", "--family", "nmea",
         needles=("--out", "no_such_dir")),
     row("convert", "@rec.raw", "--out", "@dir", "--family", "nmea", needles=("--out", "adir")),
+    row("convert", "@rec.raw", "--out", "@rec.raw", "--family", "nmea",
+        needles=("--out", "rec.raw", "is the input")),
+    row("convert", "@rec.raw", "--out", "@file", "--family", "nmea",
+        needles=("--out", "precious.txt", "exists", "--force")),
     row("convert", "@rec.raw", "--out", "@out.mcap", "--family", "bogus",
         needles=("--family", "bogus")),
     row("convert", "@rec.raw", "--out", "@out.mcap", "--family", "nmea", "--device", "a b",
@@ -242,6 +257,8 @@ ROWS: list[Row] = [
     row("render-frame", "@random.toml", "--out", "@out.png", needles=("random.toml",)),
     row("render-frame", "@empty.toml", "--out", "@out.png", needles=("no MAP",)),
     row("render-frame", "@empty.toml", "--out", "@dir/x.xyz", needles=("--out", ".xyz")),
+    row("render-frame", "@empty.toml", "--out", "@picture.png",
+        needles=("--out", "picture.png", "exists", "--force")),
     # status and watch: a process that is not there is a failure of the environment (exit 1)
     row("status", "--socket", "@missing.sock", code=1, needles=("missing.sock",)),
     row("status", "--socket", "@random.toml", code=1, needles=("random.toml",)),
@@ -290,6 +307,12 @@ ROWS: list[Row] = [
     row(*PLAN, "--values-out", "@nodir/V.npy", needles=("--values-out", "no_such_dir")),
     row(*PLAN, "--values-out", "@dir", needles=("--values-out", "is a directory")),
     row(*PLAN, "--path-out", "@nodir/p.json", needles=("--path-out", "no_such_dir")),
+    row(*PLAN, "--values-out", "@cost.npy", needles=("--values-out", "is the input --cost")),
+    row(*PLAN, "--values-out", "@cost.npy", "--force",
+        needles=("--values-out", "is the input --cost")),
+    row(*PLAN, "--path-out", "@file", needles=("--path-out", "precious.txt", "exists", "--force")),
+    row(*PLAN, "--values-out", "@out.npy", "--path-out", "@out.npy",
+        needles=("--path-out", "--values-out")),
     row(*PLAN, "--path-out", "/dev/full", code=1, needles=("--path-out", "/dev/full"),
         skip=NOT_ROOT_FULL),
     row(*PLAN[:3], "--goal", "-1,10", "--start", "0,10", needles=("--goal",)),
@@ -308,6 +331,10 @@ ROWS: list[Row] = [
     row("record", "--serial", "/dev/null", "--out", "@nodir/rec.raw", needles=("no_such_dir",)),
     row("record", "--serial", "/dev/null", "--out", "@dir", needles=("adir",)),
     row("record", "--tcp", "nohost", "--out", "@out.raw", needles=("--tcp",)),
+    row("record", "--tcp", "127.0.0.1:1", "--out", "@file", "--duration", "0.5",
+        needles=("--out", "precious.txt", "exists", "--force")),
+    row("record", "--tcp", "127.0.0.1:1", "--out", "@file", "--duration", "0.5", "--force", code=1,
+        needles=("127.0.0.1:1", "never opened", "nothing was written")),
     row("record", "--serial", "/dev/null", "--baud", "-1", "--out", "@out.raw",
         needles=("--baud",)),
     # render
@@ -328,6 +355,8 @@ ROWS: list[Row] = [
     row("render", "fig5_constant_cost", "--out", "@nodir/x.png",
         needles=("--out", "no_such_dir")),
     row("render", "fig5_constant_cost", "--out", "@dir", needles=("--out", "directory")),
+    row("render", "fig5_constant_cost", "--out", "@picture.png",
+        needles=("--out", "picture.png", "exists", "--force")),
     row("render", "fig5_constant_cost", "--implementation", "quick",
         needles=("--implementation", "'fast', 'reference'")),
     # replay-serial
@@ -351,18 +380,23 @@ ROWS: list[Row] = [
     row(*VCU, "--duration", "-1", needles=("--duration", "-1")),
     row(*VCU, "--duration", "nan", needles=("--duration",)),
     row(*VCU, "--duration", "0.2", "--log", "@nodir/v.log", needles=("--log", "no_such_dir")),
+    row(*VCU, "--duration", "0.2", "--log", "@file", needles=("--log", "exists", "--force")),
     row(*VCU, "--duration", "0.2", "--config", "@missing.toml", needles=("missing.toml",)),
     row(*VCU, "--duration", "0.2", "--config", "@random.toml", needles=("random.toml",)),
     row(*VCU, "--duration", "0.2", "--config", "@vcu_nan.toml",
         needles=("vcu_nan.toml", "command_timeout_ms", "finite")),
     # sim
     row("sim", "--seeds", "2", needles=("--seeds", "one seed", "--fast")),
-    row("sim", "--out", "@file", needles=("--out", "is a file")),
+    row("sim", "--out", "@file", needles=("--out", "not a directory")),
+    row("sim", "paper-fig8", "--out", "@dir", setup=_earlier_run("augv.toml", "run.mcap"),
+        needles=("--out", "adir", "augv.toml, run.mcap", "--force")),
+    row("sim", "--fast", "paper-fig8", "--out", "@dir", setup=_earlier_run("run.mcap"),
+        needles=("--out", "adir", "run.mcap", "--force")),
     row("sim", "nosuch", needles=("no scenario 'nosuch'", "loop-1km")),
     row("sim", "--config", "@random.toml", needles=("random.toml", "not valid TOML")),
     row("sim", "--fast", "--seeds", "0", needles=("--seeds", "0")),
     row("sim", "--fast", "--seed", "-1", needles=("--seed", "-1")),
-    row("sim", "--fast", "--out", "@file", needles=("--out", "is a file")),
+    row("sim", "--fast", "--out", "@file", needles=("--out", "not a directory")),
     row("sim", "--fast", "@missing.toml", needles=("missing.toml", "no such file")),
     row("sim", "--fast", "@random.toml", needles=("random.toml", "not valid TOML")),
     row("sim", "--fast", "nosuch", needles=("no scenario 'nosuch'", "loop-1km")),

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from augv.app.cli import main
 from augv.core.errors import InputError
 from augv.core.protocols.records import decode_nmea as decode_stream
 from drivers import recording
@@ -329,18 +330,52 @@ def test_record_of_a_device_that_never_opens_fails_with_its_reason(tmp_path: Pat
     )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert "never opened" in proc.stderr and "no-such-tty" in proc.stderr
-    notes = [r.data for r in recording.read_device_recording(out.read_bytes())[1]]
-    assert not [n for n in notes if n.startswith(b"open")]  # nothing opened
-    assert any(n.startswith(b"error open_failures") and b"no-such-tty" in n for n in notes)
+    assert "nothing was written" in proc.stderr
+    assert not out.exists()  # the output is opened only once the device has
 
 
-def test_record_in_the_augv_raw_format_still(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fmt", ["mcap", "augv-raw"])
+def test_an_existing_recording_is_kept_when_the_device_never_opens(
+    tmp_path: Path, fmt: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    keep = tmp_path / "keep.mcap"
+    keep.write_bytes(b"an earlier recording")
+    argv = ["record", "--tcp", "127.0.0.1:1", "--out", str(keep), "--format", fmt,
+            "--duration", "0.5"]
+    assert main(argv) == 2  # refused before the device is tried
+    err = capsys.readouterr().err
+    assert f"--out {keep}: exists" in err and "--force" in err
+    assert main([*argv, "--force"]) == 1  # forced, but the device never opened
+    assert "never opened" in capsys.readouterr().err
+    assert keep.read_bytes() == b"an earlier recording"
+
+
+def test_record_in_the_augv_raw_format_still(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    import threading
+
+    from drivers.pty import PtyDevice
+
     out = tmp_path / "x.raw"
-    proc = subprocess.run(
-        [sys.executable, "-m", "augv", "record", "--serial", str(tmp_path / "no-such-tty"),
-         "--out", str(out), "--duration", "0.3", "--format", "augv-raw"],
-        capture_output=True, text=True, timeout=60, check=False,
-    )
-    assert proc.returncode == 1 and "never opened" in proc.stderr
+    dev = PtyDevice()
+    stop = threading.Event()
+
+    def talk() -> None:  # a receiver sending a line every 50 ms
+        while not stop.wait(0.05):
+            dev.write_nowait(b"$GPGGA,1*00\r\n")
+
+    talker = threading.Thread(target=talk)
+    talker.start()
+    try:
+        code = main(["record", "--serial", dev.path, "--out", str(out), "--duration", "0.5",
+                     "--format", "augv-raw"])
+    finally:
+        stop.set()
+        talker.join()
+        dev.close()
+    assert code == 0, capsys.readouterr().err
     header, records = recording.parse_recording(out.read_bytes())
-    assert header["kind"] == "serial" and records == []  # nothing opened: not even a note
+    assert header["kind"] == "serial"
+    assert [r.data for r in records if r.kind != recording.DATA][:1] == [b"open"]
+    data = b"".join(recording.iter_data(records))
+    assert data and data.replace(b"$GPGGA,1*00\r\n", b"") == b""

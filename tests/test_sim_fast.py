@@ -150,7 +150,7 @@ def test_cli_table_and_pictures(tmp_path: Path) -> None:
     ("args", "said"),
     [
         (["--seeds", "0"], "--seeds 0"),
-        (["--out", "/proc/augv-no-such"], "--out /proc/augv-no-such: cannot be made"),
+        (["--out", "/proc/augv-no-such"], "--out /proc/augv-no-such: cannot be created"),
         (["no-such-scenario"], "no scenario 'no-such-scenario'"),
     ],
 )

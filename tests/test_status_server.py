@@ -102,6 +102,7 @@ def drain_to_end(sock: socket.socket) -> bool:
 
 
 def sock_path(tmp_path: Path) -> Path:
+    (tmp_path / "run").mkdir(exist_ok=True)  # no folder is made for a socket path given
     return tmp_path / "run" / "status.sock"
 
 
@@ -368,7 +369,6 @@ def test_socket_mode_is_0660_whatever_the_umask(tmp_path: Path, run: Any) -> Non
 
 def test_a_stale_socket_is_replaced(tmp_path: Path, run: Any) -> None:
     path = sock_path(tmp_path)
-    path.parent.mkdir()
     dead = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     dead.bind(str(path))  # a process that died left its socket file
     dead.close()

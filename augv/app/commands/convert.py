@@ -18,7 +18,7 @@ from pathlib import Path
 
 from augv import __version__
 from augv.app.commands import plain
-from augv.app.files import read_input
+from augv.app.files import FORCE_HELP, check_output, open_output, read_input
 from augv.app.recording import channels as rc
 from augv.app.recording.recorder import McapSink
 from augv.core.errors import InputError
@@ -40,10 +40,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the protocol of the recorded bytes")
     p.add_argument("--device", help="the device's name in the file (default: gps for nmea, "
                    "laser for the scanners)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    out = check_output(args.out, "--out", force=args.force, inputs=[("IN.raw", args.input)])
     data = read_input(args.input, "recording")
     if not recording.is_recording(data):
         raise InputError(f"{args.input}: not an augv-raw v1 recording (no '#augv-raw v1' "
@@ -52,9 +54,6 @@ def run(args: argparse.Namespace) -> int:
     device = args.device or ("gps" if args.family == "nmea" else "laser")
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", device):
         raise InputError(f"--device {device!r}: letters, digits, '_', '.' and '-' only")
-    out = Path(args.out)
-    if out.resolve() == Path(args.input).resolve():
-        raise InputError(f"--out {out}: is the input itself")
 
     def log_ns(t: float) -> int:
         # seconds since the start on the recording host's monotonic clock: small enough that
@@ -76,10 +75,7 @@ def run(args: argparse.Namespace) -> int:
         "version": __version__, "converted_from": Path(args.input).name, "format": "augv-raw v1",
         "clock": "log times are nanoseconds since the recording started (device start_utc)",
     }}
-    try:
-        sink = McapSink(out, metadata=meta)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot be written: {exc.strerror}") from None
+    sink = McapSink(open_output(out, "--out", force=args.force), metadata=meta, close_file=True)
     sink.open(specs)
     seq = n_raw = n_decoded = 0
     for r in records:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from augv.app.files import output_dir
+from augv.app.files import FORCE_HELP, output_dir
 from augv.app.views.render import cost_units, draw, picture_formats
 from augv.core import scene
 from augv.core.errors import AugvError
@@ -15,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("figures", help="plan and draw every scenario (the paper's figures)")
     p.add_argument("--out", default="out/figures",
                    help="output directory, created if needed (default out/figures)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=run)
 
 
@@ -27,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
             "(the shipped configuration package augv_config holds them in scenes/)"
         )
     picture_formats()  # matplotlib missing: say so before any work
-    out_dir = output_dir(args.out, "--out")
+    out_dir = output_dir(args.out, "--out", force=args.force,
+                         writes=[f"{path.stem}.png" for path in paths])
     for path in paths:
         sc = load_scenario(path)
         run_ = run_scenario(sc)

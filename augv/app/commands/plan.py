@@ -20,7 +20,7 @@ import numpy as np
 from augv.app.args import add_field_option
 from augv.app.commands import plain
 from augv.app.config import load_config
-from augv.app.files import check_output, read_input, write_output
+from augv.app.files import FORCE_HELP, check_output, read_input, write_output
 from augv.core.config import PlannerConfig
 from augv.core.errors import InputError
 from augv.core.grid import Grid
@@ -70,6 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write the value field V as .npy (int64, cost x values_scale; k where "
                    "there is no path)")
     p.add_argument("--path-out", metavar="PATH.json", help="write the result with the path")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=run)
 
 
@@ -95,10 +96,14 @@ def load_cost_array(path: str) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    # outputs first: a typo in a path must not cost the work before it
+    # outputs first: a typo in a path must not cost the work before it; no output is an input
+    inputs = [("--cost", args.cost), ("--config", args.config)]
     for option, path in (("--values-out", args.values_out), ("--path-out", args.path_out)):
         if path:
-            check_output(path, option)
+            check_output(path, option, force=args.force, inputs=inputs)
+    if args.values_out and args.path_out and Path(args.values_out).resolve() == \
+            Path(args.path_out).resolve():
+        raise InputError(f"--path-out {args.path_out}: is --values-out too; give two files")
     cfg = load_config(args.config)
     raw = load_cost_array(args.cost)
     try:
@@ -132,13 +137,14 @@ def run(args: argparse.Namespace) -> int:
     if args.values_out:
         buf = io.BytesIO()
         np.save(buf, result.values)
-        write_output(args.values_out, buf.getvalue(), "--values-out")
+        write_output(args.values_out, buf.getvalue(), "--values-out", force=args.force)
     if args.path_out:
         doc = summary | {"cells": result.cells.tolist()}
         grid = Grid.from_config(cfg.nav.grid)
         if grid.shape == result.values.shape:
             doc["metres"] = [[round(x, 4), round(y, 4)] for x, y in result.metres(grid)]
-        write_output(args.path_out, (json.dumps(doc) + "\n").encode(), "--path-out")
+        write_output(args.path_out, (json.dumps(doc) + "\n").encode(), "--path-out",
+                     force=args.force)
     # "no path" is a valid answer (reachable: false), not a failure of the command
     print(json.dumps(summary))
     return 0

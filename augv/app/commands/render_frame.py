@@ -12,7 +12,7 @@ import argparse
 import json
 
 from augv.app.commands import plain
-from augv.app.files import read_input
+from augv.app.files import FORCE_HELP, read_input
 from augv.app.vehicle.status.codec import decode_map
 from augv.app.views.frame_picture import draw_frame
 from augv.app.views.render import check_picture_path
@@ -24,11 +24,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=plain(__doc__).split("\n\n", 1)[1])
     p.add_argument("file", help="JSON lines: a POLL or FRAME object and a MAP object")
     p.add_argument("--out", required=True, help="picture to write (.png, .svg, .pdf, ...)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    out = check_picture_path(args.out, "--out")
+    out = check_picture_path(args.out, "--out", force=args.force, inputs=[("FILE", args.file)])
     text = read_input(args.file, "FILE").decode("utf-8", "replace")
     frame = map_obj = None
     for n, line in enumerate(text.splitlines(), 1):

@@ -25,6 +25,7 @@ from augv.app import log
 from augv.app.args import add_field_option
 from augv.app.commands import plain
 from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
+from augv.app.files import check_output, check_socket_folder, open_output
 from augv.app.recording.live import LiveSink, parse_address
 from augv.app.recording.recorder import (
     McapSink,
@@ -54,6 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-status", action="store_true", help="no status socket")
     p.add_argument("--record", metavar="FILE.mcap",
                    help="record the run to an MCAP file (docs/recording.md)")
+    p.add_argument("--force", action="store_true", help="replace an existing --record file")
     p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
                    help="serve the run live to the Foxglove app (default 127.0.0.1:8765)")
     add_field_option(p, "--record-queue", RecorderOptions, "queue_items",
@@ -90,18 +92,17 @@ def recorder_for(
     opts = RecorderOptions(queue_items=getattr(args, "queue_items", None)
                            or RecorderOptions.queue_items)
     if getattr(args, "record", None):
-        out = Path(args.record)
-        if out.is_dir():
-            raise InputError(f"--record {out}: is a directory (give the file to write)")
+        force = bool(getattr(args, "force", False))
+        out = check_output(args.record, "--record", force=force,
+                           inputs=[("--config", config_path), ("--route", route_file)])
         meta, files = run_metadata(
             command=shlex.join(sys.argv), cfg=cfg, config_path=config_path,
             route=route_attachment(route_file) if route_file else None,
             dbc_path=cfg.can.dbc or DEFAULT_DBC_PATH, **meta_args,
         )
-        try:
-            sinks.append(McapSink(out, metadata=meta, attachments=files, options=opts))
-        except OSError as exc:
-            raise InputError(f"--record {out}: cannot be written: {exc.strerror}") from None
+        fh = open_output(out, "--record", force=force)
+        sinks.append(McapSink(fh, metadata=meta, attachments=files, options=opts,
+                              close_file=True))
     if getattr(args, "foxglove", None):
         sinks.append(LiveSink(*parse_address(args.foxglove)))
     if not sinks:
@@ -122,8 +123,12 @@ def run(args: argparse.Namespace) -> int:
     )
     status = None
     if not args.no_status:
+        if cfg.status.socket_path and not args.status_socket:
+            where = f"{args.config or DEFAULT_CONFIG_PATH} [status] socket_path"
+            check_socket_folder(cfg.status.socket_path, where)
         status = StatusServer.from_config(cfg.status)
         if args.status_socket:
+            check_socket_folder(args.status_socket, "--status-socket")
             status = StatusServer(
                 args.status_socket,
                 max_clients=cfg.status.max_clients,

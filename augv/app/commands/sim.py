@@ -6,7 +6,9 @@ the simulated vehicle through the simulated devices — pseudo-terminals, TCP on
 bus on loopback multicast, inside a private network namespace the command enters itself
 (:mod:`augv.app.sim.realtime`) — with a progress bar, a summary table, and a run directory
 (``--out DIR``, default ``out/sim/SCENARIO-seedN``) holding the process's configuration and log,
-the summary and the pictures. One seed per real-time run. Exit status 0 when the vehicle met
+the summary and the pictures. One seed per real-time run. A run directory that holds an
+earlier run is refused, naming it, unless ``--force`` (which replaces that run's files); nothing
+else in it is touched. Exit status 0 when the vehicle met
 nothing and the process ended cleanly (exit 0 after a SHUTDOWN stop on the bus), 1 otherwise.
 
 ``--fast`` runs the navigation frame in a closed loop with the world on simulated time, every
@@ -14,7 +16,8 @@ device speaking its real bytes to the real decoders (``docs/simulation.md``), as
 machine goes. One run per seed, from FIRST (default: the scenario's seed); ``--out DIR`` draws
 each run into DIR and records it as ``DIR/run.mcap`` (``DIR/<scenario>-seed<N>.mcap`` for each
 of several seeds: every device's bytes as the decoders got them, the bus, every frame;
-``docs/recording.md``), which ``augv replay`` replays. Exit status 0 when no run's vehicle met an
+``docs/recording.md``), which ``augv replay`` replays; files of an earlier run there are refused
+without ``--force`` as well. Exit status 0 when no run's vehicle met an
 obstacle or a trench it cannot cross, 1 when one did.
 
 SCENARIO is a shipped scenario's name (default ``loop-1km``) or a path to a scenario file. A
@@ -32,6 +35,7 @@ from pathlib import Path
 
 from augv.app import log as log_setup
 from augv.app.commands import plain
+from augv.app.files import FORCE_HELP, output_dir
 from augv.app.sim.setup import configure, recorder_for_run
 from augv.core.errors import InputError
 from augv.world.fast import FastRun
@@ -60,6 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="FILE",
                    help="the vehicle's configuration (default: the shipped augv.toml; in real "
                    "time augv-sim.toml, and the simulated devices are laid over any file)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--verbose", action="store_true",
                    help="log the navigation's events (JSON lines on stderr)")
     p.set_defaults(func=run)
@@ -73,14 +78,12 @@ def _check_args(args: argparse.Namespace) -> None:
                          "allowed with --fast")
     if args.seed is not None and not 0 <= args.seed < 2**32:
         raise InputError(f"--seed {args.seed}: allowed is an integer from 0 to 2**32-1")
-    if args.out is not None:
-        out = Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out {args.out}: is a file; allowed is a folder")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"--out {args.out}: cannot be made: {exc.strerror}") from None
+
+
+def _run_folder(args: argparse.Namespace, folder: Path, names: list[str]) -> Path:
+    """The run directory, made if missing; refused if it holds an earlier run's ``names``."""
+    label = "--out" if args.out is not None else "run directory"
+    return output_dir(folder, label, force=args.force, writes=names)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -92,6 +95,14 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     cfg, devices = configure(scenario, args.config)
     first = scenario.spec.seed if args.seed is None else args.seed
+    if args.out is not None:
+        from augv.app.sim.pictures import picture_names
+
+        names = ["run.mcap"] if args.seeds == 1 else []
+        for seed in range(first, first + args.seeds):
+            names += [f"{scenario.name}-seed{seed}.mcap"] * (args.seeds > 1)
+            names += picture_names(scenario.name, seed)
+        _run_folder(args, Path(args.out), names)
     summaries = []
     for seed in range(first, first + args.seeds):
         if not args.json:
@@ -137,11 +148,15 @@ def _run_realtime(args: argparse.Namespace) -> int:
     seed = scenario.spec.seed if args.seed is None else args.seed
     folder = Path(args.out) if args.out else Path("out") / "sim" / f"{scenario.name}-seed{seed}"
     if not rt.inside_namespace():
+        from augv.app.sim.pictures import picture_names
+
+        _run_folder(args, folder, [*rt.RUN_FILES, *picture_names(scenario.name, seed)])
         argv = ["sim", str(scenario.path), "--seed", str(seed), "--out", str(folder.resolve()),
                 "--config", str(base.resolve())]
-        argv += ["--json"] * args.json + ["--verbose"] * args.verbose
+        argv += ["--json"] * args.json + ["--verbose"] * args.verbose + ["--force"] * args.force
         return rt.run_in_namespace(argv)
     if not args.verbose:
         log_setup.configure(level=logging.WARNING)
-    folder.mkdir(parents=True, exist_ok=True)
-    return rt.drive(scenario, cfg, devices, seed, folder, base, as_json=args.json)
+    folder.mkdir(parents=True, exist_ok=True)  # checked outside the namespace
+    return rt.drive(scenario, cfg, devices, seed, folder, base, as_json=args.json,
+                    force=args.force)

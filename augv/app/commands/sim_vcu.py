@@ -16,9 +16,9 @@ import json
 import math
 import signal
 import sys
-from pathlib import Path
 from typing import Any
 
+from augv.app.files import FORCE_HELP, check_output
 from augv.core.config import load_section, read_toml
 from augv.core.errors import AugvError, InputError
 from augv.world.vcu import SimVcu, VcuConfig
@@ -32,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--channel", help="can0 / vcan0, or the IPv4 multicast group")
     p.add_argument("--port", type=int, help="UDP port (udp_multicast)")
     p.add_argument("--log", help="write all bus traffic to this candump .log file")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.set_defaults(func=run)
 
@@ -53,13 +54,7 @@ def _check_args(args: argparse.Namespace) -> None:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"--duration {args.duration}: allowed is a number of seconds > 0")
     if args.log is not None:
-        log_path = Path(args.log)
-        if log_path.is_dir():
-            raise InputError(f"--log {args.log}: is a directory, allowed is a .log file path")
-        try:
-            log_path.open("a").close()
-        except OSError as exc:
-            raise InputError(f"--log {args.log}: cannot be written: {exc.strerror}") from None
+        check_output(args.log, "--log", force=args.force, inputs=[("--config", args.config)])
 
 
 def _emit(record: dict[str, object]) -> None:

@@ -112,14 +112,16 @@ class McapSink:
         attachments: Sequence[Attachment] = (),
         options: RecorderOptions | None = None,
         clock_ns: Callable[[], int] = time.time_ns,
+        close_file: bool = False,
     ) -> None:
+        # a path is opened and closed here; a file object is the caller's unless close_file
         opts = options or RecorderOptions()
         if isinstance(path, str | Path):
             self.path: Path | None = Path(path)
             self._fh: BinaryIO = self.path.open("wb")
             self._owns = True
         else:
-            self.path, self._fh, self._owns = None, path, False
+            self.path, self._fh, self._owns = None, path, close_file
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                  "none": CompressionType.NONE}
         self.writer = Writer(self._fh, chunk_size=opts.chunk_bytes,

@@ -5,8 +5,11 @@ LMS2xx scanner on a pseudo-terminal and each CoLa scanner on TCP at 127.0.0.1 â€
 :mod:`drivers.sim`, which speak the real protocols â€” each fed by a function of time: the GPS
 track, and per scanner what it sees (``ranges_fn(angles)``). Every device can be cut (the pty
 closed, the TCP server stopped: the driver sees its device vanish) and restored, for the tests
-and scenarios that do that to a running process. :meth:`config_tables` gives the ``[gps]``,
-``[lasers.<name>.lms2xx|cola]`` device tables that point ``augv run`` at them.
+and scenarios that do that to a running process. :meth:`SimDevices.stop` removes the links it
+made (left behind, a link would point at whatever pseudo-terminal the kernel hands out next
+under that number, another process's) and the folder, if it made it and nothing else is in it.
+:meth:`config_tables` gives the ``[gps]``, ``[lasers.<name>.lms2xx|cola]`` device tables that
+point ``augv run`` at them.
 
 The vehicle control unit is not here: it is on the CAN bus (``augv sim-vcu``, or the world's own
 simulated VCU).
@@ -25,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from augv.core.log import get_logger
-from drivers.pty import PtyDevice
+from drivers.pty import PtyDevice, is_pty_link
 from drivers.sim.cola import ColaSim
 from drivers.sim.gps import GpsSimConfig, GpsSimulator, SimEpoch, Track, run_on_pty
 from drivers.sim.lms2xx import Lms2xxSim
@@ -79,12 +82,14 @@ class SimDevices:
     _gps_dev: PtyDevice | None = None
     _gps: GpsSimulator | None = None
     _t0: float = 0.0
+    _made_folder: bool = False
 
     @property
     def gps_link(self) -> Path:
         return self.folder / "gps"
 
     async def start(self) -> None:
+        self._made_folder = not self.folder.exists()
         self.folder.mkdir(parents=True, exist_ok=True)
         if self.epoch_filter is None:
             self._gps = GpsSimulator(self.track, self.gps_cfg, seed=self.seed)
@@ -183,7 +188,21 @@ class SimDevices:
             if laser.sim is not None:
                 with contextlib.suppress(Exception):
                     await laser.sim.stop()
+        self._remove_links()
         log.info("sim_devices_stopped")
+
+    def _remove_links(self) -> None:
+        """The pseudo-terminal links of these devices, and their folder if this made it and it
+        is empty now; anything else (a user's file at a link's path, other entries) stays."""
+        links = [self.gps_link, *(laser.link for laser in self.lasers if laser.link is not None)]
+        for link in links:
+            if is_pty_link(link):
+                with contextlib.suppress(OSError):
+                    link.unlink()
+        if self._made_folder:
+            with contextlib.suppress(OSError):  # not empty: something else is in it
+                self.folder.rmdir()
+            self._made_folder = False
 
 
 # --- a plain scene: what the process tests and benchmarks drive in ------------------------------

@@ -186,11 +186,16 @@ def _save(fig: Any, path: Path, layout: bool = True) -> None:
         plt.close(fig)
 
 
+def picture_names(scenario: str, seed: int) -> list[str]:
+    """The file names of one run's pictures (world, timeline)."""
+    stem = f"{scenario}-seed{seed}"
+    return [f"{stem}-world.png", f"{stem}-timeline.png"]
+
+
 def draw_run(scenario: Scenario, log: RunLog, folder: Path, crossable_m: float = 1.0,
              margin_m: float = 0.3) -> list[Path]:
     """Both pictures of one run into ``folder``; returns their paths."""
-    stem = f"{scenario.name}-seed{log.seed}"
-    world, timeline = folder / f"{stem}-world.png", folder / f"{stem}-timeline.png"
+    world, timeline = (folder / name for name in picture_names(scenario.name, log.seed))
     draw_world(scenario, log, world, crossable_m)
     draw_timeline(scenario, log, timeline, margin_m)
     return [world, timeline]

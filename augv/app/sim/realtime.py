@@ -28,7 +28,9 @@ The run directory holds ``augv.toml`` (the process's configuration: the base con
 the simulated devices, the route and the scenario's overrides laid over it), ``route.csv``,
 ``augv-run.log`` (the process's JSON log lines), ``run.mcap`` (the process's own recording,
 ``augv run --record``, with the scenario and seed in its metadata: ``augv replay`` replays it),
-``summary.json`` and the pictures.
+``summary.json`` and the pictures. The pseudo-terminal links (``sim/``) and the status socket
+are removed when the run ends. A run directory that holds an earlier run's files is refused
+before anything starts, unless ``--force`` (:func:`augv.app.files.output_dir`, :data:`RUN_FILES`).
 """
 
 from __future__ import annotations
@@ -82,6 +84,9 @@ MAP_EVERY = 10  # frames between MAP requests (one planned path a second, as the
 READY_TIMEOUT_S = 120.0  # the process's warm-up compiles every kernel on a cold cache
 STOP_TIMEOUT_S = 15.0
 EVENT_PERIOD_S = 0.02
+# what a run writes in its directory (and the pictures, augv.app.sim.pictures.picture_names)
+RUN_FILES = ("augv.toml", "route.csv", "augv-run.log", "run.mcap", "summary.json",
+             "status.sock", "sim")
 
 
 # --- the namespace ------------------------------------------------------------------------------
@@ -574,6 +579,7 @@ def drive(
     base_config: Path,
     *,
     as_json: bool = False,
+    force: bool = False,
 ) -> int:
     """One real-time run inside the namespace: progress, then the summary (a table, or JSON),
     ``summary.json`` and the pictures in ``folder``. Exit status 0 when the vehicle met nothing
@@ -582,7 +588,8 @@ def drive(
     from augv.app.sim.table import print_table
     from augv.world.runlog import summarise
 
-    runner = RealTimeRun(scenario, cfg, devices, seed, folder, base_config=base_config)
+    runner = RealTimeRun(scenario, cfg, devices, seed, folder, base_config=base_config,
+                         process_args=("--force",) if force else ())
     with _Bar(scenario, runner.log.waypoints_total) as bar:
         runner.progress = bar
         log_ = asyncio.run(runner.run())

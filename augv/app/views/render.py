@@ -96,8 +96,12 @@ def picture_formats() -> dict[str, str]:
     return dict(FigureCanvasBase.get_supported_filetypes())
 
 
-def check_picture_path(path: str | Path, option: str) -> Path:
-    """Refuse, before any planning, a picture path whose format or folder cannot serve."""
+def check_picture_path(
+    path: str | Path, option: str, *, force: bool = False,
+    inputs: Sequence[tuple[str, str | Path | None]] = (),
+) -> Path:
+    """Refuse, before any planning, a picture path whose format or folder cannot serve, or
+    that exists (unless ``force``; :func:`augv.app.files.check_output`)."""
     p = Path(path)
     if p.is_dir():
         raise InputError(f"{option} {p}: is a directory; give a file name such as fig.png")
@@ -108,7 +112,7 @@ def check_picture_path(path: str | Path, option: str) -> Path:
         said = f"format '.{suffix}'" if suffix else "no format (the name has no suffix)"
         raise InputError(f"{option} {p}: {said} is not one a picture can be written in: "
                          f"known are {known}")
-    return check_output(p, option)
+    return check_output(p, option, force=force, inputs=inputs)
 
 
 def _class_label(code: int, run_: ScenarioRun) -> str:

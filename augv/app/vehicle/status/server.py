@@ -125,8 +125,12 @@ class StatusServer:
         queue_lines: int = 32,
         max_request_bytes: int = 4096,
         release: str = __version__,
+        make_folder: bool = False,
     ) -> None:
         self.path = Path(path)
+        # only the default place (default_socket_path) gets its folder made: a path someone
+        # gave must be in a folder that exists (augv.app.files, check_socket_folder)
+        self.make_folder = make_folder
         self.max_clients = max_clients
         self.queue_lines = queue_lines
         self.max_request_bytes = max_request_bytes
@@ -160,6 +164,7 @@ class StatusServer:
             queue_lines=cfg.queue_lines,
             max_request_bytes=cfg.max_request_bytes,
             release=release,
+            make_folder=not cfg.socket_path,
         )
 
     # --- lifecycle --------------------------------------------------------------------------------
@@ -168,7 +173,11 @@ class StatusServer:
         """Bind and listen. :class:`AugvError` if the path holds something that is not a stale
         socket (a file, a directory, or a socket another process serves)."""
         path = self.path
-        path.parent.mkdir(mode=0o750, parents=True, exist_ok=True)
+        if self.make_folder:
+            path.parent.mkdir(mode=0o750, parents=True, exist_ok=True)
+        elif not path.parent.is_dir():
+            raise AugvError(f"status socket {path}: the folder {path.parent} does not exist "
+                            "(no folder is made for a socket path given: make it first)")
         _clear_stale(path)
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         try:
