@@ -33,6 +33,7 @@ import numpy as np
 import pytest
 
 from augv.app.cli import build_parser, main
+from augv.app.config import DEFAULT_CONFIG_PATH
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"
@@ -81,6 +82,8 @@ CONTENTS: dict[str, Callable[[], bytes]] = {
     "picture.png": lambda: b"\x89PNG\r\n\x1a\n" + bytes(range(256)),
     "rec.raw": lambda: (DATA / "raw" / "rx210.augv-raw").read_bytes(),
     "device.mcap": lambda: _device_mcap(),
+    "vehicle.toml": lambda: f'base = "{DEFAULT_CONFIG_PATH}"\n'.encode(),
+    "base_dir.toml": lambda: b'base = "."\n',
 }
 
 
@@ -216,15 +219,15 @@ ROWS: list[Row] = [
     # run: a bad configuration or route is refused before anything starts
     row("run", "--config", "@missing.toml", needles=("missing.toml", "no such file")),
     row("run", "--config", "@random.toml", needles=("random.toml",)),
-    row("run", "--config", "@empty.toml", "--route", "@missing.gpx", needles=("missing.gpx",)),
-    row("run", "--config", "@empty.toml", "--route", "@random.toml", needles=("random.toml",)),
+    row("run", "--config", "@vehicle.toml", "--route", "@missing.gpx", needles=("missing.gpx",)),
+    row("run", "--config", "@vehicle.toml", "--route", "@random.toml", needles=("random.toml",)),
     row("run", "--log-format", "xml", needles=("--log-format", "xml")),
-    row("run", "--config", "@empty.toml", "--record", "@dir", needles=("--record", "directory")),
-    row("run", "--config", "@empty.toml", "--record", "@nodir/run.mcap",
+    row("run", "--config", "@vehicle.toml", "--record", "@dir", needles=("--record", "directory")),
+    row("run", "--config", "@vehicle.toml", "--record", "@nodir/run.mcap",
         needles=("--record", "no_such_dir")),
     row("run", "--status-socket", "@nodir/s.sock",
         needles=("--status-socket", "no_such_dir", "does not exist")),
-    row("run", "--config", "@empty.toml", "--foxglove", "host:99999",
+    row("run", "--config", "@vehicle.toml", "--foxglove", "host:99999",
         needles=("--foxglove", "99999")),
     row("run", "--record-queue", "0", needles=("--record-queue", "0")),
     # replay
@@ -265,7 +268,12 @@ ROWS: list[Row] = [
     row("status", "--nope", needles=("--nope",)),
     row("watch", "--nope", needles=("--nope",)),
     row("check-config", "@missing.toml", needles=("missing.toml", "no such file")),
-    row("check-config", "@empty.toml", code=0),  # an empty file: every default, and valid
+    row("check-config", "@vehicle.toml", code=0),  # the shipped vehicle laid under: valid
+    # an empty file: no scanner, which a vehicle needs; what would do is named
+    row("check-config", "@empty.toml",
+        needles=("empty.toml", "no laser scanner", "[lasers.NAME]", "base = ")),
+    row("run", "--config", "@empty.toml", needles=("empty.toml", "no laser scanner")),
+    row("check-config", "@base_dir.toml", needles=("base_dir.toml", "is a folder, not a file")),
     row("check-config", "@random.toml", needles=("random.toml",)),
     row("check-config", "@dir", needles=("adir",)),
     row("check-config", "@json.toml", needles=("json.toml", "not valid TOML")),

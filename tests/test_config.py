@@ -131,8 +131,10 @@ def test_cli_exits_2_without_traceback(tmp_path: Path) -> None:
 def test_the_simulation_config_is_the_shipped_one_with_the_devices_moved() -> None:
     ship = load_config()
     sim = load_config(DEFAULT_CONFIG_PATH.parent / "augv-sim.toml")
-    assert sim.gps.transport.port == "sim/gps" and ship.gps.transport.port == "/dev/ttyUSB0"
-    assert sim.lasers["front"].device.port == "sim/lms2xx-front"
+    here = DEFAULT_CONFIG_PATH.parent  # its relative ports are beside it (docs/process.md)
+    assert sim.gps.transport.port == str(here / "sim/gps")
+    assert ship.gps.transport.port == "/dev/ttyUSB0"
+    assert sim.lasers["front"].device.port == str(here / "sim/lms2xx-front")
     terrain = sim.lasers["terrain"].device
     assert (terrain.host, terrain.port) == ("127.0.0.1", 2112)
     assert (sim.can.interface, sim.can.channel) == ("udp_multicast", "239.74.163.2")
@@ -149,7 +151,7 @@ def test_an_overlay_of_an_overlay(tmp_path: Path) -> None:
     (tmp_path / "mine.toml").write_text(f'base = "{sim}"\n[can]\nchannel = "239.1.2.3"\n')
     cfg = load_config(tmp_path / "mine.toml")
     assert (cfg.can.interface, cfg.can.channel) == ("udp_multicast", "239.1.2.3")
-    assert cfg.gps.transport.port == "sim/gps"
+    assert cfg.gps.transport.port == str(sim.parent / "sim/gps")  # the base file's path
 
 
 @pytest.mark.parametrize(
@@ -159,6 +161,7 @@ def test_an_overlay_of_an_overlay(tmp_path: Path) -> None:
         ('base = ""\n', "key 'base' = '': allowed is the path"),
         ('base = "nope.toml"\n', "key 'base' = 'nope.toml': no such file"),
         ('base = "a.toml"\n', "the files form a loop"),
+        ('base = "."\n', "is a folder, not a file; allowed is the path of a configuration file"),
     ],
 )
 def test_a_bad_base_is_named(tmp_path: Path, text: str, says: str) -> None:
@@ -175,3 +178,99 @@ def test_an_overlay_key_is_checked_like_any_other(tmp_path: Path) -> None:
         load_config(tmp_path / "bad.toml")
     assert "interface" in str(err.value) and "'serial'" in str(err.value)
     assert "udp_multicast" in str(err.value)  # what is allowed
+
+
+# --- relative paths: relative to the file they are written in -----------------------------------
+
+
+def test_relative_paths_are_relative_to_the_files_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    vehicle = tmp_path / "etc"
+    vehicle.mkdir()
+    (vehicle / "augv.toml").write_text(
+        f'base = "{DEFAULT_CONFIG_PATH}"\n'
+        '[process]\nroute_file = "routes/loop.gpx"\n'
+        '[gps.transport]\nport = "sim/gps"\n'
+        '[lasers.front.lms2xx]\nport = "/dev/ttyS3"\n'
+        '[can]\ndbc = "../bus/augv.dbc"\n'
+        '[status]\nsocket_path = "run/status.sock"\n'
+    )
+    elsewhere = tmp_path / "work"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)  # the working directory does not matter
+    cfg = load_config(Path("..") / "etc" / "augv.toml")
+    assert cfg.process.route_file == str(vehicle / "routes" / "loop.gpx")
+    assert cfg.gps.transport.port == str(vehicle / "sim" / "gps")
+    assert cfg.lasers["front"].device.port == "/dev/ttyS3"  # absolute: as written
+    assert cfg.can.dbc == str(tmp_path / "bus" / "augv.dbc")
+    assert cfg.status.socket_path == str(vehicle / "run" / "status.sock")
+
+
+def test_in_an_overlay_each_path_belongs_to_the_file_that_names_it(tmp_path: Path) -> None:
+    (tmp_path / "vehicle").mkdir()
+    (tmp_path / "test").mkdir()
+    (tmp_path / "vehicle" / "augv.toml").write_text(
+        f'base = "{DEFAULT_CONFIG_PATH}"\n[process]\nroute_file = "route.csv"\n')
+    (tmp_path / "test" / "mine.toml").write_text(
+        'base = "../vehicle/augv.toml"\n[gps.transport]\nport = "gps"\n'
+        '[lasers.front.lms2xx]\nport = "socket://127.0.0.1:4001"\n')
+    cfg = load_config(tmp_path / "test" / "mine.toml")
+    assert cfg.process.route_file == str(tmp_path / "vehicle" / "route.csv")
+    assert cfg.gps.transport.port == str(tmp_path / "test" / "gps")
+    assert cfg.lasers["front"].device.port == "socket://127.0.0.1:4001"  # a URL, not a path
+
+
+def test_a_pty_link_stays_the_link(tmp_path: Path) -> None:
+    """The link, not the /dev/pts/N it points at now: a simulator plugged back in is a new pty
+    behind the same link."""
+    from drivers.pty import PtyDevice
+
+    dev = PtyDevice(link=tmp_path / "gps")
+    try:
+        (tmp_path / "a.toml").write_text(
+            f'base = "{DEFAULT_CONFIG_PATH}"\n[gps.transport]\nport = "./gps"\n')
+        assert load_config(tmp_path / "a.toml").gps.transport.port == str(tmp_path / "gps")
+    finally:
+        dev.close()
+
+
+@pytest.mark.usefixtures("restore_logging")
+def test_a_route_file_is_found_whatever_the_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from augv.app.cli import main
+
+    (tmp_path / "route.csv").write_text("lat,lon\n1.3,103.8\n1.31,103.8\n")
+    (tmp_path / "augv.toml").write_text(
+        f'base = "{DEFAULT_CONFIG_PATH}"\n[process]\nroute_file = "route.csv"\n')
+    monkeypatch.chdir(tmp_path.parent)
+    assert main(["check-config", str(tmp_path / "augv.toml")]) == 0
+    from augv.core.route import load_route
+
+    load_route(load_config(tmp_path / "augv.toml").process.route_file)  # found from elsewhere
+
+
+# --- a vehicle needs a scanner ------------------------------------------------------------------
+
+
+@pytest.mark.usefixtures("restore_logging")
+@pytest.mark.parametrize("text", ["", "[grid]\nrows = 75\n"])
+def test_a_vehicle_configuration_without_a_scanner_is_refused(
+    tmp_path: Path, text: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from augv.app.cli import main
+    from augv.app.config import load_vehicle_config
+
+    path = tmp_path / "empty.toml"
+    path.write_text(text)
+    assert load_config(path).lasers == {}  # the library takes it, for the tests and tools
+    with pytest.raises(ConfigError) as err:
+        load_vehicle_config(path)
+    said = str(err.value)
+    assert str(path) in said and "no laser scanner" in said
+    assert "[lasers.NAME]" in said and f'base = "{DEFAULT_CONFIG_PATH}"' in said
+    for command in (["check-config", str(path)], ["run", "--config", str(path)]):
+        assert main(command) == 2
+        (line,) = capsys.readouterr().err.splitlines()
+        assert line.startswith(f"augv {command[0]}: error: ") and "no laser scanner" in line

@@ -39,3 +39,23 @@ def test_nothing_outside_the_repository_is_cited(doc: Path) -> None:
     text = doc.read_text()
     for outside in ("DESIGN.md", "../shared", "/work/"):
         assert outside not in text, f"{doc.name} cites {outside}"
+
+
+def test_the_readme_puts_each_scene_and_scenario_in_its_folder() -> None:
+    """A section that names `config/scenes/` or `config/scenarios/` names files of that folder
+    (the paper's scenes are in the one, the simulation's scenarios in the other)."""
+    shipped = {d: {p.stem for p in (ROOT / "config" / d).glob("*.toml")}
+               for d in ("scenes", "scenarios")}
+    checked = 0
+    for section in (ROOT / "README.md").read_text().split("\n## ")[1:]:
+        folders = set(re.findall(r"`config/(scenes|scenarios)/", section))
+        if len(folders) != 1:
+            continue
+        (folder,) = folders
+        named = set(re.findall(r"`([\w-]+)`", section)) & (shipped["scenes"] | shipped["scenarios"])
+        assert named, f"section {section.splitlines()[0]!r} names no {folder} file"
+        assert named <= shipped[folder], (
+            f"section {section.splitlines()[0]!r} puts {sorted(named - shipped[folder])} in "
+            f"config/{folder}/")
+        checked += 1
+    assert checked >= 2

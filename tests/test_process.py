@@ -1,6 +1,6 @@
-"""``augv run --config config/augv-sim.toml`` as the vehicle runs it: a separate process
-against the simulated GPS (pty), LMS2xx (pty) and CoLa scanner (TCP on 127.0.0.1), with
-the simulated VCU (``augv sim-vcu``, its
+"""``augv run`` with ``config/augv-sim.toml`` (under an overlay naming the simulators' links) as
+the vehicle runs it: a separate process against the simulated GPS (pty), LMS2xx (pty) and CoLa
+scanner (TCP on 127.0.0.1), with the simulated VCU (``augv sim-vcu``, its
 own process) on CAN: ``udp_multicast`` inside one private network namespace (``unshare -n``:
 the multicast route never leaves this machine), or ``socketcan`` on a ``vcan0`` made in that
 namespace where the kernel has CAN.
@@ -213,12 +213,15 @@ SIM_CONFIG = ROOT / "config" / "augv-sim.toml"
 
 
 def _write_config(interface: str, folder: Path) -> Path:
-    """The shipped simulation configuration as it is (udp_multicast), or laid under an overlay
-    that puts the bus on vcan0."""
-    if interface == "udp_multicast":
-        return SIM_CONFIG
-    path = folder / "augv-vcan.toml"
-    path.write_text(f'base = "{SIM_CONFIG}"\n[can]\ninterface = "socketcan"\nchannel = "vcan0"\n')
+    """The shipped simulation configuration laid under an overlay in ``folder`` that names the
+    simulators' links as augv-sim.toml does, ``sim/...``: relative to the overlay's folder, so
+    where the simulators make them (and with ``socketcan``, the bus on vcan0)."""
+    path = folder / f"augv-{interface}.toml"
+    text = (f'base = "{SIM_CONFIG}"\n[gps.transport]\nport = "sim/gps"\n'
+            '[lasers.front.lms2xx]\nport = "sim/lms2xx-front"\n')
+    if interface != "udp_multicast":
+        text += '[can]\ninterface = "socketcan"\nchannel = "vcan0"\n'
+    path.write_text(text)
     return path
 
 
@@ -266,7 +269,7 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
     config = _write_config(interface, folder)
     cfg = load_config(config)
     channel = cfg.can.channel
-    # where the simulation configuration looks for them, relative to the process's folder
+    # where the configuration looks for them: sim/ beside the overlay (_write_config)
     devices = open_ground_devices(folder / "sim", stationary(1.3, 103.8), SIM_COLA_PORT)
     await devices.start()
     lim = cfg.nav.limits

@@ -19,6 +19,17 @@ A file may start from another: a top-level ``base = "augv.toml"`` (a path relati
 own folder) reads that file first and lays this one over it, table by table and key by key, so
 an overlay such as ``config/augv-sim.toml`` holds only what differs.
 
+**Relative paths.** Every path in a configuration file that is relative is relative to the folder
+of the file it is written in, whatever the working directory: ``base``, ``[process] route_file``,
+a serial device's ``port`` (``[gps.transport]``, ``[lasers.<name>.lms2xx]``; a pseudo-terminal's
+link such as ``sim/gps`` too), ``[can] dbc`` and ``[status] socket_path``
+(:data:`PATH_KEYS`). They are made absolute as each file is read, before it is laid over its
+base, so a base file's paths stay its own. Device paths such as ``/dev/ttyUSB0`` are absolute and
+stay as written, as does a pyserial URL (``socket://...``).
+
+A vehicle's configuration (``augv run``, ``augv check-config``) must name at least one scanner
+(:func:`load_vehicle_config`); the library's :func:`load_config` takes any valid file.
+
 Every key is optional except a laser's mount and driver table. A wrong key or value is a
 :class:`~augv.core.errors.ConfigError` that names the file, the table, the key, the value and what
 is allowed; ``augv check-config FILE`` reports it with exit status 2. The navigation core never
@@ -29,6 +40,7 @@ sees this module: the frame step takes ``AugvConfig.nav``, a
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,7 +67,8 @@ class StatusConfig:
 
     socket_path: str = field(
         default="",
-        metadata=spec(doc="the socket's path; empty: default_socket_path() (see docs/status.md)"),
+        metadata=spec(doc="the socket's path (relative: to this file's folder, which must exist); "
+                      "empty: default_socket_path() (see docs/status.md)"),
     )
     max_clients: int = field(
         default=16, metadata=spec(min=1, max=1024, doc="clients at once; more are refused")
@@ -120,7 +133,9 @@ class ProcessConfig:
     """``[process]``: the frame loop of ``augv run`` and what it drives to."""
 
     route_file: str = field(
-        default="", metadata=spec(doc="GPX or CSV route; empty: follow the view straight ahead")
+        default="",
+        metadata=spec(doc="GPX or CSV route, relative to this file's folder; empty: follow the "
+                      "view straight ahead"),
     )
     frame_period_s: float = field(default=0.1, metadata=spec(min=0.01, max=1.0))
     frame_budget_s: float = field(
@@ -229,6 +244,39 @@ def config_from_table(table: Mapping[str, object], where: str) -> AugvConfig:
 
 BASE_KEY = "base"
 
+#: the keys that hold paths, as table paths ("*": any laser's name); relative ones are made
+#: relative to the folder of the file they are written in (see the module docstring)
+PATH_KEYS: tuple[tuple[str, ...], ...] = (
+    ("process", "route_file"),
+    ("gps", "transport", "port"),
+    ("lasers", "*", "lms2xx", "port"),
+    ("can", "dbc"),
+    ("status", "socket_path"),
+)
+
+
+def _anchor(table: dict[str, object], keys: tuple[str, ...], folder: Path) -> None:
+    """The path at ``keys`` in ``table`` made relative to ``folder``, in place; a value that is
+    not a string is left for the section's own check to name."""
+    head, *rest = keys
+    names = list(table) if head == "*" else [head]
+    for name in names:
+        value = table.get(name)
+        if rest:
+            if isinstance(value, dict):
+                _anchor(value, tuple(rest), folder)
+        elif isinstance(value, str) and value and "://" not in value \
+                and not os.path.isabs(value):
+            # abspath, not resolve: a pty link (sim/gps) must stay the link, not its /dev/pts/N
+            table[name] = os.path.abspath(folder / value)
+
+
+def anchor_paths(table: dict[str, object], folder: Path) -> dict[str, object]:
+    """``table`` (one file's tables) with its relative paths made relative to ``folder``."""
+    for keys in PATH_KEYS:
+        _anchor(table, keys, folder)
+    return table
+
 
 def overlay(under: dict[str, object], over: dict[str, object]) -> dict[str, object]:
     """``over`` laid on ``under``: tables merge key by key, any other value replaces."""
@@ -245,7 +293,7 @@ def overlay(under: dict[str, object], over: dict[str, object]) -> dict[str, obje
 def read_config_table(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, object]:
     """The file's tables, laid over those of its ``base`` file (and that file's base...)."""
     p = Path(path)
-    table = read_toml(p)
+    table = anchor_paths(read_toml(p), p.parent)
     base = table.pop(BASE_KEY, None)
     if base is None:
         return table
@@ -261,6 +309,9 @@ def read_config_table(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[s
             f"{p}: key {BASE_KEY!r} = {base!r}: the files form a loop "
             f"({' -> '.join(str(c) for c in (*chain, below))})"
         )
+    if below.is_dir():
+        raise ConfigError(f"{p}: key {BASE_KEY!r} = {base!r}: {below} is a folder, not a file; "
+                          "allowed is the path of a configuration file (e.g. base = \"augv.toml\")")
     if not below.is_file():
         raise ConfigError(f"{p}: key {BASE_KEY!r} = {base!r}: no such file {below}")
     return overlay(read_config_table(below, chain), table)
@@ -271,3 +322,17 @@ def load_config(path: str | Path | None = None) -> AugvConfig:
     shipped ``config/augv.toml``."""
     p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
     return config_from_table(read_config_table(p), str(p))
+
+
+def load_vehicle_config(path: str | Path | None = None) -> AugvConfig:
+    """:func:`load_config` for a vehicle (``augv run``, ``augv check-config``): a file that names
+    no scanner, such as an empty one, is refused, saying what would do."""
+    p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
+    cfg = load_config(p)
+    if not cfg.lasers:
+        raise ConfigError(
+            f"{p}: no laser scanner: a vehicle's configuration needs at least one [lasers.NAME] "
+            f"table (its mount and driver, as in {DEFAULT_CONFIG_PATH}), or a base file that has "
+            f"them to lay this one over (base = \"{DEFAULT_CONFIG_PATH}\")"
+        )
+    return cfg

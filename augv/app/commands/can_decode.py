@@ -10,6 +10,7 @@ from pathlib import Path
 
 import can
 
+from augv.app.config import anchor_paths
 from augv.app.recording.can_logs import frames
 from augv.core.config import load_section, read_toml
 from augv.core.errors import InputError
@@ -32,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _can_config(path: str | None) -> CanConfig:
     if path is None:
         return CanConfig()
-    table = read_toml(path).get("can", {})
+    table = anchor_paths(read_toml(path), Path(path).parent).get("can", {})
     return load_section(CanConfig, table, f"{path} [can]")  # type: ignore[arg-type]
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from augv.app.config import DEFAULT_CONFIG_PATH, LaserConfig, load_config
+from augv.app.config import DEFAULT_CONFIG_PATH, LaserConfig, load_vehicle_config
 from drivers.lms2xx import Lms2xxConfig
 
 
@@ -23,7 +23,7 @@ def _where(laser: LaserConfig) -> str:
 
 def run(args: argparse.Namespace) -> int:
     path = args.file or str(DEFAULT_CONFIG_PATH)
-    cfg = load_config(path)
+    cfg = load_vehicle_config(path)
     g = cfg.nav.grid
     t = cfg.gps.transport
     gps = f"{t.port} {t.baudrate} Bd" if t.kind == "serial" else f"tcp {t.host}:{t.tcp_port}"

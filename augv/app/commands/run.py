@@ -24,7 +24,7 @@ from pathlib import Path
 from augv.app import log
 from augv.app.args import add_field_option
 from augv.app.commands import plain
-from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
+from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_vehicle_config
 from augv.app.files import check_output, check_socket_folder, open_output
 from augv.app.recording.live import LiveSink, parse_address
 from augv.app.recording.recorder import (
@@ -111,7 +111,7 @@ def recorder_for(
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = load_config(args.config)
+    cfg = load_vehicle_config(args.config)
     route_file = args.route or cfg.process.route_file
     route = to_local(load_route(route_file), cfg.nav.route) if route_file else None
     log.configure(

@@ -16,8 +16,10 @@ import json
 import math
 import signal
 import sys
+from pathlib import Path
 from typing import Any
 
+from augv.app.config import anchor_paths
 from augv.app.files import FORCE_HELP, check_output
 from augv.core.config import load_section, read_toml
 from augv.core.errors import AugvError, InputError
@@ -38,7 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _configs(args: argparse.Namespace) -> tuple[CanConfig, VcuConfig]:
-    tables: dict[str, Any] = read_toml(args.config) if args.config else {}
+    tables: dict[str, Any] = (anchor_paths(read_toml(args.config), Path(args.config).parent)
+                              if args.config else {})
     where = args.config or "defaults"
     options = {k: getattr(args, k) for k in ("interface", "channel", "port")}
     options = {k: v for k, v in options.items() if v is not None}
