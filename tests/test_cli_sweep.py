@@ -82,9 +82,22 @@ CONTENTS: dict[str, Callable[[], bytes]] = {
     "picture.png": lambda: b"\x89PNG\r\n\x1a\n" + bytes(range(256)),
     "rec.raw": lambda: (DATA / "raw" / "rx210.augv-raw").read_bytes(),
     "device.mcap": lambda: _device_mcap(),
+    "short.mcap": lambda: b"\x89M",
+    "cut.mcap": lambda: _device_mcap()[:40],
+    "wall.npy": lambda: _npy(_wall()),
+    "route_empty.toml": lambda: (ROOT / "config" / "scenarios" / "narrow-road.toml").read_bytes()
+    .replace(b"points_m = [[0.0, 0.0], [60.0, 0.0], [140.0, 0.0]]", b"points_m = []"),
+    "scene_road_empty.toml": lambda: b'name = "x"\nstart_cell = [0, 0]\ngoal_cell = [1, 1]\n'
+    b"[[road]]\npoints_m = []\n",
     "vehicle.toml": lambda: f'base = "{DEFAULT_CONFIG_PATH}"\n'.encode(),
     "base_dir.toml": lambda: b'base = "."\n',
 }
+
+
+def _wall() -> np.ndarray:
+    cost = np.full((5, 5), 3, dtype=np.int32)
+    cost[2, 2] = np.iinfo(np.int32).max  # impassable, as every cost >= 9999
+    return cost
 
 
 def _device_mcap() -> bytes:
@@ -141,6 +154,7 @@ class Row:
     needles: tuple[str, ...] = ()
     setup: Setup | None = None
     marks: tuple[pytest.MarkDecorator, ...] = field(default=())
+    alone: bool = True  # the error is all stderr holds (but for argparse's usage)
 
     @property
     def command(self) -> str:
@@ -148,13 +162,14 @@ class Row:
 
 
 def row(*argv: str, code: int = 2, needles: tuple[str, ...] = (), setup: Setup | None = None,
-        xfail: str | None = None, skip: tuple[bool, str] | None = None) -> Row:
+        xfail: str | None = None, skip: tuple[bool, str] | None = None,
+        alone: bool = True) -> Row:
     marks: list[pytest.MarkDecorator] = []
     if xfail is not None:
         marks.append(pytest.mark.xfail(strict=True, reason=xfail))
     if skip is not None:
         marks.append(pytest.mark.skipif(skip[0], reason=skip[1]))
-    return Row(tuple(argv), code, needles, setup, tuple(marks))
+    return Row(tuple(argv), code, needles, setup, tuple(marks), alone)
 
 
 def _no_scenarios(monkeypatch: pytest.MonkeyPatch, tmp: Path) -> None:
@@ -232,7 +247,9 @@ ROWS: list[Row] = [
     row("run", "--record-queue", "0", needles=("--record-queue", "0")),
     # replay
     row("replay", "@missing.mcap", needles=("missing.mcap", "cannot be read")),
-    row("replay", "@empty.mcap", needles=("empty.mcap", "not an MCAP")),
+    row("replay", "@empty.mcap", needles=("empty.mcap", "empty file (0 bytes)", "not an MCAP")),
+    row("replay", "@short.mcap", needles=("short.mcap", "not an MCAP file (2 bytes")),
+    row("replay", "@cut.mcap", needles=("cut.mcap", "damaged or cut short")),
     row("replay", "@random.mcap", needles=("random.mcap", "not an MCAP")),
     row("replay", "@dir", needles=("adir",)),
     row("replay", "@gps", needles=("bt451.log", "not an MCAP")),
@@ -284,6 +301,8 @@ ROWS: list[Row] = [
     row("decode", "nmea", "@missing.log", needles=("missing.log", "no such file")),
     row("decode", "nmea", "@empty.log", needles=("empty.log", "empty")),
     row("decode", "nmea", "@random.bin", needles=("random.bin", "no nmea messages")),
+    row("decode", "lms2xx", "@random.bin", needles=("random.bin", "no lms2xx messages")),
+    row("decode", "cola-a", "@random.bin", needles=("random.bin", "no cola-a messages")),
     row("decode", "lms2xx", "@gps", needles=("bt451.log", "no lms2xx messages", "nmea")),
     row("decode", "cola-b", "@picture.png", needles=("picture.png", "no cola-b messages")),
     row("decode", "nmea", "@dir", needles=("adir", "is a directory")),
@@ -328,6 +347,8 @@ ROWS: list[Row] = [
     row(*PLAN[:3], "--goal", "19", "--start", "0,10", needles=("--goal", "ROW,COL")),
     row(*PLAN[:3], "--goal", "nan,1", "--start", "0,10", needles=("--goal", "ROW,COL")),
     row(*PLAN[:3], "--goal", "10,10", "--start", "0,10", needles=("goal", "impassable")),
+    row("plan", "--cost", "@wall.npy", "--goal", "2,2", "--start", "0,0",
+        needles=("goal (2, 2)", "cost 2147483647", "a cost >= 9999 is impassable")),
     row(*PLAN, "--diagonal", "2", needles=("--diagonal", "'1', '1.4'")),
     row(*PLAN, "--config", "@missing.toml", needles=("missing.toml",)),
     row(*PLAN, "--config", "@random.toml", needles=("random.toml",)),
@@ -357,6 +378,8 @@ ROWS: list[Row] = [
     row("render", "@gps", needles=("bt451.log", "not valid TOML")),
     row("render", "@scene_nan.toml", needles=("scene_nan.toml", "speed_mps", "finite")),
     row("render", "@scene_negative.toml", needles=("scene_negative.toml", "goal_cell")),
+    row("render", "@scene_road_empty.toml",
+        needles=("points_m", "= []", "allowed is an array of at least one")),
     row("render", "fig5_constant_cost", "--out", "@dir/x.xyz", needles=("--out", ".xyz")),
     row("render", "fig5_constant_cost", "--out", "@dir/noformat",
         needles=("--out", "no format")),
@@ -408,10 +431,13 @@ ROWS: list[Row] = [
     row("sim", "--fast", "@missing.toml", needles=("missing.toml", "no such file")),
     row("sim", "--fast", "@random.toml", needles=("random.toml", "not valid TOML")),
     row("sim", "--fast", "nosuch", needles=("no scenario 'nosuch'", "loop-1km")),
+    row("sim", "--fast", "@route_empty.toml",
+        needles=("[route]", "'points_m' = []", "allowed is an array of at least 2")),
     row("sim", "--fast", "--config", "@missing.toml", needles=("missing.toml",)),
     row("sim-vcu", "--interface", "bogus", needles=("--interface", "bogus")),
+    # sim-vcu logs its events on stderr (stdout is its ready/stopped lines): the failed opens too
     row("sim-vcu", "--interface", "socketcan", "--channel", "nosuchcan0", "--duration", "1",
-        code=1, needles=("nosuchcan0",)),
+        code=1, needles=("nosuchcan0",), alone=False),
 ]
 
 
@@ -456,6 +482,10 @@ def test_bad_input_is_refused_clearly(
         return
     reasons = [line for line in err.splitlines() if line.startswith(f"augv {r.command}: error: ")]
     assert len(reasons) == 1, err
+    if r.alone:  # argparse's usage may come before its error; no log line may
+        others = [line for line in err.splitlines() if line not in reasons
+                  and not line.startswith(("usage: ", " "))]
+        assert others == [], "the error alone, with no log line before it"
     for needle in r.needles:
         assert needle in reasons[0], reasons[0]
 

@@ -95,3 +95,17 @@ def test_lms2xx_mode_option_changes_how_ranges_are_read() -> None:
     assert max(x for x in mode0 if x is not None) < 8.2  # 13-bit reading of the same bytes
     wrong = augv("decode", "nmea", "--lms2xx-mode", "4", path)
     assert wrong.returncode == 2 and b"lms2xx" in wrong.stderr
+
+
+def test_nothing_decoded_is_the_error_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No log line of the decoder's reject counts before it, no summary on stdout: one line."""
+    path = tmp_path / "noise.bin"
+    path.write_bytes(bytes(range(256)) * 16)
+    for family in ("nmea", "lms2xx", "cola-a", "cola-b"):
+        assert main(["decode", family, str(path)]) == 2
+        out, err = capsys.readouterr()
+        assert out == ""
+        (line,) = err.splitlines()
+        assert line.startswith("augv decode: error: ") and f"no {family} messages" in line

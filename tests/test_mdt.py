@@ -418,8 +418,17 @@ def test_costs_of_every_dtype_plan_as_the_oracle_says(impl: str, case, diagonal:
 def test_a_narrow_goal_on_its_wall_value_is_refused() -> None:
     cost = np.full((3, 3), 3, dtype=np.uint8)
     cost[2, 2] = 255
-    with pytest.raises(InputError, match=r"goal \(2, 2\) is on an impassable cell \(cost 255\)"):
+    with pytest.raises(InputError, match=r"goal \(2, 2\) is on an impassable cell \(cost 255: "
+                       r"a cost >= 255 is impassable in uint8\)"):
         plan(cost, (2, 2), (0, 0))
+
+
+def test_a_goal_on_a_wall_is_refused_quoting_the_value_given_and_the_rule() -> None:
+    cost = np.full((3, 3), 3, dtype=np.int32)
+    cost[2, 2] = np.iinfo(np.int32).max  # a wall, as 9999 and above are
+    with pytest.raises(InputError) as err:
+        plan(cost, (2, 2), (0, 0))
+    assert "(cost 2147483647: a cost >= 9999 is impassable)" in str(err.value)
     with pytest.raises(InputError, match=r">= 127 impassable"):
         validate_costs(np.array([[1, 0]], dtype=np.int8))
 

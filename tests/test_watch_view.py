@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import io
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -142,3 +144,19 @@ def test_ctrl_c_is_a_flag_first_and_an_interrupt_the_second_time() -> None:
     assert c.pressed
     with pytest.raises(KeyboardInterrupt):
         c(2, None)
+
+
+def test_the_legend_names_each_class_by_its_own_character() -> None:
+    """Each class's character in brackets before its name, as in docs/status.md: the blank of
+    an unknown cell reads as a character, so no name runs into the next one's character."""
+    from augv.app.vehicle.status.codec import MAP_LEGEND
+
+    text = view.legend_text().plain
+    pairs = dict((name, ch) for ch, name in re.findall(r"\[(.)\] ([a-z-]+)", text))
+    for cls in MapClass:
+        assert pairs[MAP_LEGEND[cls]] == view.CHARS[cls], (cls, text)
+    assert "unknown = road" not in text and "[ ] unknown" in text
+    # the class numbers are those docs/status.md gives
+    doc = (Path(__file__).parent.parent / "docs" / "status.md").read_text()
+    table = dict(re.findall(r"^\| (\d) \| ([a-z-]+) \|", doc, re.M))
+    assert {int(k): v for k, v in table.items()} == {int(c): MAP_LEGEND[c] for c in MapClass}

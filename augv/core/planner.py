@@ -115,11 +115,15 @@ def _check_cell(name: str, cell: tuple[int, int], shape: tuple[int, int]) -> tup
 def _check_goal(cost: np.ndarray, goal: tuple[int, int], threshold: int,
                 shown: np.ndarray | None = None) -> tuple[int, int]:
     """``goal`` as a cell of ``cost`` that is passable (below ``threshold``), or InputError; the
-    message quotes ``shown``'s value (the caller's own array, 255 in a uint8 map)."""
+    message quotes ``shown``'s value (the caller's own array, 255 in a uint8 map, 2147483647
+    where ``cost`` holds the threshold) and the rule that makes it impassable."""
     g = _check_cell("goal", goal, cost.shape)
     if cost[g] >= threshold:
-        value = (cost if shown is None else shown)[g]
-        raise InputError(f"goal {g} is on an impassable cell (cost {value})")
+        given = cost if shown is None else shown
+        rule = impassable_for(given.dtype, threshold)
+        raise InputError(f"goal {g} is on an impassable cell (cost {given[g]}: a cost >= "
+                         f"{rule} is impassable{f' in {given.dtype}' if rule != threshold else ''}"
+                         "); allowed is a goal on a passable cell")
     return g
 
 

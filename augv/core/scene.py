@@ -108,7 +108,8 @@ class RoadSpec:
 
     def check(self, where: str) -> None:
         if len(self.points_m) < 1:
-            raise ConfigError(f"{where}: key 'points_m' needs at least one point")
+            raise ConfigError(f"{where}: key 'points_m' = {[list(p) for p in self.points_m]!r} is "
+                              "invalid: allowed is an array of at least one [x, y] point")
 
 
 @dataclass(frozen=True)

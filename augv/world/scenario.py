@@ -92,7 +92,9 @@ class RouteSpec:
     file: str = field(default="", metadata=spec(doc="GPX or CSV next to the scenario"))
 
     def check(self, where: str) -> None:
-        given = [k for k in ("points_m", "points_deg", "file") if getattr(self, k)]
+        # an empty array is given too (and then too short, below): "none" only when none is
+        given = [k for k in ("points_m", "points_deg") if getattr(self, k) is not None]
+        given += ["file"] * bool(self.file)
         if len(given) != 1:
             raise ConfigError(
                 f"{where}: give exactly one of points_m, points_deg, file "

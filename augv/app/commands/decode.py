@@ -3,8 +3,8 @@
 One line per decoded message, then one summary line with the reject counts by reason. The
 file is raw device bytes, or an ``augv record`` recording (its device bytes are decoded). The
 schema of every family is in docs/decoding.md. A file in which nothing decodes (empty, or not
-that family's bytes) is an error, exit status 2, whose message names the families it does
-decode as, if any.
+that family's bytes) is an error, exit status 2: one line on stderr, with the reject counts and
+the families it does decode as, if any, and nothing on stdout.
 """
 
 from __future__ import annotations
@@ -61,7 +61,8 @@ def load_decoder(family: str) -> families.DecodeStream:
 
 @contextlib.contextmanager
 def _quiet() -> Iterator[None]:
-    """Info events off while other families are tried: their reject counts are not the user's."""
+    """Info events off while the decoders run: the reject counts they log are in the summary
+    line (or the error), and the other families' are not the user's."""
     saved = structlog.get_config()
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
     try:
@@ -103,12 +104,15 @@ def run(args: argparse.Namespace) -> int:
     data = recording.payload(read_input(args.file, "recording"))
     if not data:
         raise InputError(f"{name}: empty, no bytes to decode")
-    if args.lms2xx_mode is not None:
-        if args.family != "lms2xx":
-            raise InputError(f"--lms2xx-mode applies to the lms2xx family, not {args.family}")
-        records, rejects = decode_stream(data, measuring_mode=args.lms2xx_mode)  # type: ignore[call-arg]
-    else:
-        records, rejects = decode_stream(data)
+    if args.lms2xx_mode is not None and args.family != "lms2xx":
+        raise InputError(f"--lms2xx-mode applies to the lms2xx family, not {args.family}")
+    with _quiet():
+        if args.lms2xx_mode is not None:
+            records, rejects = decode_stream(data, measuring_mode=args.lms2xx_mode)  # type: ignore[call-arg]
+        else:
+            records, rejects = decode_stream(data)
+    if not records:  # the error alone: its line has the counts the summary would
+        raise _nothing_decoded(name, args.family, data, rejects)
     out = sys.stdout
     for rec in records:
         out.write(json.dumps(rec, allow_nan=False) + "\n")
@@ -120,7 +124,4 @@ def run(args: argparse.Namespace) -> int:
         "rejects": dict(sorted(rejects.items())),
     }
     out.write(json.dumps(summary) + "\n")
-    if not records:
-        out.flush()
-        raise _nothing_decoded(name, args.family, data, rejects)
     return 0

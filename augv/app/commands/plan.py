@@ -107,12 +107,12 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     raw = load_cost_array(args.cost)
     try:
-        cost = validate_costs(raw, cfg.nav.costs.obstacle)
+        validate_costs(raw, cfg.nav.costs.obstacle)
     except InputError as exc:
         raise InputError(f"--cost {args.cost}: {exc}") from None
     diagonal = args.diagonal or cfg.nav.planner.diagonal
     result = plan(
-        cost,
+        raw,  # validated above; given as it is so that a message quotes the user's own values
         args.goal,
         args.start,
         diagonal=diagonal,

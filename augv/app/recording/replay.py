@@ -10,6 +10,8 @@ one by one, so a long recording is replayed in constant memory.
 from __future__ import annotations
 
 import json
+import os
+import struct
 import tempfile
 import tomllib
 from collections.abc import Iterator
@@ -45,11 +47,23 @@ class Recording:
     attachments: dict[str, bytes] = field(default_factory=dict)
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file (the format's spec)
+
+
 def _reader(fh: BinaryIO, path: Path) -> McapReader:
+    size = os.fstat(fh.fileno()).st_size
+    if size == 0:
+        raise InputError(f"{path}: empty file (0 bytes), not an MCAP file: nothing to replay")
+    head = fh.read(len(MCAP_MAGIC))
+    fh.seek(0)
+    if head != MCAP_MAGIC:
+        raise InputError(f"{path}: not an MCAP file ({size} bytes that do not start with the "
+                         "MCAP magic)")
     try:
         return make_reader(fh)
-    except (McapError, ValueError, EOFError) as exc:
-        raise InputError(f"{path}: not an MCAP file ({exc})") from None
+    except (McapError, ValueError, EOFError, struct.error) as exc:
+        why = str(exc) or type(exc).__name__  # some of the reader's errors carry no text
+        raise InputError(f"{path}: not an MCAP file ({why})") from None
 
 
 def open_recording(path: str | Path) -> Recording:
@@ -66,8 +80,10 @@ def open_recording(path: str | Path) -> Recording:
             files = {a.name: a.data for a in reader.iter_attachments()}
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             summary = reader.get_summary()
-        except (McapError, ValueError, EOFError) as exc:
-            raise InputError(f"{p}: unreadable MCAP ({exc})") from None
+        except (McapError, ValueError, EOFError, OSError, struct.error) as exc:
+            # a truncated file fails as a seek before its start, an OSError
+            why = str(exc) or type(exc).__name__
+            raise InputError(f"{p}: unreadable MCAP, damaged or cut short ({why})") from None
     meta = metadata.get("augv", {})
     cfg_name = meta.get("config", "config/augv.toml")
     if cfg_name not in files or summary is None:

@@ -250,14 +250,18 @@ def _styled(lines: list[str]) -> Text:
 
 
 def legend_text() -> Text:
+    """Each class's character in brackets, then its name: ``[=] road  [ ] unknown``. The
+    brackets show the blank of an unknown cell as a character of its own (without them the
+    legend read "... unknown = road")."""
     text = Text()
     items = [(CHARS[c], MAP_LEGEND[c]) for c in PRIORITY]
     items += [(PATH_CHAR, "path"), (GOAL_CHAR, "goal"), (LOOKAHEAD_CHAR, "look-ahead"),
               (VEHICLE_CHAR, "vehicle")]
     for i, (ch, name) in enumerate(items):
-        text.append(" " if i else "")
+        text.append("  " if i else "")
+        text.append("[")
         text.append(ch, style=STYLES.get(ch, ""))
-        text.append(f" {name}")
+        text.append(f"] {name}")
     return text
 
 
