@@ -19,10 +19,11 @@ from pathlib import Path
 
 from augv.app import log as log_setup
 from augv.app.config import load_config
-from augv.app.files import output_dir
+from augv.app.files import FORCE_HELP, output_dir
 from augv.core.errors import InputError
 from augv.world.generate import FAMILIES, MAX_SEED, family_named, make_world
 from augv.world.generate.family import COMMON
+from augv.world.generate.make import world_name
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="FILE",
                    help="the vehicle's configuration (default: the shipped augv.toml)")
     p.add_argument("--json", action="store_true", help="one JSON object per world")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=run)
 
 
@@ -71,7 +73,9 @@ def _check(args: argparse.Namespace) -> Path:
         raise InputError(f"--count {args.count}: allowed is an integer >= 0")
     if not 0 <= args.seed <= MAX_SEED:
         raise InputError(f"--seed {args.seed}: allowed is an integer from 0 to {MAX_SEED}")
-    return output_dir(args.out, "--out")
+    # the same family, seed and index make the same file: one that exists is not overwritten
+    names = [f"{world_name(args.family, args.seed, i)}.toml" for i in range(args.count)]
+    return output_dir(args.out, "--out", force=args.force, writes=names)
 
 
 def run_generate(args: argparse.Namespace) -> int:
