@@ -102,8 +102,8 @@ def install() -> None:
         code, limit = getattr(errno, name), int(size)
         real_init = recorder.SinkFile.__init__
 
-        def init(self: Any, raw: Any) -> None:
-            real_init(self, FailingRaw(raw, limit, code))
+        def init(self: Any, raw: Any, closer: Any = None) -> None:
+            real_init(self, FailingRaw(raw, limit, code), closer)
 
         recorder.SinkFile.__init__ = init  # type: ignore[method-assign]
 

@@ -264,8 +264,11 @@ class Harness:
         self._tasks: list[asyncio.Task[Any]] = []
 
     def _write_config(self, extra: str = "") -> Path:
+        # the simulators' links named as augv-sim.toml does, sim/...: relative to this file's
+        # folder, where the simulators make them
         path = self.folder / "augv-test.toml"
-        text = f'base = "{SIM_CONFIG}"\n'
+        text = (f'base = "{SIM_CONFIG}"\n[gps.transport]\nport = "sim/gps"\n'
+                '[lasers.front.lms2xx]\nport = "sim/lms2xx-front"\n')
         if self.interface == "socketcan":
             text += '[can]\ninterface = "socketcan"\nchannel = "vcan0"\n'
         path.write_text(text + extra)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from augv.app.config import DEFAULT_CONFIG_PATH, LaserConfig, load_config
+from augv.app.config import DEFAULT_CONFIG_PATH, LaserConfig, load_vehicle_config
 from augv.core.config import read_toml
 from augv.core.errors import ConfigError
 from drivers.lms2xx import Lms2xxConfig
@@ -44,7 +44,7 @@ def _scenario_hint(path: str, exc: ConfigError) -> ConfigError:
 def run(args: argparse.Namespace) -> int:
     path = args.file or str(DEFAULT_CONFIG_PATH)
     try:
-        cfg = load_config(path)
+        cfg = load_vehicle_config(path)
     except ConfigError as exc:
         raise _scenario_hint(path, exc) from None
     g = cfg.nav.grid

@@ -36,6 +36,7 @@ import contextlib
 import ctypes
 import dataclasses
 import errno
+import io
 import itertools
 import os
 import threading
@@ -125,8 +126,9 @@ class SinkFile:
     write that went through whole — is always a record boundary. This is the recorder's I/O
     seam: tests give the sink a file object that fails after so many bytes."""
 
-    def __init__(self, raw: BinaryIO) -> None:
+    def __init__(self, raw: BinaryIO, closer: BinaryIO | None = None) -> None:
         self.raw = raw
+        self.closer = closer if closer is not None else raw  # what close() closes
         self.pos = self.good = raw.tell() if raw.seekable() else 0
 
     def write(self, data: bytes | bytearray | memoryview) -> int:
@@ -157,7 +159,7 @@ class SinkFile:
         self.pos = self.good
 
     def close(self) -> None:
-        self.raw.close()
+        self.closer.close()
 
 
 def _mcap_end() -> bytes:
@@ -184,7 +186,9 @@ class McapSink:
         attachments: Sequence[Attachment] = (),
         options: RecorderOptions | None = None,
         clock_ns: Callable[[], int] = time.time_ns,
+        close_file: bool = False,
     ) -> None:
+        # a path is opened and closed here; a file object is the caller's unless close_file
         opts = options or RecorderOptions()
         if isinstance(path, str | Path):
             self.path: Path | None = Path(path)
@@ -192,8 +196,13 @@ class McapSink:
             raw: BinaryIO = self.path.open("wb", buffering=0)
             self._owns = True
         else:
-            self.path, raw, self._owns = None, path, False
-        self._file = SinkFile(raw)
+            self.path, raw, self._owns = None, path, close_file
+        closer = raw
+        if isinstance(raw, io.BufferedWriter):
+            # around the buffer, to the file itself: a failed write is seen at that write
+            raw.flush()
+            raw = raw.raw  # type: ignore[assignment]
+        self._file = SinkFile(raw, closer)
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                  "none": CompressionType.NONE}
         self.writer: Writer | None = Writer(self._file, chunk_size=opts.chunk_bytes,  # type: ignore[arg-type]

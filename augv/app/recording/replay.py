@@ -15,6 +15,7 @@ every chunk completed before the failure replays.
 from __future__ import annotations
 
 import json
+import os
 import struct
 import tempfile
 import tomllib
@@ -92,11 +93,23 @@ def _scan(fh: BinaryIO) -> _Scan:
     return _Scan(files, metadata, channels, truncated)
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file (the format's spec)
+
+
 def _reader(fh: BinaryIO, path: Path) -> McapReader:
+    size = os.fstat(fh.fileno()).st_size
+    if size == 0:
+        raise InputError(f"{path}: empty file (0 bytes), not an MCAP file: nothing to replay")
+    head = fh.read(len(MCAP_MAGIC))
+    fh.seek(0)
+    if head != MCAP_MAGIC:
+        raise InputError(f"{path}: not an MCAP file ({size} bytes that do not start with the "
+                         "MCAP magic)")
     try:
         return make_reader(fh)
-    except (McapError, ValueError, EOFError) as exc:
-        raise InputError(f"{path}: not an MCAP file ({exc})") from None
+    except (McapError, ValueError, EOFError, struct.error) as exc:
+        why = str(exc) or type(exc).__name__  # some of the reader's errors carry no text
+        raise InputError(f"{path}: not an MCAP file ({why})") from None
 
 
 def open_recording(path: str | Path) -> Recording:
@@ -115,8 +128,10 @@ def open_recording(path: str | Path) -> Recording:
             if summary is not None:
                 files = {a.name: a.data for a in reader.iter_attachments()}
                 metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-        except _SHORT:
-            summary = None  # no footer at the end: a file the disk stopped taking
+        except (*_SHORT, OSError):
+            # no footer at the end (a file the disk stopped taking; a short one fails as a seek
+            # before its start, an OSError): read it front to back
+            summary = None
         if summary is None:
             scanned = _scan(fh)
             files, metadata, channels = scanned.files, scanned.metadata, scanned.channels
@@ -126,6 +141,9 @@ def open_recording(path: str | Path) -> Recording:
     meta = metadata.get("augv", {})
     cfg_name = meta.get("config", "config/augv.toml")
     if cfg_name not in files:
+        if truncated:
+            raise InputError(f"{p}: unreadable MCAP, damaged or cut short before its "
+                             f"configuration ({cfg_name}) was written")
         raise InputError(f"{p}: not a run recording (no {cfg_name} attached)")
     where = f"{p} [attachment {cfg_name}]"
     try:
