@@ -102,6 +102,7 @@ from augv.core.safety import (
     new_safety_state,
 )
 from augv.core.scan_checks import BlindState, ScanCheckConfig, assess_scan, blind_update
+from augv.core.search import FarWindow, SearchConfig, SearchState, search_step, window_blocked
 from augv.core.waypoints import Guidance, WaypointConfig, WaypointTracker
 
 
@@ -240,6 +241,7 @@ class FrameConfig(NavConfig):
     gps_checks: GpsCheckConfig = field(default_factory=GpsCheckConfig)
     scan_checks: ScanCheckConfig = field(default_factory=ScanCheckConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
 
     def check(self, where: str) -> None:
         super().check(where)
@@ -272,6 +274,7 @@ class Workspace:
     costmap_grid: Grid
     back_rows: int
     body: np.ndarray
+    far: FarWindow | None = None  # the search's far window (augv.core.search)
 
 
 def _costmap_grid(cfg: FrameConfig, grid: Grid) -> tuple[Grid, int, np.ndarray]:
@@ -322,6 +325,7 @@ class FrameState:
     fix_fresh: bool = True
     blind: dict[str, BlindState] = field(default_factory=dict)  # by scanner (scan_checks)
     safety: SafetyState | None = None  # the safety layer's buffers and last ground range
+    search: SearchState = field(default_factory=SearchState)  # augv.core.search
 
 
 def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
@@ -349,6 +353,8 @@ def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
         costmap_grid=cm_grid,
         back_rows=back_rows,
         body=body,
+        far=(FarWindow(cfg.search, grid.x_min_m, cfg.fusion.map_resolution_m)
+             if cfg.search.enabled else None),
     )
     return FrameState(
         fusion=new_fusion_state(cfg.fusion, grid),
@@ -382,6 +388,7 @@ class FrameRecord:
     fix_outcome: str | None  # what the estimator did with this frame's new fix
     timings: dict[str, float]  # seconds per stage, when a timer was given
     safety: SafetyReport | None = None  # what the safety layer did (augv.core.safety)
+    search: SearchState | None = None  # the search along a blocking obstacle (augv.core.search)
 
 
 def _age(now: float, t: float | None) -> float | None:
@@ -667,6 +674,18 @@ def step(
         )
         if goal is not None and costmap.cspace[goal]:
             goal = None  # only a start leaving the margin may cross C-space, never end in it
+    search, blocked_stop = _search(state, cfg, now, waypoint, target, goal, classes, fusion)
+    if search.target is not None and start is not None:
+        # the window is blocked towards the route: the goal is taken towards the search's
+        # target along the obstacle instead (augv.core.search)
+        target = search.target
+        goal = select_goal(
+            work.reach, plan_cost, start, target, grid,
+            cost_weight=g.goal_cost_weight, metres_per_value=work.metres_per_value,
+            held=held, hold_m=g.goal_hold_m, hold_radius_m=g.goal_hold_radius_m,
+        )
+        if goal is not None and costmap.cspace[goal]:
+            goal = None
     if goal is not None and held is not None and state.path_odom is not None:
         gx, gy = grid.cell_centre(*goal)
         if math.hypot(gx - held[0], gy - held[1]) <= g.goal_hold_radius_m:
@@ -710,6 +729,8 @@ def step(
     started = state.started or all(
         h.health != ABSENT for k, h in health.items() if k != "roads"
     )
+    if blocked_stop and reason in (None, StopReason.NO_PATH):
+        reason = StopReason.BLOCKED  # the search gave up (augv.core.search)
     if not started and reason is not None and reason.startswith("STALE"):
         reason = StopReason.STARTUP
     heading = max(-180.0, min(180.0, heading))
@@ -747,6 +768,7 @@ def step(
         fix_fresh=checks.fix_fresh,
         blind=checks.blind,
         safety=safety_state,
+        search=search.state,
     )
     timings = {
         stage: t - marks[i - 1][1] for i, (stage, t) in enumerate(marks) if i > 0
@@ -758,8 +780,54 @@ def step(
         costmap=costmap, start=start, goal=goal, path=path, lookahead=lookahead,
         target_xy=target, pose=pose, waypoint=waypoint, speed_limits=limits, fusion=freport,
         roads=rreport, fix_outcome=fix_outcome, timings=timings, safety=safety,
+        search=search.state,
     )
     return command, new, record
+
+
+@dataclass(frozen=True)
+class _Search:
+    state: SearchState
+    target: tuple[float, float] | None
+
+
+def _search(
+    state: FrameState, cfg: FrameConfig, now: float, waypoint: Guidance | None,
+    target: tuple[float, float], goal: tuple[int, int] | None, classes: np.ndarray,
+    fusion: FusionState,
+) -> tuple[_Search, bool]:
+    """The search along a blocking obstacle (:mod:`augv.core.search`), on a route with the
+    heading known: its state, the target it steers to, and whether it gave up (STOP BLOCKED)."""
+    if waypoint is None or waypoint.arrived:
+        return _Search(SearchState(), None), False
+    grid = state.work.grid
+    goal_xy = grid.cell_centre(*goal) if goal is not None else None
+    near_blocked = blocked = window_blocked(goal_xy, target, grid, cfg.search.blocked_m)
+    far = state.work.far
+    far_goal = None
+    if far is not None:
+        # past the planning window the laser memory still holds what was seen: the way on may
+        # lie beyond the window's side (a gate), and a fence across the far window blocks the
+        # way before it fills the planning window (time to turn along it)
+        far_goal, short = far.deficiency(fusion, math.atan2(target[1], target[0]))
+        blocked = short > cfg.search.blocked_m
+    pose = fusion.pose
+    rows, cols = np.nonzero(classes == Terrain.OBSTACLE)
+    obstacles = pose.to_odometry(grid.cells_to_metres(np.stack([rows, cols], axis=1)))
+    look = pose.to_odometry(np.array([[waypoint.lookahead_x_m, waypoint.lookahead_y_m]]))[0]
+    goal_odom = None
+    if goal_xy is not None:
+        goal_odom = tuple(float(v) for v in pose.to_odometry(np.array([goal_xy]))[0])
+    new, out = search_step(
+        state.search, cfg.search, now_s=now, blocked=blocked,
+        vehicle_odom=(pose.x_m, pose.y_m, pose.yaw_rad),
+        lookahead_odom=(float(look[0]), float(look[1])), goal_odom=goal_odom,  # type: ignore[arg-type]
+        obstacle_odom=obstacles, fusion=fusion,
+    )
+    aim = out.target_xy
+    if aim is None and near_blocked and not blocked and far_goal is not None:
+        aim = far_goal  # the window is blocked, the far window is not: towards its way on
+    return _Search(new, aim), out.stop
 
 
 def _guard(
