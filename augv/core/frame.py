@@ -30,13 +30,16 @@ Order of work (paper Figure 3):
    vehicle has not moved), straight ahead at the ``[limits]`` start speed until the course over
    ground gives it;
 6. **Local goal** (the reachable cell nearest the target), **MDT** path, **heading** by pure
-   pursuit and **speed** (:mod:`augv.core.guidance`);
+   pursuit and **speed** (:mod:`augv.core.guidance`); when the window and the laser memory's
+   far window are blocked towards the route, the goal is taken towards the target of a bounded
+   search along the obstacle instead, which gives up with ``BLOCKED`` (:mod:`augv.core.search`);
 7. **Decision**, the first that applies: ``OPERATOR`` (the VCU is in MANUAL or its emergency
    stop is on), ``STALE_VEHICLE_STATE``, ``LASER_BLIND`` (every scanner that is not OK is blind)
    or ``STALE_LASER`` (a scanner stale, absent or faulted), ``STALE_GPS`` (no GPS message within
    ``gps_timeout_s``), ``GPS_FROZEN`` (no epoch fresh by the receiver's clock within it, the
    clock untrusted), ``GPS_JUMP``, ``STALE_GPS`` (no valid fix within ``gps_fix_timeout_s``, or
-   no position yet), ``ARRIVED``, ``NO_PATH``; otherwise ``DRIVE``.
+   no position yet), ``ARRIVED``, ``BLOCKED`` (the search gave up), ``NO_PATH``; otherwise
+   ``DRIVE``.
    A STOP command asks for speed 0 and keeps the path's heading;
 8. **Safety layer** (:mod:`augv.core.safety`): the speed limits within what was seen join the
    limits, and a DRIVE command whose whole body's stopping sweep would come within the margin
