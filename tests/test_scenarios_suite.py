@@ -120,17 +120,16 @@ def test_fig9_crosses_the_narrow_trench_and_keeps_clear_of_the_wide_one() -> Non
     assert min(speeds) < 4.0  # it slowed for the trench (the trench speed is 1.5 m/s)
 
 
-def test_dead_end_stops_blocked_before_the_end_wall_and_ends_stuck() -> None:
+def test_dead_end_stops_with_no_path_before_the_end_wall_and_ends_stuck() -> None:
     log = drive("dead-end")
     assert_safe(log)
     s = summarise(log)
     assert s["waypoints_reached"] == s["waypoints_total"] - 1  # the last lies beyond the wall
-    # the search along the end wall (augv.core.search) finds no way on either side and gives
-    # up: stuck, stood [judge] stuck_after_s (20 s by default) with BLOCKED, then the run
-    # ended, well before the time limit of 60 s
-    assert s["ended"] == "stuck" and s["stuck_reason"] == "BLOCKED", s
+    # stuck: stood [judge] stuck_after_s (20 s by default) with NO_PATH, then the run ended,
+    # well before the time limit of 60 s
+    assert s["ended"] == "stuck" and s["stuck_reason"] == "NO_PATH", s
     stood = [f for f in log.frames if f.t_s >= log.frames[-1].t_s - 20.0 + 0.05]
-    assert all(f.stop_reason == "BLOCKED" and f.speed_mps == 0.0 for f in stood)
+    assert all(f.stop_reason == "NO_PATH" and f.speed_mps == 0.0 for f in stood)
     assert float(s["time_s"]) < 60.0 - 10.0  # type: ignore[arg-type]
     assert log.frames[-1].x_m < 69.5 - MARGIN_M
 

@@ -26,7 +26,7 @@ from augv.core.search import (
 )
 
 GRID = Grid(75, 75, 0.2, 3.0, 7.5)
-CFG = SearchConfig(blocked_s=0.3, clear_s=0.3, side_m=30.0, stall_s=4.0, total_s=60.0)
+CFG = SearchConfig(enabled=True, blocked_s=0.3, clear_s=0.3, side_m=30.0, stall_s=4.0, total_s=60.0)
 WALL_X = 12.0  # a wall across y at x = 12 m (odometry frame), the vehicle heading +x
 
 

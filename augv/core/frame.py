@@ -801,7 +801,7 @@ def _search(
 ) -> tuple[_Search, bool]:
     """The search along a blocking obstacle (:mod:`augv.core.search`), on a route with the
     heading known: its state, the target it steers to, and whether it gave up (STOP BLOCKED)."""
-    if waypoint is None or waypoint.arrived:
+    if not cfg.search.enabled or waypoint is None or waypoint.arrived:
         return _Search(SearchState(), None), False
     grid = state.work.grid
     goal_xy = grid.cell_centre(*goal) if goal is not None else None

@@ -58,7 +58,8 @@ class SearchConfig:
     """``[search]``: when the window is blocked towards the route, and how far and how long the
     way through is searched for along the obstacle (see :mod:`augv.core.search`)."""
 
-    enabled: bool = field(default=True, metadata=spec(doc="search along a blocking obstacle"))
+    # off by default: on, the scenario suite's loop-1km no longer reaches every waypoint
+    enabled: bool = field(default=False, metadata=spec(doc="search along a blocking obstacle"))
     blocked_m: float = field(
         default=3.0,
         metadata=spec(min=0.5, max=50.0, doc="goal this much farther from the target: blocked"),
