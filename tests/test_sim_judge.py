@@ -154,19 +154,46 @@ def test_an_estimate_that_passes_every_waypoint_does_not_make_the_truth_arrive(
 
 def test_the_truth_passes_waypoints_by_the_navigations_own_rule(tmp_path: Path) -> None:
     """The judge's tracker is the navigation's WaypointTracker with its configuration, on the
-    true position: replayed here on the logged true track with a tracker of the core's own, it
-    passes the same waypoints (the frames are a subset of the ticks the judge saw, so it can
-    only be later)."""
+    true position: replayed here with a tracker of the core's own on every plant state the world
+    took (the positions the judge saw), it has passed the same waypoints at every frame.
+
+    The logged frames are not among those positions: the fast mode steps the plant only on the
+    VCU's busy ticks (its reports every 20 ms, 5 ms past a frame's time), and a frame logs the
+    truth at its own time, carried on from the last state. So a tracker on the frames' track may
+    pass a waypoint a frame before the judge counts it, never sooner."""
     from augv.core.waypoints import WaypointTracker
 
     sc = scenario(tmp_path, AHEAD)
-    cfg, _ = configure(sc)
-    fr, s = drive(sc)
-    tracker = WaypointTracker(world_route(sc, cfg.nav), cfg.nav.waypoints)
+    cfg, devices = configure(sc)
+    fr = FastRun(sc, cfg.nav, devices)
+    world = fr.world
+    seen = [(0.0, world.pose_at(0.0))]
+    take = world.apply_vehicle
+
+    def apply_vehicle(state: VehicleState, t: float) -> None:
+        take(state, t)
+        seen.append((t, world.pose_at(t)))
+
+    world.apply_vehicle = apply_vehicle  # type: ignore[method-assign]
+    s = summarise(fr.run())
+    route = world_route(sc, cfg.nav)
+    by_judge = WaypointTracker(route, cfg.nav.waypoints)
+    by_frames = WaypointTracker(route, cfg.nav.waypoints)
+
+    def passed(tracker: WaypointTracker) -> int:
+        return tracker.count if tracker.arrived else tracker.index
+
+    i = 0
+    before = 0  # passed on the frames' track up to the frame before
     for f in fr.log.frames:
-        tracker.advance(f.x_m, f.y_m)
-        assert f.reached >= (tracker.count if tracker.arrived else tracker.index)
-    assert (tracker.count if tracker.arrived else tracker.index) == s["waypoints_reached"]
+        while i < len(seen) and seen[i][0] <= f.t_s:
+            by_judge.advance(seen[i][1].x_m, seen[i][1].y_m)
+            i += 1
+        assert f.reached == passed(by_judge), f.t_s
+        by_frames.advance(f.x_m, f.y_m)
+        assert f.reached >= before, f.t_s
+        before = passed(by_frames)
+    assert passed(by_frames) == passed(by_judge) == s["waypoints_reached"] == 2
 
 
 def test_each_approach_is_the_least_distance_of_the_track_once_the_waypoint_was_active(
