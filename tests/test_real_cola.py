@@ -155,6 +155,8 @@ def test_a_faulted_scanner_stops_the_frame_through_the_process(tmp_path: Path) -
         (tmp_path / "augv.toml").write_text(
             '[lasers.front]\ndriver = "cola"\n[lasers.front.mount]\nx_m = 0.8\n'
             f'[lasers.front.cola]\nhost = "127.0.0.1"\nport = {sim.port}\nname = "front"\n'
+            # the one scanner is also the one the safety layer's terrain limit reads
+            '[safety]\nterrain_scanner = "front"\n'
         )
         proc = Process(load_config(tmp_path / "augv.toml"), None)
         drv = proc.lasers["front"]
