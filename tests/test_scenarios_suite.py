@@ -207,8 +207,8 @@ def test_a_ditch_met_head_on_is_stopped_for_at_any_speed(speed: float, tmp_path:
     assert cfg.nav.guidance.max_speed_mps == speed
     log = FastRun(sc, cfg.nav, devices, None).run()
     edge = sc.spec.trenches[0].rect_m[0]  # type: ignore[index]
-    assert not any(f.contacts for f in log.frames)
-    assert min(f.clearance_m for f in log.frames) > 0.1
+    assert log.verdict.contact is None, log.verdict.contact
+    assert log.verdict.min_clearance_m > 0.1
     last = log.frames[-20:]
     assert all(f.speed_mps == 0.0 for f in last) and last[-1].x_m < edge
     assert all(f.mode == "STOP" or f.speed_cmd_mps == 0.0 for f in last)
@@ -221,4 +221,6 @@ def test_without_the_safety_layer_the_ditch_is_driven_into(tmp_path: Path) -> No
     cfg, devices = configure(sc)
     assert not cfg.nav.safety.enabled
     log = FastRun(sc, cfg.nav, devices, None).run()
-    assert any(f.contacts for f in log.frames) or min(f.clearance_m for f in log.frames) <= 0.0
+    # the judge ends the run at the body's first contact, with what it met
+    assert log.ended == "collision" and log.verdict.contact is not None
+    assert log.verdict.contact.what == ("ditch",), log.verdict.contact
