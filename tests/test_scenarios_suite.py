@@ -70,9 +70,10 @@ def assert_arrived_by_the_truth(log: RunLog) -> None:
 # route's end, by the navigation's own rule applied to the truth: the standalone receiver's
 # wander (CEP 10 m) lies partly along the last leg when the estimate passes the end, and the
 # ARRIVED stop is final. Found when the runs were first judged by the truth (2026-12-22); a
-# change that brings the truth to the end makes these fail (strict), to be taken off the list.
+# change that brings the truth to the end makes these fail (strict), to be taken off the list
+# (loop-1km was, with the safety layer's speeds within what was seen).
 SHORT_OF_THE_END = "the standalone receiver's error: the estimate passes the end, the truth not"
-SCENARIOS_SHORT = ("loop-1km", "laser-failure", "vcu-silence", "estop")
+SCENARIOS_SHORT = ("laser-failure", "vcu-silence", "estop")
 SCENARIOS = ("paper-fig8", "paper-fig9", "narrow-road", "loop-1km", "gps-outage",
              "laser-failure", "vcu-silence", "estop")
 
