@@ -21,7 +21,8 @@ Safety: a frame that raises sends STOP with ``INTERNAL_ERROR`` (and starts from 
 a frame whose computation overran its budget sends STOP with ``OVERRUN`` instead of its late
 command; the step itself stops the vehicle on stale inputs. Until the first frame in which every
 input was seen, STOP frames say ``STARTUP``. SIGTERM or SIGINT: a STOP with ``SHUTDOWN`` is the
-first thing sent, then ``STOPPING=1``, the devices are closed, exit 0.
+first thing sent, then ``STOPPING=1``, the devices are closed, exit 0. During the warm-up (the
+bus not yet open) the signal ends it where it is: ``STOPPING=1``, exit 0.
 
 Start-up: every Numba kernel is compiled or loaded from its cache and run once by frames on
 synthetic inputs; then ``gc.collect(); gc.freeze()`` (a full collection of a large heap inside a
@@ -121,6 +122,19 @@ def frame_timings(
         "skipped": skipped,
         "frames": frames,
     }
+
+
+class WarmUpInterrupted(BaseException):
+    """SIGTERM or SIGINT during the warm-up. A BaseException, as KeyboardInterrupt is: the
+    compiler's own ``except Exception`` must not swallow it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signal_name = signal.Signals(signum).name
+
+
+def _end_warm_up(signum: int, _frame: object) -> None:
+    raise WarmUpInterrupted(signum)
 
 
 class Process:
@@ -339,12 +353,32 @@ class Process:
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            loop.add_signal_handler(sig, self.stop)
         t_start = time.perf_counter()
-        self.warm_up()
-        gc.collect()
-        gc.freeze()
+        log.info("warming_up")
+        # The warm-up holds the event loop (a cold cache compiles for minutes on a busy
+        # machine), so the loop's own handlers could not run before it ends: until they are in
+        # place a stop signal ends the warm-up where it is. The bus is not open yet: there is
+        # nobody to send the SHUTDOWN stop to.
+        stops = (signal.SIGTERM, signal.SIGINT)
+        for sig in stops:
+            signal.signal(sig, _end_warm_up)
+        try:
+            self.warm_up()
+            gc.collect()
+            gc.freeze()
+            for sig in stops:
+                loop.add_signal_handler(sig, self.stop)
+        except WarmUpInterrupted as exc:
+            for sig in stops:  # one stop is enough: a second one must not cut the close short
+                loop.remove_signal_handler(sig)
+                signal.signal(sig, signal.SIG_IGN)
+            self.notifier.stopping("shutting down during the warm-up")
+            log.info("shutdown", during="warm_up", signal=exc.signal_name,
+                     after_s=round(time.perf_counter() - t_start, 3), frames=0)
+            if self.recorder is not None:  # a valid recording without frames, not an empty file
+                self.recorder.start()
+                await asyncio.to_thread(self.recorder.close)
+            return 0
         if self.recorder is not None:
             # its threads (the writer, the live server's) start before SCHED_FIFO, so they
             # keep the normal policy: recording never competes with the frame loop
