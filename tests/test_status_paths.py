@@ -6,7 +6,12 @@ import socket
 import tempfile
 from pathlib import Path
 
-from augv.app.vehicle.status.paths import default_socket_path, find_socket_path, socket_candidates
+from augv.app.vehicle.status.paths import (
+    default_socket_path,
+    find_socket_path,
+    simulation_sockets,
+    socket_candidates,
+)
 
 
 def test_systemd_runtime_directory_comes_first() -> None:
@@ -51,3 +56,37 @@ def test_a_client_finds_the_socket_that_exists(tmp_path: Path) -> None:
         s.close()
         fallback.unlink(missing_ok=True)
         fallback.parent.rmdir()
+
+
+def test_a_running_simulations_socket_is_found_from_where_it_was_started(tmp_path: Path) -> None:
+    """``augv sim`` serves its process's status in its run directory: without any other augv
+    serving, a client started in the same directory finds it; a socket nobody serves is not."""
+    env = {"XDG_RUNTIME_DIR": str(tmp_path / "runtime")}
+    assert not (Path(tempfile.gettempdir()) / "augv-987654").exists()
+    served = tmp_path / "out" / "sim" / "loop-1km-seed1" / "status.sock"
+    stale = tmp_path / "out" / "sim" / "paper-fig8-seed8" / "status.sock"
+    for path in (served, stale):
+        path.parent.mkdir(parents=True)
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    dead = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        listener.bind(str(served))
+        listener.listen()
+        dead.bind(str(stale))  # bound, never listening: what a killed process leaves
+        dead.close()
+        assert simulation_sockets(tmp_path) == [served]
+        assert find_socket_path(env, uid=987654, cwd=tmp_path) == served
+        # another augv serving at a default path comes first
+        first = socket_candidates(env, uid=987654)[0]
+        first.parent.mkdir(parents=True)
+        other = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            other.bind(str(first))
+            other.listen()
+            assert find_socket_path(env, uid=987654, cwd=tmp_path) == first
+        finally:
+            other.close()
+    finally:
+        listener.close()
+    # nothing served any more: the first candidate, for the message that names it
+    assert simulation_sockets(tmp_path) == []

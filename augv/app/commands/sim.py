@@ -7,7 +7,9 @@ bus on loopback multicast, inside a private network namespace the command enters
 (:mod:`augv.app.sim.realtime`) — with a progress bar, a summary table, and a run directory
 (``--out DIR``, default ``out/sim/SCENARIO-seedN``) holding the process's configuration and log,
 the summary and the pictures. One seed per real-time run. Exit status 0 when the vehicle met
-nothing and the process ended cleanly (exit 0 after a SHUTDOWN stop on the bus), 1 otherwise.
+nothing and the process ended cleanly (exit 0 after a SHUTDOWN stop on the bus), 1 otherwise,
+130 on Ctrl-C (the summary of what happened until then). The process's status socket is the run
+directory's ``status.sock`` (printed at the start; ``augv status`` finds it from here).
 
 ``--fast`` runs the navigation frame in a closed loop with the world on simulated time, every
 device speaking its real bytes to the real decoders (``docs/simulation.md``), as fast as the

@@ -17,14 +17,24 @@ configuration that points it at simulated devices, and meets them as it meets re
   emergency stop;
 - the **road camera**'s datagrams on UDP to the process's ``[process] road_port``.
 
-The run watches the process through its status socket (``?WATCH``: a ``FRAME`` per frame, and a
-``MAP`` every second for the planned path), judges the world's truth with the fast mode's
-:class:`augv.world.judge.Judge` (every VCU tick, and every frame with the command the process
-reported), and fills the same :class:`augv.world.runlog.RunLog` as the fast mode, so the
-summary, the table and the pictures are the same. It ends as the judge decides (a contact, the
-route's end reached by the truth and the vehicle at rest, stuck), at the scenario's time limit,
-when the process exits, or on SIGINT/SIGTERM; then ``augv run`` gets SIGTERM and must end with
-exit status 0.
+``augv run`` starts first; its warm-up (every Numba kernel compiled or loaded, minutes on a
+cold cache on a busy machine) is waited for while the process lives and its CPU time grows (the
+progress shows it), and the world's own kernels warm up meanwhile. Once the process serves its
+status socket the world and its devices start: the scenario's time 0, as the fast mode's is its
+first frame.
+
+The run's end is judged from the process and the truth, whoever watches what: the fast mode's
+:class:`augv.world.judge.Judge` takes every VCU tick and every ``NAV_Command`` the VCU hears on
+the bus (the process's frames as it sent them), so it ends as the judge decides (a contact, the
+route's end reached by the truth and the vehicle at rest, stuck), at the scenario's time limit
+(its own timer), when the process exits, or on SIGINT/SIGTERM; then ``augv run`` gets SIGTERM
+and must end with exit status 0. The status socket (``?WATCH``: a ``FRAME`` per frame, and a
+``MAP`` every second for the planned path) fills the same :class:`augv.world.runlog.RunLog` as
+the fast mode with the frames up to the end, so the summary, the table and the pictures are the
+same; a stream the server drops (a client too slow: ``[status] queue_lines``, 4096 in
+``augv-sim.toml``) is opened again and the frames it skipped are counted in the summary's
+``realtime`` block. The progress comes from the run's own clock: a bar on a terminal, a line
+every 10 s elsewhere.
 
 The run directory holds ``augv.toml`` (the process's configuration: the base configuration with
 the simulated devices, the route and the scenario's overrides laid over it), ``route.csv``,
@@ -44,6 +54,7 @@ import functools
 import json
 import math
 import os
+import shlex
 import signal
 import socket
 import subprocess
@@ -85,9 +96,12 @@ ROAD_PORT = 5600
 NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
 INSIDE_ENV = "AUGV_SIM_NAMESPACE"
 MAP_EVERY = 10  # frames between MAP requests (one planned path a second, as the fast mode)
-READY_TIMEOUT_S = 120.0  # the process's warm-up compiles every kernel on a cold cache
+# The warm-up compiles every kernel on a cold cache: minutes on a busy machine. It is waited for
+# while the process lives and its CPU time grows; this long without any is a stalled process.
+WARM_UP_STALL_S = 120.0
 STOP_TIMEOUT_S = 15.0
 EVENT_PERIOD_S = 0.02
+WATCH_RETRY_S = 0.2
 
 
 # --- the namespace ------------------------------------------------------------------------------
@@ -149,6 +163,15 @@ def run_in_namespace(argv: list[str]) -> int:
         signal.signal(signal.SIGINT, previous)
 
 
+def _cpu_seconds(pid: int) -> float | None:
+    """User and system CPU time of process ``pid`` (every thread), or None once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 # --- one run -------------------------------------------------------------------------------------
 
 
@@ -163,14 +186,25 @@ class Outcome:
     lateness_ms: dict[str, float] = field(default_factory=dict)
     compute_ms: dict[str, float] = field(default_factory=dict)
     overruns: int = 0
+    warm_up_s: float | None = None  # from the process's start to its status socket
+    commands: int = 0  # NAV_Commands heard on the bus while the run went on
+    frames_logged: int = 0  # frames in the run's log (the summary's, the pictures'): the stream's
+    watch_drops: int = 0  # the status stream ended under the watcher, the process alive
+    frames_missed: int = 0  # frames the status stream skipped (its seq numbers)
+    signal: str | None = None  # the signal that interrupted the run
 
     def as_dict(self) -> dict[str, object]:
         return {"process_exit": self.process_exit, "last_command": list(self.last_command),
                 "frames": self.frames, "lateness_ms": self.lateness_ms,
-                "compute_ms": self.compute_ms, "overruns": self.overruns}
+                "compute_ms": self.compute_ms, "overruns": self.overruns,
+                "warm_up_s": self.warm_up_s, "commands": self.commands,
+                "frames_logged": self.frames_logged,
+                "watch_drops": self.watch_drops, "frames_missed": self.frames_missed,
+                "signal": self.signal}
 
 
-Progress = Callable[[FrameEntry, RunLog], None]
+Progress = Callable[[str, int], None]  # the run's state in a line, the waypoints reached
+Connection = tuple[asyncio.StreamReader, asyncio.StreamWriter]
 
 
 class RealTimeRun:
@@ -188,6 +222,7 @@ class RealTimeRun:
         base_config: Path = SIM_CONFIG,
         progress: Progress | None = None,
         process_args: tuple[str, ...] = (),
+        progress_period_s: float = 10.0,
     ) -> None:
         self.scenario = scenario
         self.cfg = cfg
@@ -196,8 +231,10 @@ class RealTimeRun:
         self.folder = folder
         self.base_config = base_config
         self.progress = progress
+        self.progress_period_s = progress_period_s
         self.process_args = process_args
         self.recording = folder / "run.mcap"
+        self.socket_path = folder / "status.sock"
         self.world = World(scenario, laser_models(cfg.nav, devices), cfg.nav.vehicle,
                            devices.vcu.wheelbase_m)
         route = scenario.local_route(cfg.nav)
@@ -212,9 +249,13 @@ class RealTimeRun:
         )
         self.judge = Judge.for_run(self.world, scenario, cfg.nav, devices.vcu.limits())
         self._t0 = 0.0
+        self._world_started = False
+        self._warming: tuple[float, float] = (0.0, 0.0)  # seconds since the start, CPU seconds
         self._last_frame: tuple[Any, Any] = (None, None)
+        self._last_seq: int | None = None
         self._stop = asyncio.Event()
         self._ended = ""
+        self._end_s = math.inf  # world time of the end: frames after it are not the run's
         self._supervision = ""
         self._codec: Any = None
         self._command_id = -1
@@ -240,6 +281,13 @@ class RealTimeRun:
             out.append(SimLaser(name, kind, ranges, port=port))
         return out
 
+    def _warm_world(self) -> None:
+        """Every scanner's ray cast and the clearance once, at the start pose."""
+        angles = np.linspace(-math.pi / 2, math.pi / 2, 181)
+        for name in self.cfg.lasers:
+            self.world.ranges(name, angles, 0.0)
+        self.world.clearance_m(0.0)
+
     def _reported(self, e: SimEpoch) -> SimEpoch:
         """The receiver's epoch under the timeline, and the fix it reports into the log."""
         e = self.world.reported_epoch(e)
@@ -254,7 +302,7 @@ class RealTimeRun:
         """After every VCU step: the world follows the plant; the truth is judged (once the
         run has ended the world stands as it ended)."""
         t = mono - self._t0
-        if t < self.world.time_s or self.judge.ended:
+        if t < self.world.time_s or self.judge.ended or self._ended:
             return
         self.world.apply_vehicle(state.vehicle, t)
         if self.judge.tick(t):
@@ -376,55 +424,120 @@ class RealTimeRun:
         self.log.frames[-1] = dataclasses.replace(self.log.frames[-1], goal_xy=goal,
                                                   path_xy=path)
 
-    async def _watch(self, socket_path: Path, run: asyncio.subprocess.Process) -> None:
-        """Every FRAME of the process into the log; the end of the run decided here."""
-        deadline = time.monotonic() + READY_TIMEOUT_S
-        while True:
-            if run.returncode is not None:
-                self._end("process_exit")
-                return
-            try:
-                reader, writer = await asyncio.open_unix_connection(str(socket_path))
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    self._end("no_status_socket")
-                    return
-                await asyncio.sleep(0.2)
-        writer.write(b'?WATCH={"enable":true}\n')
-        await writer.drain()
-        limit = self.scenario.spec.time_limit_s
-        try:
-            while True:
-                line = await reader.readline()
-                if not line:
-                    self._end("process_exit")
-                    return
-                obj = json.loads(line)
-                kind = obj.get("class")
-                if kind == "MAP":
-                    self._add_map(obj)
-                if kind != "FRAME":
-                    continue
-                if self._ended:  # ended on the world's side (a contact): the log ends there
-                    return
-                self._note_timings(obj)
-                entry = self._entry(obj)
-                self.log.add(entry)
-                if self.progress is not None:
-                    self.progress(entry, self.log)
-                if len(self.log.frames) % MAP_EVERY == 0:
-                    writer.write(b"?MAP;\n")  # answered before the next FRAME, mostly
-                ended = self.judge.frame(entry)
-                if not ended and entry.t_s >= limit:
-                    ended = "time_limit"
-                if ended:
-                    self._end(ended)
-                    return
-        finally:
-            writer.close()
+    async def _wait_ready(self, run: asyncio.subprocess.Process) -> Connection | None:
+        """The first connection to the process's status socket, there once its warm-up is done;
+        None when the run ended first (the process exited, a signal) or the process stalled:
+        alive, no CPU time for :data:`WARM_UP_STALL_S`."""
+        start = time.monotonic()
+        cpu, progressed = 0.0, start
+        while not self._stop.is_set():
             with contextlib.suppress(OSError):
-                await writer.wait_closed()
+                conn = await asyncio.open_unix_connection(str(self.socket_path))
+                self.outcome.warm_up_s = round(time.monotonic() - start, 3)
+                return conn
+            now = time.monotonic()
+            used = _cpu_seconds(run.pid)
+            if used is not None and used > cpu:
+                cpu, progressed = used, now
+            self._warming = (now - start, cpu)
+            if now - progressed > WARM_UP_STALL_S:
+                log.error("sim_process_stalled", after_s=round(now - start, 1),
+                          cpu_s=round(cpu, 2), without_cpu_s=WARM_UP_STALL_S)
+                self._end("no_status_socket")
+                return None
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._stop.wait(), 0.2)
+        return None
+
+    async def _watch(self, run: asyncio.subprocess.Process, conn: Connection | None) -> None:
+        """Every FRAME of the process into the log, for as long as the process runs: a stream
+        that ends under the watcher (the server dropped it as too slow) is opened again and
+        the frames it skipped are counted. The run's end is decided elsewhere (the bus, the
+        truth, the process, the clock), never by this stream."""
+        while True:
+            if conn is None:
+                try:
+                    conn = await asyncio.open_unix_connection(str(self.socket_path))
+                except OSError:
+                    if run.returncode is not None:
+                        return
+                    await asyncio.sleep(WATCH_RETRY_S)
+                    continue
+            reader, writer = conn
+            conn = None
+            why = "end of stream"
+            try:
+                writer.write(b'?WATCH={"enable":true}\n')
+                await writer.drain()
+                await self._read(reader, writer)
+            except (OSError, ValueError) as exc:  # a reset connection, a line cut short
+                why = repr(exc)
+            finally:
+                writer.close()
+                with contextlib.suppress(OSError):
+                    await writer.wait_closed()
+            if run.returncode is not None or self._ended:
+                return
+            self.outcome.watch_drops += 1
+            log.warning("sim_watch_dropped", why=why, drops=self.outcome.watch_drops,
+                        note="the status stream is opened again")
+
+    async def _read(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        while True:
+            line = await reader.readline()
+            if not line:
+                return
+            obj = json.loads(line)
+            kind = obj.get("class")
+            if kind == "MAP":
+                self._add_map(obj)
+            if kind != "FRAME":
+                continue
+            seq = obj.get("seq")
+            if isinstance(seq, int):
+                if self._last_seq is not None and seq > self._last_seq + 1:
+                    self.outcome.frames_missed += seq - self._last_seq - 1
+                self._last_seq = seq
+            self._note_timings(obj)
+            if float(obj["time"]) - self._t0 > self._end_s:
+                continue  # after the end (the stream lags the bus): not the run's
+            entry = self._entry(obj)
+            self.log.add(entry)
+            if len(self.log.frames) % MAP_EVERY == 0:
+                writer.write(b"?MAP;\n")  # answered before the next FRAME, mostly
+
+    async def _process_exit(self, run: asyncio.subprocess.Process) -> None:
+        await run.wait()
+        self._end("process_exit")
+
+    async def _time_limit(self) -> None:
+        await asyncio.sleep(max(0.0, self._t0 + self.scenario.spec.time_limit_s
+                                - time.monotonic()))
+        self._end("time_limit")
+
+    async def _ticker(self) -> None:
+        """The progress, every ``progress_period_s``, whatever the status stream does."""
+        if self.progress is None:
+            return
+        while True:
+            self.progress(*self.state_line())
+            await asyncio.sleep(self.progress_period_s)
+
+    def state_line(self) -> tuple[str, int]:
+        """The run's state in a line (the truth, the bus), and the waypoints the truth reached."""
+        if not self._world_started:
+            waited, cpu = self._warming
+            return f"augv run warming up {waited:5.0f} s (cpu {cpu:.0f} s)", 0
+        t = self.now()
+        p = self.world.pose_at(min(t, self.world.time_s))
+        mode, reason = self.outcome.last_command
+        what = mode if mode == "DRIVE" else reason or "waiting for the first command"
+        done = self.judge.reached
+        line = (f"t {t:6.1f} s  {p.speed_mps:4.1f} m/s  {what:<20} "
+                f"waypoint {done}/{self.log.waypoints_total}  {self.judge.odometer_m:7.1f} m")
+        if self.outcome.watch_drops:
+            line += f"  (status stream reopened {self.outcome.watch_drops}x)"
+        return line, done
 
     def _note_timings(self, frame: dict[str, Any]) -> None:
         timings = frame.get("timings") or {}
@@ -436,46 +549,54 @@ class RealTimeRun:
     def _end(self, why: str) -> None:
         if not self._ended:
             self._ended = why
+            self._end_s = self.now() if self._world_started else 0.0
             log.info("sim_run_ending", why=why)
         self._stop.set()
 
-    def request_stop(self) -> None:
-        """SIGINT/SIGTERM: end the run as at its time limit."""
+    def request_stop(self, signum: int = signal.SIGINT) -> None:
+        """SIGINT/SIGTERM: end the run now (its summary is what happened until then)."""
+        if self.outcome.signal is None:
+            self.outcome.signal = signal.Signals(signum).name
         self._end("interrupted")
 
+    @property
+    def interrupted_by(self) -> int | None:
+        """The number of the signal that interrupted the run, or None."""
+        return None if self.outcome.signal is None else int(signal.Signals[self.outcome.signal])
+
     async def run(self) -> RunLog:
+        """The process first; once it serves its status (its warm-up done, however long that
+        takes) the world and its devices: the scenario's time 0 is when the process is up, as
+        the fast mode's is its first frame. Ends as :meth:`_end` is told, then the process gets
+        SIGTERM."""
         config = self.write_config()
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, self.request_stop)
-        await self.sim.start()
-        self._t0 = self.sim.t0
-        can_cfg = CanConfig(interface="udp_multicast", channel=GROUP, port=CAN_PORT)
-        vcu = SimVcu(self.devices.vcu, can_cfg, vehicle=self.world.initial_vehicle(),
-                     on_tick=self._on_tick, on_frame=self._on_frame)
-        self._codec = vcu.codec
-        self._command_id = vcu.codec.frame_id(COMMAND)
+            loop.add_signal_handler(sig, self.request_stop, sig)
         tasks: list[asyncio.Task[None]] = []
         out = (self.folder / "augv-run.log").open("wb")
         run: asyncio.subprocess.Process | None = None
         try:
-            async with vcu:
-                tasks.append(asyncio.create_task(self._events(vcu), name="sim-events"))
-                if self.world.road_lines:
-                    tasks.append(asyncio.create_task(self._camera(), name="sim-camera"))
-                socket_path = self.folder / "status.sock"
-                record = ["--record", str(self.recording.resolve()),
-                          "--record-meta", f"scenario={self.scenario.name}",
-                          "--record-meta", f"seed={self.seed}"]
-                run = await asyncio.create_subprocess_exec(
-                    sys.executable, "-m", "augv", "run", "--config", str(config),
-                    "--status-socket", str(socket_path), *record, *self.process_args,
-                    stdout=out, stderr=subprocess.STDOUT, cwd=self.folder,
-                    preexec_fn=functools.partial(_die_with_parent, os.getpid()),
-                )
-                watcher = asyncio.create_task(self._watch(socket_path, run), name="sim-watch")
-                tasks.append(watcher)
-                await self._stop.wait()
+            record = ["--record", str(self.recording.resolve()),
+                      "--record-meta", f"scenario={self.scenario.name}",
+                      "--record-meta", f"seed={self.seed}"]
+            run = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "augv", "run", "--config", str(config),
+                "--status-socket", str(self.socket_path), *record, *self.process_args,
+                stdout=out, stderr=subprocess.STDOUT, cwd=self.folder,
+                preexec_fn=functools.partial(_die_with_parent, os.getpid()),
+            )
+            tasks.append(asyncio.create_task(self._process_exit(run), name="sim-process"))
+            tasks.append(asyncio.create_task(self._ticker(), name="sim-progress"))
+            # the world's own kernels too, meanwhile: loaded or compiled at the first scan they
+            # would stall every device at the start of the run
+            warm = asyncio.create_task(asyncio.to_thread(self._warm_world), name="sim-warm-up")
+            tasks.append(warm)
+            conn = await self._wait_ready(run)
+            if conn is not None:
+                await warm
+                await self._drive(run, conn, tasks)
+            else:
                 await self._stop_process(run)
         finally:
             if run is not None and run.returncode is None:
@@ -486,14 +607,41 @@ class RealTimeRun:
             for task in tasks:
                 with contextlib.suppress(asyncio.CancelledError, Exception):
                     await task
-            await self.sim.stop()
+            if self._world_started:
+                await self.sim.stop()
             out.close()
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
         self.log.ended = self._ended
         self.log.verdict = self.judge.verdict()
+        self.outcome.frames_logged = len(self.log.frames)
         self._add_truth()
         return self.log
+
+    async def _drive(self, run: asyncio.subprocess.Process, conn: Connection,
+                     tasks: list[asyncio.Task[None]]) -> None:
+        """The world and its devices around the ready process, until the run ends; then the
+        process is stopped while the bus is still there to hear its SHUTDOWN."""
+        await self.sim.start()
+        self._t0 = self.sim.t0
+        self._world_started = True
+        can_cfg = CanConfig(interface="udp_multicast", channel=GROUP, port=CAN_PORT)
+        vcu = SimVcu(self.devices.vcu, can_cfg, vehicle=self.world.initial_vehicle(),
+                     on_tick=self._on_tick, on_frame=self._on_frame)
+        self._codec = vcu.codec
+        self._command_id = vcu.codec.frame_id(COMMAND)
+        async with vcu:
+            tasks.append(asyncio.create_task(self._events(vcu), name="sim-events"))
+            if self.world.road_lines:
+                tasks.append(asyncio.create_task(self._camera(), name="sim-camera"))
+            tasks.append(asyncio.create_task(self._time_limit(), name="sim-limit"))
+            watcher = asyncio.create_task(self._watch(run, conn), name="sim-watch")
+            tasks.append(watcher)
+            await self._stop.wait()
+            await self._stop_process(run)
+            # the frames the stream still held up to the end (it ends with the process)
+            with contextlib.suppress(TimeoutError, Exception):
+                await asyncio.wait_for(asyncio.shield(watcher), 2.0)
 
     def _add_truth(self) -> None:
         """The world's truth into the process's recording, beside its estimate: the scene,
@@ -513,13 +661,30 @@ class RealTimeRun:
             log.error("sim_truth_not_recorded", path=str(self.recording), error=repr(exc))
 
     def _on_frame(self, frame_id: int, data: bytes, now: float) -> None:
-        """Every NAV_Command the VCU hears: the last one's mode and reason, from the bus."""
+        """Every NAV_Command the VCU hears: the last one's mode and reason, from the bus; while
+        the run goes on each is a frame of the process for the judge, with the truth then (what
+        the process did, whoever watches its status)."""
         if frame_id != self._command_id:
             return
         decoded = self._codec.decode(frame_id, data)
-        if decoded is not None and not decoded.out_of_range:
-            self.outcome.last_command = (str(decoded.signals["Mode"]),
-                                         str(decoded.signals["StopReason"]))
+        if decoded is None or decoded.out_of_range:
+            return
+        mode, reason = str(decoded.signals["Mode"]), str(decoded.signals["StopReason"])
+        self.outcome.last_command = (mode, reason)
+        if self._ended:
+            return
+        self.outcome.commands += 1
+        t = now - self._t0
+        p = self.world.pose_at(min(t, self.world.time_s))
+        ended = self.judge.frame(FrameEntry(
+            t_s=t, x_m=p.x_m, y_m=p.y_m, yaw_rad=p.yaw_rad, speed_mps=p.speed_mps,
+            odometer_m=self.judge.odometer_m, on_road=True, clearance_m=math.inf, mode=mode,
+            heading_deg=float(decoded.signals["Heading"]),
+            speed_cmd_mps=float(decoded.signals["Speed"]), stop_reason=reason,
+            step_s=math.nan, arrived=reason == "ARRIVED",
+        ))
+        if ended:
+            self._end(ended)
 
     async def _stop_process(self, run: asyncio.subprocess.Process) -> None:
         if run.returncode is None:
@@ -539,7 +704,8 @@ class RealTimeRun:
 
 
 class _Bar:
-    """A progress bar on a terminal (rich), a line every ten seconds elsewhere."""
+    """A progress bar on a terminal (rich), refreshed every second; a line every ten seconds
+    elsewhere. Fed by the run's own clock, not by the frames it sees."""
 
     def __init__(self, scenario: Scenario, total: int) -> None:
         from rich.console import Console
@@ -548,9 +714,10 @@ class _Bar:
         self.console = Console(stderr=True)
         self.scenario = scenario
         self.total = max(1, total)
-        self.next_line_s = 0.0
         self.progress: Progress | None = None
+        self.period_s = 10.0
         if self.console.is_terminal:
+            self.period_s = 1.0
             self.progress = Progress(
                 TextColumn("[bold]{task.description}"), BarColumn(),
                 TextColumn("{task.fields[state]}"), TimeElapsedColumn(),
@@ -567,16 +734,11 @@ class _Bar:
         if self.progress is not None:
             self.progress.stop()
 
-    def __call__(self, entry: FrameEntry, log: RunLog) -> None:
-        done = entry.reached  # by the truth
-        state = (f"t {entry.t_s:6.1f} s  {entry.speed_mps:4.1f} m/s  "
-                 f"{entry.mode if entry.mode == 'DRIVE' else entry.stop_reason:<20} "
-                 f"waypoint {done}/{log.waypoints_total}  {entry.odometer_m:7.1f} m")
+    def __call__(self, state: str, done: int) -> None:
         if self.progress is not None:
             self.progress.update(self.task, completed=done, state=state)
-        elif entry.t_s >= self.next_line_s:
+        else:
             print(f"augv sim: {self.scenario.name}: {state}", file=sys.stderr, flush=True)
-            self.next_line_s = entry.t_s + 10.0
 
 
 def drive(
@@ -591,14 +753,18 @@ def drive(
 ) -> int:
     """One real-time run inside the namespace: progress, then the summary (a table, or JSON),
     ``summary.json`` and the pictures in ``folder``. Exit status 0 when the vehicle met nothing
-    and the process ended cleanly (exit 0, a SHUTDOWN stop the last command on the bus)."""
+    and the process ended cleanly (exit 0, a SHUTDOWN stop the last command on the bus); 128 +
+    the signal's number when SIGINT (130) or SIGTERM ended the run early."""
     from augv.app.sim.pictures import draw_run
     from augv.app.sim.table import print_table
     from augv.world.runlog import summarise
 
     runner = RealTimeRun(scenario, cfg, devices, seed, folder, base_config=base_config)
+    socket = shlex.quote(str(runner.socket_path.resolve()))
+    print(f"augv sim: the process's status: augv status --socket {socket} (or augv watch "
+          f"--socket {socket})", file=sys.stderr, flush=True)
     with _Bar(scenario, runner.log.waypoints_total) as bar:
-        runner.progress = bar
+        runner.progress, runner.progress_period_s = bar, bar.period_s
         log_ = asyncio.run(runner.run())
     summary = summarise(log_)
     summary["realtime"] = runner.outcome.as_dict()
@@ -616,12 +782,21 @@ def drive(
         print(f"augv run: exit {o.process_exit}, last command on the bus "
               f"{' '.join(o.last_command) or 'none'}; {o.frames} frames, {o.overruns} overruns, "
               f"wake lateness p99 {o.lateness_ms.get('p99', '-')} ms, "
-              f"step p99 {o.compute_ms.get('p99', '-')} ms")
+              f"step p99 {o.compute_ms.get('p99', '-')} ms, warm-up {o.warm_up_s} s")
+        if o.watch_drops or o.frames_missed:
+            print(f"augv sim: the status stream was dropped {o.watch_drops}x and reopened; "
+                  f"{o.frames_missed} frames are missing from the summary's frame counts "
+                  f"({len(log_.frames)} of them in it; the judge heard {o.commands} commands "
+                  "on the bus)")
+        if o.signal is not None:
+            print(f"augv sim: interrupted ({o.signal}) at t {summary['time_s']} s")
         written = ["augv.toml", "augv-run.log"]
         if runner.recording.exists():
             written.append(runner.recording.name)
         written += ["summary.json", *(p.name for p in pictures)]
         print(f"augv sim: run directory {folder} ({', '.join(written)})")
+    if runner.interrupted_by is not None:
+        return 128 + runner.interrupted_by  # as a shell reports a command a signal ended
     clean = runner.outcome.process_exit == 0 and runner.outcome.last_command == ("STOP",
                                                                                  "SHUTDOWN")
     collided = int(summary["collisions"]) > 0  # type: ignore[call-overload]

@@ -68,7 +68,8 @@ class StatusClient:
         p = self.path
         if isinstance(exc, FileNotFoundError):
             return (f"no status socket at {p}: augv is not running, or it serves another path "
-                    "(give --socket PATH)")
+                    "(give --socket PATH; augv sim's is its run directory's status.sock, found "
+                    "without --socket from the directory it was started in)")
         if isinstance(exc, PermissionError):
             return f"permission denied connecting to {p}: the socket's group may connect"
         if isinstance(exc, ConnectionRefusedError):

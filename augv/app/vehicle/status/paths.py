@@ -1,18 +1,21 @@
 """Where the status socket is: the default path, the candidates a client tries, and the ``[status]``
-configuration of the server (``docs/status.md``).
+configuration of the server (``docs/status.md``); a running ``augv sim``'s socket in its run
+directory (``out/sim/<scenario>-seed<N>/status.sock``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import socket
 import stat
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
 SOCKET_NAME = "status.sock"
-
+SIM_RUNS = Path("out") / "sim"  # augv sim's run directories, under the working directory
 
 
 def default_socket_path(
@@ -51,13 +54,36 @@ def socket_candidates(
     return list(dict.fromkeys(out))
 
 
+def simulation_sockets(cwd: Path | None = None) -> list[Path]:
+    """The status sockets of the simulations running from ``cwd`` (default: the working
+    directory): ``out/sim/*/status.sock`` that a process serves, the newest first."""
+    found = []
+    for path in (cwd or Path.cwd()).joinpath(SIM_RUNS).glob(f"*/{SOCKET_NAME}"):
+        with contextlib.suppress(OSError):
+            st = path.lstat()
+            if stat.S_ISSOCK(st.st_mode) and _served(path):
+                found.append((st.st_mtime, path))
+    return [path for _, path in sorted(found, reverse=True)]
+
+
+def _served(path: Path) -> bool:
+    probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    probe.setblocking(False)
+    try:
+        return probe.connect_ex(str(path)) in (0, errno.EAGAIN, errno.EINPROGRESS)
+    finally:
+        probe.close()
+
+
 def find_socket_path(
-    environ: Mapping[str, str] | None = None, uid: int | None = None
+    environ: Mapping[str, str] | None = None, uid: int | None = None, cwd: Path | None = None
 ) -> Path:
-    """The first candidate (:func:`socket_candidates`) that is a socket, else the first one."""
+    """The first candidate (:func:`socket_candidates`) that is a socket, else the newest running
+    simulation's from ``cwd`` (:func:`simulation_sockets`), else the first candidate."""
     candidates = socket_candidates(environ, uid)
     for path in candidates:
         with contextlib.suppress(OSError):
             if stat.S_ISSOCK(path.lstat().st_mode):
                 return path
-    return candidates[0]
+    sims = simulation_sockets(cwd)
+    return sims[0] if sims else candidates[0]
