@@ -23,9 +23,13 @@ def _events(out: Path) -> list[dict[str, object]]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("sigs", [
+    [signal.SIGTERM], [signal.SIGINT],
+    # Ctrl-C at augv sim's terminal reaches the process, and augv sim's SIGTERM follows it
+    [signal.SIGINT, signal.SIGTERM],
+], ids=["term", "int", "int-then-term"])
 def test_a_stop_signal_during_the_warm_up_ends_the_process_there(
-    tmp_path: Path, sig: signal.Signals,
+    tmp_path: Path, sigs: list[signal.Signals],
 ) -> None:
     config = tmp_path / "augv.toml"
     # the bus never leaves the process (a virtual one), in case the warm-up were over early
@@ -47,7 +51,9 @@ def test_a_stop_signal_during_the_warm_up_ends_the_process_there(
             assert time.monotonic() < deadline, "the warm-up never started"
             time.sleep(0.1)
         time.sleep(1.0)  # inside the compilation
-        proc.send_signal(sig)
+        for sig in sigs:
+            proc.send_signal(sig)
+            time.sleep(0.05)
         # ended by the signal, not by the end of the warm-up (a bound, not a timing)
         assert proc.wait(60.0) == 0, out.read_text()[-3000:]
     finally:
@@ -58,7 +64,7 @@ def test_a_stop_signal_during_the_warm_up_ends_the_process_there(
     kinds = [e.get("event") for e in events]
     assert "ready" not in kinds and "frame_failed" not in kinds, kinds
     shutdown = next(e for e in events if e.get("event") == "shutdown")
-    assert shutdown["during"] == "warm_up" and shutdown["signal"] == sig.name
+    assert shutdown["during"] == "warm_up" and shutdown["signal"] == sigs[0].name
     assert "Traceback" not in out.read_text()
     # the recording is a finished MCAP file: its metadata, no frame
     from mcap.reader import make_reader

@@ -213,7 +213,7 @@ def test_a_dropped_watcher_is_noticed_and_the_run_ends_all_the_same(
     run_dir = tmp_path / "run"
     proc = _start(scenario, run_dir, "--config", str(config))
     with _ended_at_exit(proc, run_dir):
-        _wait_event(proc, run_dir, "status_client_connected")
+        _wait_event(proc, run_dir, "vcu_state_stream")  # the world has started
         inner = _inner_sim(proc.pid)
         os.kill(inner, signal.SIGSTOP)
         try:

@@ -59,6 +59,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -170,6 +171,32 @@ def _cpu_seconds(pid: int) -> float | None:
     except (OSError, IndexError):
         return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _in_daemon_thread(fn: Callable[[], None]) -> asyncio.Future[None]:
+    """``fn()`` in a daemon thread: a run that ends meanwhile (Ctrl-C) does not wait for it, as
+    it would for the loop's default executor."""
+    loop = asyncio.get_running_loop()
+    done: asyncio.Future[None] = loop.create_future()
+
+    def settle(exc: BaseException | None) -> None:
+        if not done.done():
+            if exc is None:
+                done.set_result(None)
+            else:
+                done.set_exception(exc)
+
+    def target() -> None:
+        outcome: BaseException | None = None
+        try:
+            fn()
+        except BaseException as exc:  # handed to the loop, raised where it is awaited
+            outcome = exc
+        with contextlib.suppress(RuntimeError):  # the loop is gone: nobody waits any more
+            loop.call_soon_threadsafe(settle, outcome)
+
+    threading.Thread(target=target, name="sim-warm-up", daemon=True).start()
+    return done
 
 
 # --- one run -------------------------------------------------------------------------------------
@@ -472,6 +499,9 @@ class RealTimeRun:
                 await self._read(reader, writer)
             except (OSError, ValueError) as exc:  # a reset connection, a line cut short
                 why = repr(exc)
+            except Exception as exc:  # a frame this watcher cannot read: said, and read on
+                log.exception("sim_watch_failed", error=repr(exc))
+                why = repr(exc)
             finally:
                 writer.close()
                 with contextlib.suppress(OSError):
@@ -499,8 +529,9 @@ class RealTimeRun:
                     self.outcome.frames_missed += seq - self._last_seq - 1
                 self._last_seq = seq
             self._note_timings(obj)
-            if float(obj["time"]) - self._t0 > self._end_s:
-                continue  # after the end (the stream lags the bus): not the run's
+            t = float(obj["time"]) - self._t0
+            if t < 0.0 or t > self._end_s:
+                continue  # before the world started, after the end (the stream lags the bus)
             entry = self._entry(obj)
             self.log.add(entry)
             if len(self.log.frames) % MAP_EVERY == 0:
@@ -560,6 +591,11 @@ class RealTimeRun:
         self._end("interrupted")
 
     @property
+    def world_started(self) -> bool:
+        """The process came up and the world with it (the scenario's time runs)."""
+        return self._world_started
+
+    @property
     def interrupted_by(self) -> int | None:
         """The number of the signal that interrupted the run, or None."""
         return None if self.outcome.signal is None else int(signal.Signals[self.outcome.signal])
@@ -590,11 +626,10 @@ class RealTimeRun:
             tasks.append(asyncio.create_task(self._ticker(), name="sim-progress"))
             # the world's own kernels too, meanwhile: loaded or compiled at the first scan they
             # would stall every device at the start of the run
-            warm = asyncio.create_task(asyncio.to_thread(self._warm_world), name="sim-warm-up")
-            tasks.append(warm)
+            warm = _in_daemon_thread(self._warm_world)
             conn = await self._wait_ready(run)
             if conn is not None:
-                await warm
+                await asyncio.shield(warm)
                 await self._drive(run, conn, tasks)
             else:
                 await self._stop_process(run)
@@ -789,7 +824,9 @@ def drive(
                   f"({len(log_.frames)} of them in it; the judge heard {o.commands} commands "
                   "on the bus)")
         if o.signal is not None:
-            print(f"augv sim: interrupted ({o.signal}) at t {summary['time_s']} s")
+            when = (f"at t {summary['time_s']} s" if runner.world_started else
+                    "during the process's warm-up, before the world started")
+            print(f"augv sim: interrupted ({o.signal}) {when}")
         written = ["augv.toml", "augv-run.log"]
         if runner.recording.exists():
             written.append(runner.recording.name)

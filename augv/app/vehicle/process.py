@@ -133,10 +133,6 @@ class WarmUpInterrupted(BaseException):
         self.signal_name = signal.Signals(signum).name
 
 
-def _end_warm_up(signum: int, _frame: object) -> None:
-    raise WarmUpInterrupted(signum)
-
-
 class Process:
     """``augv run``: see the module docstring. :meth:`run` until SIGTERM/SIGINT or ``stop()``."""
 
@@ -357,20 +353,30 @@ class Process:
         log.info("warming_up")
         # The warm-up holds the event loop (a cold cache compiles for minutes on a busy
         # machine), so the loop's own handlers could not run before it ends: until they are in
-        # place a stop signal ends the warm-up where it is. The bus is not open yet: there is
+        # place a stop signal ends the warm-up where it is (the first one; any later one, and
+        # one after the warm-up, only asks the loop to stop). The bus is not open yet: there is
         # nobody to send the SHUTDOWN stop to.
+        warming = [True]
+
+        def on_stop_signal(signum: int, _frame: object) -> None:
+            self.stop()
+            if warming[0]:
+                warming[0] = False
+                raise WarmUpInterrupted(signum)
+
         stops = (signal.SIGTERM, signal.SIGINT)
         for sig in stops:
-            signal.signal(sig, _end_warm_up)
+            signal.signal(sig, on_stop_signal)
         try:
             self.warm_up()
             gc.collect()
             gc.freeze()
-            for sig in stops:
-                loop.add_signal_handler(sig, self.stop)
+            warming[0] = False
         except WarmUpInterrupted as exc:
-            for sig in stops:  # one stop is enough: a second one must not cut the close short
-                loop.remove_signal_handler(sig)
+            # ignored from here on: one stop is enough, and a handler of Python's is put back to
+            # the default action while the interpreter exits, where a second signal (augv sim's
+            # SIGTERM after a Ctrl-C) would kill the process
+            for sig in stops:
                 signal.signal(sig, signal.SIG_IGN)
             self.notifier.stopping("shutting down during the warm-up")
             log.info("shutdown", during="warm_up", signal=exc.signal_name,
@@ -379,6 +385,8 @@ class Process:
                 self.recorder.start()
                 await asyncio.to_thread(self.recorder.close)
             return 0
+        for sig in stops:
+            loop.add_signal_handler(sig, self.stop)
         if self.recorder is not None:
             # its threads (the writer, the live server's) start before SCHED_FIFO, so they
             # keep the normal policy: recording never competes with the frame loop
