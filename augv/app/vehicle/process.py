@@ -21,7 +21,8 @@ Safety: a frame that raises sends STOP with ``INTERNAL_ERROR`` (and starts from 
 a frame whose computation overran its budget sends STOP with ``OVERRUN`` instead of its late
 command; the step itself stops the vehicle on stale inputs. Until the first frame in which every
 input was seen, STOP frames say ``STARTUP``. SIGTERM or SIGINT: a STOP with ``SHUTDOWN`` is the
-first thing sent, then ``STOPPING=1``, the devices are closed, exit 0.
+first thing sent, then ``STOPPING=1``, the devices are closed, exit 0. During the warm-up (the
+bus not yet open) the signal ends it where it is: ``STOPPING=1``, exit 0.
 
 Start-up: every Numba kernel is compiled or loaded from its cache and run once by frames on
 synthetic inputs; then ``gc.collect(); gc.freeze()`` (a full collection of a large heap inside a
@@ -121,6 +122,15 @@ def frame_timings(
         "skipped": skipped,
         "frames": frames,
     }
+
+
+class WarmUpInterrupted(BaseException):
+    """SIGTERM or SIGINT during the warm-up. A BaseException, as KeyboardInterrupt is: the
+    compiler's own ``except Exception`` must not swallow it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signal_name = signal.Signals(signum).name
 
 
 class Process:
@@ -339,12 +349,44 @@ class Process:
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            loop.add_signal_handler(sig, self.stop)
         t_start = time.perf_counter()
-        self.warm_up()
-        gc.collect()
-        gc.freeze()
+        log.info("warming_up")
+        # The warm-up holds the event loop (a cold cache compiles for minutes on a busy
+        # machine), so the loop's own handlers could not run before it ends: until they are in
+        # place a stop signal ends the warm-up where it is (the first one; any later one, and
+        # one after the warm-up, only asks the loop to stop). The bus is not open yet: there is
+        # nobody to send the SHUTDOWN stop to.
+        warming = [True]
+
+        def on_stop_signal(signum: int, _frame: object) -> None:
+            self.stop()
+            if warming[0]:
+                warming[0] = False
+                raise WarmUpInterrupted(signum)
+
+        stops = (signal.SIGTERM, signal.SIGINT)
+        for sig in stops:
+            signal.signal(sig, on_stop_signal)
+        try:
+            self.warm_up()
+            gc.collect()
+            gc.freeze()
+            warming[0] = False
+        except WarmUpInterrupted as exc:
+            # ignored from here on: one stop is enough, and a handler of Python's is put back to
+            # the default action while the interpreter exits, where a second signal (augv sim's
+            # SIGTERM after a Ctrl-C) would kill the process
+            for sig in stops:
+                signal.signal(sig, signal.SIG_IGN)
+            self.notifier.stopping("shutting down during the warm-up")
+            log.info("shutdown", during="warm_up", signal=exc.signal_name,
+                     after_s=round(time.perf_counter() - t_start, 3), frames=0)
+            if self.recorder is not None:  # a valid recording without frames, not an empty file
+                self.recorder.start()
+                await asyncio.to_thread(self.recorder.close)
+            return 0
+        for sig in stops:
+            loop.add_signal_handler(sig, self.stop)
         if self.recorder is not None:
             # its threads (the writer, the live server's) start before SCHED_FIFO, so they
             # keep the normal policy: recording never competes with the frame loop
