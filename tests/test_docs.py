@@ -39,3 +39,18 @@ def test_nothing_outside_the_repository_is_cited(doc: Path) -> None:
     text = doc.read_text()
     for outside in ("DESIGN.md", "../shared", "/work/"):
         assert outside not in text, f"{doc.name} cites {outside}"
+
+
+def test_one_table_of_cell_classes_is_the_cores() -> None:
+    """docs/status.md's table of cell classes is the core's :class:`CellClass`, and the
+    recording's ``/grid/classes`` is documented by it, not by a table of its own."""
+    from augv.core.costmap import CELL_CLASS_NAMES, CellClass, Terrain
+
+    text = (ROOT / "docs" / "status.md").read_text()
+    table = text[text.index("The one table of cell classes"):]
+    rows = re.findall(r"^\| (\d+) \| ([\w-]+) \|", table.split("\n\n", 2)[1], re.M)
+    assert {int(k): v for k, v in rows} == CELL_CLASS_NAMES
+    assert {(c.name, c.value) for c in CellClass} >= {(t.name, t.value) for t in Terrain}
+    recording = (ROOT / "docs" / "recording.md").read_text()
+    row = next(line for line in recording.splitlines() if line.startswith("| `/grid/classes`"))
+    assert "(status.md#map)" in row and not re.search(r"\d (road|cross-country)", row)

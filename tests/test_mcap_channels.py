@@ -9,6 +9,7 @@ and the geometry checked against the frame record with scipy's rotations."""
 
 from __future__ import annotations
 
+import base64
 import itertools
 import json
 import math
@@ -33,6 +34,7 @@ from augv.core.grid import Grid
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.resources import shipped_path
+from augv.core.roads import RoadCentroids
 from tests.frame_world import VEHICLE, WHOLE, Loop
 from tests.fusion_world import Box, World
 
@@ -47,7 +49,7 @@ class Run:
         self.fixes: list[GpsFix] = []
 
 
-def _record(path: Path, frames: int = FRAMES) -> Run:
+def _record(path: Path, frames: int = FRAMES, road: bool = False) -> Run:
     loop = Loop(World(boxes=[Box(25.0, 26.0, -1.0, 3.0, 1.5)]),
                 route=[(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)])
     meta, files = run_metadata(command="test", cfg=WHOLE, config_path=shipped_path("augv.toml"))
@@ -55,7 +57,10 @@ def _record(path: Path, frames: int = FRAMES) -> Run:
     rec.start()
     run = Run()
     for k in range(frames):
-        inputs = loop.inputs()
+        # a road straight ahead, seen by the camera this frame
+        over = {"roads": RoadCentroids(np.array([[4.0, 0.0], [30.0, 0.0]]), loop.t, k)} \
+            if road else {}
+        inputs = loop.inputs(**over)
         for name, scan in inputs.scans.items():
             assert isinstance(scan, Scan)
             rec.scan(name, scan)
@@ -63,7 +68,7 @@ def _record(path: Path, frames: int = FRAMES) -> Run:
         assert inputs.fix is not None
         rec.fix(inputs.fix)
         run.fixes.append(inputs.fix)
-        command = loop.frame()
+        command = loop.frame(**over)
         record = loop.records[-1]
         run.records.append(record)
         rec.frame(k + 1, inputs, record, command, command, tick_s=inputs.now_s, overrun=False,
@@ -163,9 +168,12 @@ def test_protobuf_messages_decode_with_the_schemas_in_the_file(recorded: Any) ->
         # row r is x_min + (r + 0.5) res ahead, column c y_max - (c + 0.5) res to the left
         assert x == pytest.approx(3.0 + (r + 0.5) * 0.2) and y == pytest.approx(
             7.5 - (c + 0.5) * 0.2)
+    seen: set[int] = set()
     for (_, obj), record in zip(by["/grid/classes"], run.records, strict=True):
-        assert np.array_equal(np.frombuffer(obj.data, np.uint8).reshape(grid.shape),
-                              record.classes)
+        cells = np.frombuffer(obj.data, np.uint8).reshape(grid.shape)
+        assert np.array_equal(cells, _classes(record))
+        seen |= set(np.unique(cells).tolist())
+    assert {LEGEND["obstacle"], LEGEND["c-space"]} <= seen  # the box, and around it
     # the mounts: the transform's rotation is the mount's Rz(yaw) Ry(pitch) Rx(roll)
     mounts = {o.child_frame_id: o for _, o in by["/tf"] if o.parent_frame_id == "vehicle"}
     for name in ("front", "terrain"):
@@ -200,6 +208,46 @@ def test_protobuf_messages_decode_with_the_schemas_in_the_file(recorded: Any) ->
             s = ents["goal"].spheres[0].pose.position
             assert (s.x, s.y) == pytest.approx(grid.cell_centre(*record.goal))
         assert ents["vehicle"].cubes[0].size.x == VEHICLE.vehicle.length_m
+
+
+# the class numbers of the status MAP's legend (docs/status.md), written out here
+LEGEND = {"cross-country": 0, "road": 1, "trench": 2, "obstacle": 3, "c-space": 4, "unknown": 5}
+
+
+def _classes(record: FrameRecord) -> np.ndarray:
+    """Each cell's class from the frame's cost map, the one that matters most winning."""
+    cm = record.costmap
+    out = np.full(cm.cost.shape, LEGEND["cross-country"], np.uint8)
+    for name, mask in (("road", cm.road), ("trench", cm.trench), ("c-space", cm.cspace),
+                       ("obstacle", cm.obstacle)):
+        out[mask] = LEGEND[name]
+    return out
+
+
+def test_the_grid_classes_show_the_road_and_are_the_status_maps(tmp_path: Path) -> None:
+    """``/grid/classes`` holds the classes the status MAP shows, numbered by its legend: the
+    road the camera sees is there (class 1)."""
+    from augv.app.vehicle.status.codec import map_message
+
+    path = tmp_path / "road.mcap"
+    run = _record(path, frames=8, road=True)
+    with path.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        grids = [obj for _, _, _, obj in reader.iter_decoded_messages(topics=["/grid/classes"])]
+    assert len(grids) == len(run.records) == 8
+    grid = Grid.from_config(VEHICLE.grid)
+    seen: set[int] = set()
+    for obj, record in zip(grids, run.records, strict=True):
+        assert obj.fields[0].name == "class" and obj.cell_stride == 1
+        cells = np.frombuffer(obj.data, np.uint8).reshape(-1, obj.column_count)
+        assert np.array_equal(cells, _classes(record))
+        status = map_message(record, grid)
+        assert {v: int(k) for k, v in status["legend"].items()} == LEGEND
+        assert base64.b64decode(status["classes"]) == cells.tobytes()
+        seen |= set(np.unique(cells).tolist())
+    # the road is on the centre line ahead
+    assert cells[20, grid.cols // 2] == LEGEND["road"]
+    assert LEGEND["road"] in seen
 
 
 def _distance_to_polyline(q: np.ndarray, pts: np.ndarray) -> float:

@@ -78,6 +78,30 @@ _ROAD, _TRENCH, _OBSTACLE = int(Terrain.ROAD), int(Terrain.TRENCH), int(Terrain.
 _LAST_CLASS = int(max(Terrain))
 
 
+class CellClass(IntEnum):
+    """What a cell of a frame's cost map is, as shown to people: the one table of classes of
+    the status ``MAP`` (``legend``), the recording's ``/grid/classes``, the pictures and
+    docs/status.md. The terrain classes keep :class:`Terrain`'s numbers; the cost map adds the
+    grown region (C-space), and a view may mark the cells no laser saw."""
+
+    CROSS_COUNTRY = int(Terrain.CROSS_COUNTRY)
+    ROAD = int(Terrain.ROAD)
+    TRENCH = int(Terrain.TRENCH)
+    OBSTACLE = int(Terrain.OBSTACLE)
+    CSPACE = 4
+    UNKNOWN = 5
+
+
+CELL_CLASS_NAMES: dict[int, str] = {
+    CellClass.CROSS_COUNTRY: "cross-country",
+    CellClass.ROAD: "road",
+    CellClass.TRENCH: "trench",
+    CellClass.OBSTACLE: "obstacle",
+    CellClass.CSPACE: "c-space",
+    CellClass.UNKNOWN: "unknown",
+}
+
+
 @dataclass(frozen=True)
 class CostMapParams:
     road: int
@@ -128,6 +152,21 @@ class CostMap:
     # beyond), when the clearance band is on
     clearance_m: np.ndarray | None = None
     clearance_reach_m: float = 0.0
+
+
+def cell_classes(cm: CostMap, unknown: np.ndarray | None = None) -> np.ndarray:
+    """:class:`CellClass` per cell of a cost map, (rows, cols) uint8. What matters most to a
+    driver wins: obstacle, then c-space, trench, road (from the road detection and the terrain's
+    road cells alike); ``unknown`` (cells no laser saw) shows where nothing else is known but
+    stays under every obstacle class."""
+    out = np.full(cm.cost.shape, CellClass.CROSS_COUNTRY, dtype=np.uint8)
+    out[cm.road] = CellClass.ROAD
+    if unknown is not None:
+        out[np.asarray(unknown, dtype=bool)] = CellClass.UNKNOWN
+    out[cm.trench] = CellClass.TRENCH
+    out[cm.cspace] = CellClass.CSPACE
+    out[cm.obstacle] = CellClass.OBSTACLE
+    return out
 
 
 def cells_within(distance_m: float, resolution_m: float) -> int:

@@ -43,6 +43,7 @@ from augv.app.config import AugvConfig
 from augv.app.recording import channels as rc
 from augv.app.recording.truth import TruthFeed
 from augv.core.config import spec
+from augv.core.costmap import cell_classes
 from augv.core.families import run_devices
 from augv.core.frame import Command, FrameInputs, FrameRecord
 from augv.core.grid import Grid
@@ -428,7 +429,8 @@ class RunRecorder:
             )
             out.append((rc.INPUTS, t, seq, rc.inputs_json(frame_seq, record)))
             out.append((rc.GRID_CLASSES, t, seq,
-                        rc.grid_message(record.classes, grid, "class", tick_s)))
+                        rc.grid_message(cell_classes(record.costmap), grid, "class",
+                                        tick_s)))
             out.append((rc.GRID_COST, t, seq,
                         rc.grid_message(record.costmap.cost, grid, "cost", tick_s)))
             out.append((rc.PLAN, t, seq, rc.scene(record, grid, cfg.nav.vehicle)))

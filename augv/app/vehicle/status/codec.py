@@ -11,12 +11,11 @@ import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from enum import IntEnum
 from typing import Any
 
 import numpy as np
 
-from augv.core.costmap import CostMap
+from augv.core.costmap import CELL_CLASS_NAMES, CellClass, CostMap, cell_classes
 from augv.core.errors import InputError
 from augv.core.frame import Command, FrameRecord
 from augv.core.geodesy import LocalFrame
@@ -35,25 +34,9 @@ PROTO_MINOR = 1
 EOL = b"\r\n"
 
 
-class MapClass(IntEnum):
-    """Cell classes of a ``MAP`` object (``legend``)."""
-
-    CROSS_COUNTRY = 0
-    ROAD = 1
-    TRENCH = 2
-    OBSTACLE = 3
-    CSPACE = 4
-    UNKNOWN = 5
-
-
-MAP_LEGEND: dict[int, str] = {
-    MapClass.CROSS_COUNTRY: "cross-country",
-    MapClass.ROAD: "road",
-    MapClass.TRENCH: "trench",
-    MapClass.OBSTACLE: "obstacle",
-    MapClass.CSPACE: "c-space",
-    MapClass.UNKNOWN: "unknown",
-}
+# the one table of classes is the core's (augv.core.costmap.CellClass); the MAP's legend is it
+MapClass = CellClass
+MAP_LEGEND: dict[int, str] = CELL_CLASS_NAMES
 
 
 def _jsonable(obj: Any) -> Any:
@@ -186,17 +169,8 @@ def decode_map(obj: Mapping[str, Any]) -> MapView:
 
 
 def classes_from_costmap(cm: CostMap, unknown: np.ndarray | None = None) -> np.ndarray:
-    """:class:`MapClass` per cell of a cost map. What matters most to a driver wins: obstacle,
-    then c-space, trench, road; ``unknown`` (cells no laser saw) shows where nothing else is
-    known but stays under every obstacle class."""
-    out = np.full(cm.cost.shape, MapClass.CROSS_COUNTRY, dtype=np.uint8)
-    out[cm.road] = MapClass.ROAD
-    if unknown is not None:
-        out[np.asarray(unknown, dtype=bool)] = MapClass.UNKNOWN
-    out[cm.trench] = MapClass.TRENCH
-    out[cm.cspace] = MapClass.CSPACE
-    out[cm.obstacle] = MapClass.OBSTACLE
-    return out
+    """:class:`MapClass` per cell of a cost map (:func:`augv.core.costmap.cell_classes`)."""
+    return cell_classes(cm, unknown)
 
 
 def _r(v: float | None, nd: int = 3) -> float | None:
