@@ -341,3 +341,55 @@ def test_the_attached_configuration_stands_alone_and_loads_back_equal() -> None:
     again = config_from_table(table, "attachment")
     assert again == cfg
     assert again.can.interface == "udp_multicast"  # the overlay's, not the base's
+
+
+def test_a_fix_has_its_ellipsoidal_altitude_and_a_covariance_from_its_dops(
+        tmp_path: Path) -> None:
+    """``/gps/fix`` as Foxglove and ROS read a fix: altitude above the WGS84 ellipsoid (mean
+    sea level + the GGA's geoid separation), the ENU covariance approximated from HDOP (and
+    VDOP) with the configured receiver CEP at its nominal HDOP, known where the receiver sent
+    its standard deviations (GST), unknown where it sent neither."""
+    est = WHOLE.nav.estimator
+    base = {"time_us": 0, "date": None, "valid": True, "mode": 3, "lat": 1.3, "lon": 103.8,
+            "quality": 1, "satellites": 8}
+    fixes = [
+        GpsFix(host_time=1.0, alt_m=15.2, geoid_sep_m=4.8, hdop=0.9, vdop=1.6, **base),
+        GpsFix(host_time=1.1, alt_m=15.2, hdop=3.0, **base),  # no separation, no VDOP
+        GpsFix(host_time=1.2, alt_m=15.2, geoid_sep_m=-5.0, hdop=1.2, std_lat_m=0.8,
+               std_lon_m=0.6, std_alt_m=1.9, **base),
+        GpsFix(host_time=1.3, **base),  # neither altitude nor DOP
+    ]
+    path = tmp_path / "fix.mcap"
+    rec = RunRecorder(WHOLE, {"gps": "nmea"}, [McapSink(path)])
+    rec.start()
+    for fix in fixes:
+        rec.fix(fix)
+    rec.close()
+    with path.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        got = [obj for _, _, _, obj in reader.iter_decoded_messages(topics=["/gps/fix"])]
+    assert len(got) == 4 and all(o.frame_id == "gps" for o in got)
+    # the altitude: above the ellipsoid, NaN without the separation
+    assert got[0].altitude == pytest.approx(15.2 + 4.8)
+    assert math.isnan(got[1].altitude) and math.isnan(got[3].altitude)
+    assert got[2].altitude == pytest.approx(10.2)
+    meta = {kv.key: kv.value for kv in got[0].metadata}
+    assert (meta["alt_msl_m"], meta["geoid_sep_m"]) == ("15.2", "4.8")
+    # the covariance, row-major ENU, from the receiver's CEP (1.1774 sigma per axis) at the
+    # nominal HDOP: the UERE is what makes HDOP x UERE the horizontal RMS there
+    sigma_nominal = est.gps_cep_m / math.sqrt(2 * math.log(2))
+    uere = sigma_nominal * math.sqrt(2) / est.nominal_hdop
+    approximated, diagonal_known, unknown = 1, 2, 0  # foxglove.LocationFix's enum
+    c = np.array(got[0].position_covariance).reshape(3, 3)
+    assert got[0].position_covariance_type == approximated
+    assert np.allclose(np.diag(c), [(sigma_nominal * 0.9 / est.nominal_hdop) ** 2] * 2
+                       + [(1.6 * uere) ** 2])
+    assert np.count_nonzero(c - np.diag(np.diag(c))) == 0
+    c = np.array(got[1].position_covariance).reshape(3, 3)
+    axis = sigma_nominal * 3.0 / est.nominal_hdop
+    assert got[1].position_covariance_type == approximated
+    assert np.allclose(np.diag(c), [axis**2, axis**2, (2 * axis) ** 2])
+    c = np.array(got[2].position_covariance).reshape(3, 3)
+    assert got[2].position_covariance_type == diagonal_known
+    assert np.allclose(np.diag(c), [0.6**2, 0.8**2, 1.9**2])  # east is the longitude's
+    assert got[3].position_covariance_type == unknown

@@ -51,6 +51,7 @@ from foxglove.messages import (
     LinePrimitive,
     LinePrimitiveLineType,
     LocationFix,
+    LocationFixPositionCovarianceType,
     PackedElementField,
     PackedElementFieldNumericType,
     Point3,
@@ -66,6 +67,7 @@ from foxglove.messages import (
 )
 
 from augv.core.config import VehicleConfig
+from augv.core.estimator import CEP_PER_SIGMA, EstimatorConfig
 from augv.core.frame import Command, FrameRecord
 from augv.core.grid import Grid as LocalGrid
 from augv.core.mounts import MountPose
@@ -75,7 +77,7 @@ from augv.core.timestamps import to_ns
 from augv.world.runlog import Contact
 from drivers.recording import RAW_ENCODING, raw_topic, session_topic
 
-LOCAL, VEHICLE = "local", "vehicle"
+LOCAL, VEHICLE, GPS = "local", "vehicle", "gps"
 WORLD, TRUTH = "world", "truth"
 
 # topics
@@ -311,18 +313,72 @@ def laser_scan(laser: str, scan: Scan) -> bytes:
     ).encode()
 
 
-def location_fix(fix: GpsFix) -> bytes | None:
-    """A fix with a position, or None (a receiver cycle without one)."""
+@dataclass(frozen=True)
+class FixErrorModel:
+    """The receiver's position error as configured (``[estimator] gps_cep_m``, the CEP of a
+    fix at ``nominal_hdop``), for the covariance of a fix that carries only its DOPs.
+
+    A DOP scales the user equivalent range error (UERE, one sigma) into a position error:
+    horizontal RMS = HDOP x UERE, vertical = VDOP x UERE. The configured CEP (1.1774 sigma per
+    axis for a circular Gaussian) at the nominal HDOP gives the UERE; so per axis
+    ``sigma_e = sigma_n = CEP / 1.1774 x HDOP / nominal_hdop`` and
+    ``sigma_u = VDOP x UERE`` with ``UERE = sqrt(2) x CEP / 1.1774 / nominal_hdop``; without
+    VDOP ``sigma_u = 2 sigma_e``, the rule of ROS's nmea_navsat_driver."""
+
+    cep_m: float
+    nominal_hdop: float
+
+    @classmethod
+    def from_estimator(cls, cfg: EstimatorConfig) -> FixErrorModel:
+        return cls(cfg.gps_cep_m, cfg.nominal_hdop)
+
+    @property
+    def uere_m(self) -> float:
+        return math.sqrt(2.0) * self.cep_m / CEP_PER_SIGMA / self.nominal_hdop
+
+    def covariance(self, fix: GpsFix) -> tuple[list[float], LocationFixPositionCovarianceType]:
+        """The fix's ENU position covariance (row-major 3 x 3, m^2) and its kind: the
+        receiver's own standard deviations (GST) where it sent all three (diagonal, known),
+        else approximated from HDOP (and VDOP) as above, else unknown."""
+        def diagonal(e: float, n: float, u: float) -> list[float]:
+            return [e * e, 0.0, 0.0, 0.0, n * n, 0.0, 0.0, 0.0, u * u]
+
+        gst = (fix.std_lon_m, fix.std_lat_m, fix.std_alt_m)
+        if all(v is not None and math.isfinite(v) and v >= 0.0 for v in gst):
+            e, n, u = (float(v) for v in gst)  # type: ignore[arg-type]
+            return diagonal(e, n, u), LocationFixPositionCovarianceType.DiagonalKnown
+        hdop, vdop = fix.hdop, fix.vdop
+        if hdop is None or not (math.isfinite(hdop) and hdop > 0.0):
+            return [0.0] * 9, LocationFixPositionCovarianceType.Unknown
+        axis = hdop * self.uere_m / math.sqrt(2.0)
+        up = vdop * self.uere_m if vdop is not None and math.isfinite(vdop) and vdop > 0.0 \
+            else 2.0 * axis
+        return diagonal(axis, axis, up), LocationFixPositionCovarianceType.Approximated
+
+
+DEFAULT_FIX_ERRORS = FixErrorModel.from_estimator(EstimatorConfig())
+
+
+def location_fix(fix: GpsFix, errors: FixErrorModel | None = None) -> bytes | None:
+    """A fix with a position, or None (a receiver cycle without one). Its altitude is above
+    the WGS84 ellipsoid, as Foxglove's and ROS's fixes are: the receiver's altitude above mean
+    sea level plus its geoid separation (GGA), gpsd's ``altHAE``; NaN where the receiver gave
+    either none (metadata ``alt_msl_m`` and ``geoid_sep_m`` keep what it gave). The position's
+    covariance is :class:`FixErrorModel`'s (``errors``; the estimator's defaults without one)."""
     if fix.lat is None or fix.lon is None:
         return None
     meta = [KeyValuePair(key=k, value=str(v)) for k, v in (
         ("valid", fix.valid), ("mode", fix.mode), ("quality", fix.quality),
-        ("satellites", fix.satellites), ("hdop", fix.hdop), ("revision", fix.revision),
+        ("satellites", fix.satellites), ("hdop", fix.hdop), ("vdop", fix.vdop),
+        ("alt_msl_m", fix.alt_m), ("geoid_sep_m", fix.geoid_sep_m), ("revision", fix.revision),
     ) if v is not None]
+    hae = fix.alt_m + fix.geoid_sep_m if fix.alt_m is not None and fix.geoid_sep_m is not None \
+        else math.nan
+    cov, kind = (errors or DEFAULT_FIX_ERRORS).covariance(fix)
     return LocationFix(
-        timestamp=timestamp(fix.host_time), frame_id="gps", latitude=fix.lat,
-        longitude=fix.lon, altitude=fix.alt_m if fix.alt_m is not None else 0.0,
-        metadata=meta,
+        timestamp=timestamp(fix.host_time), frame_id=GPS, latitude=fix.lat,
+        longitude=fix.lon, altitude=hae, position_covariance=cov,
+        position_covariance_type=kind, metadata=meta,
     ).encode()
 
 

@@ -218,6 +218,8 @@ class RunRecorder:
         self.truth_feed = truth
         self.options = options or RecorderOptions()
         self.grid = Grid.from_config(cfg.nav.grid) if cfg is not None else None
+        self.fix_errors = rc.FixErrorModel.from_estimator(cfg.nav.estimator) \
+            if cfg is not None else rc.DEFAULT_FIX_ERRORS
         self.channels = rc.run_channels(devices, frames=cfg is not None,
                                         metadata=channel_metadata)
         if truth is not None:
@@ -386,7 +388,7 @@ class RunRecorder:
             return [(rc.scan_topic(laser), to_ns(scan.host_time), seq, rc.laser_scan(laser, scan))]
         if kind == "fix":
             _, _, fix = item
-            data = rc.location_fix(fix)
+            data = rc.location_fix(fix, self.fix_errors)
             return [] if data is None else [(rc.GPS_FIX, to_ns(fix.host_time), seq, data)]
         if kind == "frame":
             return self._frame_messages(seq, *item[2:])
