@@ -10,6 +10,7 @@ and the geometry checked against the frame record with scipy's rotations."""
 from __future__ import annotations
 
 import base64
+import dataclasses
 import itertools
 import json
 import math
@@ -29,7 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from augv.app.recording import channels as rc
 from augv.app.recording.recorder import McapSink, RecorderOptions, RunRecorder, run_metadata
-from augv.core.frame import FrameRecord
+from augv.core.frame import FrameRecord, StopReason, stop_command
 from augv.core.grid import Grid
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
@@ -113,10 +114,10 @@ def test_every_channel_with_its_schema_and_the_counts_of_the_run(recorded: Any) 
     assert n["/lasers/front/scan"] == len(run.scans["front"]) == FRAMES
     assert n["/lasers/terrain/scan"] == FRAMES
     assert n["/gps/fix"] == FRAMES
-    # the pose once the estimate has a position, and both mounts at the first frame and then
-    # every second (10 frames)
+    # the pose once the estimate has a position, and both mounts and the GPS antenna at the
+    # first frame and then every second (10 frames)
     with_pose = sum(1 for r in run.records if r.pose is not None and r.pose.initialised)
-    assert n["/tf"] == with_pose + 2 * math.ceil(FRAMES / 10)
+    assert n["/tf"] == with_pose + 3 * math.ceil(FRAMES / 10)
     # the summary's statistics agree with what is in the file, and chunks are compressed
     assert summary.statistics.message_count == len(messages)
     assert all(ci.compression == "zstd" for ci in summary.chunk_indexes)
@@ -184,10 +185,15 @@ def test_protobuf_messages_decode_with_the_schemas_in_the_file(recorded: Any) ->
                            mount.rotation(), atol=1e-12)
         assert (t.translation.x, t.translation.y, t.translation.z) == (mount.x_m, mount.y_m,
                                                                       mount.z_m)
+    # the GPS antenna, the frame the fixes are in: where the estimator takes it to be
+    antennas = [o for _, o in by["/tf"] if o.child_frame_id == "gps"]
+    assert len(antennas) == math.ceil(FRAMES / 10)
+    assert all(o.parent_frame_id == "vehicle" for o in antennas)
+    assert {o.frame_id for _, o in by["/gps/fix"]} == {"gps"}
     # the pose: local -> vehicle at the estimate, turned by its heading
     poses = [o for _, o in by["/tf"] if o.parent_frame_id == "local"]
-    est = [r.pose for r in run.records if r.pose is not None and r.pose.initialised]
-    for o, p in zip(poses, est, strict=True):
+    estimates = [r.pose for r in run.records if r.pose is not None and r.pose.initialised]
+    for o, p in zip(poses, estimates, strict=True):
         assert (o.translation.x, o.translation.y) == (p.east_m, p.north_m)
         yaw = Rotation.from_quat([o.rotation.x, o.rotation.y, o.rotation.z, o.rotation.w])
         assert yaw.as_euler("zyx")[0] == pytest.approx(p.heading_rad, abs=1e-12)
@@ -345,11 +351,13 @@ def test_the_attached_configuration_stands_alone_and_loads_back_equal() -> None:
 
 def test_a_fix_has_its_ellipsoidal_altitude_and_a_covariance_from_its_dops(
         tmp_path: Path) -> None:
-    """``/gps/fix`` as Foxglove and ROS read a fix: altitude above the WGS84 ellipsoid (mean
-    sea level + the GGA's geoid separation), the ENU covariance approximated from HDOP (and
-    VDOP) with the configured receiver CEP at its nominal HDOP, known where the receiver sent
-    its standard deviations (GST), unknown where it sent neither."""
-    est = WHOLE.nav.estimator
+    """``/gps/fix`` as Foxglove and ROS read a fix, in the frame ``gps`` of ``/tf``: altitude
+    above the WGS84 ellipsoid (mean sea level + the GGA's geoid separation), the ENU covariance
+    approximated from HDOP (and VDOP) with the configured receiver CEP at its nominal HDOP,
+    known where the receiver sent its standard deviations (GST), unknown where it sent
+    neither."""
+    est = dataclasses.replace(WHOLE.nav.estimator, antenna_x_m=-1.5, antenna_y_m=0.4)
+    cfg = dataclasses.replace(WHOLE, nav=dataclasses.replace(WHOLE.nav, estimator=est))
     base = {"time_us": 0, "date": None, "valid": True, "mode": 3, "lat": 1.3, "lon": 103.8,
             "quality": 1, "satellites": 8}
     fixes = [
@@ -360,15 +368,28 @@ def test_a_fix_has_its_ellipsoidal_altitude_and_a_covariance_from_its_dops(
         GpsFix(host_time=1.3, **base),  # neither altitude nor DOP
     ]
     path = tmp_path / "fix.mcap"
-    rec = RunRecorder(WHOLE, {"gps": "nmea"}, [McapSink(path)])
+    rec = RunRecorder(cfg, {"gps": "nmea"}, [McapSink(path)])
     rec.start()
     for fix in fixes:
         rec.fix(fix)
+    # a frame (one that failed: no record) publishes the frames of the vehicle's sensors
+    rec.frame(1, None, None, None, stop_command(StopReason.STARTUP), tick_s=1.3,
+              overrun=False, compute_s=0.0)
     rec.close()
     with path.open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         got = [obj for _, _, _, obj in reader.iter_decoded_messages(topics=["/gps/fix"])]
+        fh.seek(0)
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        tf = [obj for _, _, _, obj in reader.iter_decoded_messages(topics=["/tf"])]
     assert len(got) == 4 and all(o.frame_id == "gps" for o in got)
+    # the frame "gps" is in /tf: the antenna where the estimator takes it, on the ground plane
+    (antenna,) = [o for o in tf if o.child_frame_id == "gps"]
+    assert antenna.parent_frame_id == "vehicle"
+    assert (antenna.translation.x, antenna.translation.y, antenna.translation.z) == (-1.5, 0.4,
+                                                                                    0.0)
+    r = antenna.rotation
+    assert (r.x, r.y, r.z, r.w) == (0.0, 0.0, 0.0, 1.0)
     # the altitude: above the ellipsoid, NaN without the separation
     assert got[0].altitude == pytest.approx(15.2 + 4.8)
     assert math.isnan(got[1].altitude) and math.isnan(got[3].altitude)

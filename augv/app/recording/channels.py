@@ -25,10 +25,10 @@ lists every topic). Three kinds of channel:
   contact (``/truth/contacts``, JSON).
 
 Frames (``frame_id``): ``local`` (the route's east-north plane), ``vehicle`` (x forward, y left,
-origin at the front axle centre), ``lasers.<name>`` (a scanner's mount) and, in a simulated run,
-``world`` (the scenario's plane, x east, y north) and ``truth`` (the true front axle). Times are
-host monotonic nanoseconds, the clock every receive time is taken on (a fast run's: simulated
-seconds).
+origin at the front axle centre), ``lasers.<name>`` (a scanner's mount), ``gps`` (the GPS
+antenna) and, in a simulated run, ``world`` (the scenario's plane, x east, y north) and
+``truth`` (the true front axle). Times are host monotonic nanoseconds, the clock every receive
+time is taken on (a fast run's: simulated seconds).
 """
 
 from __future__ import annotations
@@ -406,6 +406,16 @@ def mount_transform(laser: str, mount: MountPose, t_s: float) -> bytes:
     return FrameTransform(
         timestamp=timestamp(t_s), parent_frame_id=VEHICLE, child_frame_id=laser_frame(laser),
         translation=Vector3(x=mount.x_m, y=mount.y_m, z=mount.z_m), rotation=_quat(q),
+    ).encode()
+
+
+def antenna_transform(est: EstimatorConfig, t_s: float) -> bytes:
+    """``vehicle`` -> ``gps``: the GPS antenna, where the fixes are (``[estimator] antenna_x_m``,
+    ``antenna_y_m``; on the ground plane: the navigation is planar and has no antenna height)."""
+    return FrameTransform(
+        timestamp=timestamp(t_s), parent_frame_id=VEHICLE, child_frame_id=GPS,
+        translation=Vector3(x=est.antenna_x_m, y=est.antenna_y_m, z=0.0),
+        rotation=_quat((0.0, 0.0, 0.0, 1.0)),
     ).encode()
 
 

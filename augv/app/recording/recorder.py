@@ -444,6 +444,7 @@ class RunRecorder:
             self._next_mounts_s = tick_s + self.options.mounts_period_s
             for name, scanner in sorted(cfg.nav.scanners.items()):
                 out.append((rc.TF, t, seq, rc.mount_transform(name, scanner.mount, tick_s)))
+            out.append((rc.TF, t, seq, rc.antenna_transform(cfg.nav.estimator, tick_s)))
         out.append((rc.FRAME, t, seq, rc.dumps(frame)))
         return out
 
