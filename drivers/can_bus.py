@@ -11,7 +11,8 @@ Receive times are the message timestamps python-can takes when it reads the fram
 for socketcan), converted to the monotonic clock, not the moment the event loop gets round to it:
 a stalled loop must not make a queued ``VCU_State`` look fresher than it is. They are whole
 nanoseconds (:mod:`augv.core.timestamps`), and a :class:`FrameTap` attached to the session (a
-recorder) hears every frame received and sent with the time the receiver was given.
+recorder) hears every frame received and sent with the time the receiver was given and the time
+the session handed it over.
 """
 
 from __future__ import annotations
@@ -185,9 +186,13 @@ class BusError(DeviceGone):
 class FrameTap(Protocol):
     """Hears a bus session's frames in order: ``direction`` is ``rx`` (a frame handed to the
     receiver, or an error frame), ``tx`` (sent) or ``tx_refused`` (the bus refused it, or was
-    not open). Called on the event loop: cheap, and never raising."""
+    not open). ``t`` is the frame's own time: when python-can received it (the receiver is
+    given that), or when it was sent; ``heard_s`` when the session handed it over, on the event
+    loop's clock. A received frame waits in python-can's queue until the loop gets to it, so a
+    frame sent meanwhile has a later ``t``: the frames' own times are not in order, the times
+    they were heard are. Called on the event loop: cheap, and never raising."""
 
-    def frame(self, t: float, msg: can.Message, direction: str) -> None: ...
+    def frame(self, t: float, msg: can.Message, direction: str, heard_s: float) -> None: ...
 
 
 _REOPEN = object()  # queued behind the received frames when the bus must be reopened
@@ -340,14 +345,16 @@ class BusSession(Device[can.Message]):
         bus = self.port.bus
         if bus is None:
             if self.frame_tap is not None:
-                self.frame_tap.frame(whole_ns(self.clock()), msg, "tx_refused")
+                now = whole_ns(self.clock())
+                self.frame_tap.frame(now, msg, "tx_refused", now)
             self.counts["tx_bus_closed"] += 1
             return False
         try:
             bus.send(msg, timeout=0.0)
         except (can.CanError, OSError) as exc:
             if self.frame_tap is not None:
-                self.frame_tap.frame(whole_ns(self.clock()), msg, "tx_refused")
+                now = whole_ns(self.clock())
+                self.frame_tap.frame(now, msg, "tx_refused", now)
             self.counts["tx_errors"] += 1
             self._tx_fail_run += 1
             log.warning("can_send_failed", bus=self.name, error=str(exc), run=self._tx_fail_run)
@@ -359,7 +366,7 @@ class BusSession(Device[can.Message]):
         self.counts["tx_frames"] += 1
         self.last_tx_s = whole_ns(self.clock())
         if self.frame_tap is not None:
-            self.frame_tap.frame(self.last_tx_s, msg, "tx")
+            self.frame_tap.frame(self.last_tx_s, msg, "tx", self.last_tx_s)
         if self._echo:
             key = (msg.arbitration_id, bytes(msg.data))
             self._sent[key] = self._sent.get(key, 0) + 1
@@ -406,7 +413,8 @@ class BusSession(Device[can.Message]):
                 self._logger.on_message_received(msg)
             if msg.is_error_frame:
                 if self.frame_tap is not None:
-                    self.frame_tap.frame(whole_ns(self.clock()), msg, "rx")
+                    now_ns = whole_ns(self.clock())
+                    self.frame_tap.frame(now_ns, msg, "rx", now_ns)
                 self.counts["error_frames"] += 1
                 if msg.arbitration_id & CAN_ERR_RESTARTED:
                     self.counts["controller_restarts"] += 1
@@ -418,7 +426,7 @@ class BusSession(Device[can.Message]):
             now = self.clock()
             rx_time = whole_ns(self._rx_time(msg, now))
             if self.frame_tap is not None:
-                self.frame_tap.frame(rx_time, msg, "rx")
+                self.frame_tap.frame(rx_time, msg, "rx", whole_ns(now))
             self._publish(msg, rx_time)
             try:
                 self._on_frame(msg, rx_time)

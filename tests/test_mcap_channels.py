@@ -9,19 +9,23 @@ and the geometry checked against the frame record with scipy's rotations."""
 
 from __future__ import annotations
 
+import asyncio
 import base64
 import dataclasses
 import itertools
 import json
 import math
 import threading
+import uuid
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import can
 import jsonschema
 import numpy as np
 import pytest
+from can.interfaces.virtual import VirtualBus
 from hypothesis import given
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -414,3 +418,84 @@ def test_a_fix_has_its_ellipsoidal_altitude_and_a_covariance_from_its_dops(
     assert got[2].position_covariance_type == diagonal_known
     assert np.allclose(np.diag(c), [0.6**2, 0.8**2, 1.9**2])  # east is the longitude's
     assert got[3].position_covariance_type == unknown
+
+
+class LateBus(VirtualBus):  # type: ignore[misc]
+    """A virtual bus whose received frames python-can stamped ``LAG_S`` before the event loop
+    gets them: a loop busy with a frame while VCU_States wait in python-can's queue."""
+
+    LAG_S = 0.3
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        msg, filtered = super()._recv_internal(timeout)
+        if msg is not None:
+            msg.timestamp -= self.LAG_S
+        return msg, filtered
+
+
+def test_can_log_times_are_when_heard_and_publish_times_the_frames_own(
+        run: Any, tmp_path: Path) -> None:
+    """A VCU_State received (by python-can) before a NAV_Command was sent but handed to the
+    loop after it: in ``/can`` its log time is when the process heard it, so log times never go
+    back, and its publish time is its receive time, the one the VCU_State receiver was given
+    and the replay gives it again."""
+    from augv.app.recording.replay import iter_records
+    from augv.core.protocols.can import STATE, CanCodec
+    from augv.core.replay import CanFrame
+    from drivers.can_bus import CanConfig, open_bus
+    from drivers.vehicle_link import VehicleLink
+
+    codec = CanCodec()
+    cfg = CanConfig(interface="virtual", channel=f"late-{uuid.uuid4().hex}")
+    path = tmp_path / "can.mcap"
+    rec = RunRecorder(WHOLE, {}, [McapSink(path)])
+    handed: list[float] = []  # the receive times the VCU_State receiver was given
+
+    async def scenario() -> None:
+        other = open_bus(cfg)
+        try:
+            async with VehicleLink(cfg, bus_factory=lambda c: LateBus(channel=c.channel)) as link:
+                link.session.frame_tap = rec.can_tap(cfg.channel)
+                on_frame = link.vcu.on_frame
+
+                def heard(fid: int, ext: bool, data: bytes, rx_s: float) -> Any:
+                    handed.append(rx_s)
+                    return on_frame(fid, ext, data, rx_s)
+
+                link.vcu.on_frame = heard  # type: ignore[method-assign]
+                await link.wait_open(2.0)
+                for k in range(4):
+                    link.send_command(stop_command(StopReason.STARTUP))
+                    state = codec.encode(STATE, {
+                        "DriveMode": "AUTO", "EmergencyStop": "OFF", "Supervision": "TRACKING",
+                        "Speed": 0.0, "YawRate": 0.0, "SteeringAngle": 0.0, "CommandEcho": k,
+                    }, counter=k, data_id=cfg.state_data_id)
+                    other.send(can.Message(arbitration_id=codec.frame_id(STATE), data=state,
+                                           is_extended_id=False))
+                    async with asyncio.timeout(5.0):
+                        while len(handed) <= k:
+                            await asyncio.sleep(0.005)
+        finally:
+            other.shutdown()
+
+    rec.start()
+    run(scenario())
+    rec.close()
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        can_msgs = [(json.loads(m.data), m) for _, ch, m in reader.iter_messages(
+            topics=["/can"], log_time_order=False)]
+    assert [f["direction"] for f, _ in can_msgs] == ["tx", "rx"] * 4
+    logs = [m.log_time for _, m in can_msgs]
+    assert logs == sorted(logs)  # in the file's order, log times never go back
+    for i, (f, m) in enumerate(can_msgs):
+        if f["direction"] == "tx":
+            assert m.publish_time == m.log_time  # sent: heard when sent
+            continue
+        # received before the command before it was sent, heard after
+        assert m.publish_time < can_msgs[i - 1][1].log_time <= m.log_time
+    rx_publish = [m.publish_time for f, m in can_msgs if f["direction"] == "rx"]
+    assert rx_publish == [round(t * 1e9) for t in handed]
+    # the replay gives the receiver the frames' own times again
+    frames = [r for r in iter_records(path) if isinstance(r, CanFrame)]
+    assert [r.t for r in frames if r.direction == "rx"] == handed

@@ -96,6 +96,11 @@ def test_the_recording_holds_what_the_vehicle_was_sent(recorded: dict[str, Any])
         {k: c[k] for k in ("mode", "heading_deg", "speed_mps", "stop_reason")} for c in commands]
     seqs = [m.sequence for _, ch, m in messages]
     assert seqs == sorted(seqs)
+    # the bus frames' log times are when the process heard them, in order; a VCU_State's own
+    # receive time (its publish time) may be before the command logged just ahead of it
+    can_msgs = [m for _, ch, m in messages if ch.topic == "/can"]
+    assert [m.log_time for m in can_msgs] == sorted(m.log_time for m in can_msgs)
+    assert all(m.publish_time <= m.log_time for m in can_msgs)
 
 
 @pytest.mark.slow

@@ -80,7 +80,9 @@ class LiveSink:
         log.info("foxglove_server_listening", host=self.host, port=self.port,
                  channels=len(channels))
 
-    def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None:
+    def write(self, topic: str, log_ns: int, seq: int, data: bytes,
+              publish_ns: int | None = None) -> None:
+        # the SDK's log takes one time: the log time, in order on every channel
         self._channels[topic].log(data, log_time=log_ns)
         self.messages += 1
 

@@ -88,12 +88,20 @@ def _name_thread(name: bytes) -> None:
         libc.prctl(15, ctypes.c_char_p(name[:15]), 0, 0, 0)  # PR_SET_NAME
 
 
+# (topic, log time, sequence, data[, publish time]): the log time is when the process had it
+# (for a device's bytes, a scan, a fix: when it was received; for a frame: its tick), the publish
+# time the message's own where that differs (a CAN frame's receive time)
+Message = tuple[str, int, int, bytes] | tuple[str, int, int, bytes, int]
+
+
 class Sink(Protocol):
-    """Where the writer thread puts messages: the MCAP file, the live server."""
+    """Where the writer thread puts messages: the MCAP file, the live server. ``publish_ns``
+    is the message's own time where it is not its log time ``log_ns``."""
 
     def open(self, channels: Mapping[str, rc.ChannelSpec]) -> None: ...
 
-    def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None: ...
+    def write(self, topic: str, log_ns: int, seq: int, data: bytes,
+              publish_ns: int | None = None) -> None: ...
 
     def close(self, summary: Mapping[str, str]) -> None: ...
 
@@ -157,9 +165,11 @@ class McapSink:
             self._ids[topic] = w.register_channel(topic, s.message_encoding, schema_id,
                                                   dict(s.metadata))
 
-    def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None:
+    def write(self, topic: str, log_ns: int, seq: int, data: bytes,
+              publish_ns: int | None = None) -> None:
         self.writer.add_message(self._ids[topic], log_time=log_ns, data=data,
-                                publish_time=log_ns, sequence=seq & 0xFFFFFFFF)
+                                publish_time=log_ns if publish_ns is None else publish_ns,
+                                sequence=seq & 0xFFFFFFFF)
         self.messages += 1
 
     def close(self, summary: Mapping[str, str]) -> None:
@@ -192,9 +202,9 @@ class _CanTap:
     def __init__(self, rec: RunRecorder, channel: str) -> None:
         self.rec, self.channel = rec, channel
 
-    def frame(self, t: float, msg: can.Message, direction: str) -> None:
+    def frame(self, t: float, msg: can.Message, direction: str, heard_s: float) -> None:
         self.rec.can_frame(t, msg.arbitration_id, bytes(msg.data), direction, self.channel,
-                           msg.is_extended_id, msg.is_error_frame)
+                           msg.is_extended_id, msg.is_error_frame, heard_s=heard_s)
 
 
 class RunRecorder:
@@ -260,9 +270,13 @@ class RunRecorder:
         self._put(("event", device, t, kind, value))
 
     def can_frame(self, t: float, arbitration_id: int, data: bytes, direction: str,
-                  channel: str = "", extended: bool = False, error: bool = False) -> None:
-        """A CAN frame received (``rx``) or sent (``tx``, ``tx_refused``) at ``t``."""
-        self._put(("can", t, arbitration_id, extended, error, data, direction, channel))
+                  channel: str = "", extended: bool = False, error: bool = False,
+                  heard_s: float | None = None) -> None:
+        """A CAN frame received (``rx``) or sent (``tx``, ``tx_refused``) at ``t``, handed to the
+        recorder at ``heard_s`` (default ``t``): its log time, while ``t`` is its publish time.
+        The frames' own times need not be in order (:class:`drivers.can_bus.FrameTap`)."""
+        self._put(("can", t, arbitration_id, extended, error, data, direction, channel,
+                   t if heard_s is None else heard_s))
 
     def can_tap(self, channel: str) -> _CanTap:
         return _CanTap(self, channel)
@@ -354,9 +368,9 @@ class RunRecorder:
             try:
                 msgs = self._messages(item)
                 c1 = time.thread_time()
-                for topic, log_ns, seq, data in msgs:
+                for msg in msgs:
                     for sink in self.sinks:
-                        sink.write(topic, log_ns, seq, data)
+                        sink.write(*msg)
             except Exception as exc:  # a bad item costs that item, not the recording
                 self.write_errors += 1
                 log.exception("recorder_write_failed", kind=item[1], error=repr(exc))
@@ -372,7 +386,7 @@ class RunRecorder:
                 held_since = time.perf_counter()
                 self.cpu_yield += time.thread_time() - c2
 
-    def _messages(self, item: tuple[Any, ...]) -> list[tuple[str, int, int, bytes]]:
+    def _messages(self, item: tuple[Any, ...]) -> list[Message]:
         seq, kind = item[0], item[1]
         if kind == "chunk":
             _, _, device, t, data = item
@@ -381,8 +395,9 @@ class RunRecorder:
             _, _, device, t, ekind, value = item
             return [(session_topic(device), to_ns(t), seq, rc.session_json(ekind, value))]
         if kind == "can":
-            _, _, t, arb, ext, err, data, direction, channel = item
-            return [(rc.CAN, to_ns(t), seq, rc.can_json(arb, ext, err, data, direction, channel))]
+            _, _, t, arb, ext, err, data, direction, channel, heard = item
+            return [(rc.CAN, to_ns(heard), seq,
+                     rc.can_json(arb, ext, err, data, direction, channel), to_ns(t))]
         if kind == "scan":
             _, _, laser, scan = item
             return [(rc.scan_topic(laser), to_ns(scan.host_time), seq, rc.laser_scan(laser, scan))]
@@ -411,7 +426,7 @@ class RunRecorder:
         sent: Command,
         overrun: bool,
         compute_s: float,
-    ) -> list[tuple[str, int, int, bytes]]:
+    ) -> list[Message]:
         cfg, grid = self.cfg, self.grid
         assert cfg is not None and grid is not None, "frames need the run's configuration"
         t = to_ns(tick_s)

@@ -95,7 +95,8 @@ def open_recording(path: str | Path) -> Recording:
                      dbc=files.get(dbc_name) if dbc_name else None, attachments=files)
 
 
-def _record(topic: str, seq: int, log_time: int, data: bytes) -> Record | None:
+def _record(topic: str, seq: int, log_time: int, data: bytes,
+            publish_time: int | None = None) -> Record | None:
     device = raw_device(topic)
     if device is not None:
         return Chunk(seq, device, from_ns(log_time), data)
@@ -104,8 +105,11 @@ def _record(topic: str, seq: int, log_time: int, data: bytes) -> Record | None:
         ev = json.loads(data)
         return SessionEvent(seq, device, from_ns(log_time), ev["kind"], ev["value"])
     if topic == rc.CAN:
+        # the frame's own time (received, sent), which the receiver was given, is its publish
+        # time; its log time is when the process heard it
         f = json.loads(data)
-        return CanFrame(seq, from_ns(log_time), f["id"], f["extended"], f["error"],
+        own = log_time if publish_time is None else publish_time
+        return CanFrame(seq, from_ns(own), f["id"], f["extended"], f["error"],
                         bytes.fromhex(f["data"]), f["direction"])
     if topic == rc.FRAME:
         f = json.loads(data)
@@ -122,7 +126,8 @@ def iter_records(path: str | Path) -> Iterator[Record]:
         # one, out of log-time order, expands every chunk before it yields the first message)
         reader = NonSeekingReader(fh)
         for _, channel, message in reader.iter_messages(log_time_order=False):
-            got = _record(channel.topic, message.sequence, message.log_time, message.data)
+            got = _record(channel.topic, message.sequence, message.log_time, message.data,
+                          message.publish_time)
             if got is not None:
                 yield got
 
