@@ -18,7 +18,7 @@ from pathlib import Path
 
 import can
 
-from augv.core.frame import Command, command_frame
+from augv.core.frame import Command, command_frame, status_frame
 from augv.core.inputs import LatestState, VcuStateInput
 from augv.core.log import get_logger
 from augv.core.protocols import e2e
@@ -134,16 +134,6 @@ class VehicleLink:
             counts[f"vcu_state_{k}"] = v
         counts["vcu_state_lost_frames"] = self.state_rx.lost_frames
 
-    def _send_protected(self, name: str, signals: Mapping[str, float | int | str]) -> bool:
-        """Advance ``name``'s counter, encode strictly, send. An encoding error raises before
-        the counter moves (nothing was sent); a refused frame still used its counter value, so
-        the receiver sees the gap."""
-        counter = e2e.next_counter(self._counters[name])
-        data = self.codec.encode(name, signals, counter=counter, data_id=self._ids[name])
-        self._counters[name] = counter
-        msg = can.Message(arbitration_id=self.codec.frame_id(name), data=data, is_extended_id=False)
-        return self.session.send(msg)
-
     def send_command(self, command: Command) -> tuple[Command, bool]:
         """Advance the counter and send ``command`` (:func:`augv.core.frame.command_frame`: a
         value the DBC does not allow sends ``STOP INTERNAL_ERROR`` instead). Returns the command
@@ -162,12 +152,15 @@ class VehicleLink:
         return sent, ok
 
     def send_status(self, signals: Mapping[str, float | int | str]) -> bool:
-        """Send NAV_Status; the caller passes the health signals (counters saturate at 65535)."""
-        values = dict(signals)
-        for key in ("FrameOverruns", "CanRejects"):
-            if key in values and isinstance(values[key], int):
-                values[key] = min(int(values[key]), 0xFFFF)
-        return self._send_protected(STATUS, values)
+        """Send NAV_Status (:func:`augv.core.frame.status_frame`: counters saturate at 65535;
+        the caller passes the signals, :func:`augv.core.frame.status_signals`). An encoding
+        error raises before the counter moves; a refused frame still used its counter value."""
+        counter = e2e.next_counter(self._counters[STATUS])
+        data = status_frame(self.codec, signals, counter=counter, data_id=self._ids[STATUS])
+        self._counters[STATUS] = counter
+        msg = can.Message(arbitration_id=self.codec.frame_id(STATUS), data=data,
+                          is_extended_id=False)
+        return self.session.send(msg)
 
     def latest_state(self, now: float | None = None) -> LatestState:
         latest = self.vcu.latest_state(self._clock() if now is None else now)
@@ -175,7 +168,4 @@ class VehicleLink:
         return latest
 
     def rejected_states(self) -> int:
-        c = self.state_rx.counts
-        # start-up and re-synchronisation frames are not faults of the frame itself
-        not_rejects = ("ok", "ok_some_lost", "timeout", "initial", "syncing")
-        return sum(v for k, v in c.items() if k not in not_rejects)
+        return self.vcu.rejected()

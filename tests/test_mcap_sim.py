@@ -114,9 +114,10 @@ def test_every_channel_with_its_schema_and_the_counts_of_the_run(run_dir: dict[s
         fix = f["inputs"]["fix"]
         if fix is not None and not 6.0 <= fix["host_time"] <= 7.1:
             assert round(fix["host_time"] * 1e9) in fix_times
-    # the bus: every NAV_Command sent, VCU_State received
+    # the bus: every NAV_Command sent, VCU_State received, a NAV_Status every second
     can = [json.loads(m.data) for t, m in messages if t == "/can"]
-    assert sum(c["direction"] == "tx" for c in can) == len(frames)
+    assert sum(c["direction"] == "tx" and c["id"] == 0x200 for c in can) == len(frames)
+    assert sum(c["direction"] == "tx" and c["id"] == 0x300 for c in can) == len(frames) // 10
     assert sum(c["direction"] == "rx" for c in can) > 4 * len(frames)
     assert meta["augv"]["scenario"] == "short" and meta["augv"]["seed"] == "11"
     assert meta["recorder"]["dropped"] == "0"
@@ -159,3 +160,54 @@ def test_the_replay_gives_the_recorded_commands_frame_by_frame(run_dir: dict[str
     assert [p["frame"] for p in per_frame] == [f["seq"] for f in recorded]
     for p, f in zip(per_frame, recorded, strict=True):
         assert p["replayed"] == f["step"], p["frame"]
+
+
+def test_the_fast_loop_sends_nav_status_as_augv_run_does(run_dir: dict[str, Any]) -> None:
+    """``NAV_Status`` on the fast loop's bus: after the command at the first frame and every
+    second, protected (CRC over its data ID, alive counter 0, 1, 2, ...) and carrying that
+    frame's input health, decoded here with cantools from the DBC the file holds."""
+    import tempfile
+
+    import cantools
+
+    from augv.core.protocols import e2e
+    from drivers.can_bus import CanConfig
+
+    path = run_dir["file"]
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        dbc_text = next(a.data for a in reader.iter_attachments() if a.name == "config/augv.dbc")
+        fh.seek(0)
+        records = [(ch.topic, m) for _, ch, m in make_reader(fh).iter_messages(
+            topics=["/can", "/inputs", "/frame"], log_time_order=False)]
+    with tempfile.NamedTemporaryFile("wb", suffix=".dbc") as f:
+        f.write(dbc_text)
+        f.flush()
+        db = cantools.database.load_file(f.name)
+    status_id = db.get_message_by_name("NAV_Status").frame_id
+    health: dict[str, str] = {}
+    statuses = []
+    for topic, m in records:
+        if topic == "/inputs":
+            health = {k: v["health"] for k, v in json.loads(m.data)["inputs"].items()}
+        elif topic == "/can":
+            c = json.loads(m.data)
+            if c["id"] == status_id:
+                assert c["direction"] == "tx"
+                statuses.append((m.log_time, bytes.fromhex(c["data"]), dict(health)))
+    assert [t for t, _, _ in statuses] == [round((1 + 10 * k) * 0.1 * 1e9)
+                                           for k in range(len(statuses))]
+    data_id = CanConfig().status_data_id
+    for k, (_, data, inputs) in enumerate(statuses):
+        assert data[0] == e2e.frame_crc(data_id, data)
+        sig = db.decode_message(status_id, data, decode_choices=True)
+        assert sig["AliveCounter"] == k % 16
+        assert str(sig["Laser1Health"]) == inputs["lasers.front"]
+        assert str(sig["Laser2Health"]) == inputs["lasers.terrain"]
+        assert str(sig["VehicleStateHealth"]) == inputs["vehicle"]
+        assert str(sig["RoadHealth"]) == inputs["roads"]
+        assert sig["FrameOverruns"] == 0
+    # the terrain scanner's fault (5 s to 5.5 s) is in the status sent within it
+    (during,) = [d for t, d, _ in statuses if 5.0e9 < t < 5.5e9]
+    assert str(db.decode_message(status_id, during, decode_choices=True)["Laser2Health"]) == \
+        "FAULT"

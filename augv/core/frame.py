@@ -86,7 +86,7 @@ from augv.core.guidance import (
 )
 from augv.core.mounts import ScannerConfig, default_scanners
 from augv.core.planner import Planner
-from augv.core.protocols.can import COMMAND, CanCodec, VcuState
+from augv.core.protocols.can import COMMAND, STATUS, CanCodec, VcuState
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, RoadConfig, RoadReport, roads_in_vehicle_frame
@@ -223,6 +223,52 @@ def command_frame(
     except EncodeError:
         stop = stop_command(StopReason.INTERNAL_ERROR)
         return stop, codec.encode(COMMAND, stop.signals(), counter=counter, data_id=data_id)
+
+
+STATUS_COUNT_MAX = 0xFFFF  # NAV_Status's 16-bit counters saturate there
+
+
+def status_signals(
+    health: Mapping[str, InputHealth], fix: GpsFix | None, *, overruns: int, can_rejects: int
+) -> dict[str, float | int | str]:
+    """``NAV_Status``'s signals: each input's health this frame (``health``: a frame record's
+    ``inputs``; empty before the first frame), the quality of the receiver's newest fix, the
+    frames that overran and the VCU_States rejected (:meth:`VcuStateInput.rejected
+    <augv.core.inputs.VcuStateInput.rejected>`), the counters saturating at 65535."""
+
+    def h(key: str) -> str:
+        got = health.get(key)
+        return got.health if got is not None else ABSENT
+
+    lasers = sorted(k for k in health if k.startswith("lasers."))
+    return {
+        "GpsFixQuality": int(fix.quality) if fix is not None and fix.quality is not None
+        and 0 <= fix.quality <= 8 else 0,
+        # the first of the GPS's inputs that is not OK: messages, the receiver's clock, jumps,
+        # a valid fix
+        "GpsHealth": next((h(k) for k in ("gps", "gps_time", "gps_jump", "gps_fix")
+                           if h(k) != OK and k in health), OK if health else ABSENT),
+        "Laser1Health": h(lasers[0]) if lasers else ABSENT,
+        "Laser2Health": h(lasers[1]) if len(lasers) > 1 else ABSENT,
+        "VehicleStateHealth": h("vehicle"),
+        "RoadHealth": h("roads"),
+        "FrameOverruns": min(int(overruns), STATUS_COUNT_MAX),
+        "CanRejects": min(int(can_rejects), STATUS_COUNT_MAX),
+    }
+
+
+def status_frame(
+    codec: CanCodec, signals: Mapping[str, float | int | str], *, counter: int, data_id: int
+) -> bytes:
+    """The protected ``NAV_Status`` payload of ``signals`` (:func:`status_signals`; counters
+    given as ints saturate at 65535). A value the DBC does not allow raises
+    :class:`~augv.core.errors.EncodeError`: there is nothing to send. The one rule of augv run
+    and the fast simulation, as :func:`command_frame` is for the command."""
+    values = dict(signals)
+    for key in ("FrameOverruns", "CanRejects"):
+        if isinstance(values.get(key), int):
+            values[key] = min(int(values[key]), STATUS_COUNT_MAX)
+    return codec.encode(STATUS, values, counter=counter, data_id=data_id)
 
 
 @dataclass(frozen=True)

@@ -136,6 +136,13 @@ class VcuStateInput:
         self.latest_rx = rx_s
         return VcuFrameResult(verdict)
 
+    def rejected(self) -> int:
+        """The VCU_States refused so far (``NAV_Status.CanRejects``): every verdict but the
+        accepted ones, the start-up and re-synchronisation frames and the timeouts, which are
+        not faults of a frame."""
+        not_rejects = ("ok", "ok_some_lost", "timeout", "initial", "syncing")
+        return sum(v for k, v in self.receiver.counts.items() if k not in not_rejects)
+
     def latest_state(self, now: float) -> LatestState:
         """The newest accepted state as of ``now`` (a gap longer than the timeout is counted)."""
         self.receiver.observe(now)

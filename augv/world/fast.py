@@ -23,7 +23,8 @@ No processes, no sockets, no clock: one loop steps simulated time in the VCU's o
 - **frames** at 10 Hz: every scan received since the last frame, the newest fix, the newest
   accepted VCU_State and its receive time, the newest road centroids, assembled by
   :class:`augv.core.inputs.InputAssembler` as augv run assembles them; the command goes on the
-  bus and reaches the VCU at its next tick.
+  bus and reaches the VCU at its next tick; ``NAV_Status`` after it at the first frame and every
+  ``status_period_s`` (``[process] nav_status_period_s``), built as augv run builds it.
 
 The scenario's timeline acts on the devices (a cut laser sends nothing, a silent VCU sends no
 VCU_State, an outage makes the receiver report no fix, a jump moves the reported fix, the e-stop
@@ -48,6 +49,7 @@ from typing import Protocol
 
 import numpy as np
 
+from augv.core.errors import EncodeError
 from augv.core.families import run_devices, stream_decoder
 from augv.core.frame import (
     Command,
@@ -56,13 +58,16 @@ from augv.core.frame import (
     FrameRecord,
     command_frame,
     new_state,
+    status_frame,
+    status_signals,
     step,
 )
 from augv.core.geodesy import LocalFrame
 from augv.core.inputs import InputAssembler, VcuStateInput
+from augv.core.log import get_logger
 from augv.core.protocols import e2e
 from augv.core.protocols import lms2xx as L
-from augv.core.protocols.can import COMMAND, CanCodec
+from augv.core.protocols.can import COMMAND, STATUS, CanCodec
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, parse_road_centroids
@@ -78,6 +83,8 @@ from drivers.lms2xx import Lms2xxConfig
 from drivers.sim.cola import ScanLayout
 from drivers.sim.gps import GpsSimConfig, GpsSimulator
 from drivers.sim.lms2xx import Lms2xxSim
+
+log = get_logger(__name__)
 
 FRAME_PERIOD_S = 0.1
 # the LMS2xx turns at 75 Hz, but a 0.5 deg scan is two interlaced turns of 1 deg: 361 beams
@@ -144,6 +151,7 @@ class Devices:
     can: CanConfig = field(default_factory=CanConfig)
     vcu: VcuConfig = field(default_factory=VcuConfig)
     gps: GpsSimConfig = field(default_factory=GpsSimConfig)
+    status_period_s: float = 1.0  # [process] nav_status_period_s: NAV_Status this often
 
 
 def laser_models(cfg: FrameConfig, devices: Devices) -> dict[str, LaserModel]:
@@ -207,6 +215,10 @@ class FastRun:
         self.receiver = self.vcu_input.receiver
         self.inbox: list[tuple[int, bytes]] = []
         self.counter = e2e.COUNTER_MODULO - 1
+        self.status_counter = e2e.COUNTER_MODULO - 1  # NAV_Status's own, as augv run's
+        self.next_status_s: float | None = None  # the first frame sends the first one
+        self.statuses_sent = 0
+        self.latest_fix: GpsFix | None = None  # the newest fix decoded, valid or not
         self.gps = GpsSimulator(self.world.gps_track, devices.gps, self.seed)
         self.nmea = stream_decoder("nmea")
         self.lasers = [self._laser(name, dev) for name, dev in sorted(devices.lasers.items())
@@ -294,6 +306,7 @@ class FastRun:
     def _gps_fixes(self, data: bytes, host: float, t: float, truth: Pose) -> None:
         for fix in self.nmea.messages(data, host):
             self.fixes.append(fix)
+            self.latest_fix = fix
             if self.recording is not None:
                 self.recording.fix(fix)
             if fix.valid and fix.lat is not None and fix.lon is not None:
@@ -351,6 +364,27 @@ class FastRun:
                                      "tx")
         return command
 
+    def _send_status(self, record: FrameRecord) -> None:
+        """NAV_Status as ``augv run`` sends it after a frame's command, every
+        ``status_period_s`` from the first frame (:func:`status_signals`, :func:`status_frame`):
+        the frame's input health, the newest fix's quality, no overruns (simulated time has
+        none), the VCU_States refused. The VCU does not listen to it (it takes NAV_Command
+        only, as augv sim-vcu's receive filter does), so it goes to the recording alone."""
+        signals = status_signals(record.inputs, self.latest_fix, overruns=0,
+                                 can_rejects=self.vcu_input.rejected())
+        counter = e2e.next_counter(self.status_counter)
+        try:
+            data = status_frame(self.codec, signals, counter=counter,
+                                data_id=self.devices.can.data_ids()[STATUS])
+        except EncodeError as exc:  # as augv run: logged, nothing sent, the counter unmoved
+            log.error("status_not_encodable", error=str(exc))
+            return
+        self.status_counter = counter
+        self.statuses_sent += 1
+        if self.recording is not None:
+            self.recording.can_frame(whole_ns(self._now), self.codec.frame_id(STATUS), data,
+                                     "tx")
+
     # --- the loop ----------------------------------------------------------------------------
 
     def _frame(self, t: float, index: int) -> FrameRecord:
@@ -385,6 +419,10 @@ class FastRun:
         if self.recording is not None:
             self.recording.frame(index, inputs, record, stepped, command, tick_s=t,
                                  overrun=False, compute_s=step_s)
+        if self.next_status_s is None or t >= self.next_status_s - 1e-9:
+            self._send_status(record)
+            self.next_status_s = (t if self.next_status_s is None else self.next_status_s) \
+                + self.devices.status_period_s
         self._record(t, index, command, record, step_s)
         return record
 

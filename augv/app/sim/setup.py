@@ -28,7 +28,8 @@ from augv.world.scenario import Scenario
 def devices_for(scenario: Scenario, cfg: AugvConfig) -> Devices:
     """The device side of ``cfg`` with the scenario's simulated GPS and VCU."""
     lasers = {name: laser.device for name, laser in cfg.lasers.items()}
-    return Devices(lasers=lasers, can=cfg.can, vcu=scenario.spec.sim_vcu, gps=scenario.spec.gps)
+    return Devices(lasers=lasers, can=cfg.can, vcu=scenario.spec.sim_vcu, gps=scenario.spec.gps,
+                   status_period_s=cfg.process.nav_status_period_s)
 
 
 def configure(scenario: Scenario, config: str | None = None) -> tuple[AugvConfig, Devices]:

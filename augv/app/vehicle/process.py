@@ -59,6 +59,7 @@ from augv.core.frame import (
     StopReason,
     command_frame,
     new_state,
+    status_signals,
     step,
     stop_command,
     warm_up,
@@ -217,29 +218,10 @@ class Process:
         return ok
 
     def send_status(self, record: FrameRecord | None) -> None:
-        """``NAV_Status``: each input's health, the fix quality, overruns, rejected states."""
-        health = record.inputs if record is not None else {}
-
-        def h(key: str) -> str:
-            got = health.get(key)
-            return got.health if got is not None else "ABSENT"
-
-        lasers = sorted(k for k in health if k.startswith("lasers."))
-        fix = self.gps.latest
-        signals: dict[str, float | int | str] = {
-            "GpsFixQuality": int(fix.quality) if fix is not None and fix.quality is not None
-            and 0 <= fix.quality <= 8 else 0,
-            # the first of the GPS's inputs that is not OK: messages, the receiver's clock,
-            # jumps, a valid fix
-            "GpsHealth": next((h(k) for k in ("gps", "gps_time", "gps_jump", "gps_fix")
-                               if h(k) != "OK" and k in health), "OK" if health else "ABSENT"),
-            "Laser1Health": h(lasers[0]) if lasers else "ABSENT",
-            "Laser2Health": h(lasers[1]) if len(lasers) > 1 else "ABSENT",
-            "VehicleStateHealth": h("vehicle"),
-            "RoadHealth": h("roads"),
-            "FrameOverruns": self.overruns,
-            "CanRejects": self.link.rejected_states(),
-        }
+        """``NAV_Status``: each input's health, the fix quality, overruns, rejected states
+        (:func:`augv.core.frame.status_signals`, as the fast simulation sends it)."""
+        signals = status_signals(record.inputs if record is not None else {}, self.gps.latest,
+                                 overruns=self.overruns, can_rejects=self.link.rejected_states())
         try:
             self.link.send_status(signals)
         except EncodeError as exc:
