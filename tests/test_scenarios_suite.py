@@ -70,9 +70,10 @@ def assert_arrived_by_the_truth(log: RunLog) -> None:
 # route's end, by the navigation's own rule applied to the truth: the standalone receiver's
 # wander (CEP 10 m) lies partly along the last leg when the estimate passes the end, and the
 # ARRIVED stop is final. Found when the runs were first judged by the truth (2026-12-22); a
-# change that brings the truth to the end makes these fail (strict), to be taken off the list.
+# change that brings the truth to the end makes these fail (strict), to be taken off the list
+# (loop-1km was, with the safety layer's speeds within what was seen).
 SHORT_OF_THE_END = "the standalone receiver's error: the estimate passes the end, the truth not"
-SCENARIOS_SHORT = ("loop-1km", "laser-failure", "vcu-silence", "estop")
+SCENARIOS_SHORT = ("laser-failure", "vcu-silence", "estop")
 SCENARIOS = ("paper-fig8", "paper-fig9", "narrow-road", "loop-1km", "gps-outage",
              "laser-failure", "vcu-silence", "estop")
 
@@ -209,8 +210,8 @@ def test_a_ditch_met_head_on_is_stopped_for_at_any_speed(speed: float, tmp_path:
     assert cfg.nav.guidance.max_speed_mps == speed
     log = FastRun(sc, cfg.nav, devices, None).run()
     edge = sc.spec.trenches[0].rect_m[0]  # type: ignore[index]
-    assert not any(f.contacts for f in log.frames)
-    assert min(f.clearance_m for f in log.frames) > 0.1
+    assert log.verdict.contact is None, log.verdict.contact
+    assert log.verdict.min_clearance_m > 0.1
     last = log.frames[-20:]
     assert all(f.speed_mps == 0.0 for f in last) and last[-1].x_m < edge
     assert all(f.mode == "STOP" or f.speed_cmd_mps == 0.0 for f in last)
@@ -223,4 +224,6 @@ def test_without_the_safety_layer_the_ditch_is_driven_into(tmp_path: Path) -> No
     cfg, devices = configure(sc)
     assert not cfg.nav.safety.enabled
     log = FastRun(sc, cfg.nav, devices, None).run()
-    assert any(f.contacts for f in log.frames) or min(f.clearance_m for f in log.frames) <= 0.0
+    # the judge ends the run at the body's first contact, with what it met
+    assert log.ended == "collision" and log.verdict.contact is not None
+    assert log.verdict.contact.what == ("ditch",), log.verdict.contact

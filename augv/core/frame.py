@@ -30,13 +30,16 @@ Order of work (paper Figure 3):
    vehicle has not moved), straight ahead at the ``[limits]`` start speed until the course over
    ground gives it;
 6. **Local goal** (the reachable cell nearest the target), **MDT** path, **heading** by pure
-   pursuit and **speed** (:mod:`augv.core.guidance`);
+   pursuit and **speed** (:mod:`augv.core.guidance`); when the window and the laser memory's
+   far window are blocked towards the route, the goal is taken towards the target of a bounded
+   search along the obstacle instead, which gives up with ``BLOCKED`` (:mod:`augv.core.search`);
 7. **Decision**, the first that applies: ``OPERATOR`` (the VCU is in MANUAL or its emergency
    stop is on), ``STALE_VEHICLE_STATE``, ``LASER_BLIND`` (every scanner that is not OK is blind)
    or ``STALE_LASER`` (a scanner stale, absent or faulted), ``STALE_GPS`` (no GPS message within
    ``gps_timeout_s``), ``GPS_FROZEN`` (no epoch fresh by the receiver's clock within it, the
    clock untrusted), ``GPS_JUMP``, ``STALE_GPS`` (no valid fix within ``gps_fix_timeout_s``, or
-   no position yet), ``ARRIVED``, ``NO_PATH``; otherwise ``DRIVE``.
+   no position yet), ``ARRIVED``, ``BLOCKED`` (the search gave up), ``NO_PATH``; otherwise
+   ``DRIVE``.
    A STOP command asks for speed 0 and keeps the path's heading;
 8. **Safety layer** (:mod:`augv.core.safety`): the speed limits within what was seen join the
    limits, and a DRIVE command whose whole body's stopping sweep would come within the margin
@@ -86,7 +89,7 @@ from augv.core.guidance import (
 )
 from augv.core.mounts import ScannerConfig, default_scanners
 from augv.core.planner import Planner
-from augv.core.protocols.can import COMMAND, CanCodec, VcuState
+from augv.core.protocols.can import COMMAND, STATUS, CanCodec, VcuState
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, RoadConfig, RoadReport, roads_in_vehicle_frame
@@ -102,6 +105,7 @@ from augv.core.safety import (
     new_safety_state,
 )
 from augv.core.scan_checks import BlindState, ScanCheckConfig, assess_scan, blind_update
+from augv.core.search import FarWindow, SearchConfig, SearchState, search_step, window_blocked
 from augv.core.waypoints import Guidance, WaypointConfig, WaypointTracker
 
 
@@ -225,6 +229,52 @@ def command_frame(
         return stop, codec.encode(COMMAND, stop.signals(), counter=counter, data_id=data_id)
 
 
+STATUS_COUNT_MAX = 0xFFFF  # NAV_Status's 16-bit counters saturate there
+
+
+def status_signals(
+    health: Mapping[str, InputHealth], fix: GpsFix | None, *, overruns: int, can_rejects: int
+) -> dict[str, float | int | str]:
+    """``NAV_Status``'s signals: each input's health this frame (``health``: a frame record's
+    ``inputs``; empty before the first frame), the quality of the receiver's newest fix, the
+    frames that overran and the VCU_States rejected (:meth:`VcuStateInput.rejected
+    <augv.core.inputs.VcuStateInput.rejected>`), the counters saturating at 65535."""
+
+    def h(key: str) -> str:
+        got = health.get(key)
+        return got.health if got is not None else ABSENT
+
+    lasers = sorted(k for k in health if k.startswith("lasers."))
+    return {
+        "GpsFixQuality": int(fix.quality) if fix is not None and fix.quality is not None
+        and 0 <= fix.quality <= 8 else 0,
+        # the first of the GPS's inputs that is not OK: messages, the receiver's clock, jumps,
+        # a valid fix
+        "GpsHealth": next((h(k) for k in ("gps", "gps_time", "gps_jump", "gps_fix")
+                           if h(k) != OK and k in health), OK if health else ABSENT),
+        "Laser1Health": h(lasers[0]) if lasers else ABSENT,
+        "Laser2Health": h(lasers[1]) if len(lasers) > 1 else ABSENT,
+        "VehicleStateHealth": h("vehicle"),
+        "RoadHealth": h("roads"),
+        "FrameOverruns": min(int(overruns), STATUS_COUNT_MAX),
+        "CanRejects": min(int(can_rejects), STATUS_COUNT_MAX),
+    }
+
+
+def status_frame(
+    codec: CanCodec, signals: Mapping[str, float | int | str], *, counter: int, data_id: int
+) -> bytes:
+    """The protected ``NAV_Status`` payload of ``signals`` (:func:`status_signals`; counters
+    given as ints saturate at 65535). A value the DBC does not allow raises
+    :class:`~augv.core.errors.EncodeError`: there is nothing to send. The one rule of augv run
+    and the fast simulation, as :func:`command_frame` is for the command."""
+    values = dict(signals)
+    for key in ("FrameOverruns", "CanRejects"):
+        if isinstance(values.get(key), int):
+            values[key] = min(int(values[key]), STATUS_COUNT_MAX)
+    return codec.encode(STATUS, values, counter=counter, data_id=data_id)
+
+
 @dataclass(frozen=True)
 class FrameConfig(NavConfig):
     """The navigation core's configuration: the planning sections and the frame's own."""
@@ -240,6 +290,7 @@ class FrameConfig(NavConfig):
     gps_checks: GpsCheckConfig = field(default_factory=GpsCheckConfig)
     scan_checks: ScanCheckConfig = field(default_factory=ScanCheckConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
 
     def check(self, where: str) -> None:
         super().check(where)
@@ -272,6 +323,7 @@ class Workspace:
     costmap_grid: Grid
     back_rows: int
     body: np.ndarray
+    far: FarWindow | None = None  # the search's far window (augv.core.search)
 
 
 def _costmap_grid(cfg: FrameConfig, grid: Grid) -> tuple[Grid, int, np.ndarray]:
@@ -322,6 +374,7 @@ class FrameState:
     fix_fresh: bool = True
     blind: dict[str, BlindState] = field(default_factory=dict)  # by scanner (scan_checks)
     safety: SafetyState | None = None  # the safety layer's buffers and last ground range
+    search: SearchState = field(default_factory=SearchState)  # augv.core.search
 
 
 def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
@@ -349,6 +402,8 @@ def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
         costmap_grid=cm_grid,
         back_rows=back_rows,
         body=body,
+        far=(FarWindow(cfg.search, grid.x_min_m, cfg.fusion.map_resolution_m)
+             if cfg.search.enabled else None),
     )
     return FrameState(
         fusion=new_fusion_state(cfg.fusion, grid),
@@ -382,6 +437,7 @@ class FrameRecord:
     fix_outcome: str | None  # what the estimator did with this frame's new fix
     timings: dict[str, float]  # seconds per stage, when a timer was given
     safety: SafetyReport | None = None  # what the safety layer did (augv.core.safety)
+    search: SearchState | None = None  # the search along a blocking obstacle (augv.core.search)
 
 
 def _age(now: float, t: float | None) -> float | None:
@@ -667,6 +723,18 @@ def step(
         )
         if goal is not None and costmap.cspace[goal]:
             goal = None  # only a start leaving the margin may cross C-space, never end in it
+    search, blocked_stop = _search(state, cfg, now, waypoint, target, goal, classes, fusion)
+    if search.target is not None and start is not None:
+        # the window is blocked towards the route: the goal is taken towards the search's
+        # target along the obstacle instead (augv.core.search)
+        target = search.target
+        goal = select_goal(
+            work.reach, plan_cost, start, target, grid,
+            cost_weight=g.goal_cost_weight, metres_per_value=work.metres_per_value,
+            held=held, hold_m=g.goal_hold_m, hold_radius_m=g.goal_hold_radius_m,
+        )
+        if goal is not None and costmap.cspace[goal]:
+            goal = None
     if goal is not None and held is not None and state.path_odom is not None:
         gx, gy = grid.cell_centre(*goal)
         if math.hypot(gx - held[0], gy - held[1]) <= g.goal_hold_radius_m:
@@ -710,6 +778,8 @@ def step(
     started = state.started or all(
         h.health != ABSENT for k, h in health.items() if k != "roads"
     )
+    if blocked_stop and reason in (None, StopReason.NO_PATH):
+        reason = StopReason.BLOCKED  # the search gave up (augv.core.search)
     if not started and reason is not None and reason.startswith("STALE"):
         reason = StopReason.STARTUP
     heading = max(-180.0, min(180.0, heading))
@@ -747,6 +817,7 @@ def step(
         fix_fresh=checks.fix_fresh,
         blind=checks.blind,
         safety=safety_state,
+        search=search.state,
     )
     timings = {
         stage: t - marks[i - 1][1] for i, (stage, t) in enumerate(marks) if i > 0
@@ -758,8 +829,54 @@ def step(
         costmap=costmap, start=start, goal=goal, path=path, lookahead=lookahead,
         target_xy=target, pose=pose, waypoint=waypoint, speed_limits=limits, fusion=freport,
         roads=rreport, fix_outcome=fix_outcome, timings=timings, safety=safety,
+        search=search.state,
     )
     return command, new, record
+
+
+@dataclass(frozen=True)
+class _Search:
+    state: SearchState
+    target: tuple[float, float] | None
+
+
+def _search(
+    state: FrameState, cfg: FrameConfig, now: float, waypoint: Guidance | None,
+    target: tuple[float, float], goal: tuple[int, int] | None, classes: np.ndarray,
+    fusion: FusionState,
+) -> tuple[_Search, bool]:
+    """The search along a blocking obstacle (:mod:`augv.core.search`), on a route with the
+    heading known: its state, the target it steers to, and whether it gave up (STOP BLOCKED)."""
+    if not cfg.search.enabled or waypoint is None or waypoint.arrived:
+        return _Search(SearchState(), None), False
+    grid = state.work.grid
+    goal_xy = grid.cell_centre(*goal) if goal is not None else None
+    near_blocked = blocked = window_blocked(goal_xy, target, grid, cfg.search.blocked_m)
+    far = state.work.far
+    far_goal = None
+    if far is not None:
+        # past the planning window the laser memory still holds what was seen: the way on may
+        # lie beyond the window's side (a gate), and a fence across the far window blocks the
+        # way before it fills the planning window (time to turn along it)
+        far_goal, short = far.deficiency(fusion, math.atan2(target[1], target[0]))
+        blocked = short > cfg.search.blocked_m
+    pose = fusion.pose
+    rows, cols = np.nonzero(classes == Terrain.OBSTACLE)
+    obstacles = pose.to_odometry(grid.cells_to_metres(np.stack([rows, cols], axis=1)))
+    look = pose.to_odometry(np.array([[waypoint.lookahead_x_m, waypoint.lookahead_y_m]]))[0]
+    goal_odom = None
+    if goal_xy is not None:
+        goal_odom = tuple(float(v) for v in pose.to_odometry(np.array([goal_xy]))[0])
+    new, out = search_step(
+        state.search, cfg.search, now_s=now, blocked=blocked,
+        vehicle_odom=(pose.x_m, pose.y_m, pose.yaw_rad),
+        lookahead_odom=(float(look[0]), float(look[1])), goal_odom=goal_odom,  # type: ignore[arg-type]
+        obstacle_odom=obstacles, fusion=fusion,
+    )
+    aim = out.target_xy
+    if aim is None and near_blocked and not blocked and far_goal is not None:
+        aim = far_goal  # the window is blocked, the far window is not: towards its way on
+    return _Search(new, aim), out.stop
 
 
 def _guard(

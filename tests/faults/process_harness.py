@@ -98,8 +98,18 @@ def run_in_netns(module: str, tmp_path: Path, interface: str = "udp_multicast",
     helper = shlex.join([sys.executable, str(Path(__file__).resolve()), "--module", module,
                          "--interface", interface, "--dir", str(tmp_path), "--out", str(out)])
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run(["unshare", "-n", "sh", "-c", f"{setup} && exec {helper}"],
-                          capture_output=True, text=True, timeout=timeout_s, cwd=ROOT, env=env)
+    # a session of its own: on a timeout the whole tree goes (augv run, the VCU, the helper),
+    # not only the namespace's first process
+    with subprocess.Popen(["unshare", "-n", "sh", "-c", f"{setup} && exec {helper}"],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                          env=env, start_new_session=True) as popen:
+        try:
+            stdout, stderr = popen.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(popen.pid, signal.SIGKILL)
+            popen.communicate()
+            raise
+    proc = subprocess.CompletedProcess(popen.args, popen.returncode, stdout, stderr)
     if interface == "socketcan" and proc.returncode == VCAN_FAILED_EXIT:
         pytest.skip(f"kernel cannot create vcan0: {proc.stderr.strip()}")
     assert proc.returncode == 0, proc.stderr[-6000:]

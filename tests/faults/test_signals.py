@@ -31,18 +31,18 @@ def test_every_signal_of_the_issue_is_handled() -> None:
 @pytest.mark.slow
 def test_each_terminating_signal_ends_in_a_shutdown_stop(tmp_path: Path) -> None:
     v = run_in_netns("tests.faults.test_signals", tmp_path, timeout_s=600.0)
+    for r in v["runs"].values():
+        assert r["drove"], r
     assert sorted(v["runs"]) == sorted(SIGNALS)
     for name, r in v["runs"].items():
-        assert r["drove"], (name, r)
         # the first frame after the signal, or the one after a frame already on its way
         assert r["frames_to_shutdown"] is not None and r["frames_to_shutdown"] <= 1, (name, r)
         assert r["after_shutdown"] == [] and r["last"] == ["STOP", "SHUTDOWN"], (name, r)
         assert r["exit"] == 0 and r["logged"] == name, (name, r)
-    # a signal in the warm-up (before the bus is open): handled once it is over, no frame but
-    # the SHUTDOWN (which finds the bus not open yet), exit 0
+    # a signal in the warm-up (before the bus is open) ends it where it is: no frame, exit 0
     w = v["in_warm_up"]
-    assert w["exit"] == 0 and w["logged"] == "SIGTERM" and w["frames"] <= 1, w
-    assert w["reasons"] in ([], ["SHUTDOWN"]), w
+    assert w["exit"] == 0 and w["logged"] == "SIGTERM" and w["frames"] == 0, w
+    assert not w["ready_logged"], w
     assert v["leftover_children"] == []
 
 
@@ -53,6 +53,9 @@ async def scenario(h: Harness) -> dict[str, Any]:
         t_start = time.monotonic()
         run = await h.augv_run(f"run-{name}")
         drove = await h.tap.wait(lambda f: f.mode == "DRIVE", t_start, 90.0)
+        if drove is None:  # no point in the others: the verdict says which never drove
+            runs[name] = {"drove": False, "events": [e.get("event") for e in run.events()][-20:]}
+            break
         await asyncio.sleep(0.5)
         t_sig = time.monotonic()
         run.proc.send_signal(getattr(signal, name))
@@ -78,7 +81,7 @@ async def scenario(h: Harness) -> dict[str, Any]:
     await asyncio.sleep(0.3)
     frames = h.tap.commands(t_start)
     logged = next((e.get("signal") for e in run.events()
-                   if e.get("event") == "signal_received"), None)
+                   if e.get("event") == "shutdown"), None)
     return {"runs": runs, "in_warm_up": {
         "exit": code, "logged": logged, "frames": len(frames),
         "reasons": sorted({f.reason for f in frames}),

@@ -29,9 +29,10 @@ with ``BUS_CONFLICT``; the step itself stops the vehicle on stale inputs. Until 
 which every input was seen, STOP frames say ``STARTUP``. Every catchable signal whose default is
 to end the process (:data:`TERMINATING_SIGNALS`: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGUSR1,
 SIGUSR2, ...): a STOP with ``SHUTDOWN`` is the first thing sent, then ``STOPPING=1``, the devices
-are closed, exit 0. ``NAV_Diag`` carries the process's own fault counters (late frames, skipped
-deadlines, internal errors, bus conflicts) every status period and in any frame in which one
-moved; the ``FRAME`` on the status socket carries them as ``faults``.
+are closed, exit 0; during the warm-up (the bus not yet open) the signal ends it where it is:
+``STOPPING=1``, exit 0. ``NAV_Diag`` carries the process's own fault counters (late frames,
+skipped deadlines, internal errors, bus conflicts) every status period and in any frame in which
+one moved; the ``FRAME`` on the status socket carries them as ``faults``.
 
 Start-up: every Numba kernel is compiled or loaded from its cache and run once by frames on
 synthetic inputs; then ``gc.collect(); gc.freeze()`` (a full collection of a large heap inside a
@@ -72,6 +73,7 @@ from augv.core.frame import (
     StopReason,
     command_frame,
     new_state,
+    status_signals,
     step,
     stop_command,
     warm_up,
@@ -161,6 +163,15 @@ def frame_faults(
         "internal_errors_by_place": dict(by_place or {}),
         "recording": dict(recording) if recording is not None else None,
     }
+
+
+class WarmUpInterrupted(BaseException):
+    """SIGTERM or SIGINT during the warm-up. A BaseException, as KeyboardInterrupt is: the
+    compiler's own ``except Exception`` must not swallow it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signal_name = signal.Signals(signum).name
 
 
 class Process:
@@ -270,29 +281,10 @@ class Process:
         self.failures[where] += 1
 
     def send_status(self, record: FrameRecord | None) -> None:
-        """``NAV_Status``: each input's health, the fix quality, overruns, rejected states."""
-        health = record.inputs if record is not None else {}
-
-        def h(key: str) -> str:
-            got = health.get(key)
-            return got.health if got is not None else "ABSENT"
-
-        lasers = sorted(k for k in health if k.startswith("lasers."))
-        fix = self.gps.latest
-        signals: dict[str, float | int | str] = {
-            "GpsFixQuality": int(fix.quality) if fix is not None and fix.quality is not None
-            and 0 <= fix.quality <= 8 else 0,
-            # the first of the GPS's inputs that is not OK: messages, the receiver's clock,
-            # jumps, a valid fix
-            "GpsHealth": next((h(k) for k in ("gps", "gps_time", "gps_jump", "gps_fix")
-                               if h(k) != "OK" and k in health), "OK" if health else "ABSENT"),
-            "Laser1Health": h(lasers[0]) if lasers else "ABSENT",
-            "Laser2Health": h(lasers[1]) if len(lasers) > 1 else "ABSENT",
-            "VehicleStateHealth": h("vehicle"),
-            "RoadHealth": h("roads"),
-            "FrameOverruns": self.overruns,
-            "CanRejects": self.link.rejected_states(),
-        }
+        """``NAV_Status``: each input's health, the fix quality, overruns, rejected states
+        (:func:`augv.core.frame.status_signals`, as the fast simulation sends it)."""
+        signals = status_signals(record.inputs if record is not None else {}, self.gps.latest,
+                                 overruns=self.overruns, can_rejects=self.link.rejected_states())
         try:
             self.link.send_status(signals)
         except EncodeError as exc:
@@ -485,15 +477,13 @@ class Process:
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
-        for sig in TERMINATING_SIGNALS:
-            loop.add_signal_handler(sig, self.stop, sig)
         try:
-            return await self._run()
+            return await self._run(loop)
         finally:
             for sig in TERMINATING_SIGNALS:
-                loop.remove_signal_handler(sig)
+                loop.remove_signal_handler(sig)  # none after a warm-up a signal ended
 
-    async def _run(self) -> int:
+    async def _run(self, loop: asyncio.AbstractEventLoop) -> int:
         t_start = time.perf_counter()
         if self.status is not None:
             # before the warm-up: a second process given this path is refused at once
@@ -501,13 +491,45 @@ class Process:
                                     self.cfg.process.frame_period_s)
             await self.status.start()
         try:
-            self.warm_up()
-            gc.collect()
-            gc.freeze()
-            # a signal that came during the warm-up (the loop was not running) is handled now,
-            # before the first frame: its handler runs in the loop's next turns
-            for _ in range(3):
-                await asyncio.sleep(0)
+            log.info("warming_up")
+            # The warm-up holds the event loop (a cold cache compiles for minutes on a busy
+            # machine), so the loop's own handlers could not run before it ends: until they are
+            # in place a stop signal ends the warm-up where it is (the first one; any later one,
+            # and one after the warm-up, only asks the loop to stop). The bus is not open yet:
+            # there is nobody to send the SHUTDOWN stop to.
+            warming = [True]
+
+            def on_stop_signal(signum: int, _frame: object) -> None:
+                # no logging here: the signal may have come in the middle of a log write
+                if self.stop_signal is None:
+                    self.stop_signal = signal.Signals(signum).name
+                self._stop.set()
+                if warming[0]:
+                    warming[0] = False
+                    raise WarmUpInterrupted(signum)
+
+            for sig in TERMINATING_SIGNALS:
+                signal.signal(sig, on_stop_signal)
+            try:
+                self.warm_up()
+                gc.collect()
+                gc.freeze()
+                warming[0] = False
+            except WarmUpInterrupted as exc:
+                # ignored from here on: one stop is enough, and a handler of Python's is put
+                # back to the default action while the interpreter exits, where a second signal
+                # (augv sim's SIGTERM after a Ctrl-C) would kill the process
+                for sig in TERMINATING_SIGNALS:
+                    signal.signal(sig, signal.SIG_IGN)
+                self.notifier.stopping("shutting down during the warm-up")
+                log.info("shutdown", during="warm_up", signal=exc.signal_name,
+                         after_s=round(time.perf_counter() - t_start, 3), frames=0)
+                if self.recorder is not None:  # a valid recording without frames, no empty file
+                    self.recorder.start()
+                    await asyncio.to_thread(self.recorder.close)
+                return 0
+            for sig in TERMINATING_SIGNALS:
+                loop.add_signal_handler(sig, self.stop, sig)
             if self.recorder is not None:
                 # its threads (the writer, the live server's) start before SCHED_FIFO, so they
                 # keep the normal policy: recording never competes with the frame loop
