@@ -55,7 +55,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from tests.test_can_netns import NETNS_SETUP, _unshare_problem  # noqa: E402
-from tests.test_process import SIM_CONFIG, Tap  # noqa: E402
+from tests.test_process import SIM_CONFIG, Tap, _write_config  # noqa: E402
 
 PERIOD_S = 0.1
 FAULT_S = 2.0  # how long each fault is held
@@ -293,8 +293,11 @@ async def _scenario(names: list[str], folder: Path) -> dict[str, Any]:
         sys.executable, "-m", "augv", "sim-vcu", "--interface", cfg.can.interface, "--channel",
         cfg.can.channel, "--duration", "200", stdout=asyncio.subprocess.DEVNULL, cwd=ROOT)
     log = (folder / "run.log").open("w")
+    # the simulators' links named relative to an overlay beside them (a configuration's
+    # relative paths are relative to its own file)
+    config = _write_config("udp_multicast", folder)
     run = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "augv", "run", "--config", str(SIM_CONFIG),
+        sys.executable, "-m", "augv", "run", "--config", str(config),
         "--status-socket", str(folder / "status.sock"), stdout=log, stderr=subprocess.STDOUT,
         cwd=folder, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     ctx = Context(devices, tap, vcu, gps, cfg.nav.limits, cfg.nav.scan_checks)
