@@ -334,7 +334,9 @@ def test_ctrl_c_leaves_no_process_and_the_rows_so_far(tmp_path: Path) -> None:
         assert (out / "runs.parquet").exists(), "no row within 240 s"
         assert len(children) >= 2  # the two workers (and whatever multiprocessing adds)
         os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
-        _, err = proc.communicate(timeout=60)
+        # that it ends is the point, not how soon: the workers' runs and the cluster's shutdown
+        # took over 60 s on this machine under a load of 10
+        _, err = proc.communicate(timeout=240)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
