@@ -87,7 +87,11 @@ def test_a_laser_cut_and_a_laser_fault_in_real_time(tmp_path: Path) -> None:
     # the process ended as on SIGTERM on a vehicle: exit 0, its last command a SHUTDOWN stop
     rt = summary["realtime"]
     assert rt["process_exit"] == 0 and rt["last_command"] == ["STOP", "SHUTDOWN"]
-    assert rt["overruns"] == 0 and rt["frames"] >= 10 * summary["time_s"] - 30
+    # 10 Hz all through: no frame missed by the watcher, and the frames made within 5 s of the
+    # run's time at 10 Hz (its start and its shutdown, stretched on a loaded machine: 761
+    # frames for 79.1 s was seen at a load of 10)
+    assert rt["overruns"] == 0 and rt["frames_missed"] == 0
+    assert rt["frames"] >= 10 * summary["time_s"] - 50
     # the run directory: the process's configuration and log, the pictures
     log = (run_dir / "augv-run.log").read_text().splitlines()
     events = [json.loads(line).get("event") for line in log if line.startswith("{")]
