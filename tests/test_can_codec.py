@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -233,3 +234,72 @@ def test_vcu_state_uses_all_64_bits_and_echoes_the_command_counter() -> None:
             assert math.isclose(got.signals["SteeringAngle"], angle, abs_tol=1e-9)
     with pytest.raises(CanEncodeError, match="CommandEcho"):
         CODEC.encode(STATE, {**signals, "CommandEcho": 16}, counter=1, data_id=IDS[STATE])
+
+
+def _any_values(name: str) -> st.SearchStrategy[dict[str, float | int | str]]:
+    """Every signal of ``name``, CRC and counter too, over its DBC range: names and numbers of
+    the value tables alike, integers and fractions, the range's ends."""
+    parts: dict[str, st.SearchStrategy[float | int | str]] = {}
+    for s in MESSAGES[name].signals:
+        lo, hi = s.minimum, s.maximum
+        if s.choices:
+            parts[s.name] = st.sampled_from(_choices(name, s.name)) | st.sampled_from(
+                sorted(int(k) for k in s.choices))
+        elif s.scale == 1 and s.offset == 0:
+            parts[s.name] = st.integers(int(lo), int(hi))
+        else:
+            parts[s.name] = (st.floats(lo, hi, allow_nan=False) | st.sampled_from([lo, hi])
+                             | st.integers(math.ceil(lo), math.floor(hi)))
+    return st.fixed_dictionaries(parts)
+
+
+@pytest.mark.parametrize("name", sorted(MESSAGES))
+@settings(max_examples=400, deadline=None)
+@given(data=st.data())
+def test_the_layout_packs_and_unpacks_as_cantools(name: str, data: st.DataObject) -> None:
+    """The codec's own bit layout, derived from the DBC, gives the bytes of cantools' strict
+    encode and the values of its decode, on random values and random frames."""
+    message = MESSAGES[name]
+    layout = CODEC._layouts[name]
+    assert layout is not None  # every message of the DBC is plain: none goes the slow way
+    values = data.draw(_any_values(name))
+    want = bytes(message.encode(values, scaling=True, padding=False, strict=True))
+    assert layout.pack(values) == want
+    frame = data.draw(st.binary(min_size=8, max_size=8))
+    assert layout.unpack(frame) == message.decode(frame, decode_choices=True, scaling=True)
+    assert layout.unpack(want) == message.decode(want, decode_choices=True, scaling=True)
+    # and the codec itself: its checks, then the layout; the decoded signals as cantools'
+    if name in PROTECTED:
+        values = {k: v for k, v in values.items() if k not in ("CRC", "AliveCounter")}
+        got = CODEC.encode(name, values, counter=5, data_id=IDS[name])
+        raw = bytes(message.encode({**values, "AliveCounter": 5, "CRC": 0}, strict=True))
+        assert got == e2e.protect(raw, IDS[name])
+    decoded = CODEC.decode(message.frame_id, frame)
+    assert decoded is not None
+    ref = message.decode(frame, decode_choices=True, scaling=True)
+    assert decoded.signals == {k: v if isinstance(v, int | float) else str(v)
+                               for k, v in ref.items()}
+
+
+def test_a_message_the_layout_cannot_place_goes_through_cantools(tmp_path: Path) -> None:
+    """A big-endian signal, or a range wider than its raw bits: cantools encodes it (and
+    refuses what does not fit), no layout."""
+    dbc = (Path(CODEC.path).read_text()
+           .replace(" SG_ FrameOverruns : 32|16@1+ (1,0) [0|65535]",
+                    " SG_ FrameOverruns : 32|16@1+ (1,0) [0|70000]")
+           .replace(" SG_ Speed : 32|16@1+ (0.01,0) [0|30]",
+                    " SG_ Speed : 39|16@0+ (0.01,0) [0|30]"))
+    path = tmp_path / "other.dbc"
+    path.write_text(dbc)
+    codec = CanCodec(path)
+    assert codec._layouts[STATUS] is None and codec._layouts[COMMAND] is None
+    assert codec._layouts[STATE] is not None
+    good = {"GpsFixQuality": 1, "GpsHealth": "OK", "Laser1Health": "OK", "Laser2Health": "OK",
+            "VehicleStateHealth": "OK", "RoadHealth": "OK", "FrameOverruns": 2, "CanRejects": 0}
+    data = codec.encode(STATUS, good, counter=3, data_id=0x1300)
+    assert data == CODEC.encode(STATUS, good, counter=3, data_id=0x1300)
+    with pytest.raises(CanEncodeError, match=r"NAV_Status: .*66000 out of range"):
+        codec.encode(STATUS, {**good, "FrameOverruns": 66000}, counter=3, data_id=0x1300)
+    cmd = codec.encode(COMMAND, _command(Speed=2.55), counter=1, data_id=IDS[COMMAND])
+    got = codec.decode(codec.frame_id(COMMAND), cmd)
+    assert got is not None and math.isclose(got.signals["Speed"], 2.55)

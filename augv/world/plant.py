@@ -10,7 +10,7 @@ target within a rate limit and a hard angle limit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
@@ -84,8 +84,8 @@ def step(
         dx = r * (math.sin(state.yaw_rad + dyaw) - math.sin(state.yaw_rad))
         dy = -r * (math.cos(state.yaw_rad + dyaw) - math.cos(state.yaw_rad))
     yaw = math.remainder(state.yaw_rad + dyaw, 2.0 * math.pi)
-    return replace(
-        state,
+    # every field new: built directly (dataclasses.replace costs more than the step's sums)
+    return VehicleState(
         x_m=state.x_m + dx,
         y_m=state.y_m + dy,
         yaw_rad=yaw,

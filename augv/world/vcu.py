@@ -125,14 +125,16 @@ def vcu_step(
     received: Sequence[Frame],
 ) -> tuple[VcuSimState, list[Frame]]:
     """One step at time ``now_s`` with the frames received since the last step."""
-    counts: Counter[str] = Counter(dict(state.counts))
-    params = can_cfg.e2e_params()
+    # the counts are rebuilt only when a verdict is counted (most steps receive nothing)
+    counts: Counter[str] | None = Counter(dict(state.counts)) if received else None
+    params = can_cfg.e2e_params() if received else None
     cmd_id = codec.frame_id(COMMAND)
     s = state if state.time_s is not None else replace(state, time_s=now_s, next_report_s=now_s)
     check, supervision, valid_in_row, echo = s.check, s.supervision, s.valid_in_row, s.echo
     last_valid, v_target, d_target = s.last_valid_s, s.speed_target_mps, s.steer_target_rad
 
     for frame_id, data in received:
+        assert counts is not None and params is not None
         if frame_id != cmd_id:
             continue
         verdict, check = e2e.check(data, can_cfg.command_data_id, check, params)
@@ -169,6 +171,8 @@ def vcu_step(
     ):
         supervision = "SAFE_STOP"
         valid_in_row = 0
+        if counts is None:
+            counts = Counter(dict(state.counts))
         _bump(counts, "safe_stops")
 
     if s.estop:
@@ -181,7 +185,7 @@ def vcu_step(
     vehicle = s.vehicle
     assert s.time_s is not None
     t = s.time_s
-    limits = cfg.limits()
+    limits = _limits(cfg)
     while t < now_s - 1e-12:  # integrate in steps of at most 5 ms whatever the caller's tick
         dt = min(0.005, now_s - t)
         vehicle = step(vehicle, limits, dt, speed, steer, decel)
@@ -201,8 +205,8 @@ def vcu_step(
         next_report += period
         if next_report <= now_s:  # late by a whole period or more: skip, never burst
             next_report = now_s + period
-    new = replace(
-        s,
+    # every field given: the same state as dataclasses.replace, without its per-call search
+    new = VcuSimState(
         vehicle=vehicle,
         check=check,
         supervision=supervision,
@@ -210,13 +214,26 @@ def vcu_step(
         last_valid_s=last_valid,
         speed_target_mps=v_target,
         steer_target_rad=d_target,
+        estop=s.estop,
+        drive_mode=s.drive_mode,
         time_s=now_s,
         next_report_s=next_report,
         counter=counter,
         echo=echo,
-        counts=tuple(sorted(counts.items())),
+        counts=tuple(sorted(counts.items())) if counts is not None else s.counts,
     )
     return new, out
+
+
+_LIMITS: dict[VcuConfig, VehicleLimits] = {}
+
+
+def _limits(cfg: VcuConfig) -> VehicleLimits:
+    """``cfg.limits()``, made once per configuration (a step integrates with it every tick)."""
+    got = _LIMITS.get(cfg)
+    if got is None:
+        got = _LIMITS[cfg] = cfg.limits()
+    return got
 
 
 def _clip(v: float, lo: float, hi: float) -> float:

@@ -5,7 +5,12 @@ check, and the vehicle state message.
   ``augv_config/augv.dbc``) through cantools. Encoding is strict: a value outside the DBC range, a
   non-finite number or an unknown choice is a :class:`CanEncodeError` at the sender, never a
   wrapped value on the bus. Protected messages get their alive counter and CRC
-  (:mod:`augv.core.protocols.e2e`) here.
+  (:mod:`augv.core.protocols.e2e`) here. The bits of a plain message (little-endian integer
+  signals, no multiplexing) are placed by a :class:`Layout` derived from cantools' own signal
+  table when the DBC is loaded, with cantools' own conversions: the same bytes and values as
+  cantools' encode and decode (tests/test_can_codec.py holds them to it on random values), at a
+  fraction of the cost (a 50 Hz VCU_State, a NAV_Command every frame); any other message goes
+  through cantools itself.
 - :class:`ProtectedReceiver` checks each received protected message (CRC, counter, timeout) and
   counts every verdict; the host receive time is passed in, so the navigation link and the
   simulated VCU use the same checks.
@@ -47,6 +52,95 @@ class Decoded:
     out_of_range: tuple[str, ...] = ()  # signals whose value lies outside the DBC range
 
 
+@dataclass(frozen=True, slots=True)
+class _Field:
+    """One signal's place and checks, taken from cantools' signal once."""
+
+    name: str
+    shift: int  # the signal's least significant bit in the frame read as a little-endian int
+    mask: int
+    sign_bit: int  # 0: unsigned
+    conversion: Any  # cantools' own: raw <-> scaled exactly as cantools computes it
+    choices: Mapping[int, object] | None
+    allowed: tuple[str, ...]  # the choices' names
+    whole: bool  # scale 1, offset 0: a count or a counter, never a fraction
+    minimum: float | None
+    maximum: float | None
+    unit: str
+
+
+def _fields(message: Any) -> tuple[_Field, ...]:
+    return tuple(
+        _Field(
+            name=sig.name, shift=sig.start, mask=(1 << sig.length) - 1,
+            sign_bit=(1 << (sig.length - 1)) if sig.is_signed else 0,
+            conversion=sig.conversion, choices=sig.choices,
+            allowed=tuple(str(c) for c in sig.choices.values()) if sig.choices is not None
+            else (),
+            whole=sig.scale == 1 and sig.offset == 0, minimum=sig.minimum,
+            maximum=sig.maximum, unit=sig.unit or "",
+        )
+        for sig in message.signals
+    )
+
+
+class Layout:
+    """A plain message's signals placed by shifts and masks, as cantools' bit packing places
+    them: every signal little-endian and an integer on the bus, no multiplexer, no container
+    (:meth:`of` gives None for any other message, which then goes through cantools)."""
+
+    def __init__(self, message: Any, fields: tuple[_Field, ...]) -> None:
+        self.message = message
+        self.fields = fields
+        self.length = int(message.length)
+
+    @classmethod
+    def of(cls, message: Any) -> Layout | None:
+        if message.is_container or message.is_multiplexed():
+            return None
+        for sig in message.signals:
+            if sig.byte_order != "little_endian" or sig.conversion.is_float:
+                return None
+            if sig.start + sig.length > 8 * message.length:
+                return None
+            # the checks refuse what the range does not allow; a range whose ends do not fit
+            # the raw bits would wrap here where cantools raises: such a message goes through
+            # cantools
+            lo = -(1 << (sig.length - 1)) if sig.is_signed else 0
+            hi = (1 << (sig.length - 1)) - 1 if sig.is_signed else (1 << sig.length) - 1
+            ends = [v for v in (sig.minimum, sig.maximum) if v is not None]
+            if len(ends) < 2 or any(
+                not lo <= sig.conversion.numeric_scaled_to_raw(v) <= hi for v in ends
+            ):
+                return None
+            if sig.choices and any(not lo <= int(k) <= hi for k in sig.choices):
+                return None
+        return cls(message, _fields(message))
+
+    def pack(self, data: Mapping[str, Any]) -> bytes:
+        """The frame of checked signal values (:meth:`CanCodec.encode` checks them first)."""
+        word = 0
+        for f in self.fields:
+            value = data[f.name]
+            if isinstance(value, str):
+                raw = f.conversion.choice_to_number(value)
+            else:
+                raw = f.conversion.numeric_scaled_to_raw(value)
+            word |= (raw & f.mask) << f.shift
+        return word.to_bytes(self.length, "little")
+
+    def unpack(self, data: bytes) -> dict[str, Any]:
+        """Each signal's value as cantools' ``decode(decode_choices=True, scaling=True)``."""
+        word = int.from_bytes(data, "little")
+        out: dict[str, Any] = {}
+        for f in self.fields:
+            raw = (word >> f.shift) & f.mask
+            if raw & f.sign_bit:
+                raw -= f.mask + 1
+            out[f.name] = f.conversion.raw_to_scaled(raw, True)
+        return out
+
+
 class CanCodec:
     """Strict cantools encoding and decoding of the DBC's messages."""
 
@@ -61,6 +155,10 @@ class CanCodec:
         self.path = path
         self._by_name = {m.name: m for m in self.db.messages}
         self._by_id = {m.frame_id: m for m in self.db.messages}
+        self._fields = {m.name: _fields(m) for m in self.db.messages}
+        self._layouts = {m.name: Layout.of(m) for m in self.db.messages}
+        self._id_layouts = {m.frame_id: self._layouts[m.name] for m in self.db.messages}
+        self._limits: dict[tuple[str, str], tuple[float, float]] = {}
         for name in PROTECTED:
             if name not in self._by_name:
                 raise ConfigError(f"{path}: message {name} is missing")
@@ -70,8 +168,11 @@ class CanCodec:
 
     def limits(self, name: str, signal: str) -> tuple[float, float]:
         """The DBC range of one signal."""
-        sig = self._by_name[name].get_signal_by_name(signal)
-        return (float(sig.minimum), float(sig.maximum))
+        got = self._limits.get((name, signal))
+        if got is None:
+            sig = self._by_name[name].get_signal_by_name(signal)
+            got = self._limits[name, signal] = (float(sig.minimum), float(sig.maximum))
+        return got
 
     def encode(
         self,
@@ -91,45 +192,51 @@ class CanCodec:
                 raise CanEncodeError(f"{name} is protected: counter and data ID are required")
             data["AliveCounter"] = counter
             data["CRC"] = 0
-        for sig in message.signals:
-            if sig.name not in data:
-                raise CanEncodeError(f"{name}: signal {sig.name} missing")
-            value = data[sig.name]
+        layout = self._layouts[name]
+        fields = layout.fields if layout is not None else self._fields[name]
+        for f in fields:
+            if f.name not in data:
+                raise CanEncodeError(f"{name}: signal {f.name} missing")
+            value = data[f.name]
             if isinstance(value, str):
-                if sig.choices is None:
-                    raise CanEncodeError(f"{name}.{sig.name} = {value!r}: not a number")
-                allowed = [str(c) for c in sig.choices.values()]
-                if value not in allowed:
+                if f.choices is None:
+                    raise CanEncodeError(f"{name}.{f.name} = {value!r}: not a number")
+                if value not in f.allowed:
                     raise CanEncodeError(
-                        f"{name}.{sig.name} = {value!r}: allowed is one of {allowed}"
+                        f"{name}.{f.name} = {value!r}: allowed is one of {list(f.allowed)}"
                     )
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise CanEncodeError(f"{name}.{sig.name} = {value!r}: not a number")
+                raise CanEncodeError(f"{name}.{f.name} = {value!r}: not a number")
             if not math.isfinite(value):
-                raise CanEncodeError(f"{name}.{sig.name} = {value!r}: not finite")
-            if sig.choices is not None and value not in sig.choices:
+                raise CanEncodeError(f"{name}.{f.name} = {value!r}: not finite")
+            if f.choices is not None and value not in f.choices:
                 raise CanEncodeError(
-                    f"{name}.{sig.name} = {value!r}: allowed is one of {list(sig.choices)}"
+                    f"{name}.{f.name} = {value!r}: allowed is one of {list(f.choices)}"
                 )
-            if sig.scale == 1 and sig.offset == 0 and value != int(value):
+            if f.whole and value != int(value):
                 # a count or a counter: rounding 3.5 to 4 would be a silent lie on the bus
-                raise CanEncodeError(f"{name}.{sig.name} = {value!r}: a whole number is required")
+                raise CanEncodeError(f"{name}.{f.name} = {value!r}: a whole number is required")
             # The DBC range is what the receiver may rely on; no scaling slack is granted here.
-            if (sig.minimum is not None and value < sig.minimum) or (
-                sig.maximum is not None and value > sig.maximum
+            if (f.minimum is not None and value < f.minimum) or (
+                f.maximum is not None and value > f.maximum
             ):
                 raise CanEncodeError(
-                    f"{name}.{sig.name} = {value!r}: allowed is {sig.minimum} to {sig.maximum}"
-                    + (f" {sig.unit}" if sig.unit else "")
+                    f"{name}.{f.name} = {value!r}: allowed is {f.minimum} to {f.maximum}"
+                    + (f" {f.unit}" if f.unit else "")
                 )
-        extra = set(data) - {s.name for s in message.signals}
-        if extra:
+        if len(data) != len(fields):
+            extra = set(data) - {f.name for f in fields}
             raise CanEncodeError(f"{name}: unknown signal(s) {sorted(extra)}")
-        try:
-            raw = bytes(message.encode(data, scaling=True, padding=False, strict=True))
-        except (cantools.database.EncodeError, KeyError, ValueError) as exc:
-            raise CanEncodeError(f"{name}: {exc}") from None
+        if layout is not None:
+            # every value checked above lies in its DBC range, which fits its raw bits
+            # (Layout.of): the bits cantools' strict encode would give
+            raw = layout.pack(data)
+        else:
+            try:
+                raw = bytes(message.encode(data, scaling=True, padding=False, strict=True))
+            except (cantools.database.EncodeError, KeyError, ValueError, OverflowError) as exc:
+                raise CanEncodeError(f"{name}: {exc}") from None
         if name in PROTECTED:
             assert data_id is not None
             raw = e2e.protect(raw, data_id)
@@ -140,22 +247,28 @@ class CanCodec:
         message = self._by_id.get(frame_id)
         if message is None or len(data) != message.length:
             return None
-        try:
-            values = message.decode(bytes(data), decode_choices=True, scaling=True)
-        except Exception:  # cantools' decode errors vary; device bytes must never raise here
-            return None
+        layout = self._id_layouts[frame_id]
+        if layout is not None:
+            values = layout.unpack(bytes(data))
+            fields = layout.fields
+        else:
+            try:
+                values = message.decode(bytes(data), decode_choices=True, scaling=True)
+            except Exception:  # cantools' decode errors vary; device bytes must never raise here
+                return None
+            fields = self._fields[message.name]
         signals: dict[str, float | int | str] = {}
         out: list[str] = []
-        for sig in message.signals:
-            v = values[sig.name]  # type: ignore[index]
+        for f in fields:
+            v = values[f.name]  # type: ignore[index]
             if isinstance(v, int | float):
-                signals[sig.name] = v
-                if (sig.minimum is not None and v < sig.minimum) or (
-                    sig.maximum is not None and v > sig.maximum
+                signals[f.name] = v
+                if (f.minimum is not None and v < f.minimum) or (
+                    f.maximum is not None and v > f.maximum
                 ):
-                    out.append(sig.name)
+                    out.append(f.name)
             else:
-                signals[sig.name] = str(v)
+                signals[f.name] = str(v)
         return Decoded(str(message.name), signals, tuple(out))
 
 
