@@ -259,3 +259,35 @@ def test_the_frame_inputs_are_the_process_s_own_assembly(tmp_path: Path,
     frames = given.inputs
     assert len(frames) >= 25 and [id(g) for g in frames] == [id(m) for m in made]
     assert any(g.vcu is not None for g in frames) and any(g.scans.get("front") for g in frames)
+
+
+# The digests of the first 60 simulated seconds of loop-1km on its own seed, recorded by
+# `python tools/sim_digest.py --seconds 60` on main at 920a62f, before the fast loop's and the
+# devices' byte paths were made faster: every device chunk, every CAN frame, every scan and fix
+# decoded, every frame's inputs, commands and record (but its stage timings), the truth. A
+# change meant to make the loop faster must leave each of them as it was; one that changes
+# behaviour on purpose records them again (and says why in its commit). They hold on this
+# project's machine kind with the pinned numpy and Numba (a different CPU's vector paths may
+# round a sum differently).
+LOOP_1KM_60S = {
+    "chunks": "1d384f7135bee167f83798ecf480f20310a41bdee9b5e68564d8a86b6f1e5471",
+    "can": "e7cfad6aa6949edd76e90091e3ea0db7305b1c1949af743783634d618bff5e85",
+    "scans": "50d062aec9020701a5d5c981a08e7e3c6906a48fb9f90bcc85990e6c6f457192",
+    "fixes": "5feecbd1dd589d1a80cd94eb37da1598ba41a7d5b5c484ed684ffe249f981626",
+    "inputs": "fcda694896bacadbb86a90f5695453d664511a7104fc838c148dc17db041fc21",
+    "commands": "2cff1f15a55057d27646b4a80145b57cb5cf611eb216426989d8b5cbb0605676",
+    "records": "9af56d21794122e224df166edcc238bdaf6b0928cdbe00e54678f01619b6c542",
+    "truth": "bcc0075ff2f4dcc65ef617650fb51340f2844a117881e5795e8d9fd47345e44c",
+    "summary": "3954d56b3c09a881bda94b85b40a7a1a7a38108c59be450cd4901af0bc4f47c1",
+}
+
+
+def test_a_loop_1km_stretch_runs_bit_for_bit_as_before() -> None:
+    """60 s of loop-1km (600 frames, 3600 CAN frames, 5250 scans) give the same bytes,
+    commands, records and truth as the fast loop did before it was made faster."""
+    from tools.sim_digest import digests
+
+    got, counts = digests("loop-1km", 60.0)
+    assert counts["commands"] == 600 and counts["can"] == 3600 and counts["scans"] == 5250
+    differ = sorted(part for part, want in LOOP_1KM_60S.items() if got[part] != want)
+    assert not differ, f"differ from the recorded run: {differ}"

@@ -111,6 +111,36 @@ class Digest:
         self._add("truth", contact)
 
 
+def digests(scenario: str = "loop-1km", seconds: float = 60.0, seed: int | None = None,
+            profile: str | None = None) -> tuple[dict[str, str], dict[str, int]]:
+    """Each part's digest (and ``whole``) of a fast run of ``seconds`` of ``scenario``, and how
+    many items each part took."""
+    full = load_scenario(scenario)
+    sc = dataclasses.replace(full, spec=dataclasses.replace(full.spec, time_limit_s=seconds))
+    cfg, devices = configure(sc)
+    digest = Digest()
+    run = FastRun(sc, cfg.nav, devices, seed, recording=digest)
+    if profile:
+        prof = cProfile.Profile()
+        log = prof.runcall(run.run)
+        prof.dump_stats(profile)
+    else:
+        log = run.run()
+    for entry in log.frames:
+        digest._add("truth", dataclasses.replace(entry, step_s=0.0))
+    summary = summarise(log)
+    summary.pop("frame_ms", None)  # wall time
+    out = {part: digest.h[part].hexdigest() for part in Digest.PARTS}
+    out["summary"] = hashlib.sha256(repr(summary).encode()).hexdigest()
+    whole = hashlib.sha256()
+    for part in Digest.PARTS:
+        whole.update(out[part].encode())
+    _put(whole, summary)
+    out["whole"] = whole.hexdigest()
+    counts = dict(digest.counts, summary=1, whole=len(log.frames))
+    return out, counts
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("scenario", nargs="?", default="loop-1km")
@@ -119,30 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default=None, help="write a cProfile of the run here")
     args = ap.parse_args(argv)
     log_setup.configure(level=logging.WARNING)
-    full = load_scenario(args.scenario)
-    sc = dataclasses.replace(full, spec=dataclasses.replace(full.spec,
-                                                            time_limit_s=args.seconds))
-    cfg, devices = configure(sc)
-    digest = Digest()
-    run = FastRun(sc, cfg.nav, devices, args.seed, recording=digest)
-    if args.profile:
-        prof = cProfile.Profile()
-        log = prof.runcall(run.run)
-        prof.dump_stats(args.profile)
-    else:
-        log = run.run()
-    for entry in log.frames:
-        digest._add("truth", dataclasses.replace(entry, step_s=0.0))
-    summary = summarise(log)
-    summary.pop("frame_ms", None)  # wall time
-    whole = hashlib.sha256()
-    for part in Digest.PARTS:
-        d = digest.h[part].hexdigest()
-        whole.update(d.encode())
-        print(f"{part:9s} {digest.counts[part]:7d} {d}")
-    _put(whole, summary)
-    print(f"{'summary':9s} {'':7s} {hashlib.sha256(repr(summary).encode()).hexdigest()}")
-    print(f"{'whole':9s} {len(log.frames):7d} {whole.hexdigest()}")
+    out, counts = digests(args.scenario, args.seconds, args.seed, args.profile)
+    for part, d in out.items():
+        print(f"{part:9s} {counts[part]:7d} {d}")
     return 0
 
 

@@ -70,6 +70,7 @@ from augv.core.timestamps import whole_ns
 from augv.world.judge import Judge
 from augv.world.runlog import Contact, FrameEntry, RunLog
 from augv.world.scenario import Scenario
+from augv.world.timeline import Conditions
 from augv.world.vcu import VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
 from augv.world.world import LaserModel, Pose, World
 from drivers.can_bus import CanConfig
@@ -317,8 +318,9 @@ class FastRun:
             v.last_valid_s is None or t - v.last_valid_s > timeout
         )
 
-    def _vcu_tick(self, t: float) -> bool:
-        cond = self.world.events_at(t)
+    def _vcu_tick(self, t: float, cond: Conditions) -> bool:
+        """The VCU's tick at ``t`` under the timeline's conditions then: False when it only
+        integrates (merged into the next one that does more)."""
         if not self._vcu_due(t, cond.estop):
             return False
         if cond.estop and not self.vcu.estop:
@@ -353,8 +355,7 @@ class FastRun:
 
     # --- the loop ----------------------------------------------------------------------------
 
-    def _frame(self, t: float, index: int) -> FrameRecord:
-        cond = self.world.events_at(t)
+    def _frame(self, t: float, index: int, cond: Conditions) -> FrameRecord:
         self._now = t
         for las in self.lasers:  # the bytes received by now reach the decoder
             chunks = self.pending_bytes[las.name]
@@ -459,12 +460,13 @@ class FastRun:
         k = 0
         index = 0
         judge = self.judge
+        events_at = self.world.events_at
         while True:
             k += 1
             t = k * tick_s
-            if self._vcu_tick(t) and judge.tick(t):
+            cond = events_at(t)  # once a tick: the VCU, the lasers and the frame share it
+            if self._vcu_tick(t, cond) and judge.tick(t):
                 return self._end_at_contact(t)
-            cond = self.world.events_at(t)
             for las in self.lasers:
                 while las.next_s <= t + 1e-12:
                     tm = las.next_s
@@ -489,7 +491,7 @@ class FastRun:
             if k % per_frame:
                 continue
             index += 1
-            self._frame(t, index)
+            self._frame(t, index, cond)
             ended = judge.frame(self.log.frames[-1])
             if not ended and t >= limit - 1e-9:
                 ended = "time_limit"

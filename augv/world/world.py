@@ -132,6 +132,7 @@ class World:
         self._blocking = np.array([p for _, p in self.blocking], dtype=object)
         self._tree = shapely.STRtree(self._blocking)
         self._bbox = np.array([p.bounds for _, p in self.blocking]).reshape(-1, 4)
+        self._boxes = [tuple(float(v) for v in row) for row in self._bbox]
         rear = vehicle.length_m + vehicle.rear_overhang_m
         front = vehicle.front_overhang_m
         self._reach = math.hypot(max(rear, front), vehicle.width_m / 2)
@@ -319,10 +320,15 @@ class World:
         p = self.pose_at(t)
         # a lower bound first: the bounding boxes' distance from the front axle, less the
         # footprint's reach from it; the exact distance only where it can be small
-        b = self._bbox
-        dx = np.maximum(0.0, np.maximum(b[:, 0] - p.x_m, p.x_m - b[:, 2]))
-        dy = np.maximum(0.0, np.maximum(b[:, 1] - p.y_m, p.y_m - b[:, 3]))
-        bound = float(np.sqrt(dx * dx + dy * dy).min()) - self._reach
+        # box by box in floats: the same operations as over the array of boxes, without
+        # numpy's cost per call for a handful of boxes (judged at every plant state)
+        x, y = p.x_m, p.y_m
+        near = math.inf
+        for x0, y0, x1, y1 in self._boxes:
+            dx = max(0.0, max(x0 - x, x - x1))
+            dy = max(0.0, max(y0 - y, y - y1))
+            near = min(near, math.sqrt(dx * dx + dy * dy))
+        bound = near - self._reach
         if bound > EXACT_CLEARANCE_M:
             return bound
         _, dist = self._tree.query_nearest(self.footprint(t), return_distance=True)

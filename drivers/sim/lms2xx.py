@@ -118,6 +118,7 @@ class Lms2xxSim:
         self._dead = False  # an RS-232 line after the switch to 500 kBd
         self._writing_until = -1.0  # loop time the flash write ends
         self._realtime_index = 0
+        self._angles: dict[int, np.ndarray] = {}  # beam angles by count, for ranges_fn to read
         self.installation = False
         self.mode_change_s = mode_change_s
         self.ack_delay_s = ack_delay_s
@@ -332,7 +333,9 @@ class Lms2xxSim:
     def scan_telegram(self) -> bytes:
         angle, res = self.variant
         n = angle * 100 // res + 1
-        angles = L.beam_angles(n)
+        angles = self._angles.get(n)
+        if angles is None:  # made once per variant: the same beams every scan
+            angles = self._angles[n] = L.beam_angles(n)
         assert angles is not None
         ranges = np.asarray(self.ranges_fn(angles), np.float64)
         unit = L.Unit(self.config[L.CONFIG_UNIT_INDEX])
