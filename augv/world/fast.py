@@ -199,6 +199,7 @@ class FastRun:
         self.state = new_state(cfg, self.route)
         self.codec = CanCodec(devices.can.dbc or None)
         self.vcu = VcuSimState(vehicle=self.world.initial_vehicle(), drive_mode=vcu_cfg.drive_mode)
+        self._command_timeout_s = vcu_cfg.command_timeout_ms / 1000.0
         can = devices.can
         # the acceptance of VCU_State as augv run's (augv.core.inputs): E2E, DBC, command echo
         self.vcu_input = VcuStateInput(
@@ -313,7 +314,7 @@ class FastRun:
             return True
         if v.next_report_s is not None and t >= v.next_report_s - 1e-6:
             return True
-        timeout = self.devices.vcu.command_timeout_ms / 1000.0
+        timeout = self._command_timeout_s
         return v.supervision in ("TRACKING", "RESUMING") and (
             v.last_valid_s is None or t - v.last_valid_s > timeout
         )

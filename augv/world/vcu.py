@@ -225,15 +225,18 @@ def vcu_step(
     return new, out
 
 
-_LIMITS: dict[VcuConfig, VehicleLimits] = {}
+_LIMITS: dict[int, tuple[VcuConfig, VehicleLimits]] = {}
 
 
 def _limits(cfg: VcuConfig) -> VehicleLimits:
-    """``cfg.limits()``, made once per configuration (a step integrates with it every tick)."""
-    got = _LIMITS.get(cfg)
-    if got is None:
-        got = _LIMITS[cfg] = cfg.limits()
-    return got
+    """``cfg.limits()``, made once per configuration object (a step integrates with it every
+    tick); found by identity, since hashing the configuration costs as much as making them."""
+    got = _LIMITS.get(id(cfg))
+    if got is None or got[0] is not cfg:
+        if len(_LIMITS) >= 64:  # a handful of configurations in a process; never unbounded
+            _LIMITS.clear()
+        got = _LIMITS[id(cfg)] = (cfg, cfg.limits())
+    return got[1]
 
 
 def _clip(v: float, lo: float, hi: float) -> float:
