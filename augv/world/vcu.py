@@ -205,7 +205,8 @@ def vcu_step(
         next_report += period
         if next_report <= now_s:  # late by a whole period or more: skip, never burst
             next_report = now_s + period
-    # every field given: the same state as dataclasses.replace, without its per-call search
+    # every field given (a field added to VcuSimState must be added here too): the same state
+    # as dataclasses.replace, without its per-call search
     new = VcuSimState(
         vehicle=vehicle,
         check=check,
