@@ -221,6 +221,40 @@ def test_points_beyond_the_extent_are_refused() -> None:
     assert to_local(parse_route(text), RouteConfig(max_extent_m=30_000)).count == 2
 
 
+GPX_ON_ROAD = """<?xml version="1.0" encoding="UTF-8"?>
+<gpx version="1.1" creator="hand" xmlns="http://www.topografix.com/GPX/1/1"
+     xmlns:augv="urn:augv:route:1">
+  <rte>
+    <rtept lat="1.300000" lon="103.800000"><extensions><augv:on_road>yes</augv:on_road>
+      </extensions></rtept>
+    <rtept lat="1.300900" lon="103.800000"><extensions><augv:on_road>no</augv:on_road>
+      </extensions></rtept>
+    <rtept lat="1.300900" lon="103.801000"/>
+  </rte>
+</gpx>
+"""
+
+
+def test_a_leg_said_to_run_on_a_road_or_not() -> None:
+    """``on_road`` of a point holds on the leg that starts there: yes, no, or not said."""
+    csv_text = "lat,lon,on_road\n1.3,103.8,yes\n1.3009,103.8,no\n1.3009,103.801,\n"
+    for r in (parse_route(csv_text, "r.csv"), parse_route(GPX_ON_ROAD, "r.gpx")):
+        assert [p.on_road for p in r.points] == [True, False, None]
+        lr = to_local(r)
+        assert lr.on_road == (True, False, None)
+        assert [lr.leg_on_road(i) for i in range(3)] == [True, False, None]
+    assert to_local(parse_route(CSV)).leg_on_road(0) is None  # no column: nothing said
+    with pytest.raises(ConfigError, match=r"r\.csv: line 2: on_road 'Yes'.*yes, no or empty"):
+        parse_route("lat,lon,on_road\n1.3,103.8,Yes\n1.3,103.9,\n", "r.csv")
+    twice = GPX_ON_ROAD.replace("<augv:on_road>no</augv:on_road>",
+                                "<augv:on_road>no</augv:on_road><augv:on_road>no</augv:on_road>")
+    with pytest.raises(ConfigError, match=r"route point 2 \(line 7\): on_road is given 2 times"):
+        parse_route(twice, "r.gpx")
+    bad = GPX_ON_ROAD.replace(">no<", ">maybe<")
+    with pytest.raises(ConfigError, match=r"route point 2 \(line 7\): on_road 'maybe'"):
+        parse_route(bad, "r.gpx")
+
+
 coords = st.tuples(
     st.floats(-89.0, 89.0, allow_nan=False), st.floats(-180.0, 180.0, allow_nan=False)
 )

@@ -13,10 +13,14 @@ Two forms are read (docs/navigation.md describes both):
       1.300000,103.800000,start,
       1.300900,103.800000,gate,3.0
 
-  ``lat`` and ``lon`` (decimal degrees, WGS-84) are required, ``name`` and ``speed_limit_mps``
-  are optional and may be left empty; columns can be in any order.
+  ``lat`` and ``lon`` (decimal degrees, WGS-84) are required, ``name``, ``speed_limit_mps``
+  and ``on_road`` are optional and may be left empty; columns can be in any order.
 
-A point's speed limit holds on the segment that starts at it (to the next point). Parsing is pure
+A point's speed limit holds on the segment that starts at it (to the next point), and so does
+its ``on_road``: ``yes`` (the segment runs along a road's centre line), ``no`` (it does not, even
+if a road beside it looks so) or empty (not said); in a GPX 1.1 file the point's
+``<extensions>`` may hold ``<augv:on_road>yes</augv:on_road>`` with ``xmlns:augv``
+:data:`GPX_NAMESPACE`. :mod:`augv.core.roadfix` reads it. Parsing is pure
 (text in, :class:`Route` out); :func:`load_route` only reads the file and hands its text on. Every
 error is a :class:`~augv.core.errors.ConfigError` that names the file and the point (its line in
 a CSV, its number and line in a GPX), the value and what is allowed.
@@ -47,7 +51,9 @@ from augv.core.log import get_logger
 log = get_logger(__name__)
 
 FORMATS = ("gpx", "csv")
-CSV_COLUMNS = ("lat", "lon", "name", "speed_limit_mps")
+CSV_COLUMNS = ("lat", "lon", "name", "speed_limit_mps", "on_road")
+GPX_NAMESPACE = "urn:augv:route:1"  # of the point extensions read here (on_road)
+ON_ROAD = {"yes": True, "no": False}
 MAX_SPEED_LIMIT_MPS = 100.0
 
 
@@ -60,6 +66,7 @@ class RoutePoint:
     name: str | None = None
     speed_limit_mps: float | None = None
     where: str = ""
+    on_road: bool | None = None  # the segment that starts here runs along a road; None: unsaid
 
 
 @dataclass(frozen=True)
@@ -123,9 +130,11 @@ def make_point(
     where: str,
     name: str | None = None,
     speed_limit: str | float | None = None,
+    on_road: str | None = None,
 ) -> RoutePoint:
     """A checked point: latitude strictly between -90 and 90 (a tangent plane cannot sit on a
-    pole), longitude from -180 to 180, speed limit (if any) positive."""
+    pole), longitude from -180 to 180, speed limit (if any) positive, on_road ``yes``, ``no``
+    or empty."""
     lat_v = _number(lat, "latitude", where)
     lon_v = _number(lon, "longitude", where)
     if not -90.0 < lat_v < 90.0:
@@ -144,8 +153,15 @@ def make_point(
                 f"{where}: speed_limit_mps {limit!r} is invalid: allowed is a number > 0 and "
                 f"<= {MAX_SPEED_LIMIT_MPS}"
             )
+    road: bool | None = None
+    if on_road is not None and on_road.strip():
+        if on_road.strip() not in ON_ROAD:
+            raise ConfigError(
+                f"{where}: on_road {on_road!r} is invalid: allowed is yes, no or empty"
+            )
+        road = ON_ROAD[on_road.strip()]
     clean = name.strip() if name is not None else None
-    return RoutePoint(lat_v, lon_v, clean or None, limit, where)
+    return RoutePoint(lat_v, lon_v, clean or None, limit, where, road)
 
 
 def _route(points: list[RoutePoint], source: str, name: str | None = None) -> Route:
@@ -178,6 +194,7 @@ def parse_csv(text: str, source: str = "<route>") -> Route:
                     f"{where}: {len(row)} fields, the header names {len(columns)}"
                 )
             name_i, limit_i = columns.get("name"), columns.get("speed_limit_mps")
+            road_i = columns.get("on_road")
             points.append(
                 make_point(
                     row[columns["lat"]],
@@ -185,6 +202,7 @@ def parse_csv(text: str, source: str = "<route>") -> Route:
                     where,
                     name=row[name_i] if name_i is not None else None,
                     speed_limit=row[limit_i] if limit_i is not None else None,
+                    on_road=row[road_i] if road_i is not None else None,
                 )
             )
     except csv.Error as exc:
@@ -260,21 +278,34 @@ def parse_gpx(text: str, source: str = "<route>") -> Route:
         raise ConfigError(f"{source}: holds {n} {what}: a route file holds one")
     if gpx.routes:
         rte = gpx.routes[0]
-        src = [(p.latitude, p.longitude, p.name) for p in rte.points]
+        src = list(rte.points)
         tag, label, name = "rtept", "route point", rte.name
     elif gpx.tracks:
         trk = gpx.tracks[0]
-        src = [(p.latitude, p.longitude, p.name) for s in trk.segments for p in s.points]
+        src = [p for s in trk.segments for p in s.points]
         tag, label, name = "trkpt", "track point", trk.name
     else:
         raise ConfigError(f"{source}: no <rte> or <trk>: nothing to drive")
     lines = [r.line for r in raw if r.tag == tag]
     points = []
-    for i, (lat, lon, pname) in enumerate(src):
+    for i, p in enumerate(src):
         at = f" (line {lines[i]})" if i < len(lines) else ""
         where = f"{source}: {label} {i + 1}{at}"
-        points.append(make_point(lat, lon, where, name=pname))
+        points.append(make_point(p.latitude, p.longitude, where, name=p.name,
+                                 on_road=_gpx_on_road(p, where)))
     return _route(points, source, name)
+
+
+def _gpx_on_road(point: gpxpy.gpx.GPXRoutePoint | gpxpy.gpx.GPXTrackPoint,
+                 where: str) -> str | None:
+    """The text of the point's ``augv:on_road`` extension, if it has one (at most one)."""
+    tag = f"{{{GPX_NAMESPACE}}}on_road"
+    found = [e for e in point.extensions if e.tag == tag]
+    if len(found) > 1:
+        raise ConfigError(f"{where}: on_road is given {len(found)} times: allowed is once")
+    if not found:
+        return None
+    return found[0].text or ""
 
 
 def _locate_bad_gpx_value(text: str, source: str, exc: Exception) -> ConfigError:
@@ -348,7 +379,8 @@ class LocalRoute:
 
     Consecutive points closer than ``min_point_spacing_m`` are merged into the first of them
     (the last point is kept as the destination instead), so no segment has zero length.
-    ``speed_limit_mps[i]`` holds on the segment from point i to point i+1 (NaN: none)."""
+    ``speed_limit_mps[i]`` holds on the segment from point i to point i+1 (NaN: none), and so
+    does ``on_road[i]`` (empty: nothing said of any segment)."""
 
     frame: LocalFrame
     east_m: NDArray[np.float64]
@@ -356,6 +388,7 @@ class LocalRoute:
     names: tuple[str | None, ...]
     speed_limit_mps: NDArray[np.float64]
     source: str = "<route>"
+    on_road: tuple[bool | None, ...] = ()
 
     @property
     def count(self) -> int:
@@ -371,6 +404,10 @@ class LocalRoute:
 
     def length_m(self) -> float:
         return float(self.segment_lengths().sum())
+
+    def leg_on_road(self, i: int) -> bool | None:
+        """What the route file says of the segment from point i to point i+1 (None: nothing)."""
+        return self.on_road[i] if i < len(self.on_road) else None
 
 
 def to_local(route: Route, cfg: RouteConfig | None = None) -> LocalRoute:
@@ -414,4 +451,5 @@ def to_local(route: Route, cfg: RouteConfig | None = None) -> LocalRoute:
         names=tuple(p.name for p in pts),
         speed_limit_mps=limits,
         source=route.source,
+        on_road=tuple(p.on_road for p in pts),
     )

@@ -301,10 +301,12 @@ class Scenario:
         process, or a replay of a recording, drives exactly this route."""
         out = io.StringIO()
         rows = csv.writer(out, lineterminator="\n")
-        rows.writerow(["lat", "lon", "name", "speed_limit_mps"])
+        rows.writerow(["lat", "lon", "name", "speed_limit_mps", "on_road"])
         for p in self.route.points:
             limit = "" if p.speed_limit_mps is None else repr(float(p.speed_limit_mps))
-            rows.writerow([repr(float(p.lat_deg)), repr(float(p.lon_deg)), p.name or "", limit])
+            road = "" if p.on_road is None else ("yes" if p.on_road else "no")
+            rows.writerow([repr(float(p.lat_deg)), repr(float(p.lon_deg)), p.name or "", limit,
+                           road])
         return out.getvalue()
 
     def local_route(self, cfg: FrameConfig) -> LocalRoute:
