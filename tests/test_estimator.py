@@ -295,9 +295,77 @@ def test_no_input_sequence_raises_or_breaks_the_state(sequence: list[tuple]) -> 
     assert -math.pi <= p.heading_rad < math.pi
 
 
+@pytest.mark.parametrize("rear_axle_x_m", [-3.5, 0.0])
+def test_the_front_axle_swings_out_about_the_rear_axle_in_a_turn(rear_axle_x_m: float) -> None:
+    """Dead reckoning a quarter circle of the rear axle (20 m radius, 5 m/s, the VCU's speed is
+    the rear axle's): the origin, the front axle 3.5 m ahead of it, moves sideways at the yaw
+    rate times the wheelbase. Told where the rear axle is, the estimate ends where the front
+    axle is; told nothing (0), it is off by the wheelbase along each axis."""
+    wheelbase, radius, v = 3.5, 20.0, 5.0
+    w = v / radius
+    est = PoseEstimator(FRAME, dataclasses.replace(EstimatorConfig(), rear_axle_x_m=rear_axle_x_m))
+
+    def front(t: float) -> tuple[float, float]:
+        psi = w * t
+        return (radius * math.sin(psi) + wheelbase * math.cos(psi),
+                radius - radius * math.cos(psi) + wheelbase * math.sin(psi))
+
+    est.update_gps(fix(0.0, *front(0.0)))
+    est.set_heading(0.0, math.radians(0.1))
+    end = round(math.pi / 2 / w * 50) / 50
+    for k in range(1, round(end * 50) + 1):
+        est.update_vcu(k / 50, v, math.degrees(w))
+    est.advance(end)
+    p = est.pose()
+    assert p.heading_rad == pytest.approx(w * end, abs=1e-3)
+    error = np.subtract((p.east_m, p.north_m), front(end))
+    if rear_axle_x_m:
+        assert np.hypot(*error) < 0.05, error
+    else:
+        np.testing.assert_allclose(error, (wheelbase, -wheelbase), atol=0.1)
+
+
+@pytest.mark.parametrize("rear_axle_x_m", [-3.5, 0.0])
+def test_the_course_on_a_turn_is_the_front_axles_direction_not_the_heading(
+    rear_axle_x_m: float,
+) -> None:
+    """The same quarter circle with a fix every 0.1 s: the receiver at the front axle reports
+    its course over ground, which on this turn points 9.9 deg out of the heading (the front
+    axle's sideways speed, yaw rate times wheelbase, to its forward speed). Told where the rear
+    axle is, the heading stays within half a degree; told nothing, the courses are refused
+    until the heading restarts from one, out by that angle."""
+    wheelbase, radius, v = 3.5, 20.0, 5.0
+    w = v / radius
+    slip = math.atan2(w * wheelbase, v)
+    est = PoseEstimator(FRAME, dataclasses.replace(EstimatorConfig(), rear_axle_x_m=rear_axle_x_m))
+
+    def front(t: float) -> tuple[float, float]:
+        psi = w * t
+        return (radius * math.sin(psi) + wheelbase * math.cos(psi),
+                radius - radius * math.cos(psi) + wheelbase * math.sin(psi))
+
+    est.update_gps(fix(0.0, *front(0.0)))
+    est.set_heading(0.0, math.radians(0.5))
+    errors = []
+    for k in range(1, round(math.pi / 2 / w * 50) + 1):
+        t = k / 50
+        est.update_vcu(t, v, math.degrees(w))
+        if k % 5 == 0:
+            course = math.degrees(math.pi / 2 - (w * t + slip)) % 360.0
+            est.update_gps(fix(t, *front(t), speed=math.hypot(v, w * wheelbase), course=course))
+            if t > 2.0:
+                errors.append(abs(wrap_angle(est.pose().heading_rad - w * t)))
+    if rear_axle_x_m:
+        assert max(errors) < math.radians(0.5)
+    else:
+        assert errors[-1] > 0.5 * slip
+
+
 def test_config_from_toml_table() -> None:
     cfg = load_section(EstimatorConfig, {"gps_cep_m": 5.0, "antenna_x_m": -1.5}, "f [estimator]")
     assert cfg.gps_bias_sigma_m == pytest.approx(5.0 / 1.1774, rel=1e-4)
+    with pytest.raises(ConfigError, match=r"'rear_axle_x_m' = 3\.5 .*from -20\.0 to 0\.0"):
+        load_section(EstimatorConfig, {"rear_axle_x_m": 3.5}, "f [estimator]")
     with pytest.raises(ConfigError, match=r"'gate_chi2' = 0 .*from 1\.0 to 1000\.0"):
         load_section(EstimatorConfig, {"gate_chi2": 0}, "f [estimator]")
     with pytest.raises(ConfigError, match="unknown key 'cep'"):

@@ -7,8 +7,11 @@ direction of the vehicle's x axis (forward) in that frame, in radians **counter-
 east**, wrapped to [-pi, pi): 0 drives east, pi/2 north. GPS course over ground (degrees
 clockwise from true north) converts as ``heading = pi/2 - radians(course)``. The VCU's yaw rate is
 degrees per second, positive counter-clockwise (to the left); its speed is metres per second,
-negative when reversing. Time is seconds on the caller's clock (the host's monotonic clock that
-stamps :attr:`GpsFix.host_time`); nothing here reads a clock.
+negative when reversing, the rear axle's: the body turns about the rear axle
+(``rear_axle_x_m``, which does not slip sideways), so on a turn the origin moves sideways at the
+yaw rate times the wheelbase, and the course over ground (the antenna's direction of travel)
+points out of the heading by that speed's angle. Time is seconds on the caller's clock (the
+host's monotonic clock that stamps :attr:`GpsFix.host_time`); nothing here reads a clock.
 
 State ``[east, north, heading, speed, yaw-rate bias, GPS bias east, GPS bias north, VCU speed
 scale error]``:
@@ -340,6 +343,11 @@ class EstimatorConfig:
     antenna_y_m: float = field(
         default=0.0, metadata=spec(min=-50.0, max=50.0, doc="GPS antenna, left of the origin")
     )
+    rear_axle_x_m: float = field(
+        default=0.0,
+        metadata=spec(min=-20.0, max=0.0,
+                      doc="the rear axle (no sideways slip), forward of the origin: -wheelbase"),
+    )
     max_step_s: float = field(
         default=0.1, metadata=spec(min=0.001, max=10.0, doc="longest integration sub-step")
     )
@@ -554,13 +562,18 @@ class PoseEstimator:
         if self.heading_known:
             mid = psi + 0.5 * r * dt
             cm, sm = math.cos(mid), math.sin(mid)
-            x[E] += v * cm * dt
-            x[N] += v * sm * dt
-            F[E, PSI], F[E, V] = -v * sm * dt, cm * dt
-            F[N, PSI], F[N, V] = v * cm * dt, sm * dt
+            # the origin (the front axle) moves at the rear axle's speed forward and at the yaw
+            # rate times the wheelbase sideways: the rear axle does not slip, the body turns
+            # about it (a 90 degree turn moves the front axle ~wheelbase * pi/2 sideways of a
+            # point driven along the heading)
+            lat = -r * c.rear_axle_x_m
+            x[E] += (v * cm - lat * sm) * dt
+            x[N] += (v * sm + lat * cm) * dt
+            F[E, PSI], F[E, V] = -(v * sm + lat * cm) * dt, cm * dt
+            F[N, PSI], F[N, V] = (v * cm - lat * sm) * dt, sm * dt
             if rate is not None:
-                F[E, BR] = 0.5 * v * sm * dt * dt
-                F[N, BR] = -0.5 * v * cm * dt * dt
+                F[E, BR] = 0.5 * (v * sm + lat * cm) * dt * dt - c.rear_axle_x_m * sm * dt
+                F[N, BR] = -0.5 * (v * cm - lat * sm) * dt * dt + c.rear_axle_x_m * cm * dt
             q[E] = q[N] = c.position_walk_m_per_sqrt_s**2 * dt
         else:
             # No heading to drive along: the position stays, and its uncertainty grows as the
@@ -746,10 +759,18 @@ class PoseEstimator:
             log.info("estimator_heading_from_course", heading_deg=round(math.degrees(z), 1))
             return True
         rate = self._rate if self._rate is not None else 0.0
-        h = float(self.x[PSI]) - (rate - float(self.x[BR])) * lag
+        omega = rate - float(self.x[BR])
+        # the course is the antenna's direction of travel: on a turn it points out of the
+        # heading by the angle of the antenna's sideways speed (the yaw rate times its distance
+        # ahead of the rear axle, which does not slip) to its forward speed
+        ahead, left = c.antenna_x_m - c.rear_axle_x_m, c.antenna_y_m
+        side, fwd = omega * ahead, float(self.x[V]) - omega * left
+        sq = side * side + fwd * fwd
+        h = float(self.x[PSI]) - omega * lag + math.atan2(side, fwd)
         H = np.zeros((1, NX))
         H[0, PSI] = 1.0
-        H[0, BR] = lag
+        H[0, BR] = lag - (ahead * fwd + left * side) / sq
+        H[0, V] = -side / sq
         nu = np.array([wrap_angle(z - h)])
         ok, _ = self._update(nu, H, np.array([[var]]), c.course_gate_chi2)
         if ok:
