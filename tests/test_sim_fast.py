@@ -102,8 +102,12 @@ def test_the_same_scenario_and_seed_give_the_same_commands(tmp_path: Path) -> No
                 for r in runs]
     assert commands[0] == commands[1]
     assert [(e.x_m, e.y_m) for _, e in runs[0]] == [(e.x_m, e.y_m) for _, e in runs[1]]
-    other = [(e.mode, e.heading_deg, e.speed_cmd_mps, e.stop_reason) for _, e in run(sc, 12)[1]]
-    assert other != commands[0]  # the seed is the GPS noise: another seed, another drive
+    # the seed is the GPS noise: another seed, other fixes and another estimate (on this
+    # straight road the road fix takes the noise out across the road, so the commands may not
+    # differ)
+    other = run(sc, 12)[1]
+    est = [np.array([(e.est_x_m, e.est_y_m) for _, e in r]) for r in (runs[0], other)]
+    assert len(est[0]) == len(est[1]) and np.nanmax(np.abs(est[0] - est[1])) > 0.5
 
 
 def test_summary_keys_and_figures(tmp_path: Path) -> None:

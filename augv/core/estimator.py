@@ -472,6 +472,36 @@ class PoseEstimator:
             return
         self._reset_heading(heading_rad, sigma_rad**2)
 
+    def update_position_component(
+        self, t_s: float, direction: tuple[float, float], value_m: float, sigma_m: float,
+        gate_chi2: float,
+    ) -> tuple[bool, float, float]:
+        """One axis of a position fix at ``t_s``: ``direction . (east, north) = value_m``
+        (``direction`` a unit vector of the local frame) with standard deviation ``sigma_m``,
+        such as the vehicle's offset across a road the camera sees (:mod:`augv.core.roadfix`).
+        The state is first predicted to ``t_s``. It says nothing along the perpendicular: H has
+        the direction's two components and nothing else, so the state moves along the
+        perpendicular only as far as the covariance correlates it with this axis. Refused, the
+        state untouched, before the first fix, for a time before the state's (counted as for
+        the other inputs), on bad values, or when the squared Mahalanobis distance exceeds
+        ``gate_chi2`` (chi-square, 1 degree of freedom). Returns (used, innovation in metres,
+        squared distance)."""
+        de, dn = direction
+        if not (
+            self.initialised and math.isfinite(value_m) and math.isfinite(de)
+            and math.isfinite(dn) and abs(math.hypot(de, dn) - 1.0) < 1e-6 and sigma_m > 0.0
+        ):
+            return False, math.nan, math.inf
+        if not math.isfinite(t_s) or (self.t is not None and t_s < self.t):
+            self.stats["bad_time" if not math.isfinite(t_s) else "time_backwards"] += 1
+            return False, math.nan, math.inf
+        self.advance(t_s)
+        H = np.zeros((1, NX))
+        H[0, E], H[0, N] = de, dn
+        nu = value_m - (de * float(self.x[E]) + dn * float(self.x[N]))
+        used, d2 = self._update(np.array([nu]), H, np.array([[sigma_m * sigma_m]]), gate_chi2)
+        return used, nu, d2
+
     def update_gps(self, fix: GpsFix) -> FixOutcome:
         """Correct with one receiver epoch, stamped with its ``host_time``."""
         t_fix = fix.host_time

@@ -13,7 +13,9 @@ Order of work (paper Figure 3):
    FAULT / ABSENT: never seen is ABSENT, older than its limit STALE, a fault the supervisor
    reports FAULT);
 2. **Ego-motion and laser memory** (:mod:`augv.core.fusion`) from the VCU's speed and yaw rate;
-3. **Position estimate** (:mod:`augv.core.estimator`) from the VCU and each new GPS fix;
+3. **Position estimate** (:mod:`augv.core.estimator`) from the VCU and each new GPS fix, and
+   across the route leg from the road the camera sees where the leg runs along it
+   (:mod:`augv.core.roadfix`);
 4. **Grid** of terrain classes sampled from the memory, road centroids carried to now
    (:mod:`augv.core.roads`), **cost map** with C-space growth for the current speed and the
    clearance band (:mod:`augv.core.costmap`). With ``[cspace] body_behind`` the cost map is
@@ -74,6 +76,7 @@ from augv.core.planner import Planner
 from augv.core.protocols.can import COMMAND, CanCodec, VcuState
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
+from augv.core.roadfix import RoadFixConfig, RoadFixReport, correct_from_road
 from augv.core.roads import RoadCentroids, RoadConfig, RoadReport, roads_in_vehicle_frame
 from augv.core.route import LocalRoute, RouteConfig
 from augv.core.waypoints import Guidance, WaypointConfig, WaypointTracker
@@ -207,6 +210,7 @@ class FrameConfig(NavConfig):
     fusion: FusionConfig = field(default_factory=FusionConfig)
     roads: RoadConfig = field(default_factory=RoadConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    road_fix: RoadFixConfig = field(default_factory=RoadFixConfig)
     route: RouteConfig = field(default_factory=RouteConfig)
     waypoints: WaypointConfig = field(default_factory=WaypointConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
@@ -274,6 +278,7 @@ class FrameState:
     last_scan_s: dict[str, float] = field(default_factory=dict)  # newest scan seen, by scanner
     goal_odom: np.ndarray | None = None  # the last goal in the odometry frame (goal hysteresis)
     path_odom: np.ndarray | None = None  # the last path, (N, 2) in the odometry frame (ditto)
+    road_key: tuple[int, float] | None = None  # the camera image the road fix measured last
 
 
 def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
@@ -331,6 +336,7 @@ class FrameRecord:
     fusion: FusionReport
     roads: RoadReport
     fix_outcome: str | None  # what the estimator did with this frame's new fix
+    road_fix: RoadFixReport  # what the road the camera sees did to the estimate
     timings: dict[str, float]  # seconds per stage, when a timer was given
 
 
@@ -469,12 +475,14 @@ def step(
         if fix is not None and key != state.last_fix_key:
             fix_outcome = str(estimator.update_gps(fix).value)
         estimator.advance(now)
+    roads, rreport = roads_in_vehicle_frame(fusion.poses, inputs.roads, cfg.roads)
+    road_fix, road_key = correct_from_road(now, estimator, state.tracker, inputs.roads, roads,
+                                           state.road_key, cfg.road_fix)
     pose = estimator.pose() if estimator is not None else None
     lap("estimate")
 
     classes = sample_grid(fusion, work.costmap_grid)
     classes[work.body] = Terrain.CROSS_COUNTRY
-    roads, rreport = roads_in_vehicle_frame(fusion.poses, inputs.roads, cfg.roads)
     costmap = build_cost_map(
         work.params, work.costmap_grid, terrain=classes, roads=roads,
         speed_mps=max(0.0, speed) if math.isfinite(speed) else 0.0, first_row=work.back_rows,
@@ -586,6 +594,7 @@ def step(
         path_odom=(
             fusion.pose.to_odometry(grid.cells_to_metres(path)) if len(path) > 1 else None
         ),
+        road_key=road_key,
     )
     timings = {
         stage: t - marks[i - 1][1] for i, (stage, t) in enumerate(marks) if i > 0
@@ -596,7 +605,7 @@ def step(
         seq=new.seq, time_s=now, command=command, inputs=health, classes=classes,
         costmap=costmap, start=start, goal=goal, path=path, lookahead=lookahead,
         target_xy=target, pose=pose, waypoint=waypoint, speed_limits=limits, fusion=freport,
-        roads=rreport, fix_outcome=fix_outcome, timings=timings,
+        roads=rreport, fix_outcome=fix_outcome, road_fix=road_fix, timings=timings,
     )
     return command, new, record
 
@@ -613,6 +622,7 @@ def warm_up(cfg: FrameConfig, route: LocalRoute | None = None) -> None:
 
     from augv.core.costmap import distance_m, near_distance_m, rasterise_polyline, trench_width
     from augv.core.protocols.scan import BeamReason
+    from augv.core.roadfix import fit_line, foot_on_line
 
     state = new_state(cfg, route)
     origin = route.frame if route is not None else LocalFrame(1.3, 103.8)
@@ -640,6 +650,9 @@ def warm_up(cfg: FrameConfig, route: LocalRoute | None = None) -> None:
     distance_m(mask, grid.resolution_m)
     near_distance_m(mask, grid.resolution_m, 1.0)
     rasterise_polyline(np.array([[3.0, 0.0], [10.0, 2.0]]), grid, 0.5)
+    line = np.array([[3.0, 0.0], [10.0, 2.0]])
+    fit_line(line, 0.0, cfg.road_fix.fit_length_m)
+    foot_on_line(line, 5.0, 1.0)
     reference = dataclasses.replace(cfg.planner, implementation="reference")
     ref = Planner(grid.shape, diagonal=reference.diagonal, implementation="reference")
     cost = np.full(grid.shape, 3, dtype=np.int32)

@@ -59,7 +59,7 @@ INTERVAL_KINDS = ("gps_outage", "gps_jump", "laser_cut", "laser_fault", "vcu_sil
 # vehicle's and stay as configured
 OVERRIDABLE = (
     "grid", "costs", "vehicle", "cspace", "clearance", "planner", "fusion", "roads", "estimator",
-    "waypoints", "guidance", "limits",
+    "road_fix", "waypoints", "guidance", "limits",
 )
 
 
