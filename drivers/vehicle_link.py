@@ -18,7 +18,7 @@ from pathlib import Path
 
 import can
 
-from augv.core.frame import Command, command_frame
+from augv.core.frame import Command, command_frame, status_frame
 from augv.core.inputs import LatestState, VcuStateInput
 from augv.core.log import get_logger
 from augv.core.protocols import e2e
@@ -62,9 +62,11 @@ class VehicleLink:
         self._counters = {COMMAND: e2e.COUNTER_MODULO - 1, STATUS: e2e.COUNTER_MODULO - 1}
         # the acceptance of VCU_State is the pure piece a replay runs too
         self.vcu = VcuStateInput(
-            self.codec, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0
+            self.codec, cfg.state_data_id, cfg.e2e_params(), cfg.state_timeout_ms / 1000.0,
+            echo_latency_s=cfg.echo_latency_ms / 1000.0,
         )
         self._last_verdict: e2e.Verdict | None = None
+        self._echo_stale = False
         self._state_frame_id = self.codec.frame_id(STATE)
         self.session = BusSession(
             cfg,
@@ -115,6 +117,15 @@ class VehicleLink:
         if got.undecodable:
             self.counts["state_undecodable"] += 1
             log.warning("vcu_state_undecodable", out_of_range=list(got.out_of_range) or None)
+        taken = verdict.accepted and not got.undecodable
+        if taken and got.echo_stale != self._echo_stale:  # transitions only, as the verdicts
+            if got.echo_stale:
+                log.warning("vcu_state_echo_stale",
+                            note="VCU_State's CommandEcho does not follow the commands sent")
+            else:
+                log.info("vcu_state_echo_follows")
+            self._echo_stale = got.echo_stale
+        self.counts["vcu_state_echo_stale"] = self.vcu.counts["echo_stale"]
 
     def _sync_counts(self) -> None:
         """The VCU_State verdicts into the one health record, as ``vcu_state_<verdict>``."""
@@ -122,16 +133,6 @@ class VehicleLink:
         for k, v in self.state_rx.counts.items():
             counts[f"vcu_state_{k}"] = v
         counts["vcu_state_lost_frames"] = self.state_rx.lost_frames
-
-    def _send_protected(self, name: str, signals: Mapping[str, float | int | str]) -> bool:
-        """Advance ``name``'s counter, encode strictly, send. An encoding error raises before
-        the counter moves (nothing was sent); a refused frame still used its counter value, so
-        the receiver sees the gap."""
-        counter = e2e.next_counter(self._counters[name])
-        data = self.codec.encode(name, signals, counter=counter, data_id=self._ids[name])
-        self._counters[name] = counter
-        msg = can.Message(arbitration_id=self.codec.frame_id(name), data=data, is_extended_id=False)
-        return self.session.send(msg)
 
     def send_command(self, command: Command) -> tuple[Command, bool]:
         """Advance the counter and send ``command`` (:func:`augv.core.frame.command_frame`: a
@@ -143,15 +144,23 @@ class VehicleLink:
         self._counters[COMMAND] = counter
         msg = can.Message(arbitration_id=self.codec.frame_id(COMMAND), data=data,
                           is_extended_id=False)
-        return sent, self.session.send(msg)
+        ok = self.session.send(msg)
+        if ok and self.session.last_tx_s is not None:
+            # the VCU_State echoes are judged against what went out, and when (the time the
+            # recording keeps, so that a replay judges them the same)
+            self.vcu.on_sent(msg.arbitration_id, data, self.session.last_tx_s)
+        return sent, ok
 
     def send_status(self, signals: Mapping[str, float | int | str]) -> bool:
-        """Send NAV_Status; the caller passes the health signals (counters saturate at 65535)."""
-        values = dict(signals)
-        for key in ("FrameOverruns", "CanRejects"):
-            if key in values and isinstance(values[key], int):
-                values[key] = min(int(values[key]), 0xFFFF)
-        return self._send_protected(STATUS, values)
+        """Send NAV_Status (:func:`augv.core.frame.status_frame`: counters saturate at 65535;
+        the caller passes the signals, :func:`augv.core.frame.status_signals`). An encoding
+        error raises before the counter moves; a refused frame still used its counter value."""
+        counter = e2e.next_counter(self._counters[STATUS])
+        data = status_frame(self.codec, signals, counter=counter, data_id=self._ids[STATUS])
+        self._counters[STATUS] = counter
+        msg = can.Message(arbitration_id=self.codec.frame_id(STATUS), data=data,
+                          is_extended_id=False)
+        return self.session.send(msg)
 
     def latest_state(self, now: float | None = None) -> LatestState:
         latest = self.vcu.latest_state(self._clock() if now is None else now)
@@ -159,7 +168,4 @@ class VehicleLink:
         return latest
 
     def rejected_states(self) -> int:
-        c = self.state_rx.counts
-        # start-up and re-synchronisation frames are not faults of the frame itself
-        not_rejects = ("ok", "ok_some_lost", "timeout", "initial", "syncing")
-        return sum(v for k, v in c.items() if k not in not_rejects)
+        return self.vcu.rejected()

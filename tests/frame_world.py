@@ -21,7 +21,8 @@ from augv.world.plant import VehicleLimits, VehicleState, steer_for_heading
 from augv.world.plant import step as plant_step
 from tests.fusion_world import FRONT, TERRAIN, World, sensor_scan
 
-VEHICLE: FrameConfig = load_config()  # the shipped vehicle configuration's navigation part
+WHOLE = load_config()  # the shipped vehicle configuration
+VEHICLE: FrameConfig = WHOLE.nav  # its navigation part
 ORIGIN = (1.3, 103.8)
 LIMITS = VehicleLimits()
 FRAME = LocalFrame(*ORIGIN)
@@ -75,13 +76,18 @@ class Loop:
         }
         self.epoch += 1
         lat, lon, _ = FRAME.to_geodetic(tr.x + self.gps_offset[0], tr.y + self.gps_offset[1])
-        course = (90.0 - math.degrees(tr.yaw)) % 360.0
+        # the receiver at the front axle: its course and speed are the front axle's travel,
+        # out of the heading on a turn by the yaw rate times the wheelbase
+        side = tr.yaw_rate * LIMITS.wheelbase_m
+        course = (90.0 - math.degrees(tr.yaw + math.atan2(side, max(tr.speed, 1e-9)))) % 360.0
         fix = GpsFix(
             host_time=self.t - 0.05, time_us=self.epoch * 100_000, date=None, valid=True,
-            mode=3, lat=float(lat), lon=float(lon), hdop=1.0, speed_mps=tr.speed,
-            course_deg=course, quality=1, satellites=9,
+            mode=3, lat=float(lat), lon=float(lon), hdop=1.0,
+            speed_mps=math.hypot(tr.speed, side),
+            course_deg=course, quality=1, satellites=9, alt_m=15.0,
         )
-        vcu = VcuState(tr.speed, math.degrees(tr.yaw_rate), 0.0, "AUTO", False, "TRACKING",
+        vcu = VcuState(tr.speed, math.degrees(tr.yaw_rate), math.degrees(self.steer), "AUTO",
+                       False, "TRACKING",
                        self.epoch % 16)
         base = FrameInputs(now_s=self.t, scans=scans, fix=fix, vcu=vcu, vcu_rx_s=self.t - 0.01)
         return dataclasses.replace(base, **override)  # type: ignore[arg-type]
@@ -97,9 +103,10 @@ class Loop:
     def plant(self, command: Command, dt: float) -> None:
         tr = self.truth
         drive = command.mode == "DRIVE"
+        # a STOP holds the wheels where they are, as the VCU does
         steer = steer_for_heading(
-            math.radians(command.heading_deg) if drive else 0.0, LIMITS.wheelbase_m, 6.0
-        )
+            math.radians(command.heading_deg), LIMITS.wheelbase_m, 6.0
+        ) if drive else self.steer
         rear = VehicleState(
             tr.x - LIMITS.wheelbase_m * math.cos(tr.yaw),
             tr.y - LIMITS.wheelbase_m * math.sin(tr.yaw),
@@ -107,7 +114,7 @@ class Loop:
         )
         for _ in range(4):  # the VCU's own tick
             rear = plant_step(rear, LIMITS, dt / 4, command.speed_mps if drive else 0.0,
-                              steer, 1.5 if drive else 2.0)
+                              steer, 1.5)
         self.steer = rear.steer_rad
         tr.yaw, tr.speed, tr.yaw_rate = rear.yaw_rad, rear.speed_mps, rear.yaw_rate_rps
         tr.x = rear.x_m + LIMITS.wheelbase_m * math.cos(tr.yaw)

@@ -33,6 +33,7 @@ import numpy as np
 import pytest
 
 from augv.app.cli import build_parser, main
+from augv.app.config import DEFAULT_CONFIG_PATH
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"
@@ -81,7 +82,27 @@ CONTENTS: dict[str, Callable[[], bytes]] = {
     "picture.png": lambda: b"\x89PNG\r\n\x1a\n" + bytes(range(256)),
     "rec.raw": lambda: (DATA / "raw" / "rx210.augv-raw").read_bytes(),
     "device.mcap": lambda: _device_mcap(),
+    "scenario.toml": lambda: SCENARIO,
+    "expect_maybe.toml": lambda: b'expect = "maybe"\n' + SCENARIO,
+    "expect_stop.toml": lambda: b'expect = "stop"\n' + SCENARIO,  # open ground: a way exists
+    "start_in_body.toml": lambda: SCENARIO + b"[[obstacles]]\nrect_m = [-3.0, -0.5, -2.0, 0.5]\n",
+    "short.mcap": lambda: b"\x89M",
+    "cut.mcap": lambda: _device_mcap()[:40],
+    "wall.npy": lambda: _npy(_wall()),
+    "route_empty.toml": lambda: (ROOT / "config" / "scenarios" / "narrow-road.toml").read_bytes()
+    .replace(b"points_m = [[0.0, 0.0], [60.0, 0.0], [140.0, 0.0]]", b"points_m = []"),
+    "scene_road_empty.toml": lambda: b'name = "x"\nstart_cell = [0, 0]\ngoal_cell = [1, 1]\n'
+    b"[[road]]\npoints_m = []\n",
+    "vehicle.toml": lambda: f'base = "{DEFAULT_CONFIG_PATH}"\n'.encode(),
+    "base_dir.toml": lambda: b'base = "."\n',
 }
+SCENARIO = b'name = "sweep"\n[route]\npoints_m = [[0.0, 0.0], [30.0, 0.0]]\n'
+
+
+def _wall() -> np.ndarray:
+    cost = np.full((5, 5), 3, dtype=np.int32)
+    cost[2, 2] = np.iinfo(np.int32).max  # impassable, as every cost >= 9999
+    return cost
 
 
 def _device_mcap() -> bytes:
@@ -138,6 +159,7 @@ class Row:
     needles: tuple[str, ...] = ()
     setup: Setup | None = None
     marks: tuple[pytest.MarkDecorator, ...] = field(default=())
+    alone: bool = True  # the error is all stderr holds (but for argparse's usage)
 
     @property
     def command(self) -> str:
@@ -145,13 +167,14 @@ class Row:
 
 
 def row(*argv: str, code: int = 2, needles: tuple[str, ...] = (), setup: Setup | None = None,
-        xfail: str | None = None, skip: tuple[bool, str] | None = None) -> Row:
+        xfail: str | None = None, skip: tuple[bool, str] | None = None,
+        alone: bool = True) -> Row:
     marks: list[pytest.MarkDecorator] = []
     if xfail is not None:
         marks.append(pytest.mark.xfail(strict=True, reason=xfail))
     if skip is not None:
         marks.append(pytest.mark.skipif(skip[0], reason=skip[1]))
-    return Row(tuple(argv), code, needles, setup, tuple(marks))
+    return Row(tuple(argv), code, needles, setup, tuple(marks), alone)
 
 
 def _no_scenarios(monkeypatch: pytest.MonkeyPatch, tmp: Path) -> None:
@@ -161,6 +184,15 @@ def _no_scenarios(monkeypatch: pytest.MonkeyPatch, tmp: Path) -> None:
     empty = tmp / "scenes"
     empty.mkdir()
     monkeypatch.setattr(scene, "SCENARIO_DIR", empty)
+
+
+def _earlier_run(*names: str) -> Setup:
+    """The folder @dir holding the files of an earlier run."""
+    def setup(monkeypatch: pytest.MonkeyPatch, tmp: Path) -> None:
+        (tmp / "adir").mkdir(exist_ok=True)
+        for name in names:
+            (tmp / "adir" / name).write_text("an earlier run's\n")
+    return setup
 
 
 def _no_asammdf() -> bool:
@@ -182,6 +214,39 @@ ROWS: list[Row] = [
     row("bench", "nope", needles=("TARGET", "nope", "decode")),
     row("bench", needles=("TARGET",)),
     row("bench", "decode", "--bogus", needles=("--bogus",)),
+    # campaign: every refusal comes before a cluster is started or a folder made
+    row("campaign", needles=("scenario files", "--family")),
+    row("campaign", "paper-fig8", needles=("--out DIR is required",)),
+    row("campaign", "paper-fig8", "--out", "@file", needles=("--out", "is a file")),
+    row("campaign", "nosuch", "--out", "@out.d", needles=("no scenario 'nosuch'", "loop-1km")),
+    row("campaign", "@missing.toml", "--out", "@out.d", needles=("missing.toml", "no such file")),
+    row("campaign", "@random.toml", "--out", "@out.d", needles=("random.toml", "not valid TOML")),
+    row("campaign", "@dir", "--out", "@out.d", needles=("adir", "without scenario files")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--seeds", "0", needles=("--seeds", "0")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--seed", "-1", needles=("--seed", "-1")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--workers", "0",
+        needles=("--workers", "0")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--time-limit-s", "0",
+        needles=("--time-limit-s", "0")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--run-timeout-s", "-1",
+        needles=("--run-timeout-s", "-1")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--count", "0", needles=("--count", "0")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--resume", "--force",
+        needles=("--resume", "--force")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--scheduler", "localhost",
+        needles=("--scheduler", "localhost", "tcp://HOST:PORT")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--scheduler", "tcp://127.0.0.1:1",
+        "--workers", "2", needles=("--workers", "own workers")),
+    row("campaign", "paper-fig8", "--out", "@out.d", "--config", "@random.toml",
+        needles=("random.toml", "not valid TOML")),
+    row("campaign", "--family", "nosuch", "--out", "@out.d", needles=("--family", "nosuch")),
+    row("campaign", "--resume", "--out", "@out.d", needles=("--resume", "no campaign")),
+    row("campaign", "report", needles=("report DIR",)),
+    row("campaign", "report", "@dir", needles=("adir", "not a campaign folder")),
+    row("campaign", "report", "@dir", "--seeds", "3", needles=("--seeds", "not an option")),
+    row("campaign", "rerun", "@dir", needles=("rerun DIR ROW",)),
+    row("campaign", "rerun", "@dir", "3", needles=("adir", "not a campaign folder")),
+    row("campaign", "--rerun", "3", needles=("--rerun", "--out DIR")),
     # can-decode
     row("can-decode", "@missing.log", needles=("missing.log", "no such file")),
     row("can-decode", "@empty.log", needles=("empty.log", "no CAN frames")),
@@ -207,18 +272,22 @@ ROWS: list[Row] = [
     # run: a bad configuration or route is refused before anything starts
     row("run", "--config", "@missing.toml", needles=("missing.toml", "no such file")),
     row("run", "--config", "@random.toml", needles=("random.toml",)),
-    row("run", "--config", "@empty.toml", "--route", "@missing.gpx", needles=("missing.gpx",)),
-    row("run", "--config", "@empty.toml", "--route", "@random.toml", needles=("random.toml",)),
+    row("run", "--config", "@vehicle.toml", "--route", "@missing.gpx", needles=("missing.gpx",)),
+    row("run", "--config", "@vehicle.toml", "--route", "@random.toml", needles=("random.toml",)),
     row("run", "--log-format", "xml", needles=("--log-format", "xml")),
-    row("run", "--config", "@empty.toml", "--record", "@dir", needles=("--record", "directory")),
-    row("run", "--config", "@empty.toml", "--record", "@nodir/run.mcap",
+    row("run", "--config", "@vehicle.toml", "--record", "@dir", needles=("--record", "directory")),
+    row("run", "--config", "@vehicle.toml", "--record", "@nodir/run.mcap",
         needles=("--record", "no_such_dir")),
-    row("run", "--config", "@empty.toml", "--foxglove", "host:99999",
+    row("run", "--status-socket", "@nodir/s.sock",
+        needles=("--status-socket", "no_such_dir", "does not exist")),
+    row("run", "--config", "@vehicle.toml", "--foxglove", "host:99999",
         needles=("--foxglove", "99999")),
     row("run", "--record-queue", "0", needles=("--record-queue", "0")),
     # replay
     row("replay", "@missing.mcap", needles=("missing.mcap", "cannot be read")),
-    row("replay", "@empty.mcap", needles=("empty.mcap", "not an MCAP")),
+    row("replay", "@empty.mcap", needles=("empty.mcap", "empty file (0 bytes)", "not an MCAP")),
+    row("replay", "@short.mcap", needles=("short.mcap", "not an MCAP file (2 bytes")),
+    row("replay", "@cut.mcap", needles=("cut.mcap", "damaged or cut short")),
     row("replay", "@random.mcap", needles=("random.mcap", "not an MCAP")),
     row("replay", "@dir", needles=("adir",)),
     row("replay", "@gps", needles=("bt451.log", "not an MCAP")),
@@ -233,6 +302,10 @@ ROWS: list[Row] = [
     row("convert", "@rec.raw", "--out", "@nodir/x.mcap", "--family", "nmea",
         needles=("--out", "no_such_dir")),
     row("convert", "@rec.raw", "--out", "@dir", "--family", "nmea", needles=("--out", "adir")),
+    row("convert", "@rec.raw", "--out", "@rec.raw", "--family", "nmea",
+        needles=("--out", "rec.raw", "is the input")),
+    row("convert", "@rec.raw", "--out", "@file", "--family", "nmea",
+        needles=("--out", "precious.txt", "exists", "--force")),
     row("convert", "@rec.raw", "--out", "@out.mcap", "--family", "bogus",
         needles=("--family", "bogus")),
     row("convert", "@rec.raw", "--out", "@out.mcap", "--family", "nmea", "--device", "a b",
@@ -242,23 +315,71 @@ ROWS: list[Row] = [
     row("render-frame", "@random.toml", "--out", "@out.png", needles=("random.toml",)),
     row("render-frame", "@empty.toml", "--out", "@out.png", needles=("no MAP",)),
     row("render-frame", "@empty.toml", "--out", "@dir/x.xyz", needles=("--out", ".xyz")),
+    row("render-frame", "@empty.toml", "--out", "@picture.png",
+        needles=("--out", "picture.png", "exists", "--force")),
     # status and watch: a process that is not there is a failure of the environment (exit 1)
     row("status", "--socket", "@missing.sock", code=1, needles=("missing.sock",)),
     row("status", "--socket", "@random.toml", code=1, needles=("random.toml",)),
     row("status", "--nope", needles=("--nope",)),
     row("watch", "--nope", needles=("--nope",)),
     row("check-config", "@missing.toml", needles=("missing.toml", "no such file")),
-    row("check-config", "@empty.toml", code=0),  # an empty file: every default, and valid
+    row("check-config", "@vehicle.toml", code=0),  # the shipped vehicle laid under: valid
+    # an empty file: no scanner, which a vehicle needs; what would do is named
+    row("check-config", "@empty.toml",
+        needles=("empty.toml", "no laser scanner", "[lasers.NAME]", "base = ")),
+    row("run", "--config", "@empty.toml", needles=("empty.toml", "no laser scanner")),
+    row("check-config", "@base_dir.toml", needles=("base_dir.toml", "is a folder, not a file")),
     row("check-config", "@random.toml", needles=("random.toml",)),
     row("check-config", "@dir", needles=("adir",)),
     row("check-config", "@json.toml", needles=("json.toml", "not valid TOML")),
     row("check-config", "@gps", needles=("bt451.log", "not valid TOML")),
     row("check-config", "@nan.toml", needles=("nan.toml", "width_m", "finite")),
     row("check-config", "@negative.toml", needles=("negative.toml", "rows", "-3")),
+    row("check-config", "@scenario.toml",
+        needles=("scenario.toml", "unknown key 'name'", "looks like a scenario file",
+                 "augv check-scenario")),
+    # check-scenario
+    row("check-scenario", "@missing.toml", needles=("missing.toml", "no such file")),
+    row("check-scenario", "@empty.toml", needles=("empty.toml", "missing required key 'name'")),
+    row("check-scenario", "@random.toml", needles=("random.toml", "not valid TOML")),
+    row("check-scenario", "@dir", needles=("adir",)),
+    row("check-scenario", "@gps", needles=("bt451.log", "not valid TOML")),
+    row("check-scenario", "@nan.toml", needles=("nan.toml", "unknown key 'vehicle'")),
+    row("check-scenario", "nosuch", needles=("no scenario 'nosuch'", "loop-1km")),
+    row("check-scenario", "@expect_maybe.toml",
+        needles=("expect_maybe.toml", "'expect'", "'maybe'", "'arrive', 'stop'")),
+    row("check-scenario", "@start_in_body.toml",
+        needles=("start_in_body.toml", "[obstacles[0]]", "the body at the start")),
+    row("check-scenario", "@scenario.toml", code=0),
+    row("check-scenario", "@expect_stop.toml", "--certify", code=1,
+        needles=("expect_stop.toml", "expect = 'stop'", "'arrive'")),
+    row("check-scenario", "@scenario.toml", "--config", "@random.toml", needles=("random.toml",)),
+    row("check-scenario", needles=("FILE",)),
+    # worlds
+    row("worlds", needles=("ACTION",)),
+    row("worlds", "erupt", needles=("ACTION", "erupt", "'list', 'generate'")),
+    row("worlds", "list", "gate", needles=("FAMILY", "gate", "list takes none")),
+    row("worlds", "generate", "--out", "@dir", needles=("FAMILY", "allowed are gate")),
+    row("worlds", "generate", "volcano", "--out", "@dir",
+        needles=("volcano", "allowed are gate, blocked-road")),
+    row("worlds", "generate", "gate", needles=("--out",)),
+    row("worlds", "generate", "gate", "--count", "-1", "--out", "@dir", needles=("--count", "-1")),
+    row("worlds", "generate", "gate", "--count", "two", "--out", "@dir", needles=("--count",)),
+    row("worlds", "generate", "gate", "--seed", "-1", "--out", "@dir", needles=("--seed", "-1")),
+    row("worlds", "generate", "gate", "--seed", str(2**32), "--out", "@dir",
+        needles=("--seed", str(2**32))),
+    row("worlds", "generate", "gate", "--out", "@file", needles=("--out", "not a directory")),
+    row("worlds", "generate", "gate", "--out", "/proc/augv-sweep/w",
+        needles=("--out", "/proc/augv-sweep")),
+    row("worlds", "generate", "gate", "--out", "@dir", "--config", "@random.toml",
+        needles=("random.toml",)),
+    row("worlds", "generate", "gate", "--count", "0", "--out", "@dir", code=0),
     # decode
     row("decode", "nmea", "@missing.log", needles=("missing.log", "no such file")),
     row("decode", "nmea", "@empty.log", needles=("empty.log", "empty")),
     row("decode", "nmea", "@random.bin", needles=("random.bin", "no nmea messages")),
+    row("decode", "lms2xx", "@random.bin", needles=("random.bin", "no lms2xx messages")),
+    row("decode", "cola-a", "@random.bin", needles=("random.bin", "no cola-a messages")),
     row("decode", "lms2xx", "@gps", needles=("bt451.log", "no lms2xx messages", "nmea")),
     row("decode", "cola-b", "@picture.png", needles=("picture.png", "no cola-b messages")),
     row("decode", "nmea", "@dir", needles=("adir", "is a directory")),
@@ -290,6 +411,12 @@ ROWS: list[Row] = [
     row(*PLAN, "--values-out", "@nodir/V.npy", needles=("--values-out", "no_such_dir")),
     row(*PLAN, "--values-out", "@dir", needles=("--values-out", "is a directory")),
     row(*PLAN, "--path-out", "@nodir/p.json", needles=("--path-out", "no_such_dir")),
+    row(*PLAN, "--values-out", "@cost.npy", needles=("--values-out", "is the input --cost")),
+    row(*PLAN, "--values-out", "@cost.npy", "--force",
+        needles=("--values-out", "is the input --cost")),
+    row(*PLAN, "--path-out", "@file", needles=("--path-out", "precious.txt", "exists", "--force")),
+    row(*PLAN, "--values-out", "@out.npy", "--path-out", "@out.npy",
+        needles=("--path-out", "--values-out")),
     row(*PLAN, "--path-out", "/dev/full", code=1, needles=("--path-out", "/dev/full"),
         skip=NOT_ROOT_FULL),
     row(*PLAN[:3], "--goal", "-1,10", "--start", "0,10", needles=("--goal",)),
@@ -297,6 +424,8 @@ ROWS: list[Row] = [
     row(*PLAN[:3], "--goal", "19", "--start", "0,10", needles=("--goal", "ROW,COL")),
     row(*PLAN[:3], "--goal", "nan,1", "--start", "0,10", needles=("--goal", "ROW,COL")),
     row(*PLAN[:3], "--goal", "10,10", "--start", "0,10", needles=("goal", "impassable")),
+    row("plan", "--cost", "@wall.npy", "--goal", "2,2", "--start", "0,0",
+        needles=("goal (2, 2)", "cost 2147483647", "a cost >= 9999 is impassable")),
     row(*PLAN, "--diagonal", "2", needles=("--diagonal", "'1', '1.4'")),
     row(*PLAN, "--config", "@missing.toml", needles=("missing.toml",)),
     row(*PLAN, "--config", "@random.toml", needles=("random.toml",)),
@@ -308,6 +437,10 @@ ROWS: list[Row] = [
     row("record", "--serial", "/dev/null", "--out", "@nodir/rec.raw", needles=("no_such_dir",)),
     row("record", "--serial", "/dev/null", "--out", "@dir", needles=("adir",)),
     row("record", "--tcp", "nohost", "--out", "@out.raw", needles=("--tcp",)),
+    row("record", "--tcp", "127.0.0.1:1", "--out", "@file", "--duration", "0.5",
+        needles=("--out", "precious.txt", "exists", "--force")),
+    row("record", "--tcp", "127.0.0.1:1", "--out", "@file", "--duration", "0.5", "--force", code=1,
+        needles=("127.0.0.1:1", "never opened", "nothing was written")),
     row("record", "--serial", "/dev/null", "--baud", "-1", "--out", "@out.raw",
         needles=("--baud",)),
     # render
@@ -322,12 +455,16 @@ ROWS: list[Row] = [
     row("render", "@gps", needles=("bt451.log", "not valid TOML")),
     row("render", "@scene_nan.toml", needles=("scene_nan.toml", "speed_mps", "finite")),
     row("render", "@scene_negative.toml", needles=("scene_negative.toml", "goal_cell")),
+    row("render", "@scene_road_empty.toml",
+        needles=("points_m", "= []", "allowed is an array of at least one")),
     row("render", "fig5_constant_cost", "--out", "@dir/x.xyz", needles=("--out", ".xyz")),
     row("render", "fig5_constant_cost", "--out", "@dir/noformat",
         needles=("--out", "no format")),
     row("render", "fig5_constant_cost", "--out", "@nodir/x.png",
         needles=("--out", "no_such_dir")),
     row("render", "fig5_constant_cost", "--out", "@dir", needles=("--out", "directory")),
+    row("render", "fig5_constant_cost", "--out", "@picture.png",
+        needles=("--out", "picture.png", "exists", "--force")),
     row("render", "fig5_constant_cost", "--implementation", "quick",
         needles=("--implementation", "'fast', 'reference'")),
     # replay-serial
@@ -351,25 +488,33 @@ ROWS: list[Row] = [
     row(*VCU, "--duration", "-1", needles=("--duration", "-1")),
     row(*VCU, "--duration", "nan", needles=("--duration",)),
     row(*VCU, "--duration", "0.2", "--log", "@nodir/v.log", needles=("--log", "no_such_dir")),
+    row(*VCU, "--duration", "0.2", "--log", "@file", needles=("--log", "exists", "--force")),
     row(*VCU, "--duration", "0.2", "--config", "@missing.toml", needles=("missing.toml",)),
     row(*VCU, "--duration", "0.2", "--config", "@random.toml", needles=("random.toml",)),
     row(*VCU, "--duration", "0.2", "--config", "@vcu_nan.toml",
         needles=("vcu_nan.toml", "command_timeout_ms", "finite")),
     # sim
     row("sim", "--seeds", "2", needles=("--seeds", "one seed", "--fast")),
-    row("sim", "--out", "@file", needles=("--out", "is a file")),
+    row("sim", "--out", "@file", needles=("--out", "not a directory")),
+    row("sim", "paper-fig8", "--out", "@dir", setup=_earlier_run("augv.toml", "run.mcap"),
+        needles=("--out", "adir", "augv.toml, run.mcap", "--force")),
+    row("sim", "--fast", "paper-fig8", "--out", "@dir", setup=_earlier_run("run.mcap"),
+        needles=("--out", "adir", "run.mcap", "--force")),
     row("sim", "nosuch", needles=("no scenario 'nosuch'", "loop-1km")),
     row("sim", "--config", "@random.toml", needles=("random.toml", "not valid TOML")),
     row("sim", "--fast", "--seeds", "0", needles=("--seeds", "0")),
     row("sim", "--fast", "--seed", "-1", needles=("--seed", "-1")),
-    row("sim", "--fast", "--out", "@file", needles=("--out", "is a file")),
+    row("sim", "--fast", "--out", "@file", needles=("--out", "not a directory")),
     row("sim", "--fast", "@missing.toml", needles=("missing.toml", "no such file")),
     row("sim", "--fast", "@random.toml", needles=("random.toml", "not valid TOML")),
     row("sim", "--fast", "nosuch", needles=("no scenario 'nosuch'", "loop-1km")),
+    row("sim", "--fast", "@route_empty.toml",
+        needles=("[route]", "'points_m' = []", "allowed is an array of at least 2")),
     row("sim", "--fast", "--config", "@missing.toml", needles=("missing.toml",)),
     row("sim-vcu", "--interface", "bogus", needles=("--interface", "bogus")),
+    # sim-vcu logs its events on stderr (stdout is its ready/stopped lines): the failed opens too
     row("sim-vcu", "--interface", "socketcan", "--channel", "nosuchcan0", "--duration", "1",
-        code=1, needles=("nosuchcan0",)),
+        code=1, needles=("nosuchcan0",), alone=False),
 ]
 
 
@@ -414,6 +559,10 @@ def test_bad_input_is_refused_clearly(
         return
     reasons = [line for line in err.splitlines() if line.startswith(f"augv {r.command}: error: ")]
     assert len(reasons) == 1, err
+    if r.alone:  # argparse's usage may come before its error; no log line may
+        others = [line for line in err.splitlines() if line not in reasons
+                  and not line.startswith(("usage: ", " "))]
+        assert others == [], "the error alone, with no log line before it"
     for needle in r.needles:
         assert needle in reasons[0], reasons[0]
 

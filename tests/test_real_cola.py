@@ -155,6 +155,8 @@ def test_a_faulted_scanner_stops_the_frame_through_the_process(tmp_path: Path) -
         (tmp_path / "augv.toml").write_text(
             '[lasers.front]\ndriver = "cola"\n[lasers.front.mount]\nx_m = 0.8\n'
             f'[lasers.front.cola]\nhost = "127.0.0.1"\nport = {sim.port}\nname = "front"\n'
+            # the one scanner is also the one the safety layer's terrain limit reads
+            '[safety]\nterrain_scanner = "front"\n'
         )
         proc = Process(load_config(tmp_path / "augv.toml"), None)
         drv = proc.lasers["front"]
@@ -208,7 +210,7 @@ def test_a_u16_name_length_still_decodes() -> None:
     """Wireshark's dissector reads the name's length as a u16: a tail that does not fit one
     byte of length is read with two."""
     layout = C.ScanLayout(count=3, step=10000, start_angle=800000)
-    tel = C.encode_scandata("b", layout, np.full(3, 2.0), 1, 1, 10, 20)
+    tel = C.COLA_B.scandata(layout, np.full(3, 2.0), 1, 1, 10, 20)
     (payload,) = C.FramerB().feed(tel)
     body = payload[len(b"sSN LMDscandata ") : -8]  # keep the absent position block
     body += struct.pack(">HH", 1, 5) + b"front" + struct.pack(">HHH", 0, 0, 0)

@@ -435,12 +435,12 @@ def test_config_is_strict() -> None:
 
 
 def test_the_section_in_the_configuration_file(tmp_path: Path) -> None:
-    assert load_config().road_fix == RoadFixConfig()  # the shipped file keeps the defaults
+    assert load_config().nav.road_fix == RoadFixConfig()  # the shipped file keeps the defaults
     f = tmp_path / "augv.toml"
     f.write_text('base = "%s"\n[road_fix]\nlegs = "marked"\ncorner_turn_deg = 45.0\n'
                  % (Path(__file__).parents[1] / "config" / "augv.toml"))
     cfg = load_config(f)
-    assert (cfg.road_fix.legs, cfg.road_fix.corner_turn_deg) == ("marked", 45.0)
+    assert (cfg.nav.road_fix.legs, cfg.nav.road_fix.corner_turn_deg) == ("marked", 45.0)
     f.write_text("[road_fix]\nenable = false\n")
     with pytest.raises(ConfigError, match=r"road_fix.*'enable'.*enabled"):
         load_config(f)

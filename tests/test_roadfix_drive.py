@@ -4,7 +4,8 @@ that follows a road east, round a 40 m curve (rounded by two 45 degree chords, i
 road) and north. Judged by the truth: without the road fix the vehicle takes the curve where
 the receiver puts it, metres off the waypoints on it; with it the true track passes no waypoint
 farther than a perfect receiver's does (what is left is the guidance's own: the look-ahead
-rounds the curve inside it), within 2 m."""
+rounds the curve inside it), within 2 m, but the end: the vehicle stops there by its estimate
+along the straight road, which no road corrects."""
 
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ def scenario_text(offset_m: tuple[float, float]) -> str:
     return f"""
 name = "road-offset-curve"
 seed = 5
-time_limit_s = 90.0
+time_limit_s = 180.0
 [route]
 points_m = {[list(p) for p in ROUTE]}
 [[roads]]
@@ -46,7 +47,7 @@ outage_rate_hz = 0.0
 [[events]]
 kind = "gps_jump"
 t_s = 0.0
-until_s = 90.0
+until_s = 180.0
 offset_m = {list(offset_m)}
 """
 
@@ -57,8 +58,9 @@ def drive(tmp_path: Path, offset_m: tuple[float, float], road_fix: bool) -> tupl
     p.write_text(scenario_text(offset_m))
     scenario = load_scenario(p)
     cfg, devices = configure(scenario)
-    cfg = dataclasses.replace(cfg, road_fix=dataclasses.replace(cfg.road_fix, enabled=road_fix))
-    fr = FastRun(scenario, cfg, devices)
+    nav = dataclasses.replace(cfg.nav,
+                              road_fix=dataclasses.replace(cfg.nav.road_fix, enabled=road_fix))
+    fr = FastRun(scenario, nav, devices)
     log = fr.run()
     assert log.ended == "arrived"
     passes = passing_distances(log, fr.world)
@@ -73,7 +75,9 @@ def test_a_constant_receiver_offset_is_taken_out_on_the_road(tmp_path: Path) -> 
     print("passing distances, perfect receiver / offset without / with the road fix (m):",
           perfect, without, with_fix)
     assert max(with_fix) <= 2.0, with_fix
-    assert max(a - b for a, b in zip(with_fix, perfect, strict=True)) < 0.3  # none worse
+    # none passed farther than with a perfect receiver; but the end, where the vehicle stops by
+    # its estimate along the straight road, which no road corrects
+    assert max(a - b for a, b in zip(with_fix[:-1], perfect[:-1], strict=True)) < 0.3
     assert max(without) > 4.0, without
     stats = fr.state.estimator.stats
     assert stats["road_used"] > 300

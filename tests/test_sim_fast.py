@@ -14,9 +14,12 @@ import numpy as np
 import pytest
 
 from augv.app.sim.setup import configure
-from augv.core.frame import FrameRecord
+from augv.core.frame import Command, FrameInputs, FrameRecord
+from augv.core.protocols import cola as C
+from augv.core.protocols import lms2xx as L
 from augv.core.protocols.can import STATE
-from augv.world.fast import FastRun
+from augv.core.timestamps import whole_ns
+from augv.world.fast import LMS2XX_MODE, FastRun, Recording
 from augv.world.runlog import FrameEntry, summarise
 from augv.world.scenario import Scenario, load_scenario
 
@@ -34,9 +37,11 @@ height_m = 1.0
 [[trenches]]
 rect_m = [18.0, -20.0, 18.8, 20.0]
 """
+# every key of a summary, the fast and the real-time mode's alike (real time adds "realtime")
 SUMMARY_KEYS = {
-    "scenario", "seed", "waypoints_reached", "waypoints_total", "arrived", "collisions",
-    "min_clearance_m", "distance_m", "route_length_m", "time_s", "mean_speed_mps",
+    "scenario", "seed", "ended", "stuck_reason", "waypoints_reached", "waypoints_total",
+    "arrived", "nav_waypoints", "nav_arrived", "worst_approach_m", "approach_m", "collisions",
+    "collision", "min_clearance_m", "distance_m", "route_length_m", "time_s", "mean_speed_mps",
     "share_on_road", "stops", "final_stop_reason", "frame_ms",
 }
 
@@ -53,7 +58,7 @@ Seen = list[tuple[FrameRecord, FrameEntry]]
 def run(sc: Scenario, seed: int | None = None) -> tuple[FastRun, Seen]:
     cfg, devices = configure(sc)
     seen: Seen = []
-    fr = FastRun(sc, cfg, devices, seed, on_frame=lambda r, e: seen.append((r, e)))
+    fr = FastRun(sc, cfg.nav, devices, seed, on_frame=lambda r, e: seen.append((r, e)))
     fr.run()
     return fr, seen
 
@@ -78,21 +83,53 @@ def test_every_device_speaks_bytes_the_decoders_accept(tmp_path: Path) -> None:
     assert seen[-1][1].mode == "DRIVE" and seen[-1][1].x_m > 20.0
 
 
+class FramesGiven(Recording):
+    """A fast run's recording that keeps what each frame was given (and nothing else)."""
+
+    def __init__(self) -> None:
+        self.inputs: list[FrameInputs] = []
+
+    def frame(self, seq: int, inputs: FrameInputs | None, record: FrameRecord | None,
+              step_command: Command | None, sent: Command, *, tick_s: float, overrun: bool,
+              compute_s: float) -> None:
+        assert inputs is not None
+        self.inputs.append(inputs)
+
+
 def test_a_range_reaches_the_frame_as_the_world_measured_it(tmp_path: Path) -> None:
-    """Through each encoder and decoder: the LMS2xx in millimetres, CoLa's DIST1 in mm."""
-    fr, _ = run(short(tmp_path, limit=1.0))
+    """Every scan a frame is given holds the ranges the world measured for it, to the
+    millimetre both devices send (NaN beyond what the device reports: the LMS2xx's 32 m mode),
+    measured at its receive time less the device's latency; and every scan measured and
+    received by the last frame reaches exactly one frame, in order."""
+    sc = short(tmp_path, limit=2.0)
+    cfg, devices = configure(sc)
+    given = FramesGiven()
+    fr = FastRun(sc, cfg.nav, devices, recording=given)
+    measured: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {}
+    world_ranges = fr.world.ranges
+
+    def measure(name: str, angles: np.ndarray, t: float) -> np.ndarray:
+        got = world_ranges(name, angles, t)
+        measured.setdefault(name, []).append((t, angles.copy(), got.copy()))
+        return got
+
+    fr.world.ranges = measure  # type: ignore[method-assign]
+    fr.run()
+    last_tick = given.inputs[-1].now_s
+    reach = {"front": L.max_range_m(L.Unit.MM, LMS2XX_MODE), "terrain": C.MAX_RANGE_M}
+    assert {las.name: devices.lasers[las.name].unit for las in fr.lasers if las.kind == "lms2xx"
+            } == {"front": "mm"}
     for las in fr.lasers:
-        t = 0.5
-        scans = las.decode(las.encode(t), t + las.latency_s)
-        assert len(scans) == 1
-        scan = scans[0]
-        want = fr.world.ranges(las.name, scan.angles, t)
-        seen = np.isfinite(want)
-        assert seen.sum() > 5  # the box ahead (front), the ground (terrain)
-        np.testing.assert_array_equal(np.isfinite(scan.ranges), seen)
-        np.testing.assert_allclose(scan.ranges[seen], np.round(want[seen] * 1000) / 1000,
-                                   atol=1e-9)
-        assert scan.host_time == pytest.approx(t + las.latency_s)
+        scans = [s for inputs in given.inputs for s in inputs.scans[las.name]]
+        due = [m for m in measured[las.name] if whole_ns(m[0] + las.latency_s) <= last_tick]
+        assert len(scans) == len(due) > 40, las.name
+        for scan, (t, angles, want) in zip(scans, due, strict=True):
+            assert scan.host_time == whole_ns(t + las.latency_s)
+            np.testing.assert_allclose(scan.angles, angles, rtol=0, atol=1e-12)
+            mm = np.round(want * 1000) / 1000
+            expected = np.where(np.isfinite(want) & (mm <= reach[las.name]), mm, np.nan)
+            assert np.isfinite(expected).sum() > 5  # the box ahead (front), the ground (terrain)
+            np.testing.assert_allclose(scan.ranges, expected, rtol=0, atol=1e-9)
 
 
 def test_the_same_scenario_and_seed_give_the_same_commands(tmp_path: Path) -> None:
@@ -113,8 +150,22 @@ def test_the_same_scenario_and_seed_give_the_same_commands(tmp_path: Path) -> No
 def test_summary_keys_and_figures(tmp_path: Path) -> None:
     fr, seen = run(short(tmp_path))
     s = summarise(fr.log)
-    assert set(s) >= SUMMARY_KEYS
+    assert set(s) == SUMMARY_KEYS
     assert s["time_s"] == pytest.approx(12.0) and s["waypoints_total"] == 3
+    assert s["ended"] == "time_limit" and s["stuck_reason"] is None and s["collision"] is None
+    # the truth's least distance to each waypoint it made active (the last one it has not by
+    # the time limit: none), from the track the run logged: sampled at the frames, so no nearer
+    # than the judge's, which follows every plant state (but for the frames' own pose, carried
+    # on from the newest state, less than 20 ms before)
+    active = s["waypoints_reached"] + 1  # type: ignore[operator]
+    assert active == 2 and s["approach_m"][active:] == [None]  # type: ignore[index]
+    track = np.array([(e.x_m, e.y_m) for _, e in seen])
+    route = fr.scenario.route_xy()[:active]
+    sampled = np.hypot(*(track[:, None, :] - route[None, :, :]).transpose(2, 0, 1)).min(axis=0)
+    approach = np.array(s["approach_m"][:active])  # type: ignore[index]
+    assert np.all(approach <= sampled + 0.1)
+    assert np.all(approach >= sampled - 0.5)  # 10 Hz frames: at most half a frame's travel
+    assert s["worst_approach_m"] == max(approach)
     track = np.array([(e.x_m, e.y_m) for _, e in seen])
     chord = float(np.hypot(*np.diff(track, axis=0).T).sum())
     assert s["distance_m"] == pytest.approx(chord, rel=0.02)
@@ -135,7 +186,7 @@ def test_cli_json_one_object_per_seed(tmp_path: Path) -> None:
     got = _augv("sim", "--fast", str(p), "--seeds", "2", "--seed", "5", "--json")
     assert got.returncode == 0, got.stderr
     rows = [json.loads(line) for line in got.stdout.splitlines()]
-    assert [r["seed"] for r in rows] == [5, 6] and all(set(r) >= SUMMARY_KEYS for r in rows)
+    assert [r["seed"] for r in rows] == [5, 6] and all(set(r) == SUMMARY_KEYS for r in rows)
     assert all(r["time_s"] == 4.0 and r["scenario"] == "short" for r in rows)
 
 
@@ -145,6 +196,9 @@ def test_cli_table_and_pictures(tmp_path: Path) -> None:
     got = _augv("sim", "--fast", str(p), "--out", str(tmp_path))
     assert got.returncode == 0, got.stderr
     assert "seed" in got.stdout and "dist/route" in got.stdout and "short" in got.stdout
+    # the ending, the truth's waypoints and the worst approach to one
+    assert "time_limit" in got.stdout and "worst approach" in got.stdout
+    assert "waypoints" in got.stdout and "nav says" in got.stdout
     for suffix in ("world", "timeline"):
         png = tmp_path / f"short-seed11-{suffix}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -154,7 +208,7 @@ def test_cli_table_and_pictures(tmp_path: Path) -> None:
     ("args", "said"),
     [
         (["--seeds", "0"], "--seeds 0"),
-        (["--out", "/proc/augv-no-such"], "--out /proc/augv-no-such: cannot be made"),
+        (["--out", "/proc/augv-no-such"], "--out /proc/augv-no-such: cannot be created"),
         (["no-such-scenario"], "no scenario 'no-such-scenario'"),
     ],
 )
@@ -179,6 +233,33 @@ def test_a_collision_is_exit_status_1(tmp_path: Path) -> None:
                  "[[obstacles]]\nrect_m = [2.0, -30.0, 2.5, 30.0]\nheight_m = 0.2\n")
     got = _augv("sim", "--fast", str(p), "--json")
     row = json.loads(got.stdout)
-    assert row["collisions"] >= 1 and row["min_clearance_m"] == 0.0
+    assert row["collisions"] == 1 and row["min_clearance_m"] == 0.0
+    assert row["ended"] == "collision" and row["collision"]["part"] == "front"
     assert got.returncode == 1
-    assert math.isfinite(row["distance_m"])
+    # the run ended at the contact: the front axle at the wall's face, not through it
+    assert math.isfinite(row["distance_m"]) and row["distance_m"] < 2.1
+    assert row["collision"]["x_m"] == pytest.approx(2.0, abs=0.05)
+
+
+def test_the_frame_inputs_are_the_process_s_own_assembly(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every frame of the fast loop is given the snapshot of augv run's InputAssembler (the
+    same class, fed what was received by the tick), not inputs of its own making."""
+    from augv.core.inputs import InputAssembler
+
+    made: list[FrameInputs] = []
+    real = InputAssembler.snapshot
+
+    def snapshot(self: InputAssembler, now: float, faults: object = None) -> FrameInputs:
+        got = real(self, now, faults)  # type: ignore[arg-type]
+        made.append(got)
+        return got
+
+    monkeypatch.setattr(InputAssembler, "snapshot", snapshot)
+    sc = short(tmp_path, limit=3.0)
+    cfg, devices = configure(sc)
+    given = FramesGiven()
+    FastRun(sc, cfg.nav, devices, recording=given).run()
+    frames = given.inputs
+    assert len(frames) >= 25 and [id(g) for g in frames] == [id(m) for m in made]
+    assert any(g.vcu is not None for g in frames) and any(g.scans.get("front") for g in frames)

@@ -102,6 +102,7 @@ def drain_to_end(sock: socket.socket) -> bool:
 
 
 def sock_path(tmp_path: Path) -> Path:
+    (tmp_path / "run").mkdir(exist_ok=True)  # no folder is made for a socket path given
     return tmp_path / "run" / "status.sock"
 
 
@@ -114,7 +115,7 @@ def test_version_on_connect_and_on_request(tmp_path: Path, run: Any) -> None:
             peer = await Peer.connect(server.path)
             first = await peer.obj()
             assert first == {"class": "VERSION", "release": augv.__version__, "proto_major": 1,
-                             "proto_minor": 0}
+                             "proto_minor": 1}
             await peer.send(b"?VERSION;")
             assert await peer.obj() == first
             await peer.close()
@@ -223,7 +224,11 @@ def test_request_forms(tmp_path: Path, run: Any, data: bytes, classes: list[str]
         (b'?WATCH={"enable":tru};', "not JSON"),
         (b"?FOO;", "'FOO'"),
         (b"?poll;", "'poll'"),
-        (b'?WATCH={"enable":true,"raw":1};', "'raw'"),
+        (b'?WATCH={"enable":true,"frames":1};', "unknown key 'frames'"),
+        (b'?WATCH={"enable":true,"json":1};', "'json' must be true or false"),
+        (b'?WATCH={"enable":true,"raw":5};', "'raw' must be 0, 1 or 2"),
+        (b'?WATCH={"enable":true,"device":"/dev/nope"};', "no such device as '/dev/nope'"),
+        (b"?DEVICES=1;", "takes no argument"),
         (b'?WATCH={"enable":"yes"};', "'enable' must be true or false"),
         (b"?WATCH=[1];", "JSON object"),
         (b"POLL;", "starts with '?'"),
@@ -364,7 +369,6 @@ def test_socket_mode_is_0660_whatever_the_umask(tmp_path: Path, run: Any) -> Non
 
 def test_a_stale_socket_is_replaced(tmp_path: Path, run: Any) -> None:
     path = sock_path(tmp_path)
-    path.parent.mkdir()
     dead = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     dead.bind(str(path))  # a process that died left its socket file
     dead.close()

@@ -13,7 +13,7 @@ from tests.fusion_world import Box, Trench, World
 EAST = [(0.0, 0.0), (60.0, 0.0), (120.0, 0.0)]
 ROOT = Path(__file__).resolve().parents[1]
 MODULES = ("costmap", "estimator", "fusion", "guidance", "mdt", "mounts", "odometry", "planner",
-           "frame")
+           "frame", "safety", "seen")
 
 
 def _overloads() -> dict[str, int]:
@@ -58,7 +58,7 @@ def test_no_frame_compiles_on_decoded_device_bytes() -> None:
 
     scenario = load_scenario("paper-fig8")
     cfg, devices = configure(scenario, str(ROOT / "config" / "augv-sim.toml"))
-    run = FastRun(scenario, cfg, devices, 1)
+    run = FastRun(scenario, cfg.nav, devices, 1)
     warm_up(run.cfg, run.route)
     before = _overloads()
     log = run.run()

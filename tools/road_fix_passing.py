@@ -5,11 +5,11 @@
 
 Each seed is run twice in fast mode (:class:`augv.world.fast.FastRun`, the real frame step with
 the simulated camera and receiver), once as configured and once with ``[road_fix] enabled =
-false``, and for each run the true track's closest approach to every waypoint is measured
-(:mod:`augv.world.passing`). Waypoints on a road (inside the world's road area) and off one are
-summarised apart (median, 95th percentile, largest); the start waypoint, where the vehicle is
-put, is left out. One line per seed and run, then both runs over all seeds; ``--json`` writes
-every waypoint of every run as JSON lines.
+false``, and for each run the true track's approach to every waypoint is taken from the run's
+verdict (:mod:`augv.world.passing`). Waypoints on a road (inside the world's road area) and off
+one are summarised apart (median, 95th percentile, largest); the start waypoint, where the
+vehicle is put, is left out. One line per seed and run, then both runs over all seeds; ``--json``
+writes every waypoint of every run as JSON lines.
 """
 
 from __future__ import annotations
@@ -37,9 +37,10 @@ def run_one(scenario_name: str, config: str | None, seed: int, road_fix: bool) -
     log_setup.configure(level=logging.WARNING)
     scenario = load_scenario(scenario_name)
     cfg, devices = configure(scenario, config)
+    nav = cfg.nav
     if not road_fix:
-        cfg = dataclasses.replace(cfg, road_fix=dataclasses.replace(cfg.road_fix, enabled=False))
-    fr = FastRun(scenario, cfg, devices, seed)
+        nav = dataclasses.replace(nav, road_fix=dataclasses.replace(nav.road_fix, enabled=False))
+    fr = FastRun(scenario, nav, devices, seed)
     log = fr.run()
     summary = summarise(log)
     stats = fr.state.estimator.stats if fr.state.estimator is not None else {}

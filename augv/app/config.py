@@ -19,14 +19,29 @@ A file may start from another: a top-level ``base = "augv.toml"`` (a path relati
 own folder) reads that file first and lays this one over it, table by table and key by key, so
 an overlay such as ``config/augv-sim.toml`` holds only what differs.
 
+**Relative paths.** Every path in a configuration file that is relative is relative to the folder
+of the file it is written in, whatever the working directory: ``base``, ``[process] route_file``,
+a serial device's ``port`` (``[gps.transport]``, ``[lasers.<name>.lms2xx]``; a pseudo-terminal's
+link such as ``sim/gps`` too), ``[can] dbc`` and ``[status] socket_path``
+(:data:`PATH_KEYS`). They are made absolute as each file is read, before it is laid over its
+base, so a base file's paths stay its own. Device paths such as ``/dev/ttyUSB0`` are absolute and
+stay as written, as does a pyserial URL (``socket://...``).
+
+A vehicle's configuration (``augv run``, ``augv check-config``) must name at least one scanner
+(:func:`load_vehicle_config`); the library's :func:`load_config` takes any valid file.
+
 Every key is optional except a laser's mount and driver table. A wrong key or value is a
 :class:`~augv.core.errors.ConfigError` that names the file, the table, the key, the value and what
 is allowed; ``augv check-config FILE`` reports it with exit status 2. The navigation core never
-sees this module: the frame code takes the :class:`NavConfig` part.
+sees this module: the frame step takes ``AugvConfig.nav``, a
+:class:`augv.core.frame.FrameConfig`, and nothing of the devices.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,7 +67,8 @@ class StatusConfig:
 
     socket_path: str = field(
         default="",
-        metadata=spec(doc="the socket's path; empty: default_socket_path() (see docs/status.md)"),
+        metadata=spec(doc="the socket's path (relative: to this file's folder, which must exist); "
+                      "empty: default_socket_path() (see docs/status.md)"),
     )
     max_clients: int = field(
         default=16, metadata=spec(min=1, max=1024, doc="clients at once; more are refused")
@@ -117,7 +133,9 @@ class ProcessConfig:
     """``[process]``: the frame loop of ``augv run`` and what it drives to."""
 
     route_file: str = field(
-        default="", metadata=spec(doc="GPX or CSV route; empty: follow the view straight ahead")
+        default="",
+        metadata=spec(doc="GPX or CSV route, relative to this file's folder; empty: follow the "
+                      "view straight ahead"),
     )
     frame_period_s: float = field(default=0.1, metadata=spec(min=0.01, max=1.0))
     frame_budget_s: float = field(
@@ -147,10 +165,16 @@ class ProcessConfig:
             )
 
 
+#: the navigation core's sections of the file: :class:`augv.core.frame.FrameConfig`'s, except
+#: its scanners, which follow from the ``[lasers.<name>]`` tables
+NAV_SECTIONS: tuple[str, ...] = tuple(
+    f.name for f in dataclasses.fields(FrameConfig) if f.name != "scanners"
+)
+
+
 @dataclass(frozen=True)
-class AugvConfig(FrameConfig):
-    """The root: the navigation sections (inherited) and the devices. The fusion's
-    ``scanners`` are the ``[lasers.<name>]`` tables' mounts and range windows."""
+class DeviceSections:
+    """The sections of the file that are the process's own: devices, bus, frame loop, status."""
 
     gps: GpsConfig = field(default_factory=GpsConfig)
     lasers: dict[str, LaserConfig] = field(default_factory=dict)
@@ -158,13 +182,7 @@ class AugvConfig(FrameConfig):
     process: ProcessConfig = field(default_factory=ProcessConfig)
     status: StatusConfig = field(default_factory=StatusConfig)
 
-    def __post_init__(self) -> None:
-        if self.lasers:
-            scanners = {name: laser.scanner for name, laser in self.lasers.items()}
-            object.__setattr__(self, "scanners", scanners)
-
     def check(self, where: str) -> None:
-        super().check(where)
         ports: dict[str, str] = {}
         serial = [("gps", self.gps.transport.port)] if self.gps.transport.kind == "serial" else []
         serial += [
@@ -181,7 +199,83 @@ class AugvConfig(FrameConfig):
             ports[port] = owner
 
 
+@dataclass(frozen=True)
+class AugvConfig:
+    """The root: the navigation core's configuration (``nav``, the only part the frame step
+    sees; its scanners are the ``[lasers.<name>]`` tables' mounts and range windows) beside the
+    process's own sections."""
+
+    nav: FrameConfig = field(default_factory=FrameConfig)
+    gps: GpsConfig = field(default_factory=GpsConfig)
+    lasers: dict[str, LaserConfig] = field(default_factory=dict)
+    can: CanConfig = field(default_factory=CanConfig)
+    process: ProcessConfig = field(default_factory=ProcessConfig)
+    status: StatusConfig = field(default_factory=StatusConfig)
+
+    def with_nav(self, nav: FrameConfig) -> AugvConfig:
+        """The same devices with another navigation configuration (a scenario's overrides)."""
+        return dataclasses.replace(self, nav=nav)
+
+
+def config_from_table(table: Mapping[str, object], where: str) -> AugvConfig:
+    """The configuration of a file's tables (already laid over its base): the navigation
+    sections become ``nav``, the rest the process's own; every key and value checked."""
+    table = dict(table)
+    if "scanners" in table:
+        raise ConfigError(
+            f"{where}: table 'scanners' is not read here: a scanner's mount and range window go "
+            "in its [lasers.<name>] table, with its driver"
+        )
+    device_keys = [f.name for f in dataclasses.fields(DeviceSections)]
+    allowed = sorted([*NAV_SECTIONS, *device_keys])
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}: unknown key '{key}': allowed keys are "
+                              f"{', '.join(allowed)}")
+    nav_table = {k: table.pop(k) for k in list(table) if k in NAV_SECTIONS}
+    devices = load_section(DeviceSections, table, where)
+    nav = load_section(FrameConfig, nav_table, where)
+    if devices.lasers:
+        scanners = {name: laser.scanner for name, laser in devices.lasers.items()}
+        nav = dataclasses.replace(nav, scanners=scanners)
+        nav.check(where)
+    return AugvConfig(nav=nav, **{k: getattr(devices, k) for k in device_keys})
+
+
 BASE_KEY = "base"
+
+#: the keys that hold paths, as table paths ("*": any laser's name); relative ones are made
+#: relative to the folder of the file they are written in (see the module docstring)
+PATH_KEYS: tuple[tuple[str, ...], ...] = (
+    ("process", "route_file"),
+    ("gps", "transport", "port"),
+    ("lasers", "*", "lms2xx", "port"),
+    ("can", "dbc"),
+    ("status", "socket_path"),
+)
+
+
+def _anchor(table: dict[str, object], keys: tuple[str, ...], folder: Path) -> None:
+    """The path at ``keys`` in ``table`` made relative to ``folder``, in place; a value that is
+    not a string is left for the section's own check to name."""
+    head, *rest = keys
+    names = list(table) if head == "*" else [head]
+    for name in names:
+        value = table.get(name)
+        if rest:
+            if isinstance(value, dict):
+                _anchor(value, tuple(rest), folder)
+        elif isinstance(value, str) and value and "://" not in value \
+                and not os.path.isabs(value):
+            # abspath, not resolve: a pty link (sim/gps) must stay the link, not its /dev/pts/N
+            table[name] = os.path.abspath(folder / value)
+
+
+def anchor_paths(table: dict[str, object], folder: Path) -> dict[str, object]:
+    """``table`` (one file's tables) with its relative paths made relative to ``folder``."""
+    for keys in PATH_KEYS:
+        _anchor(table, keys, folder)
+    return table
 
 
 def overlay(under: dict[str, object], over: dict[str, object]) -> dict[str, object]:
@@ -199,7 +293,7 @@ def overlay(under: dict[str, object], over: dict[str, object]) -> dict[str, obje
 def read_config_table(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, object]:
     """The file's tables, laid over those of its ``base`` file (and that file's base...)."""
     p = Path(path)
-    table = read_toml(p)
+    table = anchor_paths(read_toml(p), p.parent)
     base = table.pop(BASE_KEY, None)
     if base is None:
         return table
@@ -215,6 +309,9 @@ def read_config_table(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[s
             f"{p}: key {BASE_KEY!r} = {base!r}: the files form a loop "
             f"({' -> '.join(str(c) for c in (*chain, below))})"
         )
+    if below.is_dir():
+        raise ConfigError(f"{p}: key {BASE_KEY!r} = {base!r}: {below} is a folder, not a file; "
+                          "allowed is the path of a configuration file (e.g. base = \"augv.toml\")")
     if not below.is_file():
         raise ConfigError(f"{p}: key {BASE_KEY!r} = {base!r}: no such file {below}")
     return overlay(read_config_table(below, chain), table)
@@ -224,10 +321,18 @@ def load_config(path: str | Path | None = None) -> AugvConfig:
     """Load a configuration file (laid over its ``base``, if it names one); ``None`` means the
     shipped ``config/augv.toml``."""
     p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
-    table = read_config_table(p)
-    if "scanners" in table:
+    return config_from_table(read_config_table(p), str(p))
+
+
+def load_vehicle_config(path: str | Path | None = None) -> AugvConfig:
+    """:func:`load_config` for a vehicle (``augv run``, ``augv check-config``): a file that names
+    no scanner, such as an empty one, is refused, saying what would do."""
+    p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
+    cfg = load_config(p)
+    if not cfg.lasers:
         raise ConfigError(
-            f"{p}: table 'scanners' is not read here: a scanner's mount and range window go in "
-            "its [lasers.<name>] table, with its driver"
+            f"{p}: no laser scanner: a vehicle's configuration needs at least one [lasers.NAME] "
+            f"table (its mount and driver, as in {DEFAULT_CONFIG_PATH}), or a base file that has "
+            f"them to lay this one over (base = \"{DEFAULT_CONFIG_PATH}\")"
         )
-    return load_section(AugvConfig, table, str(p))
+    return cfg

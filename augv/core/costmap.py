@@ -54,6 +54,10 @@ import numpy as np
 from numba import njit
 
 from augv.core.config import NavConfig
+
+# the distance transform lives on its own (the world certificate uses it too); it is still
+# found here by those who import it from the cost map
+from augv.core.distance import distance_m as distance_m
 from augv.core.errors import InputError
 from augv.core.grid import Grid
 
@@ -72,6 +76,30 @@ class Terrain(IntEnum):
 # the classes as plain ints: an enum member's attribute lookup costs more than the compare
 _ROAD, _TRENCH, _OBSTACLE = int(Terrain.ROAD), int(Terrain.TRENCH), int(Terrain.OBSTACLE)
 _LAST_CLASS = int(max(Terrain))
+
+
+class CellClass(IntEnum):
+    """What a cell of a frame's cost map is, as shown to people: the one table of classes of
+    the status ``MAP`` (``legend``), the recording's ``/grid/classes``, the pictures and
+    docs/status.md. The terrain classes keep :class:`Terrain`'s numbers; the cost map adds the
+    grown region (C-space), and a view may mark the cells no laser saw."""
+
+    CROSS_COUNTRY = int(Terrain.CROSS_COUNTRY)
+    ROAD = int(Terrain.ROAD)
+    TRENCH = int(Terrain.TRENCH)
+    OBSTACLE = int(Terrain.OBSTACLE)
+    CSPACE = 4
+    UNKNOWN = 5
+
+
+CELL_CLASS_NAMES: dict[int, str] = {
+    CellClass.CROSS_COUNTRY: "cross-country",
+    CellClass.ROAD: "road",
+    CellClass.TRENCH: "trench",
+    CellClass.OBSTACLE: "obstacle",
+    CellClass.CSPACE: "c-space",
+    CellClass.UNKNOWN: "unknown",
+}
 
 
 @dataclass(frozen=True)
@@ -124,6 +152,21 @@ class CostMap:
     # beyond), when the clearance band is on
     clearance_m: np.ndarray | None = None
     clearance_reach_m: float = 0.0
+
+
+def cell_classes(cm: CostMap, unknown: np.ndarray | None = None) -> np.ndarray:
+    """:class:`CellClass` per cell of a cost map, (rows, cols) uint8. What matters most to a
+    driver wins: obstacle, then c-space, trench, road (from the road detection and the terrain's
+    road cells alike); ``unknown`` (cells no laser saw) shows where nothing else is known but
+    stays under every obstacle class."""
+    out = np.full(cm.cost.shape, CellClass.CROSS_COUNTRY, dtype=np.uint8)
+    out[cm.road] = CellClass.ROAD
+    if unknown is not None:
+        out[np.asarray(unknown, dtype=bool)] = CellClass.UNKNOWN
+    out[cm.trench] = CellClass.TRENCH
+    out[cm.cspace] = CellClass.CSPACE
+    out[cm.obstacle] = CellClass.OBSTACLE
+    return out
 
 
 def cells_within(distance_m: float, resolution_m: float) -> int:
@@ -196,67 +239,6 @@ def _chord_lengths(mask: np.ndarray, dr: int, dc: int, out: np.ndarray) -> None:
                 out[r1, c1] = n
                 r1 += dr
                 c1 += dc
-
-
-@njit(cache=True, boundscheck=False, nogil=True)
-def _edt_1d(f: np.ndarray, d: np.ndarray, v: np.ndarray, z: np.ndarray) -> None:
-    """Squared distance transform of one line of sampled values ``f`` into ``d``: the lower
-    envelope of parabolas (Felzenszwalb and Huttenlocher, 2012). ``v``/``z`` are scratch."""
-    n = f.shape[0]
-    k = 0
-    v[0] = 0
-    z[0] = -np.inf
-    z[1] = np.inf
-    for q in range(1, n):
-        p = v[k]
-        s = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * q - 2.0 * p)
-        while s <= z[k]:  # z[0] is -inf: the loop ends at k = 0 at the latest
-            k -= 1
-            p = v[k]
-            s = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * q - 2.0 * p)
-        k += 1
-        v[k] = q
-        z[k] = s
-        z[k + 1] = np.inf
-    k = 0
-    for q in range(n):
-        while z[k + 1] < q:
-            k += 1
-        p = v[k]
-        d[q] = (q - p) * (q - p) + f[p]
-
-
-@njit(cache=True, boundscheck=False, nogil=True)
-def _distance_cells(mask: np.ndarray, out: np.ndarray) -> None:
-    """Euclidean distance, in cells, from every cell centre to the nearest set cell's centre
-    (infinite where nothing is set): exact, two separable passes."""
-    rows, cols = mask.shape
-    big = 1e18
-    n = max(rows, cols)
-    f = np.empty(n)
-    d = np.empty(n)
-    v = np.empty(n, np.int64)
-    z = np.empty(n + 1)
-    tmp = np.empty((rows, cols))
-    for c in range(cols):
-        for r in range(rows):
-            f[r] = 0.0 if mask[r, c] else big
-        _edt_1d(f[:rows], d[:rows], v, z)
-        for r in range(rows):
-            tmp[r, c] = d[r]
-    for r in range(rows):
-        for c in range(cols):
-            f[c] = tmp[r, c]
-        _edt_1d(f[:cols], d[:cols], v, z)
-        for c in range(cols):
-            out[r, c] = np.sqrt(d[c]) if d[c] < big / 2 else np.inf
-
-
-def distance_m(mask: np.ndarray, resolution_m: float) -> np.ndarray:
-    """Euclidean distance in metres from every cell centre to the nearest cell of ``mask``."""
-    out = np.empty(mask.shape, dtype=np.float64)
-    _distance_cells(np.ascontiguousarray(mask, dtype=np.bool_), out)
-    return out * resolution_m
 
 
 @njit(cache=True, boundscheck=False, nogil=True)
@@ -351,6 +333,11 @@ def _trench_width(mask: np.ndarray, resolution_m: float, runs: np.ndarray, out: 
                     w = runs[r, c] * resolution_m * scale
                     if w < out[r, c]:
                         out[r, c] = w
+
+
+# the kernel itself, for a caller that works out widths inside its own kernel (the safety layer,
+# on a box of its map each frame: the array function's set-up would cost more than the widths)
+trench_width_kernel = _trench_width
 
 
 def _bounding_box(mask: np.ndarray) -> tuple[slice, slice] | None:

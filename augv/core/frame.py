@@ -11,7 +11,10 @@ Order of work (paper Figure 3):
 
 1. **Inputs**: the age of each against its limit (``[limits]``), its health (OK / STALE /
    FAULT / ABSENT: never seen is ABSENT, older than its limit STALE, a fault the supervisor
-   reports FAULT);
+   reports FAULT), and what the messages say (:func:`check_inputs`): ``gps_time``, the newest
+   epoch fresh by the receiver's own clock, and ``gps_jump`` (:mod:`augv.core.gps_checks`); a
+   blind scanner FAULT, its implausible scans kept from the fusion
+   (:mod:`augv.core.scan_checks`);
 2. **Ego-motion and laser memory** (:mod:`augv.core.fusion`) from the VCU's speed and yaw rate;
 3. **Position estimate** (:mod:`augv.core.estimator`) from the VCU and each new GPS fix, and
    across the route leg from the road the camera sees where the leg runs along it
@@ -29,12 +32,20 @@ Order of work (paper Figure 3):
    vehicle has not moved), straight ahead at the ``[limits]`` start speed until the course over
    ground gives it;
 6. **Local goal** (the reachable cell nearest the target), **MDT** path, **heading** by pure
-   pursuit and **speed** (:mod:`augv.core.guidance`);
+   pursuit and **speed** (:mod:`augv.core.guidance`); when the window and the laser memory's
+   far window are blocked towards the route, the goal is taken towards the target of a bounded
+   search along the obstacle instead, which gives up with ``BLOCKED`` (:mod:`augv.core.search`);
 7. **Decision**, the first that applies: ``OPERATOR`` (the VCU is in MANUAL or its emergency
-   stop is on), ``STALE_VEHICLE_STATE``, ``STALE_LASER`` (a scanner stale, absent or faulted),
-   ``STALE_GPS`` (no GPS message within ``gps_timeout_s``, no valid fix within
-   ``gps_fix_timeout_s``, or no position yet), ``ARRIVED``, ``NO_PATH``; otherwise ``DRIVE``.
-   A STOP command asks for speed 0 and keeps the path's heading.
+   stop is on), ``STALE_VEHICLE_STATE``, ``LASER_BLIND`` (every scanner that is not OK is blind)
+   or ``STALE_LASER`` (a scanner stale, absent or faulted), ``STALE_GPS`` (no GPS message within
+   ``gps_timeout_s``), ``GPS_FROZEN`` (no epoch fresh by the receiver's clock within it, the
+   clock untrusted), ``GPS_JUMP``, ``STALE_GPS`` (no valid fix within ``gps_fix_timeout_s``, or
+   no position yet), ``ARRIVED``, ``BLOCKED`` (the search gave up), ``NO_PATH``; otherwise
+   ``DRIVE``.
+   A STOP command asks for speed 0 and keeps the path's heading;
+8. **Safety layer** (:mod:`augv.core.safety`): the speed limits within what was seen join the
+   limits, and a DRIVE command whose whole body's stopping sweep would come within the margin
+   of a hazard of the fused map is slowed, or becomes STOP ``UNSAFE_COMMAND``.
 """
 
 from __future__ import annotations
@@ -59,6 +70,13 @@ from augv.core.fusion import (
     sample_grid,
 )
 from augv.core.geodesy import LocalFrame
+from augv.core.gps_checks import (
+    ClockState,
+    GpsCheckConfig,
+    JumpState,
+    clock_update,
+    jump_update,
+)
 from augv.core.grid import Grid
 from augv.core.guidance import (
     GuidanceConfig,
@@ -73,12 +91,24 @@ from augv.core.guidance import (
 )
 from augv.core.mounts import ScannerConfig, default_scanners
 from augv.core.planner import Planner
-from augv.core.protocols.can import COMMAND, CanCodec, VcuState
+from augv.core.protocols.can import COMMAND, STATUS, CanCodec, VcuState
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roadfix import RoadFixConfig, RoadFixReport, correct_from_road
 from augv.core.roads import RoadCentroids, RoadConfig, RoadReport, roads_in_vehicle_frame
 from augv.core.route import LocalRoute, RouteConfig
+from augv.core.safety import (
+    Body,
+    GuardInputs,
+    Motion,
+    SafetyConfig,
+    SafetyReport,
+    SafetyState,
+    guard,
+    new_safety_state,
+)
+from augv.core.scan_checks import BlindState, ScanCheckConfig, assess_scan, blind_update
+from augv.core.search import FarWindow, SearchConfig, SearchState, search_step, window_blocked
 from augv.core.waypoints import Guidance, WaypointConfig, WaypointTracker
 
 
@@ -202,6 +232,52 @@ def command_frame(
         return stop, codec.encode(COMMAND, stop.signals(), counter=counter, data_id=data_id)
 
 
+STATUS_COUNT_MAX = 0xFFFF  # NAV_Status's 16-bit counters saturate there
+
+
+def status_signals(
+    health: Mapping[str, InputHealth], fix: GpsFix | None, *, overruns: int, can_rejects: int
+) -> dict[str, float | int | str]:
+    """``NAV_Status``'s signals: each input's health this frame (``health``: a frame record's
+    ``inputs``; empty before the first frame), the quality of the receiver's newest fix, the
+    frames that overran and the VCU_States rejected (:meth:`VcuStateInput.rejected
+    <augv.core.inputs.VcuStateInput.rejected>`), the counters saturating at 65535."""
+
+    def h(key: str) -> str:
+        got = health.get(key)
+        return got.health if got is not None else ABSENT
+
+    lasers = sorted(k for k in health if k.startswith("lasers."))
+    return {
+        "GpsFixQuality": int(fix.quality) if fix is not None and fix.quality is not None
+        and 0 <= fix.quality <= 8 else 0,
+        # the first of the GPS's inputs that is not OK: messages, the receiver's clock, jumps,
+        # a valid fix
+        "GpsHealth": next((h(k) for k in ("gps", "gps_time", "gps_jump", "gps_fix")
+                           if h(k) != OK and k in health), OK if health else ABSENT),
+        "Laser1Health": h(lasers[0]) if lasers else ABSENT,
+        "Laser2Health": h(lasers[1]) if len(lasers) > 1 else ABSENT,
+        "VehicleStateHealth": h("vehicle"),
+        "RoadHealth": h("roads"),
+        "FrameOverruns": min(int(overruns), STATUS_COUNT_MAX),
+        "CanRejects": min(int(can_rejects), STATUS_COUNT_MAX),
+    }
+
+
+def status_frame(
+    codec: CanCodec, signals: Mapping[str, float | int | str], *, counter: int, data_id: int
+) -> bytes:
+    """The protected ``NAV_Status`` payload of ``signals`` (:func:`status_signals`; counters
+    given as ints saturate at 65535). A value the DBC does not allow raises
+    :class:`~augv.core.errors.EncodeError`: there is nothing to send. The one rule of augv run
+    and the fast simulation, as :func:`command_frame` is for the command."""
+    values = dict(signals)
+    for key in ("FrameOverruns", "CanRejects"):
+        if isinstance(values.get(key), int):
+            values[key] = min(int(values[key]), STATUS_COUNT_MAX)
+    return codec.encode(STATUS, values, counter=counter, data_id=data_id)
+
+
 @dataclass(frozen=True)
 class FrameConfig(NavConfig):
     """The navigation core's configuration: the planning sections and the frame's own."""
@@ -215,10 +291,15 @@ class FrameConfig(NavConfig):
     waypoints: WaypointConfig = field(default_factory=WaypointConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
+    gps_checks: GpsCheckConfig = field(default_factory=GpsCheckConfig)
+    scan_checks: ScanCheckConfig = field(default_factory=ScanCheckConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
 
     def check(self, where: str) -> None:
         super().check(where)
         self.fusion.check_setup(Grid.from_config(self.grid), self.scanners, where + " [fusion]")
+        self.safety.check_setup(self.scanners, where + " [safety]")
 
 
 @dataclass(frozen=True)
@@ -226,6 +307,7 @@ class InputHealth:
     health: Health
     age_s: float | None  # since the input's newest message; None: never
     why: str = ""
+    reason: StopReason | None = None  # the STOP this input asks for, where not its kind's own
 
 
 @dataclass
@@ -245,6 +327,7 @@ class Workspace:
     costmap_grid: Grid
     back_rows: int
     body: np.ndarray
+    far: FarWindow | None = None  # the search's far window (augv.core.search)
 
 
 def _costmap_grid(cfg: FrameConfig, grid: Grid) -> tuple[Grid, int, np.ndarray]:
@@ -255,8 +338,18 @@ def _costmap_grid(cfg: FrameConfig, grid: Grid) -> tuple[Grid, int, np.ndarray]:
     ext = Grid(grid.rows + rows, grid.cols, grid.resolution_m,
                grid.x_min_m - rows * grid.resolution_m, grid.y_max_m)
     xs, ys = ext.cell_centres()
-    body = (xs <= 0.0) & (xs >= -cfg.vehicle.length_m) & (np.abs(ys) <= cfg.vehicle.width_m / 2)
-    return ext, rows, body
+    return ext, rows, Body.of(cfg.vehicle).covers(xs, ys)
+
+
+def _safety_grid(cfg: FrameConfig, costmap_grid: Grid) -> Grid:
+    """The grid the safety layer finds hazards on: the cost map's when it reaches a cell past
+    the body's rear and the layer's margin (``[cspace] body_behind``), else that grid reaching
+    so far back."""
+    res = costmap_grid.resolution_m
+    need = Body.of(cfg.vehicle).x_rear_m - cfg.safety.lateral_margin_m - res
+    rows = max(0, math.ceil((costmap_grid.x_min_m - need) / res - 1e-9))
+    return Grid(costmap_grid.rows + rows, costmap_grid.cols, res,
+                costmap_grid.x_min_m - rows * res, costmap_grid.y_max_m)
 
 
 @dataclass
@@ -279,6 +372,14 @@ class FrameState:
     goal_odom: np.ndarray | None = None  # the last goal in the odometry frame (goal hysteresis)
     path_odom: np.ndarray | None = None  # the last path, (N, 2) in the odometry frame (ditto)
     road_key: tuple[int, float] | None = None  # the camera image the road fix measured last
+    # the receiver's own clock, the jump check (augv.core.gps_checks) and whether the newest
+    # epoch was fresh by that clock (a refinement of it inherits the verdict)
+    gps_clock: ClockState = field(default_factory=ClockState)
+    gps_jump: JumpState = field(default_factory=JumpState)
+    fix_fresh: bool = True
+    blind: dict[str, BlindState] = field(default_factory=dict)  # by scanner (scan_checks)
+    safety: SafetyState | None = None  # the safety layer's buffers and last ground range
+    search: SearchState = field(default_factory=SearchState)  # augv.core.search
 
 
 def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
@@ -306,12 +407,15 @@ def new_state(cfg: FrameConfig, route: LocalRoute | None = None) -> FrameState:
         costmap_grid=cm_grid,
         back_rows=back_rows,
         body=body,
+        far=(FarWindow(cfg.search, grid.x_min_m, cfg.fusion.map_resolution_m)
+             if cfg.search.enabled else None),
     )
     return FrameState(
         fusion=new_fusion_state(cfg.fusion, grid),
         estimator=PoseEstimator(route.frame, cfg.estimator) if route is not None else None,
         tracker=WaypointTracker(route, cfg.waypoints) if route is not None else None,
         work=work,
+        safety=new_safety_state(_safety_grid(cfg, cm_grid)),
     )
 
 
@@ -338,6 +442,8 @@ class FrameRecord:
     fix_outcome: str | None  # what the estimator did with this frame's new fix
     road_fix: RoadFixReport  # what the road the camera sees did to the estimate
     timings: dict[str, float]  # seconds per stage, when a timer was given
+    safety: SafetyReport | None = None  # what the safety layer did (augv.core.safety)
+    search: SearchState | None = None  # the search along a blocking obstacle (augv.core.search)
 
 
 def _age(now: float, t: float | None) -> float | None:
@@ -368,11 +474,73 @@ def _newest_scan_s(given: Scan | Sequence[Scan] | None) -> float | None:
     return max(times) if times else None
 
 
+@dataclass(frozen=True)
+class InputChecks:
+    """This frame's verdicts of the checks on what the inputs say, not only on when they came:
+    the receiver's own clock and the jump check (:mod:`augv.core.gps_checks`), each scanner's
+    blindness (:mod:`augv.core.scan_checks`)."""
+
+    clock: ClockState
+    fix_fresh: bool  # the frame's fix is fresh by the receiver's clock (or carries no time)
+    new_fix: bool  # the frame's fix was not seen by the frame before
+    blind: dict[str, BlindState]
+    plausible: dict[str, Scan | Sequence[Scan] | None]  # the scans that reach the fusion
+    valid_fix_s: float | None  # host time of the newest valid fix fresh by the clock
+
+
+def _fix_key(fix: GpsFix | None) -> tuple[object, ...] | None:
+    return None if fix is None else (fix.time_us, fix.revision, fix.host_time)
+
+
+def check_inputs(inputs: FrameInputs, state: FrameState, cfg: FrameConfig) -> InputChecks:
+    """Run the plausibility checks over this frame's new messages (pure: ``state`` is read,
+    not changed)."""
+    fix = inputs.fix
+    clock, fresh = state.gps_clock, state.fix_fresh
+    new_fix = fix is not None and _fix_key(fix) != state.last_fix_key
+    if fix is not None and new_fix and fix.time_us is not None and (
+        fix.revision == 0 or clock.last_tod_s != fix.time_us / 1e6
+    ):
+        # a new epoch (a refinement of the last one inherits its verdict)
+        clock, verdict = clock_update(clock, fix, cfg.gps_checks)
+        fresh = verdict.fresh
+    elif fix is not None and new_fix and fix.time_us is None:
+        fresh = True  # nothing to judge it by: as before the check
+    valid_s = state.last_valid_fix_s
+    if fix is not None and fix.valid and fresh:
+        valid_s = fix.host_time
+    blind = dict(state.blind)
+    plausible: dict[str, Scan | Sequence[Scan] | None] = dict(inputs.scans)
+    for name, scanner in cfg.scanners.items():
+        given = scans_given(inputs.scans.get(name))
+        if not given:
+            continue
+        last = state.last_scan_s.get(name, -math.inf)
+        b = blind.get(name, BlindState())
+        kept = []
+        for scan in sorted(given, key=lambda sc: float(sc.host_time)):
+            why = assess_scan(scan, scanner, cfg.scan_checks)
+            if float(scan.host_time) > last:
+                b = blind_update(b, float(scan.host_time), why, cfg.scan_checks)
+            if not why:
+                kept.append(scan)
+        blind[name] = b
+        plausible[name] = kept
+    return InputChecks(clock, fresh, new_fix, blind, plausible, valid_s)
+
+
 def assess_inputs(
-    inputs: FrameInputs, state: FrameState, cfg: FrameConfig
+    inputs: FrameInputs,
+    state: FrameState,
+    cfg: FrameConfig,
+    checks: InputChecks | None = None,
 ) -> dict[str, InputHealth]:
-    """Each input's health this frame: ``lasers.<name>``, ``gps``, ``gps_fix``, ``vehicle``,
-    ``roads``."""
+    """Each input's health this frame: ``lasers.<name>``, ``gps`` (a message within its limit),
+    ``gps_time`` (an epoch fresh by the receiver's own clock within the same limit), ``gps_fix``,
+    ``gps_jump``, ``vehicle``, ``roads``. ``checks``: this frame's (:func:`check_inputs`, run
+    here when not given)."""
+    if checks is None:
+        checks = check_inputs(inputs, state, cfg)
     now, lim, faults = inputs.now_s, cfg.limits, inputs.faults
     out: dict[str, InputHealth] = {}
     for name in sorted(cfg.scanners):
@@ -380,17 +548,41 @@ def assess_inputs(
         newest = _newest_scan_s(inputs.scans.get(name))
         if newest is None or (name in state.last_scan_s and state.last_scan_s[name] > newest):
             newest = state.last_scan_s.get(name)  # no new scan this frame: the last one's age
-        out[key] = _health(_age(now, newest), lim.laser_timeout_s, faults.get(key))
+        health = _health(_age(now, newest), lim.laser_timeout_s, faults.get(key))
+        blind = checks.blind.get(name)
+        if health.health == OK and blind is not None and blind.blind:
+            health = InputHealth(FAULT, health.age_s, f"blind: {blind.why}",
+                                 StopReason.LASER_BLIND)
+        out[key] = health
     fix = inputs.fix
     out["gps"] = _health(_age(now, fix.host_time if fix else None), lim.gps_timeout_s,
                          faults.get("gps"))
-    valid_s = fix.host_time if fix is not None and fix.valid else state.last_valid_fix_s
-    out["gps_fix"] = _health(_age(now, valid_s), lim.gps_fix_timeout_s, None)
+    out["gps_time"] = _clock_health(checks.clock, now, lim.gps_timeout_s)
+    out["gps_fix"] = _health(_age(now, checks.valid_fix_s), lim.gps_fix_timeout_s, None)
+    out["gps_jump"] = _jump_health(state.gps_jump, cfg)
     out["vehicle"] = _health(_age(now, inputs.vcu_rx_s), lim.vcu_timeout_s, faults.get("vehicle"))
     roads = inputs.roads
     out["roads"] = _health(_age(now, roads.time_s if roads else None), lim.road_timeout_s,
                            faults.get("roads"))
     return out
+
+
+def _clock_health(clock: ClockState, now: float, limit: float) -> InputHealth:
+    if clock.epochs == 0:
+        return InputHealth(ABSENT, None, "no epoch with a time")
+    age = _age(now, clock.fresh_s)
+    if age is not None and age <= limit:
+        return InputHealth(OK, age)
+    if not clock.trusted or clock.why:
+        return InputHealth(FAULT, age, f"receiver clock: {clock.why}", StopReason.GPS_FROZEN)
+    return InputHealth(STALE, age, f"no fresh epoch for {age:.3f} s, limit {limit} s"
+                       if age is not None else "no fresh epoch")
+
+
+def _jump_health(jump: JumpState, cfg: FrameConfig) -> InputHealth:
+    if jump.active:
+        return InputHealth(FAULT, None, jump.why(cfg.gps_checks), StopReason.GPS_JUMP)
+    return InputHealth(OK, None)
 
 
 def decide(
@@ -407,9 +599,18 @@ def decide(
         return StopReason.OPERATOR
     if health["vehicle"].health != OK:
         return StopReason.STALE_VEHICLE_STATE
-    if any(h.health != OK for k, h in health.items() if k.startswith("lasers.")):
+    lasers = [h for k, h in health.items() if k.startswith("lasers.") and h.health != OK]
+    if lasers:
+        if all(h.reason == StopReason.LASER_BLIND for h in lasers):
+            return StopReason.LASER_BLIND
         return StopReason.STALE_LASER
-    if health["gps"].health != OK or health["gps_fix"].health != OK:
+    if health["gps"].health != OK:
+        return StopReason.STALE_GPS
+    for key in ("gps_time", "gps_jump"):
+        h = health.get(key)
+        if h is not None and h.health != OK:
+            return h.reason or StopReason.STALE_GPS
+    if health["gps_fix"].health != OK:
         return StopReason.STALE_GPS
     if pose is None or not pose.initialised:
         return StopReason.STALE_GPS
@@ -448,13 +649,15 @@ def step(
     now = inputs.now_s
     work = state.work
     grid = work.grid
-    health = assess_inputs(inputs, state, cfg)
+    checks = check_inputs(inputs, state, cfg)
+    health = assess_inputs(inputs, state, cfg, checks)
     vcu = inputs.vcu if health["vehicle"].health == OK else None
     speed = vcu.speed_mps if vcu is not None else math.nan
     yaw_dps = vcu.yaw_rate_dps if vcu is not None else math.nan
 
+    # an implausible scan never reaches the memory (scan_checks)
     fusion, freport = fusion_update(
-        state.fusion, inputs.scans, speed_mps=speed, yaw_rate_rps=math.radians(yaw_dps),
+        state.fusion, checks.plausible, speed_mps=speed, yaw_rate_rps=math.radians(yaw_dps),
         now_s=now, cfg=cfg.fusion, scanners=cfg.scanners,
     )
     lap("fusion")
@@ -462,22 +665,27 @@ def step(
     estimator = state.estimator
     fix = inputs.fix
     fix_outcome = None
-    last_valid = state.last_valid_fix_s
-    key = None if fix is None else (fix.time_us, fix.revision, fix.host_time)
-    if fix is not None and key != state.last_fix_key and fix.valid:
-        if estimator is None and fix.lat is not None and fix.lon is not None:
-            estimator = PoseEstimator(LocalFrame(fix.lat, fix.lon), cfg.estimator)
-        last_valid = fix.host_time
+    jump = state.gps_jump
+    key = _fix_key(fix)
+    # a fix that is not fresh by the receiver's own clock is not given to the estimator
+    usable = fix is not None and checks.new_fix and checks.fix_fresh
+    if (fix is not None and usable and fix.valid and estimator is None
+            and fix.lat is not None and fix.lon is not None):
+        estimator = PoseEstimator(LocalFrame(fix.lat, fix.lon), cfg.estimator)
     if estimator is not None:
         fresh_vcu = inputs.vcu_rx_s is not None and inputs.vcu_rx_s != state.last_vcu_rx_s
         if vcu is not None and fresh_vcu:
             estimator.update_vcu(inputs.vcu_rx_s, vcu.speed_mps, vcu.yaw_rate_dps)
-        if fix is not None and key != state.last_fix_key:
-            fix_outcome = str(estimator.update_gps(fix).value)
+        if fix is not None and usable:
+            outcome = estimator.update_gps(fix).value
+            fix_outcome = str(outcome)
+            jump = jump_update(jump, fix_outcome, estimator.last_offset_m, fix.host_time,
+                               cfg.estimator.relock_offset_m, cfg.gps_checks)
         estimator.advance(now)
     roads, rreport = roads_in_vehicle_frame(fusion.poses, inputs.roads, cfg.roads)
     road_fix, road_key = correct_from_road(now, estimator, state.tracker, inputs.roads, roads,
                                            state.road_key, cfg.road_fix)
+    health["gps_jump"] = _jump_health(jump, cfg)
     pose = estimator.pose() if estimator is not None else None
     lap("estimate")
 
@@ -487,6 +695,7 @@ def step(
         work.params, work.costmap_grid, terrain=classes, roads=roads,
         speed_mps=max(0.0, speed) if math.isfinite(speed) else 0.0, first_row=work.back_rows,
     )
+    around = classes  # reaching behind the front axle: the safety layer's map
     classes = classes[work.back_rows :]
     lap("costmap")
 
@@ -522,6 +731,18 @@ def step(
         )
         if goal is not None and costmap.cspace[goal]:
             goal = None  # only a start leaving the margin may cross C-space, never end in it
+    search, blocked_stop = _search(state, cfg, now, waypoint, target, goal, classes, fusion)
+    if search.target is not None and start is not None:
+        # the window is blocked towards the route: the goal is taken towards the search's
+        # target along the obstacle instead (augv.core.search)
+        target = search.target
+        goal = select_goal(
+            work.reach, plan_cost, start, target, grid,
+            cost_weight=g.goal_cost_weight, metres_per_value=work.metres_per_value,
+            held=held, hold_m=g.goal_hold_m, hold_radius_m=g.goal_hold_radius_m,
+        )
+        if goal is not None and costmap.cspace[goal]:
+            goal = None
     if goal is not None and held is not None and state.path_odom is not None:
         gx, gy = grid.cell_centre(*goal)
         if math.hypot(gx - held[0], gy - held[1]) <= g.goal_hold_radius_m:
@@ -565,6 +786,8 @@ def step(
     started = state.started or all(
         h.health != ABSENT for k, h in health.items() if k != "roads"
     )
+    if blocked_stop and reason in (None, StopReason.NO_PATH):
+        reason = StopReason.BLOCKED  # the search gave up (augv.core.search)
     if not started and reason is not None and reason.startswith("STALE"):
         reason = StopReason.STARTUP
     heading = max(-180.0, min(180.0, heading))
@@ -573,6 +796,9 @@ def step(
     else:
         command = stop_command(reason, heading)
     lap("guidance")
+    command, safety, safety_state = _guard(command, inputs, state, cfg, fusion, vcu, around,
+                                           path, limits)
+    lap("safety")
 
     new = FrameState(
         fusion=fusion,
@@ -582,7 +808,7 @@ def step(
         time_s=now,
         command=command,
         last_fix_key=key if key is not None else state.last_fix_key,
-        last_valid_fix_s=last_valid,
+        last_valid_fix_s=checks.valid_fix_s,
         last_vcu_rx_s=inputs.vcu_rx_s if vcu is not None else state.last_vcu_rx_s,
         seq=state.seq + 1,
         started=started,
@@ -595,6 +821,12 @@ def step(
             fusion.pose.to_odometry(grid.cells_to_metres(path)) if len(path) > 1 else None
         ),
         road_key=road_key,
+        gps_clock=checks.clock,
+        gps_jump=jump,
+        fix_fresh=checks.fix_fresh,
+        blind=checks.blind,
+        safety=safety_state,
+        search=search.state,
     )
     timings = {
         stage: t - marks[i - 1][1] for i, (stage, t) in enumerate(marks) if i > 0
@@ -606,8 +838,86 @@ def step(
         costmap=costmap, start=start, goal=goal, path=path, lookahead=lookahead,
         target_xy=target, pose=pose, waypoint=waypoint, speed_limits=limits, fusion=freport,
         roads=rreport, fix_outcome=fix_outcome, road_fix=road_fix, timings=timings,
+        safety=safety, search=search.state,
     )
     return command, new, record
+
+
+@dataclass(frozen=True)
+class _Search:
+    state: SearchState
+    target: tuple[float, float] | None
+
+
+def _search(
+    state: FrameState, cfg: FrameConfig, now: float, waypoint: Guidance | None,
+    target: tuple[float, float], goal: tuple[int, int] | None, classes: np.ndarray,
+    fusion: FusionState,
+) -> tuple[_Search, bool]:
+    """The search along a blocking obstacle (:mod:`augv.core.search`), on a route with the
+    heading known: its state, the target it steers to, and whether it gave up (STOP BLOCKED)."""
+    if not cfg.search.enabled or waypoint is None or waypoint.arrived:
+        return _Search(SearchState(), None), False
+    grid = state.work.grid
+    goal_xy = grid.cell_centre(*goal) if goal is not None else None
+    near_blocked = blocked = window_blocked(goal_xy, target, grid, cfg.search.blocked_m)
+    far = state.work.far
+    far_goal = None
+    if far is not None:
+        # past the planning window the laser memory still holds what was seen: the way on may
+        # lie beyond the window's side (a gate), and a fence across the far window blocks the
+        # way before it fills the planning window (time to turn along it)
+        far_goal, short = far.deficiency(fusion, math.atan2(target[1], target[0]))
+        blocked = short > cfg.search.blocked_m
+    pose = fusion.pose
+    rows, cols = np.nonzero(classes == Terrain.OBSTACLE)
+    obstacles = pose.to_odometry(grid.cells_to_metres(np.stack([rows, cols], axis=1)))
+    look = pose.to_odometry(np.array([[waypoint.lookahead_x_m, waypoint.lookahead_y_m]]))[0]
+    goal_odom = None
+    if goal_xy is not None:
+        goal_odom = tuple(float(v) for v in pose.to_odometry(np.array([goal_xy]))[0])
+    new, out = search_step(
+        state.search, cfg.search, now_s=now, blocked=blocked,
+        vehicle_odom=(pose.x_m, pose.y_m, pose.yaw_rad),
+        lookahead_odom=(float(look[0]), float(look[1])), goal_odom=goal_odom,  # type: ignore[arg-type]
+        obstacle_odom=obstacles, fusion=fusion,
+    )
+    aim = out.target_xy
+    if aim is None and near_blocked and not blocked and far_goal is not None:
+        aim = far_goal  # the window is blocked, the far window is not: towards its way on
+    return _Search(new, aim), out.stop
+
+
+def _guard(
+    command: Command, inputs: FrameInputs, state: FrameState, cfg: FrameConfig,
+    fusion: FusionState, vcu: VcuState | None, around: np.ndarray, path: np.ndarray,
+    limits: dict[str, float],
+) -> tuple[Command, SafetyReport, SafetyState]:
+    """The safety layer (:mod:`augv.core.safety`) on the frame's command: the speed limits
+    within what was seen join ``limits``; a DRIVE command is slowed, or replaced by STOP
+    ``UNSAFE_COMMAND``, when the body's stopping sweep would come within the margin of a
+    hazard."""
+    work = state.work
+    safety = state.safety or new_safety_state(_safety_grid(cfg, work.costmap_grid))
+    if not cfg.safety.enabled:  # switched off: the command as guidance made it
+        return command, SafetyReport(False, ""), safety
+    grid = safety.work.grid
+    if cfg.safety.sweep and grid.x_min_m < work.costmap_grid.x_min_m:
+        around = sample_grid(fusion, grid)  # the cost map's grid stops short of the body's rear
+        xs, ys = grid.cell_centres()
+        around[Body.of(cfg.vehicle).covers(xs, ys)] = Terrain.CROSS_COUNTRY
+    motion = None
+    if vcu is not None:
+        motion = Motion.of(vcu.speed_mps, vcu.yaw_rate_dps, vcu.steering_deg, cfg.safety)
+    g = GuardInputs(command.mode, command.heading_deg, command.speed_mps, around, path,
+                    work.grid, motion, inputs.scans, inputs.now_s, fusion.pose,
+                    fusion.poses.pose_at)
+    speed, report, new = guard(g, safety, limits, cfg.safety, cfg.vehicle, cfg.scanners)
+    if command.mode != DRIVE:
+        return command, report, new
+    if speed is None:
+        return stop_command(StopReason.UNSAFE_COMMAND, command.heading_deg), report, new
+    return Command(DRIVE, command.heading_deg, round(speed, 2)), report, new
 
 
 # --- start-up ----------------------------------------------------------------------------------
@@ -623,6 +933,7 @@ def warm_up(cfg: FrameConfig, route: LocalRoute | None = None) -> None:
     from augv.core.costmap import distance_m, near_distance_m, rasterise_polyline, trench_width
     from augv.core.protocols.scan import BeamReason
     from augv.core.roadfix import fit_line, foot_on_line
+    from augv.core.safety import warm_up as safety_warm_up
 
     state = new_state(cfg, route)
     origin = route.frame if route is not None else LocalFrame(1.3, 103.8)
@@ -657,3 +968,4 @@ def warm_up(cfg: FrameConfig, route: LocalRoute | None = None) -> None:
     ref = Planner(grid.shape, diagonal=reference.diagonal, implementation="reference")
     cost = np.full(grid.shape, 3, dtype=np.int32)
     ref.solve(cost, (grid.rows - 1, grid.cols // 2), (0, grid.cols // 2))
+    safety_warm_up(cfg.safety, cfg.vehicle, grid)

@@ -2,29 +2,29 @@
 
 No processes, no sockets, no clock: one loop steps simulated time in the VCU's own tick
 (``[sim_vcu] tick_ms``, 5 ms) and every device speaks its real bytes to the real decoders, as
-``augv run`` would receive them:
+``augv run`` would receive them, each device's bytes into the stream decoder its driver runs
+(:mod:`augv.core.streams`, in a session that streams from the start):
 
 - **front** and any LMS2xx scanner: 37.5 Hz (a 0.5° scan is two interlaced 75 Hz turns), each
   scan ray-cast in the world at its measurement time, encoded as the 0xB0 telegram of the
   simulated device (:class:`drivers.sim.lms2xx.Lms2xxSim` in the 32 m mode, the driver's unit),
-  framed by :class:`augv.core.protocols.lms2xx.Framer` and decoded, received after the
-  telegram's time on the line at the driver's baud rate;
+  received after the telegram's time on the line at the driver's baud rate;
 - **terrain** and any CoLa scanner: 50 Hz, ``LMDscandata`` from the simulated device's encoder
-  (:func:`drivers.sim.cola.encode_scandata`) in the configured protocol, framed and decoded,
-  received 1 ms later;
+  in the configured dialect (:class:`augv.core.protocols.cola.Dialect`), received 1 ms later;
 - **GPS**: :class:`drivers.sim.gps.GpsSimulator` on the world's truth track at 10 Hz (its noise:
-  CEP, wander, jumps, outages), NMEA bytes into :class:`augv.core.protocols.nmea.NmeaDecoder`,
-  received 40 ms after the epoch;
+  CEP, wander, jumps, outages), NMEA bytes received 40 ms after the epoch;
 - **road detection**: the world's datagram at the camera's rate, parsed by
   :func:`augv.core.roads.parse_road_centroids`;
 - **VCU**: :func:`augv.world.vcu.vcu_step` every tick with the ``NAV_Command`` frames the
   navigation sent (encoded by :class:`augv.core.protocols.can.CanCodec` with the frame step's
-  own alive counter and CRC), its ``VCU_State`` checked by
-  :class:`augv.core.protocols.can.ProtectedReceiver` and decoded as
-  :class:`drivers.vehicle_link.VehicleLink` does; the plant state goes to the world;
+  own alive counter and CRC), its ``VCU_State`` checked (E2E, DBC, command echo) by
+  :class:`augv.core.inputs.VcuStateInput` as :class:`drivers.vehicle_link.VehicleLink` does;
+  the plant state goes to the world;
 - **frames** at 10 Hz: every scan received since the last frame, the newest fix, the newest
-  accepted VCU_State and its receive time, the newest road centroids; the command goes on the
-  bus and reaches the VCU at its next tick.
+  accepted VCU_State and its receive time, the newest road centroids, assembled by
+  :class:`augv.core.inputs.InputAssembler` as augv run assembles them; the command goes on the
+  bus and reaches the VCU at its next tick; ``NAV_Status`` after it at the first frame and every
+  ``status_period_s`` (``[process] nav_status_period_s``), built as augv run builds it.
 
 The scenario's timeline acts on the devices (a cut laser sends nothing, a silent VCU sends no
 VCU_State, an outage makes the receiver report no fix, a jump moves the reported fix, the e-stop
@@ -49,6 +49,8 @@ from typing import Protocol
 
 import numpy as np
 
+from augv.core.errors import EncodeError
+from augv.core.families import run_devices, stream_decoder
 from augv.core.frame import (
     Command,
     FrameConfig,
@@ -56,27 +58,33 @@ from augv.core.frame import (
     FrameRecord,
     command_frame,
     new_state,
+    status_frame,
+    status_signals,
     step,
 )
 from augv.core.geodesy import LocalFrame
-from augv.core.protocols import cola as C
+from augv.core.inputs import InputAssembler, VcuStateInput
+from augv.core.log import get_logger
 from augv.core.protocols import e2e
 from augv.core.protocols import lms2xx as L
-from augv.core.protocols.can import COMMAND, STATE, CanCodec, ProtectedReceiver, VcuState
-from augv.core.protocols.nmea import GpsFix, NmeaDecoder
+from augv.core.protocols.can import COMMAND, STATUS, CanCodec
+from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.roads import RoadCentroids, parse_road_centroids
 from augv.core.timestamps import whole_ns
-from augv.world.runlog import FrameEntry, RunLog
+from augv.world.judge import Judge
+from augv.world.runlog import Contact, FrameEntry, RunLog
 from augv.world.scenario import Scenario
 from augv.world.vcu import VcuConfig, VcuSimState, press_estop, release_estop, vcu_step
 from augv.world.world import LaserModel, Pose, World
 from drivers.can_bus import CanConfig
 from drivers.cola import ColaConfig
 from drivers.lms2xx import Lms2xxConfig
-from drivers.sim.cola import ScanLayout, encode_scandata
+from drivers.sim.cola import ScanLayout
 from drivers.sim.gps import GpsSimConfig, GpsSimulator
 from drivers.sim.lms2xx import Lms2xxSim
+
+log = get_logger(__name__)
 
 FRAME_PERIOD_S = 0.1
 # the LMS2xx turns at 75 Hz, but a 0.5 deg scan is two interlaced turns of 1 deg: 361 beams
@@ -129,6 +137,10 @@ class Recording(Protocol):
               step_command: Command | None, sent: Command, *, tick_s: float, overrun: bool,
               compute_s: float) -> None: ...
 
+    def truth(self, t: float, pose: Pose) -> None: ...
+
+    def contact(self, contact: Contact) -> None: ...
+
 
 @dataclass(frozen=True)
 class Devices:
@@ -139,6 +151,7 @@ class Devices:
     can: CanConfig = field(default_factory=CanConfig)
     vcu: VcuConfig = field(default_factory=VcuConfig)
     gps: GpsSimConfig = field(default_factory=GpsSimConfig)
+    status_period_s: float = 1.0  # [process] nav_status_period_s: NAV_Status this often
 
 
 def laser_models(cfg: FrameConfig, devices: Devices) -> dict[str, LaserModel]:
@@ -194,13 +207,20 @@ class FastRun:
         self.codec = CanCodec(devices.can.dbc or None)
         self.vcu = VcuSimState(vehicle=self.world.initial_vehicle(), drive_mode=vcu_cfg.drive_mode)
         can = devices.can
-        self.receiver = ProtectedReceiver(
-            STATE, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0
+        # the acceptance of VCU_State as augv run's (augv.core.inputs): E2E, DBC, command echo
+        self.vcu_input = VcuStateInput(
+            self.codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0,
+            echo_latency_s=can.echo_latency_ms / 1000.0,
         )
+        self.receiver = self.vcu_input.receiver
         self.inbox: list[tuple[int, bytes]] = []
         self.counter = e2e.COUNTER_MODULO - 1
+        self.status_counter = e2e.COUNTER_MODULO - 1  # NAV_Status's own, as augv run's
+        self.next_status_s: float | None = None  # the first frame sends the first one
+        self.statuses_sent = 0
+        self.latest_fix: GpsFix | None = None  # the newest fix decoded, valid or not
         self.gps = GpsSimulator(self.world.gps_track, devices.gps, self.seed)
-        self.nmea = NmeaDecoder()
+        self.nmea = stream_decoder("nmea")
         self.lasers = [self._laser(name, dev) for name, dev in sorted(devices.lasers.items())
                        if name in cfg.scanners]
         self.pending: dict[str, list[Scan]] = {las.name: [] for las in self.lasers}
@@ -210,16 +230,12 @@ class FastRun:
         self.pending_gps: list[tuple[float, bytes, float, Pose]] = []
         self._now = 0.0  # the tick being run
         self.fixes: list[GpsFix] = []
-        self.fix: GpsFix | None = None
-        self.vcu_state: VcuState | None = None
-        self.vcu_rx_s: float | None = None
-        self.roads: RoadCentroids | None = None
+        # the frame's inputs assembled as augv run assembles them: what is received by a tick
+        # goes in, the snapshot comes out (the newest VCU_State accepted by vcu_input)
+        self.inputs = InputAssembler([las.name for las in self.lasers], self.vcu_input)
         self.log = RunLog(scenario.name, self.seed, scenario.route_xy(), self.route.length_m(),
                           self.route.count)
-        self.odometer = 0.0
-        self._last_xy: tuple[float, float] | None = None
-        self._clear = math.inf
-        self._contacts: set[str] = set()
+        self.judge = Judge.for_run(self.world, scenario, cfg, vcu_cfg.limits())
 
     # --- the devices -------------------------------------------------------------------------
 
@@ -230,36 +246,29 @@ class FastRun:
         def ranges(angles: np.ndarray) -> np.ndarray:
             return world.ranges(name, angles, when[0])
 
+        # the host decodes as the device's driver does: its family's stream decoder, in a
+        # session that streams from the start (no set-up in the fast mode), the LMS2xx set to
+        # its measuring mode rather than configured through its bytes
+        stream = stream_decoder(dev.family, measuring_mode=LMS2XX_MODE)
+        stream.session("open", "1")
+        stream.session("state", "streaming")
         if isinstance(dev, Lms2xxConfig):
             unit = L.Unit.MM if dev.unit == "mm" else L.Unit.CM
             sim = Lms2xxSim(ranges_fn=ranges, unit=unit, measuring_mode=LMS2XX_MODE,
                             variant=(dev.angle_deg, dev.resolution_cdeg))
-            framer = L.Framer(L.REPLY_ADDR)
 
             def encode_l(t: float) -> bytes:
                 when[0] = t
                 return sim.scan_telegram()
 
-            def decode_l(data: bytes, host: float) -> list[Scan]:
-                out = []
-                for ev in framer.feed(data):
-                    if isinstance(ev, L.Telegram):
-                        msg = L.decode_reply(ev, host, LMS2XX_MODE)
-                        if isinstance(msg, Scan):
-                            out.append(msg)
-                return out
-
             n = dev.angle_deg * 100 // dev.resolution_cdeg + 1
             line_s = (2 * n + 10) * 10 / dev.baudrate  # the telegram's time on the line
             return _Laser(name, "lms2xx", 1 / LMS2XX_HZ, line_s, PHASE_S["lms2xx"], encode_l,
-                          decode_l)
+                          stream.messages)
 
         layout = ScanLayout()
         counters = {"telegram": 0, "scan": 0, "us": 1_000_000}
-        protocol = dev.protocol
-        framer_c: C.FramerA | C.FramerB = C.FramerA() if protocol == "a" else C.FramerB()
-        parse = C.parse_a if protocol == "a" else C.parse_b
-
+        encode = dev.dialect.scandata
         angles = layout.angles_rad()
         time_block = (1970, 1, 1, 0, 0, 0, 0) if dev.time_block else None  # a clock never set
 
@@ -270,28 +279,14 @@ class FastRun:
             rssi = np.where(np.isfinite(r), 200.0 - np.clip(r, 0.0, 100.0), 0.0) \
                 if dev.remission else None
             counters["us"] = 1_000_000 + round(t * 1e6)
-            data = encode_scandata(protocol, layout, r, counters["telegram"], counters["scan"],
-                                   counters["us"], counters["us"] + 1200, rssi, time_block,
-                                   dev.name)
+            data = encode(layout, r, counters["telegram"], counters["scan"], counters["us"],
+                          counters["us"] + 1200, rssi, time_block, dev.name)
             counters["telegram"] += 1
             counters["scan"] += 1
             return data
 
-        def decode_c(data: bytes, host: float) -> list[Scan]:
-            out = []
-            for payload in framer_c.feed(data):
-                tg = parse(payload)
-                if isinstance(tg, C.Telegram) and C.is_scandata(tg):
-                    try:
-                        scan = C.decode_telegram(tg).to_scan(host)
-                    except C.BadScan:
-                        continue
-                    if scan is not None:
-                        out.append(scan)
-            return out
-
         return _Laser(name, "cola", 1 / COLA_HZ, COLA_LATENCY_S, PHASE_S["cola"], encode_c,
-                      decode_c)
+                      stream.messages)
 
     def _gps_epoch(self, t: float) -> None:
         e = self.world.reported_epoch(self.gps.step(t))
@@ -309,8 +304,9 @@ class FastRun:
             self._gps_fixes(data, host, t, truth)
 
     def _gps_fixes(self, data: bytes, host: float, t: float, truth: Pose) -> None:
-        for fix in self.nmea.feed(data, host):
+        for fix in self.nmea.messages(data, host):
             self.fixes.append(fix)
+            self.latest_fix = fix
             if self.recording is not None:
                 self.recording.fix(fix)
             if fix.valid and fix.lat is not None and fix.lon is not None:
@@ -324,6 +320,8 @@ class FastRun:
         integrates, in the same 5 ms sub-steps whether it is called every tick or once."""
         v = self.vcu
         if self.inbox or estop != v.estop or v.time_s is None:
+            return True
+        if t >= self.judge.check_by_s - 1e-9:  # the body may reach something by now
             return True
         if v.next_report_s is not None and t >= v.next_report_s - 1e-6:
             return True
@@ -350,13 +348,7 @@ class FastRun:
         for frame_id, data in out:
             if self.recording is not None:
                 self.recording.can_frame(rx, frame_id, data, "rx")
-            if not self.receiver.on_frame(data, rx).accepted:
-                continue
-            decoded = self.codec.decode(frame_id, data)
-            if decoded is None or decoded.out_of_range:
-                continue
-            self.vcu_state = VcuState.from_signals(decoded.signals)
-            self.vcu_rx_s = rx
+            self.vcu_input.on_frame(frame_id, False, data, rx)
         return True
 
     def _send(self, command: Command) -> Command:
@@ -366,22 +358,34 @@ class FastRun:
                                       data_id=self.devices.can.command_data_id)
         self.counter = counter
         self.inbox.append((self.codec.frame_id(COMMAND), data))
+        self.vcu_input.on_sent(self.codec.frame_id(COMMAND), data, whole_ns(self._now))
         if self.recording is not None:
             self.recording.can_frame(whole_ns(self._now), self.codec.frame_id(COMMAND), data,
                                      "tx")
         return command
 
-    # --- the loop ----------------------------------------------------------------------------
+    def _send_status(self, record: FrameRecord) -> None:
+        """NAV_Status as ``augv run`` sends it after a frame's command, every
+        ``status_period_s`` from the first frame (:func:`status_signals`, :func:`status_frame`):
+        the frame's input health, the newest fix's quality, no overruns (simulated time has
+        none), the VCU_States refused. The VCU does not listen to it (it takes NAV_Command
+        only, as augv sim-vcu's receive filter does), so it goes to the recording alone."""
+        signals = status_signals(record.inputs, self.latest_fix, overruns=0,
+                                 can_rejects=self.vcu_input.rejected())
+        counter = e2e.next_counter(self.status_counter)
+        try:
+            data = status_frame(self.codec, signals, counter=counter,
+                                data_id=self.devices.can.data_ids()[STATUS])
+        except EncodeError as exc:  # as augv run: logged, nothing sent, the counter unmoved
+            log.error("status_not_encodable", error=str(exc))
+            return
+        self.status_counter = counter
+        self.statuses_sent += 1
+        if self.recording is not None:
+            self.recording.can_frame(whole_ns(self._now), self.codec.frame_id(STATUS), data,
+                                     "tx")
 
-    def _track_truth(self, t: float, check: bool) -> None:
-        p = self.world.pose_at(t)
-        if self._last_xy is not None:
-            self.odometer += math.hypot(p.x_m - self._last_xy[0], p.y_m - self._last_xy[1])
-        self._last_xy = (p.x_m, p.y_m)
-        if check:
-            self._clear = min(self._clear, self.world.clearance_m(t))
-            if self._clear <= 0.0:
-                self._contacts.update(self.world.collision(t))
+    # --- the loop ----------------------------------------------------------------------------
 
     def _frame(self, t: float, index: int) -> FrameRecord:
         cond = self.world.events_at(t)
@@ -398,17 +402,16 @@ class FastRun:
                     for scan in got:
                         self.recording.scan(las.name, scan)
         self._receive_gps(t)
-        scans: dict[str, list[Scan]] = {}
         for name, buf in self.pending.items():
-            ready = [s for s in buf if s.host_time <= t]
+            for scan in buf:
+                if scan.host_time <= t:
+                    self.inputs.on_scan(name, scan)
             self.pending[name] = [s for s in buf if s.host_time > t]
-            scans[name] = ready
         while self.fixes and self.fixes[0].host_time <= t:
-            self.fix = self.fixes.pop(0)
+            self.inputs.on_fix(self.fixes.pop(0))
         faults = {f"lasers.{n}": "driver reports a fault (scenario event)"
                   for n in sorted(cond.lasers_faulted)}
-        inputs = FrameInputs(now_s=t, scans=scans, fix=self.fix, vcu=self.vcu_state,
-                             vcu_rx_s=self.vcu_rx_s, roads=self.roads, faults=faults)
+        inputs = self.inputs.snapshot(t, faults)
         t0 = self.timer()
         stepped, self.state, record = step(inputs, self.state, self.cfg)
         step_s = self.timer() - t0
@@ -416,6 +419,10 @@ class FastRun:
         if self.recording is not None:
             self.recording.frame(index, inputs, record, stepped, command, tick_s=t,
                                  overrun=False, compute_s=step_s)
+        if self.next_status_s is None or t >= self.next_status_s - 1e-9:
+            self._send_status(record)
+            self.next_status_s = (t if self.next_status_s is None else self.next_status_s) \
+                + self.devices.status_period_s
         self._record(t, index, command, record, step_s)
         return record
 
@@ -442,36 +449,32 @@ class FastRun:
             x, y = self.nav_to_world(pose.east_m, pose.north_m)
             est = (x, y, float(pose.position_sigma_m))
         wp = record.waypoint
+        judge = self.judge
         entry = FrameEntry(
             t_s=t, x_m=p.x_m, y_m=p.y_m, yaw_rad=p.yaw_rad, speed_mps=p.speed_mps,
-            odometer_m=self.odometer, on_road=self.world.on_road(t), clearance_m=self._clear,
-            contacts=tuple(sorted(self._contacts)), mode=command.mode,
+            odometer_m=judge.odometer_m, on_road=self.world.on_road(t),
+            clearance_m=judge.take_clearance(), mode=command.mode,
             heading_deg=command.heading_deg, speed_cmd_mps=command.speed_mps,
             stop_reason=command.stop_reason, step_s=step_s, est_x_m=est[0], est_y_m=est[1],
             est_sigma_m=est[2], waypoint_index=wp.index if wp is not None else None,
             arrived=bool(wp is not None and wp.arrived), goal_xy=goal, path_xy=path,
-            supervision=self.vcu.supervision,
+            supervision=self.vcu.supervision, reached=judge.reached,
         )
         self.log.add(entry)
-        self._clear = math.inf
-        self._contacts = set()
+        if self.recording is not None:
+            self.recording.truth(t, p)
         if self.on_frame is not None:
             self.on_frame(record, entry)
 
     def recorded_devices(self) -> dict[str, str]:
         """The devices whose bytes a recording gets, each with its protocol family."""
-        out = {"gps": "nmea"}
-        for las in self.lasers:
-            dev = self.devices.lasers[las.name]
-            out[f"lasers.{las.name}"] = (
-                "lms2xx" if isinstance(dev, Lms2xxConfig) else f"cola-{dev.protocol}")
-        if self.scenario.spec.roads:
-            out["roads"] = "roads"
-        return out
+        return run_devices({las.name: self.devices.lasers[las.name].family for las in self.lasers},
+                           bool(self.scenario.spec.roads))
 
     def run(self) -> RunLog:
-        """Step to the end: the route's end reached and the vehicle at rest, or the scenario's
-        time limit."""
+        """Step to the end: a contact, the route's end reached and the vehicle at rest, stuck, or
+        the scenario's time limit, as :class:`augv.world.judge.Judge` judges the truth (within
+        one tick in that order)."""
         tick_s = self.devices.vcu.tick_ms / 1000.0
         per_frame = round(FRAME_PERIOD_S / tick_s)
         if abs(per_frame * tick_s - FRAME_PERIOD_S) > 1e-9:
@@ -493,12 +496,12 @@ class FastRun:
                 self.recording.event(device, 0.0, "state", "streaming")
         k = 0
         index = 0
-        arrived_at: float | None = None
+        judge = self.judge
         while True:
             k += 1
             t = k * tick_s
-            if self._vcu_tick(t):
-                self._track_truth(t, True)
+            if self._vcu_tick(t) and judge.tick(t):
+                return self._end_at_contact(t)
             cond = self.world.events_at(t)
             for las in self.lasers:
                 while las.next_s <= t + 1e-12:
@@ -519,24 +522,28 @@ class FastRun:
                         self.recording.chunk("roads", rx, data)
                     got = parse_road_centroids(data, rx)
                     if isinstance(got, RoadCentroids):
-                        self.roads = got
+                        self.inputs.on_roads(got)
                 next_cam += cam_period
             if k % per_frame:
                 continue
             index += 1
-            record = self._frame(t, index)
-            if record.waypoint is not None and record.waypoint.arrived and arrived_at is None:
-                arrived_at = t
-            if arrived_at is not None and self.world.pose_at(t).speed_mps == 0.0:
-                self.log.ended = "arrived"
-                return self.log
-            if t >= limit - 1e-9:
-                self.log.ended = "time_limit"
-                return self.log
+            self._frame(t, index)
+            ended = judge.frame(self.log.frames[-1])
+            if not ended and t >= limit - 1e-9:
+                ended = "time_limit"
+            if ended:
+                return self._end(ended)
 
+    def _end_at_contact(self, t: float) -> RunLog:
+        """The footprint met something at ``t``: the run ends there, the body where it met."""
+        contact = self.judge.contact
+        assert contact is not None
+        if self.recording is not None:
+            self.recording.truth(t, self.world.pose_at(t))
+            self.recording.contact(contact)
+        return self._end("collision")
 
-def run_fast(
-    scenario: Scenario, cfg: FrameConfig, devices: Devices, seed: int | None = None
-) -> RunLog:
-    """Run ``scenario`` to its end with ``seed`` (default: the scenario's)."""
-    return FastRun(scenario, cfg, devices, seed).run()
+    def _end(self, ended: str) -> RunLog:
+        self.log.ended = ended
+        self.log.verdict = self.judge.verdict()
+        return self.log

@@ -1,21 +1,19 @@
-"""How near the true track passed each route waypoint, judged by the truth.
+"""How near the true track passed each route waypoint, on a road or off one, judged by the truth.
 
 The simulation knows where the vehicle really was; the estimate is never asked. A waypoint's
-*passing distance* is the least distance from it to the front axle's true track, the polyline
-through the run log's frames (one a frame: at 6 m/s a point every 0.6 m, so the distance to the
-polyline, not to the nearest frame). A waypoint lies *on a road* when it is inside the world's
-road area (within half a road's width of its centre line).
+*passing distance* is the judge's approach to it (:class:`augv.world.judge.Judge`: the true
+front axle's least distance to it, every tick of the world, from the time the waypoint became
+the active one; infinite for one never made active). A waypoint lies *on a road* when it is
+inside the world's road area (within half a road's width of its centre line).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Point
 
 from augv.world.runlog import RunLog
 from augv.world.world import World
@@ -31,15 +29,17 @@ class Passing:
 
 
 def passing_distances(log: RunLog, world: World) -> list[Passing]:
-    """Every route point's passing distance (inf before any frame)."""
-    track = log.track()
-    line = LineString(track) if len(track) > 1 else (Point(track[0]) if len(track) else None)
-    out = []
-    for i, (x, y) in enumerate(log.route_xy):
-        d = math.inf if line is None else float(line.distance(Point(float(x), float(y))))
-        on = bool(shapely.contains_xy(world.road_area, float(x), float(y)))
-        out.append(Passing(i, float(x), float(y), on, d))
-    return out
+    """Every route point's passing distance, from the run's verdict."""
+    approach = log.verdict.approach_m
+    if len(approach) != len(log.route_xy):
+        raise ValueError(
+            f"{len(log.route_xy)} route points, the verdict judges {len(approach)}: points "
+            "closer than [route] min_point_spacing_m were merged"
+        )
+    return [
+        Passing(i, float(x), float(y), bool(shapely.contains_xy(world.road_area, x, y)), d)
+        for i, ((x, y), d) in enumerate(zip(log.route_xy.tolist(), approach, strict=True))
+    ]
 
 
 def spread(values: Sequence[float]) -> dict[str, float | int | None]:

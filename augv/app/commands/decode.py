@@ -3,8 +3,8 @@
 One line per decoded message, then one summary line with the reject counts by reason. The
 file is raw device bytes, or an ``augv record`` recording (its device bytes are decoded). The
 schema of every family is in docs/decoding.md. A file in which nothing decodes (empty, or not
-that family's bytes) is an error, exit status 2, whose message names the families it does
-decode as, if any.
+that family's bytes) is an error, exit status 2: one line on stderr, with the reject counts and
+the families it does decode as, if any, and nothing on stdout.
 """
 
 from __future__ import annotations
@@ -18,9 +18,10 @@ from collections.abc import Iterator
 
 import structlog
 
+from augv.app.commands import plain
 from augv.app.files import read_input
+from augv.core import families
 from augv.core.errors import AugvError, InputError
-from augv.core.protocols import records as families
 from drivers import recording
 
 
@@ -28,9 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "decode",
         help="decode a recorded device stream (raw bytes) into JSON lines",
-        description=__doc__.splitlines()[0],
+        description=plain(__doc__).splitlines()[0],
     )
-    p.add_argument("family", choices=sorted(families.FAMILIES), help="protocol family")
+    p.add_argument("family", choices=sorted(families.byte_families()), help="protocol family")
     p.add_argument("file", help="raw bytes or an augv-raw recording ('-' for standard input)")
     p.add_argument(
         "--lms2xx-mode",
@@ -45,9 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def load_decoder(family: str) -> families.DecodeStream:
     """The family's ``decode_stream``, or an AugvError saying which module is missing."""
-    target = families.FAMILIES[family]
+    target = families.FAMILIES[family].records
     try:
-        return families.decoder(family)
+        return families.FAMILIES[family].decoder()
     except ImportError as exc:
         raise AugvError(
             f"the {family} decoder is not available: {target} cannot be imported ({exc})"
@@ -60,7 +61,8 @@ def load_decoder(family: str) -> families.DecodeStream:
 
 @contextlib.contextmanager
 def _quiet() -> Iterator[None]:
-    """Info events off while other families are tried: their reject counts are not the user's."""
+    """Info events off while the decoders run: the reject counts they log are in the summary
+    line (or the error), and the other families' are not the user's."""
     saved = structlog.get_config()
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
     try:
@@ -72,12 +74,12 @@ def _quiet() -> Iterator[None]:
 def _other_families(family: str, data: bytes) -> list[str]:
     """The other families that find messages in ``data``, as "nmea (12 messages)"."""
     found = []
-    for other in sorted(families.FAMILIES):
+    for other in sorted(families.byte_families()):
         if other == family:
             continue
         try:
             with _quiet():
-                records, _ = families.decoder(other)(data)
+                records, _ = families.FAMILIES[other].decoder()(data)
         except (ImportError, AttributeError):
             continue  # an unavailable decoder cannot hint
         if records:
@@ -102,12 +104,15 @@ def run(args: argparse.Namespace) -> int:
     data = recording.payload(read_input(args.file, "recording"))
     if not data:
         raise InputError(f"{name}: empty, no bytes to decode")
-    if args.lms2xx_mode is not None:
-        if args.family != "lms2xx":
-            raise InputError(f"--lms2xx-mode applies to the lms2xx family, not {args.family}")
-        records, rejects = decode_stream(data, measuring_mode=args.lms2xx_mode)  # type: ignore[call-arg]
-    else:
-        records, rejects = decode_stream(data)
+    if args.lms2xx_mode is not None and args.family != "lms2xx":
+        raise InputError(f"--lms2xx-mode applies to the lms2xx family, not {args.family}")
+    with _quiet():
+        if args.lms2xx_mode is not None:
+            records, rejects = decode_stream(data, measuring_mode=args.lms2xx_mode)  # type: ignore[call-arg]
+        else:
+            records, rejects = decode_stream(data)
+    if not records:  # the error alone: its line has the counts the summary would
+        raise _nothing_decoded(name, args.family, data, rejects)
     out = sys.stdout
     for rec in records:
         out.write(json.dumps(rec, allow_nan=False) + "\n")
@@ -119,7 +124,4 @@ def run(args: argparse.Namespace) -> int:
         "rejects": dict(sorted(rejects.items())),
     }
     out.write(json.dumps(summary) + "\n")
-    if not records:
-        out.flush()
-        raise _nothing_decoded(name, args.family, data, rejects)
     return 0

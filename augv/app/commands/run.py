@@ -23,7 +23,9 @@ from pathlib import Path
 
 from augv.app import log
 from augv.app.args import add_field_option
-from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_config
+from augv.app.commands import plain
+from augv.app.config import DEFAULT_CONFIG_PATH, AugvConfig, load_vehicle_config
+from augv.app.files import check_output, check_socket_folder, open_output
 from augv.app.recording.live import LiveSink, parse_address
 from augv.app.recording.recorder import (
     McapSink,
@@ -44,7 +46,7 @@ from augv.core.route import load_route, to_local
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the vehicle process (the systemd service's command)",
-                       description=__doc__.splitlines()[0])
+                       description=plain(__doc__).splitlines()[0])
     p.add_argument("--config", help=f"configuration file (default {DEFAULT_CONFIG_PATH})")
     p.add_argument("--route", help="route file (GPX or CSV); default: [process] route_file")
     p.add_argument("--log-format", choices=("json", "console"),
@@ -53,6 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-status", action="store_true", help="no status socket")
     p.add_argument("--record", metavar="FILE.mcap",
                    help="record the run to an MCAP file (docs/recording.md)")
+    p.add_argument("--force", action="store_true", help="replace an existing --record file")
     p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
                    help="serve the run live to the Foxglove app (default 127.0.0.1:8765)")
     add_field_option(p, "--record-queue", RecorderOptions, "queue_items",
@@ -89,18 +92,17 @@ def recorder_for(
     opts = RecorderOptions(queue_items=getattr(args, "queue_items", None)
                            or RecorderOptions.queue_items)
     if getattr(args, "record", None):
-        out = Path(args.record)
-        if out.is_dir():
-            raise InputError(f"--record {out}: is a directory (give the file to write)")
+        force = bool(getattr(args, "force", False))
+        out = check_output(args.record, "--record", force=force,
+                           inputs=[("--config", config_path), ("--route", route_file)])
         meta, files = run_metadata(
             command=shlex.join(sys.argv), cfg=cfg, config_path=config_path,
             route=route_attachment(route_file) if route_file else None,
             dbc_path=cfg.can.dbc or DEFAULT_DBC_PATH, **meta_args,
         )
-        try:
-            sinks.append(McapSink(out, metadata=meta, attachments=files, options=opts))
-        except OSError as exc:
-            raise InputError(f"--record {out}: cannot be written: {exc.strerror}") from None
+        fh = open_output(out, "--record", force=force)
+        sinks.append(McapSink(fh, metadata=meta, attachments=files, options=opts,
+                              close_file=True))
     if getattr(args, "foxglove", None):
         sinks.append(LiveSink(*parse_address(args.foxglove)))
     if not sinks:
@@ -109,19 +111,24 @@ def recorder_for(
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = load_config(args.config)
+    cfg = load_vehicle_config(args.config)
     route_file = args.route or cfg.process.route_file
-    route = to_local(load_route(route_file), cfg.route) if route_file else None
+    route = to_local(load_route(route_file), cfg.nav.route) if route_file else None
     log.configure(
         log.stdout(),
         fmt=args.log_format or cfg.process.log_format,
         rate_limit_s=cfg.process.log_rate_limit_s,
         cache=True,  # configured once, before the frame loop
+        capture=True,  # libraries' logging, warnings, uncaught exceptions: JSON lines too
     )
     status = None
     if not args.no_status:
+        if cfg.status.socket_path and not args.status_socket:
+            where = f"{args.config or DEFAULT_CONFIG_PATH} [status] socket_path"
+            check_socket_folder(cfg.status.socket_path, where)
         status = StatusServer.from_config(cfg.status)
         if args.status_socket:
+            check_socket_folder(args.status_socket, "--status-socket")
             status = StatusServer(
                 args.status_socket,
                 max_clients=cfg.status.max_clients,

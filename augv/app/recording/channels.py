@@ -17,18 +17,25 @@ lists every topic). Three kinds of channel:
   tool that knows protobuf;
 - **JSON** with a JSON schema: the command, each input's health, and per frame the account a
   replay checks itself against (``/frame``: the tick time, a digest of what the frame was given,
-  the command the step returned and the one sent).
+  the command the step returned and the one sent);
+- **the truth**, in a simulated run's recording only (:func:`truth_channels`, filled by
+  :mod:`augv.app.recording.truth`): the true pose (``/truth/pose``, ``foxglove.PoseInFrame``, and
+  ``world`` -> ``truth`` in ``/truth/tf`` with ``world`` -> ``local``), the true footprint
+  (``/truth/body``), the scenario's obstacles and trenches once (``/truth/world``) and each
+  contact (``/truth/contacts``, JSON).
 
 Frames (``frame_id``): ``local`` (the route's east-north plane), ``vehicle`` (x forward, y left,
-origin at the front axle centre) and ``lasers.<name>`` (a scanner's mount). Times are host
-monotonic nanoseconds, the clock every receive time is taken on.
+origin at the front axle centre), ``lasers.<name>`` (a scanner's mount), ``gps`` (the GPS
+antenna) and, in a simulated run, ``world`` (the scenario's plane, x east, y north) and
+``truth`` (the true front axle). Times are host monotonic nanoseconds, the clock every receive
+time is taken on (a fast run's: simulated seconds).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,10 +51,12 @@ from foxglove.messages import (
     LinePrimitive,
     LinePrimitiveLineType,
     LocationFix,
+    LocationFixPositionCovarianceType,
     PackedElementField,
     PackedElementFieldNumericType,
     Point3,
     Pose,
+    PoseInFrame,
     Quaternion,
     SceneEntity,
     SceneUpdate,
@@ -58,16 +67,18 @@ from foxglove.messages import (
 )
 
 from augv.core.config import VehicleConfig
+from augv.core.estimator import CEP_PER_SIGMA, EstimatorConfig
 from augv.core.frame import Command, FrameRecord
 from augv.core.grid import Grid as LocalGrid
 from augv.core.mounts import MountPose
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.timestamps import to_ns
+from augv.world.runlog import Contact
 from drivers.recording import RAW_ENCODING, raw_topic, session_topic
 
-__all__ = ["RAW_ENCODING", "raw_topic", "session_topic"]  # the raw channels' names, re-exported
-LOCAL, VEHICLE = "local", "vehicle"
+LOCAL, VEHICLE, GPS = "local", "vehicle", "gps"
+WORLD, TRUTH = "world", "truth"
 
 # topics
 GPS_FIX = "/gps/fix"
@@ -79,7 +90,13 @@ COMMAND = "/command"
 INPUTS = "/inputs"
 FRAME = "/frame"
 CAN = "/can"
-RAW_ROADS = "/raw/roads"
+TRUTH_POSE = "/truth/pose"
+TRUTH_TF = "/truth/tf"
+TRUTH_BODY = "/truth/body"
+TRUTH_WORLD = "/truth/world"
+TRUTH_CONTACTS = "/truth/contacts"
+
+Outline = Sequence[tuple[float, float]]  # a polygon's vertices in the world frame
 
 
 def scan_topic(laser: str) -> str:
@@ -121,8 +138,9 @@ SESSION_SCHEMA: dict[str, Any] = {
     "description": "A device's session: its transport opened (value: the connect count), "
                    "its state changed (value: the new state), its serial line changed speed "
                    "(value: the rate), its driver gave up on a partial telegram (the line went "
-                   "quiet) or something failed (value: what)",
-    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "error"]},
+                   "quiet), its driver speaks another CoLa dialect (value: a or b) or something "
+                   "failed (value: what)",
+    "properties": {"kind": {"enum": ["open", "state", "baud", "expire", "dialect", "error"]},
                    "value": _STR},
     "required": ["kind", "value"], "additionalProperties": False,
 }
@@ -177,11 +195,13 @@ FRAME_SCHEMA: dict[str, Any] = {
             "now_s": {"type": "number"},
             "scans": {"type": "object",
                       "additionalProperties": {"type": "array", "items": {"type": "number"}}},
+            "scan_ranges": {"type": "object", "additionalProperties": {
+                "type": "array", "items": {"type": "string", "pattern": "^[0-9a-f]{16}$"}}},
             "fix": {"type": ["object", "null"]}, "vcu_rx_s": _NUM,
             "vcu_counter": {"type": ["integer", "null"]}, "roads_s": _NUM,
             "faults": {"type": "object", "additionalProperties": _STR},
-        }, "required": ["now_s", "scans", "fix", "vcu_rx_s", "vcu_counter", "roads_s",
-                        "faults"]},
+        }, "required": ["now_s", "scans", "scan_ranges", "fix", "vcu_rx_s", "vcu_counter",
+                        "roads_s", "faults"]},
         "step": _NULL_COMMAND, "sent": _NULL_COMMAND["oneOf"][1],
         "overrun": {"type": "boolean"}, "compute_s": {"type": "number"},
         "clearance_m": _NUM, "vehicle_speed_mps": _NUM,
@@ -189,6 +209,24 @@ FRAME_SCHEMA: dict[str, Any] = {
     },
     "required": ["seq", "tick_s", "inputs", "step", "sent", "overrun", "compute_s"],
     "additionalProperties": False,
+}
+
+
+CONTACT_SCHEMA: dict[str, Any] = {
+    "title": "augv.Contact", "type": "object",
+    "description": "The simulated body met an obstacle or a trench too wide to cross: when "
+                   "(the run's seconds), where (world frame, the centre of the overlap), what "
+                   "(names) and the part of the body; the run ends there",
+    "properties": {
+        "t_s": {"type": "number"}, "x_m": {"type": "number"}, "y_m": {"type": "number"},
+        "what": {"type": "array", "items": _STR},
+        "part": {"enum": ["front", "rear", "left side", "right side", "front-left",
+                          "front-right", "rear-left", "rear-right"]},
+        "vehicle": {"type": "object", "properties": {
+            "x_m": {"type": "number"}, "y_m": {"type": "number"}, "yaw_deg": {"type": "number"}},
+            "required": ["x_m", "y_m", "yaw_deg"], "additionalProperties": False},
+    },
+    "required": ["t_s", "x_m", "y_m", "what", "part", "vehicle"], "additionalProperties": False,
 }
 
 
@@ -212,10 +250,17 @@ def run_channels(
     for device, family in sorted(devices.items()):
         specs.append(ChannelSpec(raw_topic(device), RAW_ENCODING, metadata={
             **dict(extra.get(device, {})), "device": device, "family": family}))
-        if family != "roads":
-            specs.append(_json(session_topic(device), SESSION_SCHEMA))
+        specs.append(_json(session_topic(device), SESSION_SCHEMA))
         if frames and device.startswith("lasers."):
             specs.append(_protobuf(scan_topic(device.removeprefix("lasers.")), LaserScan))
+    return {s.topic: s for s in specs}
+
+
+def truth_channels() -> dict[str, ChannelSpec]:
+    """The simulated world's truth channels (a simulated run's recording only)."""
+    specs = [_protobuf(TRUTH_POSE, PoseInFrame), _protobuf(TRUTH_TF, FrameTransform),
+             _protobuf(TRUTH_BODY, SceneUpdate), _protobuf(TRUTH_WORLD, SceneUpdate),
+             _json(TRUTH_CONTACTS, CONTACT_SCHEMA)]
     return {s.topic: s for s in specs}
 
 
@@ -268,18 +313,72 @@ def laser_scan(laser: str, scan: Scan) -> bytes:
     ).encode()
 
 
-def location_fix(fix: GpsFix) -> bytes | None:
-    """A fix with a position, or None (a receiver cycle without one)."""
+@dataclass(frozen=True)
+class FixErrorModel:
+    """The receiver's position error as configured (``[estimator] gps_cep_m``, the CEP of a
+    fix at ``nominal_hdop``), for the covariance of a fix that carries only its DOPs.
+
+    A DOP scales the user equivalent range error (UERE, one sigma) into a position error:
+    horizontal RMS = HDOP x UERE, vertical = VDOP x UERE. The configured CEP (1.1774 sigma per
+    axis for a circular Gaussian) at the nominal HDOP gives the UERE; so per axis
+    ``sigma_e = sigma_n = CEP / 1.1774 x HDOP / nominal_hdop`` and
+    ``sigma_u = VDOP x UERE`` with ``UERE = sqrt(2) x CEP / 1.1774 / nominal_hdop``; without
+    VDOP ``sigma_u = 2 sigma_e``, the rule of ROS's nmea_navsat_driver."""
+
+    cep_m: float
+    nominal_hdop: float
+
+    @classmethod
+    def from_estimator(cls, cfg: EstimatorConfig) -> FixErrorModel:
+        return cls(cfg.gps_cep_m, cfg.nominal_hdop)
+
+    @property
+    def uere_m(self) -> float:
+        return math.sqrt(2.0) * self.cep_m / CEP_PER_SIGMA / self.nominal_hdop
+
+    def covariance(self, fix: GpsFix) -> tuple[list[float], LocationFixPositionCovarianceType]:
+        """The fix's ENU position covariance (row-major 3 x 3, m^2) and its kind: the
+        receiver's own standard deviations (GST) where it sent all three (diagonal, known),
+        else approximated from HDOP (and VDOP) as above, else unknown."""
+        def diagonal(e: float, n: float, u: float) -> list[float]:
+            return [e * e, 0.0, 0.0, 0.0, n * n, 0.0, 0.0, 0.0, u * u]
+
+        gst = (fix.std_lon_m, fix.std_lat_m, fix.std_alt_m)
+        if all(v is not None and math.isfinite(v) and v >= 0.0 for v in gst):
+            e, n, u = (float(v) for v in gst)  # type: ignore[arg-type]
+            return diagonal(e, n, u), LocationFixPositionCovarianceType.DiagonalKnown
+        hdop, vdop = fix.hdop, fix.vdop
+        if hdop is None or not (math.isfinite(hdop) and hdop > 0.0):
+            return [0.0] * 9, LocationFixPositionCovarianceType.Unknown
+        axis = hdop * self.uere_m / math.sqrt(2.0)
+        up = vdop * self.uere_m if vdop is not None and math.isfinite(vdop) and vdop > 0.0 \
+            else 2.0 * axis
+        return diagonal(axis, axis, up), LocationFixPositionCovarianceType.Approximated
+
+
+DEFAULT_FIX_ERRORS = FixErrorModel.from_estimator(EstimatorConfig())
+
+
+def location_fix(fix: GpsFix, errors: FixErrorModel | None = None) -> bytes | None:
+    """A fix with a position, or None (a receiver cycle without one). Its altitude is above
+    the WGS84 ellipsoid, as Foxglove's and ROS's fixes are: the receiver's altitude above mean
+    sea level plus its geoid separation (GGA), gpsd's ``altHAE``; NaN where the receiver gave
+    either none (metadata ``alt_msl_m`` and ``geoid_sep_m`` keep what it gave). The position's
+    covariance is :class:`FixErrorModel`'s (``errors``; the estimator's defaults without one)."""
     if fix.lat is None or fix.lon is None:
         return None
     meta = [KeyValuePair(key=k, value=str(v)) for k, v in (
         ("valid", fix.valid), ("mode", fix.mode), ("quality", fix.quality),
-        ("satellites", fix.satellites), ("hdop", fix.hdop), ("revision", fix.revision),
+        ("satellites", fix.satellites), ("hdop", fix.hdop), ("vdop", fix.vdop),
+        ("alt_msl_m", fix.alt_m), ("geoid_sep_m", fix.geoid_sep_m), ("revision", fix.revision),
     ) if v is not None]
+    hae = fix.alt_m + fix.geoid_sep_m if fix.alt_m is not None and fix.geoid_sep_m is not None \
+        else math.nan
+    cov, kind = (errors or DEFAULT_FIX_ERRORS).covariance(fix)
     return LocationFix(
-        timestamp=timestamp(fix.host_time), frame_id="gps", latitude=fix.lat,
-        longitude=fix.lon, altitude=fix.alt_m if fix.alt_m is not None else 0.0,
-        metadata=meta,
+        timestamp=timestamp(fix.host_time), frame_id=GPS, latitude=fix.lat,
+        longitude=fix.lon, altitude=hae, position_covariance=cov,
+        position_covariance_type=kind, metadata=meta,
     ).encode()
 
 
@@ -310,6 +409,16 @@ def mount_transform(laser: str, mount: MountPose, t_s: float) -> bytes:
     ).encode()
 
 
+def antenna_transform(est: EstimatorConfig, t_s: float) -> bytes:
+    """``vehicle`` -> ``gps``: the GPS antenna, where the fixes are (``[estimator] antenna_x_m``,
+    ``antenna_y_m``; on the ground plane: the navigation is planar and has no antenna height)."""
+    return FrameTransform(
+        timestamp=timestamp(t_s), parent_frame_id=VEHICLE, child_frame_id=GPS,
+        translation=Vector3(x=est.antenna_x_m, y=est.antenna_y_m, z=0.0),
+        rotation=_quat((0.0, 0.0, 0.0, 1.0)),
+    ).encode()
+
+
 def pose_transform(record: FrameRecord) -> bytes | None:
     """``local`` -> ``vehicle`` from the pose estimate, once it has a position."""
     p = record.pose
@@ -320,6 +429,76 @@ def pose_transform(record: FrameRecord) -> bytes | None:
         translation=Vector3(x=p.east_m, y=p.north_m, z=0.0),
         rotation=_quat(quaternion_zyx(0.0, 0.0, p.heading_rad)),
     ).encode()
+
+
+def plane_transform(t_s: float, parent: str, child: str, x_m: float, y_m: float,
+                    yaw_rad: float) -> bytes:
+    """``parent`` -> ``child``: ``child``'s origin at (x, y) of ``parent``'s plane, turned by
+    ``yaw_rad`` about z."""
+    return FrameTransform(
+        timestamp=timestamp(t_s), parent_frame_id=parent, child_frame_id=child,
+        translation=Vector3(x=x_m, y=y_m, z=0.0),
+        rotation=_quat(quaternion_zyx(0.0, 0.0, yaw_rad)),
+    ).encode()
+
+
+def pose_in_frame(t_s: float, frame: str, x_m: float, y_m: float, yaw_rad: float) -> bytes:
+    return PoseInFrame(timestamp=timestamp(t_s), frame_id=frame,
+                       pose=_at(x_m, y_m, 0.0, yaw_rad)).encode()
+
+
+def _loop(points: Outline, z: float, colour: Color,
+          thickness: float = 0.08) -> LinePrimitive:
+    return LinePrimitive(type=LinePrimitiveLineType.LineLoop, thickness=thickness,
+                         points=[Point3(x=float(x), y=float(y), z=z) for x, y in points],
+                         color=colour)
+
+
+def body_scene(t_s: float, outline: Outline, yaw_rad: float,
+               height_m: float = 1.5) -> bytes:
+    """The true body in the world frame: its outline on the ground and a box over it."""
+    (x0, y0), _, (x2, y2), _ = outline
+    box = CubePrimitive(pose=_at((x0 + x2) / 2, (y0 + y2) / 2, height_m / 2, yaw_rad),
+                        size=Vector3(x=math.dist(outline[0], outline[1]),
+                                     y=math.dist(outline[1], outline[2]), z=height_m),
+                        color=_colour(0.2, 0.9, 0.4, 0.35))
+    return SceneUpdate(entities=[SceneEntity(
+        timestamp=timestamp(t_s), frame_id=WORLD, id="body", cubes=[box],
+        lines=[_loop(outline, 0.02, _colour(0.2, 1.0, 0.4), 0.1)])]).encode()
+
+
+def world_scene(t_s: float, obstacles: Sequence[tuple[str, Outline, float]],
+                trenches: Sequence[tuple[str, Outline, float, bool]]) -> bytes:
+    """The scenario's obstacles (outline on the ground and at their height, with their
+    edges) and trenches (outline on the ground and at their floor; dark blue when too wide to
+    cross) in the world frame, one entity each."""
+    t = timestamp(t_s)
+    entities = []
+    for name, outline, height in obstacles:
+        grey = _colour(0.85, 0.85, 0.85)
+        edges = [Point3(x=float(x), y=float(y), z=z) for x, y in outline for z in (0.0, height)]
+        entities.append(SceneEntity(timestamp=t, frame_id=WORLD, id=f"obstacle {name}", lines=[
+            _loop(outline, 0.0, grey), _loop(outline, height, grey),
+            LinePrimitive(type=LinePrimitiveLineType.LineList, thickness=0.05, points=edges,
+                          color=grey)]))
+    for name, outline, depth, blocking in trenches:
+        blue = _colour(0.1, 0.25, 0.7) if blocking else _colour(0.45, 0.65, 0.95)
+        entities.append(SceneEntity(timestamp=t, frame_id=WORLD, id=f"trench {name}", lines=[
+            _loop(outline, 0.0, blue), _loop(outline, -depth, blue, 0.05)]))
+    return SceneUpdate(entities=entities).encode()
+
+
+def contact_scene(t_s: float, contact: Contact) -> bytes:
+    """A contact's place as a red sphere in the world frame."""
+    return SceneUpdate(entities=[SceneEntity(
+        timestamp=timestamp(t_s), frame_id=WORLD, id="contact",
+        spheres=[SpherePrimitive(pose=_at(contact.x_m, contact.y_m, 0.5),
+                                 size=Vector3(x=0.6, y=0.6, z=0.6),
+                                 color=_colour(1.0, 0.1, 0.1))])]).encode()
+
+
+def contact_json(contact: Contact) -> bytes:
+    return dumps(contact.as_dict())
 
 
 # the grid's own axes: its x along the columns (the vehicle's -y), its y along the rows (the

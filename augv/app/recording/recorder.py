@@ -39,15 +39,22 @@ import tomli_w
 from mcap.writer import CompressionType, Writer
 
 from augv import __version__
+from augv.app.config import AugvConfig
 from augv.app.recording import channels as rc
+from augv.app.recording.truth import TruthFeed
 from augv.core.config import spec
-from augv.core.frame import Command, FrameConfig, FrameInputs, FrameRecord
+from augv.core.costmap import cell_classes
+from augv.core.families import run_devices
+from augv.core.frame import Command, FrameInputs, FrameRecord
 from augv.core.grid import Grid
 from augv.core.inputs import digest
 from augv.core.log import get_logger
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
 from augv.core.timestamps import to_ns
+from augv.world.runlog import Contact
+from augv.world.world import Pose
+from drivers.recording import raw_topic, session_topic
 
 log = get_logger(__name__)
 
@@ -81,12 +88,20 @@ def _name_thread(name: bytes) -> None:
         libc.prctl(15, ctypes.c_char_p(name[:15]), 0, 0, 0)  # PR_SET_NAME
 
 
+# (topic, log time, sequence, data[, publish time]): the log time is when the process had it
+# (for a device's bytes, a scan, a fix: when it was received; for a frame: its tick), the publish
+# time the message's own where that differs (a CAN frame's receive time)
+Message = tuple[str, int, int, bytes] | tuple[str, int, int, bytes, int]
+
+
 class Sink(Protocol):
-    """Where the writer thread puts messages: the MCAP file, the live server."""
+    """Where the writer thread puts messages: the MCAP file, the live server. ``publish_ns``
+    is the message's own time where it is not its log time ``log_ns``."""
 
     def open(self, channels: Mapping[str, rc.ChannelSpec]) -> None: ...
 
-    def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None: ...
+    def write(self, topic: str, log_ns: int, seq: int, data: bytes,
+              publish_ns: int | None = None) -> None: ...
 
     def close(self, summary: Mapping[str, str]) -> None: ...
 
@@ -111,14 +126,16 @@ class McapSink:
         attachments: Sequence[Attachment] = (),
         options: RecorderOptions | None = None,
         clock_ns: Callable[[], int] = time.time_ns,
+        close_file: bool = False,
     ) -> None:
+        # a path is opened and closed here; a file object is the caller's unless close_file
         opts = options or RecorderOptions()
         if isinstance(path, str | Path):
             self.path: Path | None = Path(path)
             self._fh: BinaryIO = self.path.open("wb")
             self._owns = True
         else:
-            self.path, self._fh, self._owns = None, path, False
+            self.path, self._fh, self._owns = None, path, close_file
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                  "none": CompressionType.NONE}
         self.writer = Writer(self._fh, chunk_size=opts.chunk_bytes,
@@ -150,9 +167,11 @@ class McapSink:
             self._ids[topic] = w.register_channel(topic, s.message_encoding, schema_id,
                                                   dict(s.metadata))
 
-    def write(self, topic: str, log_ns: int, seq: int, data: bytes) -> None:
+    def write(self, topic: str, log_ns: int, seq: int, data: bytes,
+              publish_ns: int | None = None) -> None:
         self.writer.add_message(self._ids[topic], log_time=log_ns, data=data,
-                                publish_time=log_ns, sequence=seq & 0xFFFFFFFF)
+                                publish_time=log_ns if publish_ns is None else publish_ns,
+                                sequence=seq & 0xFFFFFFFF)
         self.messages += 1
 
     def close(self, summary: Mapping[str, str]) -> None:
@@ -185,30 +204,38 @@ class _CanTap:
     def __init__(self, rec: RunRecorder, channel: str) -> None:
         self.rec, self.channel = rec, channel
 
-    def frame(self, t: float, msg: can.Message, direction: str) -> None:
+    def frame(self, t: float, msg: can.Message, direction: str, heard_s: float) -> None:
         self.rec.can_frame(t, msg.arbitration_id, bytes(msg.data), direction, self.channel,
-                           msg.is_extended_id, msg.is_error_frame)
+                           msg.is_extended_id, msg.is_error_frame, heard_s=heard_s)
 
 
 class RunRecorder:
     """See the module docstring. ``devices`` maps each device (``gps``, ``lasers.<name>``,
     ``roads``) to the protocol family of its bytes. :meth:`start` before the devices run,
     :meth:`close` after they stopped. Without a configuration ``cfg`` (``augv record``: one
-    device, no frames) only the devices' raw and session channels are recorded."""
+    device, no frames) only the devices' raw and session channels are recorded. With a
+    ``truth`` feed (a fast simulated run) the world's truth channels are recorded too: the
+    world's scene at the start, then what :meth:`truth` and :meth:`contact` are given."""
 
     def __init__(
         self,
-        cfg: FrameConfig | None,
+        cfg: AugvConfig | None,
         devices: Mapping[str, str],
         sinks: Sequence[Sink],
         options: RecorderOptions | None = None,
         channel_metadata: Mapping[str, Mapping[str, str]] | None = None,
+        truth: TruthFeed | None = None,
     ) -> None:
         self.cfg = cfg
+        self.truth_feed = truth
         self.options = options or RecorderOptions()
-        self.grid = Grid.from_config(cfg.grid) if cfg is not None else None
+        self.grid = Grid.from_config(cfg.nav.grid) if cfg is not None else None
+        self.fix_errors = rc.FixErrorModel.from_estimator(cfg.nav.estimator) \
+            if cfg is not None else rc.DEFAULT_FIX_ERRORS
         self.channels = rc.run_channels(devices, frames=cfg is not None,
                                         metadata=channel_metadata)
+        if truth is not None:
+            self.channels |= truth.channels()
         self.sinks = list(sinks)
         self._queue: deque[tuple[Any, ...]] = deque()
         self._limit = self.options.queue_items
@@ -245,9 +272,13 @@ class RunRecorder:
         self._put(("event", device, t, kind, value))
 
     def can_frame(self, t: float, arbitration_id: int, data: bytes, direction: str,
-                  channel: str = "", extended: bool = False, error: bool = False) -> None:
-        """A CAN frame received (``rx``) or sent (``tx``, ``tx_refused``) at ``t``."""
-        self._put(("can", t, arbitration_id, extended, error, data, direction, channel))
+                  channel: str = "", extended: bool = False, error: bool = False,
+                  heard_s: float | None = None) -> None:
+        """A CAN frame received (``rx``) or sent (``tx``, ``tx_refused``) at ``t``, handed to the
+        recorder at ``heard_s`` (default ``t``): its log time, while ``t`` is its publish time.
+        The frames' own times need not be in order (:class:`drivers.can_bus.FrameTap`)."""
+        self._put(("can", t, arbitration_id, extended, error, data, direction, channel,
+                   t if heard_s is None else heard_s))
 
     def can_tap(self, channel: str) -> _CanTap:
         return _CanTap(self, channel)
@@ -274,11 +305,21 @@ class RunRecorder:
         sent. ``inputs`` is None only if the snapshot itself failed."""
         self._put(("frame", seq, tick_s, inputs, record, step_command, sent, overrun, compute_s))
 
+    def truth(self, t: float, pose: Pose) -> None:
+        """The true front axle pose at world time ``t`` (a simulated run)."""
+        self._put(("truth", t, pose.x_m, pose.y_m, pose.yaw_rad))
+
+    def contact(self, contact: Contact) -> None:
+        """The simulated body met something (a simulated run)."""
+        self._put(("contact", contact))
+
     # --- the writer thread -------------------------------------------------------------------
 
     def start(self) -> None:
         for sink in self.sinks:
             sink.open(self.channels)
+        if self.truth_feed is not None:
+            self._put(("truth_start",))
         self._thread = threading.Thread(target=self._drain, name="augv-recorder", daemon=True)
         self._thread.start()
 
@@ -329,9 +370,9 @@ class RunRecorder:
             try:
                 msgs = self._messages(item)
                 c1 = time.thread_time()
-                for topic, log_ns, seq, data in msgs:
+                for msg in msgs:
                     for sink in self.sinks:
-                        sink.write(topic, log_ns, seq, data)
+                        sink.write(*msg)
             except Exception as exc:  # a bad item costs that item, not the recording
                 self.write_errors += 1
                 log.exception("recorder_write_failed", kind=item[1], error=repr(exc))
@@ -347,26 +388,33 @@ class RunRecorder:
                 held_since = time.perf_counter()
                 self.cpu_yield += time.thread_time() - c2
 
-    def _messages(self, item: tuple[Any, ...]) -> list[tuple[str, int, int, bytes]]:
+    def _messages(self, item: tuple[Any, ...]) -> list[Message]:
         seq, kind = item[0], item[1]
         if kind == "chunk":
             _, _, device, t, data = item
-            return [(rc.raw_topic(device), to_ns(t), seq, data)]
+            return [(raw_topic(device), to_ns(t), seq, data)]
         if kind == "event":
             _, _, device, t, ekind, value = item
-            return [(rc.session_topic(device), to_ns(t), seq, rc.session_json(ekind, value))]
+            return [(session_topic(device), to_ns(t), seq, rc.session_json(ekind, value))]
         if kind == "can":
-            _, _, t, arb, ext, err, data, direction, channel = item
-            return [(rc.CAN, to_ns(t), seq, rc.can_json(arb, ext, err, data, direction, channel))]
+            _, _, t, arb, ext, err, data, direction, channel, heard = item
+            return [(rc.CAN, to_ns(heard), seq,
+                     rc.can_json(arb, ext, err, data, direction, channel), to_ns(t))]
         if kind == "scan":
             _, _, laser, scan = item
             return [(rc.scan_topic(laser), to_ns(scan.host_time), seq, rc.laser_scan(laser, scan))]
         if kind == "fix":
             _, _, fix = item
-            data = rc.location_fix(fix)
+            data = rc.location_fix(fix, self.fix_errors)
             return [] if data is None else [(rc.GPS_FIX, to_ns(fix.host_time), seq, data)]
         if kind == "frame":
             return self._frame_messages(seq, *item[2:])
+        if kind in ("truth_start", "truth", "contact"):
+            feed = self.truth_feed
+            assert feed is not None, "truth needs a feed"
+            got = (feed.start() if kind == "truth_start" else feed.pose(*item[2:])
+                   if kind == "truth" else feed.contact(item[2]))
+            return [(topic, to_ns(t), seq, data) for topic, t, data in got]
         raise ValueError(f"unknown recorder item {kind!r}")
 
     def _frame_messages(
@@ -380,7 +428,7 @@ class RunRecorder:
         sent: Command,
         overrun: bool,
         compute_s: float,
-    ) -> list[tuple[str, int, int, bytes]]:
+    ) -> list[Message]:
         cfg, grid = self.cfg, self.grid
         assert cfg is not None and grid is not None, "frames need the run's configuration"
         t = to_ns(tick_s)
@@ -400,23 +448,25 @@ class RunRecorder:
             )
             out.append((rc.INPUTS, t, seq, rc.inputs_json(frame_seq, record)))
             out.append((rc.GRID_CLASSES, t, seq,
-                        rc.grid_message(record.classes, grid, "class", tick_s)))
+                        rc.grid_message(cell_classes(record.costmap), grid, "class",
+                                        tick_s)))
             out.append((rc.GRID_COST, t, seq,
                         rc.grid_message(record.costmap.cost, grid, "cost", tick_s)))
-            out.append((rc.PLAN, t, seq, rc.scene(record, grid, cfg.vehicle)))
+            out.append((rc.PLAN, t, seq, rc.scene(record, grid, cfg.nav.vehicle)))
             pose = rc.pose_transform(record)
             if pose is not None:
                 out.append((rc.TF, t, seq, pose))
         if self._next_mounts_s is None or tick_s >= self._next_mounts_s:
             # a viewer that joins late, or a panel opened mid-file, finds them within a period
             self._next_mounts_s = tick_s + self.options.mounts_period_s
-            for name, scanner in sorted(cfg.scanners.items()):
+            for name, scanner in sorted(cfg.nav.scanners.items()):
                 out.append((rc.TF, t, seq, rc.mount_transform(name, scanner.mount, tick_s)))
+            out.append((rc.TF, t, seq, rc.antenna_transform(cfg.nav.estimator, tick_s)))
         out.append((rc.FRAME, t, seq, rc.dumps(frame)))
         return out
 
 
-def config_text(cfg: Any) -> bytes:
+def config_text(cfg: AugvConfig) -> bytes:
     """A process configuration (:class:`augv.app.config.AugvConfig`) as a TOML file that
     loads back into an equal one: every section and key, the scanners (which follow from the
     ``[lasers.<name>]`` tables) and unset optional keys left out."""
@@ -429,20 +479,16 @@ def config_text(cfg: Any) -> bytes:
         return v
 
     table = clean(dataclasses.asdict(cfg))
-    table.pop("scanners", None)
-    return tomli_w.dumps(table).encode()
+    nav = table.pop("nav")
+    nav.pop("scanners", None)
+    return tomli_w.dumps({**nav, **table}).encode()
 
 
-def device_families(cfg: Any) -> dict[str, str]:
+def device_families(cfg: AugvConfig) -> dict[str, str]:
     """The devices of a process configuration (:class:`augv.app.config.AugvConfig`) and the
     protocol family of each one's bytes."""
-    out = {"gps": "nmea"}
-    for name, laser in cfg.lasers.items():
-        out[f"lasers.{name}"] = laser.driver if laser.driver == "lms2xx" else (
-            f"cola-{laser.device.protocol}")
-    if cfg.process.road_port > 0:
-        out["roads"] = "roads"
-    return out
+    return run_devices({name: laser.device.family for name, laser in cfg.lasers.items()},
+                       cfg.process.road_port > 0)
 
 
 MONOTONIC_CLOCK = "log times are host CLOCK_MONOTONIC nanoseconds"

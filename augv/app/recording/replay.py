@@ -10,6 +10,8 @@ one by one, so a long recording is replayed in constant memory.
 from __future__ import annotations
 
 import json
+import os
+import struct
 import tempfile
 import tomllib
 from collections.abc import Iterator
@@ -20,9 +22,8 @@ from typing import Any, BinaryIO
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, NonSeekingReader, make_reader
 
-from augv.app.config import AugvConfig
+from augv.app.config import AugvConfig, config_from_table
 from augv.app.recording import channels as rc
-from augv.core.config import load_section
 from augv.core.errors import InputError
 from augv.core.frame import Command
 from augv.core.inputs import VcuStateInput
@@ -30,6 +31,7 @@ from augv.core.protocols.can import CanCodec
 from augv.core.replay import CanFrame, Chunk, FrameCheck, Record, Replay, SessionEvent, Tick
 from augv.core.route import LocalRoute, parse_route, to_local
 from augv.core.timestamps import from_ns
+from drivers.recording import RAW_ENCODING, raw_device, session_device
 
 
 @dataclass
@@ -46,11 +48,23 @@ class Recording:
     attachments: dict[str, bytes] = field(default_factory=dict)
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file (the format's spec)
+
+
 def _reader(fh: BinaryIO, path: Path) -> McapReader:
+    size = os.fstat(fh.fileno()).st_size
+    if size == 0:
+        raise InputError(f"{path}: empty file (0 bytes), not an MCAP file: nothing to replay")
+    head = fh.read(len(MCAP_MAGIC))
+    fh.seek(0)
+    if head != MCAP_MAGIC:
+        raise InputError(f"{path}: not an MCAP file ({size} bytes that do not start with the "
+                         "MCAP magic)")
     try:
         return make_reader(fh)
-    except (McapError, ValueError, EOFError) as exc:
-        raise InputError(f"{path}: not an MCAP file ({exc})") from None
+    except (McapError, ValueError, EOFError, struct.error) as exc:
+        why = str(exc) or type(exc).__name__  # some of the reader's errors carry no text
+        raise InputError(f"{path}: not an MCAP file ({why})") from None
 
 
 def open_recording(path: str | Path) -> Recording:
@@ -67,8 +81,10 @@ def open_recording(path: str | Path) -> Recording:
             files = {a.name: a.data for a in reader.iter_attachments()}
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             summary = reader.get_summary()
-        except (McapError, ValueError, EOFError) as exc:
-            raise InputError(f"{p}: unreadable MCAP ({exc})") from None
+        except (McapError, ValueError, EOFError, OSError, struct.error) as exc:
+            # a truncated file fails as a seek before its start, an OSError
+            why = str(exc) or type(exc).__name__
+            raise InputError(f"{p}: unreadable MCAP, damaged or cut short ({why})") from None
     meta = metadata.get("augv", {})
     cfg_name = meta.get("config", "config/augv.toml")
     if cfg_name not in files or summary is None:
@@ -78,16 +94,16 @@ def open_recording(path: str | Path) -> Recording:
         table = tomllib.loads(files[cfg_name].decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"{where}: not valid TOML: {exc}") from None
-    cfg = load_section(AugvConfig, table, where)
+    cfg = config_from_table(table, where)
     route = None
     route_name = meta.get("route", "")
     if route_name:
         text = files[route_name].decode("utf-8")
         suffix = Path(route_name).suffix.lower().lstrip(".")
         fmt = suffix if suffix in ("gpx", "csv") else None
-        route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.route)
+        route = to_local(parse_route(text, f"{p} [attachment {route_name}]", fmt), cfg.nav.route)
     raws = [ch for ch in summary.channels.values()
-            if ch.message_encoding == rc.RAW_ENCODING and "device" in ch.metadata]
+            if ch.message_encoding == RAW_ENCODING and "device" in ch.metadata]
     devices = {ch.metadata["device"]: ch.metadata["family"] for ch in raws}
     dbc_name = meta.get("dbc", "")
     return Recording(p, cfg, route, devices, metadata,
@@ -95,16 +111,21 @@ def open_recording(path: str | Path) -> Recording:
                      dbc=files.get(dbc_name) if dbc_name else None, attachments=files)
 
 
-def _record(topic: str, seq: int, log_time: int, data: bytes) -> Record | None:
-    if topic.startswith("/raw/"):
-        return Chunk(seq, topic.removeprefix("/raw/"), from_ns(log_time), data)
-    if topic.startswith("/session/"):
+def _record(topic: str, seq: int, log_time: int, data: bytes,
+            publish_time: int | None = None) -> Record | None:
+    device = raw_device(topic)
+    if device is not None:
+        return Chunk(seq, device, from_ns(log_time), data)
+    device = session_device(topic)
+    if device is not None:
         ev = json.loads(data)
-        return SessionEvent(seq, topic.removeprefix("/session/"), from_ns(log_time),
-                            ev["kind"], ev["value"])
+        return SessionEvent(seq, device, from_ns(log_time), ev["kind"], ev["value"])
     if topic == rc.CAN:
+        # the frame's own time (received, sent), which the receiver was given, is its publish
+        # time; its log time is when the process heard it
         f = json.loads(data)
-        return CanFrame(seq, from_ns(log_time), f["id"], f["extended"], f["error"],
+        own = log_time if publish_time is None else publish_time
+        return CanFrame(seq, from_ns(own), f["id"], f["extended"], f["error"],
                         bytes.fromhex(f["data"]), f["direction"])
     if topic == rc.FRAME:
         f = json.loads(data)
@@ -121,7 +142,8 @@ def iter_records(path: str | Path) -> Iterator[Record]:
         # one, out of log-time order, expands every chunk before it yields the first message)
         reader = NonSeekingReader(fh)
         for _, channel, message in reader.iter_messages(log_time_order=False):
-            got = _record(channel.topic, message.sequence, message.log_time, message.data)
+            got = _record(channel.topic, message.sequence, message.log_time, message.data,
+                          message.publish_time)
             if got is not None:
                 yield got
 
@@ -136,8 +158,9 @@ def make_replay(rec: Recording) -> Replay:
             codec = CanCodec(dbc)
     else:
         codec = CanCodec(can.dbc or None)
-    vcu = VcuStateInput(codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0)
-    return Replay(rec.cfg, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence,
+    vcu = VcuStateInput(codec, can.state_data_id, can.e2e_params(), can.state_timeout_ms / 1000.0,
+                        echo_latency_s=can.echo_latency_ms / 1000.0)
+    return Replay(rec.cfg.nav, rec.route, vcu, rec.devices, rec.cfg.gps.max_sentence,
                   rec.device_options)
 
 

@@ -4,8 +4,8 @@ timeline.
 - ``<scenario>-seed<N>-world.png``: roads (grey, centre lines dashed), obstacles (black),
   trenches (blue; the ones too wide to cross dark), the route and its waypoints (numbered), the
   true track of the front axle, the GPS fixes, the position estimate, the planned path once a
-  second (on the true pose: the lasers see the world as it is), and where the vehicle stood
-  stopped, by reason.
+  second (on the true pose: the lasers see the world as it is), where the vehicle stood
+  stopped, by reason, and the contact that ended the run, if one did.
 - ``<scenario>-seed<N>-timeline.png``: true and commanded speed; the commanded heading (the
   heading error the VCU steers out); the footprint's clearance; the GPS fixes' and the
   estimate's distance from the truth; stops shaded by reason.
@@ -39,7 +39,30 @@ def _colour(reason: str) -> str:
     return STOP_COLOURS.get(reason, "#17becf")
 
 
+def polygon_patch(poly: Any, **style: Any) -> Any:
+    """A matplotlib patch of a shapely polygon with its holes: the exterior counter-clockwise,
+    each interior clockwise, in one path (a ring road is a ring, not a disc)."""
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
+    from shapely.geometry.polygon import orient
+
+    poly = orient(poly, 1.0)
+    verts: list[np.ndarray] = []
+    codes: list[np.uint8] = []
+    for ring in (poly.exterior, *poly.interiors):
+        xy = np.asarray(ring.coords)
+        verts.append(xy)
+        codes += [MplPath.MOVETO] + [MplPath.LINETO] * (len(xy) - 2) + [MplPath.CLOSEPOLY]
+    return PathPatch(MplPath(np.concatenate(verts), codes), **style)
+
+
 def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float = 1.0) -> None:
+    fig, _ = world_figure(scenario, log, crossable_m)
+    _save(fig, path, layout=False)
+
+
+def world_figure(scenario: Scenario, log: RunLog, crossable_m: float = 1.0) -> tuple[Any, Any]:
+    """The world picture's figure and axes (not yet saved)."""
     plt = _pyplot()
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
@@ -61,8 +84,7 @@ def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float =
 
         area = LineString(road.points_m).buffer(road.width_m / 2, cap_style="flat")
         for poly in getattr(area, "geoms", [area]):
-            ax.add_patch(Patch2D(np.asarray(poly.exterior.coords), closed=True,
-                                 facecolor="#c8c8c8", edgecolor="none", zorder=1))
+            ax.add_patch(polygon_patch(poly, facecolor="#c8c8c8", edgecolor="none", zorder=1))
         pts = np.asarray(road.points_m)
         ax.plot(pts[:, 0], pts[:, 1], color="white", lw=1, ls="--", zorder=2)
     for ob in s.obstacles:
@@ -95,12 +117,24 @@ def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float =
         ax.scatter(pts[:, 0], pts[:, 1], marker="x", s=30, color=_colour(reason), zorder=9)
     if len(track):
         ax.scatter([track[0, 0]], [track[0, 1]], marker="^", s=80, color="#1f77b4", zorder=9)
+    contact = log.verdict.contact
+    if contact is not None:
+        ax.scatter([contact.x_m], [contact.y_m], marker="*", s=220, color="#ff0000",
+                   edgecolor="black", zorder=10)
+        ax.annotate(f"contact: {contact.part}, {', '.join(contact.what)}",
+                    (contact.x_m, contact.y_m), textcoords="offset points", xytext=(8, -12),
+                    fontsize=9, color="#b00000", zorder=10)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
-    ax.set_title(f"{scenario.name}, seed {log.seed}: {log.ended or 'running'}")
+    v = log.verdict
+    ended = log.ended or "running"
+    if v.stuck_reason:
+        ended += f" ({v.stuck_reason})"
+    ax.set_title(f"{scenario.name}, seed {log.seed}: {ended}; waypoints by the truth "
+                 f"{v.reached}/{log.waypoints_total}")
     handles: list[Any] = [
         Patch(color="#c8c8c8", label="road"),
         Patch(color="#202020", label="obstacle"),
@@ -115,7 +149,7 @@ def draw_world(scenario: Scenario, log: RunLog, path: Path, crossable_m: float =
          for r in reasons]
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 1.3 / height, 1, 1))
-    _save(fig, path, layout=False)
+    return fig, ax
 
 
 def _shade_stops(ax: Any, log: RunLog) -> None:
@@ -186,11 +220,16 @@ def _save(fig: Any, path: Path, layout: bool = True) -> None:
         plt.close(fig)
 
 
+def picture_names(scenario: str, seed: int) -> list[str]:
+    """The file names of one run's pictures (world, timeline)."""
+    stem = f"{scenario}-seed{seed}"
+    return [f"{stem}-world.png", f"{stem}-timeline.png"]
+
+
 def draw_run(scenario: Scenario, log: RunLog, folder: Path, crossable_m: float = 1.0,
              margin_m: float = 0.3) -> list[Path]:
     """Both pictures of one run into ``folder``; returns their paths."""
-    stem = f"{scenario.name}-seed{log.seed}"
-    world, timeline = folder / f"{stem}-world.png", folder / f"{stem}-timeline.png"
+    world, timeline = (folder / name for name in picture_names(scenario.name, log.seed))
     draw_world(scenario, log, world, crossable_m)
     draw_timeline(scenario, log, timeline, margin_m)
     return [world, timeline]

@@ -18,6 +18,7 @@ from augv.app.recording.recorder import (
     RunRecorder,
     run_metadata,
 )
+from augv.app.recording.truth import TruthFeed
 from augv.core.errors import InputError
 from augv.core.protocols.can import DEFAULT_DBC_PATH
 from augv.world.fast import LMS2XX_MODE, Devices, FastRun
@@ -27,14 +28,14 @@ from augv.world.scenario import Scenario
 def devices_for(scenario: Scenario, cfg: AugvConfig) -> Devices:
     """The device side of ``cfg`` with the scenario's simulated GPS and VCU."""
     lasers = {name: laser.device for name, laser in cfg.lasers.items()}
-    return Devices(lasers=lasers, can=cfg.can, vcu=scenario.spec.sim_vcu, gps=scenario.spec.gps)
+    return Devices(lasers=lasers, can=cfg.can, vcu=scenario.spec.sim_vcu, gps=scenario.spec.gps,
+                   status_period_s=cfg.process.nav_status_period_s)
 
 
 def configure(scenario: Scenario, config: str | None = None) -> tuple[AugvConfig, Devices]:
     """The vehicle's configuration with the scenario's overrides, and its devices."""
     base = load_config(config)
-    cfg = scenario.frame_config(base)
-    assert isinstance(cfg, AugvConfig)
+    cfg = base.with_nav(scenario.frame_config(base.nav))
     return cfg, devices_for(scenario, cfg)
 
 
@@ -42,7 +43,7 @@ def recorder_for_run(
     fr: FastRun, scenario: Scenario, cfg: AugvConfig, seed: int, path: Path
 ) -> RunRecorder:
     """A run recorder writing ``path`` for the fast run ``fr``: its configuration and route
-    attached, the scenario and seed in the metadata."""
+    attached, the scenario and seed in the metadata, the world's truth beside the estimate."""
     devices = fr.recorded_devices()
     meta, files = run_metadata(
         command=shlex.join(sys.argv), cfg=cfg,
@@ -60,4 +61,4 @@ def recorder_for_run(
         raise InputError(f"--out {path.parent}: cannot write {path.name}: {exc.strerror}") \
             from None
     return RunRecorder(cfg, devices, [sink], RecorderOptions(queue_items=1_000_000),
-                       channel_metadata=options)
+                       channel_metadata=options, truth=TruthFeed(fr.world, fr.nav_to_world))

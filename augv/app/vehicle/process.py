@@ -21,7 +21,8 @@ Safety: a frame that raises sends STOP with ``INTERNAL_ERROR`` (and starts from 
 a frame whose computation overran its budget sends STOP with ``OVERRUN`` instead of its late
 command; the step itself stops the vehicle on stale inputs. Until the first frame in which every
 input was seen, STOP frames say ``STARTUP``. SIGTERM or SIGINT: a STOP with ``SHUTDOWN`` is the
-first thing sent, then ``STOPPING=1``, the devices are closed, exit 0.
+first thing sent, then ``STOPPING=1``, the devices are closed, exit 0. During the warm-up (the
+bus not yet open) the signal ends it where it is: ``STOPPING=1``, exit 0.
 
 Start-up: every Numba kernel is compiled or loaded from its cache and run once by frames on
 synthetic inputs; then ``gc.collect(); gc.freeze()`` (a full collection of a large heap inside a
@@ -39,15 +40,14 @@ import gc
 import os
 import signal
 import time
-from collections import Counter
 from collections.abc import Callable
-from typing import Any
 
 from augv.app.config import AugvConfig
 from augv.app.recording.recorder import RunRecorder
 from augv.app.vehicle.clock import FrameClock, Window
 from augv.app.vehicle.notify import Notifier
 from augv.app.vehicle.status.codec import frame_message, map_message
+from augv.app.vehicle.status.gpsd import receiver_device
 from augv.app.vehicle.status.server import StatusServer
 from augv.app.vehicle.supervisor import Supervisor
 from augv.core.errors import EncodeError
@@ -60,6 +60,7 @@ from augv.core.frame import (
     StopReason,
     command_frame,
     new_state,
+    status_signals,
     step,
     stop_command,
     warm_up,
@@ -68,66 +69,15 @@ from augv.core.inputs import InputAssembler
 from augv.core.log import get_logger
 from augv.core.protocols.nmea import GpsFix
 from augv.core.protocols.scan import Scan
-from augv.core.roads import RoadCentroids, RoadRejection, parse_road_centroids
 from augv.core.route import LocalRoute
-from augv.core.timestamps import whole_ns
 from drivers.cola import ColaDriver
 from drivers.gps import GpsDriver
 from drivers.lifecycle import Device
 from drivers.lms2xx import Lms2xxConfig, Lms2xxDriver
+from drivers.roads import RoadsConfig, RoadsDriver
 from drivers.vehicle_link import VehicleLink
 
 log = get_logger(__name__)
-
-
-class RoadSocket:
-    """The road-detection module's datagrams (docs/road-centroids.md) on a UDP port of
-    127.0.0.1: the newest accepted one is the input; a refused one is counted by reason and
-    logged (rate-limited)."""
-
-    def __init__(
-        self,
-        host: str,
-        port: int,
-        clock: Callable[[], float] = time.monotonic,
-        on_message: Callable[[RoadCentroids], None] | None = None,
-        tap: Callable[[float, bytes], None] | None = None,
-    ) -> None:
-        self.host, self.port = host, port
-        self.clock = clock
-        self.on_message = on_message
-        self.tap = tap  # every datagram with its receive time (a recorder)
-        self.latest: RoadCentroids | None = None
-        self.counts: Counter[str] = Counter()
-
-    async def run(self) -> None:
-        loop = asyncio.get_running_loop()
-        sock = self
-
-        class Protocol(asyncio.DatagramProtocol):
-            def datagram_received(self, data: bytes, addr: Any) -> None:
-                now = whole_ns(sock.clock())
-                if sock.tap is not None:
-                    sock.tap(now, data)
-                got = parse_road_centroids(data, now)
-                if isinstance(got, RoadRejection):
-                    sock.counts["rejected"] += 1
-                    log.warning("road_centroids_refused", input="roads", reason=got.reason)
-                    return
-                sock.counts["accepted"] += 1
-                sock.latest = got
-                if sock.on_message is not None:
-                    sock.on_message(got)
-
-        transport, _ = await loop.create_datagram_endpoint(
-            Protocol, local_addr=(self.host, self.port)
-        )
-        self.port = transport.get_extra_info("sockname")[1]
-        log.info("road_socket_open", host=self.host, port=self.port)
-        try:
-            await asyncio.Future()  # until cancelled
-        finally:
-            transport.close()
 
 
 def _try_realtime(priority: int, lock_memory: bool) -> dict[str, object]:
@@ -175,6 +125,15 @@ def frame_timings(
     }
 
 
+class WarmUpInterrupted(BaseException):
+    """SIGTERM or SIGINT during the warm-up. A BaseException, as KeyboardInterrupt is: the
+    compiler's own ``except Exception`` must not swallow it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signal_name = signal.Signals(signum).name
+
+
 class Process:
     """``augv run``: see the module docstring. :meth:`run` until SIGTERM/SIGINT or ``stop()``."""
 
@@ -190,7 +149,7 @@ class Process:
     ) -> None:
         self.cfg = cfg
         self.route = route
-        self.frame_cfg: FrameConfig = cfg
+        self.frame_cfg: FrameConfig = cfg.nav
         self.clock = clock
         self.notifier = notifier or Notifier()
         self.status = status
@@ -210,18 +169,17 @@ class Process:
             else:
                 self.lasers[name] = ColaDriver(dev, on_message=on_scan)
         proc = cfg.process
-        self.roads: RoadSocket | None = None
+        self.roads: RoadsDriver | None = None
         if proc.road_port > 0:
-            self.roads = RoadSocket(proc.road_host, proc.road_port, clock,
-                                    on_message=self.inputs.on_roads)
+            self.roads = RoadsDriver(RoadsConfig(proc.road_host, proc.road_port),
+                                     on_message=self.inputs.on_roads, clock=clock)
         if recorder is not None:
             self.gps.tap = recorder.device_tap("gps")
             for name, laser_dev in self.lasers.items():
                 laser_dev.tap = recorder.device_tap(f"lasers.{name}")
             self.link.session.frame_tap = recorder.can_tap(cfg.can.channel)
             if self.roads is not None:
-                rec = recorder
-                self.roads.tap = lambda t, data: rec.chunk("roads", t, data)
+                self.roads.tap = recorder.device_tap("roads")
         self.state: FrameState = new_state(self.frame_cfg, route)
         self.compute = Window()
         self.frames = 0
@@ -270,26 +228,10 @@ class Process:
         return ok
 
     def send_status(self, record: FrameRecord | None) -> None:
-        """``NAV_Status``: each input's health, the fix quality, overruns, rejected states."""
-        health = record.inputs if record is not None else {}
-
-        def h(key: str) -> str:
-            got = health.get(key)
-            return got.health if got is not None else "ABSENT"
-
-        lasers = sorted(k for k in health if k.startswith("lasers."))
-        fix = self.gps.latest
-        signals: dict[str, float | int | str] = {
-            "GpsFixQuality": int(fix.quality) if fix is not None and fix.quality is not None
-            and 0 <= fix.quality <= 8 else 0,
-            "GpsHealth": h("gps") if h("gps") != "OK" else h("gps_fix"),
-            "Laser1Health": h(lasers[0]) if lasers else "ABSENT",
-            "Laser2Health": h(lasers[1]) if len(lasers) > 1 else "ABSENT",
-            "VehicleStateHealth": h("vehicle"),
-            "RoadHealth": h("roads"),
-            "FrameOverruns": self.overruns,
-            "CanRejects": self.link.rejected_states(),
-        }
+        """``NAV_Status``: each input's health, the fix quality, overruns, rejected states
+        (:func:`augv.core.frame.status_signals`, as the fast simulation sends it)."""
+        signals = status_signals(record.inputs if record is not None else {}, self.gps.latest,
+                                 overruns=self.overruns, can_rejects=self.link.rejected_states())
         try:
             self.link.send_status(signals)
         except EncodeError as exc:
@@ -373,8 +315,11 @@ class Process:
                                 overruns=self.overruns, skipped=clock.skipped if clock else 0,
                                 frames=self.frames)
         now = record.time_s if record is not None else self.clock()
+        # the frame the pose is in: the route's, or the first fix's without a route
+        estimator = self.state.estimator
         self.status.publish(frame_message(
-            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings
+            record, command, seq=self.frames, time_s=now, fix=self.gps.latest, timings=timings,
+            local_frame=estimator.frame if estimator is not None else None,
         ))
         if record is not None:
             self.status.set_map(map_message(record, self.state.work.grid))
@@ -386,12 +331,44 @@ class Process:
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            loop.add_signal_handler(sig, self.stop)
         t_start = time.perf_counter()
-        self.warm_up()
-        gc.collect()
-        gc.freeze()
+        log.info("warming_up")
+        # The warm-up holds the event loop (a cold cache compiles for minutes on a busy
+        # machine), so the loop's own handlers could not run before it ends: until they are in
+        # place a stop signal ends the warm-up where it is (the first one; any later one, and
+        # one after the warm-up, only asks the loop to stop). The bus is not open yet: there is
+        # nobody to send the SHUTDOWN stop to.
+        warming = [True]
+
+        def on_stop_signal(signum: int, _frame: object) -> None:
+            self.stop()
+            if warming[0]:
+                warming[0] = False
+                raise WarmUpInterrupted(signum)
+
+        stops = (signal.SIGTERM, signal.SIGINT)
+        for sig in stops:
+            signal.signal(sig, on_stop_signal)
+        try:
+            self.warm_up()
+            gc.collect()
+            gc.freeze()
+            warming[0] = False
+        except WarmUpInterrupted as exc:
+            # ignored from here on: one stop is enough, and a handler of Python's is put back to
+            # the default action while the interpreter exits, where a second signal (augv sim's
+            # SIGTERM after a Ctrl-C) would kill the process
+            for sig in stops:
+                signal.signal(sig, signal.SIG_IGN)
+            self.notifier.stopping("shutting down during the warm-up")
+            log.info("shutdown", during="warm_up", signal=exc.signal_name,
+                     after_s=round(time.perf_counter() - t_start, 3), frames=0)
+            if self.recorder is not None:  # a valid recording without frames, not an empty file
+                self.recorder.start()
+                await asyncio.to_thread(self.recorder.close)
+            return 0
+        for sig in stops:
+            loop.add_signal_handler(sig, self.stop)
         if self.recorder is not None:
             # its threads (the writer, the live server's) start before SCHED_FIFO, so they
             # keep the normal policy: recording never competes with the frame loop
@@ -399,6 +376,8 @@ class Process:
         self.realtime = _try_realtime(self.cfg.process.realtime_priority,
                                       self.cfg.process.lock_memory)
         if self.status is not None:
+            self.status.set_devices(receiver_device(self.cfg.gps.transport),
+                                    self.cfg.process.frame_period_s)
             await self.status.start()
         self.supervisor.add("gps", self.gps.run)
         for name, dev in self.lasers.items():

@@ -73,10 +73,6 @@ class CanCodec:
         sig = self._by_name[name].get_signal_by_name(signal)
         return (float(sig.minimum), float(sig.maximum))
 
-    def name_of(self, frame_id: int) -> str | None:
-        m = self._by_id.get(frame_id)
-        return None if m is None else str(m.name)
-
     def encode(
         self,
         name: str,
@@ -218,6 +214,7 @@ class VcuState:
     emergency_stop: bool
     supervision: str  # NO_COMMAND / TRACKING / SAFE_STOP / RESUMING
     counter: int
+    command_echo: int | None = None  # AliveCounter of the last NAV_Command the VCU accepted
 
     @classmethod
     def from_signals(cls, s: Mapping[str, float | int | str]) -> VcuState:
@@ -229,4 +226,5 @@ class VcuState:
             emergency_stop=str(s["EmergencyStop"]) == "ACTIVE",
             supervision=str(s["Supervision"]),
             counter=int(s["AliveCounter"]),
+            command_echo=int(s["CommandEcho"]) if "CommandEcho" in s else None,
         )
