@@ -76,10 +76,14 @@ class Loop:
         }
         self.epoch += 1
         lat, lon, _ = FRAME.to_geodetic(tr.x + self.gps_offset[0], tr.y + self.gps_offset[1])
-        course = (90.0 - math.degrees(tr.yaw)) % 360.0
+        # the receiver at the front axle: its course and speed are the front axle's travel,
+        # out of the heading on a turn by the yaw rate times the wheelbase
+        side = tr.yaw_rate * LIMITS.wheelbase_m
+        course = (90.0 - math.degrees(tr.yaw + math.atan2(side, max(tr.speed, 1e-9)))) % 360.0
         fix = GpsFix(
             host_time=self.t - 0.05, time_us=self.epoch * 100_000, date=None, valid=True,
-            mode=3, lat=float(lat), lon=float(lon), hdop=1.0, speed_mps=tr.speed,
+            mode=3, lat=float(lat), lon=float(lon), hdop=1.0,
+            speed_mps=math.hypot(tr.speed, side),
             course_deg=course, quality=1, satellites=9, alt_m=15.0,
         )
         vcu = VcuState(tr.speed, math.degrees(tr.yaw_rate), math.degrees(self.steer), "AUTO",

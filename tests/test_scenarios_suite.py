@@ -71,9 +71,11 @@ def assert_arrived_by_the_truth(log: RunLog) -> None:
 # wander (CEP 10 m) lies partly along the last leg when the estimate passes the end, and the
 # ARRIVED stop is final. Found when the runs were first judged by the truth (2026-12-22); a
 # change that brings the truth to the end makes these fail (strict), to be taken off the list
-# (loop-1km was, with the safety layer's speeds within what was seen).
+# (loop-1km was, with the safety layer's speeds within what was seen; laser-failure,
+# vcu-silence and estop were with the road fix: their routes run along a road, which takes the
+# receiver's error across it out, estop's end passed 1.07 m off instead of 17.3 m).
 SHORT_OF_THE_END = "the standalone receiver's error: the estimate passes the end, the truth not"
-SCENARIOS_SHORT = ("laser-failure", "vcu-silence", "estop")
+SCENARIOS_SHORT: tuple[str, ...] = ()
 SCENARIOS = ("paper-fig8", "paper-fig9", "narrow-road", "loop-1km", "gps-outage",
              "laser-failure", "vcu-silence", "estop")
 
