@@ -266,32 +266,35 @@ def test_the_frame_inputs_are_the_process_s_own_assembly(tmp_path: Path,
 
 
 # The digests of the first 60 simulated seconds of loop-1km on its own seed, recorded by
-# `python tools/sim_digest.py --seconds 60` on main at 920a62f, before the fast loop's and the
-# devices' byte paths were made faster: every device chunk, every CAN frame, every scan and fix
-# decoded, every frame's inputs, commands and record (but its stage timings), the truth. A
-# change meant to make the loop faster must leave each of them as it was; one that changes
-# behaviour on purpose records them again (and says why in its commit). They hold on this
-# project's machine kind with the pinned numpy and Numba (a different CPU's vector paths may
-# round a sum differently).
+# `python tools/sim_digest.py --seconds 60` on main at 870e8aa. They were first recorded at
+# 920a62f, before the fast loop's and the devices' byte paths were made faster, and held
+# through that work; recorded again where behaviour changed on purpose: NAV_Diag (60 more CAN
+# frames a minute, the frame record's lateness) left every other part as it was, the road fix
+# corrects the estimate and so changes the commands and all that follows them. Every device
+# chunk, every CAN frame, every scan and fix decoded, every frame's inputs, commands and record
+# (but its stage timings), the truth. A change meant to make the loop faster must leave each of
+# them as it was; one that changes behaviour on purpose records them again (and says why in its
+# commit). They hold on this project's machine kind with the pinned numpy and Numba (a
+# different CPU's vector paths may round a sum differently).
 LOOP_1KM_60S = {
-    "chunks": "1d384f7135bee167f83798ecf480f20310a41bdee9b5e68564d8a86b6f1e5471",
-    "can": "e7cfad6aa6949edd76e90091e3ea0db7305b1c1949af743783634d618bff5e85",
-    "scans": "50d062aec9020701a5d5c981a08e7e3c6906a48fb9f90bcc85990e6c6f457192",
-    "fixes": "5feecbd1dd589d1a80cd94eb37da1598ba41a7d5b5c484ed684ffe249f981626",
-    "inputs": "fcda694896bacadbb86a90f5695453d664511a7104fc838c148dc17db041fc21",
-    "commands": "2cff1f15a55057d27646b4a80145b57cb5cf611eb216426989d8b5cbb0605676",
-    "records": "9af56d21794122e224df166edcc238bdaf6b0928cdbe00e54678f01619b6c542",
-    "truth": "bcc0075ff2f4dcc65ef617650fb51340f2844a117881e5795e8d9fd47345e44c",
-    "summary": "3954d56b3c09a881bda94b85b40a7a1a7a38108c59be450cd4901af0bc4f47c1",
+    "chunks": "bea1f2a3ee8fc92cd871c220bd2f2d5c58ee5a4cc38dc405adc67c252c4ba0c8",
+    "can": "0c3fee67552ff93e12658f161db706b60588ed14317400de09ae305912206b2b",
+    "scans": "b95f2ed88fb254f7f280ec1d8d25dfafd20bcd0a400cce1517d37a64aba496aa",
+    "fixes": "ee4a0857f3cbb3e789e9ed809e353c4588c47eac6a206fbc76d341e2d1bfa2b5",
+    "inputs": "fdc0367553fce4a61ac2ab810d7eca802d4458c3f4246b86c2258b47dd6d110c",
+    "commands": "7b3fc4eefd5f82bfa19e9d9075b72743692742c5ef91859872b7111ca3a1cb66",
+    "records": "dd7cc464e784a2f0d093ee9b82903b370346ffc95b4728105e3888c4d82065c4",
+    "truth": "3e7acadc5c22385fb0ba610b4051db5e82a8036945ce2f4dc7d343bf09eb29a6",
+    "summary": "70d307127d78af3aae78efc9f79e3bed91f77d44473774acb2d141a4f3b2cdb5",
 }
 
 
 def test_a_loop_1km_stretch_runs_bit_for_bit_as_before() -> None:
-    """60 s of loop-1km (600 frames, 3600 CAN frames, 5250 scans) give the same bytes,
+    """60 s of loop-1km (600 frames, 3660 CAN frames, 5250 scans) give the same bytes,
     commands, records and truth as the fast loop did before it was made faster."""
     from tools.sim_digest import digests
 
     got, counts = digests("loop-1km", 60.0)
-    assert counts["commands"] == 600 and counts["can"] == 3600 and counts["scans"] == 5250
+    assert counts["commands"] == 600 and counts["can"] == 3660 and counts["scans"] == 5250
     differ = sorted(part for part, want in LOOP_1KM_60S.items() if got[part] != want)
     assert not differ, f"differ from the recorded run: {differ}"
