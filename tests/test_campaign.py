@@ -316,7 +316,12 @@ def test_a_run_stuck_inside_a_step_is_ended_by_the_watchdog(tmp_path: Path) -> N
 
 
 @pytest.mark.timeout(CLUSTER_TEST_BOUND_S)
-def test_ctrl_c_leaves_no_process_and_the_rows_so_far(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("sig", "to_group", "code"), [
+    (signal.SIGINT, True, 130),  # a terminal's Ctrl-C reaches the whole group
+    (signal.SIGTERM, False, 143),  # kill, timeout(1): the campaign's process alone
+])
+def test_ctrl_c_leaves_no_process_and_the_rows_so_far(tmp_path: Path, sig: int, to_group: bool,
+                                                      code: int) -> None:
     write_worlds(tmp_path / "w")
     out = tmp_path / "c"
     proc = subprocess.Popen(
@@ -333,7 +338,10 @@ def test_ctrl_c_leaves_no_process_and_the_rows_so_far(tmp_path: Path) -> None:
         children |= descendants(proc.pid)
         assert (out / "runs.parquet").exists(), "no row within 240 s"
         assert len(children) >= 2  # the two workers (and whatever multiprocessing adds)
-        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+        if to_group:
+            os.killpg(proc.pid, sig)
+        else:
+            os.kill(proc.pid, sig)
         # that it ends is the point, not how soon: the workers' runs and the cluster's shutdown
         # took over 60 s on this machine under a load of 10
         _, err = proc.communicate(timeout=240)
@@ -341,7 +349,7 @@ def test_ctrl_c_leaves_no_process_and_the_rows_so_far(tmp_path: Path) -> None:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     assert "interrupted" in err and "--resume goes on" in err and "Traceback" not in err
     time.sleep(0.5)
     assert alive(children) == []

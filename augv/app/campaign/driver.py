@@ -11,7 +11,11 @@ two summaries must agree (the runs are deterministic in scenario, seed and confi
 a disagreement is reported as non-determinism in the row.
 
 Ctrl-C cancels what is in flight, writes the rows so far and closes the client and the cluster
-(:func:`augv.app.campaign.cluster.connect`): nothing keeps running.
+(:func:`augv.app.campaign.cluster.connect`): nothing keeps running. The command's signal handler
+only sets :attr:`Campaign.stop_requested`; the loop looks at it every turn and stops there. A
+``KeyboardInterrupt`` raised wherever the main thread happens to be can be lost: in a
+``__del__`` (a released Dask future's) Python prints it as ignored and goes on, and on a loaded
+machine a campaign so interrupted ran to its end.
 """
 
 from __future__ import annotations
@@ -129,6 +133,7 @@ class Campaign:
     submit_until: float | None = None  # time.monotonic() after which nothing new is sent
     rows: dict[int, dict[str, object]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    stop_requested: str | None = None  # the signal's name, set by the command's handler
     _in_flight: dict[Any, tuple[str, Task]] = field(default_factory=dict, init=False)
 
     @property
@@ -214,6 +219,8 @@ class Campaign:
             return self.submit_until is None or time.monotonic() < self.submit_until
 
         while (queue and open_()) or self._in_flight:
+            if self.stop_requested:
+                raise KeyboardInterrupt(self.stop_requested)
             if time.monotonic() - limit_at > LIMIT_EVERY_S:  # workers come and go
                 limit = max(1, sum(client.nthreads().values()))
                 limit_at = time.monotonic()

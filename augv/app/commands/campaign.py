@@ -13,8 +13,8 @@ the wall time, the worker, the error if any; rewritten as rows come, so it is al
 ``runs/<run>/`` (its summary, recording and pictures). ``augv campaign report DIR`` writes the
 report again; ``augv campaign rerun DIR ROW`` runs one row again, in this process, and says
 whether it gives the same summary. Exit status 0 when every run passed, 1 when one failed or
-had an error, 2 for a bad option or file, 130 on Ctrl-C (the rows so far are kept; ``--resume``
-goes on). See ``docs/campaigns.md``.
+had an error, 2 for a bad option or file, 130 on Ctrl-C and 143 on SIGTERM (the rows so far are
+kept; ``--resume`` goes on). See ``docs/campaigns.md``.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -269,15 +270,26 @@ def _drive(args: argparse.Namespace, out: Path, tasks: list[Any], worlds: dict[s
           flush=True)
     display = Display("augv campaign", len(tasks))
     progress = None
+
+    def request_stop(signum: int, _frame: object) -> None:
+        # the loop stops at its next turn; a second signal of the kind ends at once
+        campaign.stop_requested = campaign.stop_requested or signal.Signals(signum).name
+        signal.signal(signum, signal.default_int_handler if signum == signal.SIGINT
+                      else signal.SIG_DFL)
+
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         progress = campaign.run_all(display, todo)
-    except KeyboardInterrupt:
-        display.close()
+    except KeyboardInterrupt:  # the loop's stop, or a second Ctrl-C wherever it came
+        campaign.stop_requested = campaign.stop_requested or "SIGINT"
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        display.close(progress)
+    if campaign.stop_requested:  # also when the signal came as the last run ended
         print(f"augv campaign: interrupted: {len(campaign.rows)} rows in {campaign.runs_file}; "
               "--resume goes on", file=sys.stderr, flush=True)
-        return 130
-    finally:
-        display.close(progress)
+        return 143 if campaign.stop_requested == "SIGTERM" else 130
     for note in campaign.notes:
         print(f"augv campaign: note: {note}", file=sys.stderr)
     report = write_report(out)
