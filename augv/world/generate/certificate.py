@@ -39,6 +39,7 @@ space all round the obstacles, so its verdict holds on the unbounded plane.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Sequence
@@ -46,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+import structlog
 from shapely.geometry import Polygon
 
 from augv.core.distance import distance_m
@@ -532,7 +534,8 @@ def _check(path: np.ndarray, problem: Problem, polys: list[Polygon]) -> float | 
         start_radius_m=rule.start_radius_m, corner_zone_m=rule.corner_zone_m)
 
     def tracker_of() -> WaypointTracker:
-        return WaypointTracker(route, cfg)
+        # a check, not a drive: its waypoint events would be thousands of log lines a campaign
+        return WaypointTracker(route, cfg, logger=_QUIET)
 
     coarse = np.concatenate([path[::10], path[-1:]])  # every 0.5 m, then every sample
     if not _tracker_arrives(tracker_of(), coarse) and not _tracker_arrives(tracker_of(), path):
@@ -551,6 +554,10 @@ def _least_clearance(bodies: np.ndarray, polys: list[Polygon]) -> float:
             return float(shapely.distance(bodies[a], np.asarray(polys, dtype=object)[b]).min())
     _, dist = tree.query_nearest(bodies, return_distance=True, all_matches=False)
     return float(dist.min())
+
+
+_QUIET = structlog.wrap_logger(structlog.ReturnLogger(),
+                               wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))
 
 
 def _tracker_arrives(tracker: WaypointTracker, path: np.ndarray) -> bool:
