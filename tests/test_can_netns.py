@@ -22,6 +22,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Coroutine, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -249,6 +250,23 @@ def _children() -> list[int]:
             if int(fields[1]) == me and fields[0] != "Z":
                 out.append(int(entry.name))
     return out
+
+
+def inner_main(description: str, options: Sequence[str],
+               scenario: Callable[[argparse.Namespace], Coroutine[Any, Any, dict[str, Any]]],
+               bound_s: float) -> int:
+    """The entry point of a test's helper run inside ``unshare -n``: ``--dir``, ``--out`` and
+    the required ``options``; the scenario's verdict, under a bound, as JSON in ``--out``."""
+    p = argparse.ArgumentParser(description=f"{description} (inside unshare -n)")
+    for name in (*options, "--dir", "--out"):
+        p.add_argument(name, required=True)
+    args = p.parse_args()
+    from augv.app import log
+
+    log.configure(sys.stderr)
+    verdict = asyncio.run(asyncio.wait_for(scenario(args), bound_s))
+    Path(args.out).write_text(json.dumps(verdict))
+    return 0
 
 
 def main() -> int:

@@ -14,7 +14,6 @@ run is made once per interface and shared by the tests that read it."""
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import itertools
@@ -41,6 +40,7 @@ from tests.test_can_netns import (  # noqa: E402
     VCAN_SETUP,
     _af_can_problem,
     _unshare_problem,
+    inner_main,
 )
 
 CUTS = [  # device, how, the reason its loss must give
@@ -341,17 +341,8 @@ async def _scenario(interface: str, folder: Path) -> dict[str, Any]:
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description="augv run against simulated devices (in unshare -n)")
-    p.add_argument("--interface", required=True)
-    p.add_argument("--dir", required=True)
-    p.add_argument("--out", required=True)
-    args = p.parse_args()
-    from augv.app import log
-
-    log.configure(sys.stderr)
-    verdict = asyncio.run(asyncio.wait_for(_scenario(args.interface, Path(args.dir)), 260.0))
-    Path(args.out).write_text(json.dumps(verdict))
-    return 0
+    return inner_main("augv run against simulated devices", ["--interface"],
+                      lambda a: _scenario(a.interface, Path(a.dir)), 260.0)
 
 
 if __name__ == "__main__":

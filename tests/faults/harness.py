@@ -30,7 +30,6 @@ Faults (``FAULTS``):
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import collections
 import contextlib
@@ -54,7 +53,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tests.test_can_netns import NETNS_SETUP, _unshare_problem  # noqa: E402
+from tests.test_can_netns import NETNS_SETUP, _unshare_problem, inner_main  # noqa: E402
 from tests.test_process import SIM_CONFIG, Tap, _write_config  # noqa: E402
 
 PERIOD_S = 0.1
@@ -348,18 +347,8 @@ async def _scenario(names: list[str], folder: Path) -> dict[str, Any]:
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description="faults into augv run (inside unshare -n)")
-    p.add_argument("--faults", required=True)
-    p.add_argument("--dir", required=True)
-    p.add_argument("--out", required=True)
-    args = p.parse_args()
-    from augv.app import log
-
-    log.configure(sys.stderr)
-    names = args.faults.split(",")
-    verdict = asyncio.run(asyncio.wait_for(_scenario(names, Path(args.dir)), 220.0))
-    Path(args.out).write_text(json.dumps(verdict))
-    return 0
+    return inner_main("faults into augv run", ["--faults"],
+                      lambda a: _scenario(a.faults.split(","), Path(a.dir)), 220.0)
 
 
 if __name__ == "__main__":

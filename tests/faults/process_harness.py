@@ -19,7 +19,6 @@ the process and the tap alike.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import importlib
@@ -45,6 +44,7 @@ from tests.test_can_netns import (  # noqa: E402
     VCAN_SETUP,
     _af_can_problem,
     _unshare_problem,
+    inner_main,
 )
 
 DBC = ROOT / "config" / "augv.dbc"
@@ -366,19 +366,8 @@ async def _main(module: str, interface: str, folder: Path) -> dict[str, Any]:
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description="a fault scenario against augv run (in unshare -n)")
-    p.add_argument("--module", required=True)
-    p.add_argument("--interface", required=True)
-    p.add_argument("--dir", required=True)
-    p.add_argument("--out", required=True)
-    args = p.parse_args()
-    from augv.app import log
-
-    log.configure(sys.stderr)
-    verdict = asyncio.run(asyncio.wait_for(
-        _main(args.module, args.interface, Path(args.dir)), 380.0))
-    Path(args.out).write_text(json.dumps(verdict))
-    return 0
+    return inner_main("a fault scenario against augv run", ["--module", "--interface"],
+                      lambda a: _main(a.module, a.interface, Path(a.dir)), 380.0)
 
 
 if __name__ == "__main__":

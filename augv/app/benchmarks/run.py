@@ -20,7 +20,6 @@ import asyncio
 import contextlib
 import json
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -32,11 +31,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from augv.app.benchmarks import Progress, silent
+from augv.app.netns import GROUP, run_inside
 from augv.core.errors import AugvError
 
 TARGET = "run"
-GROUP = "239.74.163.2"
-NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
 
 
 def _cpu_s(pid: int) -> float:
@@ -182,19 +180,12 @@ def _recorded_s(path: Path) -> float:
 def measure(duration_s: float, mode: str = "none") -> dict[str, object]:
     """Run the inner measurement inside a new network namespace; its results. ``mode``:
     ``none``, ``record`` or ``record+foxglove``."""
-    if shutil.which("unshare") is None:
-        raise AugvError("augv bench run needs unshare (util-linux) for a private network")
     with tempfile.TemporaryDirectory(prefix="augv-bench-run-") as tmp:
         out = Path(tmp) / "result.json"
         inner = [sys.executable, "-m", "augv.app.benchmarks.run", "--inner",
                  "--duration", str(duration_s), "--dir", tmp, "--out", str(out),
                  "--mode", mode]
-        proc = subprocess.run(
-            ["unshare", "-n", "sh", "-c", f"{NETNS_SETUP} && exec " + " ".join(inner)],
-            capture_output=True, text=True, timeout=duration_s + 180, check=False)
-        if proc.returncode != 0 or not out.exists():
-            raise AugvError(f"augv bench run failed: {proc.stderr.strip()[-500:]}")
-        return json.loads(out.read_text())  # type: ignore[no-any-return]
+        return run_inside(inner, out, duration_s + 180, "augv bench run")
 
 
 def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]:

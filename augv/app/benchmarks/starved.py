@@ -36,11 +36,10 @@ from pathlib import Path
 from typing import Any
 
 from augv.app.benchmarks import Progress, silent
+from augv.app.netns import GROUP, run_inside
 from augv.core.errors import AugvError
 
 TARGET = "starved"
-GROUP = "239.74.163.2"
-NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
 VCU_TIMEOUT_S = 0.3
 BUSY = "while True: pass"
 
@@ -178,19 +177,14 @@ async def _inner(duration_s: float, folder: Path, priority: int, busy: int,
 
 
 def measure(duration_s: float, priority: int, busy: int, busy_nice: int = 19) -> dict[str, Any]:
-    if shutil.which("unshare") is None or shutil.which("nice") is None:
-        raise AugvError("augv bench starved needs unshare (util-linux) and nice (coreutils)")
+    if shutil.which("nice") is None:
+        raise AugvError("augv bench starved needs nice (coreutils)")
     with tempfile.TemporaryDirectory(prefix="augv-bench-starved-") as tmp:
         out = Path(tmp) / "result.json"
         inner = [sys.executable, "-m", "augv.app.benchmarks.starved", "--duration",
                  str(duration_s), "--dir", tmp, "--out", str(out), "--priority", str(priority),
                  "--busy", str(busy), "--nice", str(busy_nice)]
-        proc = subprocess.run(
-            ["unshare", "-n", "sh", "-c", f"{NETNS_SETUP} && exec " + " ".join(inner)],
-            capture_output=True, text=True, timeout=duration_s + 240, check=False)
-        if proc.returncode != 0 or not out.exists():
-            raise AugvError(f"augv bench starved failed: {proc.stderr.strip()[-800:]}")
-        return json.loads(out.read_text())  # type: ignore[no-any-return]
+        return run_inside(inner, out, duration_s + 240, "augv bench starved")
 
 
 def run(quick: bool, progress: Progress = silent) -> Iterator[dict[str, object]]:

@@ -73,6 +73,7 @@ import tomli_w
 from mcap.exceptions import McapError
 
 from augv.app.config import AugvConfig
+from augv.app.netns import GROUP, NETNS_SETUP
 from augv.app.recording.truth import TruthFeed, add_truth
 from augv.app.sim.devices import SimDevices, SimLaser
 from augv.core.errors import AugvError
@@ -92,11 +93,9 @@ from drivers.sim.gps import SimEpoch
 log = get_logger(__name__)
 
 SIM_CONFIG = shipped_path("augv-sim.toml")
-GROUP = "239.74.163.2"  # the administratively scoped IPv4 group of config/augv-sim.toml
 CAN_PORT = 43113
 COLA_PORT = 2112  # the first CoLa scanner's; the next ones count up
 ROAD_PORT = 5600
-NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
 INSIDE_ENV = "AUGV_SIM_NAMESPACE"
 MAP_EVERY = 10  # frames between MAP requests (one planned path a second, as the fast mode)
 # The warm-up compiles every kernel on a cold cache: minutes on a busy machine. It is waited for
