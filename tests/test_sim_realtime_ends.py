@@ -7,6 +7,7 @@ it."""
 from __future__ import annotations
 
 import contextlib
+import datetime
 import json
 import os
 import signal
@@ -164,7 +165,7 @@ def test_on_a_busy_machine_it_waits_for_the_warm_up_and_ends_truthfully(
             for _ in range(2)]
     try:
         with _ended_at_exit(proc, run_dir):
-            _wait_event(proc, run_dir, "ready")
+            ready = _wait_event(proc, run_dir, "ready")
             time.sleep(10.0)  # the first part of the drive too
             for b in busy:
                 b.kill()
@@ -179,6 +180,11 @@ def test_on_a_busy_machine_it_waits_for_the_warm_up_and_ends_truthfully(
     _check_ended(summary)
     rt = summary["realtime"]
     assert rt["warm_up_s"] > 0 and rt["signal"] is None  # type: ignore[index,operator]
+    # the world started once the process was ready, not while it warmed up (its status socket
+    # listens before the warm-up: a connection there once started the clock at once)
+    assert rt["warm_up_s"] >= ready["after_s"], (rt, ready)  # type: ignore[index,operator]
+    started = datetime.datetime.fromisoformat(rt["world_start_utc"])  # type: ignore[index,arg-type]
+    assert started >= datetime.datetime.fromisoformat(ready["timestamp"]), (rt, ready)  # type: ignore[arg-type]
     # the progress, off a terminal: the warm-up while it lasted, then the drive
     assert "augv run warming up" in err or rt["warm_up_s"] < 1.0  # type: ignore[index,operator]
     assert "waypoint" in err

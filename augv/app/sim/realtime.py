@@ -19,9 +19,11 @@ configuration that points it at simulated devices, and meets them as it meets re
 
 ``augv run`` starts first; its warm-up (every Numba kernel compiled or loaded, minutes on a
 cold cache on a busy machine) is waited for while the process lives and its CPU time grows (the
-progress shows it), and the world's own kernels warm up meanwhile. Once the process serves its
-status socket the world and its devices start: the scenario's time 0, as the fast mode's is its
-first frame.
+progress shows it), and the world's own kernels warm up meanwhile. Once the process says
+``READY=1`` on the notification socket it is given (``NOTIFY_SOCKET``, as systemd gives the
+service: the process says it after its warm-up, and its status socket listens before the warm-up,
+so a connection to that proves nothing) the world and its devices start: the scenario's time 0,
+as the fast mode's is its first frame.
 
 The run's end is judged from the process and the truth, whoever watches what: the fast mode's
 :class:`augv.world.judge.Judge` takes every VCU tick and every ``NAV_Command`` the VCU hears on
@@ -41,9 +43,10 @@ the simulated devices, the route and the scenario's overrides laid over it), ``r
 ``augv-run.log`` (the process's JSON log lines), ``run.mcap`` (the process's own recording,
 ``augv run --record``, with the scenario and seed in its metadata: ``augv replay`` replays it;
 the world's truth is added to it when the run has ended, :mod:`augv.app.recording.truth`),
-``summary.json`` and the pictures. The pseudo-terminal links (``sim/``) and the status socket
-are removed when the run ends. A run directory that holds an earlier run's files is refused
-before anything starts, unless ``--force`` (:func:`augv.app.files.output_dir`, :data:`RUN_FILES`).
+``summary.json`` and the pictures. The pseudo-terminal links (``sim/``), the status socket and
+the notification socket are removed when the run ends. A run directory that holds an earlier
+run's files is refused before anything starts, unless ``--force``
+(:func:`augv.app.files.output_dir`, :data:`RUN_FILES`).
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ import asyncio
 import contextlib
 import ctypes
 import dataclasses
+import datetime
 import functools
 import json
 import math
@@ -105,8 +109,32 @@ STOP_TIMEOUT_S = 15.0
 EVENT_PERIOD_S = 0.02
 # what a run writes in its directory (and the pictures, augv.app.sim.pictures.picture_names)
 RUN_FILES = ("augv.toml", "route.csv", "augv-run.log", "run.mcap", "summary.json",
-             "status.sock", "sim")
+             "status.sock", "notify.sock", "sim")
 WATCH_RETRY_S = 0.2
+
+
+# --- the process's readiness --------------------------------------------------------------------
+
+
+def _notify_socket(path: Path) -> socket.socket:
+    """The datagram socket ``augv run`` says ``READY=1`` on, as to systemd (its sd_notify)."""
+    path.unlink(missing_ok=True)  # a run killed before its end left it
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(path))
+    sock.setblocking(False)
+    return sock
+
+
+def _said_ready(sock: socket.socket) -> bool:
+    """Whether a datagram waiting on ``sock`` has a ``READY=1`` line (the others, STATUS= and
+    WATCHDOG=1, are read and let go)."""
+    while True:
+        try:
+            data = sock.recv(4096)
+        except (BlockingIOError, InterruptedError):
+            return False
+        if b"READY=1" in data.split(b"\n"):
+            return True
 
 
 # --- the namespace ------------------------------------------------------------------------------
@@ -217,7 +245,8 @@ class Outcome:
     lateness_ms: dict[str, float] = field(default_factory=dict)
     compute_ms: dict[str, float] = field(default_factory=dict)
     overruns: int = 0
-    warm_up_s: float | None = None  # from the process's start to its status socket
+    warm_up_s: float | None = None  # from the process's start to its READY=1
+    world_start_utc: str | None = None  # the scenario's time 0 (ISO 8601, as the log's times)
     commands: int = 0  # NAV_Commands heard on the bus while the run went on
     frames_logged: int = 0  # frames in the run's log (the summary's, the pictures'): the stream's
     watch_drops: int = 0  # the status stream ended under the watcher, the process alive
@@ -228,7 +257,8 @@ class Outcome:
         return {"process_exit": self.process_exit, "last_command": list(self.last_command),
                 "frames": self.frames, "lateness_ms": self.lateness_ms,
                 "compute_ms": self.compute_ms, "overruns": self.overruns,
-                "warm_up_s": self.warm_up_s, "commands": self.commands,
+                "warm_up_s": self.warm_up_s, "world_start_utc": self.world_start_utc,
+                "commands": self.commands,
                 "frames_logged": self.frames_logged,
                 "watch_drops": self.watch_drops, "frames_missed": self.frames_missed,
                 "signal": self.signal}
@@ -266,6 +296,7 @@ class RealTimeRun:
         self.process_args = process_args
         self.recording = folder / "run.mcap"
         self.socket_path = folder / "status.sock"
+        self.notify_path = folder / "notify.sock"
         self.world = World(scenario, laser_models(cfg.nav, devices), cfg.nav.vehicle,
                            devices.vcu.wheelbase_m)
         route = scenario.local_route(cfg.nav)
@@ -455,17 +486,19 @@ class RealTimeRun:
         self.log.frames[-1] = dataclasses.replace(self.log.frames[-1], goal_xy=goal,
                                                   path_xy=path)
 
-    async def _wait_ready(self, run: asyncio.subprocess.Process) -> Connection | None:
-        """The first connection to the process's status socket, there once its warm-up is done;
-        None when the run ended first (the process exited, a signal) or the process stalled:
-        alive, no CPU time for :data:`WARM_UP_STALL_S`."""
+    async def _wait_ready(self, run: asyncio.subprocess.Process,
+                          notify: socket.socket) -> Connection | None:
+        """The process's ``READY=1`` on ``notify`` (its warm-up done), then a connection to its
+        status socket; None when the run ended first (the process exited, a signal) or the
+        process stalled: alive, no CPU time for :data:`WARM_UP_STALL_S`."""
         start = time.monotonic()
         cpu, progressed = 0.0, start
         while not self._stop.is_set():
-            with contextlib.suppress(OSError):
-                conn = await asyncio.open_unix_connection(str(self.socket_path))
+            if _said_ready(notify):
                 self.outcome.warm_up_s = round(time.monotonic() - start, 3)
-                return conn
+                with contextlib.suppress(OSError):
+                    return await asyncio.open_unix_connection(str(self.socket_path))
+                return None  # the watcher opens it again
             now = time.monotonic()
             used = _cpu_seconds(run.pid)
             if used is not None and used > cpu:
@@ -474,8 +507,10 @@ class RealTimeRun:
             if now - progressed > WARM_UP_STALL_S:
                 log.error("sim_process_stalled", after_s=round(now - start, 1),
                           cpu_s=round(cpu, 2), without_cpu_s=WARM_UP_STALL_S)
-                self._end("no_status_socket")
+                self._end("not_ready")
                 return None
+            if run.returncode is not None:
+                return None  # its exit is ended on by _process_exit
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._stop.wait(), 0.2)
         return None
@@ -605,7 +640,7 @@ class RealTimeRun:
         return None if self.outcome.signal is None else int(signal.Signals[self.outcome.signal])
 
     async def run(self) -> RunLog:
-        """The process first; once it serves its status (its warm-up done, however long that
+        """The process first; once it says READY=1 (its warm-up done, however long that
         takes) the world and its devices: the scenario's time 0 is when the process is up, as
         the fast mode's is its first frame. Ends as :meth:`_end` is told, then the process gets
         SIGTERM."""
@@ -616,14 +651,17 @@ class RealTimeRun:
         tasks: list[asyncio.Task[None]] = []
         out = (self.folder / "augv-run.log").open("wb")
         run: asyncio.subprocess.Process | None = None
+        notify: socket.socket | None = None
         try:
             record = ["--record", str(self.recording.resolve()),
                       "--record-meta", f"scenario={self.scenario.name}",
                       "--record-meta", f"seed={self.seed}"]
+            notify = _notify_socket(self.notify_path)
             run = await asyncio.create_subprocess_exec(
                 sys.executable, "-m", "augv", "run", "--config", str(config),
                 "--status-socket", str(self.socket_path), *record, *self.process_args,
                 stdout=out, stderr=subprocess.STDOUT, cwd=self.folder,
+                env={**os.environ, "NOTIFY_SOCKET": str(self.notify_path.resolve())},
                 preexec_fn=functools.partial(_die_with_parent, os.getpid()),
             )
             tasks.append(asyncio.create_task(self._process_exit(run), name="sim-process"))
@@ -631,8 +669,8 @@ class RealTimeRun:
             # the world's own kernels too, meanwhile: loaded or compiled at the first scan they
             # would stall every device at the start of the run
             warm = _in_daemon_thread(self._warm_world)
-            conn = await self._wait_ready(run)
-            if conn is not None:
+            conn = await self._wait_ready(run, notify)
+            if self.outcome.warm_up_s is not None and not self._stop.is_set():  # READY=1
                 await asyncio.shield(warm)
                 await self._drive(run, conn, tasks)
             else:
@@ -649,6 +687,9 @@ class RealTimeRun:
             if self._world_started:
                 await self.sim.stop()
             out.close()
+            if notify is not None:
+                notify.close()
+                self.notify_path.unlink(missing_ok=True)
             for sig in (signal.SIGINT, signal.SIGTERM):
                 loop.remove_signal_handler(sig)
         self.log.ended = self._ended
@@ -657,12 +698,14 @@ class RealTimeRun:
         self._add_truth()
         return self.log
 
-    async def _drive(self, run: asyncio.subprocess.Process, conn: Connection,
+    async def _drive(self, run: asyncio.subprocess.Process, conn: Connection | None,
                      tasks: list[asyncio.Task[None]]) -> None:
         """The world and its devices around the ready process, until the run ends; then the
         process is stopped while the bus is still there to hear its SHUTDOWN."""
         await self.sim.start()
         self._t0 = self.sim.t0
+        self.outcome.world_start_utc = datetime.datetime.now(datetime.UTC).strftime(
+            "%Y-%m-%dT%H:%M:%S.%fZ")
         self._world_started = True
         can_cfg = CanConfig(interface="udp_multicast", channel=GROUP, port=CAN_PORT)
         vcu = SimVcu(self.devices.vcu, can_cfg, vehicle=self.world.initial_vehicle(),
