@@ -72,9 +72,13 @@ async def scenario(h: Harness) -> dict[str, Any]:
             "last": [after[-1].mode, after[-1].reason] if after else None,
             "before": [(f.mode, f.reason) for f in after[:3]],
         }
-    # SIGTERM while it warms up: its handlers are in place once the socket listens
+    # SIGTERM while it warms up: its handlers are in place once the socket listens. On an empty
+    # Numba cache the warm-up compiles every kernel (many seconds), so the signal lands in it;
+    # on the warm cache it took 1.4 s and a loaded machine's test saw READY before its signal
     t_start = time.monotonic()
-    run = await h.augv_run("run-warm-up")
+    cold = h.folder / "cold-numba-cache"
+    cold.mkdir(exist_ok=True)
+    run = await h.augv_run("run-warm-up", env={"NUMBA_CACHE_DIR": str(cold)})
     await run.wait_event("status_listening", 120.0)
     run.proc.send_signal(signal.SIGTERM)
     code = await asyncio.wait_for(run.proc.wait(), 120.0)
