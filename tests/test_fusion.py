@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -197,13 +198,15 @@ def test_moved_obstacle_is_cleared_by_the_beams_that_now_pass_through() -> None:
         assert_covers(near(seen[3]), face_cells(GRID, pose, after), "the moved box")
 
 
-def test_observations_age_out_after_the_memory_time() -> None:
+def _age(speed_mps: float) -> tuple[np.ndarray, dict[float, np.ndarray], float, float, Any]:
+    """One frame of scans of a box and a trench, then frames without any scan at
+    ``speed_mps`` until past the memory time: the first classes and each later frame's."""
     cfg = replace(CFG, memory_s=2.0)
     trench = Trench(5.0, 6.0, -3.0, 3.0, depth=1.0)  # under the terrain line (5.5 m) from the start
     world = World(boxes=[BOX], trenches=[trench])
     state = new_fusion_state(cfg, GRID)
     frame = next(frames(world, 0.0, 0.0, 1))
-    state, _ = fusion_update(state, frame.scans, speed_mps=0.0, yaw_rate_rps=0.0,
+    state, _ = fusion_update(state, frame.scans, speed_mps=speed_mps, yaw_rate_rps=0.0,
                              now_s=frame.time_s, cfg=cfg, scanners=SCANNERS)
     last_scan = max(s.host_time for s in frame.scans.values())
     first_scan = min(s.host_time for s in frame.scans.values())
@@ -213,21 +216,36 @@ def test_observations_age_out_after_the_memory_time() -> None:
     classes = {}
     while t < last_scan + cfg.memory_s + 0.3:
         t = round(t + 0.1, 9)
-        state, report = fusion_update(state, {}, speed_mps=0.0, yaw_rate_rps=0.0, now_s=t,
+        state, report = fusion_update(state, {}, speed_mps=speed_mps, yaw_rate_rps=0.0, now_s=t,
                                       cfg=cfg, scanners=SCANNERS)
         assert report.odometry is OdometryStatus.OK
         assert report.scans["front"].status is ScanStatus.MISSING
         classes[t] = sample_grid(state, GRID)
+    assert state.totals["front"].missing == len(classes)
+    return seen, classes, first_scan, last_scan, cfg
+
+
+def test_observations_age_out_after_the_memory_time_of_motion() -> None:
+    # creeping at 5 cm/s: 0.12 m in the 2.3 s, the marks stay within a cell of where they were
+    seen, classes, first_scan, last_scan, cfg = _age(0.05)
     kept = forgotten = 0
     for t, c in classes.items():
         if t - first_scan <= cfg.memory_s - 1e-6:  # no mark is older than the memory time
-            np.testing.assert_array_equal(c, seen, err_msg=f"{t - first_scan:.2f} s after")
+            assert (c == Terrain.OBSTACLE).sum() >= (seen == Terrain.OBSTACLE).sum() // 2
+            assert (c == Terrain.TRENCH).sum() >= (seen == Terrain.TRENCH).sum() // 2
             kept += 1
         if t - last_scan > cfg.memory_s + 1e-6:  # every mark is
             assert (c == Terrain.CROSS_COUNTRY).all(), f"{t - last_scan:.2f} s after"
             forgotten += 1
     assert kept >= 19 and forgotten >= 2
-    assert state.totals["front"].missing == len(classes)
+
+
+def test_a_vehicle_standing_still_forgets_nothing() -> None:
+    """What is out of view beside or under a vehicle that stands can only be seen again once it
+    moves: a vehicle stopped beside a ditch that forgot it after the memory time drove in."""
+    seen, classes, _, _, _ = _age(0.0)
+    for t, c in classes.items():
+        np.testing.assert_array_equal(c, seen, err_msg=f"at {t:.2f} s")
 
 
 # --- trenches ---------------------------------------------------------------------------------

@@ -59,7 +59,13 @@ cell is the one 1 mm (:data:`SURFACE_M`) further along, and a trench mark ends 1
 a wall or a box face on a cell boundary belongs to the cell behind the boundary.
 
 **Memory.** An obstacle or trench mark is kept while ``now - t_mark <= memory_s``; after that it
-is forgotten. Dead reckoning that cannot be trusted (a gap between frames longer than
+is forgotten. The memory ages only while the vehicle moves: over an update in which it stands
+still (speed below :data:`STILL_MPS` and yaw rate below :data:`STILL_RPS`) every mark's time
+moves on with the clock. A cell beside or under the vehicle, out of every scanner's view, cannot
+be seen again until it moves, and a vehicle stopped at ``NO_PATH`` beside a ditch forgot it after
+``memory_s``, found a path through it and drove in (332 of the 412 contacts of a 2000-run
+campaign, each after about 20 s of ``NO_PATH``). What is in view is still cleared by the beams
+that pass through it. Dead reckoning that cannot be trusted (a gap between frames longer than
 ``max_odometry_gap_s``, or bad speed or yaw rate for longer than that) clears the whole map.
 
 **Sampling** (:func:`sample_grid`): each grid cell takes the map cell containing its centre:
@@ -83,8 +89,8 @@ trench across its path), i.e. for a 0.8 m trench the line
 must land on its first 0.39 m in some frame; with one scan per scanner per frame (the newest)
 that is certain up to 3.9 m/s at 10 Hz, and trenches narrower than 0.41 m are not seen at all
 (the vehicle spans up to 1 m). Near a trench's ends the beams meet its side walls too shallow to
-tell from ground, so its corners can be missed by a cell or two. Memory is timed, not travelled:
-what only the pitched line saw is forgotten after ``memory_s`` even if the vehicle stood still.
+tell from ground, so its corners can be missed by a cell or two. Memory is timed while the vehicle
+moves: what only the pitched line saw is forgotten ``memory_s`` of motion after it was seen.
 """
 
 from __future__ import annotations
@@ -770,6 +776,11 @@ def _rates_ok(speed: float, yaw_rate: float, cfg: FusionConfig) -> bool:
     return abs(v) <= cfg.max_speed_mps and abs(w) <= cfg.max_yaw_rate_rps  # False for NaN
 
 
+# below these the vehicle stands still and its memory does not age (module docstring, Memory)
+STILL_MPS = 0.01
+STILL_RPS = 0.001
+
+
 def _clear_map(state: FusionState) -> None:
     state.obstacle_time.fill(-np.inf)
     state.obstacle_height.fill(-np.inf)
@@ -811,6 +822,11 @@ def _move(
                 v, w = latest.speed_mps, latest.yaw_rate_rps
                 status = OdometryStatus.HELD
             pose = advance(latest.pose, v, w, dt) if dt > 0 else latest.pose
+            if dt > 0 and abs(v) < STILL_MPS and abs(w) < STILL_RPS:
+                # standing still: nothing out of view can be seen again, so nothing ages
+                # (-inf, no mark, stays -inf)
+                state.obstacle_time += dt
+                state.trench_time += dt
             if dt > 0:
                 state.poses = state.poses.appended(
                     PoseSample(now, pose, v, w), cfg.pose_history_s
