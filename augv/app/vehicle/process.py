@@ -485,6 +485,26 @@ class Process:
 
     async def _run(self, loop: asyncio.AbstractEventLoop) -> int:
         t_start = time.perf_counter()
+        # The warm-up holds the event loop (a cold cache compiles for minutes on a busy
+        # machine), so the loop's own handlers could not run before it ends: until they are in
+        # place a stop signal ends the warm-up where it is (the first one; any later one, and one
+        # after the warm-up, only asks the loop to stop). The bus is not open yet: there is
+        # nobody to send the SHUTDOWN stop to. The handlers go in before the status socket
+        # listens and raise only inside the warm-up's try: a signal in between is looked at
+        # there (one that came while they were put in place ended the process with a traceback).
+        warming = [False]
+
+        def on_stop_signal(signum: int, _frame: object) -> None:
+            # no logging here: the signal may have come in the middle of a log write
+            if self.stop_signal is None:
+                self.stop_signal = signal.Signals(signum).name
+            self._stop.set()
+            if warming[0]:
+                warming[0] = False
+                raise WarmUpInterrupted(signum)
+
+        for sig in TERMINATING_SIGNALS:
+            signal.signal(sig, on_stop_signal)
         if self.status is not None:
             # before the warm-up: a second process given this path is refused at once
             self.status.set_devices(receiver_device(self.cfg.gps.transport),
@@ -492,38 +512,35 @@ class Process:
             await self.status.start()
         try:
             log.info("warming_up")
-            # The warm-up holds the event loop (a cold cache compiles for minutes on a busy
-            # machine), so the loop's own handlers could not run before it ends: until they are
-            # in place a stop signal ends the warm-up where it is (the first one; any later one,
-            # and one after the warm-up, only asks the loop to stop). The bus is not open yet:
-            # there is nobody to send the SHUTDOWN stop to.
-            warming = [True]
-
-            def on_stop_signal(signum: int, _frame: object) -> None:
-                # no logging here: the signal may have come in the middle of a log write
-                if self.stop_signal is None:
-                    self.stop_signal = signal.Signals(signum).name
-                self._stop.set()
-                if warming[0]:
-                    warming[0] = False
-                    raise WarmUpInterrupted(signum)
-
-            for sig in TERMINATING_SIGNALS:
-                signal.signal(sig, on_stop_signal)
             try:
+                warming[0] = True
+                if self.stop_signal is not None:  # it came before the warm-up began
+                    warming[0] = False
+                    raise WarmUpInterrupted(signal.Signals[self.stop_signal].value)
                 self.warm_up()
                 gc.collect()
                 gc.freeze()
                 warming[0] = False
-            except WarmUpInterrupted as exc:
+                if self.stop_signal is not None:
+                    # the raise was lost (inside a __del__ or a finaliser of the compiler's,
+                    # Python only reports it): the stop is taken here, before READY, all the same
+                    raise WarmUpInterrupted(signal.Signals[self.stop_signal].value)
+            except (WarmUpInterrupted, Exception) as exc:
+                # a stop raised inside Numba's compiler can leave it half done, and its clean-up
+                # then raise an error of its own in the stop's place: after a stop signal that is
+                # the stop too (the process is ending; nothing compiled is used again)
+                if not isinstance(exc, WarmUpInterrupted) and self.stop_signal is None:
+                    raise
+                name = exc.signal_name if isinstance(exc, WarmUpInterrupted) else self.stop_signal
                 # ignored from here on: one stop is enough, and a handler of Python's is put
                 # back to the default action while the interpreter exits, where a second signal
                 # (augv sim's SIGTERM after a Ctrl-C) would kill the process
                 for sig in TERMINATING_SIGNALS:
                     signal.signal(sig, signal.SIG_IGN)
                 self.notifier.stopping("shutting down during the warm-up")
-                log.info("shutdown", during="warm_up", signal=exc.signal_name,
-                         after_s=round(time.perf_counter() - t_start, 3), frames=0)
+                log.info("shutdown", during="warm_up", signal=name,
+                         after_s=round(time.perf_counter() - t_start, 3), frames=0,
+                         **({} if isinstance(exc, WarmUpInterrupted) else {"error": repr(exc)}))
                 if self.recorder is not None:  # a valid recording without frames, no empty file
                     self.recorder.start()
                     await asyncio.to_thread(self.recorder.close)
